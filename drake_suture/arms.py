@@ -1,0 +1,68 @@
+"""Adding the PSM and MTM models to a MultibodyPlant.
+
+Models are referenced as ``package://drake_suture/<file>``; the package lives in
+``models/`` of the repository and is installed as the ``drake_suture.models``
+package data, so editable and non-editable installs both find it.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import ModelInstanceIndex
+
+PACKAGE_NAME = "drake_suture"
+PSM_URL = f"package://{PACKAGE_NAME}/psm.sdf"
+MTM_URL = f"package://{PACKAGE_NAME}/mtm.sdf"
+
+
+def models_dir() -> Path:
+    """Folder holding ``package.xml`` and the model files."""
+    spec = importlib.util.find_spec(f"{PACKAGE_NAME}.models")
+    if spec is not None and spec.submodule_search_locations:
+        for location in spec.submodule_search_locations:
+            if (Path(location) / "package.xml").exists():
+                return Path(location)
+    source_tree = Path(__file__).resolve().parent.parent / "models"
+    if (source_tree / "package.xml").exists():
+        return source_tree
+    raise FileNotFoundError(
+        "drake_suture's models (package.xml, psm.sdf, mtm.sdf) were not found: "
+        "reinstall the package (pip install .)"
+    )
+
+
+def make_parser(plant: MultibodyPlant) -> Parser:
+    """A Parser that resolves ``package://drake_suture/...``."""
+    parser = Parser(plant)
+    if not parser.package_map().Contains(PACKAGE_NAME):
+        parser.package_map().Add(PACKAGE_NAME, str(models_dir()))
+    return parser
+
+
+def _add_welded(plant: MultibodyPlant, url: str, base: str, X_WB: RigidTransform, name: str) -> ModelInstanceIndex:
+    if not isinstance(X_WB, RigidTransform):
+        raise ValueError(f"the pose of {name} must be a pydrake RigidTransform; got {type(X_WB).__name__}")
+    (instance,) = make_parser(plant).AddModels(url=url)
+    plant.RenameModelInstance(instance, name)
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(base, instance), X_WB)
+    return instance
+
+
+def add_psm(plant: MultibodyPlant, X_W_RCM: RigidTransform, name: str = "psm") -> ModelInstanceIndex:
+    """Adds the PSM with its RCM frame (DH frame 0) welded at ``X_W_RCM``.
+
+    The PSM's actuators carry PD gains (``<drake:controller_gains>``): on a discrete
+    SAP-family plant they are Drake's implicit joint PD, driven by
+    ``plant.get_desired_state_input_port(instance)``.
+    """
+    return _add_welded(plant, PSM_URL, "psm_base", X_W_RCM, name)
+
+
+def add_mtm(plant: MultibodyPlant, X_W_Base: RigidTransform, name: str = "mtm") -> ModelInstanceIndex:
+    """Adds the MTMR with its DH frame 0 welded at ``X_W_Base`` (torque actuated)."""
+    return _add_welded(plant, MTM_URL, "mtm_base", X_W_Base, name)

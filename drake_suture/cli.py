@@ -1,0 +1,42 @@
+"""The ``drake-suture`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def _cmd_demo(args) -> int:
+    from drake_suture.demo import run_arms_demo
+    from drake_suture.scene import experiment
+
+    summary = run_arms_demo(experiment(args.experiment), Path(args.out), args.duration)
+    print(json.dumps(summary, indent=2))
+    print(f"wrote {Path(args.out) / 'arms_demo.png'} and arms_demo.json")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="drake-suture", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    demo = sub.add_parser("demo", help="both arms on a 1 ms plant; the PSM tracks a joint path; writes a plot")
+    demo.add_argument("--out", default="out", help="output folder (default: out)")
+    demo.add_argument("--experiment", type=int, choices=(1, 2, 3), default=1, help="scene preset (default 1)")
+    demo.add_argument("--duration", type=float, default=1.0, help="simulated time [s] (default 1)")
+    demo.set_defaults(func=_cmd_demo)
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ValueError as err:
+        print(f"drake-suture: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

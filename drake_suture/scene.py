@@ -1,0 +1,171 @@
+"""The scene: where the PSM stands, the needle, the stitch, and the experiment presets.
+
+A :class:`Scene` is a plain dataclass (YAML via Drake's ``yaml_load_typed``).
+The three experiments of the paper (SPEC §6) ship as ``presets/exp{1,2,3}.yaml``
+and are returned by :func:`experiment`.
+
+The scene chosen for all three experiments (the paper does not give its own):
+the RCM sits 15 cm from the experiment-1 stitch plane along +y_W and 5 cm above
+the needle centre, its frame turned so that the un-deflected shaft (``−z_0``)
+points along −y_W, at the needle's plane, and the outer-yaw axis ``z_1`` is
+vertical. The needle's half turn about y_W is then carried mostly by the roll
+joint (joint 4); see the README for what each experiment shows in this scene.
+"""
+
+
+import dataclasses
+import typing
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.math import RigidTransform, RollPitchYaw
+
+from drake_suture import psm
+from drake_suture.model_writer import GRIPPER_DEPTH, R_TE
+from drake_suture.needle import Stitch, check_grasp
+from drake_suture.spatial import homogeneous, inverse_pose
+
+
+@dataclasses.dataclass
+class StitchPoints:
+    """Insertion point, exit point and needle centre of a stitch, world frame [m]."""
+
+    p_i: list[float] = dataclasses.field(default_factory=lambda: [-0.08, -0.08, -0.106])
+    p_e: list[float] = dataclasses.field(default_factory=lambda: [0.14, -0.08, -0.106])
+    c: list[float] = dataclasses.field(default_factory=lambda: [0.03, -0.08, -0.105])
+
+
+@dataclasses.dataclass
+class Scene:
+    """Everything the grasp cost and the simulations need to know about the task.
+
+    Attributes:
+      name: a label for logs and plots.
+      rcm_position: position of the PSM's RCM (DH frame 0) in the world [m].
+      rcm_rpy_deg: orientation of the RCM frame in the world, roll-pitch-yaw [deg]
+        (``R = Rz(yaw) Ry(pitch) Rx(roll)``, Drake's convention).
+      stitch: the stitch's three points.
+      needle_radius: needle radius [m]; ``None`` takes ``|p_i − c|``. When given it
+        must agree with the stitch to 0.5 mm.
+      grasp: the grasp ``[n, α]`` the stitch is executed with (experiments 1, 2);
+        ``None`` when the grasp is to be optimized (experiment 3).
+      z0: start of the grasp optimization ``[n, α]``.
+      gripper_depth: distance of the gripper frame F_e from the tool tip along the
+        jaws, where the needle is held [m], in [0, jaw length].
+      stitch_duration: time the stitch takes [s].
+    """
+
+    name: str = "custom"
+    rcm_position: list[float] = dataclasses.field(default_factory=lambda: [0.03, 0.07, -0.055])
+    rcm_rpy_deg: list[float] = dataclasses.field(default_factory=lambda: [90.0, 24.0, 180.0])
+    stitch: StitchPoints = dataclasses.field(default_factory=StitchPoints)
+    needle_radius: typing.Optional[float] = None
+    grasp: typing.Optional[list[float]] = None
+    z0: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0])
+    gripper_depth: float = GRIPPER_DEPTH
+    stitch_duration: float = 1.0
+
+    def __post_init__(self):
+        self.validate()
+
+    # --- validation ------------------------------------------------------------------
+    def validate(self) -> "Scene":
+        """Raises ValueError naming the first bad field; returns self."""
+        for field in ("rcm_position", "rcm_rpy_deg"):
+            _vector(getattr(self, field), field, 3)
+        for field in ("p_i", "p_e", "c"):
+            _vector(getattr(self.stitch, field), f"stitch.{field}", 3)
+        stitch = self.stitch_geometry()  # raises on coincident / collinear points
+        if self.needle_radius is not None:
+            r = _scalar(self.needle_radius, "needle_radius")
+            if not r > 0:
+                raise ValueError(f"needle_radius must be > 0; got {r}")
+            if abs(r - stitch.radius) > 5e-4:
+                raise ValueError(
+                    f"needle_radius = {r} m disagrees with the stitch (|p_i - c| = {stitch.radius:.6f} m) "
+                    "by more than 0.5 mm"
+                )
+        if self.grasp is not None:
+            check_grasp(_vector(self.grasp, "grasp", 2), "grasp")
+        check_grasp(_vector(self.z0, "z0", 2), "z0")
+        depth = _scalar(self.gripper_depth, "gripper_depth")
+        if not 0.0 <= depth <= psm.JAW_LENGTH:
+            raise ValueError(f"gripper_depth must lie in [0, {psm.JAW_LENGTH}] m; got {depth}")
+        duration = _scalar(self.stitch_duration, "stitch_duration")
+        if not duration > 0:
+            raise ValueError(f"stitch_duration must be > 0 s; got {duration}")
+        return self
+
+    # --- derived geometry --------------------------------------------------------------
+    def stitch_geometry(self) -> Stitch:
+        """The :class:`~drake_suture.needle.Stitch` of this scene."""
+        return Stitch.from_points(self.stitch.p_i, self.stitch.p_e, self.stitch.c)
+
+    @property
+    def radius(self) -> float:
+        """Needle radius [m]."""
+        return float(self.needle_radius) if self.needle_radius is not None else self.stitch_geometry().radius
+
+    @property
+    def X_W_RCM(self) -> RigidTransform:
+        """Pose of the RCM frame (PSM DH frame 0) in the world."""
+        return RigidTransform(RollPitchYaw(np.deg2rad(self.rcm_rpy_deg)), np.asarray(self.rcm_position, float))
+
+    @property
+    def X_TE(self) -> np.ndarray:
+        """Pose (4×4) of the gripper frame F_e in the dVRK tool-tip frame T."""
+        return homogeneous(R_TE, [0.0, 0.0, self.gripper_depth])
+
+    def tool_tip_pose_in_rcm(self, X_WE: np.ndarray) -> np.ndarray:
+        """Tool-tip poses ``X_0T`` (RCM frame) that put F_e at world poses ``X_WE`` (..., 4, 4)."""
+        X_0W = inverse_pose(self.X_W_RCM.GetAsMatrix4())
+        return X_0W @ np.asarray(X_WE) @ inverse_pose(self.X_TE)
+
+    def to_yaml(self) -> str:
+        return yaml_dump_typed(self)
+
+
+def _vector(value, name: str, size: int) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{name} must be a list of {size} numbers; got {value!r}") from err
+    if arr.shape != (size,):
+        raise ValueError(f"{name} must be a list of {size} numbers; got {value!r}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite; got {value!r}")
+    return arr
+
+
+def _scalar(value, name: str) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{name} must be a number; got {value!r}") from err
+    if not np.isfinite(x):
+        raise ValueError(f"{name} must be finite; got {value!r}")
+    return x
+
+
+def load_scene(source: str | Path) -> Scene:
+    """Loads a :class:`Scene` from a YAML file path or YAML text.
+
+    Raises:
+      ValueError: a field of the wrong type, unknown or bad; the message names it.
+    """
+    text = Path(source).read_text() if isinstance(source, Path) or str(source).endswith((".yaml", ".yml")) else source
+    try:
+        scene = yaml_load_typed(schema=Scene, data=text)
+    except (RuntimeError, ValueError, TypeError) as err:
+        raise ValueError(f"invalid scene YAML ({source if isinstance(source, Path) else 'text'}): {err}") from err
+    return scene.validate()
+
+
+def experiment(k: int) -> Scene:
+    """The scene of the paper's experiment ``k`` (1: joint limit, 2: singularity, 3: guided grasp)."""
+    if k not in (1, 2, 3):
+        raise ValueError(f"experiment number must be 1, 2 or 3; got {k!r}")
+    text = resources.files("drake_suture").joinpath(f"presets/exp{k}.yaml").read_text()
+    return load_scene(text)

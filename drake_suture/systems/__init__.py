@@ -1,0 +1,1 @@
+"""LeafSystems of drake_suture, one per block of the paper's system."""

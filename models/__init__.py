@@ -1,0 +1,1 @@
+"""Model files (SDFormat, package.xml) of drake_suture; installed as ``drake_suture.models``."""

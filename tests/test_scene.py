@@ -1,0 +1,56 @@
+"""Scene config, YAML loading and the experiment presets."""
+
+import numpy as np
+import pytest
+
+from drake_suture import psm
+from drake_suture.scene import Scene, experiment, load_scene
+
+
+def test_presets_match_the_paper():
+    e1, e2, e3 = (experiment(k) for k in (1, 2, 3))
+    assert e1.grasp == [0.15, 0.0]
+    assert e3.grasp is None and e3.z0 == [0.0, 0.0]
+    np.testing.assert_allclose(e1.stitch.p_i, [-0.08, -0.08, -0.106])
+    np.testing.assert_allclose(e2.stitch.c, [0.03, -0.01, -0.105])
+    # one scene (RCM pose) for all three experiments
+    for e in (e2, e3):
+        assert e.rcm_position == e1.rcm_position and e.rcm_rpy_deg == e1.rcm_rpy_deg
+    assert e1.radius == pytest.approx(0.110004545, abs=1e-8)
+
+
+def test_experiment_rejects_unknown_number():
+    with pytest.raises(ValueError, match="1, 2 or 3"):
+        experiment(4)
+
+
+def test_yaml_round_trip():
+    e1 = experiment(1)
+    again = load_scene(e1.to_yaml())
+    assert again == e1
+
+
+def test_tool_tip_pose_puts_the_gripper_frame_on_the_grasp():
+    e1 = experiment(1)
+    X_WE = e1.stitch_geometry().grasp_pose(0.0, e1.grasp)
+    q = psm.inverse_kinematics(e1.tool_tip_pose_in_rcm(X_WE))
+    X_W_T = e1.X_W_RCM.GetAsMatrix4() @ psm.forward_kinematics(q)
+    np.testing.assert_allclose(X_W_T @ e1.X_TE, X_WE, atol=1e-12)
+
+
+@pytest.mark.parametrize("yaml, match", [
+    ("needle_radius: -0.1\n", "needle_radius must be > 0"),
+    ("needle_radius: 0.05\n", "disagrees with the stitch"),
+    ("grasp: [2.0, 0.0]\n", "grasp: n = 2 is outside"),
+    ("z0: [0.5]\n", "z0 must be a list of 2 numbers"),
+    ("stitch: {p_i: [0, 0, 0], p_e: [0, 0, 0], c: [0, 0, 1]}\n", "coincide"),
+    ("stitch: {p_i: [-1, 0, 0], p_e: [1, 0, 0], c: [0, 0, 0]}\n", "collinear"),
+    ("gripper_depth: 0.5\n", "gripper_depth must lie in"),
+    ("stitch_duration: 0\n", "stitch_duration must be > 0"),
+    ("rcm_position: [0, 0]\n", "rcm_position must be a list of 3 numbers"),
+    ("bogus_field: 1\n", "bogus_field"),
+    ("stitch_duration: fast\n", "invalid scene YAML"),
+])
+def test_bad_scene_yaml_raises_naming_the_field(yaml, match):
+    with pytest.raises(ValueError, match=match):
+        load_scene(yaml)
