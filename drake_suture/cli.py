@@ -18,14 +18,24 @@ def _cmd_demo(args) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="drake-suture", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
+def _register_demo(sub) -> None:
     demo = sub.add_parser("demo", help="both arms on a 1 ms plant; the PSM tracks a joint path; writes a plot")
     demo.add_argument("--out", default="out", help="output folder (default: out)")
     demo.add_argument("--experiment", type=int, choices=(1, 2, 3), default=1, help="scene preset (default 1)")
     demo.add_argument("--duration", type=float, default=1.0, help="simulated time [s] (default 1)")
     demo.set_defaults(func=_cmd_demo)
+
+
+def _registrars():
+    """Each subcommand's ``register(subparsers)``; a module adds its own here."""
+    return [_register_demo]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="drake-suture", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    for register in _registrars():
+        register(sub)
     return parser
 
 
