@@ -50,6 +50,28 @@ def grasp_position(n, radius: float) -> np.ndarray:
     return np.stack([np.zeros_like(n), -radius * np.cos(n * np.pi), -radius * np.sin(n * np.pi)], -1)
 
 
+def _grasp_transform_unchecked(z: np.ndarray, radius: float) -> np.ndarray:
+    """``X_NG`` of one valid grasp (no input checks: for inner loops)."""
+    n, alpha = z
+    sn, cn = np.sin(n * np.pi), np.cos(n * np.pi)
+    ca, sa = np.cos(alpha), np.sin(alpha)
+    Rp = np.array([[1.0, 0.0, 0.0], [0.0, sn, cn], [0.0, -cn, sn]])
+    Rr = np.array([[ca, 0.0, sa], [0.0, 1.0, 0.0], [-sa, 0.0, ca]])
+    X = np.eye(4)
+    X[:3, :3] = Rp @ Rr
+    X[:3, 3] = (0.0, -radius * cn, -radius * sn)
+    return X
+
+
+def _grasp_jacobian_unchecked(z: np.ndarray, radius: float) -> np.ndarray:
+    """``J_g`` of one valid grasp (no input checks: for inner loops)."""
+    sn, cn = np.sin(z[0] * np.pi), np.cos(z[0] * np.pi)
+    J = np.zeros((6, 2))
+    J[1, 0], J[2, 0], J[3, 0] = np.pi * radius * sn, -np.pi * radius * cn, np.pi
+    J[4, 1], J[5, 1] = sn, -cn
+    return J
+
+
 def grasp_transform(z, radius: float) -> np.ndarray:
     """Pose ``X_NG(z)`` of the grasp frame in the needle frame (eq. 5).
 

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drake_suture._checks import batch_of, finite_array
-from drake_suture.spatial import homogeneous, inverse_pose, pose_error, rot_x, rot_z
+from drake_suture.spatial import inverse_pose, pose_error
 
 JOINT_NAMES = ("outer_yaw", "outer_pitch", "outer_insertion", "outer_roll", "wrist_pitch", "wrist_yaw")
 NUM_JOINTS = 6
@@ -62,26 +62,34 @@ def _joint_batch(q) -> tuple[np.ndarray, bool]:
 
 def _dh_transform(alpha: float, a: float, theta: np.ndarray, d: np.ndarray) -> np.ndarray:
     """Modified DH transforms RotX(alpha) TransX(a) RotZ(theta) TransZ(d), batched over theta/d."""
-    R = rot_x(np.full_like(theta, alpha)) @ rot_z(theta)
-    p = np.stack([np.full_like(theta, a), np.zeros_like(theta), np.zeros_like(theta)], -1) + R[..., :, 2] * d[..., None]
-    return homogeneous(R, p)
+    ct, st = np.cos(theta), np.sin(theta)
+    ca, sa = np.cos(alpha), np.sin(alpha)
+    T = np.zeros(np.shape(theta) + (4, 4))
+    T[..., 0, 0], T[..., 0, 1], T[..., 0, 3] = ct, -st, a
+    T[..., 1, 0], T[..., 1, 1], T[..., 1, 2], T[..., 1, 3] = st * ca, ct * ca, -sa, -sa * d
+    T[..., 2, 0], T[..., 2, 1], T[..., 2, 2], T[..., 2, 3] = st * sa, ct * sa, ca, ca * d
+    T[..., 3, 3] = 1.0
+    return T
+
+
+def _frames_of_batch(qb: np.ndarray) -> np.ndarray:
+    n = qb.shape[0]
+    X = np.empty((n, 7, 4, 4))
+    for i in range(NUM_JOINTS):
+        if PRISMATIC[i]:
+            T = _dh_transform(DH_ALPHA[i], DH_A[i], np.zeros(n), qb[:, i] + DH_OFFSET[i])
+        else:
+            T = _dh_transform(DH_ALPHA[i], DH_A[i], qb[:, i] + DH_OFFSET[i], np.full(n, DH_D[i]))
+        X[:, i] = T if i == 0 else X[:, i - 1] @ T
+    X[:, 6] = X[:, 5]
+    X[:, 6, :3, :3] = X[:, 5, :3, :3] @ R_6T
+    return X
 
 
 def link_frames(q) -> np.ndarray:
     """Poses ``X_0i`` of DH frames 1–6 and the tool tip, shape (N, 7, 4, 4) (or (7, 4, 4))."""
     qb, single = _joint_batch(q)
-    n = qb.shape[0]
-    X = np.empty((n, 7, 4, 4))
-    current = np.broadcast_to(np.eye(4), (n, 4, 4))
-    for i in range(NUM_JOINTS):
-        if PRISMATIC[i]:
-            theta, d = np.zeros(n), qb[:, i] + DH_OFFSET[i]
-        else:
-            theta, d = qb[:, i] + DH_OFFSET[i], np.full(n, DH_D[i])
-        current = current @ _dh_transform(DH_ALPHA[i], DH_A[i], theta, d)
-        X[:, i] = current
-    X[:, 6] = X[:, 5]
-    X[:, 6, :3, :3] = X[:, 5, :3, :3] @ R_6T
+    X = _frames_of_batch(qb)
     return X[0] if single else X
 
 
@@ -156,44 +164,73 @@ class IkSolution:
       reachable: (N,) True where the pose has a solution (limits are *not* checked:
         use :func:`within_limits`).
       reason: (N,) short text for unreachable samples ('' where reachable).
+      axes, origins: (N, 6, 3) joint axes and joint-frame origins (RCM frame) at
+        ``q``, when asked for (``joint_axes=True``).
     """
 
     q: np.ndarray
     reachable: np.ndarray
     reason: np.ndarray
+    axes: np.ndarray | None = None
+    origins: np.ndarray | None = None
 
 
 def _wrap(angle: np.ndarray) -> np.ndarray:
     return (angle + np.pi) % (2.0 * np.pi) - np.pi
 
 
-def _ik_branch(p: np.ndarray, R_06: np.ndarray, x5: np.ndarray) -> np.ndarray:
-    """Closed-form IK for one choice of the wrist common-normal direction ``x5``."""
+def _ik_branch(p: np.ndarray, R_06: np.ndarray, x5: np.ndarray, joint_axes: bool = False):
+    """Closed-form IK for one choice of the wrist common-normal direction ``x5``.
+
+    With ``joint_axes`` also returns the joint axes ``z_i`` and the origins of the
+    revolute joints' frames (each (N, 6, 3), RCM frame) at the solution: the
+    geometric Jacobian's ingredients, without a separate forward-kinematics pass.
+    """
     p_w = p - DH_A[5] * x5  # wrist-pitch point
-    length = np.linalg.norm(p_w, axis=-1)
+    length = np.sqrt(np.einsum("ni,ni->n", p_w, p_w))
     u = p_w / length[:, None]  # shaft direction z_3 = (s1 c2, -s2, -c1 c2)
-    q1 = np.arctan2(u[:, 0], -u[:, 2])
-    q2 = np.arctan2(-u[:, 1], np.hypot(u[:, 0], u[:, 2]))
-    q3 = length - INSERTION_TO_WRIST
-    R_03 = (
-        rot_x(np.full_like(q1, DH_ALPHA[0])) @ rot_z(q1 + DH_OFFSET[0])
-        @ rot_x(np.full_like(q1, DH_ALPHA[1])) @ rot_z(q2 + DH_OFFSET[1])
-        @ rot_x(np.full_like(q1, DH_ALPHA[2]))
-    )
-    R_30 = np.swapaxes(R_03, -1, -2)
+    q = np.empty((len(p), NUM_JOINTS))
+    q[:, 0] = q1 = np.arctan2(u[:, 0], -u[:, 2])
+    q[:, 1] = q2 = np.arctan2(-u[:, 1], np.hypot(u[:, 0], u[:, 2]))
+    q[:, 2] = length - INSERTION_TO_WRIST
+    c1, s1, c2, s2 = np.cos(q1), np.sin(q1), np.cos(q2), np.sin(q2)
+    # Rows of R_30 = R_03ᵀ: x_3 = (-s1 s2, -c2, c1 s2), y_3 = (-c1, 0, -s1), z_3 = u.
+    R_30 = np.empty((len(p), 3, 3))
+    R_30[:, 0, 0], R_30[:, 0, 1], R_30[:, 0, 2] = -s1 * s2, -c2, c1 * s2
+    R_30[:, 1, 0], R_30[:, 1, 1], R_30[:, 1, 2] = -c1, 0.0, -s1
+    R_30[:, 2] = u
     R_36 = R_30 @ R_06
     x5_3 = np.einsum("nij,nj->ni", R_30, x5)
     # R_36 = Rz(q4) Rx(-π/2) Rz(θ5) Rx(-π/2) Rz(θ6): its third column is
     # (-s5 c4, -s5 s4, -c5) and x5 in frame 3 is (c5 c4, c5 s4, -s5).
-    c5 = -R_36[:, 2, 2]
-    s5 = -x5_3[:, 2]
-    theta5 = np.arctan2(s5, c5)
+    theta5 = np.arctan2(-x5_3[:, 2], -R_36[:, 2, 2])
     c5, s5 = np.cos(theta5), np.sin(theta5)
-    q4 = np.arctan2(-s5 * R_36[:, 1, 2] + c5 * x5_3[:, 1], -s5 * R_36[:, 0, 2] + c5 * x5_3[:, 0])
-    R_35 = rot_z(q4) @ rot_x(np.full_like(q4, DH_ALPHA[4])) @ rot_z(theta5)
-    M = np.swapaxes(R_35 @ rot_x(np.full_like(q4, DH_ALPHA[5])), -1, -2) @ R_36  # = Rz(θ6)
-    theta6 = np.arctan2(M[:, 1, 0], M[:, 0, 0])
-    return np.stack([q1, q2, q3, q4, _wrap(theta5 - DH_OFFSET[4]), _wrap(theta6 - DH_OFFSET[5])], -1)
+    q[:, 3] = q4 = np.arctan2(-s5 * R_36[:, 1, 2] + c5 * x5_3[:, 1], -s5 * R_36[:, 0, 2] + c5 * x5_3[:, 0])
+    c4, s4 = np.cos(q4), np.sin(q4)
+    # Rz(θ6) = (R_35 Rx(-π/2))ᵀ R_36; the first two columns of R_35 Rx(-π/2) are
+    # (c4 c5, s4 c5, -s5) and (s4, -c4, 0).
+    col = R_36[:, :, 0]
+    cos6 = c4 * c5 * col[:, 0] + s4 * c5 * col[:, 1] - s5 * col[:, 2]
+    sin6 = s4 * col[:, 0] - c4 * col[:, 1]
+    q[:, 4] = _wrap(theta5 - DH_OFFSET[4])
+    q[:, 5] = _wrap(np.arctan2(sin6, cos6) - DH_OFFSET[5])
+    if not joint_axes:
+        return q
+    # z_1 = (0, -1, 0); z_2 = y_3; z_3 = z_4 = u; z_5 = y_4 = -s4 x_3 + c4 y_3; z_6 from R_06.
+    # Origins: o_1 = o_2 = RCM, o_4 = o_5 = wrist point, o_6 = tool tip (o_3: prismatic, unused).
+    axes = np.empty((len(p), 6, 3))
+    axes[:, 0] = (0.0, -1.0, 0.0)
+    axes[:, 1] = R_30[:, 1]
+    axes[:, 2] = u
+    axes[:, 3] = u
+    axes[:, 4] = -s4[:, None] * R_30[:, 0] + c4[:, None] * R_30[:, 1]
+    axes[:, 5] = R_06[:, :, 2]
+    origins = np.zeros((len(p), 6, 3))
+    origins[:, 2] = (q[:, 2] + DH_OFFSET[2])[:, None] * u
+    origins[:, 3] = p_w
+    origins[:, 4] = p_w
+    origins[:, 5] = p
+    return q, axes, origins
 
 
 def _unwrap_near(angle: np.ndarray, reference: np.ndarray) -> np.ndarray:
@@ -201,34 +238,56 @@ def _unwrap_near(angle: np.ndarray, reference: np.ndarray) -> np.ndarray:
     return angle + 2.0 * np.pi * np.round((reference - angle) / (2.0 * np.pi))
 
 
+_REVOLUTE = np.flatnonzero(~PRISMATIC)
+
+
+def _unwrap_columns(a: np.ndarray) -> np.ndarray:
+    """Removes 2π jumps between consecutive rows (like np.unwrap, with less overhead)."""
+    d = np.diff(a, axis=0)
+    correction = np.cumsum(-2.0 * np.pi * np.round(d / (2.0 * np.pi)), axis=0)
+    out = a.copy()
+    out[1:] += correction
+    return out
+
+
 def _distance(q: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
     return np.sum((q - q_ref) ** 2, axis=-1)
 
 
-def _both_branches(X: np.ndarray):
-    """IK for both wrist branches; returns (q_plus, q_minus, reachable, reason)."""
+def _wrist_geometry(X: np.ndarray):
+    """Per pose: tip position, R_06, the unit common normal ±x5, reachability and reason."""
     p = X[:, :3, 3]
     R_06 = X[:, :3, :3] @ _R_T6
+    return (p, R_06) + _wrist_normal(p, R_06)
+
+
+def _wrist_normal(p: np.ndarray, R_06: np.ndarray):
+    """The unit common normal ±x5 of the wrist, reachability and the reasons where not."""
     z6 = R_06[:, :, 2]
     w = p - np.einsum("ni,ni->n", p, z6)[:, None] * z6
-    w_norm = np.linalg.norm(w, axis=-1)
-    tip_dist = np.linalg.norm(p, axis=-1)
-    reason = np.full(len(X), "", dtype=object)
-    too_close = tip_dist < MIN_TIP_DISTANCE_FROM_RCM
-    degenerate = (w_norm < WRIST_DEGENERACY_TOLERANCE) & ~too_close
-    reason[degenerate] = "jaw (yaw) axis passes through the RCM: wrist position undetermined"
-    reason[too_close] = f"tool tip within {MIN_TIP_DISTANCE_FROM_RCM * 1e3:g} mm of the RCM"
-    safe = np.where((w_norm > 0)[:, None], w / np.maximum(w_norm, 1e-300)[:, None], np.array([1.0, 0.0, 0.0]))
-    q_plus = _ik_branch(p, R_06, safe)
-    q_minus = _ik_branch(p, R_06, -safe)
+    w_norm = np.sqrt(np.einsum("ni,ni->n", w, w))
+    too_close = np.einsum("ni,ni->n", p, p) < MIN_TIP_DISTANCE_FROM_RCM**2
+    degenerate = w_norm < WRIST_DEGENERACY_TOLERANCE
     reachable = ~(too_close | degenerate)
-    return q_plus, q_minus, reachable, reason
+    reason = np.full(len(p), "", dtype=object)
+    if not reachable.all():
+        reason[degenerate] = "jaw (yaw) axis passes through the RCM: wrist position undetermined"
+        reason[too_close] = f"tool tip within {MIN_TIP_DISTANCE_FROM_RCM * 1e3:g} mm of the RCM"
+        w = np.where(reachable[:, None], w, np.array([1.0, 0.0, 0.0]))
+        w_norm = np.where(reachable, w_norm, 1.0)
+    return w / w_norm[:, None], reachable, reason
 
 
-def _verify(q: np.ndarray, X: np.ndarray, reachable: np.ndarray, reason: np.ndarray) -> None:
+def _both_branches(X: np.ndarray):
+    """IK for both wrist branches; returns (q_plus, q_minus, reachable, reason)."""
+    p, R_06, unit, reachable, reason = _wrist_geometry(X)
+    return _ik_branch(p, R_06, unit), _ik_branch(p, R_06, -unit), reachable, reason
+
+
+def _verify(q: np.ndarray, X: np.ndarray, reachable: np.ndarray, reason: np.ndarray, X_fk=None) -> None:
     """Marks samples whose closed-form answer does not reproduce the pose as unreachable."""
-    e = pose_error(X, forward_kinematics(q))
-    bad = reachable & (np.max(np.abs(e), axis=-1) > 1e-8)
+    X_fk = forward_kinematics(q) if X_fk is None else X_fk
+    bad = reachable & (np.max(np.abs(X_fk[:, :3, :] - X[:, :3, :]), axis=(-1, -2)) > 1e-8)
     reachable &= ~bad
     reason[bad] = "no exact solution (closed form did not reproduce the pose)"
 
@@ -295,7 +354,8 @@ def inverse_kinematics(X, q_near=None) -> np.ndarray:
     return sol.q[0] if single else sol.q
 
 
-def inverse_kinematics_trajectory(X, q_start) -> IkSolution:
+def inverse_kinematics_trajectory(X, q_start=None, verify: bool = True, validate: bool = True,
+                                  joint_axes: bool = False) -> IkSolution:
     """IK along a pose trajectory, continuous from the configuration ``q_start``.
 
     The wrist branch nearest ``q_start`` at the first sample is kept for the whole
@@ -305,22 +365,55 @@ def inverse_kinematics_trajectory(X, q_start) -> IkSolution:
 
     Args:
       X: (N, 4, 4) tool-tip poses in the RCM frame, consecutive along the path.
-      q_start: (6,) configuration the first sample is continued from.
+      q_start: (6,) configuration the first sample is continued from; ``None``
+        starts from the first sample's own solution (the branch nearest zero, every
+        angle in (−π, π]) — the grasp configuration of a path that starts grasped.
+      verify: check each answer by forward kinematics (unverifiable samples are
+        marked unreachable). A caller that computes the forward kinematics anyway
+        may pass False and call :func:`verify_solution` with its own FK.
+      validate: check that X holds rigid transforms (False for trusted callers).
+      joint_axes: also return the joint axes and origins (for the Jacobian).
     """
-    Xb, _ = _pose_batch(X)
-    q0 = finite_array(q_start, "q_start")
-    if q0.shape != (NUM_JOINTS,):
-        raise ValueError(f"q_start must have shape (6,); got {q0.shape}")
-    q_plus, q_minus, reachable, reason = _both_branches(Xb)
-    first = [q_plus[0].copy(), q_minus[0].copy()]
+    Xb, _ = _pose_batch(X) if validate else (np.asarray(X), False)
+    sol = ik_path(Xb[:, :3, 3], Xb[:, :3, :3] @ _R_T6, q_start, joint_axes)
+    if verify:
+        _verify(sol.q, Xb, sol.reachable, sol.reason)
+    return sol
+
+
+def ik_path(p_0T: np.ndarray, R_06: np.ndarray, q_start=None, joint_axes: bool = False) -> IkSolution:
+    """Core of :func:`inverse_kinematics_trajectory` on tool-tip positions ``p_0T``
+    (N, 3) and frame-6 rotations ``R_06 = R_0T R_6Tᵀ`` (N, 3, 3), unchecked and
+    unverified (the closed form is exact wherever it reports a solution)."""
+    p, R_06 = p_0T, R_06
+    unit, reachable, reason = _wrist_normal(p, R_06)
+    # One batch: the + branch at every sample and the − branch at the first.
+    both = _ik_branch(np.vstack([p, p[:1]]), np.concatenate([R_06, R_06[:1]]), np.vstack([unit, -unit[:1]]),
+                      joint_axes=joint_axes)
+    if joint_axes:
+        both, axes, origins = both[0], both[1][:-1], both[2][:-1]
+    q, first = both[:-1], [both[0].copy(), both[-1].copy()]
+    if q_start is None:
+        q0 = first[0] if _distance(first[0], 0.0) <= _distance(first[1], 0.0) else first[1]
+    else:
+        q0 = finite_array(q_start, "q_start")
+        if q0.shape != (NUM_JOINTS,):
+            raise ValueError(f"q_start must have shape (6,); got {q0.shape}")
     for f in first:
         f[3] = _unwrap_near(f[3], q0[3])
-    q = q_plus if _distance(first[0], q0) <= _distance(first[1], q0) else q_minus
-    revolute = ~PRISMATIC
-    q[:, revolute] = np.unwrap(q[:, revolute], axis=0)
+    if not joint_axes:
+        axes = origins = None
+    if _distance(first[0], q0) > _distance(first[1], q0):
+        branch = _ik_branch(p, R_06, -unit, joint_axes=joint_axes)
+        q, axes, origins = branch if joint_axes else (branch, None, None)
+    q[:, _REVOLUTE] = _unwrap_columns(q[:, _REVOLUTE])
     q[:, 3] += _unwrap_near(q[0, 3], q0[3]) - q[0, 3]
-    _verify(q, Xb, reachable, reason)
-    return IkSolution(q=q, reachable=reachable, reason=reason)
+    return IkSolution(q=q, reachable=reachable, reason=reason, axes=axes, origins=origins)
+
+
+def verify_solution(sol: IkSolution, X, X_fk) -> None:
+    """Marks (in place) samples of ``sol`` whose forward kinematics ``X_fk`` misses ``X``."""
+    _verify(sol.q, np.asarray(X), sol.reachable, sol.reason, X_fk)
 
 
 @dataclass(frozen=True)

@@ -29,6 +29,13 @@ def paper_jacobian_from_drake(J) -> np.ndarray:
     return np.asarray(J)[..., _SWAP, :]
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a × b`` over the last axis (3), broadcasting; much faster than ``np.cross`` on small batches."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def skew(w: np.ndarray) -> np.ndarray:
     """Skew-symmetric matrices ``[w]×`` of shape (..., 3, 3) for w of shape (..., 3)."""
     w = np.asarray(w, dtype=float)
@@ -41,23 +48,35 @@ def skew(w: np.ndarray) -> np.ndarray:
 
 def rot_x(angle) -> np.ndarray:
     """Rotation matrices about x, shape (..., 3, 3)."""
+    angle = np.asarray(angle, dtype=float)
     c, s = np.cos(angle), np.sin(angle)
-    o, z = np.ones_like(c), np.zeros_like(c)
-    return np.stack([np.stack([o, z, z], -1), np.stack([z, c, -s], -1), np.stack([z, s, c], -1)], -2)
+    R = np.zeros(angle.shape + (3, 3))
+    R[..., 0, 0] = 1.0
+    R[..., 1, 1], R[..., 1, 2] = c, -s
+    R[..., 2, 1], R[..., 2, 2] = s, c
+    return R
 
 
 def rot_y(angle) -> np.ndarray:
     """Rotation matrices about y, shape (..., 3, 3)."""
+    angle = np.asarray(angle, dtype=float)
     c, s = np.cos(angle), np.sin(angle)
-    o, z = np.ones_like(c), np.zeros_like(c)
-    return np.stack([np.stack([c, z, s], -1), np.stack([z, o, z], -1), np.stack([-s, z, c], -1)], -2)
+    R = np.zeros(angle.shape + (3, 3))
+    R[..., 0, 0], R[..., 0, 2] = c, s
+    R[..., 1, 1] = 1.0
+    R[..., 2, 0], R[..., 2, 2] = -s, c
+    return R
 
 
 def rot_z(angle) -> np.ndarray:
     """Rotation matrices about z, shape (..., 3, 3)."""
+    angle = np.asarray(angle, dtype=float)
     c, s = np.cos(angle), np.sin(angle)
-    o, z = np.ones_like(c), np.zeros_like(c)
-    return np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2)
+    R = np.zeros(angle.shape + (3, 3))
+    R[..., 0, 0], R[..., 0, 1] = c, -s
+    R[..., 1, 0], R[..., 1, 1] = s, c
+    R[..., 2, 2] = 1.0
+    return R
 
 
 def homogeneous(R: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -113,3 +132,75 @@ def pose_error(X_desired: np.ndarray, X: np.ndarray) -> np.ndarray:
     e_p = X_desired[..., :3, 3] - X[..., :3, 3]
     e_o = rotation_log(X_desired[..., :3, :3] @ np.swapaxes(X[..., :3, :3], -1, -2))
     return np.concatenate([e_p, e_o], axis=-1)
+
+
+# --- SO(3) exponential coordinates -------------------------------------------------------
+# For R = exp([r]) (r a rotation vector), the angular velocity ω with Ṙ = [ω] R (the
+# "spatial" one, expressed in the frame R is measured in) is ω = J_l(r) ṙ, where J_l is
+# the left Jacobian of SO(3). These are what an analytic Jacobian in rotation-vector
+# coordinates needs.
+
+#: Below this angle [rad] the coefficients use their Taylor series (no cancellation).
+_SMALL_ANGLE = 0.05
+
+
+def rotation_exp(r) -> np.ndarray:
+    """Rotation matrices ``exp([r]×)`` (Rodrigues) of rotation vectors r, shape (..., 3)."""
+    r = np.asarray(r, dtype=float)
+    theta = np.linalg.norm(r, axis=-1)[..., None, None]
+    K = skew(r)
+    small = theta < _SMALL_ANGLE
+    t2 = theta**2
+    safe = np.where(small, 1.0, theta)
+    a = np.where(small, 1.0 - t2 / 6.0 + t2**2 / 120.0 - t2**3 / 5040.0, np.sin(safe) / safe)
+    b = 2.0 * np.sin(theta / 2.0) ** 2 / np.where(small, 1.0, t2)
+    b = np.where(small, 0.5 - t2 / 24.0 + t2**2 / 720.0 - t2**3 / 40320.0, b)
+    return np.eye(3) + a * K + b * (K @ K)
+
+
+def so3_left_jacobian(r) -> np.ndarray:
+    """Left Jacobian ``J_l(r) = I + (1 − cos θ)/θ² [r] + (θ − sin θ)/θ³ [r]²`` (θ = |r|)."""
+    r = np.asarray(r, dtype=float)
+    theta = np.linalg.norm(r, axis=-1)[..., None, None]
+    K = skew(r)
+    small = theta < _SMALL_ANGLE
+    t2 = theta**2
+    safe = np.where(small, 1.0, theta)
+    b = np.where(small, 0.5 - t2 / 24.0 + t2**2 / 720.0 - t2**3 / 40320.0, 2.0 * np.sin(safe / 2.0) ** 2 / safe**2)
+    c = np.where(small, 1.0 / 6.0 - t2 / 120.0 + t2**2 / 5040.0 - t2**3 / 362880.0, (safe - np.sin(safe)) / safe**3)
+    return np.eye(3) + b * K + c * (K @ K)
+
+
+def _inverse_left_jacobian_coefficients(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """β(θ) of ``J_l⁻¹ = I − ½[r] + β [r]²`` and γ(θ) = β'(θ)/θ, series near 0."""
+    small = theta < _SMALL_ANGLE
+    t2 = theta**2
+    safe = np.where(small, 1.0, theta)
+    half = safe / 2.0
+    cot = np.cos(half) / np.sin(half)
+    beta = np.where(small, 1.0 / 12.0 + t2 / 720.0 + t2**2 / 30240.0 + t2**3 / 1209600.0,
+                    1.0 / safe**2 - cot / (2.0 * safe))
+    dbeta = -2.0 / safe**3 + cot / (2.0 * safe**2) + 1.0 / (4.0 * safe * np.sin(half) ** 2)
+    gamma = np.where(small, 1.0 / 360.0 + t2 / 7560.0 + t2**2 / 201600.0, dbeta / safe)
+    return beta, gamma
+
+
+def so3_left_jacobian_inverse(r) -> np.ndarray:
+    """``J_l(r)⁻¹ = I − ½[r] + (1/θ² − (1 + cos θ)/(2θ sin θ)) [r]²``, valid for |r| < 2π."""
+    r = np.asarray(r, dtype=float)
+    theta = np.linalg.norm(r, axis=-1)[..., None, None]
+    beta, _ = _inverse_left_jacobian_coefficients(theta)
+    K = skew(r)
+    return np.eye(3) - 0.5 * K + beta * (K @ K)
+
+
+def so3_left_jacobian_inverse_rate(r, r_dot) -> np.ndarray:
+    """Time derivative ``d/dt J_l(r)⁻¹`` along ``ṙ`` (shape (..., 3, 3)), |r| < 2π."""
+    r = np.asarray(r, dtype=float)
+    r_dot = np.asarray(r_dot, dtype=float)
+    theta = np.linalg.norm(r, axis=-1)[..., None, None]
+    beta, gamma = _inverse_left_jacobian_coefficients(theta)
+    K, Kd = skew(r), skew(r_dot)
+    # d/dt β(θ) = β'(θ) θ̇ = γ(θ) · (rᵀ ṙ), with θ̇ = rᵀṙ / θ.
+    rr = np.einsum("...i,...i->...", r, r_dot)[..., None, None]
+    return -0.5 * Kd + gamma * rr * (K @ K) + beta * (Kd @ K + K @ Kd)

@@ -168,3 +168,14 @@ def test_clik_rejects_unstable_gain():
     X = psm.forward_kinematics(np.array([0, 0, 0.1, 0, 0, 0]))[None]
     with pytest.raises(ValueError, match="gain"):
         psm.clik_track(X, np.zeros((1, 6)), 0.01, np.array([0, 0, 0.1, 0, 0, 0]), gain=500.0)
+
+
+def test_ik_joint_axes_match_forward_kinematics():
+    q = random_q(np.random.default_rng(7), 50)
+    # one continuous path through these configurations is not needed: check per sample
+    for k in range(len(q)):
+        sol = psm.inverse_kinematics_trajectory(psm.forward_kinematics(q[k])[None], q[k], joint_axes=True)
+        F = psm.link_frames(q[k])
+        np.testing.assert_allclose(sol.axes[0], F[:6, :3, 2], atol=1e-12)
+        revolute = ~psm.PRISMATIC
+        np.testing.assert_allclose(sol.origins[0][revolute], F[:6, :3, 3][revolute], atol=1e-12)

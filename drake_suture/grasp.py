@@ -1,0 +1,440 @@
+"""Grasp optimization on the needle manifold (paper §IV-B, eqs. 8–17).
+
+The cost of a grasp ``z = [n, α]`` is the integral over the stitch of
+
+    h(q) = h_j(q) + h_s(q)                                         (eq. 10)
+    h_j(q) = Σ_i (1/λ) (q⁺_i − q⁻_i)² / ((q⁺_i − q_i)(q_i − q⁻_i))  (eq. 8)
+    h_s(q) = x̂ᵀ (J Jᵀ)⁻¹ x̂                                          (eq. 9)
+
+where ``q = q(s, z)`` is the PSM configuration holding the grasp at stitch
+parameter ``s`` (closed-form IK, continuous in ``s`` from the grasp
+configuration), ``J`` the PSM's geometric Jacobian (rows ``[v; ω]``, RCM frame)
+of the gripper frame F_e, and ``x̂`` the unit twist of F_e along the stitch.
+
+Discretization: ``H(z) = Σ_k w_k h(q(s_k, z))`` with trapezoid weights on ``N``
+uniform samples of ``s ∈ [0, 1]`` (default :data:`DEFAULT_NUM_SAMPLES`). The
+gradient returned is the exact gradient of this discrete ``H``, including the
+dependence of ``x̂`` on ``z`` that the paper's eq. 17 leaves out.
+
+Infeasible grasps: if any sample has no IK solution or a joint at or beyond a
+Table II limit, ``H = +inf`` and the gradient is NaN (documented; the
+optimizers here treat such a step as rejected and never report it as a
+minimum).
+
+λ (not given in the paper) defaults to :data:`DEFAULT_LAMBDA`; see its note.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from drake_suture import psm
+from drake_suture._checks import finite_array, positive
+from drake_suture.needle import (Z_LOWER, Z_UPPER, _grasp_jacobian_unchecked, _grasp_transform_unchecked,
+                                 check_grasp, grasp_position)
+from drake_suture.scene import Scene
+from drake_suture.spatial import cross, inverse_pose
+
+#: Default number of stitch samples of the quadrature.
+DEFAULT_NUM_SAMPLES = 101
+#: Default λ of eq. 8. With it the joint-limit term is 4n/λ = 1 at the centre of
+#: every range, of the order of the TOV term at a well-conditioned configuration
+#: of this scene (h_s ≈ 1–3), so neither term swamps the other.
+DEFAULT_LAMBDA = 24.0
+
+_SPAN = psm.UPPER_LIMITS - psm.LOWER_LIMITS
+
+
+def joint_limit_cost(q, lam: float = DEFAULT_LAMBDA):
+    """``h_j(q)`` of eq. 8 per configuration and its gradient ``∂h_j/∂q``.
+
+    Returns ``(+inf, nan)`` rows for configurations at or beyond a limit.
+    """
+    q = np.asarray(q, dtype=float)
+    up = psm.UPPER_LIMITS - q
+    lo = q - psm.LOWER_LIMITS
+    den = up * lo
+    inside = np.all((up > 0) & (lo > 0), axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        terms = _SPAN**2 / (lam * den)
+        grad = -(_SPAN**2 / lam) * (up - lo) / den**2
+    h = np.where(inside, terms.sum(axis=-1), np.inf)
+    grad = np.where(inside[..., None], grad, np.nan)
+    return h, grad
+
+
+@dataclass(frozen=True)
+class GraspEvaluation:
+    """The cost of one grasp, sample by sample.
+
+    Attributes:
+      z: the grasp ``[n, α]``.
+      cost: ``H(z)`` (``+inf`` if infeasible).
+      gradient: ``∇_z H`` (NaN if infeasible or not computed).
+      feasible: every sample reachable and strictly inside the joint limits.
+      reason: why infeasible ('' if feasible).
+      s: (N,) stitch samples; q: (N, 6) joint trajectory; h_j, h_s: (N,) cost terms.
+    """
+
+    z: np.ndarray
+    cost: float
+    gradient: np.ndarray
+    feasible: bool
+    reason: str
+    s: np.ndarray
+    q: np.ndarray
+    h_j: np.ndarray
+    h_s: np.ndarray
+
+
+class GraspProblem:
+    """The discretized cost ``H(z)`` of one scene, precomputed for fast evaluation.
+
+    Args:
+      scene: the scene (stitch, RCM pose, gripper frame).
+      num_samples: stitch samples N (>= 3).
+      lam: λ of eq. 8 (> 0).
+    """
+
+    def __init__(self, scene: Scene, num_samples: int = DEFAULT_NUM_SAMPLES, lam: float = DEFAULT_LAMBDA):
+        if not isinstance(num_samples, (int, np.integer)) or num_samples < 3:
+            raise ValueError(f"num_samples must be an integer >= 3; got {num_samples!r}")
+        self.scene = scene
+        self.lam = positive(lam, "lam")
+        self.num_samples = int(num_samples)
+        stitch = scene.stitch_geometry()
+        self.radius = scene.radius
+        self.s = np.linspace(0.0, 1.0, self.num_samples)
+        w = np.full(self.num_samples, 1.0 / (self.num_samples - 1))
+        w[[0, -1]] *= 0.5
+        self.weights = w
+        X_0W = inverse_pose(scene.X_W_RCM.GetAsMatrix4())
+        R_0W = X_0W[:3, :3]
+        self.R_0N = R_0W @ stitch.needle_rotation(self.s)  # (N, 3, 3)
+        self.p_0C = R_0W @ stitch.c + X_0W[:3, 3]
+        self.omega_0 = R_0W @ (stitch.sweep * stitch.R_WN0[:, 0])  # needle angular velocity per ds
+        X_TE = scene.X_TE
+        self.R_TE = X_TE[:3, :3]
+        self.p_TE = X_TE[:3, 3]
+        self._R_ET6 = self.R_TE.T @ psm.R_6T.T  # R_E6 = R_ET R_T6
+        self._p_E_to_T = self.R_TE.T @ self.p_TE  # R_ET p_TE: p_E - p_T in E
+
+    # --- the cost ----------------------------------------------------------------------
+    def evaluate(self, z, gradient: bool = True) -> GraspEvaluation:
+        """Cost (and gradient) of grasp ``z`` (shape (2,), inside the eq. 12 box)."""
+        z = np.asarray(z, dtype=float)
+        if z.shape != (2,) or not (np.all(np.isfinite(z)) and np.all(z >= Z_LOWER) and np.all(z <= Z_UPPER)):
+            z = check_grasp(z)[0][0]  # raises the detailed error (or returns a valid single grasp)
+        n = self.num_samples
+        X_NG = _grasp_transform_unchecked(z, self.radius)
+        # F_e on the needle: R_0E = R_0N R_NG; the tool tip T = E · X_TE⁻¹ and frame 6
+        # (R_06 = R_0T R_6Tᵀ) follow by constant rotations/offsets for this z.
+        R_G6 = X_NG[:3, :3] @ self._R_ET6
+        p_0E = self.p_0C + self.R_0N @ X_NG[:3, 3]
+        R_06 = self.R_0N @ R_G6
+        p_0T = p_0E - self.R_0N @ (X_NG[:3, :3] @ self._p_E_to_T)
+        sol = psm.ik_path(p_0T, R_06, None, joint_axes=True)
+        q = sol.q
+        nan2 = np.full(2, np.nan)
+        empty = np.full(n, np.nan)
+        if not np.all(sol.reachable):
+            k = int(np.argmin(sol.reachable))
+            return GraspEvaluation(z, np.inf, nan2, False, f"no IK at s={self.s[k]:.3f}: {sol.reason[k]}",
+                                   self.s, q, empty, empty)
+        h_j, dhj_dq = joint_limit_cost(q, self.lam)
+        if not np.all(np.isfinite(h_j)):
+            k = int(np.argmax(~np.isfinite(h_j)))
+            outside = np.flatnonzero((q[k] >= psm.UPPER_LIMITS) | (q[k] <= psm.LOWER_LIMITS))
+            return GraspEvaluation(
+                z, np.inf, nan2, False,
+                f"joint {outside[0] + 1} reaches its limit at s={self.s[k]:.3f} (q={q[k, outside[0]]:.4f})",
+                self.s, q, h_j, empty)
+
+        # Geometric Jacobian of F_e (rows [v; ω], RCM frame) at every sample:
+        # column i is [z_i × (p_E − o_i); z_i] (revolute) or [z_i; 0] (joint 3, prismatic).
+        axes, origins = sol.axes, sol.origins
+        Jv = cross(axes, p_0E[:, None, :] - origins)  # (N, 6, 3): one row per column of J
+        Jv[:, 2] = axes[:, 2]
+        Jw = axes.copy()
+        Jw[:, 2] = 0.0
+        J = np.empty((n, 6, 6))
+        J[:, :3, :] = Jv.transpose(0, 2, 1)
+        J[:, 3:, :] = Jw.transpose(0, 2, 1)
+
+        # Unit twist of F_e along the stitch: V = [ω × (p_E − c); ω].
+        r = p_0E - self.p_0C
+        V = np.concatenate([cross(self.omega_0, r), np.broadcast_to(self.omega_0, (n, 3))], axis=-1)
+        V_norm = np.linalg.norm(V, axis=-1)
+        xhat = V / V_norm[:, None]
+
+        try:
+            J_inv = np.linalg.inv(J)
+        except np.linalg.LinAlgError:
+            return GraspEvaluation(z, np.inf, nan2, False, "singular Jacobian on the stitch", self.s, q, h_j, empty)
+        y = np.einsum("nij,nj->ni", J_inv, xhat)  # joint velocity per unit task twist
+        h_s = np.einsum("ni,ni->n", y, y)  # x̂ᵀ (J Jᵀ)⁻¹ x̂ = |J⁻¹ x̂|²
+        h = h_j + h_s
+        cost = float(self.weights @ h)
+        if not np.isfinite(cost):
+            return GraspEvaluation(z, np.inf, nan2, False, "non-finite TOV term (singular)", self.s, q, h_j, h_s)
+        if not gradient:
+            return GraspEvaluation(z, cost, nan2, True, "", self.s, q, h_j, h_s)
+
+        # ∂h_s/∂q_i = −2 uᵀ (∂J/∂q_i) y with u = J⁻ᵀ y, using the columns' derivatives
+        #   i < j: ∂J_j/∂q_i = [ω_i × v_j; ω_i × ω_j],   i ≥ j: ∂J_j/∂q_i = [ω_j × v_i; 0].
+        u = np.einsum("nji,nj->ni", J_inv, y)
+        u_v, u_w = u[:, None, :3], u[:, None, 3:]
+        a = cross(Jv, u_v) + cross(Jw, u_w)  # a_j = v_j × u_v + ω_j × u_ω
+        b = cross(u_v, Jw)  # b_j = u_v × ω_j
+        ya, yb = y[..., None] * a, y[..., None] * b
+        A = np.cumsum(ya[:, ::-1], axis=1)[:, ::-1] - ya  # Σ_{j>i} y_j a_j
+        B = np.cumsum(yb, axis=1)  # Σ_{j≤i} y_j b_j
+        dhs_dq = -2.0 * (np.einsum("nik,nik->ni", Jw, A) + np.einsum("nik,nik->ni", Jv, B))
+
+        # ∂q/∂z = J⁻¹ R̄_0N J_g(z)  (eq. 16, at F_e).
+        Jg = _grasp_jacobian_unchecked(z, self.radius)  # (6, 2), in N
+        RJg = np.concatenate([self.R_0N @ Jg[:3], self.R_0N @ Jg[3:]], axis=1)  # (N, 6, 2)
+        dq_dz = J_inv @ RJg
+        dh_dz = np.einsum("ni,nij->nj", dhj_dq + dhs_dq, dq_dz)
+
+        # x̂ depends on n through p_E: dV/dn = [ω × R_0N dp_NG/dn; 0].
+        dp_dn = np.pi * self.radius * np.array([0.0, np.sin(np.pi * z[0]), -np.cos(np.pi * z[0])])
+        dV = np.concatenate([cross(self.omega_0, self.R_0N @ dp_dn), np.zeros((n, 3))], axis=-1)
+        dxhat = (dV - xhat * np.einsum("ni,ni->n", xhat, dV)[:, None]) / V_norm[:, None]
+        dh_dz[:, 0] += 2.0 * np.einsum("ni,ni->n", u, dxhat)
+        return GraspEvaluation(z, cost, self.weights @ dh_dz, True, "", self.s, q, h_j, h_s)
+
+    def cost(self, z) -> float:
+        return self.evaluate(z, gradient=False).cost
+
+    def cost_and_gradient(self, z) -> tuple[float, np.ndarray]:
+        ev = self.evaluate(z)
+        return ev.cost, ev.gradient
+
+
+def cost_and_gradient(z, scene: Scene, num_samples: int = DEFAULT_NUM_SAMPLES,
+                      lam: float = DEFAULT_LAMBDA) -> tuple[float, np.ndarray]:
+    """``(H(z), ∇_z H)`` for ``scene`` (``+inf`` and NaN if the grasp is infeasible)."""
+    return GraspProblem(scene, num_samples, lam).cost_and_gradient(z)
+
+
+# --- projected gradient descent (eq. 13 in the box of eq. 12) ----------------------------
+
+def project(z) -> np.ndarray:
+    """Projection onto the grasp box ``[0, n*] × [α⁻, α⁺]``."""
+    return np.clip(z, Z_LOWER, Z_UPPER)
+
+
+def projected_gradient_norm(z, g) -> float:
+    """``‖z − P(z − ∇H)‖``: zero exactly at a first-order stationary point of the box problem."""
+    return float(np.linalg.norm(z - project(z - g)))
+
+
+#: Statuses an optimization ends with.
+CONVERGED = "converged"
+STEP_TOLERANCE = "step_tolerance"
+ITERATION_LIMIT = "iteration_limit"
+INFEASIBLE_START = "infeasible_start"
+LINE_SEARCH_FAILED = "line_search_failed"
+RUNNING = "running"
+
+
+@dataclass
+class DescentState:
+    """Progress of projected gradient descent (what the LeafSystem keeps in its state)."""
+
+    z: np.ndarray
+    cost: float
+    gradient: np.ndarray
+    step: float  # current trial step γ
+    iterations: int = 0
+    status: str = RUNNING
+
+
+@dataclass(frozen=True)
+class DescentSettings:
+    """Settings of the projected gradient descent.
+
+    Step rule: Armijo backtracking along the projection arc — trial
+    ``z⁺ = P(z − γ∇H)``, accepted when ``H(z⁺) ≤ H(z) − c·∇Hᵀ(z − z⁺)``,
+    otherwise γ is halved; after an accepted step the next trial starts at 2γ.
+    Backtracking instead of the paper's fixed γ: the joint-limit barrier makes the
+    curvature of H unbounded near a limit, so any fixed γ either overshoots into an
+    infeasible region (+inf) or crawls; backtracking keeps H non-increasing.
+    """
+
+    initial_step: float = 0.1
+    armijo: float = 1e-4
+    max_backtracks: int = 40
+    gradient_tolerance: float = 1e-6
+    step_tolerance: float = 1e-10
+    max_iterations: int = 300
+
+
+def descent_start(problem: GraspProblem, z0, settings: DescentSettings = DescentSettings()) -> DescentState:
+    z0 = project(check_grasp(z0, "z0")[0][0])
+    H, g = problem.cost_and_gradient(z0)
+    status = RUNNING if np.isfinite(H) else INFEASIBLE_START
+    return DescentState(z=z0, cost=H, gradient=g, step=settings.initial_step, status=status)
+
+
+def descent_iterate(problem: GraspProblem, state: DescentState, settings: DescentSettings) -> DescentState:
+    """One projected-gradient iteration with backtracking; returns the new state."""
+    if state.status != RUNNING:
+        return state
+    if projected_gradient_norm(state.z, state.gradient) < settings.gradient_tolerance:
+        return DescentState(state.z, state.cost, state.gradient, state.step, state.iterations, CONVERGED)
+    if state.iterations >= settings.max_iterations:
+        return DescentState(state.z, state.cost, state.gradient, state.step, state.iterations, ITERATION_LIMIT)
+    gamma = state.step
+    for _ in range(settings.max_backtracks):
+        z_new = project(state.z - gamma * state.gradient)
+        dz = state.z - z_new
+        if np.linalg.norm(dz) < settings.step_tolerance:
+            return DescentState(state.z, state.cost, state.gradient, gamma, state.iterations, STEP_TOLERANCE)
+        H_new = problem.cost(z_new)
+        if np.isfinite(H_new) and H_new <= state.cost - settings.armijo * float(state.gradient @ dz):
+            _, g_new = problem.cost_and_gradient(z_new)
+            return DescentState(z_new, H_new, g_new, 2.0 * gamma, state.iterations + 1, RUNNING)
+        gamma *= 0.5
+    return DescentState(state.z, state.cost, state.gradient, gamma, state.iterations, LINE_SEARCH_FAILED)
+
+
+@dataclass
+class OptimizationResult:
+    """Result of :func:`optimize`.
+
+    Attributes:
+      z_star: the grasp found; cost: ``H(z_star)``; status: one of the statuses
+      above; iterations: accepted steps; history_z: (k+1, 2) iterates from z0;
+      history_cost: (k+1,) their costs; gradient: ``∇H(z_star)``; seconds: wall time.
+    """
+
+    z_star: np.ndarray
+    cost: float
+    status: str
+    iterations: int
+    history_z: np.ndarray
+    history_cost: np.ndarray
+    gradient: np.ndarray
+    seconds: float = 0.0
+    z0: np.ndarray = field(default_factory=lambda: np.zeros(2))
+
+    @property
+    def history(self) -> dict:
+        return {"z": self.history_z.tolist(), "cost": self.history_cost.tolist()}
+
+    def to_dict(self) -> dict:
+        return {
+            "z0": self.z0.tolist(),
+            "z_star": self.z_star.tolist(),
+            "cost": self.cost,
+            "status": self.status,
+            "iterations": self.iterations,
+            "history": self.history,
+            "seconds": self.seconds,
+        }
+
+
+def optimize(scene: Scene, z0=None, settings: DescentSettings = DescentSettings(),
+             num_samples: int = DEFAULT_NUM_SAMPLES, lam: float = DEFAULT_LAMBDA,
+             problem: GraspProblem | None = None) -> OptimizationResult:
+    """Projected gradient descent of ``H`` from ``z0`` (default ``scene.z0``)."""
+    start = time.perf_counter()
+    problem = problem or GraspProblem(scene, num_samples, lam)
+    z0 = np.asarray(scene.z0 if z0 is None else z0, dtype=float)
+    state = descent_start(problem, z0, settings)
+    zs, Hs = [state.z.copy()], [state.cost]
+    while state.status == RUNNING:
+        new = descent_iterate(problem, state, settings)
+        if new.iterations > state.iterations:
+            zs.append(new.z.copy())
+            Hs.append(new.cost)
+        state = new
+    return OptimizationResult(
+        z_star=state.z, cost=state.cost, status=state.status, iterations=state.iterations,
+        history_z=np.array(zs), history_cost=np.array(Hs), gradient=state.gradient,
+        seconds=time.perf_counter() - start, z0=check_grasp(z0, "z0")[0][0])
+
+
+# --- cross-checks --------------------------------------------------------------------------
+
+def optimize_with_drake(scene: Scene, z0=None, solver: str = "auto", num_samples: int = DEFAULT_NUM_SAMPLES,
+                        lam: float = DEFAULT_LAMBDA):
+    """Minimizes the same ``H`` with Drake's ``MathematicalProgram`` (SNOPT, else IPOPT).
+
+    The cost enters as a Python function with the analytic gradient (AutoDiffXd);
+    an infeasible trial point reads as a large cost with zero slope, which a line
+    search rejects. Returns ``(z, H, solver_name, success)``.
+    """
+    from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue
+    from pydrake.solvers import IpoptSolver, MathematicalProgram, SnoptSolver
+
+    problem = GraspProblem(scene, num_samples, lam)
+    z0 = np.asarray(scene.z0 if z0 is None else z0, dtype=float)
+    big = 1e6
+
+    def cost(zv):
+        if zv.dtype == float:
+            H = problem.cost(project(zv))
+            return H if np.isfinite(H) else big
+        value = project(ExtractValue(zv).ravel())
+        dz = ExtractGradient(zv)
+        H, g = problem.cost_and_gradient(value)
+        if not np.isfinite(H):
+            return AutoDiffXd(big, np.zeros(dz.shape[1]))
+        return AutoDiffXd(H, g @ dz)
+
+    prog = MathematicalProgram()
+    zvar = prog.NewContinuousVariables(2, "z")
+    prog.AddBoundingBoxConstraint(Z_LOWER, Z_UPPER, zvar)
+    prog.AddCost(cost, vars=zvar)
+    prog.SetInitialGuess(zvar, z0)
+    candidates = {"snopt": SnoptSolver(), "ipopt": IpoptSolver()}
+    if solver == "auto":
+        chosen = next((s for s in candidates.values() if s.available() and s.enabled()), None)
+    else:
+        if solver not in candidates:
+            raise ValueError(f"solver must be 'auto', 'snopt' or 'ipopt'; got {solver!r}")
+        chosen = candidates[solver]
+    if chosen is None or not chosen.available():
+        raise RuntimeError("neither SNOPT nor IPOPT is available in this Drake build")
+    result = chosen.Solve(prog)
+    z = result.GetSolution(zvar)
+    return z, problem.cost(project(z)), chosen.solver_id().name(), result.is_success()
+
+
+def grid_search(scene: Scene, n_points: int = 41, alpha_points: int = 41,
+                num_samples: int = DEFAULT_NUM_SAMPLES, lam: float = DEFAULT_LAMBDA):
+    """Exhaustive evaluation of ``H`` on a uniform grid of the box (the offline baseline).
+
+    Returns ``(best_z, best_H, grid_n, grid_alpha, H_grid)``; infeasible points are +inf.
+    """
+    for name, v in (("n_points", n_points), ("alpha_points", alpha_points)):
+        if not isinstance(v, (int, np.integer)) or v < 2:
+            raise ValueError(f"{name} must be an integer >= 2; got {v!r}")
+    problem = GraspProblem(scene, num_samples, lam)
+    ns = np.linspace(Z_LOWER[0], Z_UPPER[0], n_points)
+    alphas = np.linspace(Z_LOWER[1], Z_UPPER[1], alpha_points)
+    H = np.array([[problem.cost([n, a]) for a in alphas] for n in ns])
+    k = np.unravel_index(np.argmin(H), H.shape)
+    return np.array([ns[k[0]], alphas[k[1]]]), float(H[k]), ns, alphas, H
+
+
+def desired_grasp_pose(X_WN, z, radius: float) -> np.ndarray:
+    """``x_g,d``: the world pose (4×4) of the gripper frame F_e grasping the needle at ``z``."""
+    from drake_suture.needle import grasp_transform
+
+    X_WN = finite_array(X_WN, "X_WN")
+    return X_WN @ grasp_transform(z, radius)
+
+
+__all__ = [
+    "GraspProblem", "GraspEvaluation", "cost_and_gradient", "optimize", "OptimizationResult",
+    "DescentSettings", "DescentState", "descent_start", "descent_iterate", "optimize_with_drake",
+    "grid_search", "joint_limit_cost", "project", "projected_gradient_norm", "desired_grasp_pose",
+    "DEFAULT_NUM_SAMPLES", "DEFAULT_LAMBDA", "grasp_position",
+]
