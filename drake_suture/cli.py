@@ -26,9 +26,35 @@ def _register_demo(sub) -> None:
     demo.set_defaults(func=_cmd_demo)
 
 
+def _cmd_optimize(args) -> int:
+    import numpy as np
+
+    from drake_suture.grasp import optimize
+    from drake_suture.scene import experiment
+
+    scene = experiment(int(args.experiment[3:]))
+    z0 = np.array(args.z0, dtype=float) if args.z0 is not None else None
+    result = optimize(scene, z0)
+    if args.json:
+        print(json.dumps(result.to_dict(), indent=2))
+    else:
+        print(f"{scene.name}: z* = [n {result.z_star[0]:.6f}, alpha {result.z_star[1]:.6f}]  "
+              f"H(z*) = {result.cost:.6g}  status {result.status}  "
+              f"{result.iterations} iterations  {result.seconds * 1e3:.1f} ms")
+    return 0
+
+
+def _register_optimize(sub) -> None:
+    opt = sub.add_parser("optimize", help="optimize the grasp on an experiment's stitch (projected gradient descent)")
+    opt.add_argument("experiment", choices=("exp1", "exp2", "exp3"))
+    opt.add_argument("--z0", nargs=2, type=float, metavar=("N", "ALPHA"), help="start grasp (default: the scene's z0)")
+    opt.add_argument("--json", action="store_true", help="print JSON (z_star, cost, status, iterations, history, seconds)")
+    opt.set_defaults(func=_cmd_optimize)
+
+
 def _registrars():
     """Each subcommand's ``register(subparsers)``; a module adds its own here."""
-    return [_register_demo]
+    return [_register_demo, _register_optimize]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -57,10 +57,13 @@ def joint_limit_cost(q, lam: float = DEFAULT_LAMBDA):
     up = psm.UPPER_LIMITS - q
     lo = q - psm.LOWER_LIMITS
     den = up * lo
+    scale = _SPAN**2 / lam
+    if np.all(up > 0) and np.all(lo > 0):
+        return (scale / den).sum(axis=-1), -scale * (up - lo) / den**2
     inside = np.all((up > 0) & (lo > 0), axis=-1)
     with np.errstate(divide="ignore", invalid="ignore"):
-        terms = _SPAN**2 / (lam * den)
-        grad = -(_SPAN**2 / lam) * (up - lo) / den**2
+        terms = scale / den
+        grad = -scale * (up - lo) / den**2
     h = np.where(inside, terms.sum(axis=-1), np.inf)
     grad = np.where(inside[..., None], grad, np.nan)
     return h, grad
@@ -116,6 +119,11 @@ class GraspProblem:
         self.R_0N = R_0W @ stitch.needle_rotation(self.s)  # (N, 3, 3)
         self.p_0C = R_0W @ stitch.c + X_0W[:3, 3]
         self.omega_0 = R_0W @ (stitch.sweep * stitch.R_WN0[:, 0])  # needle angular velocity per ds
+        self._Rbar_0N = np.zeros((self.num_samples, 6, 6))  # blockdiag(R_0N, R_0N)
+        self._Rbar_0N[:, :3, :3] = self.R_0N
+        self._Rbar_0N[:, 3:, 3:] = self.R_0N
+        self._V_template = np.zeros((self.num_samples, 6))
+        self._V_template[:, 3:] = self.omega_0
         X_TE = scene.X_TE
         self.R_TE = X_TE[:3, :3]
         self.p_TE = X_TE[:3, 3]
@@ -166,7 +174,8 @@ class GraspProblem:
 
         # Unit twist of F_e along the stitch: V = [ω × (p_E − c); ω].
         r = p_0E - self.p_0C
-        V = np.concatenate([cross(self.omega_0, r), np.broadcast_to(self.omega_0, (n, 3))], axis=-1)
+        V = self._V_template.copy()
+        V[:, :3] = cross(self.omega_0, r)
         V_norm = np.linalg.norm(V, axis=-1)
         xhat = V / V_norm[:, None]
 
@@ -196,14 +205,15 @@ class GraspProblem:
 
         # ∂q/∂z = J⁻¹ R̄_0N J_g(z)  (eq. 16, at F_e).
         Jg = _grasp_jacobian_unchecked(z, self.radius)  # (6, 2), in N
-        RJg = np.concatenate([self.R_0N @ Jg[:3], self.R_0N @ Jg[3:]], axis=1)  # (N, 6, 2)
+        RJg = self._Rbar_0N @ Jg  # (N, 6, 2)
         dq_dz = J_inv @ RJg
         dh_dz = np.einsum("ni,nij->nj", dhj_dq + dhs_dq, dq_dz)
 
         # x̂ depends on n through p_E: dV/dn = [ω × R_0N dp_NG/dn; 0].
         dp_dn = np.pi * self.radius * np.array([0.0, np.sin(np.pi * z[0]), -np.cos(np.pi * z[0])])
-        dV = np.concatenate([cross(self.omega_0, self.R_0N @ dp_dn), np.zeros((n, 3))], axis=-1)
-        dxhat = (dV - xhat * np.einsum("ni,ni->n", xhat, dV)[:, None]) / V_norm[:, None]
+        dv = cross(self.omega_0, self.R_0N @ dp_dn)  # the angular part of dV/dn is 0
+        dxhat = -xhat * (np.einsum("ni,ni->n", xhat[:, :3], dv) / V_norm)[:, None]
+        dxhat[:, :3] += dv / V_norm[:, None]
         dh_dz[:, 0] += 2.0 * np.einsum("ni,ni->n", u, dxhat)
         return GraspEvaluation(z, cost, self.weights @ dh_dz, True, "", self.s, q, h_j, h_s)
 
@@ -260,7 +270,9 @@ class DescentSettings:
 
     Step rule: Armijo backtracking along the projection arc — trial
     ``z⁺ = P(z − γ∇H)``, accepted when ``H(z⁺) ≤ H(z) − c·∇Hᵀ(z − z⁺)``,
-    otherwise γ is halved; after an accepted step the next trial starts at 2γ.
+    otherwise γ is halved; after an accepted step the next trial γ is the
+    Barzilai–Borwein step ``sᵀs / sᵀy`` (s, y the changes of z and ∇H), or 2γ
+    where the curvature along s is not positive.
     Backtracking instead of the paper's fixed γ: the joint-limit barrier makes the
     curvature of H unbounded near a limit, so any fixed γ either overshoots into an
     infeasible region (+inf) or crawls; backtracking keeps H non-increasing.
@@ -295,10 +307,15 @@ def descent_iterate(problem: GraspProblem, state: DescentState, settings: Descen
         dz = state.z - z_new
         if np.linalg.norm(dz) < settings.step_tolerance:
             return DescentState(state.z, state.cost, state.gradient, gamma, state.iterations, STEP_TOLERANCE)
-        H_new = problem.cost(z_new)
-        if np.isfinite(H_new) and H_new <= state.cost - settings.armijo * float(state.gradient @ dz):
-            _, g_new = problem.cost_and_gradient(z_new)
-            return DescentState(z_new, H_new, g_new, 2.0 * gamma, state.iterations + 1, RUNNING)
+        ev = problem.evaluate(z_new)
+        if ev.feasible and ev.cost <= state.cost - settings.armijo * float(state.gradient @ dz):
+            # Next trial step: Barzilai–Borwein (s·s / s·y) where curvature is positive,
+            # else twice the accepted step; backtracking keeps it safe either way.
+            dg = state.gradient - ev.gradient
+            sy = float(dz @ dg)
+            next_step = float(dz @ dz) / sy if sy > 0 else 2.0 * gamma
+            next_step = min(max(next_step, 1e-8), 1e3)
+            return DescentState(z_new, ev.cost, ev.gradient, next_step, state.iterations + 1, RUNNING)
         gamma *= 0.5
     return DescentState(state.z, state.cost, state.gradient, gamma, state.iterations, LINE_SEARCH_FAILED)
 
