@@ -208,3 +208,33 @@ class Stitch:
         """Unit twist direction ``x̂ = ẋ_e / ‖ẋ_e‖`` of the grasp frame along the stitch."""
         V = self.grasp_twist(s, z)
         return V / np.linalg.norm(V, axis=-1, keepdims=True)
+
+
+def project_grasp(X_NE, radius: float) -> tuple[np.ndarray, float, float]:
+    """Projects a gripper pose ``X_NE`` (in the needle frame) onto the grasp manifold.
+
+    Returns ``(z, position_error, angle_error)``: the grasp ``z`` (clipped to the
+    eq. 12 box) whose frame is nearest — position to the nearest point of the wire,
+    ``α`` from the rotation about that point's tangent — and the distance [m] and
+    rotation angle [rad] from ``X_NE`` to ``X_NG(z)``.
+    """
+    r = positive(radius, "radius")
+    X = finite_array(X_NE, "X_NE")
+    if X.shape != (4, 4):
+        raise ValueError(f"X_NE must be a 4x4 pose; got shape {X.shape}")
+    p = X[:3, 3]
+    phi = np.arctan2(-p[2], -p[1])  # the wire is phi = nπ ∈ [0, π] (points with p_z <= 0)
+    if phi < 0:  # above the needle's diameter: the nearest point is an end
+        phi = 0.0 if p[1] < 0 else np.pi
+    n = float(np.clip(phi / np.pi, 0.0, N_STAR))
+    if np.hypot(p[1], p[2]) < 1e-12:
+        n = 0.5  # at the centre every point of the wire is as near
+    Rp = _tp_rotation(np.array(n))
+    M = Rp.T @ X[:3, :3]  # ≈ Ry(α)
+    alpha = float(np.clip(np.arctan2(M[0, 2], M[0, 0]), ALPHA_MIN, ALPHA_MAX))
+    z = np.array([n, alpha])
+    X_G = grasp_transform(z, r)
+    position_error = float(np.linalg.norm(X_G[:3, 3] - p))
+    R_err = X_G[:3, :3].T @ X[:3, :3]
+    angle_error = float(np.arccos(np.clip((np.trace(R_err) - 1) / 2, -1.0, 1.0)))
+    return z, position_error, angle_error

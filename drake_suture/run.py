@@ -1,0 +1,233 @@
+"""Running a scenario end to end: phases, logs, summary.json and the paper's figures.
+
+Phases (paper Sec. II): reach-to-grasp (the operator on the MTM, the PSM
+following, guidance on or off) → grasp (the gripper closes when the jaws are
+within tolerance of the needle manifold and nearly still; the achieved grasp is
+the jaw pose projected onto the manifold) → stitch (CLIK at 1 ms, joint
+saturation, the needle moving with the jaws). Every number in the summary and
+every curve in the plots comes from a Drake log sink of the simulated run.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
+
+from drake_suture import psm
+from drake_suture.needle import project_grasp
+from drake_suture.needle_model import NeedleHandles, close_gripper, place_free_needle
+from drake_suture.scenario import MakeSutureDiagram, SutureScenario, needle_rest_pose
+from drake_suture.station import X_W_MTM
+from drake_suture.systems.grasp_optimizer import STATUS_CODES
+from drake_suture.systems.mapping import MTM_HOME
+
+_STATUS_NAMES = {v: k for k, v in STATUS_CODES.items()}
+
+#: Logged signals and their sampling periods (the rate of the system producing them).
+_FAST = ["psm_state", "psm_command", "needle_tip_position", "needle_tip_desired", "gripper_position",
+         "stitch_saturated", "teleop_saturated", "stitch_active", "stitch_progress", "tov_manipulability",
+         "applied_wrench"]
+_SLOW = ["grasp", "cost", "optimizer_iterations", "optimizer_status", "grasp_valid", "rendered_wrench",
+         "human_wrench_estimate", "mtm_state", "estimate_age", "guiding"]
+
+
+class SimulationError(RuntimeError):
+    """The simulation could not be completed; the message says why and when."""
+
+
+@dataclass
+class RunResult:
+    summary: dict
+    logs: dict = field(repr=False)
+    events: list = field(default_factory=list)
+
+
+def _needle_handles(plant, radius: float) -> NeedleHandles:
+    instance = plant.GetModelInstanceByName("needle")
+    (constraint,) = plant.GetConstraintIds()
+    return NeedleHandles(instance=instance, body=plant.GetBodyByName("needle", instance),
+                         joint=plant.GetJointByName("needle_in_jaws", instance), hold_constraint=constraint,
+                         radius=radius)
+
+
+def run_scenario(scenario: SutureScenario, out_dir: Path | None = None, meshcat=None,
+                 plots: bool = True) -> RunResult:
+    """Simulates ``scenario``; writes ``summary.json`` and the figures into ``out_dir``."""
+    scenario.validate()
+    scene = scenario.resolved_scene()
+    builder = DiagramBuilder()
+    suture = builder.AddNamedSystem("suture", MakeSutureDiagram(scenario, meshcat))
+    h, g = scenario.plant_time_step, scenario.guidance_period
+    loggers = {}
+    for name in _FAST:
+        loggers[name] = LogVectorOutput(suture.GetOutputPort(name), builder, publish_period=h)
+    for name in _SLOW:
+        loggers[name] = LogVectorOutput(suture.GetOutputPort(name), builder, publish_period=g)
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+
+    plant = suture.GetSubsystemByName("plant")
+    plant_context = plant.GetMyContextFromRoot(context)
+    psm_instance = plant.GetModelInstanceByName("psm")
+    mtm_instance = plant.GetModelInstanceByName("mtm")
+    executor = suture.GetSubsystemByName("stitch_executor")
+    executor_context = executor.GetMyMutableContextFromRoot(context)
+    follower = suture.GetSubsystemByName("psm_follower")
+    needle = _needle_handles(plant, scene.radius)
+    gripper = plant.GetFrameByName("gripper", psm_instance)
+
+    plant.SetPositions(plant_context, mtm_instance, MTM_HOME)
+    events = []
+    grasp_z = None
+    t_grasp = None
+    if scenario.start_grasped:
+        grasp_z = np.asarray(scene.grasp, dtype=float)
+        q0 = executor.start_configuration(grasp_z)
+        plant.SetPositions(plant_context, psm_instance, q0)
+        close_gripper(plant, plant_context, needle, grasp_z)
+        executor.start(executor_context, 0.0, grasp_z, q0)
+        t_grasp = 0.0
+        events.append({"t": 0.0, "event": "start_grasped", "z": grasp_z.tolist()})
+    else:
+        X_0T, _ = follower.tool_tip_target(MTM_HOME, np.zeros(7))
+        q0 = psm.inverse_kinematics(X_0T)
+        plant.SetPositions(plant_context, psm_instance, np.clip(q0, psm.LOWER_LIMITS, psm.UPPER_LIMITS))
+        place_free_needle(plant_context, needle, needle_rest_pose(scene))
+
+    simulator = Simulator(diagram, context)
+    simulator.Initialize()
+    wall = time.perf_counter()
+    t = 0.0
+    t_end = scene.stitch_duration + scenario.settle_time if scenario.start_grasped else scenario.reach_timeout
+    outcome = "completed"
+    try:
+        while t < t_end - 1e-12:
+            t = min(t + g, t_end)
+            simulator.AdvanceTo(t)
+            if t_grasp is None:
+                X_WE = gripper.CalcPoseInWorld(plant_context)
+                X_WN = plant.EvalBodyPoseInWorld(plant_context, needle.body)
+                z, e_p, e_a = project_grasp((X_WN.inverse() @ X_WE).GetAsMatrix4(), scene.radius)
+                speed = np.linalg.norm(gripper.CalcSpatialVelocityInWorld(plant_context).translational())
+                if (e_p < scenario.grasp_position_tolerance and e_a < scenario.grasp_angle_tolerance
+                        and speed < scenario.grasp_speed_tolerance):
+                    close_gripper(plant, plant_context, needle, z)
+                    q_now = plant.GetPositions(plant_context, psm_instance)
+                    executor.start(executor_context, t, z, q_now)
+                    grasp_z, t_grasp = z, t
+                    t_end = t + scene.stitch_duration + scenario.settle_time
+                    events.append({"t": t, "event": "grasp", "z": z.tolist(), "position_error_m": e_p,
+                                   "angle_error_rad": e_a})
+            state = plant.GetPositions(plant_context)
+            if not np.all(np.isfinite(state)):
+                raise SimulationError(f"the plant state became non-finite at t = {t:.3f} s")
+        if t_grasp is None:
+            outcome = "no_grasp"
+            events.append({"t": t, "event": "reach_timeout",
+                           "detail": f"the jaws did not settle on the needle within {scenario.reach_timeout} s"})
+    except RuntimeError as err:
+        raise SimulationError(f"simulation failed at t = {context.get_time():.4f} s: {err}") from err
+    wall = time.perf_counter() - wall
+
+    logs = {}
+    for name, logger in loggers.items():
+        log = logger.FindLog(context)
+        logs[name] = (log.sample_times().copy(), log.data().T.copy())
+    summary = summarize(scenario, logs, events, grasp_z, t_grasp, outcome, wall)
+    if out_dir is not None:
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+        if plots:
+            from drake_suture.plots import write_figures
+
+            write_figures(summary, logs, scenario, out_dir)
+    return RunResult(summary=summary, logs=logs, events=events)
+
+
+def _spans(mask: np.ndarray, t: np.ndarray) -> list[list[float]]:
+    """[start, end] times of the True runs of ``mask``."""
+    spans, start = [], None
+    for ti, m in zip(t, mask):
+        if m and start is None:
+            start = ti
+        if not m and start is not None:
+            spans.append([float(start), float(ti)])
+            start = None
+    if start is not None:
+        spans.append([float(start), float(t[-1])])
+    return spans
+
+
+def summarize(scenario, logs, events, grasp_z, t_grasp, outcome, wall) -> dict:
+    """The run's summary, computed from the logged signals only."""
+    scene = scenario.resolved_scene()
+    t, x_psm = logs["psm_state"]
+    q, v = x_psm[:, :6], x_psm[:, 6:]
+    _, active = logs["stitch_active"]
+    stitching = active[:, 0] > 0.5
+    _, sat = logs["stitch_saturated"]
+    _, tip = logs["needle_tip_position"]
+    _, tip_d = logs["needle_tip_desired"]
+    _, tov = logs["tov_manipulability"]
+    span = psm.UPPER_LIMITS - psm.LOWER_LIMITS
+    tip_err = np.linalg.norm(tip - tip_d, axis=1)
+    in_stitch = stitching.copy()
+    saturated_any = sat[in_stitch].any(axis=0) if in_stitch.any() else np.zeros(6, bool)
+    peak_speed = np.abs(v[in_stitch]).max(axis=0) if in_stitch.any() else np.zeros(6)
+    margin = (np.minimum(psm.UPPER_LIMITS - q[in_stitch], q[in_stitch] - psm.LOWER_LIMITS) / span).min(axis=0) \
+        if in_stitch.any() else np.full(6, np.nan)
+    tg, zlog = logs["grasp"]
+    _, cost = logs["cost"]
+    _, iters = logs["optimizer_iterations"]
+    _, status = logs["optimizer_status"]
+    _, wrench = logs["rendered_wrench"]
+    force = np.linalg.norm(wrench[:, :3], axis=1)
+    reach = tg < (t_grasp if t_grasp is not None else np.inf)
+    # the optimizer's iterate history: one entry per accepted iteration count
+    it = iters[:, 0].astype(int)
+    first = np.r_[True, np.diff(it) != 0]
+    sim_time = float(t[-1]) if len(t) else 0.0
+    k_speed = int(np.argmax(np.max(np.abs(v) / span, axis=1) * in_stitch)) if in_stitch.any() else 0
+    tov_stitch = tov[in_stitch, 0] if in_stitch.any() else np.array([np.nan])
+    k_tov = int(np.nanargmin(np.where(in_stitch, tov[:, 0], np.nan))) if in_stitch.any() else 0
+    return {
+        "experiment": scenario.experiment,
+        "outcome": outcome,
+        "guidance": scenario.guidance,
+        "grasp_z": None if grasp_z is None else [float(x) for x in grasp_z],
+        "grasp_time_s": t_grasp,
+        "saturated_joints": [int(i + 1) for i in np.flatnonzero(saturated_any)],
+        "saturated_spans_s": {str(i + 1): _spans(sat[:, i] > 0.5, t) for i in np.flatnonzero(saturated_any)},
+        "max_tip_error_m": float(tip_err[in_stitch].max()) if in_stitch.any() else None,
+        "peak_joint_speed": peak_speed.tolist(),
+        "peak_joint_speed_normalized": (peak_speed / span).tolist(),
+        "peak_speed_time_s": float(t[k_speed]),
+        "min_tov_manipulability": float(np.nanmin(tov_stitch)),
+        "min_tov_time_s": float(t[k_tov]),
+        "min_joint_margin_fraction": margin.tolist(),
+        "optimizer": {
+            "z0": [float(x) for x in scene.z0],
+            "z_star": zlog[-1].tolist() if len(zlog) else None,
+            "z_at_grasp_time": zlog[reach][-1].tolist() if reach.any() else None,
+            "H": [float(c) for c in cost[first, 0]],
+            "z_history": zlog[first].tolist(),
+            "iterations": int(it[-1]) if len(it) else 0,
+            "status": _STATUS_NAMES.get(int(status[-1, 0]), "unknown") if len(status) else "unknown",
+        },
+        "peak_guidance_force_n": float(force[reach].max()) if reach.any() else 0.0,
+        "sim_time_s": sim_time,
+        "wall_time_s": wall,
+        "real_time_factor": sim_time / wall if wall > 0 else None,
+        "events": events,
+        "scene": {"rcm_position": scene.rcm_position, "rcm_rpy_deg": scene.rcm_rpy_deg,
+                  "stitch": {"p_i": scene.stitch.p_i, "p_e": scene.stitch.p_e, "c": scene.stitch.c}},
+        "mtm_base": X_W_MTM.translation().tolist(),
+    }

@@ -1,0 +1,313 @@
+"""The scenario of a full run (YAML), and the diagram factory ``MakeSutureDiagram``.
+
+The diagram (named systems; rates in brackets):
+
+    plant [1 ms, SAP]  PSM (joint PD) + MTM (torque) + needle
+    needle_tracker [33 ms camera]  true needle pose → estimate (noise, latency, dropouts)
+    grasp_optimizer [5 ms]  z*, x_g,d from the tracked needle pose
+    mapping (eq. 18) → guidance_gate → mtm_controller [5 ms]  impedance (eqs. 20–21)
+    human_operator  wrench on the MTM handle (applied spatial force)
+    force_observer [5 ms, optional]  estimate of the human wrench for the controller
+    psm_follower [1 ms]  MTM → forward map → PSM IK (teleoperation, reach phase)
+    stitch_executor [1 ms]  CLIK along the stitch (post-grasp)
+    psm_command  routes the follower's or the executor's command to the PSM PD
+    psm_gravity  gravity feedforward of the PSM
+    probe  needle tip and gripper positions for logging
+
+This module is YAML-typed: no ``from __future__ import annotations`` here.
+"""
+
+import dataclasses
+import typing
+from importlib import resources
+
+import numpy as np
+from pydrake.common.yaml import yaml_load_typed
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import AddMultibodyPlant
+from pydrake.systems.framework import Diagram, DiagramBuilder
+
+from drake_suture import psm
+from drake_suture.arms import add_mtm, add_psm
+from drake_suture.grasp import DEFAULT_LAMBDA, DEFAULT_NUM_SAMPLES
+from drake_suture.needle import check_grasp
+from drake_suture.needle_model import add_needle
+from drake_suture.scene import Scene, experiment
+from drake_suture.station import X_W_MTM, plant_config
+from drake_suture.systems.gravity import GravityCompensation
+from drake_suture.systems.grasp_optimizer import GraspOptimizer
+from drake_suture.systems.guidance_gate import GuidanceGate
+from drake_suture.systems.human import HumanOperator
+from drake_suture.systems.mapping import MTM_HOME, MasterSlaveMapping, default_mapping, inverse_map, mtm_handle_pose
+from drake_suture.systems.mtm_impedance import MtmImpedanceController
+from drake_suture.systems.observer import ForceObserver
+from drake_suture.systems.probe import PlantProbe
+from drake_suture.systems.psm_follower import PsmFollower
+from drake_suture.systems.stitch import PsmCommandSwitch, StitchExecutor
+from drake_suture.systems.tracker import NeedleTracker, TrackerConfig
+
+
+@dataclasses.dataclass
+class OperatorConfig:
+    """The simulated surgeon (see :class:`~drake_suture.systems.human.HumanOperator`).
+
+    Attributes:
+      intended_grasp: the grasp ``[n, α]`` the operator would choose by eye; the hand
+        reaches for the MTM pose that puts the gripper there.
+      stiffness, damping: hand impedance ``[translational, rotational]``.
+      reach_duration: minimum-jerk reach time [s]; start_time: when it starts [s].
+      compliance: 0 ignores the force cues, 1 follows them.
+      tremor_amplitude [N], seed: optional seeded tremor.
+    """
+
+    intended_grasp: typing.List[float] = dataclasses.field(default_factory=lambda: [0.15, 0.0])
+    stiffness: typing.List[float] = dataclasses.field(default_factory=lambda: [300.0, 10.0])
+    damping: typing.List[float] = dataclasses.field(default_factory=lambda: [30.0, 5.0])
+    reach_duration: float = 1.5
+    start_time: float = 0.1
+    compliance: float = 1.0
+    tremor_amplitude: float = 0.0
+    seed: int = 0
+
+
+@dataclasses.dataclass
+class SutureScenario:
+    """Everything one run needs. Presets: ``presets/scenario_exp{1,2,3}.yaml``.
+
+    Attributes:
+      experiment: which preset scene (1, 2, 3) when ``scene`` is not given.
+      scene: the scene (RCM pose, stitch, grasp); ``None`` takes ``experiment(k)``.
+      start_grasped: the run starts with the needle held at ``scene.grasp`` and the
+        stitch executing (experiments 1 and 2); otherwise it starts with the reach.
+      guidance: render the force cues during the reach (False: the comparison run).
+      use_force_observer: the impedance controller uses the observer's estimate of
+        the human wrench instead of the true (simulated) one.
+      plant_time_step, teleop_period, guidance_period [s]: the paper's 1 ms / 5 ms.
+      tracker: the camera model.
+      operator: the simulated surgeon.
+      grasp_position_tolerance [m], grasp_angle_tolerance [rad],
+      grasp_speed_tolerance [m/s]: the gripper closes when the jaws are this close to
+        the needle manifold and this slow.
+      reach_timeout [s]: the reach is abandoned (and the run says so) after this.
+      settle_time [s]: simulated after the stitch ends.
+      clik_gain [1/s]: CLIK error gain of the stitch execution.
+      optimizer_iterations_per_tick, num_samples, lam: grasp optimizer settings.
+    """
+
+    experiment: int = 3
+    scene: typing.Optional[Scene] = None
+    start_grasped: bool = False
+    guidance: bool = True
+    use_force_observer: bool = False
+    plant_time_step: float = 0.001
+    teleop_period: float = 0.001
+    guidance_period: float = 0.005
+    tracker: TrackerConfig = dataclasses.field(default_factory=TrackerConfig)
+    operator: OperatorConfig = dataclasses.field(default_factory=OperatorConfig)
+    grasp_position_tolerance: float = 0.002
+    grasp_angle_tolerance: float = 0.15
+    grasp_speed_tolerance: float = 0.01
+    reach_timeout: float = 6.0
+    settle_time: float = 0.2
+    clik_gain: float = 200.0
+    optimizer_iterations_per_tick: int = 5
+    num_samples: int = DEFAULT_NUM_SAMPLES
+    lam: float = DEFAULT_LAMBDA
+
+    def resolved_scene(self) -> Scene:
+        return self.scene if self.scene is not None else experiment(self.experiment)
+
+    def validate(self) -> "SutureScenario":
+        """Raises ValueError naming the first bad field; returns self."""
+        if self.experiment not in (1, 2, 3):
+            raise ValueError(f"experiment must be 1, 2 or 3; got {self.experiment!r}")
+        scene = self.resolved_scene().validate()
+        h = _positive(self.plant_time_step, "plant_time_step")
+        for name in ("teleop_period", "guidance_period"):
+            p = _positive(getattr(self, name), name)
+            _multiple_of(p, h, name)
+        self.tracker.validate()
+        _multiple_of(self.tracker.period, h, "tracker.period")
+        if self.start_grasped and scene.grasp is None:
+            raise ValueError("start_grasped needs scene.grasp (the grasp the stitch runs with)")
+        op = self.operator
+        check_grasp(op.intended_grasp, "operator.intended_grasp")
+        for name in ("reach_duration",):
+            _positive(getattr(op, name), f"operator.{name}")
+        if not 0.0 <= op.compliance <= 1.0:
+            raise ValueError(f"operator.compliance must lie in [0, 1]; got {op.compliance}")
+        for name in ("grasp_position_tolerance", "grasp_angle_tolerance", "grasp_speed_tolerance",
+                     "reach_timeout", "clik_gain"):
+            _positive(getattr(self, name), name)
+        if not self.settle_time >= 0:
+            raise ValueError(f"settle_time must be >= 0 s; got {self.settle_time}")
+        if self.clik_gain * self.teleop_period >= 2:
+            raise ValueError(f"clik_gain * teleop_period must be < 2 for a stable CLIK; got {self.clik_gain}")
+        return self
+
+
+def _positive(value, name: str) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{name} must be a number; got {value!r}") from err
+    if not (np.isfinite(x) and x > 0):
+        raise ValueError(f"{name} must be > 0; got {value!r}")
+    return x
+
+
+def _multiple_of(value: float, step: float, name: str) -> None:
+    k = value / step
+    if abs(k - round(k)) > 1e-9 or round(k) < 1:
+        raise ValueError(f"{name} ({value} s) must be a whole multiple of plant_time_step ({step} s)")
+
+
+def load_scenario(text: str, overrides: str | None = None) -> SutureScenario:
+    """A scenario from YAML text, with an optional second YAML string of overrides."""
+    try:
+        scenario = yaml_load_typed(schema=SutureScenario, data=text)
+        if overrides:
+            scenario = yaml_load_typed(schema=SutureScenario, data=overrides, defaults=scenario)
+    except (RuntimeError, ValueError, TypeError) as err:
+        raise ValueError(f"invalid scenario YAML: {err}") from err
+    return scenario.validate()
+
+
+def scenario_preset(k: int, overrides: str | None = None) -> SutureScenario:
+    """The shipped scenario of experiment ``k``."""
+    if k not in (1, 2, 3):
+        raise ValueError(f"experiment number must be 1, 2 or 3; got {k!r}")
+    text = resources.files("drake_suture").joinpath(f"presets/scenario_exp{k}.yaml").read_text()
+    return load_scenario(text, overrides)
+
+
+def needle_rest_pose(scene: Scene) -> RigidTransform:
+    """Where the needle lies before the grasp: its stitch-start pose (tip at p_i)."""
+    return RigidTransform(scene.stitch_geometry().needle_pose(0.0))
+
+
+def operator_target(scene: Scene, intended_grasp, mapping=None) -> RigidTransform:
+    """The MTM handle pose that puts the gripper at the operator's intended grasp."""
+    X_WE = needle_rest_pose(scene).GetAsMatrix4() @ _grasp_matrix(scene, intended_grasp)
+    return RigidTransform(inverse_map(X_WE, mapping or default_mapping()))
+
+
+def _grasp_matrix(scene: Scene, z) -> np.ndarray:
+    from drake_suture.needle import grasp_transform
+
+    return grasp_transform(z, scene.radius)
+
+
+def MakeSutureDiagram(scenario: SutureScenario, meshcat=None) -> Diagram:
+    """Builds the whole system of the paper as one Drake diagram (see the module docstring).
+
+    Exported outputs: ``psm_state``, ``mtm_state``, ``psm_command``, ``grasp``, ``cost``,
+    ``rendered_wrench``, ``applied_wrench``, ``needle_tip_position``, ``needle_tip_desired``,
+    ``gripper_position``, ``stitch_saturated``, ``teleop_saturated``, ``stitch_active``,
+    ``tov_manipulability``, ``estimate_age``, ``guiding``, ``optimizer_iterations``,
+    ``optimizer_status``, ``human_wrench_estimate``.
+    """
+    scenario.validate()
+    scene = scenario.resolved_scene()
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(plant_config(scenario.plant_time_step), builder)
+    psm_instance = add_psm(plant, scene.X_W_RCM)
+    mtm_instance = add_mtm(plant, X_W_MTM)
+    needle = add_needle(plant, psm_instance, scene.radius, needle_rest_pose(scene))
+    plant.Finalize()
+
+    def add(name, system):
+        return builder.AddNamedSystem(name, system)
+
+    # PSM: PD on the plant + gravity feedforward; command from the follower or the stitch.
+    psm_gravity = add("psm_gravity", GravityCompensation(plant, psm_instance))
+    builder.Connect(plant.get_state_output_port(psm_instance), psm_gravity.get_input_port())
+    builder.Connect(psm_gravity.get_output_port(), plant.get_actuation_input_port(psm_instance))
+    mapping_params = default_mapping()
+    follower = add("psm_follower", PsmFollower(scene, mapping_params, q_initial=None,
+                                               period=scenario.teleop_period, X_W_Mtm=X_W_MTM))
+    executor = add("stitch_executor", StitchExecutor(scene, period=scenario.teleop_period, gain=scenario.clik_gain))
+    switch = add("psm_command", PsmCommandSwitch())
+    builder.Connect(plant.get_state_output_port(mtm_instance), follower.GetInputPort("mtm_state"))
+    builder.Connect(follower.GetOutputPort("psm_desired_state"), switch.GetInputPort("teleop_command"))
+    builder.Connect(executor.GetOutputPort("psm_desired_state"), switch.GetInputPort("stitch_command"))
+    builder.Connect(executor.GetOutputPort("active"), switch.GetInputPort("stitch_active"))
+    builder.Connect(switch.get_output_port(), plant.get_desired_state_input_port(psm_instance))
+
+    # Guidance: tracker → optimizer → mapping → gate → impedance controller.
+    tracker = add("needle_tracker", NeedleTracker(needle.body, scenario.tracker, needle_rest_pose(scene)))
+    builder.Connect(plant.get_body_poses_output_port(), tracker.GetInputPort("body_poses"))
+    optimizer = add("grasp_optimizer", GraspOptimizer(
+        scene, period=scenario.guidance_period, iterations_per_tick=scenario.optimizer_iterations_per_tick,
+        num_samples=scenario.num_samples, lam=scenario.lam))
+    builder.Connect(tracker.GetOutputPort("needle_pose_estimate"), optimizer.GetInputPort("needle_pose"))
+    mapping = add("mapping", MasterSlaveMapping(mapping_params))
+    builder.Connect(optimizer.GetOutputPort("grasp_pose_desired"), mapping.GetInputPort("grasp_pose_desired"))
+    gate = add("guidance_gate", GuidanceGate(enabled=scenario.guidance, X_W_Mtm=X_W_MTM))
+    builder.Connect(mapping.GetOutputPort("handle_pose_desired"), gate.GetInputPort("handle_pose_desired"))
+    builder.Connect(plant.get_state_output_port(mtm_instance), gate.GetInputPort("mtm_state"))
+    builder.Connect(optimizer.GetOutputPort("valid"), gate.GetInputPort("valid"))
+    builder.Connect(executor.GetOutputPort("active"), gate.GetInputPort("stitch_active"))
+    controller = add("mtm_controller", MtmImpedanceController(plant, mtm_instance, period=scenario.guidance_period))
+    builder.Connect(plant.get_state_output_port(mtm_instance), controller.GetInputPort("mtm_state"))
+    builder.Connect(gate.GetOutputPort("handle_pose_command"), controller.GetInputPort("handle_pose_desired"))
+    builder.Connect(controller.GetOutputPort("mtm_torque"), plant.get_actuation_input_port(mtm_instance))
+
+    # The simulated surgeon pushes the MTM handle.
+    op = scenario.operator
+    X_W_handle_home = RigidTransform(mtm_handle_pose(MTM_HOME, X_W_MTM))
+    human = add("human_operator", HumanOperator(
+        plant, mtm_instance, operator_target(scene, op.intended_grasp, mapping_params),
+        stiffness=op.stiffness, damping=op.damping, reach_duration=op.reach_duration,
+        compliance=op.compliance, start_time=op.start_time, start_pose=X_W_handle_home,
+        tremor_amplitude=op.tremor_amplitude, seed=op.seed))
+    builder.Connect(plant.get_state_output_port(mtm_instance), human.GetInputPort("mtm_state"))
+    builder.Connect(controller.GetOutputPort("rendered_wrench"), human.GetInputPort("felt_wrench"))
+    builder.Connect(human.GetOutputPort("applied_spatial_force"), plant.get_applied_spatial_force_input_port())
+    observer = add("force_observer", ForceObserver(plant, mtm_instance, period=scenario.guidance_period))
+    builder.Connect(plant.get_state_output_port(mtm_instance), observer.GetInputPort("mtm_state"))
+    builder.Connect(controller.GetOutputPort("mtm_torque"), observer.GetInputPort("mtm_torque"))
+    wrench_source = observer.GetOutputPort("human_wrench_estimate") if scenario.use_force_observer \
+        else human.GetOutputPort("applied_wrench")
+    builder.Connect(wrench_source, controller.GetInputPort("human_wrench"))
+
+    probe = add("probe", PlantProbe(plant, needle.body, scene.radius, plant.GetFrameByName("gripper", psm_instance)))
+    builder.Connect(plant.get_body_poses_output_port(), probe.GetInputPort("body_poses"))
+
+    exports = {
+        "psm_state": plant.get_state_output_port(psm_instance),
+        "mtm_state": plant.get_state_output_port(mtm_instance),
+        "psm_command": switch.get_output_port(),
+        "grasp": optimizer.GetOutputPort("grasp"),
+        "cost": optimizer.GetOutputPort("cost"),
+        "optimizer_iterations": optimizer.GetOutputPort("iterations"),
+        "optimizer_status": optimizer.GetOutputPort("status"),
+        "grasp_valid": optimizer.GetOutputPort("valid"),
+        "rendered_wrench": controller.GetOutputPort("rendered_wrench"),
+        "applied_wrench": human.GetOutputPort("applied_wrench"),
+        "human_wrench_estimate": observer.GetOutputPort("human_wrench_estimate"),
+        "needle_tip_position": probe.GetOutputPort("needle_tip_position"),
+        "gripper_position": probe.GetOutputPort("gripper_position"),
+        "needle_tip_desired": executor.GetOutputPort("needle_tip_desired"),
+        "stitch_saturated": executor.GetOutputPort("saturated"),
+        "stitch_active": executor.GetOutputPort("active"),
+        "stitch_progress": executor.GetOutputPort("stitch_progress"),
+        "tov_manipulability": executor.GetOutputPort("tov_manipulability"),
+        "teleop_saturated": follower.GetOutputPort("saturated"),
+        "estimate_age": tracker.GetOutputPort("estimate_age"),
+        "guiding": gate.GetOutputPort("guiding"),
+        "query_object": scene_graph.get_query_output_port(),
+    }
+    for name, port in exports.items():
+        builder.ExportOutput(port, name)
+    if meshcat is not None:
+        from pydrake.geometry import MeshcatVisualizer
+
+        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
+    diagram = builder.Build()
+    diagram.set_name("drake_suture")
+    return diagram
+
+
+__all__ = ["SutureScenario", "OperatorConfig", "MakeSutureDiagram", "load_scenario", "scenario_preset",
+           "needle_rest_pose", "operator_target", "psm"]

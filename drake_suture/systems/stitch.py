@@ -1,0 +1,161 @@
+"""Post-grasp stitch execution by CLIK at 1 ms, and the PSM command switch."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from drake_suture import psm
+from drake_suture.needle import grasp_transform
+from drake_suture.scene import Scene
+from drake_suture.spatial import homogeneous, inverse_pose
+
+# discrete state layout
+_ACTIVE, _T0, _Z, _Q, _QD, _SAT = 0, 1, slice(2, 4), slice(4, 10), slice(10, 16), slice(16, 22)
+_SIZE = 22
+
+
+class StitchExecutor(LeafSystem):
+    """Drives the PSM's gripper frame F_e along the stitch ``X_WN(s) X_NG(z)`` by CLIK.
+
+    Idle until :meth:`start` (called by the run loop when the gripper closes, or
+    before the run for a stitch that starts grasped). Every ``period`` it takes one
+    CLIK step (:func:`drake_suture.psm.clik_step`, error gain ``gain``, joint
+    saturation at the Table II limits) toward the tool-tip pose of the stitch at
+    ``s = (t − t_start) / duration``, with the stitch's twist as feedforward.
+
+    Outputs:
+      psm_desired_state (12): ``[q_cmd; q̇_cmd]`` for the PSM's joint PD;
+      saturated (6): 1 where a joint is held at a limit this step;
+      active (1): 1 while executing (and after finishing: it holds the end);
+      stitch_progress (1): ``s``;
+      needle_tip_desired (3): planned needle-tip position ``p_WT(s)``;
+      tov_manipulability (1): ``(x̂ᵀ (J Jᵀ)⁻¹ x̂)^(-1/2)`` at ``q_cmd`` along the
+        stitch's twist direction ``x̂`` (the TOV measure; small near a singularity).
+    """
+
+    def __init__(self, scene: Scene, period: float = 0.001, gain: float = 200.0, duration: float | None = None):
+        super().__init__()
+        if not (np.isfinite(period) and period > 0):
+            raise ValueError(f"period must be > 0 s; got {period}")
+        duration = scene.stitch_duration if duration is None else duration
+        if not (np.isfinite(duration) and duration > 0):
+            raise ValueError(f"duration must be > 0 s; got {duration}")
+        if not (np.isfinite(gain) and 0 <= gain * period < 2):
+            raise ValueError(f"gain must satisfy 0 <= gain*period < 2; got gain={gain}, period={period}")
+        self._scene = scene
+        self._stitch = scene.stitch_geometry()
+        self._period = period
+        self._gain = gain
+        self._duration = duration
+        self._X_0W = inverse_pose(scene.X_W_RCM.GetAsMatrix4())
+        self._X_ET = inverse_pose(scene.X_TE)
+        self._state = self.DeclareDiscreteState(BasicVector(np.zeros(_SIZE)))
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        deps = {self.xd_ticket()}
+        self.DeclareVectorOutputPort("psm_desired_state", 12,
+                                     lambda c, o: o.SetFromVector(np.r_[self._x(c)[_Q], self._x(c)[_QD]]),
+                                     prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("saturated", 6, lambda c, o: o.SetFromVector(self._x(c)[_SAT]),
+                                     prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("active", 1, lambda c, o: o.SetAtIndex(0, self._x(c)[_ACTIVE]),
+                                     prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("stitch_progress", 1, lambda c, o: o.SetAtIndex(0, self._progress(c)),
+                                     prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
+        self.DeclareVectorOutputPort("needle_tip_desired", 3,
+                                     lambda c, o: o.SetFromVector(self._stitch.tip_position(self._progress(c))),
+                                     prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
+        self.DeclareVectorOutputPort("tov_manipulability", 1, self._calc_tov,
+                                     prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
+
+    # --- control by the run loop --------------------------------------------------------
+    def start(self, context, t_start: float, z, q_now) -> None:
+        """Begins the stitch at ``t_start`` with grasp ``z`` from configuration ``q_now``."""
+        x = self._x(context).copy()
+        x[_ACTIVE] = 1.0
+        x[_T0] = t_start
+        x[_Z] = np.asarray(z, dtype=float)
+        x[_Q] = np.asarray(q_now, dtype=float)
+        x[_QD] = 0.0
+        x[_SAT] = 0.0
+        context.get_mutable_discrete_state(self._state).SetFromVector(x)
+
+    def start_configuration(self, z) -> np.ndarray:
+        """The PSM configuration holding grasp ``z`` at the stitch start (closed-form IK)."""
+        return psm.inverse_kinematics(self._tool_tip_target(0.0, np.asarray(z, float))[0])
+
+    # --- helpers -----------------------------------------------------------------------
+    def _x(self, context) -> np.ndarray:
+        return context.get_discrete_state(self._state).get_value()
+
+    def _progress(self, context) -> float:
+        x = self._x(context)
+        if x[_ACTIVE] == 0:
+            return 0.0
+        return float(np.clip((context.get_time() - x[_T0]) / self._duration, 0.0, 1.0))
+
+    def _tool_tip_target(self, s: float, z: np.ndarray):
+        """Tool-tip pose (RCM frame) and its twist [v; ω] (RCM frame, per second) at s."""
+        X_WE = self._stitch.grasp_pose(s, z)
+        X_0T = self._X_0W @ X_WE @ self._X_ET
+        V_E = self._stitch.grasp_twist(s, z) / self._duration  # world, at E
+        R_0W = self._X_0W[:3, :3]
+        omega = R_0W @ V_E[3:]
+        v_E = R_0W @ V_E[:3]
+        r_ET = X_0T[:3, 3] - (self._X_0W @ X_WE)[:3, 3]
+        return X_0T, np.r_[v_E + np.cross(omega, r_ET), omega]
+
+    def _update(self, context, discrete_state):
+        x = self._x(context).copy()
+        if x[_ACTIVE] == 0:
+            return
+        t_next = context.get_time() + self._period
+        s_next = float(np.clip((t_next - x[_T0]) / self._duration, 0.0, 1.0))
+        z = x[_Z]
+        X_0T, V = self._tool_tip_target(s_next, z)
+        if s_next >= 1.0 or t_next < x[_T0]:
+            V = np.zeros(6)
+        q_next, qdot, sat = psm.clik_step(x[_Q], X_0T, V, self._period, self._gain, saturate=True)
+        x[_Q], x[_QD], x[_SAT] = q_next, qdot, sat.astype(float)
+        discrete_state.get_mutable_vector(self._state).SetFromVector(x)
+
+    def _calc_tov(self, context, output):
+        x = self._x(context)
+        if x[_ACTIVE] == 0:
+            output.SetAtIndex(0, np.nan)
+            return
+        s = self._progress(context)
+        z = x[_Z]
+        q = x[_Q]
+        J = psm.jacobian_of_frame(q, self._scene.X_TE[:3, 3])
+        V = self._stitch.grasp_twist(s, z)
+        R_0W = self._X_0W[:3, :3]
+        xhat = np.r_[R_0W @ V[:3], R_0W @ V[3:]]
+        xhat /= np.linalg.norm(xhat)
+        h_s = float(xhat @ np.linalg.solve(J @ J.T, xhat))
+        output.SetAtIndex(0, h_s ** -0.5)
+
+
+class PsmCommandSwitch(LeafSystem):
+    """Routes the PSM joint command: the stitch executor's while it is active, else teleoperation."""
+
+    def __init__(self):
+        super().__init__()
+        self._teleop = self.DeclareVectorInputPort("teleop_command", 12)
+        self._stitch = self.DeclareVectorInputPort("stitch_command", 12)
+        self._active = self.DeclareVectorInputPort("stitch_active", 1)
+        self.DeclareVectorOutputPort("psm_desired_state", 12, self._calc)
+
+    def _calc(self, context, output):
+        if self._active.Eval(context)[0] > 0.5:
+            output.SetFromVector(self._stitch.Eval(context))
+        else:
+            output.SetFromVector(self._teleop.Eval(context))
+
+
+def gripper_pose_from_grasp(X_WN: np.ndarray, z, radius: float) -> np.ndarray:
+    """World pose of F_e holding a needle at ``X_WN`` with grasp ``z``."""
+    return np.asarray(X_WN) @ grasp_transform(z, radius)
+
+
+__all__ = ["StitchExecutor", "PsmCommandSwitch", "gripper_pose_from_grasp", "homogeneous"]

@@ -1,0 +1,119 @@
+"""The vision needle tracker: true needle pose in, a camera-rate estimate out."""
+
+
+from dataclasses import dataclass, field
+from typing import List
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.tree import RigidBody
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+
+@dataclass
+class TrackerConfig:
+    """Camera model of the needle tracker.
+
+    Attributes:
+      period: camera frame period [s] (default 33 ms ≈ 30 Hz; a multiple of the plant step).
+      latency: delay from capture to output [s], a multiple of ``period`` (>= 0).
+      position_noise: standard deviation of the position error per axis [m].
+      rotation_noise: standard deviation of the rotation error per axis [rad].
+      seed: the noise generator's seed.
+      dropouts: spans ``[t_start, t_end]`` [s] with no new measurement.
+    """
+
+    period: float = 0.033
+    latency: float = 0.0
+    position_noise: float = 0.0
+    rotation_noise: float = 0.0
+    seed: int = 0
+    dropouts: list[list[float]] = field(default_factory=list)
+
+    def validate(self) -> "TrackerConfig":
+        if not (np.isfinite(self.period) and self.period > 0):
+            raise ValueError(f"tracker.period must be > 0 s; got {self.period}")
+        if not (np.isfinite(self.latency) and self.latency >= 0):
+            raise ValueError(f"tracker.latency must be >= 0 s; got {self.latency}")
+        k = self.latency / self.period
+        if abs(k - round(k)) > 1e-9:
+            raise ValueError(f"tracker.latency ({self.latency}) must be a multiple of tracker.period ({self.period})")
+        for name in ("position_noise", "rotation_noise"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"tracker.{name} must be >= 0; got {v}")
+        for span in self.dropouts:
+            if len(span) != 2 or not (np.isfinite(span[0]) and np.isfinite(span[1]) and span[0] <= span[1]):
+                raise ValueError(f"tracker.dropouts must be [t_start, t_end] pairs with t_start <= t_end; got {span}")
+        return self
+
+
+class NeedleTracker(LeafSystem):
+    """Samples the needle's true pose at the camera rate, with latency, noise and dropouts.
+
+    Input ``body_poses``: the plant's ``get_body_poses_output_port()``.
+    Outputs ``needle_pose_estimate`` (``RigidTransform``: the latest delivered
+    measurement) and ``estimate_age`` (1: seconds since that measurement was
+    captured; it grows through a dropout). Noise is drawn from a generator seeded
+    per frame index (``seed``, frame k), so a run is reproducible and independent
+    of how the simulation is stepped.
+    """
+
+    def __init__(self, needle_body: RigidBody, config: TrackerConfig = TrackerConfig(),
+                 X_WN_initial: RigidTransform = RigidTransform()):
+        super().__init__()
+        self._config = config.validate()
+        self._body_index = int(needle_body.index())
+        self._delay = int(round(config.latency / config.period))
+        self._body_poses = self.DeclareAbstractInputPort(
+            "body_poses", AbstractValue.Make([RigidTransform()]))
+        # Pending measurements (capture time, pose) not yet delivered, then the delivered one.
+        self._queue = self.DeclareAbstractState(AbstractValue.Make([]))
+        self._delivered = self.DeclareAbstractState(AbstractValue.Make(X_WN_initial))
+        self._capture_time = self.DeclareDiscreteState(BasicVector([0.0]))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(config.period, 0.0, self._on_frame)
+        self.DeclareAbstractOutputPort(
+            "needle_pose_estimate", lambda: AbstractValue.Make(RigidTransform()),
+            lambda c, o: o.set_value(c.get_abstract_state(self._delivered).get_value()),
+            prerequisites_of_calc={self.abstract_state_ticket(self._delivered)})
+        self.DeclareVectorOutputPort("estimate_age", 1, self._calc_age,
+                                     prerequisites_of_calc={self.time_ticket(), self.xd_ticket()})
+
+    def in_dropout(self, t: float) -> bool:
+        return any(a <= t <= b for a, b in self._config.dropouts)
+
+    def _measure(self, t: float, X_WN: RigidTransform) -> RigidTransform:
+        cfg = self._config
+        if cfg.position_noise == 0 and cfg.rotation_noise == 0:
+            return X_WN
+        k = int(round(t / cfg.period))
+        rng = np.random.default_rng([cfg.seed, k])
+        dp = rng.normal(0.0, cfg.position_noise, 3)
+        dr = rng.normal(0.0, cfg.rotation_noise, 3)
+        angle = np.linalg.norm(dr)
+        R = RotationMatrix() if angle == 0 else RotationMatrix(_axis_angle(dr / angle, angle))
+        return RigidTransform(R @ X_WN.rotation(), X_WN.translation() + dp)
+
+    def _on_frame(self, context, state):
+        t = context.get_time()
+        queue = list(context.get_abstract_state(self._queue).get_value())
+        if not self.in_dropout(t):
+            X = self._body_poses.Eval(context)[self._body_index]
+            queue.append((t, self._measure(t, X)))
+        # deliver the newest measurement that has waited out the latency
+        ready = [m for m in queue if m[0] <= t - self._delay * self._config.period + 1e-9]
+        if ready:
+            t_cap, X_meas = ready[-1]
+            state.get_mutable_abstract_state(self._delivered).set_value(X_meas)
+            state.get_mutable_discrete_state(self._capture_time).SetAtIndex(0, t_cap)
+            queue = [m for m in queue if m[0] > t_cap]
+        state.get_mutable_abstract_state(self._queue).set_value(queue)
+
+    def _calc_age(self, context, output):
+        output.SetAtIndex(0, context.get_time() - context.get_discrete_state(self._capture_time).GetAtIndex(0))
+
+
+def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
