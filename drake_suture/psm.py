@@ -15,12 +15,13 @@ Joint 3 (insertion) is prismatic, in metres; the rest are revolute, in radians.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from drake_suture._checks import batch_of, finite_array
-from drake_suture.spatial import inverse_pose, pose_error
+from drake_suture.spatial import cross, inverse_pose, pose_error
 
 JOINT_NAMES = ("outer_yaw", "outer_pitch", "outer_insertion", "outer_roll", "wrist_pitch", "wrist_yaw")
 NUM_JOINTS = 6
@@ -72,8 +73,33 @@ def _dh_transform(alpha: float, a: float, theta: np.ndarray, d: np.ndarray) -> n
     return T
 
 
+_CA, _SA = np.cos(DH_ALPHA), np.sin(DH_ALPHA)
+
+
+def _frames_one(q: np.ndarray) -> np.ndarray:
+    """:func:`link_frames` of one configuration with scalar arithmetic (a fast path)."""
+    X = np.empty((7, 4, 4))
+    current = None
+    for i in range(NUM_JOINTS):
+        if PRISMATIC[i]:
+            theta, d = 0.0, float(q[i]) + DH_OFFSET[i]
+        else:
+            theta, d = float(q[i]) + DH_OFFSET[i], DH_D[i]
+        ct, st = math.cos(theta), math.sin(theta)
+        ca, sa = _CA[i], _SA[i]
+        T = np.array([[ct, -st, 0.0, DH_A[i]], [st * ca, ct * ca, -sa, -sa * d],
+                      [st * sa, ct * sa, ca, ca * d], [0.0, 0.0, 0.0, 1.0]])
+        current = T if current is None else current @ T
+        X[i] = current
+    X[6] = X[5]
+    X[6, :3, :3] = X[5, :3, :3] @ R_6T
+    return X
+
+
 def _frames_of_batch(qb: np.ndarray) -> np.ndarray:
     n = qb.shape[0]
+    if n == 1:
+        return _frames_one(qb[0])[np.newaxis]
     X = np.empty((n, 7, 4, 4))
     for i in range(NUM_JOINTS):
         if PRISMATIC[i]:
@@ -117,10 +143,11 @@ def jacobian(q) -> np.ndarray:
     z = X[:, :6, :3, 2]  # joint axes z_i, (N, 6, 3)
     o = X[:, :6, :3, 3]  # frame origins, (N, 6, 3)
     p_tip = X[:, 6, :3, 3][:, np.newaxis, :]
-    rev = ~PRISMATIC[np.newaxis, :, np.newaxis]
-    lin = np.where(rev, np.cross(z, p_tip - o), z)
-    ang = np.where(rev, z, 0.0)
-    J = np.concatenate([lin, ang], axis=-1).transpose(0, 2, 1)  # (N, 6, 6)
+    J = np.empty((len(X), 6, 6))
+    J[:, :3, :] = cross(z, p_tip - o).transpose(0, 2, 1)
+    J[:, 3:, :] = z.transpose(0, 2, 1)
+    J[:, :3, 2] = z[:, 2]  # joint 3 is prismatic: [z_3; 0]
+    J[:, 3:, 2] = 0.0
     return J[0] if single else J
 
 
@@ -448,7 +475,7 @@ def clik_step(q, X_desired, V_desired, dt: float, gain: float = 100.0, saturate:
     q = finite_array(q, "q")
     if q.shape != (NUM_JOINTS,):
         raise ValueError(f"q must have shape (6,); got {q.shape}")
-    J = jacobian(q)
+    J = jacobian(q)  # (one forward-kinematics pass each; both are fast for one configuration)
     e = pose_error(np.asarray(X_desired), forward_kinematics(q))
     task = np.asarray(V_desired, dtype=float) + gain * e
     qdot = J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(6), task)

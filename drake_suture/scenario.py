@@ -38,7 +38,8 @@ from drake_suture.systems.gravity import GravityCompensation
 from drake_suture.systems.grasp_optimizer import GraspOptimizer
 from drake_suture.systems.guidance_gate import GuidanceGate
 from drake_suture.systems.human import HumanOperator
-from drake_suture.systems.mapping import MTM_HOME, MasterSlaveMapping, default_mapping, inverse_map, mtm_handle_pose
+from drake_suture.systems.mapping import (MTM_HOME, MappingParameters, MasterSlaveMapping, default_mapping,
+                                         inverse_map, mtm_handle_pose)
 from drake_suture.systems.mtm_impedance import MtmImpedanceController
 from drake_suture.systems.observer import ForceObserver
 from drake_suture.systems.probe import PlantProbe
@@ -85,6 +86,10 @@ class SutureScenario:
       plant_time_step, teleop_period, guidance_period [s]: the paper's 1 ms / 5 ms.
       tracker: the camera model.
       operator: the simulated surgeon.
+      reach_start_offset: where the reach starts, in the gripper frame F_e of the
+        operator's intended grasp [m] (default 4 cm back along the approach axis x_E).
+        The master–slave map is calibrated so that the MTM's home pose puts the
+        gripper there (see :func:`scene_mapping`).
       grasp_position_tolerance [m], grasp_angle_tolerance [rad],
       grasp_speed_tolerance [m/s]: the gripper closes when the jaws are this close to
         the needle manifold and this slow.
@@ -104,6 +109,7 @@ class SutureScenario:
     guidance_period: float = 0.005
     tracker: TrackerConfig = dataclasses.field(default_factory=TrackerConfig)
     operator: OperatorConfig = dataclasses.field(default_factory=OperatorConfig)
+    reach_start_offset: typing.List[float] = dataclasses.field(default_factory=lambda: [-0.04, 0.0, 0.0])
     grasp_position_tolerance: float = 0.002
     grasp_angle_tolerance: float = 0.15
     grasp_speed_tolerance: float = 0.01
@@ -186,6 +192,16 @@ def needle_rest_pose(scene: Scene) -> RigidTransform:
     return RigidTransform(scene.stitch_geometry().needle_pose(0.0))
 
 
+def scene_mapping(scene: Scene, intended_grasp, reach_start_offset) -> MappingParameters:
+    """Eq. 18's ``R_c``, ``x_c`` calibrated so that the MTM home handle pose maps to the
+    reach's start: the intended grasp's F_e moved by ``reach_start_offset`` (in F_e)."""
+    X_WE = needle_rest_pose(scene).GetAsMatrix4() @ _grasp_matrix(scene, intended_grasp)
+    p_start = X_WE[:3, 3] + X_WE[:3, :3] @ np.asarray(reach_start_offset, dtype=float)
+    X_m = mtm_handle_pose(MTM_HOME, X_W_MTM)
+    R_c = X_m[:3, :3] @ X_WE[:3, :3].T
+    return MappingParameters(R_c=R_c, x_c=X_m[:3, 3] - R_c @ p_start)
+
+
 def operator_target(scene: Scene, intended_grasp, mapping=None) -> RigidTransform:
     """The MTM handle pose that puts the gripper at the operator's intended grasp."""
     X_WE = needle_rest_pose(scene).GetAsMatrix4() @ _grasp_matrix(scene, intended_grasp)
@@ -223,7 +239,7 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None) -> Diagram:
     psm_gravity = add("psm_gravity", GravityCompensation(plant, psm_instance))
     builder.Connect(plant.get_state_output_port(psm_instance), psm_gravity.get_input_port())
     builder.Connect(psm_gravity.get_output_port(), plant.get_actuation_input_port(psm_instance))
-    mapping_params = default_mapping()
+    mapping_params = scene_mapping(scene, scenario.operator.intended_grasp, scenario.reach_start_offset)
     follower = add("psm_follower", PsmFollower(scene, mapping_params, q_initial=None,
                                                period=scenario.teleop_period, X_W_Mtm=X_W_MTM))
     executor = add("stitch_executor", StitchExecutor(scene, period=scenario.teleop_period, gain=scenario.clik_gain))

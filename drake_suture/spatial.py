@@ -9,6 +9,8 @@ on the last axis) and :func:`paper_jacobian_from_drake` (rows of a 6×n Jacobian
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 _SWAP = np.r_[3:6, 0:3]
@@ -98,12 +100,25 @@ def inverse_pose(X: np.ndarray) -> np.ndarray:
     return homogeneous(Rt, -np.einsum("...ij,...j->...i", Rt, X[..., :3, 3]))
 
 
+def _rotation_log_one(R: np.ndarray) -> np.ndarray:
+    tr = min(max((R[0, 0] + R[1, 1] + R[2, 2] - 1.0) / 2.0, -1.0), 1.0)
+    angle = math.acos(tr)
+    vee = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if angle < 1e-6:
+        return 0.5 * vee
+    if angle <= math.pi - 1e-3:
+        return (angle / (2.0 * math.sin(angle))) * vee
+    return rotation_log(R[np.newaxis])[0]
+
+
 def rotation_log(R: np.ndarray) -> np.ndarray:
     """Rotation vectors (axis·angle, shape (..., 3)) of rotation matrices (..., 3, 3).
 
     Accurate at all angles in [0, π], including near 0 and near π.
     """
     R = np.asarray(R, dtype=float)
+    if R.shape == (3, 3):
+        return _rotation_log_one(R)
     tr = np.clip((np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
     angle = np.arccos(tr)
     vee = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1)

@@ -11,8 +11,8 @@ from drake_suture.scene import Scene
 from drake_suture.spatial import homogeneous, inverse_pose
 
 # discrete state layout
-_ACTIVE, _T0, _Z, _Q, _QD, _SAT = 0, 1, slice(2, 4), slice(4, 10), slice(10, 16), slice(16, 22)
-_SIZE = 22
+_ACTIVE, _T0, _Z, _Q, _QD, _SAT, _TOV = 0, 1, slice(2, 4), slice(4, 10), slice(10, 16), slice(16, 22), 22
+_SIZE = 23
 
 
 class StitchExecutor(LeafSystem):
@@ -50,6 +50,7 @@ class StitchExecutor(LeafSystem):
         self._duration = duration
         self._X_0W = inverse_pose(scene.X_W_RCM.GetAsMatrix4())
         self._X_ET = inverse_pose(scene.X_TE)
+        self._p_TE = scene.X_TE[:3, 3].copy()
         self._state = self.DeclareDiscreteState(BasicVector(np.zeros(_SIZE)))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         deps = {self.xd_ticket()}
@@ -65,8 +66,7 @@ class StitchExecutor(LeafSystem):
         self.DeclareVectorOutputPort("needle_tip_desired", 3,
                                      lambda c, o: o.SetFromVector(self._stitch.tip_position(self._progress(c))),
                                      prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
-        self.DeclareVectorOutputPort("tov_manipulability", 1, self._calc_tov,
-                                     prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
+        self.DeclareVectorOutputPort("tov_manipulability", 1, self._calc_tov, prerequisites_of_calc=deps)
 
     # --- control by the run loop --------------------------------------------------------
     def start(self, context, t_start: float, z, q_now) -> None:
@@ -78,6 +78,7 @@ class StitchExecutor(LeafSystem):
         x[_Q] = np.asarray(q_now, dtype=float)
         x[_QD] = 0.0
         x[_SAT] = 0.0
+        x[_TOV] = np.nan
         context.get_mutable_discrete_state(self._state).SetFromVector(x)
 
     def start_configuration(self, z) -> np.ndarray:
@@ -95,15 +96,18 @@ class StitchExecutor(LeafSystem):
         return float(np.clip((context.get_time() - x[_T0]) / self._duration, 0.0, 1.0))
 
     def _tool_tip_target(self, s: float, z: np.ndarray):
-        """Tool-tip pose (RCM frame) and its twist [v; ω] (RCM frame, per second) at s."""
-        X_WE = self._stitch.grasp_pose(s, z)
-        X_0T = self._X_0W @ X_WE @ self._X_ET
-        V_E = self._stitch.grasp_twist(s, z) / self._duration  # world, at E
-        R_0W = self._X_0W[:3, :3]
-        omega = R_0W @ V_E[3:]
-        v_E = R_0W @ V_E[:3]
-        r_ET = X_0T[:3, 3] - (self._X_0W @ X_WE)[:3, 3]
-        return X_0T, np.r_[v_E + np.cross(omega, r_ET), omega]
+        """Tool-tip pose (RCM frame), its twist [v; ω] (RCM frame, per second) and the
+        unit twist direction x̂ of F_e (RCM frame) at stitch parameter s."""
+        X_NG = grasp_transform(z, self._stitch.radius)
+        X_0N = self._X_0W @ self._stitch.needle_pose(s)
+        X_0E = X_0N @ X_NG
+        X_0T = X_0E @ self._X_ET
+        # the needle turns about x_N through its centre: ω = sweep·x_N, v_E = ω × (p_E − c)
+        omega = (self._stitch.sweep / self._duration) * X_0N[:3, 0]
+        v_E = np.cross(omega, X_0E[:3, 3] - X_0N[:3, 3])
+        V_E = np.r_[v_E, omega]
+        r_ET = X_0T[:3, 3] - X_0E[:3, 3]
+        return X_0T, np.r_[v_E + np.cross(omega, r_ET), omega], V_E / np.linalg.norm(V_E)
 
     def _update(self, context, discrete_state):
         x = self._x(context).copy()
@@ -112,28 +116,20 @@ class StitchExecutor(LeafSystem):
         t_next = context.get_time() + self._period
         s_next = float(np.clip((t_next - x[_T0]) / self._duration, 0.0, 1.0))
         z = x[_Z]
-        X_0T, V = self._tool_tip_target(s_next, z)
+        X_0T, V, xhat = self._tool_tip_target(s_next, z)
         if s_next >= 1.0 or t_next < x[_T0]:
             V = np.zeros(6)
         q_next, qdot, sat = psm.clik_step(x[_Q], X_0T, V, self._period, self._gain, saturate=True)
         x[_Q], x[_QD], x[_SAT] = q_next, qdot, sat.astype(float)
+        # TOV measure at the new command along the stitch's twist direction there
+        J = psm.jacobian_of_frame(q_next, self._p_TE)
+        y = np.linalg.solve(J, xhat)
+        x[_TOV] = float(y @ y) ** -0.5
         discrete_state.get_mutable_vector(self._state).SetFromVector(x)
 
     def _calc_tov(self, context, output):
         x = self._x(context)
-        if x[_ACTIVE] == 0:
-            output.SetAtIndex(0, np.nan)
-            return
-        s = self._progress(context)
-        z = x[_Z]
-        q = x[_Q]
-        J = psm.jacobian_of_frame(q, self._scene.X_TE[:3, 3])
-        V = self._stitch.grasp_twist(s, z)
-        R_0W = self._X_0W[:3, :3]
-        xhat = np.r_[R_0W @ V[:3], R_0W @ V[3:]]
-        xhat /= np.linalg.norm(xhat)
-        h_s = float(xhat @ np.linalg.solve(J @ J.T, xhat))
-        output.SetAtIndex(0, h_s ** -0.5)
+        output.SetAtIndex(0, x[_TOV] if x[_ACTIVE] else np.nan)
 
 
 class PsmCommandSwitch(LeafSystem):
