@@ -54,7 +54,9 @@ def _register_optimize(sub) -> None:
 
 def _registrars():
     """Each subcommand's ``register(subparsers)``; a module adds its own here."""
-    return [_register_demo, _register_optimize]
+    from drake_suture.haptics import register as register_step_response
+
+    return [_register_demo, _register_optimize, register_step_response]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,293 @@
+"""Step response of the haptic MTM: does the closed loop still render eq. (22)?
+
+``run_step_response`` simulates the MTM plant (1 ms, SAP) with the
+:class:`~drake_suture.systems.mtm_impedance.MtmImpedanceController` (5 ms) from rest
+at the home configuration, the desired pose held at the start pose, under a step
+wrench ``w_h`` that the hand applies to the handle from t = 0 (through the plant's
+externally-applied-spatial-force input). The controller is given the true wrench or,
+with ``use_observer``, the :class:`~drake_suture.systems.observer.ForceObserver`'s
+estimate. The simulated Cartesian error is the handle's displacement
+``δ = [p − p_d; log(R R_dᵀ)]`` (= −x̃), computed from the logged joint states; the
+analytic response is the closed form of ``M_d δ̈ + K_d δ̇ + K_p δ = w_h``, δ(0) = δ̇(0) = 0,
+per axis (diagonal gains). ``drake-suture step-response`` is the command-line face.
+
+Bounds the tests hold it to (default gains, home configuration): with the true
+wrench, deviation < 5 % of the analytic peak and final offset within 2 % of
+``K_p⁻¹ w_h``; with the observer's estimate (force steps), deviation < 10 %.
+
+What limits the match. Pure force or pure torque steps: about 0.25 % and 0.15 %.
+The rotational channel renders 1.5 kg·m² on a 2–4·10⁻⁴ kg·m² gimbal, so whatever
+the arm's translation does to the wrist must be cancelled almost exactly; with a
+force step the 1 ms plant's own time stepping leaves 0.02–0.04 mrad per newton
+of rotational error (the same with the controller at 1 ms; under 1 % of the
+rotation on a 0.1 ms plant). A combined step whose torque is small next to its
+force (e.g. 2 N with 0.1 N·m, 1 mrad) can therefore read 4–9 % on the rotation;
+``--time-step 0.0001`` shows the controller's own fidelity.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.value import AbstractValue, Value
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import AddMultibodyPlant
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource, LogVectorOutput
+
+from drake_suture._checks import finite_array
+from drake_suture.arms import add_mtm
+from drake_suture.spatial import rotation_log
+from drake_suture.station import X_W_MTM, plant_config
+from drake_suture.systems.human import handle_spatial_force
+from drake_suture.systems.mapping import MTM_HOME, mtm_handle_pose
+from drake_suture.systems.mtm_impedance import ImpedanceGains, MtmImpedanceController
+from drake_suture.systems.observer import ForceObserver
+
+#: The deviation is measured over this initial window [s] (the issue's "first second").
+DEVIATION_WINDOW = 1.0
+
+
+def second_order_step(t, m, d, k) -> np.ndarray:
+    """Unit-step response ``y(t)`` of ``m ÿ + d ẏ + k y = k`` from rest (closed form).
+
+    Args:
+      t: times [s] (array).
+      m, d, k: positive scalars (inertia, damping, stiffness).
+    """
+    t = np.asarray(t, dtype=float)
+    wn = np.sqrt(k / m)
+    zeta = d / (2.0 * np.sqrt(k * m))
+    if abs(zeta - 1.0) < 1e-9:
+        return 1.0 - np.exp(-wn * t) * (1.0 + wn * t)
+    if zeta < 1.0:
+        wd = wn * np.sqrt(1.0 - zeta**2)
+        return 1.0 - np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta * wn / wd * np.sin(wd * t))
+    root = wn * np.sqrt(zeta**2 - 1.0)
+    r1, r2 = -zeta * wn + root, -zeta * wn - root
+    return 1.0 + (r2 * np.exp(r1 * t) - r1 * np.exp(r2 * t)) / (r1 - r2)
+
+
+def analytic_step_response(t, wrench, gains: ImpedanceGains | None = None) -> np.ndarray:
+    """Eq. (22)'s displacement δ(t) (N, 6) [m; rad] under the step ``wrench`` (6,)."""
+    g = gains if gains is not None else ImpedanceGains()
+    w = finite_array(wrench, "wrench")
+    t = np.asarray(t, dtype=float)
+    cols = [w[i] / g.K_p[i] * second_order_step(t, g.M_d[i], g.K_d[i], g.K_p[i]) for i in range(6)]
+    return np.stack(cols, axis=-1)
+
+
+def handle_displacement(q, X_desired: np.ndarray, X_W_Base=X_W_MTM) -> np.ndarray:
+    """``δ = [p − p_d; log(R R_dᵀ)]`` (N, 6) of the handle for joint samples q (N, 7)."""
+    X = np.array([mtm_handle_pose(qk, X_W_Base) for qk in np.atleast_2d(q)])
+    dp = X[:, :3, 3] - X_desired[:3, 3]
+    dr = rotation_log(X[:, :3, :3] @ X_desired[:3, :3].T)
+    return np.hstack([dp, dr])
+
+
+def _wrench(force, torque) -> np.ndarray:
+    f = finite_array(force, "force")
+    tq = finite_array(torque if torque is not None else np.zeros(3), "torque")
+    if f.shape != (3,):
+        raise ValueError(f"force must have 3 components FX FY FZ [N]; got shape {f.shape}")
+    if tq.shape != (3,):
+        raise ValueError(f"torque must have 3 components TX TY TZ [N*m]; got shape {tq.shape}")
+    return np.concatenate([f, tq])
+
+
+def simulate_mtm_loop(wrench=None, duration: float = 2.0, gains: ImpedanceGains | None = None,
+                      use_observer: bool = False, observer_gain: float = 200.0, q0=None, v0=None,
+                      X_desired=None, time_step: float = 0.001, **controller_kwargs) -> dict:
+    """Simulates MTM plant + impedance controller under a constant hand wrench.
+
+    Args:
+      wrench: constant wrench (6,) the hand applies to the handle from t = 0 (default 0).
+      duration: simulated time [s].
+      gains: impedance gains (default Table I).
+      use_observer: feed the controller the ForceObserver's estimate instead of the truth.
+      observer_gain: the observer's K_o [1/s].
+      q0, v0: initial MTM joint positions (default home) and velocities (default 0).
+      X_desired: desired handle pose (4×4 world; default the handle pose at q0).
+      time_step: the plant's discrete step [s] (default 1 ms; the observer runs at it).
+      controller_kwargs: passed to :class:`MtmImpedanceController`.
+    Returns:
+      dict with ``t`` (N,), ``q`` (N, 7), ``v`` (N, 7), ``X_desired`` (4, 4), ``torque``
+      (N, 7), ``saturated`` (N, 7), ``wrench_estimate`` (N, 6) (zeros without the observer).
+    """
+    w = np.zeros(6) if wrench is None else finite_array(wrench, "wrench")
+    if w.shape != (6,):
+        raise ValueError(f"wrench must be a 6-vector [f; tau]; got shape {w.shape}")
+    duration = float(finite_array(duration, "duration"))
+    if not duration > 0:
+        raise ValueError(f"duration must be > 0 s; got {duration:g}")
+    q0 = MTM_HOME if q0 is None else finite_array(q0, "q0")
+    v0 = np.zeros(7) if v0 is None else finite_array(v0, "v0")
+
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlant(plant_config(time_step), builder)
+    mtm = add_mtm(plant, X_W_MTM)
+    plant.Finalize()
+    controller = builder.AddSystem(MtmImpedanceController(plant, mtm, gains, **controller_kwargs))
+    builder.Connect(plant.get_state_output_port(mtm), controller.GetInputPort("mtm_state"))
+    builder.Connect(controller.GetOutputPort("mtm_torque"), plant.get_actuation_input_port(mtm))
+    X_desired = mtm_handle_pose(q0) if X_desired is None else np.asarray(X_desired, dtype=float)
+    pose = builder.AddNamedSystem("handle_pose_desired", ConstantValueSource(Value(RigidTransform(X_desired))))
+    builder.Connect(pose.get_output_port(), controller.GetInputPort("handle_pose_desired"))
+    force = handle_spatial_force(plant, plant.GetFrameByName("handle", mtm), w)
+    hand = builder.AddNamedSystem("step_wrench", ConstantValueSource(AbstractValue.Make([force])))
+    builder.Connect(hand.get_output_port(), plant.get_applied_spatial_force_input_port())
+    if use_observer:
+        observer = builder.AddSystem(ForceObserver(plant, mtm, gain=observer_gain, period=time_step))
+        builder.Connect(plant.get_state_output_port(mtm), observer.GetInputPort("mtm_state"))
+        builder.Connect(controller.GetOutputPort("mtm_torque"), observer.GetInputPort("mtm_torque"))
+        wrench_port = observer.GetOutputPort("human_wrench_estimate")
+    else:
+        wrench_port = builder.AddNamedSystem("true_wrench", ConstantVectorSource(w)).get_output_port()
+    builder.Connect(wrench_port, controller.GetInputPort("human_wrench"))
+    state_log = LogVectorOutput(plant.get_state_output_port(mtm), builder, 0.001)
+    torque_log = LogVectorOutput(controller.GetOutputPort("mtm_torque"), builder, 0.001)
+    sat_log = LogVectorOutput(controller.GetOutputPort("torque_saturated"), builder, 0.001)
+    est_log = LogVectorOutput(wrench_port, builder, 0.001)
+    diagram = builder.Build()
+
+    context = diagram.CreateDefaultContext()
+    plant.SetPositions(plant.GetMyContextFromRoot(context), mtm, q0)
+    plant.SetVelocities(plant.GetMyContextFromRoot(context), mtm, v0)
+    Simulator(diagram, context).AdvanceTo(duration)
+    logs = {name: log.FindLog(context) for name, log in
+            (("state", state_log), ("torque", torque_log), ("sat", sat_log), ("est", est_log))}
+    return {
+        "t": logs["state"].sample_times(),
+        "q": logs["state"].data()[:7].T,
+        "v": logs["state"].data()[7:].T,
+        "X_desired": X_desired,
+        "torque": logs["torque"].data().T,
+        "saturated": logs["sat"].data().T,
+        "wrench_estimate": logs["est"].data().T if use_observer else np.zeros((len(logs["est"].sample_times()), 6)),
+    }
+
+
+def _deviation_ratio(delta: np.ndarray, analytic: np.ndarray, rows) -> float | None:
+    peak = float(np.max(np.linalg.norm(analytic[:, rows], axis=1)))
+    if peak == 0.0:
+        return None
+    return float(np.max(np.linalg.norm(delta[:, rows] - analytic[:, rows], axis=1)) / peak)
+
+
+def run_step_response(force, torque=None, out_dir=".", duration: float = 2.0, gains: ImpedanceGains | None = None,
+                      use_observer: bool = False, observer_gain: float = 200.0, plot: bool = True,
+                      time_step: float = 0.001) -> dict:
+    """Runs the step response and writes ``out_dir/step_response.json`` (and ``.png``).
+
+    Args:
+      force: step force (3,) [N] the hand applies to the handle, world frame.
+      torque: step torque (3,) [N·m] (default zero).
+      out_dir: output folder (created).
+      duration: simulated time [s], >= 1 (the deviation is measured over the first second;
+        the final offset is the displacement at the end).
+      gains: impedance gains (default Table I).
+      use_observer: run the controller on the ForceObserver's estimate instead of the true wrench.
+      observer_gain: the observer's K_o [1/s].
+      plot: write ``step_response.png``.
+      time_step: the MTM plant's step [s] (default 1 ms, the project's plant).
+
+    Returns:
+      The summary written to the JSON file: ``max_deviation_ratio`` (the larger of the
+      translational and rotational ratios), ``final_offset`` and ``expected_offset``
+      (6-lists, [m; rad], ``K_p⁻¹ w_h``), plus ``translation_deviation_ratio``,
+      ``rotation_deviation_ratio`` (None where that part of the step is zero),
+      ``final_offset_relative_error``, ``torque_saturated`` (any effort clipping),
+      ``wrench``, ``duration``, ``wrench_source``.
+    """
+    w = _wrench(force, torque)
+    duration = float(finite_array(duration, "duration"))
+    if not duration >= DEVIATION_WINDOW:
+        raise ValueError(f"duration must be >= {DEVIATION_WINDOW:g} s (the deviation window); got {duration:g}")
+    if not np.any(w != 0):
+        raise ValueError("force and torque are all zero: a step response needs a nonzero wrench")
+    g = gains if gains is not None else ImpedanceGains()
+    sim = simulate_mtm_loop(w, duration, g, use_observer, observer_gain, time_step=time_step)
+    t = sim["t"]
+    delta = handle_displacement(sim["q"], sim["X_desired"])
+    analytic = analytic_step_response(t, w, g)
+    window = t <= DEVIATION_WINDOW + 1e-9
+    trans = _deviation_ratio(delta[window], analytic[window], slice(0, 3))
+    rot = _deviation_ratio(delta[window], analytic[window], slice(3, 6))
+    expected = w / g.K_p
+    final = delta[-1]
+    summary = {
+        "max_deviation_ratio": max(r for r in (trans, rot) if r is not None),
+        "final_offset": final.tolist(),
+        "expected_offset": expected.tolist(),
+        "translation_deviation_ratio": trans,
+        "rotation_deviation_ratio": rot,
+        "final_offset_relative_error": float(np.linalg.norm(final - expected) / np.linalg.norm(expected)),
+        "torque_saturated": bool(np.any(sim["saturated"] > 0)),
+        "wrench": w.tolist(),
+        "duration": duration,
+        "wrench_source": "observer" if use_observer else "true",
+        "time_step": float(time_step),
+    }
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "step_response.json").write_text(json.dumps(summary, indent=2))
+    if plot:
+        _plot(t, delta, analytic, w, summary, out / "step_response.png")
+    return summary
+
+
+def _plot(t, delta, analytic, w, summary, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
+    labels = ("x", "y", "z")
+    for ax, rows, unit, scale, name in ((axes[0], range(3), "mm", 1e3, "position"),
+                                        (axes[1], range(3, 6), "mrad", 1e3, "orientation")):
+        for k, i in enumerate(rows):
+            ax.plot(t, delta[:, i] * scale, f"C{k}", label=f"{labels[k]} simulated")
+            ax.plot(t, analytic[:, i] * scale, f"C{k}--", label=f"{labels[k]} eq. (22)")
+        ax.set_ylabel(f"{name} displacement [{unit}]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(ncol=3, fontsize=8)
+    axes[1].set_xlabel("time [s]")
+    fig.suptitle(f"MTM step response, w_h = {np.round(w, 4).tolist()} ({summary['wrench_source']} wrench); "
+                 f"max deviation {100 * summary['max_deviation_ratio']:.2f} % of peak")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _cmd_step_response(args) -> int:
+    summary = run_step_response(args.force, args.torque, Path(args.out), duration=args.duration,
+                                use_observer=args.observer, observer_gain=args.observer_gain,
+                                time_step=args.time_step)
+    print(json.dumps(summary, indent=2))
+    print(f"wrote {Path(args.out) / 'step_response.json'} and step_response.png")
+    return 0
+
+
+def register(subparsers) -> None:
+    """Adds the ``step-response`` subcommand."""
+    p = subparsers.add_parser(
+        "step-response",
+        help="MTM + impedance controller under a step human wrench; compares with eq. (22); writes JSON + PNG")
+    p.add_argument("--force", nargs=3, type=float, required=True, metavar=("FX", "FY", "FZ"),
+                   help="step force the hand applies to the handle, world frame [N]")
+    p.add_argument("--torque", nargs=3, type=float, default=None, metavar=("TX", "TY", "TZ"),
+                   help="step torque [N*m] (default 0 0 0)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--duration", type=float, default=2.0, help="simulated time [s], >= 1 (default 2)")
+    p.add_argument("--observer", action="store_true", help="run the controller on the force observer's estimate")
+    p.add_argument("--observer-gain", type=float, default=200.0, help="observer gain K_o [1/s] (default 200)")
+    p.add_argument("--time-step", type=float, default=0.001, help="MTM plant step [s] (default 0.001)")
+    p.set_defaults(func=_cmd_step_response)
+
+
+__all__ = ["analytic_step_response", "handle_displacement", "register", "run_step_response",
+           "second_order_step", "simulate_mtm_loop"]

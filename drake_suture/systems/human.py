@@ -1,0 +1,263 @@
+"""The simulated surgeon: a hand impedance on the MTM handle reaching for its own grasp.
+
+The hand reference pose moves on a minimum-jerk reach from the handle's start pose
+to the operator's own intended pose (``s(τ) = 10τ³ − 15τ⁴ + 6τ⁵``,
+``τ = (t − t_0)/T`` clipped to [0, 1]; the orientation follows ``exp(s φ) R_0``,
+``φ = log(R_goal R_0ᵀ)``, world frame). The wrench the hand applies to the handle
+(world, ``[f; τ]`` at the handle origin) is::
+
+    w_h = (1 − c) [K_h e + K_i z + D_h ẋ_ref] − D_h ẋ + w_tremor,    e = x_ref − x
+    ż = e − κ z,        κ = λ c / (1 − c)
+
+``e = [p_ref − p; log(R_ref Rᵀ)]``, ``ẋ`` the handle twist ``[v; ω]``. ``K_h, D_h`` are
+the hand's stiffness and damping; ``z`` (discrete state, exact update every
+``period``) is the operator's persistence: it keeps pushing until its hand is
+where it wants it. ``c ∈ [0, 1]`` is the compliance, how far the operator yields
+to the force cues:
+
+- ``c = 0`` ignores them: ``κ = 0``, the integral action makes the handle settle
+  exactly at the operator's own target whatever the MTM renders, and the operator
+  then feels (and balances) the impedance force there, ``K_p x̃``;
+- ``c = 1`` follows them: the active effort vanishes, only the hand's passive
+  damping stays, and the MTM's impedance brings the hand to the guidance target;
+- in between, the persistence leaks at ``κ`` (``λ`` the give-in rate) and the handle
+  settles where the guidance force ``K_p x̃`` balances ``(1 − c)(K_h + K_i/κ) e``:
+  moving monotonically from the operator's target (c → 0) to the guidance (c → 1).
+
+Hand impedance and the gimbal. The MTM's wrist is very light (about 2–4·10⁻⁴ kg·m²
+about the handle, reflected rotors included) while eq. (22) renders 1.5 kg·m²: the
+hand's wrench reaches the plant every 1 ms step but is cancelled by the 5 ms
+controller only at its samples, so in between it acts on the bare gimbal. A
+rotational hand damping is stable only while ``D · 5 ms`` stays well below that
+inertia; the defaults (1 N·m/rad, 0.05 N·m·s/rad) are, and the rotational
+persistence gain (300 N·m/(rad·s)) rather than the stiffness moves the heavy
+rendered orientation. The translational channel (about 0.4–1.1 kg) takes
+realistic hand values (300 N/m, 10 N·s/m, 2000 N/(m·s)). (An operator that
+counter-pushed the felt wrench directly would feed the rendered damping
+``K_d = 20 N·m·s/rad`` back onto the bare gimbal with a one-sample lag: unstable.)
+
+Tremor (optional): a force ``(a/3) Σ_{i=1..3} d_i sin(2π f_i t + φ_i)`` with unit
+directions ``d_i``, frequencies ``f_i`` in the tremor band and phases ``φ_i`` drawn
+once from ``numpy.random.default_rng(seed)`` at construction: deterministic given
+the seed, bounded by the amplitude ``a``.
+
+The wrench reaches the plant through ``get_applied_spatial_force_input_port()``
+(an ExternallyAppliedSpatialForce on the handle's body), not as joint torques.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue, Value
+from pydrake.math import RigidTransform
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlant
+from pydrake.multibody.tree import ModelInstanceIndex
+from pydrake.systems.framework import LeafSystem
+
+from drake_suture._checks import finite_array
+from drake_suture.spatial import paper_from_drake, rotation_exp, rotation_log
+
+
+def minimum_jerk(tau) -> tuple[np.ndarray, np.ndarray]:
+    """Minimum-jerk profile ``s(τ)`` and ``ds/dτ`` for τ clipped to [0, 1]."""
+    t = np.clip(np.asarray(tau, dtype=float), 0.0, 1.0)
+    return 10 * t**3 - 15 * t**4 + 6 * t**5, 30 * t**2 - 60 * t**3 + 30 * t**4
+
+
+def handle_spatial_force(plant: MultibodyPlant, frame, wrench) -> ExternallyAppliedSpatialForce:
+    """An ExternallyAppliedSpatialForce applying ``wrench`` (world ``[f; τ]``) at ``frame``'s origin."""
+    w = finite_array(wrench, "wrench")
+    if w.shape != (6,):
+        raise ValueError(f"wrench must be a 6-vector [f; tau]; got shape {w.shape}")
+    F = ExternallyAppliedSpatialForce()
+    F.body_index = frame.body().index()
+    F.p_BoBq_B = frame.GetFixedPoseInBodyFrame().translation()
+    F.F_Bq_W = SpatialForce(w[3:], w[:3])
+    return F
+
+
+def _pair(value, name: str, what: str, strictly_positive: bool) -> np.ndarray:
+    arr = finite_array(value, name)
+    if arr.shape != (2,):
+        raise ValueError(f"{name} must be a pair ({what}); got shape {arr.shape}")
+    bad = arr <= 0 if strictly_positive else arr < 0
+    if np.any(bad):
+        bound = "> 0" if strictly_positive else ">= 0"
+        raise ValueError(f"{name} must be {bound} ({what}); got {arr.tolist()}")
+    return arr.astype(float)
+
+
+def _positive(value, name: str, unit: str) -> float:
+    x = float(finite_array(value, name))
+    if not x > 0:
+        raise ValueError(f"{name} must be > 0 {unit}; got {x:g}")
+    return x
+
+
+class HumanOperator(LeafSystem):
+    """The simulated surgeon's hand on the MTM handle (see the module docstring).
+
+    Args:
+      plant: finalized MultibodyPlant holding the MTM.
+      mtm_instance: the MTM's model instance.
+      target_pose: the operator's own intended handle pose (world RigidTransform).
+      stiffness: hand stiffness K_h (translational N/m, rotational N·m/rad), both > 0.
+      damping: hand damping D_h (translational N·s/m, rotational N·m·s/rad), both >= 0.
+      integral_gain: persistence gain K_i (translational N/(m·s), rotational N·m/(rad·s)), >= 0.
+      reach_duration: duration T of the minimum-jerk reach [s], > 0.
+      compliance: c in [0, 1]: 0 ignores the force cues, 1 follows them.
+      give_in_rate: λ [1/s] > 0, how fast the persistence leaks at intermediate compliance.
+      start_time: when the reach starts [s], >= 0.
+      start_pose: the reach's start pose (world RigidTransform); default: the handle's
+        pose at initialization (kept in the Context's abstract state).
+      tremor_amplitude: bound a of the tremor force [N], >= 0 (0: no tremor).
+      tremor_band: (low, high) tremor frequencies [Hz], 0 < low <= high.
+      seed: seed of the tremor's frequencies, phases and directions (int >= 0).
+      period: update period of the persistence state [s], > 0 (the plant's 1 ms).
+      handle_frame: the MTM frame the hand holds.
+
+    Ports:
+      input ``mtm_state`` (14);
+      outputs ``applied_spatial_force`` (abstract list of ExternallyAppliedSpatialForce,
+      for ``plant.get_applied_spatial_force_input_port()``), ``applied_wrench`` (6, world
+      ``[f; τ]`` at the handle: the true wrench, for logging and for the controller),
+      ``hand_reference_pose`` (abstract RigidTransform, the reach's current reference).
+    """
+
+    def __init__(self, plant: MultibodyPlant, mtm_instance: ModelInstanceIndex, target_pose: RigidTransform,
+                 stiffness=(300.0, 1.0), damping=(10.0, 0.05), integral_gain=(2000.0, 300.0),
+                 reach_duration: float = 1.0, compliance: float = 0.0, give_in_rate: float = 1.0,
+                 start_time: float = 0.0, start_pose: RigidTransform | None = None,
+                 tremor_amplitude: float = 0.0, tremor_band=(8.0, 12.0), seed: int = 0,
+                 period: float = 0.001, handle_frame: str = "handle"):
+        super().__init__()
+        self.set_name("human_operator")
+        if not plant.is_finalized():
+            raise ValueError("plant must be finalized before building the HumanOperator")
+        if not isinstance(target_pose, RigidTransform):
+            raise ValueError(f"target_pose must be a pydrake RigidTransform; got {type(target_pose).__name__}")
+        if start_pose is not None and not isinstance(start_pose, RigidTransform):
+            raise ValueError(f"start_pose must be a pydrake RigidTransform or None; got {type(start_pose).__name__}")
+        self._K = _pair(stiffness, "stiffness", "translational N/m, rotational N*m/rad", True)
+        self._D = _pair(damping, "damping", "translational N*s/m, rotational N*m*s/rad", False)
+        self._Ki = _pair(integral_gain, "integral_gain", "translational N/(m*s), rotational N*m/(rad*s)", False)
+        self._T = _positive(reach_duration, "reach_duration", "s")
+        self._c = float(finite_array(compliance, "compliance"))
+        if not 0.0 <= self._c <= 1.0:
+            raise ValueError(f"compliance must lie in [0, 1] (0 ignores the cues, 1 follows them); got {self._c:g}")
+        lam = _positive(give_in_rate, "give_in_rate", "1/s")
+        self._t0 = float(finite_array(start_time, "start_time"))
+        if self._t0 < 0:
+            raise ValueError(f"start_time must be >= 0 s; got {self._t0:g}")
+        self._h = _positive(period, "period", "s")
+        amplitude = float(finite_array(tremor_amplitude, "tremor_amplitude"))
+        if amplitude < 0:
+            raise ValueError(f"tremor_amplitude must be >= 0 N; got {amplitude:g}")
+        band = finite_array(tremor_band, "tremor_band")
+        if band.shape != (2,) or not 0 < band[0] <= band[1]:
+            raise ValueError(f"tremor_band must be (low, high) in Hz with 0 < low <= high; got {tremor_band!r}")
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ValueError(f"seed must be an integer >= 0; got {seed!r}")
+        rng = np.random.default_rng(int(seed))
+        self._tremor_amp = amplitude
+        self._tremor_freq = rng.uniform(band[0], band[1], size=3)
+        self._tremor_phase = rng.uniform(0.0, 2 * np.pi, size=3)
+        d = rng.normal(size=(3, 3))
+        self._tremor_dir = d / np.linalg.norm(d, axis=1, keepdims=True)
+        # Exact discretization of ż = e − κ z over one period with e held.
+        self._kappa = 0.0 if self._c == 0.0 else (np.inf if self._c == 1.0 else lam * self._c / (1.0 - self._c))
+        if self._kappa == 0.0:
+            self._z_decay, self._z_gain = 1.0, self._h
+        elif np.isinf(self._kappa):
+            self._z_decay, self._z_gain = 0.0, 0.0
+        else:
+            self._z_decay = float(np.exp(-self._kappa * self._h))
+            self._z_gain = (1.0 - self._z_decay) / self._kappa
+
+        self._plant = plant
+        self._instance = mtm_instance
+        self._frame = plant.GetFrameByName(handle_frame, mtm_instance)
+        self._nq = plant.num_positions(mtm_instance)
+        self._nv = plant.num_velocities(mtm_instance)
+        self._scratch = plant.CreateDefaultContext()
+        self._X_goal = target_pose.GetAsMatrix4()
+
+        self._state_in = self.DeclareVectorInputPort("mtm_state", self._nq + self._nv)
+        self._start = self.DeclareAbstractState(Value(start_pose if start_pose is not None else RigidTransform()))
+        self._z = self.DeclareDiscreteState(6)
+        if start_pose is None:
+            self.DeclareInitializationUnrestrictedUpdateEvent(self._capture_start)
+        if self._c < 1.0:
+            self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._update_persistence)
+        self._wrench_port = self.DeclareVectorOutputPort("applied_wrench", 6, self._calc_wrench)
+        self.DeclareAbstractOutputPort(
+            "applied_spatial_force", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
+            self._calc_spatial_force)
+        self.DeclareAbstractOutputPort(
+            "hand_reference_pose", lambda: Value(RigidTransform()), self._calc_reference_pose)
+
+    @property
+    def compliance(self) -> float:
+        return self._c
+
+    def _handle_pose_and_twist(self, x):
+        self._plant.SetPositionsAndVelocities(self._scratch, self._instance, x)
+        X = self._frame.CalcPoseInWorld(self._scratch).GetAsMatrix4()
+        V = paper_from_drake(self._frame.CalcSpatialVelocityInWorld(self._scratch).get_coeffs())
+        return X, V
+
+    def _capture_start(self, context, state):
+        X, _ = self._handle_pose_and_twist(self._state_in.Eval(context))
+        state.get_mutable_abstract_state(int(self._start)).set_value(RigidTransform(X))
+
+    def _start_pose(self, context) -> np.ndarray:
+        return context.get_abstract_state(int(self._start)).get_value().GetAsMatrix4()
+
+    def reference(self, t: float, X_start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Hand reference pose (4×4) and twist ``[v; ω]`` at time t for a reach from X_start."""
+        s, ds = minimum_jerk((t - self._t0) / self._T)
+        s_dot = ds / self._T if self._t0 <= t <= self._t0 + self._T else 0.0
+        dp = self._X_goal[:3, 3] - X_start[:3, 3]
+        phi = rotation_log(self._X_goal[:3, :3] @ X_start[:3, :3].T)
+        X_ref = np.eye(4)
+        X_ref[:3, :3] = rotation_exp(s * phi) @ X_start[:3, :3]
+        X_ref[:3, 3] = X_start[:3, 3] + s * dp
+        return X_ref, s_dot * np.concatenate([dp, phi])
+
+    def tremor(self, t: float) -> np.ndarray:
+        """The tremor force [N] at time t (world)."""
+        if self._tremor_amp == 0:
+            return np.zeros(3)
+        a = np.sin(2 * np.pi * self._tremor_freq * t + self._tremor_phase)
+        return self._tremor_amp / 3.0 * (a @ self._tremor_dir)
+
+    def _errors(self, context):
+        X, V = self._handle_pose_and_twist(self._state_in.Eval(context))
+        X_ref, V_ref = self.reference(context.get_time(), self._start_pose(context))
+        e = np.concatenate([X_ref[:3, 3] - X[:3, 3], rotation_log(X_ref[:3, :3] @ X[:3, :3].T)])
+        return e, V, V_ref
+
+    def _update_persistence(self, context, discrete_state):
+        e, _, _ = self._errors(context)
+        z = context.get_discrete_state(self._z).get_value()
+        discrete_state.set_value(self._z, self._z_decay * z + self._z_gain * e)
+
+    def _calc_wrench(self, context, output):
+        e, V, V_ref = self._errors(context)
+        z = context.get_discrete_state(self._z).get_value()
+        K, Ki, D = (np.repeat(g, 3) for g in (self._K, self._Ki, self._D))
+        w = (1.0 - self._c) * (K * e + Ki * z + D * V_ref) - D * V
+        w[:3] += self.tremor(context.get_time())
+        output.SetFromVector(w)
+
+    def _calc_spatial_force(self, context, output):
+        w = self._wrench_port.Eval(context)
+        output.set_value([handle_spatial_force(self._plant, self._frame, w)])
+
+    def _calc_reference_pose(self, context, output):
+        X_ref, _ = self.reference(context.get_time(), self._start_pose(context))
+        output.set_value(RigidTransform(X_ref))
+
+
+__all__ = ["HumanOperator", "handle_spatial_force", "minimum_jerk"]

@@ -1,0 +1,297 @@
+"""Cartesian impedance control of the 7-DoF MTM (eqs. 20–22).
+
+Conventions.
+
+- ``w_h`` is the wrench **the hand applies to the MTM handle**, world frame,
+  ``[f; τ]`` at the handle frame origin; the plant feels it as ``J_mᵀ w_h``.
+- Pose coordinates ("analytic" coordinates of eq. 21). The handle pose is
+  ``x = [p; r]`` with ``p`` the handle origin in the world and ``r`` the rotation
+  vector of ``R R_dᵀ`` (world frame): exponential coordinates of the handle's
+  orientation in a chart centred on the desired orientation ``R_d``. The error is
+  ``x̃ = x_d − x = [p_d − p; −log(R R_dᵀ)] = [p_d − p; log(R_d Rᵀ)]`` — the
+  rotational part is the axis·angle that turns the handle onto the target, in
+  the world frame. ``ẋ_d = ẍ_d = 0`` (Table I), so the chart's centre is constant
+  between target changes.
+- Analytic Jacobian: ``ṙ = J_l(r)⁻¹ ω`` (``J_l`` the left Jacobian of SO(3),
+  :func:`drake_suture.spatial.so3_left_jacobian`), so ``ẋ = J_A q̇`` with
+  ``J_A = T(r) J``, ``T = blockdiag(I, J_l(r)⁻¹)`` and ``J = J_m`` the geometric
+  Jacobian ``[v; ω]`` of the handle. ``J̇_A q̇ = T J̇ q̇ + Ṫ J q̇``, the second term
+  from :func:`~drake_suture.spatial.so3_left_jacobian_inverse_rate`. The wrench in
+  these coordinates is ``w_h,A = T⁻ᵀ w_h = [f; J_l(r)ᵀ τ]`` (same power).
+
+The law (eqs. 20–21, with the joint damping B of eq. 19 compensated)::
+
+    u = M v + C q̇ + B q̇ − τ_g(q) − Jᵀ w_h
+    v = J_A# (M_d⁻¹ (K_p x̃ + K_d x̃̇ + w_h,A) − J̇_A q̇) + N (K_n (q_posture − q) − D_n q̇)
+
+``τ_g`` is Drake's gravity generalized force (``= −g(q)`` of eq. 19). ``J_A#`` is
+the inertia-weighted (dynamically consistent) right inverse
+``M⁻¹ J_Aᵀ (J_A M⁻¹ J_Aᵀ)⁻¹`` and ``N = I − J_A# J_A`` its null-space projector:
+the task closes as ``M_d ẍ = K_p x̃ + K_d x̃̇ + w_h,A``, i.e. with the handle's
+displacement ``δ = x − x_d = −x̃``::
+
+    M_d δ̈ + K_d δ̇ + K_p δ = w_h,A        (eq. 22, with the paper's w_h = −ours)
+
+and a constant push settles at ``δ = K_p⁻¹ w_h``. The null-space term damps the
+7th DoF's self-motion (rate ``D_n``; without it the compensated arm's self-motion
+is a free, undamped mass and drifts) and optionally pulls it toward a posture.
+
+The command is recomputed every ``period`` (5 ms, Table I) and held in discrete
+state; torques are clipped to the actuators' effort limits read from the plant,
+with a per-joint flag. ``rendered_wrench`` is the guidance wrench the operator
+feels, ``T(r)ᵀ (K_p x̃ + K_d x̃̇)`` — the impedance force of eq. 22 as a physical
+world wrench ``[f; τ]`` at the handle (with isotropic rotational stiffness, as in
+Table I, its static part is exactly ``K_p x̃``, since ``J_l(r)⁻ᵀ r = r``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import Value
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable, ModelInstanceIndex
+from pydrake.systems.framework import LeafSystem
+
+from drake_suture._checks import finite_array
+from drake_suture.spatial import (
+    paper_from_drake, paper_jacobian_from_drake, rotation_log, so3_left_jacobian, so3_left_jacobian_inverse,
+    so3_left_jacobian_inverse_rate,
+)
+from drake_suture.systems.gravity import instance_actuation_selector
+from drake_suture.systems.mapping import MTM_HOME
+
+#: Table I of the paper.
+TABLE_I_INERTIA = 1.5
+TABLE_I_STIFFNESS = 100.0
+TABLE_I_DAMPING = 20.0
+
+
+def _diagonal(value, name: str) -> np.ndarray:
+    arr = finite_array(value, name)
+    if arr.shape == ():
+        arr = np.full(6, float(arr))
+    if arr.shape != (6,):
+        raise ValueError(
+            f"{name} must be a scalar or the 6 diagonal entries of a diagonal matrix; got shape {arr.shape}")
+    if np.any(arr <= 0):
+        raise ValueError(f"{name} must be > 0 (a positive-definite diagonal matrix); got {arr}")
+    return arr.astype(float)
+
+
+@dataclass(frozen=True, eq=False)
+class ImpedanceGains:
+    """Diagonal impedance of eq. (22) and the null-space damping.
+
+    Attributes:
+      M_d: desired apparent inertia, diagonal (6,) or scalar [kg; kg·m²] (Table I: 1.5).
+      K_p: stiffness (6,) or scalar [N/m; N·m/rad] (Table I: 100).
+      K_d: damping (6,) or scalar [N·s/m; N·m·s/rad] (Table I: 20).
+      null_space_damping: D_n, decay rate of the self-motion [1/s], >= 0.
+      null_space_stiffness: K_n, pull of the self-motion toward the posture [1/s²], >= 0.
+    """
+
+    M_d: np.ndarray = TABLE_I_INERTIA
+    K_p: np.ndarray = TABLE_I_STIFFNESS
+    K_d: np.ndarray = TABLE_I_DAMPING
+    null_space_damping: float = 20.0
+    null_space_stiffness: float = 0.0
+
+    def __post_init__(self):
+        for name in ("M_d", "K_p", "K_d"):
+            object.__setattr__(self, name, _diagonal(getattr(self, name), name))
+        for name in ("null_space_damping", "null_space_stiffness"):
+            x = float(finite_array(getattr(self, name), name))
+            if x < 0:
+                raise ValueError(f"{name} must be >= 0; got {x}")
+            object.__setattr__(self, name, x)
+
+
+class MtmImpedanceController(LeafSystem):
+    """The MTM's impedance controller (eqs. 20–21), a 5 ms sampled LeafSystem.
+
+    Args:
+      plant: a finalized MultibodyPlant holding the MTM (it may hold other arms; only
+        the MTM's positions and velocities are set in this system's scratch context).
+      mtm_instance: the MTM's model instance.
+      gains: :class:`ImpedanceGains` (default Table I).
+      period: update period [s] (default 0.005, Table I).
+      handle_frame: name of the controlled frame in the MTM instance.
+      q_posture: posture for the optional null-space stiffness (default
+        :data:`~drake_suture.systems.mapping.MTM_HOME`).
+      prediction_horizon: delay compensation [s] (see below); default
+        ``(period − plant.time_step()) / 2``, 0 disables it.
+
+    Delay compensation. A command computed at ``t_k`` from the sampled state first
+    acts on the plant's step after ``t_k`` (the plant reads the pre-update value) and
+    is held for ``N = period / h`` plant steps; relative to a controller running at
+    the plant's own rate, the held command lags by the mean of 0..N−1 steps,
+    ``(period − h)/2`` (2 ms at 5 ms / 1 ms). The law is therefore evaluated at the
+    state predicted that far ahead with its own commanded acceleration,
+    ``q + v δ + ½ q̈ δ²``, ``v + q̈ δ``. For a step of (2, −1, 1) N with (0.3, 0.2,
+    −0.3) N·m, the deviation from eq. (22) drops from 0.8 % to 0.24 % in translation
+    and from 15 % to 0.5 % in rotation (the arm's motion must be cancelled at the
+    light wrist within each hold); what remains is the 1 ms plant's own time
+    stepping (:mod:`drake_suture.haptics`). The measured optimum horizon matches
+    ``(period − h)/2`` for 1, 3 and 5 ms periods and for a 0.1 ms plant.
+
+    Ports:
+      inputs ``mtm_state`` (14: q, q̇), ``handle_pose_desired`` (abstract RigidTransform,
+      world), ``human_wrench`` (6, world ``[f; τ]`` at the handle, applied by the hand);
+      outputs ``mtm_torque`` (7, actuation, held), ``rendered_wrench`` (6),
+      ``torque_saturated`` (7, 1.0 where the effort limit clipped the joint).
+    """
+
+    def __init__(self, plant: MultibodyPlant, mtm_instance: ModelInstanceIndex, gains: ImpedanceGains | None = None,
+                 period: float = 0.005, handle_frame: str = "handle", q_posture=None,
+                 prediction_horizon: float | None = None):
+        super().__init__()
+        self.set_name("mtm_impedance")
+        if not plant.is_finalized():
+            raise ValueError("plant must be finalized before building the MtmImpedanceController")
+        self._gains = gains if gains is not None else ImpedanceGains()
+        if not isinstance(self._gains, ImpedanceGains):
+            raise ValueError(f"gains must be an ImpedanceGains; got {type(gains).__name__}")
+        period = float(finite_array(period, "period"))
+        if not period > 0:
+            raise ValueError(f"period must be > 0 s; got {period}")
+        self._plant = plant
+        self._instance = mtm_instance
+        self._nq = plant.num_positions(mtm_instance)
+        self._nv = plant.num_velocities(mtm_instance)
+        self._S = instance_actuation_selector(plant, mtm_instance)
+        all_v = np.arange(plant.num_velocities(), dtype=float)
+        self._v_idx = plant.GetVelocitiesFromArray(mtm_instance, all_v).astype(int)
+        self._frame = plant.GetFrameByName(handle_frame, mtm_instance)
+        self._world = plant.world_frame()
+        self._B = joint_damping(plant, mtm_instance)
+        self._effort = self._S.T @ actuator_effort_limits(plant, mtm_instance)  # velocity order
+        if q_posture is None:
+            q_posture = MTM_HOME
+        self._q_posture = finite_array(q_posture, "q_posture")
+        if self._q_posture.shape != (self._nq,):
+            raise ValueError(f"q_posture must have shape ({self._nq},); got {self._q_posture.shape}")
+        self._scratch = plant.CreateDefaultContext()
+        self._period = period
+        if prediction_horizon is None:
+            prediction_horizon = max(0.0, 0.5 * (period - plant.time_step()))
+        self._horizon = float(finite_array(prediction_horizon, "prediction_horizon"))
+        if not 0.0 <= self._horizon <= period:
+            raise ValueError(f"prediction_horizon must lie in [0, period = {period:g}] s; got {self._horizon:g}")
+
+        self._state_in = self.DeclareVectorInputPort("mtm_state", self._nq + self._nv)
+        self._pose_in = self.DeclareAbstractInputPort("handle_pose_desired", Value(RigidTransform()))
+        self._wrench_in = self.DeclareVectorInputPort("human_wrench", 6)
+        nu = self._S.shape[0]
+        self._u_state = self.DeclareDiscreteState(nu)
+        self._w_state = self.DeclareDiscreteState(6)
+        self._sat_state = self.DeclareDiscreteState(nu)
+        self.DeclareStateOutputPort("mtm_torque", self._u_state)
+        self.DeclareStateOutputPort("rendered_wrench", self._w_state)
+        self.DeclareStateOutputPort("torque_saturated", self._sat_state)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        # The first command is computed at initialization, so the plant's first step
+        # (which reads the pre-update value) already holds the arm.
+        self.DeclareInitializationDiscreteUpdateEvent(self._update)
+
+    @property
+    def gains(self) -> ImpedanceGains:
+        return self._gains
+
+    @property
+    def period(self) -> float:
+        return self._period
+
+    def _update(self, context, discrete_state):
+        x = self._state_in.Eval(context)
+        X_d = self._pose_in.Eval(context)
+        w_h = self._wrench_in.Eval(context)
+        q, v = x[: self._nq], x[self._nq:]
+        if self._horizon > 0:
+            qdd = self.compute(q, v, X_d.GetAsMatrix4(), w_h, return_acceleration=True)
+            h = self._horizon
+            q, v = q + h * v + 0.5 * h * h * qdd, v + h * qdd
+        u, w_r, sat = self.compute(q, v, X_d.GetAsMatrix4(), w_h)
+        discrete_state.set_value(self._u_state, u)
+        discrete_state.set_value(self._w_state, w_r)
+        discrete_state.set_value(self._sat_state, sat.astype(float))
+
+    def kinematics(self, q, v):
+        """Handle pose X (4×4), J (6×7 ``[v; ω]``), J̇q̇ (6) and M, Cq̇, τ_g (MTM block) at (q, v)."""
+        plant, ctx = self._plant, self._scratch
+        plant.SetPositions(ctx, self._instance, q)
+        plant.SetVelocities(ctx, self._instance, v)
+        idx = self._v_idx
+        M = plant.CalcMassMatrix(ctx)[np.ix_(idx, idx)]
+        Cv = plant.CalcBiasTerm(ctx)[idx]
+        tau_g = plant.CalcGravityGeneralizedForces(ctx)[idx]
+        J = paper_jacobian_from_drake(plant.CalcJacobianSpatialVelocity(
+            ctx, JacobianWrtVariable.kV, self._frame, np.zeros(3), self._world, self._world))[:, idx]
+        Jdv = paper_from_drake(plant.CalcBiasSpatialAcceleration(
+            ctx, JacobianWrtVariable.kV, self._frame, np.zeros(3), self._world, self._world).get_coeffs())
+        X = self._frame.CalcPoseInWorld(ctx).GetAsMatrix4()
+        return X, J, Jdv, M, Cv, tau_g
+
+    def compute(self, q, v, X_d, w_h, return_acceleration: bool = False, clip: bool = True):
+        """The control law at one sample (no delay compensation).
+
+        Args:
+          q, v: MTM joint positions / velocities (7,).
+          X_d: desired handle pose, (4, 4) world.
+          w_h: wrench of the hand on the handle, (6,) world ``[f; τ]``.
+          return_acceleration: return only the commanded joint acceleration q̈ (7,).
+          clip: clip the torques to the effort limits.
+        Returns:
+          (actuation u (7,), rendered wrench (6,), saturated mask (7,)), actuation order.
+        """
+        g = self._gains
+        q, v, w_h = np.asarray(q, float), np.asarray(v, float), np.asarray(w_h, float)
+        X, J, Jdv, M, Cv, tau_g = self.kinematics(q, v)
+        r = rotation_log(X[:3, :3] @ X_d[:3, :3].T)  # chart coordinate of the handle orientation
+        x_err = np.concatenate([X_d[:3, 3] - X[:3, 3], -r])
+        V = J @ v
+        G = so3_left_jacobian_inverse(r)
+        r_dot = G @ V[3:]
+        xdot = np.concatenate([V[:3], r_dot])
+        J_A = J.copy()
+        J_A[3:] = G @ J[3:]
+        Jdv_A = Jdv.copy()
+        Jdv_A[3:] = G @ Jdv[3:] + so3_left_jacobian_inverse_rate(r, r_dot) @ V[3:]
+        w_A = np.concatenate([w_h[:3], so3_left_jacobian(r).T @ w_h[3:]])
+        impedance = g.K_p * x_err - g.K_d * xdot  # K_p x̃ + K_d x̃̇ (ẋ_d = 0)
+        a_task = (impedance + w_A) / g.M_d - Jdv_A
+        Minv_JT = np.linalg.solve(M, J_A.T)
+        Lambda_inv = J_A @ Minv_JT
+        # Tiny Tikhonov term: exact away from singularities, finite at one.
+        scale = np.trace(Lambda_inv) / 6.0
+        J_sharp = Minv_JT @ np.linalg.inv(Lambda_inv + 1e-12 * scale * np.eye(6))
+        N = np.eye(self._nv) - J_sharp @ J_A
+        a_null = g.null_space_stiffness * (self._q_posture - q) - g.null_space_damping * v
+        qdd = J_sharp @ a_task + N @ a_null
+        if return_acceleration:
+            return qdd
+        u_v = M @ qdd + Cv + self._B * v - tau_g - J.T @ w_h
+        u_v_clipped = np.clip(u_v, -self._effort, self._effort) if clip else u_v
+        saturated = u_v_clipped != u_v
+        w_rendered = np.concatenate([impedance[:3], G.T @ impedance[3:]])
+        return self._S @ u_v_clipped, w_rendered, self._S @ saturated
+
+
+def joint_damping(plant: MultibodyPlant, instance: ModelInstanceIndex) -> np.ndarray:
+    """The joints' viscous damping B of eq. (19) (``default_damping``), in the instance's velocity order."""
+    B = np.zeros(plant.num_velocities())
+    for j in plant.GetJointIndices(instance):
+        joint = plant.get_joint(j)
+        if joint.num_velocities() > 0:
+            B[joint.velocity_start(): joint.velocity_start() + joint.num_velocities()] = joint.default_damping_vector()
+    return plant.GetVelocitiesFromArray(instance, B)
+
+
+def actuator_effort_limits(plant: MultibodyPlant, instance: ModelInstanceIndex) -> np.ndarray:
+    """Effort limits [N·m] of the instance's actuators, in its actuation-input order."""
+    return np.array([plant.get_joint_actuator(a).effort_limit() for a in plant.GetJointActuatorIndices(instance)])
+
+
+__all__ = ["ImpedanceGains", "MtmImpedanceController", "joint_damping", "actuator_effort_limits"]

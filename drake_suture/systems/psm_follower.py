@@ -1,0 +1,133 @@
+"""PSM following at the 1 ms teleoperation rate: MTM → forward map → closed-form PSM IK.
+
+Every ``period`` (1 ms, Table I) the follower reads the MTM state, computes the
+handle pose and twist (NumPy kinematics of :mod:`drake_suture.systems.mapping`),
+maps them to the gripper frame F_e with :func:`~drake_suture.systems.mapping.forward_map`,
+converts to the dVRK tool-tip pose in the RCM frame (``X_0T = X_W0⁻¹ X_WE X_TE⁻¹``,
+as :meth:`drake_suture.scene.Scene.tool_tip_pose_in_rcm`), and solves the PSM's
+closed-form IK on the branch nearest its previous (unsaturated) solution, kept in
+discrete state, with the roll joint unwrapped next to it (never wrapped into
+[−π, π], so the ±180° roll limit is met where it really is). The velocity
+feedforward is ``q̇_d = J_s(q_d)⁻¹ V_T`` (damped least squares) from the mapped
+handle twist, clipped to the dVRK velocity limits.
+
+Joint limits (Table II) are enforced by saturation: a joint whose solution leaves
+its range is commanded at the limit with zero velocity, and its ``saturated``
+flag is 1. A pose with no IK solution (tool tip at the RCM, jaw axis through the
+RCM) holds the previous command and sets ``ik_unreachable``.
+
+The output ``psm_desired_state`` (12: q_d, v_d) feeds
+``plant.get_desired_state_input_port(psm)`` (Drake's implicit joint PD on the
+SAP-family discrete plant).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import LeafSystem
+
+from drake_suture import psm
+from drake_suture._checks import finite_array
+from drake_suture.spatial import inverse_pose
+from drake_suture.station import X_W_MTM
+from drake_suture.systems.mapping import (
+    MappingParameters, default_mapping, forward_map, forward_map_twist, mtm_handle_pose_and_jacobian,
+)
+
+
+class PsmFollower(LeafSystem):
+    """Teleoperation of the PSM by the MTM (see the module docstring).
+
+    Args:
+      scene: the :class:`~drake_suture.scene.Scene` (its ``X_W_RCM`` and ``X_TE`` are read once).
+      mapping: :class:`MappingParameters` (default :func:`default_mapping`).
+      q_initial: PSM configuration the first IK continues from (default zeros).
+      period: update period [s] (default 0.001).
+      X_W_Mtm: pose of the MTM base (DH frame 0) in the world.
+      damping: damped-least-squares damping of the velocity feedforward.
+
+    Ports:
+      input ``mtm_state`` (14);
+      outputs ``psm_desired_state`` (12: q_d, v_d), ``saturated`` (6, 1.0 where the
+      joint is held at a limit), ``ik_unreachable`` (1).
+    """
+
+    def __init__(self, scene, mapping: MappingParameters | None = None, q_initial=None, period: float = 0.001,
+                 X_W_Mtm: RigidTransform = X_W_MTM, damping: float = 1e-4):
+        super().__init__()
+        self.set_name("psm_follower")
+        if not (hasattr(scene, "X_W_RCM") and hasattr(scene, "X_TE")):
+            raise ValueError(f"scene must be a drake_suture.scene.Scene; got {type(scene).__name__}")
+        self._mapping = mapping if mapping is not None else default_mapping()
+        if not isinstance(self._mapping, MappingParameters):
+            raise ValueError(f"mapping must be a MappingParameters; got {type(mapping).__name__}")
+        period = float(finite_array(period, "period"))
+        if not period > 0:
+            raise ValueError(f"period must be > 0 s; got {period}")
+        if not isinstance(X_W_Mtm, RigidTransform):
+            raise ValueError(f"X_W_Mtm must be a pydrake RigidTransform; got {type(X_W_Mtm).__name__}")
+        q0 = np.zeros(psm.NUM_JOINTS) if q_initial is None else finite_array(q_initial, "q_initial")
+        if q0.shape != (psm.NUM_JOINTS,):
+            raise ValueError(f"q_initial must have shape (6,); got {q0.shape}")
+        self._damping = float(finite_array(damping, "damping"))
+        if self._damping < 0:
+            raise ValueError(f"damping must be >= 0; got {self._damping}")
+        self._X_0W = inverse_pose(scene.X_W_RCM.GetAsMatrix4())
+        self._X_ET = inverse_pose(np.asarray(scene.X_TE, dtype=float))
+        self._X_W_Mtm = X_W_Mtm.GetAsMatrix4()
+        self._q_initial = q0
+
+        self._mtm_in = self.DeclareVectorInputPort("mtm_state", 14)
+        self._q_ik = self.DeclareDiscreteState(q0)  # last unsaturated IK solution (branch memory)
+        self._desired = self.DeclareDiscreteState(np.concatenate([np.clip(q0, psm.LOWER_LIMITS, psm.UPPER_LIMITS),
+                                                                  np.zeros(6)]))
+        self._sat = self.DeclareDiscreteState(6)
+        self._unreachable = self.DeclareDiscreteState(1)
+        self.DeclareStateOutputPort("psm_desired_state", self._desired)
+        self.DeclareStateOutputPort("saturated", self._sat)
+        self.DeclareStateOutputPort("ik_unreachable", self._unreachable)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        self.DeclareInitializationDiscreteUpdateEvent(self._update)
+
+    @property
+    def mapping(self) -> MappingParameters:
+        return self._mapping
+
+    def tool_tip_target(self, q_m, v_m) -> tuple[np.ndarray, np.ndarray]:
+        """Tool-tip pose X_0T (4×4) and twist ``[v; ω]`` (RCM frame) commanded by the MTM state."""
+        X_WM, J_WM = mtm_handle_pose_and_jacobian(q_m, self._X_W_Mtm)
+        V_WM = J_WM @ v_m
+        X_WE = forward_map(X_WM, self._mapping)
+        V_WE = forward_map_twist(V_WM, self._mapping)
+        X_WT = X_WE @ self._X_ET
+        w = V_WE[3:]
+        v_T = V_WE[:3] + np.cross(w, X_WT[:3, 3] - X_WE[:3, 3])
+        R_0W = self._X_0W[:3, :3]
+        return self._X_0W @ X_WT, np.concatenate([R_0W @ v_T, R_0W @ w])
+
+    def _update(self, context, discrete_state):
+        x = self._mtm_in.Eval(context)
+        q_prev = context.get_discrete_state(self._q_ik).get_value()
+        X_0T, V_0T = self.tool_tip_target(x[:7], x[7:])
+        sol = psm.inverse_kinematics_with_status(X_0T, q_near=q_prev)
+        if not sol.reachable[0]:
+            discrete_state.set_value(self._unreachable, [1.0])
+            desired = context.get_discrete_state(self._desired).get_value().copy()
+            desired[6:] = 0.0
+            discrete_state.set_value(self._desired, desired)
+            return
+        q = sol.q[0]
+        J = psm.jacobian(q)
+        qdot = J.T @ np.linalg.solve(J @ J.T + self._damping**2 * np.eye(6), V_0T)
+        qdot = np.clip(qdot, -psm.VELOCITY_LIMITS, psm.VELOCITY_LIMITS)
+        q_cmd = np.clip(q, psm.LOWER_LIMITS, psm.UPPER_LIMITS)
+        saturated = q_cmd != q
+        qdot[saturated] = 0.0
+        discrete_state.set_value(self._q_ik, q)
+        discrete_state.set_value(self._desired, np.concatenate([q_cmd, qdot]))
+        discrete_state.set_value(self._sat, saturated.astype(float))
+        discrete_state.set_value(self._unreachable, [0.0])
+
+
+__all__ = ["PsmFollower"]

@@ -1,0 +1,99 @@
+"""Eq. (22) on the simulated MTM: the step-response tool and its closed-form reference."""
+
+import json
+
+import numpy as np
+import pytest
+
+from drake_suture.cli import main
+from drake_suture.haptics import analytic_step_response, run_step_response, second_order_step
+from drake_suture.systems.mtm_impedance import ImpedanceGains
+
+
+def _rk4_step_response(t_end, m, d, k, h=1e-4):
+    """Independent truth: RK4 integration of m ÿ + d ẏ + k y = k from rest."""
+    def f(x):
+        return np.array([x[1], (k - d * x[1] - k * x[0]) / m])
+
+    x, out = np.zeros(2), [0.0]
+    for _ in range(int(round(t_end / h))):
+        k1 = f(x)
+        k2 = f(x + 0.5 * h * k1)
+        k3 = f(x + 0.5 * h * k2)
+        k4 = f(x + h * k3)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        out.append(x[0])
+    return np.array(out)
+
+
+@pytest.mark.parametrize("m, d, k", [(1.5, 20.0, 100.0), (1.0, 20.0, 100.0), (1.5, 40.0, 100.0), (2.0, 1.0, 50.0)])
+def test_closed_form_matches_an_ode_integration(m, d, k):
+    t = np.linspace(0.0, 1.0, 10001)
+    np.testing.assert_allclose(second_order_step(t, m, d, k), _rk4_step_response(1.0, m, d, k), atol=1e-10)
+
+
+def test_analytic_response_settles_at_the_stiffness_offset():
+    w = np.array([2.0, -1.0, 0.5, 0.1, 0.0, -0.2])
+    np.testing.assert_allclose(analytic_step_response(20.0, w)[...], w / 100.0, atol=1e-12)
+
+
+def test_2N_step_follows_eq22(tmp_path):
+    summary = run_step_response([2.0, 0.0, 0.0], None, tmp_path)
+    assert summary["max_deviation_ratio"] < 0.05
+    np.testing.assert_allclose(summary["expected_offset"], [0.02, 0, 0, 0, 0, 0])
+    final, expected = np.array(summary["final_offset"]), np.array(summary["expected_offset"])
+    assert np.linalg.norm(final - expected) < 0.02 * np.linalg.norm(expected)
+    assert not summary["torque_saturated"]
+    on_disk = json.loads((tmp_path / "step_response.json").read_text())
+    assert {"max_deviation_ratio", "final_offset", "expected_offset"} <= set(on_disk)
+    assert on_disk["max_deviation_ratio"] == summary["max_deviation_ratio"]
+    assert (tmp_path / "step_response.png").stat().st_size > 20_000
+
+
+def test_force_and_torque_step_follows_eq22(tmp_path):
+    summary = run_step_response([1.0, -1.0, 1.5], [0.1, 0.05, -0.1], tmp_path, plot=False)
+    assert summary["translation_deviation_ratio"] < 0.05
+    assert summary["rotation_deviation_ratio"] < 0.05
+    final, expected = np.array(summary["final_offset"]), np.array(summary["expected_offset"])
+    assert np.all(np.abs(final - expected) <= 0.02 * np.abs(expected) + 1e-6)
+
+
+def test_rotation_floor_of_a_combined_step_is_the_plant_time_step(tmp_path):
+    """2 N with 0.1 N·m about x: the rotation's deviation is set by the 1 ms plant, not the controller."""
+    coarse = run_step_response([0.0, 0.0, 2.0], [0.1, 0.0, 0.0], tmp_path, duration=1.0, plot=False)
+    fine = run_step_response([0.0, 0.0, 2.0], [0.1, 0.0, 0.0], tmp_path, duration=1.0, plot=False, time_step=1e-4)
+    assert fine["rotation_deviation_ratio"] < 0.015
+    assert fine["rotation_deviation_ratio"] < coarse["rotation_deviation_ratio"] / 5
+    assert fine["translation_deviation_ratio"] < 0.005
+
+
+def test_step_on_the_observer_estimate_stays_within_10_percent(tmp_path):
+    """Stated looser bound with the estimate (K_o = 200 /s): the hand's push acts on the arm's real
+    inertia (0.4-1.1 kg) until the estimate catches up (about 5 ms), so the handle starts faster."""
+    summary = run_step_response([2.0, 0.0, 0.0], None, tmp_path, use_observer=True, plot=False)
+    assert summary["wrench_source"] == "observer"
+    assert summary["max_deviation_ratio"] < 0.10
+    final, expected = np.array(summary["final_offset"]), np.array(summary["expected_offset"])
+    assert np.linalg.norm(final - expected) < 0.02 * np.linalg.norm(expected)
+
+
+def test_gains_other_than_table_I_are_rendered_too(tmp_path):
+    gains = ImpedanceGains(M_d=1.0, K_p=200.0, K_d=40.0)
+    summary = run_step_response([0.0, 0.0, -3.0], None, tmp_path, gains=gains, duration=1.5, plot=False)
+    assert summary["max_deviation_ratio"] < 0.05
+    np.testing.assert_allclose(summary["expected_offset"][2], -3.0 / 200.0)
+
+
+def test_cli_step_response_and_bad_input(tmp_path, capsys):
+    out = tmp_path / "cli"
+    assert main(["step-response", "--force", "0", "2", "0", "--torque", "0", "0", "0.3",
+                 "--out", str(out), "--duration", "1.2"]) == 0
+    summary = json.loads((out / "step_response.json").read_text())
+    assert summary["max_deviation_ratio"] < 0.05
+    assert (out / "step_response.png").exists()
+    assert main(["step-response", "--force", "1", "0", "0", "--out", str(out), "--duration", "0.5"]) == 2
+    assert "duration must be >= 1 s" in capsys.readouterr().err
+    assert main(["step-response", "--force", "1", "nan", "0", "--out", str(out)]) == 2
+    assert "force must contain only finite numbers" in capsys.readouterr().err
+    assert main(["step-response", "--force", "0", "0", "0", "--out", str(out)]) == 2
+    assert "nonzero wrench" in capsys.readouterr().err
