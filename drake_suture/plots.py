@@ -30,8 +30,8 @@ def write_figures(summary: dict, logs: dict, scenario, out_dir: Path) -> list[Pa
     t, x = logs["psm_state"]
     q, v = x[:, :6], x[:, 6:]
     _, sat = logs["stitch_saturated"]
-    _, active = logs["stitch_active"]
-    stitching = active[:, 0] > 0.5
+    _, stitching_log = logs["stitching"]
+    stitching = stitching_log[:, 0] > 0.5
     name = f"exp{summary['experiment']}"
 
     # joint values with limits and saturated spans (Figs. 6a / 8a)

@@ -32,7 +32,7 @@ _STATUS_NAMES = {v: k for k, v in STATUS_CODES.items()}
 
 #: Logged signals and their sampling periods (the rate of the system producing them).
 _FAST = ["psm_state", "psm_command", "needle_tip_position", "needle_tip_desired", "gripper_position",
-         "stitch_saturated", "teleop_saturated", "stitch_active", "stitch_progress", "tov_manipulability",
+         "stitch_saturated", "teleop_saturated", "stitch_active", "stitching", "stitch_progress", "tov_manipulability",
          "applied_wrench"]
 _SLOW = ["grasp", "cost", "optimizer_iterations", "optimizer_status", "grasp_valid", "rendered_wrench",
          "human_wrench_estimate", "mtm_state", "estimate_age", "guiding"]
@@ -172,7 +172,8 @@ def summarize(scenario, logs, events, grasp_z, t_grasp, outcome, wall) -> dict:
     t, x_psm = logs["psm_state"]
     q, v = x_psm[:, :6], x_psm[:, 6:]
     _, active = logs["stitch_active"]
-    stitching = active[:, 0] > 0.5
+    _, stitching_log = logs["stitching"]
+    stitching = stitching_log[:, 0] > 0.5  # the stitch proper (after the post-grasp alignment)
     _, sat = logs["stitch_saturated"]
     _, tip = logs["needle_tip_position"]
     _, tip_d = logs["needle_tip_desired"]
@@ -180,7 +181,8 @@ def summarize(scenario, logs, events, grasp_z, t_grasp, outcome, wall) -> dict:
     span = psm.UPPER_LIMITS - psm.LOWER_LIMITS
     tip_err = np.linalg.norm(tip - tip_d, axis=1)
     in_stitch = stitching.copy()
-    saturated_any = sat[in_stitch].any(axis=0) if in_stitch.any() else np.zeros(6, bool)
+    commanding = active[:, 0] > 0.5
+    saturated_any = (sat[commanding] > 0.5).any(axis=0) if commanding.any() else np.zeros(6, bool)
     peak_speed = np.abs(v[in_stitch]).max(axis=0) if in_stitch.any() else np.zeros(6)
     margin = (np.minimum(psm.UPPER_LIMITS - q[in_stitch], q[in_stitch] - psm.LOWER_LIMITS) / span).min(axis=0) \
         if in_stitch.any() else np.full(6, np.nan)

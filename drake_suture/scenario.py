@@ -40,7 +40,7 @@ from drake_suture.systems.guidance_gate import GuidanceGate
 from drake_suture.systems.human import HumanOperator
 from drake_suture.systems.mapping import (MTM_HOME, MappingParameters, MasterSlaveMapping, default_mapping,
                                          inverse_map, mtm_handle_pose)
-from drake_suture.systems.mtm_impedance import MtmImpedanceController
+from drake_suture.systems.mtm_impedance import ImpedanceGains, MtmImpedanceController
 from drake_suture.systems.observer import ForceObserver
 from drake_suture.systems.probe import PlantProbe
 from drake_suture.systems.psm_follower import PsmFollower
@@ -62,8 +62,8 @@ class OperatorConfig:
     """
 
     intended_grasp: typing.List[float] = dataclasses.field(default_factory=lambda: [0.15, 0.0])
-    stiffness: typing.List[float] = dataclasses.field(default_factory=lambda: [300.0, 10.0])
-    damping: typing.List[float] = dataclasses.field(default_factory=lambda: [30.0, 5.0])
+    stiffness: typing.List[float] = dataclasses.field(default_factory=lambda: [300.0, 1.0])
+    damping: typing.List[float] = dataclasses.field(default_factory=lambda: [10.0, 0.05])
     reach_duration: float = 1.5
     start_time: float = 0.1
     compliance: float = 1.0
@@ -96,6 +96,10 @@ class SutureScenario:
       reach_timeout [s]: the reach is abandoned (and the run says so) after this.
       settle_time [s]: simulated after the stitch ends.
       clik_gain [1/s]: CLIK error gain of the stitch execution.
+      guidance_length_scale [m]: the rotational impedance is Table I's applied at
+        this lever arm — ``K_p,rot = K_p ℓ²`` (N·m/rad), likewise ``K_d``, ``M_d`` —
+        since Table I states one number for all six axes and 100 N·m/rad would ask
+        the MTM's ~1 N·m wrist motors for tens of N·m.
       optimizer_iterations_per_tick, num_samples, lam: grasp optimizer settings.
     """
 
@@ -116,6 +120,7 @@ class SutureScenario:
     reach_timeout: float = 6.0
     settle_time: float = 0.2
     clik_gain: float = 200.0
+    guidance_length_scale: float = 0.1
     optimizer_iterations_per_tick: int = 5
     num_samples: int = DEFAULT_NUM_SAMPLES
     lam: float = DEFAULT_LAMBDA
@@ -143,7 +148,7 @@ class SutureScenario:
         if not 0.0 <= op.compliance <= 1.0:
             raise ValueError(f"operator.compliance must lie in [0, 1]; got {op.compliance}")
         for name in ("grasp_position_tolerance", "grasp_angle_tolerance", "grasp_speed_tolerance",
-                     "reach_timeout", "clik_gain"):
+                     "reach_timeout", "clik_gain", "guidance_length_scale"):
             _positive(getattr(self, name), name)
         if not self.settle_time >= 0:
             raise ValueError(f"settle_time must be >= 0 s; got {self.settle_time}")
@@ -264,7 +269,11 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None) -> Diagram:
     builder.Connect(plant.get_state_output_port(mtm_instance), gate.GetInputPort("mtm_state"))
     builder.Connect(optimizer.GetOutputPort("valid"), gate.GetInputPort("valid"))
     builder.Connect(executor.GetOutputPort("active"), gate.GetInputPort("stitch_active"))
-    controller = add("mtm_controller", MtmImpedanceController(plant, mtm_instance, period=scenario.guidance_period))
+    L2 = scenario.guidance_length_scale**2
+    gains = ImpedanceGains(M_d=[1.5] * 3 + [1.5 * L2] * 3, K_p=[100.0] * 3 + [100.0 * L2] * 3,
+                           K_d=[20.0] * 3 + [20.0 * L2] * 3)
+    controller = add("mtm_controller", MtmImpedanceController(plant, mtm_instance, gains=gains,
+                                                              period=scenario.guidance_period))
     builder.Connect(plant.get_state_output_port(mtm_instance), controller.GetInputPort("mtm_state"))
     builder.Connect(gate.GetOutputPort("handle_pose_command"), controller.GetInputPort("handle_pose_desired"))
     builder.Connect(controller.GetOutputPort("mtm_torque"), plant.get_actuation_input_port(mtm_instance))
@@ -278,9 +287,8 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None) -> Diagram:
         compliance=op.compliance, start_time=op.start_time, start_pose=X_W_handle_home,
         tremor_amplitude=op.tremor_amplitude, seed=op.seed))
     builder.Connect(plant.get_state_output_port(mtm_instance), human.GetInputPort("mtm_state"))
-    builder.Connect(controller.GetOutputPort("rendered_wrench"), human.GetInputPort("felt_wrench"))
     builder.Connect(human.GetOutputPort("applied_spatial_force"), plant.get_applied_spatial_force_input_port())
-    observer = add("force_observer", ForceObserver(plant, mtm_instance, period=scenario.guidance_period))
+    observer = add("force_observer", ForceObserver(plant, mtm_instance, period=scenario.plant_time_step))
     builder.Connect(plant.get_state_output_port(mtm_instance), observer.GetInputPort("mtm_state"))
     builder.Connect(controller.GetOutputPort("mtm_torque"), observer.GetInputPort("mtm_torque"))
     wrench_source = observer.GetOutputPort("human_wrench_estimate") if scenario.use_force_observer \
@@ -307,6 +315,7 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None) -> Diagram:
         "needle_tip_desired": executor.GetOutputPort("needle_tip_desired"),
         "stitch_saturated": executor.GetOutputPort("saturated"),
         "stitch_active": executor.GetOutputPort("active"),
+        "stitching": executor.GetOutputPort("stitching"),
         "stitch_progress": executor.GetOutputPort("stitch_progress"),
         "tov_manipulability": executor.GetOutputPort("tov_manipulability"),
         "teleop_saturated": follower.GetOutputPort("saturated"),

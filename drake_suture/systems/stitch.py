@@ -8,34 +8,44 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from drake_suture import psm
 from drake_suture.needle import grasp_transform
 from drake_suture.scene import Scene
-from drake_suture.spatial import homogeneous, inverse_pose
+from drake_suture.spatial import homogeneous, inverse_pose, pose_error, rotation_exp, rotation_log
 
 # discrete state layout
-_ACTIVE, _T0, _Z, _Q, _QD, _SAT, _TOV = 0, 1, slice(2, 4), slice(4, 10), slice(10, 16), slice(16, 22), 22
-_SIZE = 23
+_ACTIVE, _T0, _Z, _Q, _QD, _SAT, _TOV, _TA, _QA = (0, 1, slice(2, 4), slice(4, 10), slice(10, 16), slice(16, 22),
+                                                   22, 23, slice(24, 30))
+_SIZE = 30
 
 
 class StitchExecutor(LeafSystem):
     """Drives the PSM's gripper frame F_e along the stitch ``X_WN(s) X_NG(z)`` by CLIK.
 
     Idle until :meth:`start` (called by the run loop when the gripper closes, or
-    before the run for a stitch that starts grasped). Every ``period`` it takes one
-    CLIK step (:func:`drake_suture.psm.clik_step`, error gain ``gain``, joint
-    saturation at the Table II limits) toward the tool-tip pose of the stitch at
-    ``s = (t − t_start) / duration``, with the stitch's twist as feedforward.
+    before the run for a stitch that starts grasped). It first brings the needle,
+    which the closing jaws seated up to the grasp tolerance away from its planned
+    start, onto the stitch's start pose along a minimum-jerk blend of
+    ``align_time`` (skipped when the start pose is already met); then, every
+    ``period``, one CLIK step (:func:`drake_suture.psm.clik_step`, error gain
+    ``gain``, joint saturation at the Table II limits) toward the tool-tip pose of
+    the stitch at ``s = (t − t_stitch) / duration``, with the stitch's twist as
+    feedforward.
 
     Outputs:
       psm_desired_state (12): ``[q_cmd; q̇_cmd]`` for the PSM's joint PD;
       saturated (6): 1 where a joint is held at a limit this step;
-      active (1): 1 while executing (and after finishing: it holds the end);
+      active (1): 1 from :meth:`start` on (it commands the PSM; after the end it holds);
+      stitching (1): 1 from the stitch proper's start (after the alignment) on;
       stitch_progress (1): ``s``;
       needle_tip_desired (3): planned needle-tip position ``p_WT(s)``;
       tov_manipulability (1): ``(x̂ᵀ (J Jᵀ)⁻¹ x̂)^(-1/2)`` at ``q_cmd`` along the
         stitch's twist direction ``x̂`` (the TOV measure; small near a singularity).
     """
 
-    def __init__(self, scene: Scene, period: float = 0.001, gain: float = 200.0, duration: float | None = None):
+    def __init__(self, scene: Scene, period: float = 0.001, gain: float = 200.0, duration: float | None = None,
+                 align_time: float = 0.25):
         super().__init__()
+        if not (np.isfinite(align_time) and align_time >= 0):
+            raise ValueError(f"align_time must be >= 0 s; got {align_time}")
+        self._align_time = float(align_time)
         if not (np.isfinite(period) and period > 0):
             raise ValueError(f"period must be > 0 s; got {period}")
         duration = scene.stitch_duration if duration is None else duration
@@ -61,6 +71,8 @@ class StitchExecutor(LeafSystem):
                                      prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("active", 1, lambda c, o: o.SetAtIndex(0, self._x(c)[_ACTIVE]),
                                      prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("stitching", 1, self._calc_stitching,
+                                     prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
         self.DeclareVectorOutputPort("stitch_progress", 1, lambda c, o: o.SetAtIndex(0, self._progress(c)),
                                      prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
         self.DeclareVectorOutputPort("needle_tip_desired", 3,
@@ -70,12 +82,19 @@ class StitchExecutor(LeafSystem):
 
     # --- control by the run loop --------------------------------------------------------
     def start(self, context, t_start: float, z, q_now) -> None:
-        """Begins the stitch at ``t_start`` with grasp ``z`` from configuration ``q_now``."""
+        """Begins at ``t_start`` with grasp ``z`` from configuration ``q_now``."""
+        z = np.asarray(z, dtype=float)
+        q_now = np.asarray(q_now, dtype=float)
+        X_plan0 = self._tool_tip_target(0.0, z)[0]
+        offset = np.abs(pose_error(X_plan0, psm.forward_kinematics(q_now))).max()
+        align = self._align_time if offset > 1e-9 else 0.0
         x = self._x(context).copy()
         x[_ACTIVE] = 1.0
-        x[_T0] = t_start
-        x[_Z] = np.asarray(z, dtype=float)
-        x[_Q] = np.asarray(q_now, dtype=float)
+        x[_TA] = t_start
+        x[_T0] = t_start + align
+        x[_Z] = z
+        x[_Q] = q_now
+        x[_QA] = q_now
         x[_QD] = 0.0
         x[_SAT] = 0.0
         x[_TOV] = np.nan
@@ -88,6 +107,10 @@ class StitchExecutor(LeafSystem):
     # --- helpers -----------------------------------------------------------------------
     def _x(self, context) -> np.ndarray:
         return context.get_discrete_state(self._state).get_value()
+
+    def _calc_stitching(self, context, output):
+        x = self._x(context)
+        output.SetAtIndex(0, float(x[_ACTIVE] > 0 and context.get_time() >= x[_T0] - 1e-12))
 
     def _progress(self, context) -> float:
         x = self._x(context)
@@ -117,7 +140,14 @@ class StitchExecutor(LeafSystem):
         s_next = float(np.clip((t_next - x[_T0]) / self._duration, 0.0, 1.0))
         z = x[_Z]
         X_0T, V, xhat = self._tool_tip_target(s_next, z)
-        if s_next >= 1.0 or t_next < x[_T0]:
+        if t_next < x[_T0] - 1e-12:  # aligning: minimum-jerk blend from the grasp pose
+            tau = (t_next - x[_TA]) / (x[_T0] - x[_TA])
+            sigma = tau**3 * (10 - 15 * tau + 6 * tau**2)
+            X_a = psm.forward_kinematics(x[_QA])
+            R = X_a[:3, :3] @ rotation_exp(sigma * rotation_log(X_a[:3, :3].T @ X_0T[:3, :3]))
+            X_0T = homogeneous(R, X_a[:3, 3] + sigma * (X_0T[:3, 3] - X_a[:3, 3]))
+            V = np.zeros(6)
+        elif s_next >= 1.0:
             V = np.zeros(6)
         q_next, qdot, sat = psm.clik_step(x[_Q], X_0T, V, self._period, self._gain, saturate=True)
         x[_Q], x[_QD], x[_SAT] = q_next, qdot, sat.astype(float)
