@@ -151,6 +151,20 @@ def jacobian(q) -> np.ndarray:
     return J[0] if single else J
 
 
+def _jacobian_from_frames(F: np.ndarray, p=None) -> np.ndarray:
+    """Geometric Jacobian ([v; ω], RCM frame) at point ``p`` (default the tool tip) from
+    the frames of one configuration (:func:`_frames_one`)."""
+    z = F[:6, :3, 2]
+    o = F[:6, :3, 3]
+    p = F[6, :3, 3] if p is None else p
+    J = np.empty((6, 6))
+    J[:3] = cross(z, p - o).T
+    J[3:] = z.T
+    J[:3, 2] = z[2]
+    J[3:, 2] = 0.0
+    return J
+
+
 def jacobian_of_frame(q, p_TF) -> np.ndarray:
     """Geometric Jacobian (rows ``[v; ω]``, RCM frame) of a point ``F`` fixed to the tool.
 
@@ -158,6 +172,10 @@ def jacobian_of_frame(q, p_TF) -> np.ndarray:
       q: (6,) or (N, 6) joint positions.
       p_TF: position of the frame origin in the tool-tip frame, shape (3,).
     """
+    q_arr = np.asarray(q, dtype=float)
+    if q_arr.shape == (NUM_JOINTS,) and np.all(np.isfinite(q_arr)):
+        F = _frames_one(q_arr)
+        return _jacobian_from_frames(F, F[6, :3, 3] + F[6, :3, :3] @ np.asarray(p_TF, dtype=float))
     X = forward_kinematics(q)
     J = jacobian(q)
     r = np.einsum("...ij,j->...i", X[..., :3, :3], np.asarray(p_TF, dtype=float))
@@ -321,12 +339,66 @@ def _verify(q: np.ndarray, X: np.ndarray, reachable: np.ndarray, reason: np.ndar
 
 def _pose_batch(X) -> tuple[np.ndarray, bool]:
     Xb, single = batch_of(X, "X", (4, 4))
+    if len(Xb) == 1:
+        R = Xb[0, :3, :3]
+        if (np.max(np.abs(R @ R.T - np.eye(3))) > 1e-6 or np.linalg.det(R) < 0
+                or np.max(np.abs(Xb[0, 3] - (0.0, 0.0, 0.0, 1.0))) > 1e-12):
+            raise ValueError("X must be rigid transforms (orthonormal rotation, det +1, last row [0 0 0 1])")
+        return Xb, single
     R = Xb[:, :3, :3]
     ortho = np.max(np.abs(R @ np.swapaxes(R, -1, -2) - np.eye(3)), axis=(-1, -2))
     det = np.linalg.det(R)
     if np.any(ortho > 1e-6) or np.any(det < 0) or np.any(np.abs(Xb[:, 3] - [0, 0, 0, 1]) > 1e-12):
         raise ValueError("X must be rigid transforms (orthonormal rotation, det +1, last row [0 0 0 1])")
     return Xb, single
+
+
+def _ik_branch_one(p: np.ndarray, R_06: np.ndarray, x5: np.ndarray) -> np.ndarray:
+    """:func:`_ik_branch` for one pose with scalar arithmetic (a fast path; same formulas)."""
+    p_w = p - DH_A[5] * x5
+    length = math.sqrt(p_w @ p_w)
+    u = p_w / length
+    q1 = math.atan2(u[0], -u[2])
+    q2 = math.atan2(-u[1], math.hypot(u[0], u[2]))
+    c1, s1, c2, s2 = math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2)
+    R_30 = np.array([[-s1 * s2, -c2, c1 * s2], [-c1, 0.0, -s1], [u[0], u[1], u[2]]])
+    R_36 = R_30 @ R_06
+    x5_3 = R_30 @ x5
+    theta5 = math.atan2(-x5_3[2], -R_36[2, 2])
+    c5, s5 = math.cos(theta5), math.sin(theta5)
+    q4 = math.atan2(-s5 * R_36[1, 2] + c5 * x5_3[1], -s5 * R_36[0, 2] + c5 * x5_3[0])
+    c4, s4 = math.cos(q4), math.sin(q4)
+    col = R_36[:, 0]
+    cos6 = c4 * c5 * col[0] + s4 * c5 * col[1] - s5 * col[2]
+    sin6 = s4 * col[0] - c4 * col[1]
+    wrap = lambda a: (a + math.pi) % (2.0 * math.pi) - math.pi  # noqa: E731
+    return np.array([q1, q2, length - INSERTION_TO_WRIST, q4, wrap(theta5 - DH_OFFSET[4]),
+                     wrap(math.atan2(sin6, cos6) - DH_OFFSET[5])])
+
+
+def _ik_one(X: np.ndarray, q_ref: np.ndarray) -> tuple[np.ndarray, bool, str]:
+    """Closed-form IK of one pose (fast path of :func:`inverse_kinematics_with_status`)."""
+    p = X[:3, 3]
+    R_06 = X[:3, :3] @ _R_T6
+    z6 = R_06[:, 2]
+    w = p - (p @ z6) * z6
+    w_norm = math.sqrt(w @ w)
+    if p @ p < MIN_TIP_DISTANCE_FROM_RCM**2:
+        return np.zeros(NUM_JOINTS), False, f"tool tip within {MIN_TIP_DISTANCE_FROM_RCM * 1e3:g} mm of the RCM"
+    if w_norm < WRIST_DEGENERACY_TOLERANCE:
+        return np.zeros(NUM_JOINTS), False, "jaw (yaw) axis passes through the RCM: wrist position undetermined"
+    unit = w / w_norm
+    best, best_d = None, np.inf
+    for sign in (1.0, -1.0):
+        q = _ik_branch_one(p, R_06, sign * unit)
+        q[3] += 2.0 * math.pi * round((q_ref[3] - q[3]) / (2.0 * math.pi))
+        d = float(np.sum((q - q_ref) ** 2))
+        if d < best_d:
+            best, best_d = q, d
+    X_fk = _frames_one(best)[6]
+    if np.max(np.abs(X_fk[:3] - X[:3])) > 1e-8:
+        return best, False, "no exact solution (closed form did not reproduce the pose)"
+    return best, True, ""
 
 
 def inverse_kinematics_with_status(X, q_near=None) -> IkSolution:
@@ -342,6 +414,10 @@ def inverse_kinematics_with_status(X, q_near=None) -> IkSolution:
     """
     Xb, _ = _pose_batch(X)
     n = len(Xb)
+    if n == 1 and (q_near is None or np.shape(q_near) in ((6,), (1, 6))):
+        q_ref = np.zeros(NUM_JOINTS) if q_near is None else _joint_batch(q_near)[0][0]
+        q, ok, why = _ik_one(Xb[0], q_ref)
+        return IkSolution(q=q[np.newaxis], reachable=np.array([ok]), reason=np.array([why], dtype=object))
     if q_near is None:
         q_ref = np.zeros((n, NUM_JOINTS))
     else:
@@ -475,8 +551,9 @@ def clik_step(q, X_desired, V_desired, dt: float, gain: float = 100.0, saturate:
     q = finite_array(q, "q")
     if q.shape != (NUM_JOINTS,):
         raise ValueError(f"q must have shape (6,); got {q.shape}")
-    J = jacobian(q)  # (one forward-kinematics pass each; both are fast for one configuration)
-    e = pose_error(np.asarray(X_desired), forward_kinematics(q))
+    F = _frames_one(q)
+    J = _jacobian_from_frames(F)
+    e = pose_error(np.asarray(X_desired), F[6])
     task = np.asarray(V_desired, dtype=float) + gain * e
     qdot = J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(6), task)
     q_next = q + dt * qdot

@@ -253,6 +253,7 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None) -> Diagram:
     builder.Connect(follower.GetOutputPort("psm_desired_state"), switch.GetInputPort("teleop_command"))
     builder.Connect(executor.GetOutputPort("psm_desired_state"), switch.GetInputPort("stitch_command"))
     builder.Connect(executor.GetOutputPort("active"), switch.GetInputPort("stitch_active"))
+    builder.Connect(executor.GetOutputPort("active"), follower.GetInputPort("hold"))
     builder.Connect(switch.get_output_port(), plant.get_desired_state_input_port(psm_instance))
 
     # Guidance: tracker → optimizer → mapping → gate → impedance controller.
@@ -288,12 +289,15 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None) -> Diagram:
         tremor_amplitude=op.tremor_amplitude, seed=op.seed))
     builder.Connect(plant.get_state_output_port(mtm_instance), human.GetInputPort("mtm_state"))
     builder.Connect(human.GetOutputPort("applied_spatial_force"), plant.get_applied_spatial_force_input_port())
-    observer = add("force_observer", ForceObserver(plant, mtm_instance, period=scenario.plant_time_step))
-    builder.Connect(plant.get_state_output_port(mtm_instance), observer.GetInputPort("mtm_state"))
-    builder.Connect(controller.GetOutputPort("mtm_torque"), observer.GetInputPort("mtm_torque"))
-    wrench_source = observer.GetOutputPort("human_wrench_estimate") if scenario.use_force_observer \
-        else human.GetOutputPort("applied_wrench")
-    builder.Connect(wrench_source, controller.GetInputPort("human_wrench"))
+    if scenario.use_force_observer:
+        observer = add("force_observer", ForceObserver(plant, mtm_instance, period=scenario.plant_time_step))
+        builder.Connect(plant.get_state_output_port(mtm_instance), observer.GetInputPort("mtm_state"))
+        builder.Connect(controller.GetOutputPort("mtm_torque"), observer.GetInputPort("mtm_torque"))
+        builder.Connect(observer.GetOutputPort("human_wrench_estimate"), controller.GetInputPort("human_wrench"))
+        wrench_estimate = observer.GetOutputPort("human_wrench_estimate")
+    else:
+        builder.Connect(human.GetOutputPort("applied_wrench"), controller.GetInputPort("human_wrench"))
+        wrench_estimate = human.GetOutputPort("applied_wrench")
 
     probe = add("probe", PlantProbe(plant, needle.body, scene.radius, plant.GetFrameByName("gripper", psm_instance)))
     builder.Connect(plant.get_body_poses_output_port(), probe.GetInputPort("body_poses"))
@@ -309,7 +313,7 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None) -> Diagram:
         "grasp_valid": optimizer.GetOutputPort("valid"),
         "rendered_wrench": controller.GetOutputPort("rendered_wrench"),
         "applied_wrench": human.GetOutputPort("applied_wrench"),
-        "human_wrench_estimate": observer.GetOutputPort("human_wrench_estimate"),
+        "human_wrench_estimate": wrench_estimate,
         "needle_tip_position": probe.GetOutputPort("needle_tip_position"),
         "gripper_position": probe.GetOutputPort("gripper_position"),
         "needle_tip_desired": executor.GetOutputPort("needle_tip_desired"),

@@ -48,7 +48,7 @@ class PsmFollower(LeafSystem):
       damping: damped-least-squares damping of the velocity feedforward.
 
     Ports:
-      input ``mtm_state`` (14);
+      inputs ``mtm_state`` (14), ``hold`` (1, optional: > 0.5 keeps the last command);
       outputs ``psm_desired_state`` (12: q_d, v_d), ``saturated`` (6, 1.0 where the
       joint is held at a limit), ``ik_unreachable`` (1).
     """
@@ -79,6 +79,9 @@ class PsmFollower(LeafSystem):
         self._q_initial = q0
 
         self._mtm_in = self.DeclareVectorInputPort("mtm_state", 14)
+        # Optional: while ``hold`` reads > 0.5 (e.g. the stitch executor drives the PSM)
+        # the follower keeps its last command and skips the IK.
+        self._hold_in = self.DeclareVectorInputPort("hold", 1)
         self._q_ik = self.DeclareDiscreteState(q0)  # last unsaturated IK solution (branch memory)
         self._desired = self.DeclareDiscreteState(np.concatenate([np.clip(q0, psm.LOWER_LIMITS, psm.UPPER_LIMITS),
                                                                   np.zeros(6)]))
@@ -107,6 +110,8 @@ class PsmFollower(LeafSystem):
         return self._X_0W @ X_WT, np.concatenate([R_0W @ v_T, R_0W @ w])
 
     def _update(self, context, discrete_state):
+        if self._hold_in.HasValue(context) and self._hold_in.Eval(context)[0] > 0.5:
+            return
         x = self._mtm_in.Eval(context)
         q_prev = context.get_discrete_state(self._q_ik).get_value()
         X_0T, V_0T = self.tool_tip_target(x[:7], x[7:])

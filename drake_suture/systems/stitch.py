@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
@@ -61,6 +63,9 @@ class StitchExecutor(LeafSystem):
         self._X_0W = inverse_pose(scene.X_W_RCM.GetAsMatrix4())
         self._X_ET = inverse_pose(scene.X_TE)
         self._p_TE = scene.X_TE[:3, 3].copy()
+        self._R_0N0 = self._X_0W[:3, :3] @ self._stitch.R_WN0
+        self._p_0C = self._X_0W[:3, :3] @ self._stitch.c + self._X_0W[:3, 3]
+        self._memo_key, self._memo = None, None  # memo of X_NG(z) (derived data, not state)
         self._state = self.DeclareDiscreteState(BasicVector(np.zeros(_SIZE)))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         deps = {self.xd_ticket()}
@@ -118,19 +123,33 @@ class StitchExecutor(LeafSystem):
             return 0.0
         return float(np.clip((context.get_time() - x[_T0]) / self._duration, 0.0, 1.0))
 
+    def _grasp_offsets(self, z: np.ndarray):
+        """``X_NG(z)`` and ``X_NT = X_NG X_ET`` (memoized: z is fixed during a stitch)."""
+        key = (float(z[0]), float(z[1]))
+        if self._memo_key != key:
+            X_NG = grasp_transform(z, self._stitch.radius)
+            self._memo = (X_NG, X_NG @ self._X_ET)
+            self._memo_key = key
+        return self._memo
+
     def _tool_tip_target(self, s: float, z: np.ndarray):
         """Tool-tip pose (RCM frame), its twist [v; ω] (RCM frame, per second) and the
         unit twist direction x̂ of F_e (RCM frame) at stitch parameter s."""
-        X_NG = grasp_transform(z, self._stitch.radius)
-        X_0N = self._X_0W @ self._stitch.needle_pose(s)
-        X_0E = X_0N @ X_NG
-        X_0T = X_0E @ self._X_ET
+        X_NG, X_NT = self._grasp_offsets(z)
+        angle = self._stitch.sweep * s
+        c, sn = math.cos(angle), math.sin(angle)
+        R_0N = self._R_0N0 @ np.array([[1.0, 0.0, 0.0], [0.0, c, -sn], [0.0, sn, c]])
+        p_0C = self._p_0C
+        p_0E = p_0C + R_0N @ X_NG[:3, 3]
+        X_0T = np.eye(4)
+        X_0T[:3, :3] = R_0N @ X_NT[:3, :3]
+        X_0T[:3, 3] = p_0C + R_0N @ X_NT[:3, 3]
         # the needle turns about x_N through its centre: ω = sweep·x_N, v_E = ω × (p_E − c)
-        omega = (self._stitch.sweep / self._duration) * X_0N[:3, 0]
-        v_E = np.cross(omega, X_0E[:3, 3] - X_0N[:3, 3])
+        omega = (self._stitch.sweep / self._duration) * R_0N[:, 0]
+        v_E = np.cross(omega, p_0E - p_0C)
         V_E = np.r_[v_E, omega]
-        r_ET = X_0T[:3, 3] - X_0E[:3, 3]
-        return X_0T, np.r_[v_E + np.cross(omega, r_ET), omega], V_E / np.linalg.norm(V_E)
+        v_T = v_E + np.cross(omega, X_0T[:3, 3] - p_0E)
+        return X_0T, np.r_[v_T, omega], V_E / math.sqrt(V_E @ V_E)
 
     def _update(self, context, discrete_state):
         x = self._x(context).copy()
