@@ -52,11 +52,56 @@ def _register_optimize(sub) -> None:
     opt.set_defaults(func=_cmd_optimize)
 
 
+def _cmd_run(args) -> int:
+    from drake_suture.run import run_scenario
+    from drake_suture.scenario import scenario_preset
+
+    k = int(args.experiment[3:])
+    overrides = []
+    if args.override:
+        overrides.append(args.override)
+    if args.no_guidance:
+        overrides.append("guidance: false")
+    if args.seed is not None:
+        overrides.append(f"tracker: {{seed: {int(args.seed)}}}")
+    scenario = scenario_preset(k)
+    from drake_suture.scenario import load_scenario
+    from pydrake.common.yaml import yaml_dump_typed
+
+    for text in overrides:
+        scenario = load_scenario(yaml_dump_typed(scenario), text)
+    meshcat = None
+    if args.meshcat:
+        from pydrake.geometry import StartMeshcat
+
+        meshcat = StartMeshcat()
+        print(f"meshcat: {meshcat.web_url()}")
+    out = Path(args.out)
+    result = run_scenario(scenario, out, meshcat=meshcat)
+    s = result.summary
+    print(json.dumps({key: s[key] for key in (
+        "experiment", "outcome", "grasp_z", "saturated_joints", "max_tip_error_m", "peak_guidance_force_n",
+        "min_tov_manipulability", "sim_time_s", "wall_time_s", "real_time_factor")}, indent=2))
+    print(f"wrote {out / 'summary.json'} and the figures in {out}/")
+    return 0 if s["outcome"] == "completed" else 1
+
+
+def _register_run(sub) -> None:
+    run = sub.add_parser("run", help="simulate one of the paper's experiments end to end; write plots and summary.json")
+    run.add_argument("experiment", choices=("exp1", "exp2", "exp3"))
+    run.add_argument("--out", default="out", help="output folder (default: out)")
+    run.add_argument("--meshcat", action="store_true", help="live Meshcat view; saves meshcat.html (a replay)")
+    run.add_argument("--no-guidance", action="store_true", help="the reach without force cues (comparison run)")
+    run.add_argument("--seed", type=int, help="tracker noise seed")
+    run.add_argument("--override", help="YAML overrides of the scenario, e.g. 'operator: {compliance: 0.5}'")
+    run.set_defaults(func=_cmd_run)
+
+
 def _registrars():
     """Each subcommand's ``register(subparsers)``; a module adds its own here."""
     from drake_suture.haptics import register as register_step_response
 
-    return [_register_demo, _register_optimize, register_step_response]
+    return [_register_demo, _register_optimize, _register_run, register_step_response]
 
 
 def build_parser() -> argparse.ArgumentParser:

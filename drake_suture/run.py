@@ -101,6 +101,10 @@ def run_scenario(scenario: SutureScenario, out_dir: Path | None = None, meshcat=
         plant.SetPositions(plant_context, psm_instance, np.clip(q0, psm.LOWER_LIMITS, psm.UPPER_LIMITS))
         place_free_needle(plant_context, needle, needle_rest_pose(scene))
 
+    visualizer = None
+    if meshcat is not None:
+        visualizer = suture.GetSubsystemByName("meshcat_visualizer")
+        visualizer.StartRecording()
     simulator = Simulator(diagram, context)
     simulator.Initialize()
     wall = time.perf_counter()
@@ -135,6 +139,9 @@ def run_scenario(scenario: SutureScenario, out_dir: Path | None = None, meshcat=
     except RuntimeError as err:
         raise SimulationError(f"simulation failed at t = {context.get_time():.4f} s: {err}") from err
     wall = time.perf_counter() - wall
+    if visualizer is not None:
+        visualizer.StopRecording()
+        visualizer.PublishRecording()
 
     logs = {}
     for name, logger in loggers.items():
@@ -145,6 +152,8 @@ def run_scenario(scenario: SutureScenario, out_dir: Path | None = None, meshcat=
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
         (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+        if meshcat is not None:
+            (out_dir / "meshcat.html").write_text(meshcat.StaticHtml())
         if plots:
             from drake_suture.plots import write_figures
 

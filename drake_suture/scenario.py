@@ -332,7 +332,8 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None) -> Diagram:
     if meshcat is not None:
         from pydrake.geometry import MeshcatVisualizer
 
-        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
+        visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
+        visualizer.set_name("meshcat_visualizer")
     diagram = builder.Build()
     diagram.set_name("drake_suture")
     return diagram

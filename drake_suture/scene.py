@@ -5,11 +5,18 @@ The three experiments of the paper (SPEC §6) ship as ``presets/exp{1,2,3}.yaml`
 and are returned by :func:`experiment`.
 
 The scene chosen for all three experiments (the paper does not give its own):
-the RCM sits 15 cm from the experiment-1 stitch plane along +y_W and 5 cm above
-the needle centre, its frame turned so that the un-deflected shaft (``−z_0``)
-points along −y_W, at the needle's plane, and the outer-yaw axis ``z_1`` is
-vertical. The needle's half turn about y_W is then carried mostly by the roll
-joint (joint 4); see the README for what each experiment shows in this scene.
+the RCM at ``[-0.024, 0.085, -0.104]`` m — 16.5 cm from the experiment-1 stitch
+plane (y = −0.08) along +y_W, 9.5 cm from experiment 2's, level with the needle
+centre and 5.4 cm short of it along x — with its frame at roll-pitch-yaw
+``[62.6, 47.5, 196.8]`` deg, so that the un-deflected shaft points across the
+stitch planes and the needle's half turn about y_W falls mostly on the roll
+joint (joint 4). It was found by a search over RCM poses scored on the three
+experiments (see the README): with it the experiment-1 grasp ``z = [0.15, 0]``
+drives joint 4 past +180° at the end of the stitch, the optimum of experiment 3
+keeps every joint at least 7 % of its range from a limit, and experiment 2's
+stitch (7 cm closer along y, i.e. along the shaft) passes near the outer
+pitch's singularity ``q2 → 90°`` (the shaft along the yaw axis), where the
+outer yaw's speed peaks.
 """
 
 
@@ -58,8 +65,8 @@ class Scene:
     """
 
     name: str = "custom"
-    rcm_position: list[float] = dataclasses.field(default_factory=lambda: [0.03, 0.07, -0.055])
-    rcm_rpy_deg: list[float] = dataclasses.field(default_factory=lambda: [90.0, 24.0, 180.0])
+    rcm_position: list[float] = dataclasses.field(default_factory=lambda: [-0.024, 0.085, -0.104])
+    rcm_rpy_deg: list[float] = dataclasses.field(default_factory=lambda: [62.6, 47.5, 196.8])
     stitch: StitchPoints = dataclasses.field(default_factory=StitchPoints)
     needle_radius: typing.Optional[float] = None
     grasp: typing.Optional[list[float]] = None

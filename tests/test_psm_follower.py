@@ -17,7 +17,13 @@ from drake_suture.systems.gravity import GravityCompensation
 from drake_suture.systems.mapping import MTM_HOME, forward_map, mtm_handle_pose
 from drake_suture.systems.psm_follower import PsmFollower
 
+# A fixed scene for these tests (independent of the shipped presets' RCM pose): the
+# RCM above the experiment-1 stitch, shaft across the stitch plane; the MTM's home
+# then maps onto the PSM with the roll at about +55 deg, so a 3.4 rad wrist turn
+# carries it past +180 deg.
 SCENE = experiment(1)
+SCENE.rcm_position = [0.03, 0.07, -0.055]
+SCENE.rcm_rpy_deg = [90.0, 24.0, 180.0]
 
 
 def _target_tool_tip(q_mtm):
