@@ -1,0 +1,102 @@
+"""The paper's three experiments, end to end on the full diagram (SPEC §6, issue 5)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from drake_suture import psm
+from drake_suture.run import run_scenario
+from drake_suture.scenario import MakeSutureDiagram, scenario_preset
+
+SPAN = psm.UPPER_LIMITS - psm.LOWER_LIMITS
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    out = {}
+    for k in (1, 2, 3):
+        d = tmp_path_factory.mktemp(f"exp{k}")
+        out[k] = (run_scenario(scenario_preset(k), d), d)
+    return out
+
+
+def test_experiment_1_runs_into_the_roll_limit(runs):
+    s = runs[1][0].summary
+    assert s["outcome"] == "completed"
+    assert s["grasp_z"] == [0.15, 0.0]
+    # joint 4 (the roll, which carries the needle's half turn in this scene) hits +180 deg
+    assert s["saturated_joints"] == [4]
+    assert s["max_tip_error_m"] > 0.005
+
+
+def test_experiment_2_passes_a_singularity_without_saturating(runs):
+    s2, s3 = runs[2][0].summary, runs[3][0].summary
+    assert s2["outcome"] == "completed" and s2["saturated_joints"] == []
+    assert s2["max_tip_error_m"] < 0.01  # tracked (errors of a few mm at the speed peak)
+    ratio = max(s2["peak_joint_speed_normalized"]) / max(s3["peak_joint_speed_normalized"])
+    # the paper reports ~10x; this scene gives ~3.8x (see the README: the q1 limit of
+    # +-60 deg bounds how close a stitch can pass the q2 = 90 deg singularity)
+    assert ratio > 3.0
+    # the speed peak sits at the TOV-manipulability minimum (the singularity)
+    assert abs(s2["peak_speed_time_s"] - s2["min_tov_time_s"]) < 0.03
+    assert s2["min_tov_manipulability"] < 0.7 * s3["min_tov_manipulability"]
+
+
+def test_experiment_3_guided_grasp_and_clean_stitch(runs):
+    result, out = runs[3]
+    s = result.summary
+    opt = s["optimizer"]
+    assert s["outcome"] == "completed"
+    assert np.all(np.diff(opt["H"]) <= 1e-12)  # H non-increasing
+    assert opt["status"] == "converged"
+    # the guided operator ends within 0.01 in n and 0.02 rad in alpha of z*
+    assert abs(s["grasp_z"][0] - opt["z_star"][0]) < 0.01
+    assert abs(s["grasp_z"][1] - opt["z_star"][1]) < 0.02
+    assert s["saturated_joints"] == []
+    assert min(s["min_joint_margin_fraction"]) > 0.05
+    assert s["max_tip_error_m"] < 0.001
+    # guidance strongest early in the reach, decaying as the hand nears the optimum
+    t, w = result.logs["rendered_wrench"]
+    f = np.linalg.norm(w[:, :3], axis=1)
+    reach = t < s["grasp_time_s"]
+    k_peak = int(np.argmax(f * reach))
+    assert t[k_peak] < 0.3 * s["grasp_time_s"]
+    assert f[reach][-1] < 0.2 * f[k_peak]
+    for name in ("joints.png", "tip_error.png", "joint_velocities.png", "tip_path.png",
+                 "optimizer_guidance.png", "summary.json"):
+        assert (out / name).stat().st_size > 1000, name
+    assert json.loads((out / "summary.json").read_text())["experiment"] == 3
+
+
+def test_diagram_runs_the_papers_rates():
+    diagram = MakeSutureDiagram(scenario_preset(3))
+    periods = {name: diagram.GetSubsystemByName(name).GetUniquePeriodicDiscreteUpdateAttribute().period_sec()
+               for name in ("grasp_optimizer", "mtm_controller", "psm_follower", "stitch_executor")}
+    assert periods == {"grasp_optimizer": 0.005, "mtm_controller": 0.005, "psm_follower": 0.001,
+                       "stitch_executor": 0.001}
+    assert diagram.GetSubsystemByName("plant").time_step() == 0.001
+
+
+def test_logged_rates(runs):
+    logs = runs[3][0].logs
+    t, w = logs["rendered_wrench"]
+    assert np.allclose(np.diff(t), 0.005)
+    # the PSM command changes every 1 ms during the stitch
+    t, cmd = logs["psm_command"]
+    _, st = logs["stitching"]
+    moving = st[1:, 0] > 0.5
+    changes = np.any(np.diff(cmd, axis=0) != 0, axis=1)[moving]
+    assert np.allclose(np.diff(t), 0.001) and changes.mean() > 0.99
+
+
+def test_same_seed_same_summary_other_seed_same_outcome(runs):
+    base = runs[3][0].summary
+    again = run_scenario(scenario_preset(3), None).summary
+    other = run_scenario(scenario_preset(3, "tracker: {seed: 7}"), None).summary
+    drop = ("wall_time_s", "real_time_factor")
+    assert {k: v for k, v in again.items() if k not in drop} == {k: v for k, v in base.items() if k not in drop}
+    assert other["grasp_z"] != base["grasp_z"]  # the noise differs...
+    assert abs(other["grasp_z"][0] - base["grasp_z"][0]) < 0.01  # ...the outcome does not
+    assert abs(other["grasp_z"][1] - base["grasp_z"][1]) < 0.02
+    assert other["saturated_joints"] == [] and other["max_tip_error_m"] < 0.001
