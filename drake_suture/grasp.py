@@ -38,8 +38,10 @@ from drake_suture.needle import (Z_LOWER, Z_UPPER, _grasp_jacobian_unchecked, _g
 from drake_suture.scene import Scene
 from drake_suture.spatial import cross, inverse_pose
 
-#: Default number of stitch samples of the quadrature.
-DEFAULT_NUM_SAMPLES = 101
+#: Default number of stitch samples of the quadrature. On experiment 3, N = 51
+#: puts z* within 2.1e-5 of the N = 801 optimum and H within 5.8e-5 (relative);
+#: the trapezoid error falls as 1/N² (N = 101: 5.2e-6 and 1.4e-5).
+DEFAULT_NUM_SAMPLES = 51
 #: Default λ of eq. 8. With it the joint-limit term is 4n/λ = 1 at the centre of
 #: every range, of the order of the TOV term at a well-conditioned configuration
 #: of this scene (h_s ≈ 1–3), so neither term swamps the other.

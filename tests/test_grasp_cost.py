@@ -72,7 +72,7 @@ def test_tov_term_matches_the_plant_jacobian(exp1_problem):
     ev = exp1_problem.evaluate(z)
     stitch = scene.stitch_geometry()
     R_0W = scene.X_W_RCM.inverse().rotation().matrix()
-    for k in (0, 37, 80, 100):
+    for k in (0, 17, 33, 50):
         plant.SetPositions(ctx, inst, ev.q[k])
         J = paper_jacobian_from_drake(plant.CalcJacobianSpatialVelocity(
             ctx, JacobianWrtVariable.kV, gripper, np.zeros(3), rcm, rcm))
