@@ -121,7 +121,7 @@ class SutureScenario:
     settle_time: float = 0.2
     clik_gain: float = 200.0
     guidance_length_scale: float = 0.1
-    optimizer_iterations_per_tick: int = 5
+    optimizer_iterations_per_tick: int = 1
     num_samples: int = DEFAULT_NUM_SAMPLES
     lam: float = DEFAULT_LAMBDA
 
