@@ -58,12 +58,13 @@ def joint_limit_cost(q, lam: float = DEFAULT_LAMBDA):
     q = np.asarray(q, dtype=float)
     up = psm.UPPER_LIMITS - q
     lo = q - psm.LOWER_LIMITS
-    den = up * lo
     scale = _SPAN**2 / lam
     if np.all(up > 0) and np.all(lo > 0):
+        den = up * lo
         return (scale / den).sum(axis=-1), -scale * (up - lo) / den**2
     inside = np.all((up > 0) & (lo > 0), axis=-1)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # far outside, up * lo may overflow
+        den = up * lo
         terms = scale / den
         grad = -scale * (up - lo) / den**2
     h = np.where(inside, terms.sum(axis=-1), np.inf)

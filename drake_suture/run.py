@@ -26,6 +26,7 @@ from drake_suture.needle_model import NeedleHandles, close_gripper, place_free_n
 from drake_suture.scenario import MakeSutureDiagram, SutureScenario, needle_rest_pose
 from drake_suture.station import X_W_MTM
 from drake_suture.systems.grasp_optimizer import STATUS_CODES
+from drake_suture.mtm import LOWER_LIMITS as MTM_LOWER, UPPER_LIMITS as MTM_UPPER
 from drake_suture.systems.mapping import MTM_HOME
 
 _STATUS_NAMES = {v: k for k, v in STATUS_CODES.items()}
@@ -35,7 +36,8 @@ _FAST = ["psm_state", "psm_command", "needle_tip_position", "needle_tip_desired"
          "stitch_saturated", "teleop_saturated", "stitch_active", "stitching", "stitch_progress", "tov_manipulability",
          "applied_wrench"]
 _SLOW = ["grasp", "cost", "optimizer_iterations", "optimizer_status", "grasp_valid", "rendered_wrench",
-         "human_wrench_estimate", "mtm_state", "estimate_age", "guiding"]
+         "human_wrench_estimate", "mtm_state", "estimate_age", "estimate_rejected", "guiding",
+         "controller_input_fault", "mtm_torque"]
 
 
 class SimulationError(RuntimeError):
@@ -96,9 +98,8 @@ def run_scenario(scenario: SutureScenario, out_dir: Path | None = None, meshcat=
         t_grasp = 0.0
         events.append({"t": 0.0, "event": "start_grasped", "z": grasp_z.tolist()})
     else:
-        X_0T, _ = follower.tool_tip_target(MTM_HOME, np.zeros(7))
-        q0 = psm.inverse_kinematics(X_0T)
-        plant.SetPositions(plant_context, psm_instance, np.clip(q0, psm.LOWER_LIMITS, psm.UPPER_LIMITS))
+        q0 = follower.GetOutputPort("psm_desired_state").Eval(follower.GetMyContextFromRoot(context))[:6]
+        plant.SetPositions(plant_context, psm_instance, q0)
         place_free_needle(plant_context, needle, needle_rest_pose(scene))
 
     visualizer = None
@@ -209,6 +210,23 @@ def summarize(scenario, logs, events, grasp_z, t_grasp, outcome, wall) -> dict:
     k_speed = int(np.argmax(np.max(np.abs(v) / span, axis=1) * in_stitch)) if in_stitch.any() else 0
     tov_stitch = tov[in_stitch, 0] if in_stitch.any() else np.array([np.nan])
     k_tov = int(np.nanargmin(np.where(in_stitch, tov[:, 0], np.nan))) if in_stitch.any() else 0
+    ta, age = logs["estimate_age"]
+    _, rejected = logs["estimate_rejected"]
+    _, guiding = logs["guiding"]
+    _, valid = logs["grasp_valid"]
+    _, ctrl_fault = logs["controller_input_fault"]
+    _, torque = logs["mtm_torque"]
+    before = ta < (t_grasp if t_grasp is not None else np.inf)
+    faults = {
+        "stale_estimate": _spans((age[:, 0] > scenario.guidance_max_estimate_age) & before, ta),
+        "rejected_measurement": _spans((rejected[:, 0] > 0.5) & before, ta),
+        "optimizer_infeasible": _spans((valid[:, 0] < 0.5) & before, ta),
+        "controller_input_fault": _spans(ctrl_fault[:, 0] > 0.5, ta),
+    }
+    if faults["optimizer_infeasible"] and not any(e.get("event") == "optimizer_infeasible" for e in events):
+        events.append({"t": faults["optimizer_infeasible"][0][0], "event": "optimizer_infeasible",
+                       "detail": "no feasible grasp on this stitch: no guidance force rendered"})
+    _, mtm_x = logs["mtm_state"]
     return {
         "experiment": scenario.experiment,
         "outcome": outcome,
@@ -221,7 +239,7 @@ def summarize(scenario, logs, events, grasp_z, t_grasp, outcome, wall) -> dict:
         "peak_joint_speed": peak_speed.tolist(),
         "peak_joint_speed_normalized": (peak_speed / span).tolist(),
         "peak_speed_time_s": float(t[k_speed]),
-        "min_tov_manipulability": float(np.nanmin(tov_stitch)),
+        "min_tov_manipulability": float(np.nanmin(tov_stitch)) if np.any(np.isfinite(tov_stitch)) else None,
         "min_tov_time_s": float(t[k_tov]),
         "min_joint_margin_fraction": margin.tolist(),
         "optimizer": {
@@ -234,6 +252,17 @@ def summarize(scenario, logs, events, grasp_z, t_grasp, outcome, wall) -> dict:
             "status": _STATUS_NAMES.get(int(status[-1, 0]), "unknown") if len(status) else "unknown",
         },
         "peak_guidance_force_n": float(force[reach].max()) if reach.any() else 0.0,
+        "peak_guidance_torque_nm": float(np.linalg.norm(wrench[reach, 3:], axis=1).max()) if reach.any() else 0.0,
+        "peak_guidance_force_rate_n_per_s": float(np.linalg.norm(np.diff(wrench[:, :3], axis=0), axis=1).max(initial=0.0)
+                                                  / scenario.guidance_period),
+        "fault_spans_s": faults,
+        "min_guidance_gain_before_grasp": float(guiding[before, 0].min()) if before.any() else None,
+        "all_commands_finite": bool(np.all(np.isfinite(torque)) and np.all(np.isfinite(logs["psm_command"][1]))),
+        "peak_psm_speed_over_limit_teleop": (np.abs(v[~commanding]) / psm.VELOCITY_LIMITS).max(axis=0).tolist()
+        if (~commanding).any() else [0.0] * 6,
+        "mtm_max_speed_rad_s": float(np.abs(mtm_x[:, 7:]).max()),
+        "mtm_within_limits": bool(np.all(mtm_x[:, :7] >= MTM_LOWER - 1e-3) and np.all(mtm_x[:, :7] <= MTM_UPPER + 1e-3)),
+        "psm_within_limits": bool(np.all(q >= psm.LOWER_LIMITS - 1e-3) and np.all(q <= psm.UPPER_LIMITS + 1e-3)),
         "sim_time_s": sim_time,
         "wall_time_s": wall,
         "real_time_factor": sim_time / wall if wall > 0 else None,

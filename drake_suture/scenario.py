@@ -37,14 +37,15 @@ from drake_suture.station import X_W_MTM, plant_config
 from drake_suture.systems.gravity import GravityCompensation
 from drake_suture.systems.grasp_optimizer import GraspOptimizer
 from drake_suture.systems.guidance_gate import GuidanceGate
-from drake_suture.systems.human import HumanOperator
+from drake_suture.systems.human import HandDisturbance, HumanOperator
 from drake_suture.systems.mapping import (MTM_HOME, MappingParameters, MasterSlaveMapping, default_mapping,
                                          inverse_map, mtm_handle_pose)
-from drake_suture.systems.mtm_impedance import ImpedanceGains, MtmImpedanceController
+from drake_suture.systems.mtm_impedance import ImpedanceGains, MtmImpedanceController, WrenchLimits
 from drake_suture.systems.observer import ForceObserver
 from drake_suture.systems.probe import PlantProbe
 from drake_suture.systems.psm_follower import PsmFollower
 from drake_suture.systems.stitch import PsmCommandSwitch, StitchExecutor
+from drake_suture.systems.pose_filter import NeedlePoseFilter
 from drake_suture.systems.tracker import NeedleTracker, TrackerConfig
 
 
@@ -59,6 +60,9 @@ class OperatorConfig:
       reach_duration: minimum-jerk reach time [s]; start_time: when it starts [s].
       compliance: 0 ignores the force cues, 1 follows them.
       tremor_amplitude [N], seed: optional seeded tremor.
+      shove: ``[t_start, duration, fx, fy, fz]`` extra force [N] (empty: none);
+      let_go_time: the hand lets go of the handle then [s] (None: never);
+      oscillation: ``[t_start, t_end, amplitude N, frequency Hz, ax, ay, az]``.
     """
 
     intended_grasp: typing.List[float] = dataclasses.field(default_factory=lambda: [0.15, 0.0])
@@ -69,6 +73,19 @@ class OperatorConfig:
     compliance: float = 1.0
     tremor_amplitude: float = 0.0
     seed: int = 0
+    shove: typing.List[float] = dataclasses.field(default_factory=list)
+    let_go_time: typing.Optional[float] = None
+    oscillation: typing.List[float] = dataclasses.field(default_factory=list)
+
+
+@dataclasses.dataclass
+class WrenchLimitsConfig:
+    """Bounds on the rendered guidance wrench (see :class:`~drake_suture.systems.mtm_impedance.WrenchLimits`)."""
+
+    max_force: float = 4.0
+    max_torque: float = 0.3
+    max_force_rate: float = 40.0
+    max_torque_rate: float = 3.0
 
 
 @dataclasses.dataclass
@@ -100,6 +117,10 @@ class SutureScenario:
         this lever arm — ``K_p,rot = K_p ℓ²`` (N·m/rad), likewise ``K_d``, ``M_d`` —
         since Table I states one number for all six axes and 100 N·m/rad would ask
         the MTM's ~1 N·m wrist motors for tens of N·m.
+      guidance_max_estimate_age [s]: guidance fades out once the needle estimate is
+        older than this (tracker dropout, rejected measurements) and back in after;
+      guidance_fade_time [s]: the fade's duration.
+      wrench_limits: the rendered guidance wrench's magnitude and rate bounds.
       optimizer_iterations_per_tick, num_samples, lam: grasp optimizer settings.
     """
 
@@ -121,6 +142,9 @@ class SutureScenario:
     settle_time: float = 0.2
     clik_gain: float = 200.0
     guidance_length_scale: float = 0.1
+    guidance_max_estimate_age: float = 0.25
+    guidance_fade_time: float = 0.3
+    wrench_limits: WrenchLimitsConfig = dataclasses.field(default_factory=WrenchLimitsConfig)
     optimizer_iterations_per_tick: int = 1
     num_samples: int = DEFAULT_NUM_SAMPLES
     lam: float = DEFAULT_LAMBDA
@@ -132,13 +156,33 @@ class SutureScenario:
         """Raises ValueError naming the first bad field; returns self."""
         if self.experiment not in (1, 2, 3):
             raise ValueError(f"experiment must be 1, 2 or 3; got {self.experiment!r}")
-        scene = self.resolved_scene().validate()
+        try:
+            scene = self.resolved_scene().validate()
+        except ValueError as err:
+            raise ValueError(f"scene: {err}") from err
         h = _positive(self.plant_time_step, "plant_time_step")
         for name in ("teleop_period", "guidance_period"):
             p = _positive(getattr(self, name), name)
             _multiple_of(p, h, name)
         self.tracker.validate()
         _multiple_of(self.tracker.period, h, "tracker.period")
+
+        def integer_at_least(value, name: str, low: int) -> None:
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+                raise ValueError(f"{name} must be an integer >= {low}; got {value!r}")
+
+        def vector(value, name: str, size: int, low: float | None = None, strict: bool = False) -> None:
+            try:
+                arr = np.asarray(value, dtype=float)
+            except (TypeError, ValueError) as err:
+                raise ValueError(f"{name} must be a list of {size} numbers; got {value!r}") from err
+            if arr.shape != (size,) or not np.all(np.isfinite(arr)):
+                raise ValueError(f"{name} must be a list of {size} finite numbers; got {value!r}")
+            if low is not None and np.any(arr <= low if strict else arr < low):
+                raise ValueError(f"{name} must be {'>' if strict else '>='} {low:g} in every entry; got {value!r}")
+
+        integer_at_least(self.tracker.seed, "tracker.seed", 0)  # numpy's generator takes no negative seed
+        vector(self.reach_start_offset, "reach_start_offset", 3)
         if self.start_grasped and scene.grasp is None:
             raise ValueError("start_grasped needs scene.grasp (the grasp the stitch runs with)")
         op = self.operator
@@ -147,11 +191,31 @@ class SutureScenario:
             _positive(getattr(op, name), f"operator.{name}")
         if not 0.0 <= op.compliance <= 1.0:
             raise ValueError(f"operator.compliance must lie in [0, 1]; got {op.compliance}")
+        # The hand's impedance: stiffness positive definite (diagonal > 0), damping positive semidefinite.
+        vector(op.stiffness, "operator.stiffness", 2, 0.0, strict=True)  # [N/m, N*m/rad]
+        vector(op.damping, "operator.damping", 2, 0.0)  # [N*s/m, N*m*s/rad]
+        for name in ("start_time", "tremor_amplitude"):
+            if not (np.isfinite(getattr(op, name)) and getattr(op, name) >= 0):
+                raise ValueError(f"operator.{name} must be >= 0 and finite; got {getattr(op, name)}")
+        integer_at_least(op.seed, "operator.seed", 0)
+        integer_at_least(self.optimizer_iterations_per_tick, "optimizer_iterations_per_tick", 1)
+        integer_at_least(self.num_samples, "num_samples", 3)
+        _positive(self.lam, "lam")
         for name in ("grasp_position_tolerance", "grasp_angle_tolerance", "grasp_speed_tolerance",
                      "reach_timeout", "clik_gain", "guidance_length_scale"):
             _positive(getattr(self, name), name)
-        if not self.settle_time >= 0:
-            raise ValueError(f"settle_time must be >= 0 s; got {self.settle_time}")
+        # Checked here too (not only when the systems are built): nothing is built from a bad scenario.
+        for name in ("max_force", "max_torque", "max_force_rate", "max_torque_rate"):
+            _positive(getattr(self.wrench_limits, name), f"wrench_limits.{name}")
+        _positive(self.guidance_max_estimate_age, "guidance_max_estimate_age")
+        if not (np.isfinite(self.guidance_fade_time) and self.guidance_fade_time >= 0):
+            raise ValueError(f"guidance_fade_time must be >= 0 s and finite; got {self.guidance_fade_time}")
+        try:
+            HandDisturbance(shove=tuple(op.shove), let_go_time=op.let_go_time, oscillation=tuple(op.oscillation))
+        except ValueError as err:
+            raise ValueError(f"operator.{err}") from err
+        if not (np.isfinite(self.settle_time) and self.settle_time >= 0):
+            raise ValueError(f"settle_time must be >= 0 s and finite; got {self.settle_time}")
         if self.clik_gain * self.teleop_period >= 2:
             raise ValueError(f"clik_gain * teleop_period must be < 2 for a stable CLIK; got {self.clik_gain}")
         return self
@@ -174,13 +238,32 @@ def _multiple_of(value: float, step: float, name: str) -> None:
 
 
 def load_scenario(text: str, overrides: str | None = None) -> SutureScenario:
-    """A scenario from YAML text, with an optional second YAML string of overrides."""
+    """A scenario from YAML text, with an optional second YAML string of overrides.
+
+    Both texts are checked field by field (:mod:`drake_suture.config_check`) before
+    Drake reads them, and the result is validated: nothing is built or simulated
+    from a bad scenario.
+
+    Raises:
+      ValueError: naming the first bad field — wrong type, unknown, missing (a
+        ``stitch`` needs ``p_i``, ``p_e`` and ``c``; a ``scene`` needs its ``stitch``)
+        or out of range.
+    """
+    from drake_suture.config_check import REQUIRED_IN_SCENARIO, REQUIRED_IN_SCENARIO_OVERRIDES, check_yaml
+
     try:
+        check_yaml(text, SutureScenario, "scenario", REQUIRED_IN_SCENARIO)
         scenario = yaml_load_typed(schema=SutureScenario, data=text)
-        if overrides:
-            scenario = yaml_load_typed(schema=SutureScenario, data=overrides, defaults=scenario)
     except (RuntimeError, ValueError, TypeError) as err:
         raise ValueError(f"invalid scenario YAML: {err}") from err
+    if overrides:
+        try:
+            # A scene in the overrides edits the scenario's scene if it has one, else replaces the preset's.
+            check_yaml(overrides, SutureScenario, "scenario",
+                       REQUIRED_IN_SCENARIO if scenario.scene is None else REQUIRED_IN_SCENARIO_OVERRIDES)
+            scenario = yaml_load_typed(schema=SutureScenario, data=overrides, defaults=scenario)
+        except (RuntimeError, ValueError, TypeError) as err:
+            raise ValueError(f"invalid scenario overrides YAML: {err}") from err
     return scenario.validate()
 
 
@@ -245,7 +328,10 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None) -> Diagram:
     builder.Connect(plant.get_state_output_port(psm_instance), psm_gravity.get_input_port())
     builder.Connect(psm_gravity.get_output_port(), plant.get_actuation_input_port(psm_instance))
     mapping_params = scene_mapping(scene, scenario.operator.intended_grasp, scenario.reach_start_offset)
-    follower = add("psm_follower", PsmFollower(scene, mapping_params, q_initial=None,
+    probe_follower = PsmFollower(scene, mapping_params, X_W_Mtm=X_W_MTM)
+    X_0T_home, _ = probe_follower.tool_tip_target(MTM_HOME, np.zeros(7))
+    q_reach_start = np.clip(psm.inverse_kinematics(X_0T_home), psm.LOWER_LIMITS, psm.UPPER_LIMITS)
+    follower = add("psm_follower", PsmFollower(scene, mapping_params, q_initial=q_reach_start,
                                                period=scenario.teleop_period, X_W_Mtm=X_W_MTM))
     executor = add("stitch_executor", StitchExecutor(scene, period=scenario.teleop_period, gain=scenario.clik_gain))
     switch = add("psm_command", PsmCommandSwitch())
@@ -257,15 +343,24 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None) -> Diagram:
     builder.Connect(switch.get_output_port(), plant.get_desired_state_input_port(psm_instance))
 
     # Guidance: tracker → optimizer → mapping → gate → impedance controller.
-    tracker = add("needle_tracker", NeedleTracker(needle.body, scenario.tracker, needle_rest_pose(scene)))
+    tracker = add("needle_tracker", NeedleTracker(needle.body, scenario.tracker, needle_rest_pose(scene),
+                                                  radius=scene.radius))
     builder.Connect(plant.get_body_poses_output_port(), tracker.GetInputPort("body_poses"))
+    pose_filter = add("needle_pose_filter", NeedlePoseFilter(needle_rest_pose(scene), period=scenario.guidance_period))
+    builder.Connect(tracker.GetOutputPort("needle_pose_estimate"), pose_filter.GetInputPort("needle_pose"))
+    builder.Connect(tracker.GetOutputPort("estimate_age"), pose_filter.GetInputPort("estimate_age"))
+    builder.Connect(executor.GetOutputPort("active"), pose_filter.GetInputPort("stitch_active"))
     optimizer = add("grasp_optimizer", GraspOptimizer(
         scene, period=scenario.guidance_period, iterations_per_tick=scenario.optimizer_iterations_per_tick,
         num_samples=scenario.num_samples, lam=scenario.lam))
-    builder.Connect(tracker.GetOutputPort("needle_pose_estimate"), optimizer.GetInputPort("needle_pose"))
+    builder.Connect(pose_filter.GetOutputPort("needle_pose"), optimizer.GetInputPort("needle_pose"))
     mapping = add("mapping", MasterSlaveMapping(mapping_params))
     builder.Connect(optimizer.GetOutputPort("grasp_pose_desired"), mapping.GetInputPort("grasp_pose_desired"))
-    gate = add("guidance_gate", GuidanceGate(enabled=scenario.guidance, X_W_Mtm=X_W_MTM))
+    gate = add("guidance_gate", GuidanceGate(enabled=scenario.guidance, X_W_Mtm=X_W_MTM,
+                                             period=scenario.guidance_period,
+                                             max_estimate_age=scenario.guidance_max_estimate_age,
+                                             fade_time=scenario.guidance_fade_time))
+    builder.Connect(pose_filter.GetOutputPort("estimate_age"), gate.GetInputPort("estimate_age"))
     builder.Connect(mapping.GetOutputPort("handle_pose_desired"), gate.GetInputPort("handle_pose_desired"))
     builder.Connect(plant.get_state_output_port(mtm_instance), gate.GetInputPort("mtm_state"))
     builder.Connect(optimizer.GetOutputPort("valid"), gate.GetInputPort("valid"))
@@ -273,8 +368,10 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None) -> Diagram:
     L2 = scenario.guidance_length_scale**2
     gains = ImpedanceGains(M_d=[1.5] * 3 + [1.5 * L2] * 3, K_p=[100.0] * 3 + [100.0 * L2] * 3,
                            K_d=[20.0] * 3 + [20.0 * L2] * 3)
+    lim = scenario.wrench_limits
+    limits = WrenchLimits(lim.max_force, lim.max_torque, lim.max_force_rate, lim.max_torque_rate)
     controller = add("mtm_controller", MtmImpedanceController(plant, mtm_instance, gains=gains,
-                                                              period=scenario.guidance_period))
+                                                              period=scenario.guidance_period, limits=limits))
     builder.Connect(plant.get_state_output_port(mtm_instance), controller.GetInputPort("mtm_state"))
     builder.Connect(gate.GetOutputPort("handle_pose_command"), controller.GetInputPort("handle_pose_desired"))
     builder.Connect(controller.GetOutputPort("mtm_torque"), plant.get_actuation_input_port(mtm_instance))
@@ -286,7 +383,9 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None) -> Diagram:
         plant, mtm_instance, operator_target(scene, op.intended_grasp, mapping_params),
         stiffness=op.stiffness, damping=op.damping, reach_duration=op.reach_duration,
         compliance=op.compliance, start_time=op.start_time, start_pose=X_W_handle_home,
-        tremor_amplitude=op.tremor_amplitude, seed=op.seed))
+        tremor_amplitude=op.tremor_amplitude, seed=op.seed,
+        disturbance=HandDisturbance(shove=tuple(op.shove), let_go_time=op.let_go_time,
+                                    oscillation=tuple(op.oscillation))))
     builder.Connect(plant.get_state_output_port(mtm_instance), human.GetInputPort("mtm_state"))
     builder.Connect(human.GetOutputPort("applied_spatial_force"), plant.get_applied_spatial_force_input_port())
     if scenario.use_force_observer:
@@ -323,7 +422,10 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None) -> Diagram:
         "stitch_progress": executor.GetOutputPort("stitch_progress"),
         "tov_manipulability": executor.GetOutputPort("tov_manipulability"),
         "teleop_saturated": follower.GetOutputPort("saturated"),
-        "estimate_age": tracker.GetOutputPort("estimate_age"),
+        "estimate_age": pose_filter.GetOutputPort("estimate_age"),
+        "estimate_rejected": pose_filter.GetOutputPort("rejecting"),
+        "controller_input_fault": controller.GetOutputPort("input_fault"),
+        "mtm_torque": controller.GetOutputPort("mtm_torque"),
         "guiding": gate.GetOutputPort("guiding"),
         "query_object": scene_graph.get_query_output_port(),
     }

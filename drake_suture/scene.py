@@ -160,10 +160,15 @@ def load_scene(source: str | Path) -> Scene:
     """Loads a :class:`Scene` from a YAML file path or YAML text.
 
     Raises:
-      ValueError: a field of the wrong type, unknown or bad; the message names it.
+      ValueError: a field of the wrong type, unknown, missing (a ``stitch`` needs all of
+        ``p_i``, ``p_e`` and ``c``) or out of range; the message names it (the type
+        checks: :mod:`drake_suture.config_check`).
     """
+    from drake_suture.config_check import REQUIRED_IN_SCENE, check_yaml
+
     text = Path(source).read_text() if isinstance(source, Path) or str(source).endswith((".yaml", ".yml")) else source
     try:
+        check_yaml(text, Scene, "scene", REQUIRED_IN_SCENE)  # names a bad field before Drake reads it
         scene = yaml_load_typed(schema=Scene, data=text)
     except (RuntimeError, ValueError, TypeError) as err:
         raise ValueError(f"invalid scene YAML ({source if isinstance(source, Path) else 'text'}): {err}") from err

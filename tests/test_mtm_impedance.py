@@ -45,7 +45,7 @@ def test_ports_defaults_and_validation(discrete):
     sizes = {ctrl.get_input_port(i).get_name(): ctrl.get_input_port(i).size() for i in range(ctrl.num_input_ports())}
     assert sizes == {"mtm_state": 14, "handle_pose_desired": 0, "human_wrench": 6}
     outs = {ctrl.get_output_port(i).get_name(): ctrl.get_output_port(i).size() for i in range(ctrl.num_output_ports())}
-    assert outs == {"mtm_torque": 7, "rendered_wrench": 6, "torque_saturated": 7}
+    assert outs == {"mtm_torque": 7, "rendered_wrench": 6, "torque_saturated": 7, "input_fault": 1}
     g = ctrl.gains  # Table I
     np.testing.assert_array_equal(g.M_d, 1.5)
     np.testing.assert_array_equal(g.K_p, 100.0)

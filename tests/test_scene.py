@@ -50,7 +50,29 @@ def test_tool_tip_pose_puts_the_gripper_frame_on_the_grasp():
     ("rcm_position: [0, 0]\n", "rcm_position must be a list of 3 numbers"),
     ("bogus_field: 1\n", "bogus_field"),
     ("stitch_duration: fast\n", "invalid scene YAML"),
+    # the schema check names the field, the type expected and the value found
+    ("stitch_duration: fast\n", r"scene field 'stitch_duration': expected a number, got 'fast'"),
+    ("rcm_position: [0, zero, 0]\n", r"scene field 'rcm_position\[1\]': expected a number, got 'zero'"),
+    ("rcm_rpy_deg: 90\n", r"scene field 'rcm_rpy_deg': expected a list of numbers, got 90"),
+    ("grasp: 0.15\n", r"scene field 'grasp': expected a list of numbers or null, got 0.15"),
+    ("name: [a]\n", r"scene field 'name': expected a string, got a list \['a'\]"),
+    ("needle_radius: .nan\n", r"scene field 'needle_radius': expected a number, got NaN"),
+    ("stitch: [0, 0, 0]\n", r"scene field 'stitch': expected a mapping of StitchPoints fields, got a list"),
+    ("bogus_field: 1\n", r"scene: unknown field 'bogus_field' \(known: name, rcm_position, rcm_rpy_deg, stitch"),
+    ("stitch: {p_i: [0, 0, 0], p_e: [1, 0, 0], c: [0, 1, 0], p_x: [0, 0, 0]}\n", r"unknown field 'stitch.p_x'"),
+    # a stitch given in part would take the default (experiment 1) points for the rest
+    ("stitch: {p_i: [0, 0, 0], p_e: [1, 0, 0]}\n", r"scene field 'stitch.c' is missing: a stitch needs p_i, p_e and c"),
+    ("stitch: {c: [0.03, -0.08, -0.105]}\n", r"scene field 'stitch.p_i' is missing"),
+    ("- 1\n", r"scene YAML must be a mapping of Scene fields; got a list \[1\]"),
+    ("stitch: {p_i: [0, 0\n", r"scene YAML does not parse"),
 ])
 def test_bad_scene_yaml_raises_naming_the_field(yaml, match):
     with pytest.raises(ValueError, match=match):
         load_scene(yaml)
+
+
+def test_scene_file_errors_name_the_file_and_the_field(tmp_path):
+    path = tmp_path / "bad_scene.yaml"
+    path.write_text("stitch:\n  p_i: [-0.08, -0.08, -0.106]\n  p_e: [0.14, -0.08, -0.106]\n  c: [0.03, oops, -0.105]\n")
+    with pytest.raises(ValueError, match=r"bad_scene.yaml\): scene field 'stitch.c\[1\]': expected a number, got 'oops'"):
+        load_scene(path)

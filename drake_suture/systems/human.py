@@ -47,6 +47,8 @@ The wrench reaches the plant through ``get_applied_spatial_force_input_port()``
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from pydrake.common.value import AbstractValue, Value
 from pydrake.math import RigidTransform
@@ -95,6 +97,42 @@ def _positive(value, name: str, unit: str) -> float:
     return x
 
 
+@dataclass(frozen=True)
+class HandDisturbance:
+    """Operator extremes (issue 6), added to the hand's wrench.
+
+    Attributes:
+      shove: ``(t_start, duration, fx, fy, fz)`` — a constant extra force [N] (world).
+      let_go_time: from then on the hand applies nothing (None: it never lets go).
+      oscillation: ``(t_start, t_end, amplitude, frequency, ax, ay, az)`` — a push
+        ``amplitude·sin(2π f t)`` [N] along the unit direction (ax, ay, az).
+    """
+
+    shove: tuple = ()
+    let_go_time: float | None = None
+    oscillation: tuple = ()
+
+    def __post_init__(self):
+        if self.shove and (len(self.shove) != 5 or not np.all(np.isfinite(self.shove)) or self.shove[1] < 0):
+            raise ValueError(f"shove must be (t_start, duration >= 0, fx, fy, fz); got {self.shove}")
+        if self.oscillation:
+            o = self.oscillation
+            if len(o) != 7 or not np.all(np.isfinite(o)) or o[0] > o[1] or o[3] <= 0 or np.linalg.norm(o[4:]) == 0:
+                raise ValueError("oscillation must be (t_start, t_end, amplitude, frequency > 0, ax, ay, az) "
+                                 f"with t_start <= t_end and a nonzero direction; got {o}")
+        if self.let_go_time is not None and not np.isfinite(self.let_go_time):
+            raise ValueError(f"let_go_time must be finite or None; got {self.let_go_time}")
+
+    def force(self, t: float) -> np.ndarray:
+        f = np.zeros(3)
+        if self.shove and self.shove[0] <= t < self.shove[0] + self.shove[1]:
+            f += np.asarray(self.shove[2:], dtype=float)
+        if self.oscillation and self.oscillation[0] <= t <= self.oscillation[1]:
+            d = np.asarray(self.oscillation[4:], dtype=float)
+            f += self.oscillation[2] * np.sin(2 * np.pi * self.oscillation[3] * t) * d / np.linalg.norm(d)
+        return f
+
+
 class HumanOperator(LeafSystem):
     """The simulated surgeon's hand on the MTM handle (see the module docstring).
 
@@ -130,8 +168,11 @@ class HumanOperator(LeafSystem):
                  reach_duration: float = 1.0, compliance: float = 0.0, give_in_rate: float = 1.0,
                  start_time: float = 0.0, start_pose: RigidTransform | None = None,
                  tremor_amplitude: float = 0.0, tremor_band=(8.0, 12.0), seed: int = 0,
-                 period: float = 0.001, handle_frame: str = "handle"):
+                 period: float = 0.001, handle_frame: str = "handle", disturbance: "HandDisturbance | None" = None):
         super().__init__()
+        if disturbance is not None and not isinstance(disturbance, HandDisturbance):
+            raise ValueError(f"disturbance must be a HandDisturbance or None; got {type(disturbance).__name__}")
+        self._disturbance = disturbance
         self.set_name("human_operator")
         if not plant.is_finalized():
             raise ValueError("plant must be finalized before building the HumanOperator")
@@ -248,7 +289,12 @@ class HumanOperator(LeafSystem):
         z = context.get_discrete_state(self._z).get_value()
         K, Ki, D = (np.repeat(g, 3) for g in (self._K, self._Ki, self._D))
         w = (1.0 - self._c) * (K * e + Ki * z + D * V_ref) - D * V
-        w[:3] += self.tremor(context.get_time())
+        t = context.get_time()
+        w[:3] += self.tremor(t)
+        if self._disturbance is not None:
+            if self._disturbance.let_go_time is not None and t >= self._disturbance.let_go_time:
+                w[:] = 0.0  # the hand has let go of the handle
+            w[:3] += self._disturbance.force(t)
         output.SetFromVector(w)
 
     def _calc_spatial_force(self, context, output):
@@ -260,4 +306,4 @@ class HumanOperator(LeafSystem):
         output.set_value(RigidTransform(X_ref))
 
 
-__all__ = ["HumanOperator", "handle_spatial_force", "minimum_jerk"]
+__all__ = ["HumanOperator", "HandDisturbance", "handle_spatial_force", "minimum_jerk"]

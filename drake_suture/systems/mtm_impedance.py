@@ -109,6 +109,45 @@ class ImpedanceGains:
             object.__setattr__(self, name, x)
 
 
+@dataclass(frozen=True)
+class WrenchLimits:
+    """Bounds on the guidance wrench the controller renders (a fail-safe, issue 6).
+
+    The impedance wrench ``K_p x̃ + K_d x̃̇`` (as a world wrench) is clamped to
+    ``max_force`` [N] and ``max_torque`` [N·m] in magnitude, and its change per
+    update to ``max_force_rate`` [N/s] and ``max_torque_rate`` [N·m/s]. Defaults:
+    4 N and 0.3 N·m (a few newtons: a cue, not a push), 40 N/s and 3 N·m/s.
+    """
+
+    max_force: float = 4.0
+    max_torque: float = 0.3
+    max_force_rate: float = 40.0
+    max_torque_rate: float = 3.0
+
+    def __post_init__(self):
+        for name in ("max_force", "max_torque", "max_force_rate", "max_torque_rate"):
+            x = float(finite_array(getattr(self, name), name))
+            if not x > 0:
+                raise ValueError(f"{name} must be > 0; got {x}")
+            object.__setattr__(self, name, x)
+
+    def apply(self, w: np.ndarray, w_prev: np.ndarray, dt: float) -> np.ndarray:
+        """``w`` [f; τ] clamped in magnitude and in its change from ``w_prev`` over ``dt``."""
+        out = np.asarray(w, dtype=float).copy()
+        for sl, cap, rate in ((slice(0, 3), self.max_force, self.max_force_rate),
+                              (slice(3, 6), self.max_torque, self.max_torque_rate)):
+            part = out[sl]
+            norm = np.linalg.norm(part)
+            if norm > cap:
+                part *= cap / norm
+            step = part - w_prev[sl]
+            step_norm = np.linalg.norm(step)
+            if step_norm > rate * dt:
+                part[:] = w_prev[sl] + step * (rate * dt / step_norm)
+            out[sl] = part
+        return out
+
+
 class MtmImpedanceController(LeafSystem):
     """The MTM's impedance controller (eqs. 20–21), a 5 ms sampled LeafSystem.
 
@@ -146,8 +185,11 @@ class MtmImpedanceController(LeafSystem):
 
     def __init__(self, plant: MultibodyPlant, mtm_instance: ModelInstanceIndex, gains: ImpedanceGains | None = None,
                  period: float = 0.005, handle_frame: str = "handle", q_posture=None,
-                 prediction_horizon: float | None = None):
+                 prediction_horizon: float | None = None, limits: "WrenchLimits | None" = None):
         super().__init__()
+        if limits is not None and not isinstance(limits, WrenchLimits):
+            raise ValueError(f"limits must be a WrenchLimits or None; got {type(limits).__name__}")
+        self._limits = limits
         self.set_name("mtm_impedance")
         if not plant.is_finalized():
             raise ValueError("plant must be finalized before building the MtmImpedanceController")
@@ -191,6 +233,9 @@ class MtmImpedanceController(LeafSystem):
         self.DeclareStateOutputPort("mtm_torque", self._u_state)
         self.DeclareStateOutputPort("rendered_wrench", self._w_state)
         self.DeclareStateOutputPort("torque_saturated", self._sat_state)
+        # 1 when the last update met a non-finite input and fell back to holding the arm.
+        self._fault_state = self.DeclareDiscreteState(1)
+        self.DeclareStateOutputPort("input_fault", self._fault_state)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         # The first command is computed at initialization, so the plant's first step
         # (which reads the pre-update value) already holds the arm.
@@ -205,18 +250,35 @@ class MtmImpedanceController(LeafSystem):
         return self._period
 
     def _update(self, context, discrete_state):
-        x = self._state_in.Eval(context)
-        X_d = self._pose_in.Eval(context)
-        w_h = self._wrench_in.Eval(context)
+        x = np.asarray(self._state_in.Eval(context), dtype=float)
+        X_d = self._pose_in.Eval(context).GetAsMatrix4()
+        w_h = np.asarray(self._wrench_in.Eval(context), dtype=float)
+        w_prev = context.get_discrete_state(self._w_state).get_value()
         q, v = x[: self._nq], x[self._nq:]
+        fault = False
+        if not np.all(np.isfinite(x)):
+            # No trustworthy state: command nothing (the arm's own damping holds it).
+            discrete_state.set_value(self._u_state, np.zeros(self._S.shape[0]))
+            discrete_state.set_value(self._w_state, np.zeros(6))
+            discrete_state.set_value(self._fault_state, [1.0])
+            return
+        if not np.all(np.isfinite(X_d)):  # no valid target: no spring force
+            X_d = self.kinematics(q, v)[0]
+            fault = True
+        if not np.all(np.isfinite(w_h)):
+            w_h = np.zeros(6)
+            fault = True
         if self._horizon > 0:
-            qdd = self.compute(q, v, X_d.GetAsMatrix4(), w_h, return_acceleration=True)
+            qdd = self.compute(q, v, X_d, w_h, return_acceleration=True, w_prev=w_prev)
             h = self._horizon
             q, v = q + h * v + 0.5 * h * h * qdd, v + h * qdd
-        u, w_r, sat = self.compute(q, v, X_d.GetAsMatrix4(), w_h)
+        u, w_r, sat = self.compute(q, v, X_d, w_h, w_prev=w_prev)
+        if not (np.all(np.isfinite(u)) and np.all(np.isfinite(w_r))):
+            u, w_r, fault = np.zeros_like(u), np.zeros(6), True
         discrete_state.set_value(self._u_state, u)
         discrete_state.set_value(self._w_state, w_r)
         discrete_state.set_value(self._sat_state, sat.astype(float))
+        discrete_state.set_value(self._fault_state, [1.0 if fault else 0.0])
 
     def kinematics(self, q, v):
         """Handle pose X (4×4), J (6×7 ``[v; ω]``), J̇q̇ (6) and M, Cq̇, τ_g (MTM block) at (q, v)."""
@@ -234,7 +296,7 @@ class MtmImpedanceController(LeafSystem):
         X = self._frame.CalcPoseInWorld(ctx).GetAsMatrix4()
         return X, J, Jdv, M, Cv, tau_g
 
-    def compute(self, q, v, X_d, w_h, return_acceleration: bool = False, clip: bool = True):
+    def compute(self, q, v, X_d, w_h, return_acceleration: bool = False, clip: bool = True, w_prev=None):
         """The control law at one sample (no delay compensation).
 
         Args:
@@ -243,6 +305,7 @@ class MtmImpedanceController(LeafSystem):
           w_h: wrench of the hand on the handle, (6,) world ``[f; τ]``.
           return_acceleration: return only the commanded joint acceleration q̈ (7,).
           clip: clip the torques to the effort limits.
+          w_prev: the previously rendered wrench, for the rate limit of ``limits``.
         Returns:
           (actuation u (7,), rendered wrench (6,), saturated mask (7,)), actuation order.
         """
@@ -261,6 +324,12 @@ class MtmImpedanceController(LeafSystem):
         Jdv_A[3:] = G @ Jdv[3:] + so3_left_jacobian_inverse_rate(r, r_dot) @ V[3:]
         w_A = np.concatenate([w_h[:3], so3_left_jacobian(r).T @ w_h[3:]])
         impedance = g.K_p * x_err - g.K_d * xdot  # K_p x̃ + K_d x̃̇ (ẋ_d = 0)
+        if self._limits is not None:
+            # Bound the rendered wrench (world [f; τ] = [imp_f; Gᵀ imp_τ]) and map back.
+            w_r = np.concatenate([impedance[:3], G.T @ impedance[3:]])
+            prev = np.zeros(6) if w_prev is None else np.asarray(w_prev, dtype=float)
+            w_r = self._limits.apply(w_r, prev, self._period)
+            impedance = np.concatenate([w_r[:3], np.linalg.solve(G.T, w_r[3:])])
         a_task = (impedance + w_A) / g.M_d - Jdv_A
         Minv_JT = np.linalg.solve(M, J_A.T)
         Lambda_inv = J_A @ Minv_JT
@@ -294,4 +363,4 @@ def actuator_effort_limits(plant: MultibodyPlant, instance: ModelInstanceIndex) 
     return np.array([plant.get_joint_actuator(a).effort_limit() for a in plant.GetJointActuatorIndices(instance)])
 
 
-__all__ = ["ImpedanceGains", "MtmImpedanceController", "joint_damping", "actuator_effort_limits"]
+__all__ = ["ImpedanceGains", "WrenchLimits", "MtmImpedanceController", "joint_damping", "actuator_effort_limits"]

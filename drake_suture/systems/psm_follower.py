@@ -36,6 +36,14 @@ from drake_suture.systems.mapping import (
 )
 
 
+#: Time constant [s] with which the command closes on the IK solution.
+COMMAND_TIME_CONSTANT = 0.01
+#: Command acceleration bounds: ten times the dVRK's joint-trajectory accelerations
+#: (90°/s² joints 1–2, 0.2 m/s² insertion, 720°/s² wrist), within the joint PD's reach.
+ACCELERATION_LIMITS = 10.0 * np.array([np.deg2rad(90), np.deg2rad(90), 0.2, np.deg2rad(720), np.deg2rad(720),
+                                       np.deg2rad(720)])
+
+
 class PsmFollower(LeafSystem):
     """Teleoperation of the PSM by the MTM (see the module docstring).
 
@@ -77,6 +85,7 @@ class PsmFollower(LeafSystem):
         self._X_ET = inverse_pose(np.asarray(scene.X_TE, dtype=float))
         self._X_W_Mtm = X_W_Mtm.GetAsMatrix4()
         self._q_initial = q0
+        self._period = period
 
         self._mtm_in = self.DeclareVectorInputPort("mtm_state", 14)
         # Optional: while ``hold`` reads > 0.5 (e.g. the stitch executor drives the PSM)
@@ -129,6 +138,20 @@ class PsmFollower(LeafSystem):
         q_cmd = np.clip(q, psm.LOWER_LIMITS, psm.UPPER_LIMITS)
         saturated = q_cmd != q
         qdot[saturated] = 0.0
+        # The dVRK's joint velocity limits, with bounded acceleration: the command
+        # velocity is the IK's feedforward plus a correction of the remaining error
+        # (time constant COMMAND_TIME_CONSTANT), clipped to v_max and changed by at
+        # most a_max·period per update; so a violent hand motion cannot make the
+        # joint PD saturate and overshoot the velocity limit.
+        prev = context.get_discrete_state(self._desired).get_value()
+        q_prev_cmd, v_prev_cmd = prev[:6], prev[6:]
+        h = self._period
+        v_goal = np.clip(qdot + (q_cmd - q_prev_cmd - h * qdot) / COMMAND_TIME_CONSTANT,
+                         -psm.VELOCITY_LIMITS, psm.VELOCITY_LIMITS)
+        v_new = np.clip(v_goal, v_prev_cmd - h * ACCELERATION_LIMITS, v_prev_cmd + h * ACCELERATION_LIMITS)
+        q_new = np.clip(q_prev_cmd + h * v_new, psm.LOWER_LIMITS, psm.UPPER_LIMITS)
+        qdot = (q_new - q_prev_cmd) / h
+        q_cmd = q_new
         discrete_state.set_value(self._q_ik, q)
         discrete_state.set_value(self._desired, np.concatenate([q_cmd, qdot]))
         discrete_state.set_value(self._sat, saturated.astype(float))

@@ -22,6 +22,11 @@ class TrackerConfig:
       rotation_noise: standard deviation of the rotation error per axis [rad].
       seed: the noise generator's seed.
       dropouts: spans ``[t_start, t_end]`` [s] with no new measurement.
+      nan_spans: spans whose measurements are NaN (a tracker that outputs garbage).
+      jumps: ``[t_start, t_end, dx, dy, dz]``: measurements offset by (dx, dy, dz) [m]
+        in the world during the span (a sudden mis-detection).
+      wrong_frame_spans: spans whose measurements are of the wrong frame — the needle
+        tip's (11 cm from the centre, turned 90° about x_N) instead of the centre's.
     """
 
     period: float = 0.033
@@ -30,6 +35,9 @@ class TrackerConfig:
     rotation_noise: float = 0.0
     seed: int = 0
     dropouts: list[list[float]] = field(default_factory=list)
+    nan_spans: list[list[float]] = field(default_factory=list)
+    jumps: list[list[float]] = field(default_factory=list)
+    wrong_frame_spans: list[list[float]] = field(default_factory=list)
 
     def validate(self) -> "TrackerConfig":
         if not (np.isfinite(self.period) and self.period > 0):
@@ -43,9 +51,13 @@ class TrackerConfig:
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise ValueError(f"tracker.{name} must be >= 0; got {v}")
-        for span in self.dropouts:
-            if len(span) != 2 or not (np.isfinite(span[0]) and np.isfinite(span[1]) and span[0] <= span[1]):
-                raise ValueError(f"tracker.dropouts must be [t_start, t_end] pairs with t_start <= t_end; got {span}")
+        for name in ("dropouts", "nan_spans", "wrong_frame_spans"):
+            for span in getattr(self, name):
+                if len(span) != 2 or not (np.isfinite(span[0]) and np.isfinite(span[1]) and span[0] <= span[1]):
+                    raise ValueError(f"tracker.{name} must be [t_start, t_end] pairs with t_start <= t_end; got {span}")
+        for jump in self.jumps:
+            if len(jump) != 5 or not np.all(np.isfinite(jump)) or jump[0] > jump[1]:
+                raise ValueError(f"tracker.jumps must be [t_start, t_end, dx, dy, dz] with t_start <= t_end; got {jump}")
         return self
 
 
@@ -61,8 +73,9 @@ class NeedleTracker(LeafSystem):
     """
 
     def __init__(self, needle_body: RigidBody, config: TrackerConfig = TrackerConfig(),
-                 X_WN_initial: RigidTransform = RigidTransform()):
+                 X_WN_initial: RigidTransform = RigidTransform(), radius: float = 0.11):
         super().__init__()
+        self._X_N_wrong = RigidTransform(RotationMatrix.MakeXRotation(np.pi / 2), [0.0, radius, 0.0])
         self._config = config.validate()
         self._body_index = int(needle_body.index())
         self._delay = int(round(config.latency / config.period))
@@ -83,9 +96,23 @@ class NeedleTracker(LeafSystem):
     def in_dropout(self, t: float) -> bool:
         return any(a <= t <= b for a, b in self._config.dropouts)
 
+    def _faulty(self, t: float, X_WN: RigidTransform) -> RigidTransform:
+        cfg = self._config
+        if any(a <= t <= b for a, b in cfg.nan_spans):
+            return _NAN_POSE
+        for a, b, dx, dy, dz in cfg.jumps:
+            if a <= t <= b:
+                X_WN = RigidTransform(X_WN.rotation(), X_WN.translation() + np.array([dx, dy, dz]))
+        if any(a <= t <= b for a, b in cfg.wrong_frame_spans):
+            X_WN = X_WN @ self._X_N_wrong
+        return X_WN
+
     def _measure(self, t: float, X_WN: RigidTransform) -> RigidTransform:
         cfg = self._config
+        X_WN = self._faulty(t, X_WN)
         if cfg.position_noise == 0 and cfg.rotation_noise == 0:
+            return X_WN
+        if not np.all(np.isfinite(X_WN.GetAsMatrix4())):
             return X_WN
         k = int(round(t / cfg.period))
         rng = np.random.default_rng([cfg.seed, k])
@@ -112,6 +139,10 @@ class NeedleTracker(LeafSystem):
 
     def _calc_age(self, context, output):
         output.SetAtIndex(0, context.get_time() - context.get_discrete_state(self._capture_time).GetAtIndex(0))
+
+
+# A measurement of garbage (RigidTransform does not validate in release builds).
+_NAN_POSE = RigidTransform(np.full((4, 4), np.nan))
 
 
 def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:

@@ -1,0 +1,258 @@
+"""Bad configuration (issue 6): every bad scenario / scene YAML fails with a ValueError
+naming the field, before any diagram is built or simulated."""
+
+import dataclasses
+import re
+
+import pytest
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.systems.analysis import SimulatorConfig
+
+import drake_suture.scenario as scenario_module
+from drake_suture.config_check import check_data, check_yaml
+from drake_suture.scenario import MakeSutureDiagram, SutureScenario, load_scenario, scenario_preset
+from drake_suture.scene import Scene, experiment, load_scene
+
+EXP1_STITCH = "{p_i: [-0.08, -0.08, -0.106], p_e: [0.14, -0.08, -0.106], c: [0.03, -0.08, -0.105]}"
+
+
+def raises_exactly(fragment: str):
+    """pytest.raises(ValueError) whose message contains ``fragment`` verbatim."""
+    return pytest.raises(ValueError, match=re.escape(fragment))
+
+
+# --- wrong types ---------------------------------------------------------------------
+
+@pytest.mark.parametrize("yaml, message", [
+    ("tracker: {period: fast}", "scenario field 'tracker.period': expected a number, got 'fast'"),
+    ("plant_time_step: [0.001]", "scenario field 'plant_time_step': expected a number, got a list [0.001]"),
+    ("guidance: maybe", "scenario field 'guidance': expected true or false, got 'maybe'"),
+    ("guidance: 1", "scenario field 'guidance': expected true or false, got 1"),
+    ("start_grasped: null", "scenario field 'start_grasped': expected true or false, got null"),
+    ("experiment: 2.5", "scenario field 'experiment': expected an integer, got 2.5"),
+    ("num_samples: many", "scenario field 'num_samples': expected an integer, got 'many'"),
+    ("lam: true", "scenario field 'lam': expected a number, got true"),
+    ("reach_start_offset: 0.04", "scenario field 'reach_start_offset': expected a list of numbers, got 0.04"),
+    ("reach_start_offset: [-0.04, a, 0]", "scenario field 'reach_start_offset[1]': expected a number, got 'a'"),
+    ("operator: 5", "scenario field 'operator': expected a mapping of OperatorConfig fields, got 5"),
+    ("operator: {stiffness: [300, stiff]}", "scenario field 'operator.stiffness[1]': expected a number, got 'stiff'"),
+    ("operator: {seed: lucky}", "scenario field 'operator.seed': expected an integer, got 'lucky'"),
+    ("tracker: {dropouts: [[0.1, later]]}", "scenario field 'tracker.dropouts[0][1]': expected a number, got 'later'"),
+    ("tracker: {dropouts: [0.1, 0.2]}",
+     "scenario field 'tracker.dropouts[0]': expected a list of numbers, got 0.1"),
+    ("scene: 3", "scenario field 'scene': expected a mapping of Scene fields or null, got 3"),
+    (f"scene: {{name: 7, stitch: {EXP1_STITCH}}}", "scenario field 'scene.name': expected a string, got 7"),
+    ("scene: {stitch: {p_i: [0, 0, x], p_e: [1, 0, 0], c: [0.5, 0, 0.1]}}",
+     "scenario field 'scene.stitch.p_i[2]': expected a number, got 'x'"),
+    (f"scene: {{grasp: [0.1, zero], stitch: {EXP1_STITCH}}}",
+     "scenario field 'scene.grasp[1]': expected a number, got 'zero'"),
+])
+def test_wrong_type_names_the_field_the_type_and_the_value(yaml, message):
+    with raises_exactly("invalid scenario YAML: " + message):
+        load_scenario(yaml)
+    # Drake alone does not say this (it names no field, lets the value through, or
+    # for `operator: 5` raises a bare AssertionError).
+    try:
+        yaml_load_typed(schema=SutureScenario, data=yaml)
+    except Exception as err:  # noqa: BLE001 - any error Drake raises
+        assert message not in str(err)
+
+
+def test_wrong_type_in_overrides_names_the_field():
+    with raises_exactly("invalid scenario overrides YAML: scenario field 'tracker.seed': expected an integer, "
+                        "got 'seven'"):
+        scenario_preset(3, "tracker: {seed: seven}")
+
+
+def test_what_drake_accepts_is_accepted():
+    s = load_scenario("lam: 1e-3\nexperiment: 2.0\nnum_samples: '61'\nguidance: 'false'\ntracker: {period: 3.3e-2}\n"
+                      "_template: &op {compliance: 0.5}\noperator: *op\n")
+    assert (s.lam, s.experiment, s.num_samples, s.guidance) == (0.001, 2, 61, False)
+    assert s.tracker.period == 0.033 and s.operator.compliance == 0.5
+    assert isinstance(s.experiment, int) and isinstance(s.num_samples, int)
+
+
+# --- unknown fields --------------------------------------------------------------------
+
+@pytest.mark.parametrize("yaml, message", [
+    ("operator: {stifness: [300, 1]}",
+     "scenario: unknown field 'operator.stifness' (did you mean 'stiffness'? known: intended_grasp, stiffness, "
+     "damping,"),
+    ("bogus: 1", "scenario: unknown field 'bogus' (known: experiment, scene, start_grasped,"),
+    ("tracker: {perod: 0.033}", "scenario: unknown field 'tracker.perod' (did you mean 'period'? known: period,"),
+    (f"scene: {{radius: 0.1, stitch: {EXP1_STITCH}}}", "scenario: unknown field 'scene.radius' ("),
+    ("scene: {stitch: {p_i: [0, 0, 0], p_e: [1, 0, 0], c: [0.5, 0, 0.1], centre: [0, 0, 0]}}",
+     "scenario: unknown field 'scene.stitch.centre' (known: p_i, p_e, c)"),
+])
+def test_unknown_field_is_named_with_the_known_ones(yaml, message):
+    with raises_exactly(message):
+        load_scenario(yaml)
+
+
+# --- missing fields (a struct given in part) --------------------------------------------
+
+def test_partial_stitch_is_rejected_naming_the_missing_point():
+    with raises_exactly("scenario field 'scene.stitch.c' is missing: a stitch needs p_i, p_e and c"):
+        load_scenario("scene: {stitch: {p_i: [-0.08, -0.08, -0.106], p_e: [0.14, -0.08, -0.106]}}")
+    with raises_exactly("scene field 'stitch.p_e' is missing: a stitch needs p_i, p_e and c"):
+        load_scene("stitch: {p_i: [-0.08, -0.08, -0.106], c: [0.03, -0.08, -0.105]}")
+    # in overrides too: editing one point of a stitch is not a stitch
+    with_scene = yaml_dump_typed(dataclasses.replace(scenario_preset(1), scene=experiment(1)))
+    with raises_exactly("scenario field 'scene.stitch.p_i' is missing"):
+        load_scenario(with_scene, "scene: {stitch: {c: [0.03, -0.08, -0.104]}}")
+
+
+def test_scene_in_a_scenario_must_give_its_stitch():
+    message = "scenario field 'scene.stitch' is missing: a scene given in a scenario replaces the experiment's scene"
+    with raises_exactly(message):
+        load_scenario("experiment: 2\nscene: {grasp: [0.0, -0.31]}")  # would silently run experiment 1's stitch
+    with raises_exactly("invalid scenario overrides YAML: " + message):
+        scenario_preset(2, "scene: {grasp: [0.0, -0.31]}")
+    with raises_exactly(message):
+        load_scenario("scene: {}")
+
+
+def test_a_complete_scene_is_accepted_and_overrides_edit_an_existing_scene():
+    s = load_scenario(f"experiment: 2\nscene: {{name: mine, grasp: [0.1, 0.0], stitch: {EXP1_STITCH}}}")
+    assert s.scene.name == "mine" and s.scene.stitch.c == [0.03, -0.08, -0.105]
+    with_scene = yaml_dump_typed(dataclasses.replace(scenario_preset(2), scene=experiment(2)))
+    edited = load_scenario(with_scene, "scene: {grasp: [0.05, -0.2]}")
+    assert edited.scene.grasp == [0.05, -0.2]
+    assert edited.scene.stitch == experiment(2).stitch  # the scene's own stitch, not a default
+
+
+# --- out of range: negative radius, non-positive / NaN values ----------------------------
+
+@pytest.mark.parametrize("overrides, message", [
+    (f"scene: {{needle_radius: -0.1, stitch: {EXP1_STITCH}}}", "scene: needle_radius must be > 0; got -0.1"),
+    (f"scene: {{needle_radius: 0, stitch: {EXP1_STITCH}}}", "scene: needle_radius must be > 0; got 0.0"),
+    (f"scene: {{needle_radius: .nan, stitch: {EXP1_STITCH}}}",
+     "scenario field 'scene.needle_radius': expected a number, got NaN"),
+    (f"scene: {{stitch_duration: -1, stitch: {EXP1_STITCH}}}", "scene: stitch_duration must be > 0 s; got -1.0"),
+    ("plant_time_step: 0", "plant_time_step must be > 0; got 0.0"),
+    ("teleop_period: -0.001", "teleop_period must be > 0; got -0.001"),
+    ("guidance_period: .nan", "scenario field 'guidance_period': expected a number, got NaN"),
+    ("lam: nan", "scenario field 'lam': expected a number, got NaN"),
+    ("tracker: {period: 0}", "tracker.period must be > 0 s; got 0.0"),
+    ("tracker: {position_noise: -0.001}", "tracker.position_noise must be >= 0; got -0.001"),
+    ("tracker: {seed: -1}", "tracker.seed must be an integer >= 0; got -1"),
+    ("lam: 0", "lam must be > 0; got 0.0"),
+    ("lam: -24", "lam must be > 0; got -24.0"),
+    ("num_samples: 2", "num_samples must be an integer >= 3; got 2"),
+    ("optimizer_iterations_per_tick: 0", "optimizer_iterations_per_tick must be an integer >= 1; got 0"),
+    ("operator: {stiffness: [300, 0]}", "operator.stiffness must be > 0 in every entry; got [300.0, 0.0]"),
+    ("operator: {stiffness: [-300, 1]}", "operator.stiffness must be > 0 in every entry"),
+    ("operator: {stiffness: [300]}", "operator.stiffness must be a list of 2 finite numbers; got [300.0]"),
+    ("operator: {damping: [-1, 0.05]}", "operator.damping must be >= 0 in every entry; got [-1.0, 0.05]"),
+    ("operator: {damping: [10, .inf]}", "operator.damping must be a list of 2 finite numbers"),
+    ("operator: {reach_duration: 0}", "operator.reach_duration must be > 0; got 0.0"),
+    ("operator: {compliance: 1.5}", "operator.compliance must lie in [0, 1]; got 1.5"),
+    ("operator: {tremor_amplitude: -1}", "operator.tremor_amplitude must be >= 0 and finite; got -1.0"),
+    ("operator: {start_time: .inf}", "operator.start_time must be >= 0 and finite; got inf"),
+    ("operator: {seed: -3}", "operator.seed must be an integer >= 0; got -3"),
+    ("operator: {intended_grasp: [1.5, 0]}", "operator.intended_grasp: n = 1.5 is outside its bound [0, 1]"),
+    ("clik_gain: 2500", "clik_gain * teleop_period must be < 2 for a stable CLIK"),
+    ("clik_gain: 0", "clik_gain must be > 0; got 0.0"),
+    ("settle_time: -0.1", "settle_time must be >= 0 s and finite; got -0.1"),
+    ("reach_timeout: .inf", "reach_timeout must be > 0; got inf"),
+    ("grasp_position_tolerance: 0", "grasp_position_tolerance must be > 0; got 0.0"),
+    ("guidance_length_scale: -0.1", "guidance_length_scale must be > 0; got -0.1"),
+    ("reach_start_offset: [0, 0]", "reach_start_offset must be a list of 3 finite numbers; got [0.0, 0.0]"),
+    ("experiment: 4", "experiment must be 1, 2 or 3; got 4"),
+    ("start_grasped: true", "start_grasped needs scene.grasp"),  # experiment 3's grasp is optimized
+])
+def test_out_of_range_value_names_the_field_and_the_range(overrides, message):
+    with raises_exactly(message):
+        scenario_preset(3, overrides)
+
+
+@pytest.mark.parametrize("overrides, message", [
+    ("wrench_limits: {max_force: 0}", "wrench_limits.max_force must be > 0; got 0.0"),
+    ("wrench_limits: {max_torque_rate: -3}", "wrench_limits.max_torque_rate must be > 0; got -3.0"),
+    ("wrench_limits: {max_forse: 4}", "unknown field 'wrench_limits.max_forse' (did you mean 'max_force'?"),
+    ("guidance_max_estimate_age: 0", "guidance_max_estimate_age must be > 0; got 0.0"),
+    ("guidance_fade_time: -0.3", "guidance_fade_time must be >= 0 s and finite; got -0.3"),
+    ("operator: {shove: [0.5, -1, 0, 0, 1]}", "operator.shove must be (t_start, duration >= 0, fx, fy, fz)"),
+    ("operator: {let_go_time: .inf}", "operator.let_go_time must be finite or None; got inf"),
+    ("operator: {let_go_time: soon}", "scenario field 'operator.let_go_time': expected a number or null, got 'soon'"),
+])
+def test_safety_settings_are_checked_when_loading(no_diagram, overrides, message):
+    with raises_exactly(message):
+        scenario_preset(3, overrides)
+    assert not no_diagram
+
+
+def test_negative_radius_in_a_scene_yaml():
+    with raises_exactly("needle_radius must be > 0; got -0.1"):
+        load_scene(f"needle_radius: -0.1\nstitch: {EXP1_STITCH}\n")
+
+
+# --- rates: multiples of the plant step ------------------------------------------------
+
+@pytest.mark.parametrize("overrides, message", [
+    ("teleop_period: 0.0015", "teleop_period (0.0015 s) must be a whole multiple of plant_time_step (0.001 s)"),
+    ("guidance_period: 0.0055", "guidance_period (0.0055 s) must be a whole multiple of plant_time_step (0.001 s)"),
+    ("tracker: {period: 0.0335}", "tracker.period (0.0335 s) must be a whole multiple of plant_time_step (0.001 s)"),
+    # a period shorter than the step is not a multiple either
+    ("plant_time_step: 0.002", "teleop_period (0.001 s) must be a whole multiple of plant_time_step (0.002 s)"),
+    ("{plant_time_step: 0.002, teleop_period: 0.002, guidance_period: 0.005}",
+     "guidance_period (0.005 s) must be a whole multiple of plant_time_step (0.002 s)"),
+    ("{plant_time_step: 0.002, teleop_period: 0.002, guidance_period: 0.006, tracker: {period: 0.033}}",
+     "tracker.period (0.033 s) must be a whole multiple of plant_time_step (0.002 s)"),
+])
+def test_rate_not_a_multiple_of_the_plant_step(overrides, message):
+    with raises_exactly(message):
+        scenario_preset(3, overrides)
+
+
+def test_rates_that_are_multiples_are_accepted():
+    s = scenario_preset(3, "{teleop_period: 0.002, guidance_period: 0.01, tracker: {period: 0.034}}")
+    assert (s.teleop_period, s.guidance_period, s.tracker.period) == (0.002, 0.01, 0.034)
+
+
+# --- before anything is simulated --------------------------------------------------------
+
+@pytest.fixture
+def no_diagram(monkeypatch):
+    """Fails the test if a diagram builder or a plant is created."""
+    built = []
+
+    def forbidden(*args, **kwargs):
+        built.append(args)
+        raise AssertionError("a diagram was built from a bad scenario")
+
+    monkeypatch.setattr(scenario_module, "DiagramBuilder", forbidden)
+    monkeypatch.setattr(scenario_module, "AddMultibodyPlant", forbidden)
+    return built
+
+
+@pytest.mark.parametrize("overrides", [
+    "tracker: {period: fast}", "operator: {stifness: [1, 2]}", "scene: {grasp: [0.1, 0]}",
+    "teleop_period: 0.0015", "lam: -1",
+])
+def test_errors_come_from_loading_not_from_building(no_diagram, overrides):
+    with pytest.raises(ValueError) as info:
+        scenario_preset(3, overrides)
+    assert not no_diagram
+    frames = {entry.name for entry in info.traceback}
+    assert "load_scenario" in frames and "MakeSutureDiagram" not in frames
+
+
+def test_a_scenario_made_in_python_is_validated_before_building(no_diagram):
+    bad = dataclasses.replace(scenario_preset(3), guidance_period=0.0025)
+    with raises_exactly("guidance_period (0.0025 s) must be a whole multiple of plant_time_step"):
+        MakeSutureDiagram(bad)
+    assert not no_diagram
+
+
+# --- the checker itself -----------------------------------------------------------------
+
+def test_checker_walks_drake_config_structs_and_reports_the_root():
+    with raises_exactly("simulator field 'max_step_size': expected a number, got 'big'"):
+        check_data({"max_step_size": "big"}, SimulatorConfig, "simulator")
+    with raises_exactly("simulator: unknown field 'acuracy' (did you mean 'accuracy'?"):
+        check_data({"acuracy": 1e-3}, SimulatorConfig, "simulator")
+    check_data({"accuracy": 1e-3, "integration_scheme": "runge_kutta3"}, SimulatorConfig, "simulator")
+    with raises_exactly("scene YAML must be a mapping of Scene fields; got null"):
+        check_yaml("# nothing but a comment\n", Scene, "scene")
+    assert check_yaml("name: x\n", Scene, "scene") == {"name": "x"}

@@ -1,0 +1,156 @@
+"""Fail-safe behaviour of the guidance under injected faults (issue 6)."""
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import MultibodyPlant
+
+from drake_suture.arms import add_mtm
+from drake_suture.run import run_scenario
+from drake_suture.scenario import scenario_preset
+from drake_suture.station import X_W_MTM
+from drake_suture.systems.mapping import MTM_HOME, mtm_handle_pose
+from drake_suture.systems.mtm_impedance import ImpedanceGains, MtmImpedanceController, WrenchLimits
+
+LIMITS = WrenchLimits()
+
+
+def run(overrides: str):
+    return run_scenario(scenario_preset(3, overrides), None, plots=False)
+
+
+def check_safe(s):
+    """What must hold in every run, whatever was injected."""
+    assert s["all_commands_finite"]
+    assert s["peak_guidance_force_n"] <= LIMITS.max_force + 1e-9
+    assert s["peak_guidance_torque_nm"] <= LIMITS.max_torque + 1e-9
+    assert s["peak_guidance_force_rate_n_per_s"] <= LIMITS.max_force_rate * (1 + 1e-9)
+    assert s["mtm_within_limits"] and s["psm_within_limits"]
+    # the teleoperated PSM's command respects the dVRK velocity limits; the joint PD
+    # follows it within 5 %
+    assert max(s["peak_psm_speed_over_limit_teleop"]) < 1.05
+    assert s["mtm_max_speed_rad_s"] < 20.0  # bounded: no blow-up
+
+
+# --- 1. bounded, finite force ------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def controller():
+    plant = MultibodyPlant(0.001)
+    mtm = add_mtm(plant, X_W_MTM)
+    plant.Finalize()
+    L2 = 0.01
+    gains = ImpedanceGains(M_d=[1.5] * 3 + [1.5 * L2] * 3, K_p=[100.0] * 3 + [100 * L2] * 3,
+                           K_d=[20.0] * 3 + [20 * L2] * 3)
+    return MtmImpedanceController(plant, mtm, gains=gains, limits=LIMITS)
+
+
+def update(controller, state, X_d, w_h, w_prev=None):
+    ctx = controller.CreateDefaultContext()
+    controller.GetInputPort("mtm_state").FixValue(ctx, state)
+    controller.GetInputPort("handle_pose_desired").FixValue(ctx, X_d)
+    controller.GetInputPort("human_wrench").FixValue(ctx, w_h)
+    if w_prev is not None:
+        ctx.get_mutable_discrete_state(1).SetFromVector(w_prev)
+    out = controller.EvalUniquePeriodicDiscreteUpdate(ctx)
+    return [out.get_vector(i).CopyToVector() for i in range(out.num_groups())]
+
+
+def test_rendered_wrench_is_bounded_in_size_and_rate(controller):
+    x = np.r_[MTM_HOME, np.zeros(7)]
+    X_far = mtm_handle_pose(MTM_HOME, X_W_MTM)
+    X_far[:3, 3] += [0.5, -0.3, 0.2]  # 60 cm away: 60 N of spring
+    u, w, sat, fault = update(controller, x, RigidTransform(X_far), np.zeros(6), w_prev=np.zeros(6))
+    # one 5 ms update from rest may change the force by 40 N/s * 5 ms = 0.2 N
+    assert np.linalg.norm(w[:3]) == pytest.approx(LIMITS.max_force_rate * 0.005)
+    u, w, sat, fault = update(controller, x, RigidTransform(X_far), np.zeros(6), w_prev=np.r_[3.95, 0, 0, 0, 0, 0])
+    assert np.linalg.norm(w[:3]) <= LIMITS.max_force + 1e-12
+    assert np.all(np.isfinite(u)) and fault[0] == 0.0
+
+
+@pytest.mark.parametrize("what", ["pose", "wrench", "state"])
+def test_non_finite_inputs_never_reach_the_torques(controller, what):
+    x = np.r_[MTM_HOME, np.zeros(7)]
+    X_d = RigidTransform(mtm_handle_pose(MTM_HOME, X_W_MTM))
+    w_h = np.zeros(6)
+    if what == "pose":
+        X_d = RigidTransform(np.full((4, 4), np.nan))
+    elif what == "wrench":
+        w_h = np.array([np.nan, 0, 0, np.inf, 0, 0])
+    else:
+        x = x.copy()
+        x[3] = np.nan
+    u, w, sat, fault = update(controller, x, X_d, w_h)
+    assert np.all(np.isfinite(u)) and np.all(np.isfinite(w))
+    assert fault[0] == 1.0
+    assert np.linalg.norm(w) < 1e-9  # no guidance wrench from a garbage target
+
+
+def test_bad_limits_raise():
+    with pytest.raises(ValueError, match="max_force"):
+        WrenchLimits(max_force=-1.0)
+
+
+# --- 2. tracker faults ----------------------------------------------------------------------
+
+@pytest.mark.parametrize("span", [0.1, 0.5, 2.0])
+def test_dropouts_fade_guidance_out_and_back_in(span):
+    result = run(f"tracker: {{dropouts: [[0.1, {0.1 + span}]]}}")
+    s = result.summary
+    check_safe(s)
+    assert s["outcome"] == "completed"
+    t, g = result.logs["guiding"]
+    steps = np.abs(np.diff(g[:, 0]))
+    assert steps.max() < 0.03  # smooth fade (0.3 s), never a step
+    stale = s["fault_spans_s"]["stale_estimate"]
+    if span > 0.25:  # older than guidance_max_estimate_age: reported, guidance faded out
+        assert stale and stale[0][0] == pytest.approx(0.1 + 0.25, abs=0.04)
+        assert s["min_guidance_gain_before_grasp"] < 0.05
+    else:
+        assert stale == []
+    # guidance returns: the operator still ends at the optimum
+    z_star = s["optimizer"]["z_star"]
+    assert abs(s["grasp_z"][0] - z_star[0]) < 0.01 and abs(s["grasp_z"][1] - z_star[1]) < 0.03
+
+
+@pytest.mark.parametrize("fault", [
+    "nan_spans: [[0.2, 0.3]]",
+    "jumps: [[0.2, 0.5, 0.05, 0.0, 0.0]]",
+    "wrong_frame_spans: [[0.2, 0.4]]",
+])
+def test_bad_measurements_are_rejected_and_the_last_valid_pose_held(fault):
+    result = run(f"tracker: {{{fault}}}")
+    s = result.summary
+    check_safe(s)
+    assert s["outcome"] == "completed"
+    assert s["fault_spans_s"]["rejected_measurement"], "the fault must be reported"
+    assert s["max_tip_error_m"] < 0.001  # the stitch is unaffected
+    # the optimizer's grasp never changes because of the fault: z converges as without it
+    z_star = s["optimizer"]["z_star"]
+    assert abs(s["grasp_z"][0] - z_star[0]) < 0.01 and abs(s["grasp_z"][1] - z_star[1]) < 0.03
+
+
+# --- 3. optimizer faults ---------------------------------------------------------------------
+
+def test_no_feasible_grasp_renders_no_force_and_says_so():
+    s = run("scene: {stitch: {p_i: [0.92, -0.08, -0.106], p_e: [1.14, -0.08, -0.106], "
+            "c: [1.03, -0.08, -0.105]}}\nreach_timeout: 1.0").summary
+    check_safe(s)
+    assert s["optimizer"]["status"] == "infeasible_start"
+    assert s["peak_guidance_force_n"] < 1e-9
+    assert any(e["event"] == "optimizer_infeasible" for e in s["events"])
+    assert s["outcome"] == "no_grasp"
+
+
+# --- 4. operator extremes --------------------------------------------------------------------
+
+@pytest.mark.parametrize("disturbance", [
+    "shove: [0.3, 0.2, 30.0, 0.0, 0.0]",
+    "let_go_time: 0.3",
+    "oscillation: [0.1, 1.5, 5.0, 5.0, 1.0, 0.0, 0.0]",
+    "oscillation: [0.1, 1.5, 5.0, 10.0, 0.0, 1.0, 1.0]",
+])
+def test_operator_extremes_stay_stable_and_within_limits(disturbance):
+    s = run(f"operator: {{{disturbance}}}\nreach_timeout: 1.5").summary
+    check_safe(s)
+    assert s["outcome"] in ("completed", "no_grasp")
