@@ -296,7 +296,11 @@ def _unwrap_columns(a: np.ndarray) -> np.ndarray:
 
 
 def _distance(q: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
-    return np.sum((q - q_ref) ** 2, axis=-1)
+    """Squared distance between configurations, revolute differences taken modulo 2π
+    (q5 = π and q5 = −π are the same joint angle)."""
+    d = np.asarray(q - q_ref, dtype=float)
+    d = np.where(PRISMATIC, d, (d + np.pi) % (2.0 * np.pi) - np.pi)
+    return np.sum(d**2, axis=-1)
 
 
 def _wrist_geometry(X: np.ndarray):
@@ -392,7 +396,7 @@ def _ik_one(X: np.ndarray, q_ref: np.ndarray) -> tuple[np.ndarray, bool, str]:
     for sign in (1.0, -1.0):
         q = _ik_branch_one(p, R_06, sign * unit)
         q[3] += 2.0 * math.pi * round((q_ref[3] - q[3]) / (2.0 * math.pi))
-        d = float(np.sum((q - q_ref) ** 2))
+        d = float(_distance(q, q_ref))
         if d < best_d:
             best, best_d = q, d
     X_fk = _frames_one(best)[6]

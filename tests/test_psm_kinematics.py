@@ -179,3 +179,12 @@ def test_ik_joint_axes_match_forward_kinematics():
         np.testing.assert_allclose(sol.axes[0], F[:6, :3, 2], atol=1e-12)
         revolute = ~psm.PRISMATIC
         np.testing.assert_allclose(sol.origins[0][revolute], F[:6, :3, 3][revolute], atol=1e-12)
+
+
+def test_branch_choice_treats_angles_modulo_two_pi():
+    """q5 = +π comes back as −π from atan2: the nearest branch must still be this one."""
+    q = np.array([-np.pi / 3, 0.5, 0.0307, 3.0, np.pi, -np.pi / 2])
+    X = psm.forward_kinematics(q)
+    for q_ik in (psm.inverse_kinematics(X, q_near=q), psm.inverse_kinematics(X[None], q_near=q[None])[0]):
+        np.testing.assert_allclose(q_ik[:4], q[:4], atol=1e-9)
+        np.testing.assert_allclose(np.cos(q_ik[4:] - q[4:]), 1.0, atol=1e-12)
