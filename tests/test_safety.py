@@ -26,9 +26,8 @@ def check_safe(s):
     assert s["peak_guidance_torque_nm"] <= LIMITS.max_torque + 1e-9
     assert s["peak_guidance_force_rate_n_per_s"] <= LIMITS.max_force_rate * (1 + 1e-9)
     assert s["mtm_within_limits"] and s["psm_within_limits"]
-    # the teleoperated PSM's command respects the dVRK velocity limits; the joint PD
-    # follows it within 5 %
-    assert max(s["peak_psm_speed_over_limit_teleop"]) < 1.05
+    # the teleoperated PSM never exceeds the dVRK joint velocity limits
+    assert max(s["peak_psm_speed_over_limit_teleop"]) < 1.0
     assert s["mtm_max_speed_rad_s"] < 20.0  # bounded: no blow-up
 
 

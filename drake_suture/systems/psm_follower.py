@@ -36,6 +36,9 @@ from drake_suture.systems.mapping import (
 )
 
 
+#: Speed bound of the command: 95 % of the dVRK joint velocity limits, leaving the
+#: joint PD room to overshoot a violent command without exceeding the limits.
+COMMAND_SPEED_LIMITS = 0.95 * psm.VELOCITY_LIMITS
 #: Time constant [s] with which the command closes on the IK solution.
 COMMAND_TIME_CONSTANT = 0.01
 #: Command acceleration bounds: ten times the dVRK's joint-trajectory accelerations
@@ -147,7 +150,7 @@ class PsmFollower(LeafSystem):
         q_prev_cmd, v_prev_cmd = prev[:6], prev[6:]
         h = self._period
         v_goal = np.clip(qdot + (q_cmd - q_prev_cmd - h * qdot) / COMMAND_TIME_CONSTANT,
-                         -psm.VELOCITY_LIMITS, psm.VELOCITY_LIMITS)
+                         -COMMAND_SPEED_LIMITS, COMMAND_SPEED_LIMITS)
         v_new = np.clip(v_goal, v_prev_cmd - h * ACCELERATION_LIMITS, v_prev_cmd + h * ACCELERATION_LIMITS)
         q_new = np.clip(q_prev_cmd + h * v_new, psm.LOWER_LIMITS, psm.UPPER_LIMITS)
         qdot = (q_new - q_prev_cmd) / h
