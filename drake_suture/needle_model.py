@@ -24,7 +24,6 @@ from pydrake.multibody.tree import (
     ModelInstanceIndex,
     QuaternionFloatingJoint,
     RigidBody,
-    RotationalInertia,
     SpatialInertia,
 )
 

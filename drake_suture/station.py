@@ -8,7 +8,6 @@ the MTM (torque actuated, held against gravity) at a 1 ms plant step.
 from __future__ import annotations
 
 import numpy as np
-from pydrake.geometry import SceneGraph
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.framework import Diagram, DiagramBuilder
@@ -73,4 +72,4 @@ def GetPlant(diagram: Diagram):
     return diagram.GetSubsystemByName("plant")
 
 
-__all__ = ["MakeArmsDiagram", "GetPlant", "plant_config", "X_W_MTM", "SceneGraph"]
+__all__ = ["MakeArmsDiagram", "GetPlant", "plant_config", "X_W_MTM"]

@@ -3,7 +3,6 @@
 import json
 
 import numpy as np
-import pytest
 from pydrake.systems.analysis import Simulator
 
 from drake_suture.cli import main

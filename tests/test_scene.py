@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from drake_suture import psm
-from drake_suture.scene import Scene, experiment, load_scene
+from drake_suture.scene import experiment, load_scene
 
 
 def test_presets_match_the_paper():

@@ -2,7 +2,6 @@
 
 
 from dataclasses import dataclass, field
-from typing import List
 
 import numpy as np
 from pydrake.common.value import AbstractValue
