@@ -78,8 +78,7 @@ _CA, _SA = np.cos(DH_ALPHA), np.sin(DH_ALPHA)
 
 def _frames_one(q: np.ndarray) -> np.ndarray:
     """:func:`link_frames` of one configuration with scalar arithmetic (a fast path)."""
-    X = np.empty((7, 4, 4))
-    current = None
+    rows = []
     for i in range(NUM_JOINTS):
         if PRISMATIC[i]:
             theta, d = 0.0, float(q[i]) + DH_OFFSET[i]
@@ -87,10 +86,13 @@ def _frames_one(q: np.ndarray) -> np.ndarray:
             theta, d = float(q[i]) + DH_OFFSET[i], DH_D[i]
         ct, st = math.cos(theta), math.sin(theta)
         ca, sa = _CA[i], _SA[i]
-        T = np.array([[ct, -st, 0.0, DH_A[i]], [st * ca, ct * ca, -sa, -sa * d],
-                      [st * sa, ct * sa, ca, ca * d], [0.0, 0.0, 0.0, 1.0]])
-        current = T if current is None else current @ T
-        X[i] = current
+        rows += [ct, -st, 0.0, DH_A[i], st * ca, ct * ca, -sa, -sa * d, st * sa, ct * sa, ca, ca * d,
+                 0.0, 0.0, 0.0, 1.0]
+    T = np.array(rows).reshape(6, 4, 4)
+    X = np.empty((7, 4, 4))
+    X[0] = T[0]
+    for i in range(1, NUM_JOINTS):
+        np.matmul(X[i - 1], T[i], out=X[i])
     X[6] = X[5]
     X[6, :3, :3] = X[5, :3, :3] @ R_6T
     return X
