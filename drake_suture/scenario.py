@@ -24,7 +24,7 @@ from importlib import resources
 import numpy as np
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.math import RigidTransform
-from pydrake.multibody.plant import AddMultibodyPlant
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
 from drake_suture import psm
@@ -323,6 +323,12 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None) -> Diagram:
     def add(name, system):
         return builder.AddNamedSystem(name, system)
 
+    # The controllers' model of the MTM: the same model file in a plant of its own (7 DoF:
+    # its M, C, g, J cost a fraction of the full plant's), as Drake's controllers do.
+    control_plant = MultibodyPlant(0.0)
+    control_mtm = add_mtm(control_plant, X_W_MTM)
+    control_plant.Finalize()
+
     # PSM: PD on the plant + gravity feedforward; command from the follower or the stitch.
     psm_gravity = add("psm_gravity", GravityCompensation(plant, psm_instance))
     builder.Connect(plant.get_state_output_port(psm_instance), psm_gravity.get_input_port())
@@ -370,7 +376,7 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None) -> Diagram:
                            K_d=[20.0] * 3 + [20.0 * L2] * 3)
     lim = scenario.wrench_limits
     limits = WrenchLimits(lim.max_force, lim.max_torque, lim.max_force_rate, lim.max_torque_rate)
-    controller = add("mtm_controller", MtmImpedanceController(plant, mtm_instance, gains=gains,
+    controller = add("mtm_controller", MtmImpedanceController(control_plant, control_mtm, gains=gains,
                                                               period=scenario.guidance_period, limits=limits))
     builder.Connect(plant.get_state_output_port(mtm_instance), controller.GetInputPort("mtm_state"))
     builder.Connect(gate.GetOutputPort("handle_pose_command"), controller.GetInputPort("handle_pose_desired"))
@@ -389,7 +395,7 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None) -> Diagram:
     builder.Connect(plant.get_state_output_port(mtm_instance), human.GetInputPort("mtm_state"))
     builder.Connect(human.GetOutputPort("applied_spatial_force"), plant.get_applied_spatial_force_input_port())
     if scenario.use_force_observer:
-        observer = add("force_observer", ForceObserver(plant, mtm_instance, period=scenario.plant_time_step))
+        observer = add("force_observer", ForceObserver(control_plant, control_mtm, period=scenario.plant_time_step))
         builder.Connect(plant.get_state_output_port(mtm_instance), observer.GetInputPort("mtm_state"))
         builder.Connect(controller.GetOutputPort("mtm_torque"), observer.GetInputPort("mtm_torque"))
         builder.Connect(observer.GetOutputPort("human_wrench_estimate"), controller.GetInputPort("human_wrench"))

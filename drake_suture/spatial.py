@@ -38,6 +38,13 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
+def cross3(a, b) -> np.ndarray:
+    """``a × b`` of two 3-vectors (scalar arithmetic: the fast path for one pair)."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def skew(w: np.ndarray) -> np.ndarray:
     """Skew-symmetric matrices ``[w]×`` of shape (..., 3, 3) for w of shape (..., 3)."""
     w = np.asarray(w, dtype=float)
@@ -159,9 +166,46 @@ def pose_error(X_desired: np.ndarray, X: np.ndarray) -> np.ndarray:
 _SMALL_ANGLE = 0.05
 
 
+# --- one-vector fast paths (same formulas and series as the batched versions) -------------
+
+def _skew3(r: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+
+
+def _exp_coefficients(theta: float) -> tuple[float, float, float]:
+    """a = sin θ/θ, b = (1 − cos θ)/θ², c = (θ − sin θ)/θ³, with series near 0."""
+    if theta < _SMALL_ANGLE:
+        t2 = theta * theta
+        return (1.0 - t2 / 6.0 + t2**2 / 120.0 - t2**3 / 5040.0,
+                0.5 - t2 / 24.0 + t2**2 / 720.0 - t2**3 / 40320.0,
+                1.0 / 6.0 - t2 / 120.0 + t2**2 / 5040.0 - t2**3 / 362880.0)
+    s = math.sin(theta)
+    return s / theta, 2.0 * math.sin(theta / 2.0) ** 2 / theta**2, (theta - s) / theta**3
+
+
+def _inverse_coefficients_one(theta: float) -> tuple[float, float]:
+    if theta < _SMALL_ANGLE:
+        t2 = theta * theta
+        return (1.0 / 12.0 + t2 / 720.0 + t2**2 / 30240.0 + t2**3 / 1209600.0,
+                1.0 / 360.0 + t2 / 7560.0 + t2**2 / 201600.0)
+    half = theta / 2.0
+    cot = math.cos(half) / math.sin(half)
+    beta = 1.0 / theta**2 - cot / (2.0 * theta)
+    dbeta = -2.0 / theta**3 + cot / (2.0 * theta**2) + 1.0 / (4.0 * theta * math.sin(half) ** 2)
+    return beta, dbeta / theta
+
+
+def _is_one(r) -> bool:
+    return isinstance(r, np.ndarray) and r.shape == (3,) and r.dtype == float
+
+
 def rotation_exp(r) -> np.ndarray:
     """Rotation matrices ``exp([r]×)`` (Rodrigues) of rotation vectors r, shape (..., 3)."""
     r = np.asarray(r, dtype=float)
+    if _is_one(r):
+        a, b, _ = _exp_coefficients(math.sqrt(r @ r))
+        K = _skew3(r)
+        return np.eye(3) + a * K + b * (K @ K)
     theta = np.linalg.norm(r, axis=-1)[..., None, None]
     K = skew(r)
     small = theta < _SMALL_ANGLE
@@ -176,6 +220,10 @@ def rotation_exp(r) -> np.ndarray:
 def so3_left_jacobian(r) -> np.ndarray:
     """Left Jacobian ``J_l(r) = I + (1 − cos θ)/θ² [r] + (θ − sin θ)/θ³ [r]²`` (θ = |r|)."""
     r = np.asarray(r, dtype=float)
+    if _is_one(r):
+        _, b, c = _exp_coefficients(math.sqrt(r @ r))
+        K = _skew3(r)
+        return np.eye(3) + b * K + c * (K @ K)
     theta = np.linalg.norm(r, axis=-1)[..., None, None]
     K = skew(r)
     small = theta < _SMALL_ANGLE
@@ -203,6 +251,10 @@ def _inverse_left_jacobian_coefficients(theta: np.ndarray) -> tuple[np.ndarray, 
 def so3_left_jacobian_inverse(r) -> np.ndarray:
     """``J_l(r)⁻¹ = I − ½[r] + (1/θ² − (1 + cos θ)/(2θ sin θ)) [r]²``, valid for |r| < 2π."""
     r = np.asarray(r, dtype=float)
+    if _is_one(r):
+        beta, _ = _inverse_coefficients_one(math.sqrt(r @ r))
+        K = _skew3(r)
+        return np.eye(3) - 0.5 * K + beta * (K @ K)
     theta = np.linalg.norm(r, axis=-1)[..., None, None]
     beta, _ = _inverse_left_jacobian_coefficients(theta)
     K = skew(r)
@@ -213,6 +265,10 @@ def so3_left_jacobian_inverse_rate(r, r_dot) -> np.ndarray:
     """Time derivative ``d/dt J_l(r)⁻¹`` along ``ṙ`` (shape (..., 3, 3)), |r| < 2π."""
     r = np.asarray(r, dtype=float)
     r_dot = np.asarray(r_dot, dtype=float)
+    if _is_one(r) and _is_one(r_dot):
+        beta, gamma = _inverse_coefficients_one(math.sqrt(r @ r))
+        K, Kd = _skew3(r), _skew3(r_dot)
+        return -0.5 * Kd + (gamma * float(r @ r_dot)) * (K @ K) + beta * (Kd @ K + K @ Kd)
     theta = np.linalg.norm(r, axis=-1)[..., None, None]
     beta, gamma = _inverse_left_jacobian_coefficients(theta)
     K, Kd = skew(r), skew(r_dot)

@@ -71,15 +71,16 @@ class GuidanceGate(LeafSystem):
         return g * g * (3.0 - 2.0 * g)
 
     def _calc_pose(self, context, output):
-        q = np.asarray(self._mtm.Eval(context))[:7]
-        X_h = mtm_handle_pose(q, self._X_W_Mtm) if np.all(np.isfinite(q)) else np.eye(4)
         sigma = self._sigma(context)
         X_d = self._target.Eval(context).GetAsMatrix4()
-        if sigma <= 0.0 or not np.all(np.isfinite(X_d)):
-            output.set_value(RigidTransform(X_h))
-            return
-        if sigma >= 1.0:
+        finite = bool(np.all(np.isfinite(X_d)))
+        if sigma >= 1.0 and finite:
             output.set_value(RigidTransform(X_d))
+            return
+        q = np.asarray(self._mtm.Eval(context))[:7]
+        X_h = mtm_handle_pose(q, self._X_W_Mtm) if np.all(np.isfinite(q)) else np.eye(4)
+        if sigma <= 0.0 or not finite:
+            output.set_value(RigidTransform(X_h))
             return
         R = X_h[:3, :3] @ rotation_exp(sigma * rotation_log(X_h[:3, :3].T @ X_d[:3, :3]))
         output.set_value(RigidTransform(homogeneous(R, X_h[:3, 3] + sigma * (X_d[:3, 3] - X_h[:3, 3]))))

@@ -29,7 +29,7 @@ from pydrake.systems.framework import LeafSystem
 
 from drake_suture import psm
 from drake_suture._checks import finite_array
-from drake_suture.spatial import inverse_pose
+from drake_suture.spatial import cross3, inverse_pose
 from drake_suture.station import X_W_MTM
 from drake_suture.systems.mapping import (
     MappingParameters, default_mapping, forward_map, forward_map_twist, mtm_handle_pose_and_jacobian,
@@ -117,7 +117,7 @@ class PsmFollower(LeafSystem):
         V_WE = forward_map_twist(V_WM, self._mapping)
         X_WT = X_WE @ self._X_ET
         w = V_WE[3:]
-        v_T = V_WE[:3] + np.cross(w, X_WT[:3, 3] - X_WE[:3, 3])
+        v_T = V_WE[:3] + cross3(w, X_WT[:3, 3] - X_WE[:3, 3])
         R_0W = self._X_0W[:3, :3]
         return self._X_0W @ X_WT, np.concatenate([R_0W @ v_T, R_0W @ w])
 

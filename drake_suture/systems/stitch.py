@@ -10,7 +10,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from drake_suture import psm
 from drake_suture.needle import grasp_transform
 from drake_suture.scene import Scene
-from drake_suture.spatial import homogeneous, inverse_pose, pose_error, rotation_exp, rotation_log
+from drake_suture.spatial import cross3, homogeneous, inverse_pose, pose_error, rotation_exp, rotation_log
 
 # discrete state layout
 _ACTIVE, _T0, _Z, _Q, _QD, _SAT, _TOV, _TA, _QA = (0, 1, slice(2, 4), slice(4, 10), slice(10, 16), slice(16, 22),
@@ -70,7 +70,7 @@ class StitchExecutor(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         deps = {self.xd_ticket()}
         self.DeclareVectorOutputPort("psm_desired_state", 12,
-                                     lambda c, o: o.SetFromVector(np.r_[self._x(c)[_Q], self._x(c)[_QD]]),
+                                     lambda c, o: o.SetFromVector(self._x(c)[_Q.start:_QD.stop]),
                                      prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("saturated", 6, lambda c, o: o.SetFromVector(self._x(c)[_SAT]),
                                      prerequisites_of_calc=deps)
@@ -146,10 +146,10 @@ class StitchExecutor(LeafSystem):
         X_0T[:3, 3] = p_0C + R_0N @ X_NT[:3, 3]
         # the needle turns about x_N through its centre: ω = sweep·x_N, v_E = ω × (p_E − c)
         omega = (self._stitch.sweep / self._duration) * R_0N[:, 0]
-        v_E = np.cross(omega, p_0E - p_0C)
-        V_E = np.r_[v_E, omega]
-        v_T = v_E + np.cross(omega, X_0T[:3, 3] - p_0E)
-        return X_0T, np.r_[v_T, omega], V_E / math.sqrt(V_E @ V_E)
+        v_E = cross3(omega, p_0E - p_0C)
+        V_E = np.concatenate([v_E, omega])
+        V_T = np.concatenate([v_E + cross3(omega, X_0T[:3, 3] - p_0E), omega])
+        return X_0T, V_T, V_E / math.sqrt(V_E @ V_E)
 
     def _update(self, context, discrete_state):
         x = self._x(context).copy()
