@@ -44,6 +44,7 @@ Twists map like poses (``[v; ω]`` order): ``v_g = scale R_cᵀ v_m``, ``ω_g = 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -83,6 +84,13 @@ def _as_matrix(X) -> np.ndarray:
     return np.asarray(X, dtype=float)
 
 
+_OFFSET = [float(x) for x in mtm.DH_OFFSET]
+_CA = [math.cos(float(a)) for a in mtm.DH_ALPHA]
+_SA = [math.sin(float(a)) for a in mtm.DH_ALPHA]
+_A = [float(x) for x in mtm.DH_A]
+_D = [float(x) for x in mtm.DH_D]
+
+
 def mtm_frames(q, X_W_Base=X_W_MTM) -> np.ndarray:
     """World poses of the MTM's DH frames 0–7 (standard DH), shape (8, 4, 4)."""
     q = finite_array(q, "q")
@@ -90,18 +98,16 @@ def mtm_frames(q, X_W_Base=X_W_MTM) -> np.ndarray:
         raise ValueError(f"q must have shape (7,); got {q.shape}")
     out = np.empty((8, 4, 4))
     out[0] = _as_matrix(X_W_Base)
-    theta = q + mtm.DH_OFFSET
-    ct, st = np.cos(theta), np.sin(theta)
-    ca, sa = np.cos(mtm.DH_ALPHA), np.sin(mtm.DH_ALPHA)
+    rows = []
     for i in range(mtm.NUM_JOINTS):
-        # RotZ(θ) TransZ(d) TransX(a) RotX(α)
-        T = np.array([
-            [ct[i], -st[i] * ca[i], st[i] * sa[i], mtm.DH_A[i] * ct[i]],
-            [st[i], ct[i] * ca[i], -ct[i] * sa[i], mtm.DH_A[i] * st[i]],
-            [0.0, sa[i], ca[i], mtm.DH_D[i]],
-            [0.0, 0.0, 0.0, 1.0],
-        ])
-        out[i + 1] = out[i] @ T
+        # RotZ(θ) TransZ(d) TransX(a) RotX(α), all seven built in one array
+        th = float(q[i]) + _OFFSET[i]
+        ct, st, ca, sa, a = math.cos(th), math.sin(th), _CA[i], _SA[i], _A[i]
+        rows += [ct, -st * ca, st * sa, a * ct, st, ct * ca, -ct * sa, a * st, 0.0, sa, ca, _D[i],
+                 0.0, 0.0, 0.0, 1.0]
+    T = np.array(rows).reshape(mtm.NUM_JOINTS, 4, 4)
+    for i in range(mtm.NUM_JOINTS):
+        np.matmul(out[i], T[i], out=out[i + 1])
     return out
 
 
