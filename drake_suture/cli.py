@@ -1,4 +1,4 @@
-"""The ``drake-suture`` command line."""
+"""drake-suture: haptic-guided needle grasping for the dVRK, simulated on Drake."""
 
 from __future__ import annotations
 
