@@ -42,11 +42,3 @@ def positive(value, name: str) -> float:
     if not x > 0.0:
         raise ValueError(f"{name} must be > 0; got {x}")
     return x
-
-
-def in_range(value, name: str, lower: float, upper: float) -> float:
-    """A finite scalar inside the closed interval [lower, upper]."""
-    x = float(finite_array(value, name))
-    if not lower <= x <= upper:
-        raise ValueError(f"{name} must lie in [{lower:g}, {upper:g}]; got {x:g}")
-    return x

@@ -22,9 +22,6 @@ from pydrake.math import RollPitchYaw, RotationMatrix
 from drake_suture import mtm, psm
 from drake_suture.spatial import rot_x, rot_z
 
-GRAVITY_HINT = "Models carry mass; the world's gravity is MultibodyPlant's default (−9.81 z_W)."
-
-
 @dataclass
 class Body:
     """Mass properties and visuals of one link, in the link frame."""

@@ -335,9 +335,9 @@ def _both_branches(X: np.ndarray):
     return _ik_branch(p, R_06, unit), _ik_branch(p, R_06, -unit), reachable, reason
 
 
-def _verify(q: np.ndarray, X: np.ndarray, reachable: np.ndarray, reason: np.ndarray, X_fk=None) -> None:
+def _verify(q: np.ndarray, X: np.ndarray, reachable: np.ndarray, reason: np.ndarray) -> None:
     """Marks samples whose closed-form answer does not reproduce the pose as unreachable."""
-    X_fk = forward_kinematics(q) if X_fk is None else X_fk
+    X_fk = forward_kinematics(q)
     bad = reachable & (np.max(np.abs(X_fk[:, :3, :] - X[:, :3, :]), axis=(-1, -2)) > 1e-8)
     reachable &= ~bad
     reason[bad] = "no exact solution (closed form did not reproduce the pose)"
@@ -478,8 +478,7 @@ def inverse_kinematics_trajectory(X, q_start=None, verify: bool = True, validate
         starts from the first sample's own solution (the branch nearest zero, every
         angle in (−π, π]) — the grasp configuration of a path that starts grasped.
       verify: check each answer by forward kinematics (unverifiable samples are
-        marked unreachable). A caller that computes the forward kinematics anyway
-        may pass False and call :func:`verify_solution` with its own FK.
+        marked unreachable).
       validate: check that X holds rigid transforms (False for trusted callers).
       joint_axes: also return the joint axes and origins (for the Jacobian).
     """
@@ -518,11 +517,6 @@ def ik_path(p_0T: np.ndarray, R_06: np.ndarray, q_start=None, joint_axes: bool =
     q[:, _REVOLUTE] = _unwrap_columns(q[:, _REVOLUTE])
     q[:, 3] += _unwrap_near(q[0, 3], q0[3]) - q[0, 3]
     return IkSolution(q=q, reachable=reachable, reason=reason, axes=axes, origins=origins)
-
-
-def verify_solution(sol: IkSolution, X, X_fk) -> None:
-    """Marks (in place) samples of ``sol`` whose forward kinematics ``X_fk`` misses ``X``."""
-    _verify(sol.q, np.asarray(X), sol.reachable, sol.reason, X_fk)
 
 
 @dataclass(frozen=True)

@@ -87,7 +87,6 @@ class PsmFollower(LeafSystem):
         self._X_0W = inverse_pose(scene.X_W_RCM.GetAsMatrix4())
         self._X_ET = inverse_pose(np.asarray(scene.X_TE, dtype=float))
         self._X_W_Mtm = X_W_Mtm.GetAsMatrix4()
-        self._q_initial = q0
         self._period = period
 
         self._mtm_in = self.DeclareVectorInputPort("mtm_state", 14)

@@ -198,9 +198,4 @@ class PsmCommandSwitch(LeafSystem):
             output.SetFromVector(self._teleop.Eval(context))
 
 
-def gripper_pose_from_grasp(X_WN: np.ndarray, z, radius: float) -> np.ndarray:
-    """World pose of F_e holding a needle at ``X_WN`` with grasp ``z``."""
-    return np.asarray(X_WN) @ grasp_transform(z, radius)
-
-
-__all__ = ["StitchExecutor", "PsmCommandSwitch", "gripper_pose_from_grasp", "homogeneous"]
+__all__ = ["StitchExecutor", "PsmCommandSwitch"]
