@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drake_suture._checks import batch_of, finite_array
-from drake_suture.spatial import cross, inverse_pose, pose_error
+from drake_suture.spatial import cross, inverse_pose, matrix_of_pose12, pose_error
 
 JOINT_NAMES = ("outer_yaw", "outer_pitch", "outer_insertion", "outer_roll", "wrist_pitch", "wrist_yaw")
 NUM_JOINTS = 6
@@ -73,29 +73,62 @@ def _dh_transform(alpha: float, a: float, theta: np.ndarray, d: np.ndarray) -> n
     return T
 
 
-_CA, _SA = np.cos(DH_ALPHA), np.sin(DH_ALPHA)
+#: The DH table as Python floats, per joint: (cos α, sin α, a, d, offset, prismatic).
+_DH_ROWS = tuple((float(np.cos(DH_ALPHA[i])), float(np.sin(DH_ALPHA[i])), float(DH_A[i]), float(DH_D[i]),
+                  float(DH_OFFSET[i]), bool(PRISMATIC[i])) for i in range(NUM_JOINTS))
+
+
+def _chain(q) -> list[tuple]:
+    """Frames ``X_01 … X_06`` and ``X_0T`` of one configuration, in plain-float arithmetic.
+
+    The single-pose fast path of :func:`link_frames` (NumPy costs about a microsecond
+    per operation on 4×4 arrays; one pose is cheaper in scalars). Each frame is a
+    12-tuple ``(r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz)``: the
+    rotation row by row, then the origin. ``q`` is any sequence of six floats.
+    """
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
+    px = py = pz = 0.0
+    frames = []
+    for (ca, sa, a, d, offset, prismatic), qi in zip(_DH_ROWS, q):
+        if prismatic:
+            ct, st, d = 1.0, 0.0, qi + offset
+        else:
+            ct, st = math.cos(qi + offset), math.sin(qi + offset)
+        # X_0i = X_0(i-1) T_i, T_i = [[ct, -st, 0, a], [st ca, ct ca, -sa, -sa d], [st sa, ct sa, ca, ca d]]
+        sc, ss, cc, cs, ty, tz = st * ca, st * sa, ct * ca, ct * sa, -sa * d, ca * d
+        px, py, pz = (r00 * a + r01 * ty + r02 * tz + px, r10 * a + r11 * ty + r12 * tz + py,
+                      r20 * a + r21 * ty + r22 * tz + pz)
+        r00, r01, r02 = r00 * ct + r01 * sc + r02 * ss, r00 * -st + r01 * cc + r02 * cs, r01 * -sa + r02 * ca
+        r10, r11, r12 = r10 * ct + r11 * sc + r12 * ss, r10 * -st + r11 * cc + r12 * cs, r11 * -sa + r12 * ca
+        r20, r21, r22 = r20 * ct + r21 * sc + r22 * ss, r20 * -st + r21 * cc + r22 * cs, r21 * -sa + r22 * ca
+        frames.append((r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz))
+    # R_0T = R_06 R_6T: columns (−z_6, −x_6, y_6)
+    frames.append((-r02, -r00, r01, -r12, -r10, r11, -r22, -r20, r21, px, py, pz))
+    return frames
 
 
 def _frames_one(q: np.ndarray) -> np.ndarray:
-    """:func:`link_frames` of one configuration with scalar arithmetic (a fast path)."""
+    """:func:`link_frames` of one configuration (from :func:`_chain`), shape (7, 4, 4)."""
     rows = []
+    for r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz in _chain(q.tolist()):
+        rows += (r00, r01, r02, px, r10, r11, r12, py, r20, r21, r22, pz, 0.0, 0.0, 0.0, 1.0)
+    return np.array(rows).reshape(7, 4, 4)
+
+
+def _jacobian_columns(frames: list[tuple], p) -> list[tuple]:
+    """Columns ``[z_i × (p − o_i); z_i]`` (``[z_3; 0]`` for the prismatic joint 3) of the
+    geometric Jacobian at the point ``p`` (3 floats, RCM frame), from :func:`_chain`."""
+    x, y, z = p
+    cols = []
     for i in range(NUM_JOINTS):
-        if PRISMATIC[i]:
-            theta, d = 0.0, float(q[i]) + DH_OFFSET[i]
+        f = frames[i]
+        zx, zy, zz = f[2], f[5], f[8]
+        if _DH_ROWS[i][5]:
+            cols.append((zx, zy, zz, 0.0, 0.0, 0.0))
         else:
-            theta, d = float(q[i]) + DH_OFFSET[i], DH_D[i]
-        ct, st = math.cos(theta), math.sin(theta)
-        ca, sa = _CA[i], _SA[i]
-        rows += [ct, -st, 0.0, DH_A[i], st * ca, ct * ca, -sa, -sa * d, st * sa, ct * sa, ca, ca * d,
-                 0.0, 0.0, 0.0, 1.0]
-    T = np.array(rows).reshape(6, 4, 4)
-    X = np.empty((7, 4, 4))
-    X[0] = T[0]
-    for i in range(1, NUM_JOINTS):
-        np.matmul(X[i - 1], T[i], out=X[i])
-    X[6] = X[5]
-    X[6, :3, :3] = X[5, :3, :3] @ R_6T
-    return X
+            rx, ry, rz = x - f[9], y - f[10], z - f[11]
+            cols.append((zy * rz - zz * ry, zz * rx - zx * rz, zx * ry - zy * rx, zx, zy, zz))
+    return cols
 
 
 def _frames_of_batch(qb: np.ndarray) -> np.ndarray:
@@ -129,7 +162,21 @@ def forward_kinematics(q) -> np.ndarray:
     Returns:
       (4, 4) or (N, 4, 4) homogeneous transforms.
     """
+    q_one = _one_configuration(q)
+    if q_one is not None:
+        return matrix_of_pose12(_chain(q_one)[6])
     return link_frames(q)[..., 6, :, :]
+
+
+def _one_configuration(q) -> list | None:
+    """``q`` as six plain floats when it is one finite configuration (the fast paths), else None."""
+    try:
+        q_arr = np.asarray(q, dtype=float)
+    except (TypeError, ValueError):
+        return None  # the general path reports it
+    if q_arr.shape == (NUM_JOINTS,) and np.all(np.isfinite(q_arr)):
+        return q_arr.tolist()
+    return None
 
 
 def jacobian(q) -> np.ndarray:
@@ -138,10 +185,11 @@ def jacobian(q) -> np.ndarray:
     ``v`` is the velocity of the tool-tip origin and ``ω`` the angular velocity, both
     expressed in the RCM frame. Shape (6, 6) or (N, 6, 6).
     """
+    q_one = _one_configuration(q)
+    if q_one is not None:
+        frames = _chain(q_one)
+        return _jacobian_at(frames, frames[6][9:])
     X = link_frames(q)
-    single = X.ndim == 3
-    if single:
-        X = X[np.newaxis]
     z = X[:, :6, :3, 2]  # joint axes z_i, (N, 6, 3)
     o = X[:, :6, :3, 3]  # frame origins, (N, 6, 3)
     p_tip = X[:, 6, :3, 3][:, np.newaxis, :]
@@ -150,21 +198,19 @@ def jacobian(q) -> np.ndarray:
     J[:, 3:, :] = z.transpose(0, 2, 1)
     J[:, :3, 2] = z[:, 2]  # joint 3 is prismatic: [z_3; 0]
     J[:, 3:, 2] = 0.0
-    return J[0] if single else J
-
-
-def _jacobian_from_frames(F: np.ndarray, p=None) -> np.ndarray:
-    """Geometric Jacobian ([v; ω], RCM frame) at point ``p`` (default the tool tip) from
-    the frames of one configuration (:func:`_frames_one`)."""
-    z = F[:6, :3, 2]
-    o = F[:6, :3, 3]
-    p = F[6, :3, 3] if p is None else p
-    J = np.empty((6, 6))
-    J[:3] = cross(z, p - o).T
-    J[3:] = z.T
-    J[:3, 2] = z[2]
-    J[3:, 2] = 0.0
     return J
+
+
+def _jacobian_at(frames: list[tuple], p) -> np.ndarray:
+    """Geometric Jacobian (6×6, ``[v; ω]``, RCM frame) at the point ``p`` from the frames of :func:`_chain`."""
+    return np.array(list(zip(*_jacobian_columns(frames, p))))
+
+
+def _point_on_tool(tip: tuple, p_TF) -> tuple:
+    """Position (RCM frame) of the point ``p_TF`` (tool-tip frame) for the tool-tip frame ``tip`` of :func:`_chain`."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz = tip
+    x, y, z = p_TF
+    return (px + (r00 * x + r01 * y + r02 * z), py + (r10 * x + r11 * y + r12 * z), pz + (r20 * x + r21 * y + r22 * z))
 
 
 def jacobian_of_frame(q, p_TF) -> np.ndarray:
@@ -174,10 +220,10 @@ def jacobian_of_frame(q, p_TF) -> np.ndarray:
       q: (6,) or (N, 6) joint positions.
       p_TF: position of the frame origin in the tool-tip frame, shape (3,).
     """
-    q_arr = np.asarray(q, dtype=float)
-    if q_arr.shape == (NUM_JOINTS,) and np.all(np.isfinite(q_arr)):
-        F = _frames_one(q_arr)
-        return _jacobian_from_frames(F, F[6, :3, 3] + F[6, :3, :3] @ np.asarray(p_TF, dtype=float))
+    q_one = _one_configuration(q)
+    if q_one is not None:
+        frames = _chain(q_one)
+        return _jacobian_at(frames, _point_on_tool(frames[6], np.asarray(p_TF, dtype=float).tolist()))
     X = forward_kinematics(q)
     J = jacobian(q)
     r = np.einsum("...ij,j->...i", X[..., :3, :3], np.asarray(p_TF, dtype=float))
@@ -359,52 +405,111 @@ def _pose_batch(X) -> tuple[np.ndarray, bool]:
     return Xb, single
 
 
-def _ik_branch_one(p: np.ndarray, R_06: np.ndarray, x5: np.ndarray) -> np.ndarray:
-    """:func:`_ik_branch` for one pose with scalar arithmetic (a fast path; same formulas)."""
-    p_w = p - DH_A[5] * x5
-    length = math.sqrt(p_w @ p_w)
-    u = p_w / length
-    q1 = math.atan2(u[0], -u[2])
-    q2 = math.atan2(-u[1], math.hypot(u[0], u[2]))
+_A6 = float(DH_A[5])
+_OFFSET5, _OFFSET6 = float(DH_OFFSET[4]), float(DH_OFFSET[5])
+_INSERTION_TO_WRIST = float(INSERTION_TO_WRIST)
+_TWO_PI = 2.0 * math.pi
+
+
+def _wrap_one(angle: float) -> float:
+    return (angle + math.pi) % _TWO_PI - math.pi
+
+
+def _ik_branch_one(p: tuple, R06: tuple, x5: tuple) -> list[float]:
+    """:func:`_ik_branch` for one pose in plain-float arithmetic (a fast path; same formulas).
+
+    ``p`` is the tool-tip position, ``R06`` the rotation ``R_06`` row by row (9 floats),
+    ``x5`` the wrist common normal.
+    """
+    wx, wy, wz = p[0] - _A6 * x5[0], p[1] - _A6 * x5[1], p[2] - _A6 * x5[2]  # wrist-pitch point
+    length = math.sqrt(wx * wx + wy * wy + wz * wz)
+    ux, uy, uz = wx / length, wy / length, wz / length
+    q1 = math.atan2(ux, -uz)
+    q2 = math.atan2(-uy, math.hypot(ux, uz))
     c1, s1, c2, s2 = math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2)
-    R_30 = np.array([[-s1 * s2, -c2, c1 * s2], [-c1, 0.0, -s1], [u[0], u[1], u[2]]])
-    R_36 = R_30 @ R_06
-    x5_3 = R_30 @ x5
-    theta5 = math.atan2(-x5_3[2], -R_36[2, 2])
+    # rows of R_30: x_3 = (-s1 s2, -c2, c1 s2), y_3 = (-c1, 0, -s1), z_3 = u
+    ax, ay, az = -s1 * s2, -c2, c1 * s2
+    bx, bz = -c1, -s1
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = R06
+    # the entries of R_36 = R_30 R_06 and x5 in frame 3 that the closed form needs
+    r36_00 = ax * m00 + ay * m10 + az * m20
+    r36_10 = bx * m00 + bz * m20
+    r36_20 = ux * m00 + uy * m10 + uz * m20
+    r36_02 = ax * m02 + ay * m12 + az * m22
+    r36_12 = bx * m02 + bz * m22
+    r36_22 = ux * m02 + uy * m12 + uz * m22
+    x5_0 = ax * x5[0] + ay * x5[1] + az * x5[2]
+    x5_1 = bx * x5[0] + bz * x5[2]
+    x5_2 = ux * x5[0] + uy * x5[1] + uz * x5[2]
+    theta5 = math.atan2(-x5_2, -r36_22)
     c5, s5 = math.cos(theta5), math.sin(theta5)
-    q4 = math.atan2(-s5 * R_36[1, 2] + c5 * x5_3[1], -s5 * R_36[0, 2] + c5 * x5_3[0])
+    q4 = math.atan2(-s5 * r36_12 + c5 * x5_1, -s5 * r36_02 + c5 * x5_0)
     c4, s4 = math.cos(q4), math.sin(q4)
-    col = R_36[:, 0]
-    cos6 = c4 * c5 * col[0] + s4 * c5 * col[1] - s5 * col[2]
-    sin6 = s4 * col[0] - c4 * col[1]
-    wrap = lambda a: (a + math.pi) % (2.0 * math.pi) - math.pi  # noqa: E731
-    return np.array([q1, q2, length - INSERTION_TO_WRIST, q4, wrap(theta5 - DH_OFFSET[4]),
-                     wrap(math.atan2(sin6, cos6) - DH_OFFSET[5])])
+    cos6 = c4 * c5 * r36_00 + s4 * c5 * r36_10 - s5 * r36_20
+    sin6 = s4 * r36_00 - c4 * r36_10
+    return [q1, q2, length - _INSERTION_TO_WRIST, q4, _wrap_one(theta5 - _OFFSET5),
+            _wrap_one(math.atan2(sin6, cos6) - _OFFSET6)]
+
+
+def _distance_one(q: list, q_ref) -> float:
+    """:func:`_distance` of one pair of configurations (plain floats)."""
+    total = 0.0
+    for i in range(NUM_JOINTS):
+        d = q[i] - q_ref[i]
+        if not _DH_ROWS[i][5]:
+            d = (d + math.pi) % _TWO_PI - math.pi
+        total += d * d
+    return total
+
+
+_TIP_TOO_CLOSE = f"tool tip within {MIN_TIP_DISTANCE_FROM_RCM * 1e3:g} mm of the RCM"
+_WRIST_UNDETERMINED = "jaw (yaw) axis passes through the RCM: wrist position undetermined"
+_NOT_EXACT = "no exact solution (closed form did not reproduce the pose)"
+
+
+def _ik_pose(X: tuple, q_ref) -> tuple[list, list | None, str]:
+    """Closed-form IK of one tool-tip pose in plain floats.
+
+    Args:
+      X: the pose ``X_0T`` as a 12-tuple (rotation row by row, then the position; the
+        layout of :func:`_chain`).
+      q_ref: six floats: the branch nearest them is chosen and joint 4 unwrapped next to them.
+    Returns:
+      (q as a list of six floats, the frames of :func:`_chain` at q — the verifying
+      forward kinematics — or None when unreachable, '' or the reason it is not).
+    """
+    t00, t01, t02, t10, t11, t12, t20, t21, t22, px, py, pz = X
+    p = (px, py, pz)
+    # R_06 = R_0T R_6Tᵀ: columns (−y_T, z_T, −x_T)
+    R06 = (-t01, t02, -t00, -t11, t12, -t10, -t21, t22, -t20)
+    zx, zy, zz = -t00, -t10, -t20
+    pz6 = px * zx + py * zy + pz * zz
+    wx, wy, wz = px - pz6 * zx, py - pz6 * zy, pz - pz6 * zz
+    w_norm = math.sqrt(wx * wx + wy * wy + wz * wz)
+    if px * px + py * py + pz * pz < MIN_TIP_DISTANCE_FROM_RCM**2:
+        return [0.0] * NUM_JOINTS, None, _TIP_TOO_CLOSE
+    if w_norm < WRIST_DEGENERACY_TOLERANCE:
+        return [0.0] * NUM_JOINTS, None, _WRIST_UNDETERMINED
+    ux, uy, uz = wx / w_norm, wy / w_norm, wz / w_norm
+    best, best_d = None, math.inf
+    for x5 in ((ux, uy, uz), (-ux, -uy, -uz)):
+        q = _ik_branch_one(p, R06, x5)
+        q[3] += _TWO_PI * round((q_ref[3] - q[3]) / _TWO_PI)
+        d = _distance_one(q, q_ref)
+        if d < best_d:
+            best, best_d = q, d
+    frames = _chain(best)
+    tip = frames[6]
+    if max(abs(a - b) for a, b in zip(tip, X)) > 1e-8:
+        return best, None, _NOT_EXACT
+    return best, frames, ""
 
 
 def _ik_one(X: np.ndarray, q_ref: np.ndarray) -> tuple[np.ndarray, bool, str]:
     """Closed-form IK of one pose (fast path of :func:`inverse_kinematics_with_status`)."""
-    p = X[:3, 3]
-    R_06 = X[:3, :3] @ _R_T6
-    z6 = R_06[:, 2]
-    w = p - (p @ z6) * z6
-    w_norm = math.sqrt(w @ w)
-    if p @ p < MIN_TIP_DISTANCE_FROM_RCM**2:
-        return np.zeros(NUM_JOINTS), False, f"tool tip within {MIN_TIP_DISTANCE_FROM_RCM * 1e3:g} mm of the RCM"
-    if w_norm < WRIST_DEGENERACY_TOLERANCE:
-        return np.zeros(NUM_JOINTS), False, "jaw (yaw) axis passes through the RCM: wrist position undetermined"
-    unit = w / w_norm
-    best, best_d = None, np.inf
-    for sign in (1.0, -1.0):
-        q = _ik_branch_one(p, R_06, sign * unit)
-        q[3] += 2.0 * math.pi * round((q_ref[3] - q[3]) / (2.0 * math.pi))
-        d = float(_distance(q, q_ref))
-        if d < best_d:
-            best, best_d = q, d
-    X_fk = _frames_one(best)[6]
-    if np.max(np.abs(X_fk[:3] - X[:3])) > 1e-8:
-        return best, False, "no exact solution (closed form did not reproduce the pose)"
-    return best, True, ""
+    R, p = X[:3, :3].ravel().tolist(), X[:3, 3].tolist()
+    q, frames, why = _ik_pose(tuple(R + p), q_ref.tolist())
+    return np.array(q), frames is not None, why
 
 
 def inverse_kinematics_with_status(X, q_near=None) -> IkSolution:
@@ -551,9 +656,9 @@ def clik_step(q, X_desired, V_desired, dt: float, gain: float = 100.0, saturate:
     q = finite_array(q, "q")
     if q.shape != (NUM_JOINTS,):
         raise ValueError(f"q must have shape (6,); got {q.shape}")
-    F = _frames_one(q)
-    J = _jacobian_from_frames(F)
-    e = pose_error(np.asarray(X_desired), F[6])
+    frames = _chain(q.tolist())
+    J = _jacobian_at(frames, frames[6][9:])
+    e = pose_error(np.asarray(X_desired), matrix_of_pose12(frames[6]))
     task = np.asarray(V_desired, dtype=float) + gain * e
     qdot = J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(6), task)
     q_next = q + dt * qdot

@@ -108,14 +108,7 @@ def inverse_pose(X: np.ndarray) -> np.ndarray:
 
 
 def _rotation_log_one(R: np.ndarray) -> np.ndarray:
-    tr = min(max((R[0, 0] + R[1, 1] + R[2, 2] - 1.0) / 2.0, -1.0), 1.0)
-    angle = math.acos(tr)
-    vee = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    if angle < 1e-6:
-        return 0.5 * vee
-    if angle <= math.pi - 1e-3:
-        return (angle / (2.0 * math.sin(angle))) * vee
-    return rotation_log(R[np.newaxis])[0]
+    return np.array(rotation_log9(tuple(R.ravel().tolist())))
 
 
 def rotation_log(R: np.ndarray) -> np.ndarray:
@@ -275,3 +268,63 @@ def so3_left_jacobian_inverse_rate(r, r_dot) -> np.ndarray:
     # d/dt β(θ) = β'(θ) θ̇ = γ(θ) · (rᵀ ṙ), with θ̇ = rᵀṙ / θ.
     rr = np.einsum("...i,...i->...", r, r_dot)[..., None, None]
     return -0.5 * Kd + gamma * rr * (K @ K) + beta * (Kd @ K + K @ Kd)
+
+
+# --- one pose in plain floats ----------------------------------------------------------
+# The single-pose fast paths of the 1 kHz loop keep a rigid transform as a 12-tuple
+# ``(r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz)`` — the rotation row by
+# row, then the origin — and do their arithmetic on Python floats: for one pose that
+# is several times cheaper than NumPy's per-call overhead on 3×3 and 4×4 arrays.
+
+
+def pose12(X) -> tuple:
+    """The 12-tuple of a 4×4 homogeneous transform (array-like)."""
+    X = np.asarray(X, dtype=float)
+    return tuple(X[:3, :3].ravel().tolist() + X[:3, 3].tolist())
+
+
+def matrix_of_pose12(X: tuple) -> np.ndarray:
+    """The 4×4 homogeneous transform of a 12-tuple."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz = X
+    return np.array([[r00, r01, r02, px], [r10, r11, r12, py], [r20, r21, r22, pz], [0.0, 0.0, 0.0, 1.0]])
+
+
+def compose12(A: tuple, B: tuple) -> tuple:
+    """``A B`` of two 12-tuples."""
+    a00, a01, a02, a10, a11, a12, a20, a21, a22, ax, ay, az = A
+    b00, b01, b02, b10, b11, b12, b20, b21, b22, bx, by, bz = B
+    return (a00 * b00 + a01 * b10 + a02 * b20, a00 * b01 + a01 * b11 + a02 * b21, a00 * b02 + a01 * b12 + a02 * b22,
+            a10 * b00 + a11 * b10 + a12 * b20, a10 * b01 + a11 * b11 + a12 * b21, a10 * b02 + a11 * b12 + a12 * b22,
+            a20 * b00 + a21 * b10 + a22 * b20, a20 * b01 + a21 * b11 + a22 * b21, a20 * b02 + a21 * b12 + a22 * b22,
+            a00 * bx + a01 * by + a02 * bz + ax, a10 * bx + a11 * by + a12 * bz + ay,
+            a20 * bx + a21 * by + a22 * bz + az)
+
+
+def rotate12(A: tuple, v) -> tuple:
+    """``R_A v`` for the rotation of the 12-tuple ``A`` and a 3-vector ``v``."""
+    x, y, z = v
+    return (A[0] * x + A[1] * y + A[2] * z, A[3] * x + A[4] * y + A[5] * z, A[6] * x + A[7] * y + A[8] * z)
+
+
+def rotation_log9(m: tuple) -> tuple:
+    """:func:`rotation_log` of one rotation given row by row as 9 floats (same formulas)."""
+    tr = min(max((m[0] + m[4] + m[8] - 1.0) / 2.0, -1.0), 1.0)
+    angle = math.acos(tr)
+    vx, vy, vz = m[7] - m[5], m[2] - m[6], m[3] - m[1]
+    if angle < 1e-6:
+        return 0.5 * vx, 0.5 * vy, 0.5 * vz
+    if angle <= math.pi - 1e-3:
+        k = angle / (2.0 * math.sin(angle))
+        return k * vx, k * vy, k * vz
+    return tuple(rotation_log(np.array(m, dtype=float).reshape(1, 3, 3))[0].tolist())
+
+
+def rotation_error9(A: tuple, B: tuple) -> tuple:
+    """``log(R_A R_Bᵀ)`` for the rotations of two 12-tuples (or 9-tuples)."""
+    a00, a01, a02, a10, a11, a12, a20, a21, a22 = A[:9]
+    b00, b01, b02, b10, b11, b12, b20, b21, b22 = B[:9]
+    return rotation_log9((a00 * b00 + a01 * b01 + a02 * b02, a00 * b10 + a01 * b11 + a02 * b12,
+                          a00 * b20 + a01 * b21 + a02 * b22, a10 * b00 + a11 * b01 + a12 * b02,
+                          a10 * b10 + a11 * b11 + a12 * b12, a10 * b20 + a11 * b21 + a12 * b22,
+                          a20 * b00 + a21 * b01 + a22 * b02, a20 * b10 + a21 * b11 + a22 * b12,
+                          a20 * b20 + a21 * b21 + a22 * b22))

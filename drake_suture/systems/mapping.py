@@ -54,7 +54,7 @@ from pydrake.systems.framework import LeafSystem
 
 from drake_suture import mtm
 from drake_suture._checks import finite_array
-from drake_suture.spatial import homogeneous
+from drake_suture.spatial import homogeneous, matrix_of_pose12, pose12
 from drake_suture.station import X_W_MTM
 
 #: MTM operating ("home") configuration [rad]; see the module docstring.
@@ -84,48 +84,64 @@ def _as_matrix(X) -> np.ndarray:
     return np.asarray(X, dtype=float)
 
 
-_OFFSET = [float(x) for x in mtm.DH_OFFSET]
-_CA = [math.cos(float(a)) for a in mtm.DH_ALPHA]
-_SA = [math.sin(float(a)) for a in mtm.DH_ALPHA]
-_A = [float(x) for x in mtm.DH_A]
-_D = [float(x) for x in mtm.DH_D]
+#: The MTM's DH table as Python floats, per joint: (offset, cos α, sin α, a, d).
+_DH_ROWS = tuple((float(mtm.DH_OFFSET[i]), math.cos(float(mtm.DH_ALPHA[i])), math.sin(float(mtm.DH_ALPHA[i])),
+                  float(mtm.DH_A[i]), float(mtm.DH_D[i])) for i in range(mtm.NUM_JOINTS))
+
+
+def _mtm_chain(q, base: tuple) -> list[tuple]:
+    """World poses of the MTM's DH frames 0–7 as 12-tuples (see :func:`drake_suture.spatial.pose12`),
+    in plain-float arithmetic, for seven joint angles ``q`` and the base pose ``base`` (12-tuple)."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz = base
+    frames = [base]
+    for (offset, ca, sa, a, d), qi in zip(_DH_ROWS, q):
+        # X_i = X_(i-1) RotZ(θ) TransZ(d) TransX(a) RotX(α):
+        # T = [[ct, -st ca, st sa, a ct], [st, ct ca, -ct sa, a st], [0, sa, ca, d]]
+        th = qi + offset
+        ct, st = math.cos(th), math.sin(th)
+        m01, m02, m11, m12, tx, ty = -st * ca, st * sa, ct * ca, -ct * sa, a * ct, a * st
+        px, py, pz = (r00 * tx + r01 * ty + r02 * d + px, r10 * tx + r11 * ty + r12 * d + py,
+                      r20 * tx + r21 * ty + r22 * d + pz)
+        r00, r01, r02 = r00 * ct + r01 * st, r00 * m01 + r01 * m11 + r02 * sa, r00 * m02 + r01 * m12 + r02 * ca
+        r10, r11, r12 = r10 * ct + r11 * st, r10 * m01 + r11 * m11 + r12 * sa, r10 * m02 + r11 * m12 + r12 * ca
+        r20, r21, r22 = r20 * ct + r21 * st, r20 * m01 + r21 * m11 + r22 * sa, r20 * m02 + r21 * m12 + r22 * ca
+        frames.append((r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz))
+    return frames
+
+
+def _mtm_jacobian_columns(frames: list[tuple]) -> list[tuple]:
+    """Columns ``[z_(i-1) × (p − o_(i-1)); z_(i-1)]`` of the handle's geometric Jacobian
+    (world, ``[v; ω]``) from the frames of :func:`_mtm_chain`."""
+    x, y, z = frames[7][9:]
+    cols = []
+    for f in frames[:7]:
+        zx, zy, zz = f[2], f[5], f[8]
+        rx, ry, rz = x - f[9], y - f[10], z - f[11]
+        cols.append((zy * rz - zz * ry, zz * rx - zx * rz, zx * ry - zy * rx, zx, zy, zz))
+    return cols
+
+
+def _checked_mtm_chain(q, X_W_Base) -> list[tuple]:
+    q = finite_array(q, "q")
+    if q.shape != (mtm.NUM_JOINTS,):
+        raise ValueError(f"q must have shape (7,); got {q.shape}")
+    return _mtm_chain(q.tolist(), pose12(_as_matrix(X_W_Base)))
 
 
 def mtm_frames(q, X_W_Base=X_W_MTM) -> np.ndarray:
     """World poses of the MTM's DH frames 0–7 (standard DH), shape (8, 4, 4)."""
-    q = finite_array(q, "q")
-    if q.shape != (mtm.NUM_JOINTS,):
-        raise ValueError(f"q must have shape (7,); got {q.shape}")
-    out = np.empty((8, 4, 4))
-    out[0] = _as_matrix(X_W_Base)
-    rows = []
-    for i in range(mtm.NUM_JOINTS):
-        # RotZ(θ) TransZ(d) TransX(a) RotX(α), all seven built in one array
-        th = float(q[i]) + _OFFSET[i]
-        ct, st, ca, sa, a = math.cos(th), math.sin(th), _CA[i], _SA[i], _A[i]
-        rows += [ct, -st * ca, st * sa, a * ct, st, ct * ca, -ct * sa, a * st, 0.0, sa, ca, _D[i],
-                 0.0, 0.0, 0.0, 1.0]
-    T = np.array(rows).reshape(mtm.NUM_JOINTS, 4, 4)
-    for i in range(mtm.NUM_JOINTS):
-        np.matmul(out[i], T[i], out=out[i + 1])
-    return out
+    return np.array([matrix_of_pose12(f) for f in _checked_mtm_chain(q, X_W_Base)])
 
 
 def mtm_handle_pose(q, X_W_Base=X_W_MTM) -> np.ndarray:
     """World pose (4×4) of the MTM handle frame (DH frame 7)."""
-    return mtm_frames(q, X_W_Base)[7]
+    return matrix_of_pose12(_checked_mtm_chain(q, X_W_Base)[7])
 
 
 def mtm_handle_pose_and_jacobian(q, X_W_Base=X_W_MTM) -> tuple[np.ndarray, np.ndarray]:
     """Handle pose (4×4) and geometric Jacobian (6×7, rows ``[v; ω]``, world) of its origin."""
-    F = mtm_frames(q, X_W_Base)
-    p = F[7, :3, 3]
-    z = F[:7, :3, 2]  # joint i turns about z_{i-1}
-    o = F[:7, :3, 3]
-    r = p - o
-    lin = np.stack([z[:, 1] * r[:, 2] - z[:, 2] * r[:, 1], z[:, 2] * r[:, 0] - z[:, 0] * r[:, 2],
-                    z[:, 0] * r[:, 1] - z[:, 1] * r[:, 0]])
-    return F[7], np.vstack([lin, z.T])
+    frames = _checked_mtm_chain(q, X_W_Base)
+    return matrix_of_pose12(frames[7]), np.array(list(zip(*_mtm_jacobian_columns(frames))))
 
 
 def mtm_handle_jacobian(q, X_W_Base=X_W_MTM) -> np.ndarray:

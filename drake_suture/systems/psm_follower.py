@@ -29,11 +29,9 @@ from pydrake.systems.framework import LeafSystem
 
 from drake_suture import psm
 from drake_suture._checks import finite_array
-from drake_suture.spatial import cross3, inverse_pose
+from drake_suture.spatial import compose12, inverse_pose, matrix_of_pose12, pose12, rotate12
 from drake_suture.station import X_W_MTM
-from drake_suture.systems.mapping import (
-    MappingParameters, default_mapping, forward_map, forward_map_twist, mtm_handle_pose_and_jacobian,
-)
+from drake_suture.systems.mapping import MappingParameters, _mtm_chain, _mtm_jacobian_columns, default_mapping
 
 
 #: Speed bound of the command: 95 % of the dVRK joint velocity limits, leaving the
@@ -88,6 +86,16 @@ class PsmFollower(LeafSystem):
         self._X_ET = inverse_pose(np.asarray(scene.X_TE, dtype=float))
         self._X_W_Mtm = X_W_Mtm.GetAsMatrix4()
         self._period = period
+        # the constants of the 1 ms path as plain floats (see drake_suture.spatial.pose12)
+        self._X_0W12 = pose12(self._X_0W)
+        self._X_ET12 = pose12(self._X_ET)
+        self._X_W_Mtm12 = pose12(self._X_W_Mtm)
+        self._Rc_T12 = tuple(self._mapping.R_c.T.ravel().tolist()) + (0.0, 0.0, 0.0)
+        self._damping_matrix = self._damping**2 * np.eye(6)
+        # per joint: lower and upper limit, velocity limit, command speed cap, command velocity change per period
+        self._joint_bounds = tuple(zip(psm.LOWER_LIMITS.tolist(), psm.UPPER_LIMITS.tolist(),
+                                       psm.VELOCITY_LIMITS.tolist(), COMMAND_SPEED_LIMITS.tolist(),
+                                       (period * ACCELERATION_LIMITS).tolist()))
 
         self._mtm_in = self.DeclareVectorInputPort("mtm_state", 14)
         # Optional: while ``hold`` reads > 0.5 (e.g. the stitch executor drives the PSM)
@@ -110,53 +118,81 @@ class PsmFollower(LeafSystem):
 
     def tool_tip_target(self, q_m, v_m) -> tuple[np.ndarray, np.ndarray]:
         """Tool-tip pose X_0T (4×4) and twist ``[v; ω]`` (RCM frame) commanded by the MTM state."""
-        X_WM, J_WM = mtm_handle_pose_and_jacobian(q_m, self._X_W_Mtm)
-        V_WM = J_WM @ v_m
-        X_WE = forward_map(X_WM, self._mapping)
-        V_WE = forward_map_twist(V_WM, self._mapping)
-        X_WT = X_WE @ self._X_ET
-        w = V_WE[3:]
-        v_T = V_WE[:3] + cross3(w, X_WT[:3, 3] - X_WE[:3, 3])
-        R_0W = self._X_0W[:3, :3]
-        return self._X_0W @ X_WT, np.concatenate([R_0W @ v_T, R_0W @ w])
+        q_m, v_m = finite_array(q_m, "q_m"), finite_array(v_m, "v_m")
+        if q_m.shape != (7,) or v_m.shape != (7,):
+            raise ValueError(f"q_m and v_m must have shape (7,); got {q_m.shape} and {v_m.shape}")
+        X_0T, V_0T = self._target(q_m.tolist(), v_m.tolist())
+        return matrix_of_pose12(X_0T), np.array(V_0T)
+
+    def _target(self, q_m: list, v_m: list) -> tuple[tuple, list]:
+        """:meth:`tool_tip_target` in plain floats: X_0T as a 12-tuple, the twist as 6 floats.
+
+        Handle pose and twist ``V_WM = J_WM q̇_m`` (MTM kinematics), the forward map
+        (eq. 18 inverted: ``R_WE = R_cᵀ R_WM``, ``p_WE = scale R_cᵀ (p_WM − x_c)``,
+        ``v = scale R_cᵀ v_m``, ``ω = R_cᵀ ω_m``), then ``X_0T = X_0W X_WE X_ET`` with the
+        tool-tip velocity ``v_T = v_E + ω × (p_T − p_E)``.
+        """
+        frames = _mtm_chain(q_m, self._X_W_Mtm12)
+        vx = vy = vz = wx = wy = wz = 0.0
+        for (jx, jy, jz, kx, ky, kz), qd in zip(_mtm_jacobian_columns(frames), v_m):
+            vx += jx * qd
+            vy += jy * qd
+            vz += jz * qd
+            wx += kx * qd
+            wy += ky * qd
+            wz += kz * qd
+        X_WM = frames[7]
+        Rt, scale = self._Rc_T12, self._mapping.scale
+        cx, cy, cz = self._mapping.x_c.tolist()
+        px, py, pz = rotate12(Rt, (X_WM[9] - cx, X_WM[10] - cy, X_WM[11] - cz))
+        X_WE = compose12(Rt, X_WM)[:9] + (scale * px, scale * py, scale * pz)
+        vx, vy, vz = rotate12(Rt, (vx, vy, vz))
+        vx, vy, vz = scale * vx, scale * vy, scale * vz
+        wx, wy, wz = rotate12(Rt, (wx, wy, wz))
+        X_WT = compose12(X_WE, self._X_ET12)
+        rx, ry, rz = X_WT[9] - X_WE[9], X_WT[10] - X_WE[10], X_WT[11] - X_WE[11]
+        v_T = (vx + (wy * rz - wz * ry), vy + (wz * rx - wx * rz), vz + (wx * ry - wy * rx))
+        return compose12(self._X_0W12, X_WT), list(rotate12(self._X_0W12, v_T) + rotate12(self._X_0W12, (wx, wy, wz)))
 
     def _update(self, context, discrete_state):
         if self._hold_in.HasValue(context) and self._hold_in.Eval(context)[0] > 0.5:
             return
-        x = self._mtm_in.Eval(context)
-        q_prev = context.get_discrete_state(self._q_ik).get_value()
-        X_0T, V_0T = self.tool_tip_target(x[:7], x[7:])
-        sol = psm.inverse_kinematics_with_status(X_0T, q_near=q_prev)
-        if not sol.reachable[0]:
+        x = finite_array(self._mtm_in.Eval(context), "mtm_state").tolist()
+        q_prev = context.get_discrete_state(self._q_ik).get_value().tolist()
+        X_0T, V_0T = self._target(x[:7], x[7:])
+        q, frames, _ = psm._ik_pose(X_0T, q_prev)
+        if frames is None:
             discrete_state.set_value(self._unreachable, [1.0])
             desired = context.get_discrete_state(self._desired).get_value().copy()
             desired[6:] = 0.0
             discrete_state.set_value(self._desired, desired)
             return
-        q = sol.q[0]
-        J = psm.jacobian(q)
-        qdot = J.T @ np.linalg.solve(J @ J.T + self._damping**2 * np.eye(6), V_0T)
-        qdot = np.clip(qdot, -psm.VELOCITY_LIMITS, psm.VELOCITY_LIMITS)
-        q_cmd = np.clip(q, psm.LOWER_LIMITS, psm.UPPER_LIMITS)
-        saturated = q_cmd != q
-        qdot[saturated] = 0.0
+        # velocity feedforward q̇ = J⁺ V (damped least squares), J at q (the IK's verifying frames)
+        J = psm._jacobian_at(frames, frames[6][9:])
+        qdot = (J.T @ np.linalg.solve(J @ J.T + self._damping_matrix, V_0T)).tolist()
         # The dVRK's joint velocity limits, with bounded acceleration: the command
         # velocity is the IK's feedforward plus a correction of the remaining error
         # (time constant COMMAND_TIME_CONSTANT), clipped to v_max and changed by at
         # most a_max·period per update; so a violent hand motion cannot make the
-        # joint PD saturate and overshoot the velocity limit.
-        prev = context.get_discrete_state(self._desired).get_value()
-        q_prev_cmd, v_prev_cmd = prev[:6], prev[6:]
+        # joint PD saturate and overshoot the velocity limit. A joint whose IK
+        # solution leaves its range is commanded at the limit, with zero feedforward.
+        prev = context.get_discrete_state(self._desired).get_value().tolist()
         h = self._period
-        v_goal = np.clip(qdot + (q_cmd - q_prev_cmd - h * qdot) / COMMAND_TIME_CONSTANT,
-                         -COMMAND_SPEED_LIMITS, COMMAND_SPEED_LIMITS)
-        v_new = np.clip(v_goal, v_prev_cmd - h * ACCELERATION_LIMITS, v_prev_cmd + h * ACCELERATION_LIMITS)
-        q_new = np.clip(q_prev_cmd + h * v_new, psm.LOWER_LIMITS, psm.UPPER_LIMITS)
-        qdot = (q_new - q_prev_cmd) / h
-        q_cmd = q_new
+        q_cmd, v_cmd, saturated = [], [], []
+        for i, (lo, hi, v_max, v_cap, dv) in enumerate(self._joint_bounds):
+            q_i = min(max(q[i], lo), hi)
+            sat = q_i != q[i]
+            qd = 0.0 if sat else min(max(qdot[i], -v_max), v_max)
+            q_prev_cmd, v_prev_cmd = prev[i], prev[6 + i]
+            v_goal = min(max(qd + (q_i - q_prev_cmd - h * qd) / COMMAND_TIME_CONSTANT, -v_cap), v_cap)
+            v_new = min(max(v_goal, v_prev_cmd - dv), v_prev_cmd + dv)
+            q_new = min(max(q_prev_cmd + h * v_new, lo), hi)
+            q_cmd.append(q_new)
+            v_cmd.append((q_new - q_prev_cmd) / h)
+            saturated.append(1.0 if sat else 0.0)
         discrete_state.set_value(self._q_ik, q)
-        discrete_state.set_value(self._desired, np.concatenate([q_cmd, qdot]))
-        discrete_state.set_value(self._sat, saturated.astype(float))
+        discrete_state.set_value(self._desired, q_cmd + v_cmd)
+        discrete_state.set_value(self._sat, saturated)
         discrete_state.set_value(self._unreachable, [0.0])
 
 
