@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drake_suture._checks import batch_of, finite_array
-from drake_suture.spatial import cross, inverse_pose, matrix_of_pose12, pose_error
+from drake_suture.spatial import cross, inverse_pose, matrix_of_pose12, pose12, pose_error, rotation_error9
 
 JOINT_NAMES = ("outer_yaw", "outer_pitch", "outer_insertion", "outer_roll", "wrist_pitch", "wrist_yaw")
 NUM_JOINTS = 6
@@ -656,19 +656,36 @@ def clik_step(q, X_desired, V_desired, dt: float, gain: float = 100.0, saturate:
     q = finite_array(q, "q")
     if q.shape != (NUM_JOINTS,):
         raise ValueError(f"q must have shape (6,); got {q.shape}")
-    frames = _chain(q.tolist())
-    J = _jacobian_at(frames, frames[6][9:])
-    e = pose_error(np.asarray(X_desired), matrix_of_pose12(frames[6]))
-    task = np.asarray(V_desired, dtype=float) + gain * e
-    qdot = J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(6), task)
-    q_next = q + dt * qdot
-    sat = np.zeros(NUM_JOINTS, dtype=bool)
+    V = np.asarray(V_desired, dtype=float)
+    if V.shape != (6,):
+        raise ValueError(f"V_desired must have shape (6,); got {V.shape}")
+    X = np.asarray(X_desired, dtype=float)
+    q_next, qdot, sat = _clik_step_one(q.tolist(), pose12(X), V.tolist(), dt, gain, saturate, damping**2 * np.eye(6))
+    return np.array(q_next), np.array(qdot), np.array(sat)
+
+
+def _clik_step_one(q: list, X_desired: tuple, V_desired: list, dt: float, gain: float, saturate: bool,
+                   damping_matrix: np.ndarray) -> tuple[list, list, list]:
+    """:func:`clik_step` in plain floats (q and the twist as lists, the pose as a 12-tuple;
+    ``damping_matrix`` is ``damping² I``). Returns lists (q_next, qdot, saturated flags)."""
+    frames = _chain(q)
+    tip = frames[6]
+    J = _jacobian_at(frames, tip[9:])
+    ex, ey, ez = rotation_error9(X_desired, tip)
+    e = (X_desired[9] - tip[9], X_desired[10] - tip[10], X_desired[11] - tip[11], ex, ey, ez)
+    task = [v + gain * ei for v, ei in zip(V_desired, e)]
+    qdot = (J.T @ np.linalg.solve(J @ J.T + damping_matrix, task)).tolist()
+    q_next = [qi + dt * qd for qi, qd in zip(q, qdot)]
+    sat = [False] * NUM_JOINTS
     if saturate:
-        clipped = np.clip(q_next, LOWER_LIMITS, UPPER_LIMITS)
-        sat = clipped != q_next
+        clipped = [min(max(x, lo), hi) for x, lo, hi in zip(q_next, _LOWER, _UPPER)]
+        sat = [c != x for c, x in zip(clipped, q_next)]
         q_next = clipped
-        qdot = (q_next - q) / dt
+        qdot = [(x - qi) / dt for x, qi in zip(q_next, q)]
     return q_next, qdot, sat
+
+
+_LOWER, _UPPER = LOWER_LIMITS.tolist(), UPPER_LIMITS.tolist()
 
 
 def clik_track(X_desired, V_desired, dt: float, q0, gain: float = 100.0, saturate: bool = True) -> ClikResult:

@@ -10,7 +10,8 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from drake_suture import psm
 from drake_suture.needle import grasp_transform
 from drake_suture.scene import Scene
-from drake_suture.spatial import cross3, homogeneous, inverse_pose, pose_error, rotation_exp, rotation_log
+from drake_suture.spatial import (compose12, homogeneous, inverse_pose, matrix_of_pose12, pose12, pose_error,
+                                  rotate12, rotation_exp, rotation_log)
 
 # discrete state layout
 _ACTIVE, _T0, _Z, _Q, _QD, _SAT, _TOV, _TA, _QA = (0, 1, slice(2, 4), slice(4, 10), slice(10, 16), slice(16, 22),
@@ -62,9 +63,10 @@ class StitchExecutor(LeafSystem):
         self._duration = duration
         self._X_0W = inverse_pose(scene.X_W_RCM.GetAsMatrix4())
         self._X_ET = inverse_pose(scene.X_TE)
-        self._p_TE = scene.X_TE[:3, 3].copy()
-        self._R_0N0 = self._X_0W[:3, :3] @ self._stitch.R_WN0
-        self._p_0C = self._X_0W[:3, :3] @ self._stitch.c + self._X_0W[:3, 3]
+        self._p_TE = tuple(scene.X_TE[:3, 3].tolist())
+        self._R_0N0 = tuple((self._X_0W[:3, :3] @ self._stitch.R_WN0).ravel().tolist())
+        self._p_0C = tuple((self._X_0W[:3, :3] @ self._stitch.c + self._X_0W[:3, 3]).tolist())
+        self._damping_matrix = 1e-8 * np.eye(6)  # damping² I of psm.clik_step's default damping 1e-4
         self._memo_key, self._memo = None, None  # memo of X_NG(z) (derived data, not state)
         self._state = self.DeclareDiscreteState(BasicVector(np.zeros(_SIZE)))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
@@ -123,55 +125,70 @@ class StitchExecutor(LeafSystem):
             return 0.0
         return float(np.clip((context.get_time() - x[_T0]) / self._duration, 0.0, 1.0))
 
-    def _grasp_offsets(self, z: np.ndarray):
-        """``X_NG(z)`` and ``X_NT = X_NG X_ET`` (memoized: z is fixed during a stitch)."""
+    def _grasp_offsets(self, z) -> tuple[tuple, tuple]:
+        """``X_NG(z)`` and ``X_NT = X_NG X_ET`` as 12-tuples (memoized: z is fixed during a stitch)."""
         key = (float(z[0]), float(z[1]))
         if self._memo_key != key:
-            X_NG = grasp_transform(z, self._stitch.radius)
-            self._memo = (X_NG, X_NG @ self._X_ET)
+            X_NG = grasp_transform(np.array(key), self._stitch.radius)
+            self._memo = (pose12(X_NG), pose12(X_NG @ self._X_ET))
             self._memo_key = key
         return self._memo
 
-    def _tool_tip_target(self, s: float, z: np.ndarray):
+    def _tool_tip_target(self, s: float, z) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Tool-tip pose (RCM frame), its twist [v; ω] (RCM frame, per second) and the
         unit twist direction x̂ of F_e (RCM frame) at stitch parameter s."""
+        X_0T, V_T, xhat = self._target(s, z)
+        return matrix_of_pose12(X_0T), np.array(V_T), np.array(xhat)
+
+    def _target(self, s: float, z) -> tuple[tuple, list, list]:
+        """:meth:`_tool_tip_target` in plain floats (the pose as a 12-tuple)."""
         X_NG, X_NT = self._grasp_offsets(z)
         angle = self._stitch.sweep * s
         c, sn = math.cos(angle), math.sin(angle)
-        R_0N = self._R_0N0 @ np.array([[1.0, 0.0, 0.0], [0.0, c, -sn], [0.0, sn, c]])
-        p_0C = self._p_0C
-        p_0E = p_0C + R_0N @ X_NG[:3, 3]
-        X_0T = np.eye(4)
-        X_0T[:3, :3] = R_0N @ X_NT[:3, :3]
-        X_0T[:3, 3] = p_0C + R_0N @ X_NT[:3, 3]
+        # R_0N = R_0N0 Rx(angle), as a 12-tuple at the needle centre
+        a00, a01, a02, a10, a11, a12, a20, a21, a22 = self._R_0N0
+        cx, cy, cz = self._p_0C
+        X_0N = (a00, a01 * c + a02 * sn, a01 * -sn + a02 * c, a10, a11 * c + a12 * sn, a11 * -sn + a12 * c,
+                a20, a21 * c + a22 * sn, a21 * -sn + a22 * c, cx, cy, cz)
+        ex, ey, ez = rotate12(X_0N, X_NG[9:])
+        p_E = (cx + ex, cy + ey, cz + ez)
+        X_0T = compose12(X_0N, X_NT)
         # the needle turns about x_N through its centre: ω = sweep·x_N, v_E = ω × (p_E − c)
-        omega = (self._stitch.sweep / self._duration) * R_0N[:, 0]
-        v_E = cross3(omega, p_0E - p_0C)
-        V_E = np.concatenate([v_E, omega])
-        V_T = np.concatenate([v_E + cross3(omega, X_0T[:3, 3] - p_0E), omega])
-        return X_0T, V_T, V_E / math.sqrt(V_E @ V_E)
+        k = self._stitch.sweep / self._duration
+        wx, wy, wz = k * X_0N[0], k * X_0N[3], k * X_0N[6]
+        ex, ey, ez = p_E[0] - cx, p_E[1] - cy, p_E[2] - cz
+        v_E = (wy * ez - wz * ey, wz * ex - wx * ez, wx * ey - wy * ex)
+        rx, ry, rz = X_0T[9] - p_E[0], X_0T[10] - p_E[1], X_0T[11] - p_E[2]
+        V_T = [v_E[0] + (wy * rz - wz * ry), v_E[1] + (wz * rx - wx * rz), v_E[2] + (wx * ry - wy * rx), wx, wy, wz]
+        V_E = v_E + (wx, wy, wz)
+        norm = math.sqrt(sum(v * v for v in V_E))
+        return X_0T, V_T, [v / norm for v in V_E]
 
     def _update(self, context, discrete_state):
-        x = self._x(context).copy()
+        x = self._x(context)
         if x[_ACTIVE] == 0:
             return
+        x = x.tolist()
         t_next = context.get_time() + self._period
-        s_next = float(np.clip((t_next - x[_T0]) / self._duration, 0.0, 1.0))
+        t0 = x[_T0]
+        s_next = min(max((t_next - t0) / self._duration, 0.0), 1.0)
         z = x[_Z]
-        X_0T, V, xhat = self._tool_tip_target(s_next, z)
-        if t_next < x[_T0] - 1e-12:  # aligning: minimum-jerk blend from the grasp pose
-            tau = (t_next - x[_TA]) / (x[_T0] - x[_TA])
+        X_0T, V, xhat = self._target(s_next, z)
+        if t_next < t0 - 1e-12:  # aligning: minimum-jerk blend from the grasp pose
+            tau = (t_next - x[_TA]) / (t0 - x[_TA])
             sigma = tau**3 * (10 - 15 * tau + 6 * tau**2)
             X_a = psm.forward_kinematics(x[_QA])
-            R = X_a[:3, :3] @ rotation_exp(sigma * rotation_log(X_a[:3, :3].T @ X_0T[:3, :3]))
-            X_0T = homogeneous(R, X_a[:3, 3] + sigma * (X_0T[:3, 3] - X_a[:3, 3]))
-            V = np.zeros(6)
+            X_d = matrix_of_pose12(X_0T)
+            R = X_a[:3, :3] @ rotation_exp(sigma * rotation_log(X_a[:3, :3].T @ X_d[:3, :3]))
+            X_0T = pose12(homogeneous(R, X_a[:3, 3] + sigma * (X_d[:3, 3] - X_a[:3, 3])))
+            V = [0.0] * 6
         elif s_next >= 1.0:
-            V = np.zeros(6)
-        q_next, qdot, sat = psm.clik_step(x[_Q], X_0T, V, self._period, self._gain, saturate=True)
-        x[_Q], x[_QD], x[_SAT] = q_next, qdot, sat.astype(float)
+            V = [0.0] * 6
+        q_next, qdot, sat = psm._clik_step_one(x[_Q], X_0T, V, self._period, self._gain, True, self._damping_matrix)
+        x[_Q], x[_QD], x[_SAT] = q_next, qdot, [1.0 if b else 0.0 for b in sat]
         # TOV measure at the new command along the stitch's twist direction there
-        J = psm.jacobian_of_frame(q_next, self._p_TE)
+        frames = psm._chain(q_next)
+        J = psm._jacobian_at(frames, psm._point_on_tool(frames[6], self._p_TE))
         y = np.linalg.solve(J, xhat)
         x[_TOV] = float(y @ y) ** -0.5
         discrete_state.get_mutable_vector(self._state).SetFromVector(x)
