@@ -291,13 +291,7 @@ def matrix_of_pose12(X: tuple) -> np.ndarray:
 
 def compose12(A: tuple, B: tuple) -> tuple:
     """``A B`` of two 12-tuples."""
-    a00, a01, a02, a10, a11, a12, a20, a21, a22, ax, ay, az = A
-    b00, b01, b02, b10, b11, b12, b20, b21, b22, bx, by, bz = B
-    return (a00 * b00 + a01 * b10 + a02 * b20, a00 * b01 + a01 * b11 + a02 * b21, a00 * b02 + a01 * b12 + a02 * b22,
-            a10 * b00 + a11 * b10 + a12 * b20, a10 * b01 + a11 * b11 + a12 * b21, a10 * b02 + a11 * b12 + a12 * b22,
-            a20 * b00 + a21 * b10 + a22 * b20, a20 * b01 + a21 * b11 + a22 * b21, a20 * b02 + a21 * b12 + a22 * b22,
-            a00 * bx + a01 * by + a02 * bz + ax, a10 * bx + a11 * by + a12 * bz + ay,
-            a20 * bx + a21 * by + a22 * bz + az)
+    return matmul9(A, B) + tuple(a + b for a, b in zip(rotate12(A, B[9:]), A[9:]))
 
 
 def rotate12(A: tuple, v) -> tuple:
@@ -328,3 +322,29 @@ def rotation_error9(A: tuple, B: tuple) -> tuple:
                           a10 * b10 + a11 * b11 + a12 * b12, a10 * b20 + a11 * b21 + a12 * b22,
                           a20 * b00 + a21 * b01 + a22 * b02, a20 * b10 + a21 * b11 + a22 * b12,
                           a20 * b20 + a21 * b21 + a22 * b22))
+
+
+def so3_series9(r, c0: float, a: float, b: float) -> tuple:
+    """``c0 I + a [r]× + b [r]×²`` row by row (9 floats) for one rotation vector ``r``:
+    the form of ``exp``, ``J_l`` and ``J_l⁻¹`` (``[r]×² = r rᵀ − |r|² I``)."""
+    x, y, z = r
+    xy, xz, yz = x * y, x * z, y * z
+    xx, yy, zz = x * x, y * y, z * z
+    return (c0 - b * (yy + zz), -a * z + b * xy, a * y + b * xz,
+            a * z + b * xy, c0 - b * (xx + zz), -a * x + b * yz,
+            -a * y + b * xz, a * x + b * yz, c0 - b * (xx + yy))
+
+
+def rotation_exp9(r) -> tuple:
+    """:func:`rotation_exp` of one rotation vector (3 floats), row by row (9 floats)."""
+    a, b, _ = _exp_coefficients(math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]))
+    return so3_series9(r, 1.0, a, b)
+
+
+def matmul9(A: tuple, B: tuple) -> tuple:
+    """``A B`` of two 3×3 matrices given row by row (the first 9 entries of each)."""
+    a00, a01, a02, a10, a11, a12, a20, a21, a22 = A[:9]
+    b00, b01, b02, b10, b11, b12, b20, b21, b22 = B[:9]
+    return (a00 * b00 + a01 * b10 + a02 * b20, a00 * b01 + a01 * b11 + a02 * b21, a00 * b02 + a01 * b12 + a02 * b22,
+            a10 * b00 + a11 * b10 + a12 * b20, a10 * b01 + a11 * b11 + a12 * b21, a10 * b02 + a11 * b12 + a12 * b22,
+            a20 * b00 + a21 * b10 + a22 * b20, a20 * b01 + a21 * b11 + a22 * b21, a20 * b02 + a21 * b12 + a22 * b22)

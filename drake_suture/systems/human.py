@@ -58,12 +58,19 @@ from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import LeafSystem
 
 from drake_suture._checks import finite_array
-from drake_suture.spatial import paper_from_drake, rotation_exp, rotation_log
+from drake_suture.spatial import (matmul9, matrix_of_pose12, paper_from_drake, pose12, rotation_error9,
+                                  rotation_exp9, rotation_log)
 
 
 def minimum_jerk(tau) -> tuple[np.ndarray, np.ndarray]:
     """Minimum-jerk profile ``s(τ)`` and ``ds/dτ`` for τ clipped to [0, 1]."""
     t = np.clip(np.asarray(tau, dtype=float), 0.0, 1.0)
+    return 10 * t**3 - 15 * t**4 + 6 * t**5, 30 * t**2 - 60 * t**3 + 30 * t**4
+
+
+def _minimum_jerk_one(tau: float) -> tuple[float, float]:
+    """:func:`minimum_jerk` of one plain float."""
+    t = min(max(tau, 0.0), 1.0)
     return 10 * t**3 - 15 * t**4 + 6 * t**5, 30 * t**2 - 60 * t**3 + 30 * t**4
 
 
@@ -223,6 +230,12 @@ class HumanOperator(LeafSystem):
         self._nv = plant.num_velocities(mtm_instance)
         self._scratch = plant.CreateDefaultContext()
         self._X_goal = target_pose.GetAsMatrix4()
+        # the 1 ms path in plain floats: gains per axis, the handle's body and offset
+        self._gains6 = tuple(tuple(np.repeat(g, 3).tolist()) for g in (self._K, self._Ki, self._D))
+        self._body_index = self._frame.body().index()
+        self._p_BoBq_B = self._frame.GetFixedPoseInBodyFrame().translation()
+        self._pushes = disturbance is not None and bool(disturbance.shove or disturbance.oscillation)
+        self._reach_key, self._reach_memo = None, None  # memo of the reach's dp, φ (derived data, not state)
 
         self._state_in = self.DeclareVectorInputPort("mtm_state", self._nq + self._nv)
         self._start = self.DeclareAbstractState(Value(start_pose if start_pose is not None else RigidTransform()))
@@ -257,14 +270,28 @@ class HumanOperator(LeafSystem):
 
     def reference(self, t: float, X_start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Hand reference pose (4×4) and twist ``[v; ω]`` at time t for a reach from X_start."""
-        s, ds = minimum_jerk((t - self._t0) / self._T)
+        X_ref, V_ref = self._reference(t, X_start)
+        return matrix_of_pose12(X_ref), np.array(V_ref)
+
+    def _reach(self, X_start: np.ndarray) -> tuple[tuple, tuple, tuple]:
+        """``dp = p_goal − p_start``, ``φ = log(R_goal R_startᵀ)`` and X_start (12-tuple)
+        of the reach (memoized on the start pose, fixed during a run)."""
+        key = X_start.tobytes()
+        if key != self._reach_key:
+            dp = self._X_goal[:3, 3] - X_start[:3, 3]
+            phi = rotation_log(self._X_goal[:3, :3] @ X_start[:3, :3].T)
+            self._reach_memo = (tuple(dp.tolist()), tuple(phi.tolist()), pose12(X_start))
+            self._reach_key = key
+        return self._reach_memo
+
+    def _reference(self, t: float, X_start: np.ndarray) -> tuple[tuple, list]:
+        """:meth:`reference` in plain floats (the pose as a 12-tuple)."""
+        s, ds = _minimum_jerk_one((t - self._t0) / self._T)
         s_dot = ds / self._T if self._t0 <= t <= self._t0 + self._T else 0.0
-        dp = self._X_goal[:3, 3] - X_start[:3, 3]
-        phi = rotation_log(self._X_goal[:3, :3] @ X_start[:3, :3].T)
-        X_ref = np.eye(4)
-        X_ref[:3, :3] = rotation_exp(s * phi) @ X_start[:3, :3]
-        X_ref[:3, 3] = X_start[:3, 3] + s * dp
-        return X_ref, s_dot * np.concatenate([dp, phi])
+        dp, phi, X0 = self._reach(X_start)
+        R_ref = matmul9(rotation_exp9((s * phi[0], s * phi[1], s * phi[2])), X0)
+        X_ref = R_ref + (X0[9] + s * dp[0], X0[10] + s * dp[1], X0[11] + s * dp[2])
+        return X_ref, [s_dot * x for x in dp + phi]
 
     def tremor(self, t: float) -> np.ndarray:
         """The tremor force [N] at time t (world)."""
@@ -273,33 +300,42 @@ class HumanOperator(LeafSystem):
         a = np.sin(2 * np.pi * self._tremor_freq * t + self._tremor_phase)
         return self._tremor_amp / 3.0 * (a @ self._tremor_dir)
 
-    def _errors(self, context):
+    def _errors(self, context) -> tuple[list, list, list]:
+        """Pose error ``e = [p_ref − p; log(R_ref Rᵀ)]``, handle twist and reference twist (6 floats each)."""
         X, V = self._handle_pose_and_twist(self._state_in.Eval(context))
-        X_ref, V_ref = self.reference(context.get_time(), self._start_pose(context))
-        e = np.concatenate([X_ref[:3, 3] - X[:3, 3], rotation_log(X_ref[:3, :3] @ X[:3, :3].T)])
-        return e, V, V_ref
+        X_ref, V_ref = self._reference(context.get_time(), self._start_pose(context))
+        X = pose12(X)
+        e = [X_ref[9] - X[9], X_ref[10] - X[10], X_ref[11] - X[11]] + list(rotation_error9(X_ref, X))
+        return e, V.tolist(), V_ref
 
     def _update_persistence(self, context, discrete_state):
         e, _, _ = self._errors(context)
         z = context.get_discrete_state(self._z).get_value()
-        discrete_state.set_value(self._z, self._z_decay * z + self._z_gain * e)
+        discrete_state.set_value(self._z, self._z_decay * z + self._z_gain * np.array(e))
 
     def _calc_wrench(self, context, output):
         e, V, V_ref = self._errors(context)
-        z = context.get_discrete_state(self._z).get_value()
-        K, Ki, D = (np.repeat(g, 3) for g in (self._K, self._Ki, self._D))
-        w = (1.0 - self._c) * (K * e + Ki * z + D * V_ref) - D * V
+        z = context.get_discrete_state(self._z).get_value().tolist()
+        K, Ki, D = self._gains6
+        c = 1.0 - self._c
+        w = np.array([c * (K[i] * e[i] + Ki[i] * z[i] + D[i] * V_ref[i]) - D[i] * V[i] for i in range(6)])
         t = context.get_time()
-        w[:3] += self.tremor(t)
+        if self._tremor_amp != 0:
+            w[:3] += self.tremor(t)
         if self._disturbance is not None:
             if self._disturbance.let_go_time is not None and t >= self._disturbance.let_go_time:
                 w[:] = 0.0  # the hand has let go of the handle
-            w[:3] += self._disturbance.force(t)
+            if self._pushes:
+                w[:3] += self._disturbance.force(t)
         output.SetFromVector(w)
 
     def _calc_spatial_force(self, context, output):
-        w = self._wrench_port.Eval(context)
-        output.set_value([handle_spatial_force(self._plant, self._frame, w)])
+        w = finite_array(self._wrench_port.Eval(context), "wrench")
+        F = ExternallyAppliedSpatialForce()  # as handle_spatial_force, with the handle's body read once
+        F.body_index = self._body_index
+        F.p_BoBq_B = self._p_BoBq_B
+        F.F_Bq_W = SpatialForce(w[3:], w[:3])
+        output.set_value([F])
 
     def _calc_reference_pose(self, context, output):
         X_ref, _ = self.reference(context.get_time(), self._start_pose(context))
