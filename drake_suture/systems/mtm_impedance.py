@@ -46,6 +46,7 @@ Table I, its static part is exactly ``K_p x̃``, since ``J_l(r)⁻ᵀ r = r``).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,8 +58,8 @@ from pydrake.systems.framework import LeafSystem
 
 from drake_suture._checks import finite_array
 from drake_suture.spatial import (
-    paper_from_drake, paper_jacobian_from_drake, rotation_log, so3_left_jacobian, so3_left_jacobian_inverse,
-    so3_left_jacobian_inverse_rate,
+    _exp_coefficients, _inverse_coefficients_one, paper_from_drake, paper_jacobian_from_drake, pose12,
+    rotation_error9, so3_series9,
 )
 from drake_suture.systems.gravity import instance_actuation_selector
 from drake_suture.systems.mapping import MTM_HOME
@@ -133,18 +134,21 @@ class WrenchLimits:
 
     def apply(self, w: np.ndarray, w_prev: np.ndarray, dt: float) -> np.ndarray:
         """``w`` [f; τ] clamped in magnitude and in its change from ``w_prev`` over ``dt``."""
-        out = np.asarray(w, dtype=float).copy()
-        for sl, cap, rate in ((slice(0, 3), self.max_force, self.max_force_rate),
-                              (slice(3, 6), self.max_torque, self.max_torque_rate)):
-            part = out[sl]
-            norm = np.linalg.norm(part)
+        return np.array(self._apply(np.asarray(w, dtype=float).tolist(), np.asarray(w_prev, dtype=float).tolist(), dt))
+
+    def _apply(self, w: list, w_prev: list, dt: float) -> list:
+        """:meth:`apply` on lists of six floats."""
+        out = []
+        for k, cap, rate in ((0, self.max_force, self.max_force_rate), (3, self.max_torque, self.max_torque_rate)):
+            part, prev = w[k:k + 3], w_prev[k:k + 3]
+            norm = math.sqrt(part[0] * part[0] + part[1] * part[1] + part[2] * part[2])
             if norm > cap:
-                part *= cap / norm
-            step = part - w_prev[sl]
-            step_norm = np.linalg.norm(step)
+                part = [x * (cap / norm) for x in part]
+            step = [x - y for x, y in zip(part, prev)]
+            step_norm = math.sqrt(step[0] * step[0] + step[1] * step[1] + step[2] * step[2])
             if step_norm > rate * dt:
-                part[:] = w_prev[sl] + step * (rate * dt / step_norm)
-            out[sl] = part
+                part = [y + d * (rate * dt / step_norm) for y, d in zip(prev, step)]
+            out += part
         return out
 
 
@@ -216,7 +220,12 @@ class MtmImpedanceController(LeafSystem):
         if self._q_posture.shape != (self._nq,):
             raise ValueError(f"q_posture must have shape ({self._nq},); got {self._q_posture.shape}")
         self._scratch = plant.CreateDefaultContext()
+        # the plant's velocities are the MTM's alone (its own control plant): no selection needed
+        self._mtm_only = bool(np.array_equal(self._v_idx, np.arange(plant.num_velocities())))
+        self._origin = np.zeros(3)
         self._period = period
+        self._gain_lists = tuple(getattr(self._gains, name).tolist() for name in ("K_p", "K_d", "M_d"))
+        self._eye6 = np.eye(6)
         if prediction_horizon is None:
             prediction_horizon = max(0.0, 0.5 * (period - plant.time_step()))
         self._horizon = float(finite_array(prediction_horizon, "prediction_horizon"))
@@ -285,14 +294,16 @@ class MtmImpedanceController(LeafSystem):
         plant, ctx = self._plant, self._scratch
         plant.SetPositions(ctx, self._instance, q)
         plant.SetVelocities(ctx, self._instance, v)
-        idx = self._v_idx
-        M = plant.CalcMassMatrix(ctx)[np.ix_(idx, idx)]
-        Cv = plant.CalcBiasTerm(ctx)[idx]
-        tau_g = plant.CalcGravityGeneralizedForces(ctx)[idx]
+        M = plant.CalcMassMatrix(ctx)
+        Cv = plant.CalcBiasTerm(ctx)
+        tau_g = plant.CalcGravityGeneralizedForces(ctx)
         J = paper_jacobian_from_drake(plant.CalcJacobianSpatialVelocity(
-            ctx, JacobianWrtVariable.kV, self._frame, np.zeros(3), self._world, self._world))[:, idx]
+            ctx, JacobianWrtVariable.kV, self._frame, self._origin, self._world, self._world))
         Jdv = paper_from_drake(plant.CalcBiasSpatialAcceleration(
-            ctx, JacobianWrtVariable.kV, self._frame, np.zeros(3), self._world, self._world).get_coeffs())
+            ctx, JacobianWrtVariable.kV, self._frame, self._origin, self._world, self._world).get_coeffs())
+        if not self._mtm_only:
+            idx = self._v_idx
+            M, Cv, tau_g, J = M[np.ix_(idx, idx)], Cv[idx], tau_g[idx], J[:, idx]
         X = self._frame.CalcPoseInWorld(ctx).GetAsMatrix4()
         return X, J, Jdv, M, Cv, tau_g
 
@@ -312,40 +323,80 @@ class MtmImpedanceController(LeafSystem):
         g = self._gains
         q, v, w_h = np.asarray(q, float), np.asarray(v, float), np.asarray(w_h, float)
         X, J, Jdv, M, Cv, tau_g = self.kinematics(q, v)
-        r = rotation_log(X[:3, :3] @ X_d[:3, :3].T)  # chart coordinate of the handle orientation
-        x_err = np.concatenate([X_d[:3, 3] - X[:3, 3], -r])
-        V = J @ v
-        G = so3_left_jacobian_inverse(r)
-        r_dot = G @ V[3:]
-        xdot = np.concatenate([V[:3], r_dot])
+        # The SO(3) parts in plain floats (3×3 matrices row by row).
+        X12, Xd12 = pose12(X), pose12(X_d)
+        r = rotation_error9(X12, Xd12)  # chart coordinate of the handle orientation: log(R R_dᵀ)
+        theta = math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
+        beta, gamma = _inverse_coefficients_one(theta)
+        _, b, c = _exp_coefficients(theta)
+        G = so3_series9(r, 1.0, -0.5, beta)  # J_l(r)⁻¹
+        Jl = so3_series9(r, 1.0, b, c)  # J_l(r) = G⁻¹
+        V = (J @ v).tolist()
+        w = V[3:]
+        r_dot = _mat3_vec(G, w)
+        x_err = [Xd12[9] - X12[9], Xd12[10] - X12[10], Xd12[11] - X12[11], -r[0], -r[1], -r[2]]
+        xdot = V[:3] + r_dot
         J_A = J.copy()
-        J_A[3:] = G @ J[3:]
-        Jdv_A = Jdv.copy()
-        Jdv_A[3:] = G @ Jdv[3:] + so3_left_jacobian_inverse_rate(r, r_dot) @ V[3:]
-        w_A = np.concatenate([w_h[:3], so3_left_jacobian(r).T @ w_h[3:]])
-        impedance = g.K_p * x_err - g.K_d * xdot  # K_p x̃ + K_d x̃̇ (ẋ_d = 0)
+        J_A[3:] = np.array(G).reshape(3, 3) @ J[3:]
+        # J̇_A q̇ = T J̇ q̇ + Ṫ J q̇, with Ṫ = d/dt J_l⁻¹ = −½[ṙ] + γ (rᵀṙ) [r]² + β ([ṙ][r] + [r][ṙ])
+        Jdv = Jdv.tolist()
+        G_dot_w = _inverse_rate_times(r, r_dot, beta, gamma, w)
+        Jdv_A = Jdv[:3] + [x + y for x, y in zip(_mat3_vec(G, Jdv[3:]), G_dot_w)]
+        w_h_list = w_h.tolist()
+        w_A = w_h_list[:3] + _mat3T_vec(Jl, w_h_list[3:])
+        K_p, K_d, M_d = self._gain_lists
+        impedance = [kp * e - kd * xd for kp, kd, e, xd in zip(K_p, K_d, x_err, xdot)]  # K_p x̃ + K_d x̃̇ (ẋ_d = 0)
         if self._limits is not None:
-            # Bound the rendered wrench (world [f; τ] = [imp_f; Gᵀ imp_τ]) and map back.
-            w_r = np.concatenate([impedance[:3], G.T @ impedance[3:]])
-            prev = np.zeros(6) if w_prev is None else np.asarray(w_prev, dtype=float)
-            w_r = self._limits.apply(w_r, prev, self._period)
-            impedance = np.concatenate([w_r[:3], np.linalg.solve(G.T, w_r[3:])])
-        a_task = (impedance + w_A) / g.M_d - Jdv_A
+            # Bound the rendered wrench (world [f; τ] = [imp_f; Gᵀ imp_τ]) and map back (G⁻ᵀ = J_lᵀ).
+            w_r = impedance[:3] + _mat3T_vec(G, impedance[3:])
+            prev = [0.0] * 6 if w_prev is None else np.asarray(w_prev, dtype=float).tolist()
+            w_r = self._limits._apply(w_r, prev, self._period)
+            impedance = w_r[:3] + _mat3T_vec(Jl, w_r[3:])
+        a_task = np.array([(imp + wa) / md - jd for imp, wa, md, jd in zip(impedance, w_A, M_d, Jdv_A)])
+        # q̈ = J_A# a_task + N a_null with J_A# = M⁻¹J_Aᵀ Λ⁻¹ (Λ⁻¹ = J_A M⁻¹ J_Aᵀ) and N = I − J_A# J_A,
+        # evaluated as a_null + M⁻¹J_Aᵀ Λ (a_task − J_A a_null).
         Minv_JT = np.linalg.solve(M, J_A.T)
         Lambda_inv = J_A @ Minv_JT
         # Tiny Tikhonov term: exact away from singularities, finite at one.
-        scale = np.trace(Lambda_inv) / 6.0
-        J_sharp = Minv_JT @ np.linalg.inv(Lambda_inv + 1e-12 * scale * np.eye(6))
-        N = np.eye(self._nv) - J_sharp @ J_A
+        scale = (Lambda_inv[0, 0] + Lambda_inv[1, 1] + Lambda_inv[2, 2] + Lambda_inv[3, 3] + Lambda_inv[4, 4]
+                 + Lambda_inv[5, 5]) / 6.0
         a_null = g.null_space_stiffness * (self._q_posture - q) - g.null_space_damping * v
-        qdd = J_sharp @ a_task + N @ a_null
+        qdd = a_null + Minv_JT @ np.linalg.solve(Lambda_inv + 1e-12 * scale * self._eye6, a_task - J_A @ a_null)
         if return_acceleration:
             return qdd
         u_v = M @ qdd + Cv + self._B * v - tau_g - J.T @ w_h
-        u_v_clipped = np.clip(u_v, -self._effort, self._effort) if clip else u_v
+        u_v_clipped = np.minimum(np.maximum(u_v, -self._effort), self._effort) if clip else u_v
         saturated = u_v_clipped != u_v
-        w_rendered = np.concatenate([impedance[:3], G.T @ impedance[3:]])
+        w_rendered = np.array(impedance[:3] + _mat3T_vec(G, impedance[3:]))
         return self._S @ u_v_clipped, w_rendered, self._S @ saturated
+
+
+def _mat3_vec(A: tuple, x) -> list:
+    """``A x`` for a 3×3 matrix given row by row."""
+    return [A[0] * x[0] + A[1] * x[1] + A[2] * x[2], A[3] * x[0] + A[4] * x[1] + A[5] * x[2],
+            A[6] * x[0] + A[7] * x[1] + A[8] * x[2]]
+
+
+def _mat3T_vec(A: tuple, x) -> list:
+    """``Aᵀ x`` for a 3×3 matrix given row by row."""
+    return [A[0] * x[0] + A[3] * x[1] + A[6] * x[2], A[1] * x[0] + A[4] * x[1] + A[7] * x[2],
+            A[2] * x[0] + A[5] * x[1] + A[8] * x[2]]
+
+
+def _inverse_rate_times(r, r_dot, beta: float, gamma: float, w) -> list:
+    """``(d/dt J_l(r)⁻¹) w`` (:func:`~drake_suture.spatial.so3_left_jacobian_inverse_rate` applied to ``w``),
+    ``d/dt J_l⁻¹ = −½[ṙ] + γ (rᵀṙ) [r]² + β ([ṙ][r] + [r][ṙ])``, with ``[a][b] = b aᵀ − (aᵀb) I``."""
+    rd = r[0] * r_dot[0] + r[1] * r_dot[1] + r[2] * r_dot[2]
+    rw = r[0] * w[0] + r[1] * w[1] + r[2] * w[2]
+    dw = r_dot[0] * w[0] + r_dot[1] * w[1] + r_dot[2] * w[2]
+    rr = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
+    k = gamma * rd
+    out = []
+    for i, j, m in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        cross = r_dot[j] * w[m] - r_dot[m] * w[j]  # (ṙ × w)_i
+        # [r]² w = r (rᵀw) − |r|² w;  ([ṙ][r] + [r][ṙ]) w = r (ṙᵀw) + ṙ (rᵀw) − 2 (rᵀṙ) w
+        out.append(-0.5 * cross + k * (r[i] * rw - rr * w[i]) + beta * (r[i] * dw + r_dot[i] * rw - 2.0 * rd * w[i]))
+    return out
 
 
 def joint_damping(plant: MultibodyPlant, instance: ModelInstanceIndex) -> np.ndarray:
