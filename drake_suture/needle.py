@@ -83,9 +83,10 @@ def grasp_transform(z, radius: float) -> np.ndarray:
     """
     r = positive(radius, "radius")
     zb, single = check_grasp(z)
+    if single:
+        return _grasp_transform_unchecked(zb[0], r)
     R = _tp_rotation(zb[:, 0]) @ rot_y(zb[:, 1])
-    X = homogeneous(R, grasp_position(zb[:, 0], r))
-    return X[0] if single else X
+    return homogeneous(R, grasp_position(zb[:, 0], r))
 
 
 def grasp_jacobian(z, radius: float) -> np.ndarray:

@@ -221,10 +221,16 @@ def inverse_map(X_WG, params: MappingParameters | None = None):
     """
     P = params if params is not None else default_mapping()
     X = _pose_batch(X_WG, "X_WG")
+    if X.shape == (4, 4):  # one pose: plain 2-D products
+        return _as_kind(homogeneous(P.R_c @ X[:3, :3], P.R_c @ X[:3, 3] / P.scale + P.x_c), X_WG)
     R = np.einsum("ij,...jk->...ik", P.R_c, X[..., :3, :3])
     p = np.einsum("ij,...j->...i", P.R_c, X[..., :3, 3]) / P.scale + P.x_c
-    out = homogeneous(R, p)
-    return RigidTransform(out) if isinstance(X_WG, RigidTransform) else out
+    return _as_kind(homogeneous(R, p), X_WG)
+
+
+def _as_kind(X: np.ndarray, like):
+    """``X`` as a RigidTransform if ``like`` is one, else the array."""
+    return RigidTransform(X) if isinstance(like, RigidTransform) else X
 
 
 def forward_map(X_WM, params: MappingParameters | None = None):
@@ -240,8 +246,7 @@ def forward_map(X_WM, params: MappingParameters | None = None):
     Rt = P.R_c.T
     R = np.einsum("ij,...jk->...ik", Rt, X[..., :3, :3])
     p = P.scale * np.einsum("ij,...j->...i", Rt, X[..., :3, 3] - P.x_c)
-    out = homogeneous(R, p)
-    return RigidTransform(out) if isinstance(X_WM, RigidTransform) else out
+    return _as_kind(homogeneous(R, p), X_WM)
 
 
 def forward_map_twist(V_m, params: MappingParameters | None = None) -> np.ndarray:

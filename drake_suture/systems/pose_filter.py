@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
@@ -54,15 +56,27 @@ class NeedlePoseFilter(LeafSystem):
 
     @staticmethod
     def _is_rigid(X: np.ndarray) -> bool:
-        if not np.all(np.isfinite(X)):
+        """A rigid transform of finite numbers: ``R Rᵀ = I`` to 1e-6, ``det R > 0`` (plain floats)."""
+        x = X.ravel().tolist()
+        if not all(map(math.isfinite, x)):
             return False
-        R = X[:3, :3]
-        return bool(np.max(np.abs(R @ R.T - np.eye(3))) < 1e-6 and np.linalg.det(R) > 0)
+        a, b, c = x[0:3], x[4:7], x[8:11]  # the rows of R
+
+        def dot(u, v):
+            return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+
+        off = max(abs(dot(a, a) - 1.0), abs(dot(b, b) - 1.0), abs(dot(c, c) - 1.0),
+                  abs(dot(a, b)), abs(dot(a, c)), abs(dot(b, c)))
+        det = a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0]) + a[2] * (b[0] * c[1] - b[1] * c[0])
+        return off < 1e-6 and det > 0
 
     def _near(self, A: np.ndarray, B: np.ndarray) -> bool:
-        d = np.linalg.norm(A[:3, 3] - B[:3, 3])
-        c = np.clip((np.trace(A[:3, :3].T @ B[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)
-        return bool(d <= self._max_jump and np.arccos(c) <= self._max_angle)
+        """Within ``max_jump`` in position and ``max_jump_angle`` in orientation (plain floats)."""
+        a, b = A[:3].ravel().tolist(), B[:3].ravel().tolist()
+        d = math.sqrt((a[3] - b[3]) ** 2 + (a[7] - b[7]) ** 2 + (a[11] - b[11]) ** 2)
+        trace = sum(a[i] * b[i] for i in (0, 1, 2, 4, 5, 6, 8, 9, 10))  # tr(A_Rᵀ B_R)
+        c = min(max((trace - 1.0) / 2.0, -1.0), 1.0)
+        return d <= self._max_jump and math.acos(c) <= self._max_angle
 
     def _update(self, context, state):
         t = context.get_time()
