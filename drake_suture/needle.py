@@ -12,6 +12,7 @@ tangent and ``α`` rolls the gripper about it. Twists are ``[v; ω]``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -181,6 +182,9 @@ class Stitch:
 
     def tip_position(self, s) -> np.ndarray:
         """Needle-tip position ``p_WT(s)``, shape (..., 3)."""
+        if isinstance(s, float) and 0.0 <= s <= 1.0:  # one s: the second column of R_WN0 Rx(sweep s)
+            angle = self.sweep * s
+            return self.c + self.radius * (self.R_WN0[:, 1] * math.cos(angle) + self.R_WN0[:, 2] * math.sin(angle))
         R = self.needle_rotation(s)
         return self.c + self.radius * R[..., :, 1]
 

@@ -82,7 +82,8 @@ def run_scenario(scenario: SutureScenario, out_dir: Path | None = None, meshcat=
     executor = suture.GetSubsystemByName("stitch_executor")
     executor_context = executor.GetMyMutableContextFromRoot(context)
     follower = suture.GetSubsystemByName("psm_follower")
-    needle = _needle_handles(plant, scene.radius)
+    radius = scene.radius  # (a property that rebuilds the stitch geometry: read once)
+    needle = _needle_handles(plant, radius)
     gripper = plant.GetFrameByName("gripper", psm_instance)
 
     plant.SetPositions(plant_context, mtm_instance, MTM_HOME)
@@ -119,7 +120,7 @@ def run_scenario(scenario: SutureScenario, out_dir: Path | None = None, meshcat=
             if t_grasp is None:
                 X_WE = gripper.CalcPoseInWorld(plant_context)
                 X_WN = plant.EvalBodyPoseInWorld(plant_context, needle.body)
-                z, e_p, e_a = project_grasp((X_WN.inverse() @ X_WE).GetAsMatrix4(), scene.radius)
+                z, e_p, e_a = project_grasp((X_WN.inverse() @ X_WE).GetAsMatrix4(), radius)
                 speed = np.linalg.norm(gripper.CalcSpatialVelocityInWorld(plant_context).translational())
                 if (e_p < scenario.grasp_position_tolerance and e_a < scenario.grasp_angle_tolerance
                         and speed < scenario.grasp_speed_tolerance):

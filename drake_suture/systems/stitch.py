@@ -13,10 +13,8 @@ from drake_suture.scene import Scene
 from drake_suture.spatial import (compose12, homogeneous, inverse_pose, matrix_of_pose12, pose12, pose_error,
                                   rotate12, rotation_exp, rotation_log)
 
-# discrete state layout
-_ACTIVE, _T0, _Z, _Q, _QD, _SAT, _TOV, _TA, _QA = (0, 1, slice(2, 4), slice(4, 10), slice(10, 16), slice(16, 22),
-                                                   22, 23, slice(24, 30))
-_SIZE = 30
+# layout of the plan's discrete state: stitch start (after the alignment), alignment start, grasp, grasp configuration
+_T0, _TA, _Z, _QA = 0, 1, slice(2, 4), slice(4, 10)
 
 
 class StitchExecutor(LeafSystem):
@@ -68,24 +66,24 @@ class StitchExecutor(LeafSystem):
         self._p_0C = tuple((self._X_0W[:3, :3] @ self._stitch.c + self._X_0W[:3, 3]).tolist())
         self._damping_matrix = 1e-8 * np.eye(6)  # damping² I of psm.clik_step's default damping 1e-4
         self._memo_key, self._memo = None, None  # memo of X_NG(z) (derived data, not state)
-        self._state = self.DeclareDiscreteState(BasicVector(np.zeros(_SIZE)))
+        # Discrete state, one group per output that copies it (state output ports: no Python call to read them).
+        self._command = self.DeclareDiscreteState(12)  # [q_cmd; q̇_cmd]
+        self._saturated = self.DeclareDiscreteState(6)
+        self._active = self.DeclareDiscreteState(1)
+        self._tov = self.DeclareDiscreteState(BasicVector([np.nan]))  # NaN until the first step
+        self._plan = self.DeclareDiscreteState(10)  # see _T0, _TA, _Z, _QA
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
-        deps = {self.xd_ticket()}
-        self.DeclareVectorOutputPort("psm_desired_state", 12,
-                                     lambda c, o: o.SetFromVector(self._x(c)[_Q.start:_QD.stop]),
-                                     prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("saturated", 6, lambda c, o: o.SetFromVector(self._x(c)[_SAT]),
-                                     prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("active", 1, lambda c, o: o.SetAtIndex(0, self._x(c)[_ACTIVE]),
-                                     prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("stitching", 1, self._calc_stitching,
-                                     prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
+        self.DeclareStateOutputPort("psm_desired_state", self._command)
+        self.DeclareStateOutputPort("saturated", self._saturated)
+        self.DeclareStateOutputPort("active", self._active)
+        timed = {self.xd_ticket(), self.time_ticket()}
+        self.DeclareVectorOutputPort("stitching", 1, self._calc_stitching, prerequisites_of_calc=timed)
         self.DeclareVectorOutputPort("stitch_progress", 1, lambda c, o: o.SetAtIndex(0, self._progress(c)),
-                                     prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
+                                     prerequisites_of_calc=timed)
         self.DeclareVectorOutputPort("needle_tip_desired", 3,
                                      lambda c, o: o.SetFromVector(self._stitch.tip_position(self._progress(c))),
-                                     prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
-        self.DeclareVectorOutputPort("tov_manipulability", 1, self._calc_tov, prerequisites_of_calc=deps)
+                                     prerequisites_of_calc=timed)
+        self.DeclareStateOutputPort("tov_manipulability", self._tov)
 
     # --- control by the run loop --------------------------------------------------------
     def start(self, context, t_start: float, z, q_now) -> None:
@@ -95,35 +93,35 @@ class StitchExecutor(LeafSystem):
         X_plan0 = self._tool_tip_target(0.0, z)[0]
         offset = np.abs(pose_error(X_plan0, psm.forward_kinematics(q_now))).max()
         align = self._align_time if offset > 1e-9 else 0.0
-        x = self._x(context).copy()
-        x[_ACTIVE] = 1.0
-        x[_TA] = t_start
-        x[_T0] = t_start + align
-        x[_Z] = z
-        x[_Q] = q_now
-        x[_QA] = q_now
-        x[_QD] = 0.0
-        x[_SAT] = 0.0
-        x[_TOV] = np.nan
-        context.get_mutable_discrete_state(self._state).SetFromVector(x)
+        plan = np.empty(10)
+        plan[_TA] = t_start
+        plan[_T0] = t_start + align
+        plan[_Z] = z
+        plan[_QA] = q_now
+        state = context.get_mutable_discrete_state()
+        state.set_value(self._plan, plan)
+        state.set_value(self._command, np.concatenate([q_now, np.zeros(6)]))
+        state.set_value(self._saturated, np.zeros(6))
+        state.set_value(self._tov, [np.nan])
+        state.set_value(self._active, [1.0])
 
     def start_configuration(self, z) -> np.ndarray:
         """The PSM configuration holding grasp ``z`` at the stitch start (closed-form IK)."""
         return psm.inverse_kinematics(self._tool_tip_target(0.0, np.asarray(z, float))[0])
 
     # --- helpers -----------------------------------------------------------------------
-    def _x(self, context) -> np.ndarray:
-        return context.get_discrete_state(self._state).get_value()
+    def _is_active(self, context) -> bool:
+        return context.get_discrete_state(self._active).GetAtIndex(0) != 0
 
     def _calc_stitching(self, context, output):
-        x = self._x(context)
-        output.SetAtIndex(0, float(x[_ACTIVE] > 0 and context.get_time() >= x[_T0] - 1e-12))
+        t0 = context.get_discrete_state(self._plan).GetAtIndex(_T0)
+        output.SetAtIndex(0, float(self._is_active(context) and context.get_time() >= t0 - 1e-12))
 
     def _progress(self, context) -> float:
-        x = self._x(context)
-        if x[_ACTIVE] == 0:
+        if not self._is_active(context):
             return 0.0
-        return float(np.clip((context.get_time() - x[_T0]) / self._duration, 0.0, 1.0))
+        t0 = context.get_discrete_state(self._plan).GetAtIndex(_T0)
+        return min(max((context.get_time() - t0) / self._duration, 0.0), 1.0)
 
     def _grasp_offsets(self, z) -> tuple[tuple, tuple]:
         """``X_NG(z)`` and ``X_NT = X_NG X_ET`` as 12-tuples (memoized: z is fixed during a stitch)."""
@@ -165,37 +163,32 @@ class StitchExecutor(LeafSystem):
         return X_0T, V_T, [v / norm for v in V_E]
 
     def _update(self, context, discrete_state):
-        x = self._x(context)
-        if x[_ACTIVE] == 0:
+        if not self._is_active(context):
             return
-        x = x.tolist()
+        plan = context.get_discrete_state(self._plan).get_value().tolist()
+        q = context.get_discrete_state(self._command).get_value()[:6].tolist()
         t_next = context.get_time() + self._period
-        t0 = x[_T0]
+        t0 = plan[_T0]
         s_next = min(max((t_next - t0) / self._duration, 0.0), 1.0)
-        z = x[_Z]
-        X_0T, V, xhat = self._target(s_next, z)
+        X_0T, V, xhat = self._target(s_next, plan[_Z])
         if t_next < t0 - 1e-12:  # aligning: minimum-jerk blend from the grasp pose
-            tau = (t_next - x[_TA]) / (t0 - x[_TA])
+            tau = (t_next - plan[_TA]) / (t0 - plan[_TA])
             sigma = tau**3 * (10 - 15 * tau + 6 * tau**2)
-            X_a = psm.forward_kinematics(x[_QA])
+            X_a = psm.forward_kinematics(plan[_QA])
             X_d = matrix_of_pose12(X_0T)
             R = X_a[:3, :3] @ rotation_exp(sigma * rotation_log(X_a[:3, :3].T @ X_d[:3, :3]))
             X_0T = pose12(homogeneous(R, X_a[:3, 3] + sigma * (X_d[:3, 3] - X_a[:3, 3])))
             V = [0.0] * 6
         elif s_next >= 1.0:
             V = [0.0] * 6
-        q_next, qdot, sat = psm._clik_step_one(x[_Q], X_0T, V, self._period, self._gain, True, self._damping_matrix)
-        x[_Q], x[_QD], x[_SAT] = q_next, qdot, [1.0 if b else 0.0 for b in sat]
+        q_next, qdot, sat = psm._clik_step_one(q, X_0T, V, self._period, self._gain, True, self._damping_matrix)
         # TOV measure at the new command along the stitch's twist direction there
         frames = psm._chain(q_next)
         J = psm._jacobian_at(frames, psm._point_on_tool(frames[6], self._p_TE))
         y = np.linalg.solve(J, xhat)
-        x[_TOV] = float(y @ y) ** -0.5
-        discrete_state.get_mutable_vector(self._state).SetFromVector(x)
-
-    def _calc_tov(self, context, output):
-        x = self._x(context)
-        output.SetAtIndex(0, x[_TOV] if x[_ACTIVE] else np.nan)
+        discrete_state.set_value(self._command, q_next + qdot)
+        discrete_state.set_value(self._saturated, [1.0 if b else 0.0 for b in sat])
+        discrete_state.set_value(self._tov, [float(y @ y) ** -0.5])
 
 
 class PsmCommandSwitch(LeafSystem):
