@@ -51,17 +51,14 @@ def grasp_position(n, radius: float) -> np.ndarray:
     return np.stack([np.zeros_like(n), -radius * np.cos(n * np.pi), -radius * np.sin(n * np.pi)], -1)
 
 
-def _grasp_transform_unchecked(z: np.ndarray, radius: float) -> np.ndarray:
-    """``X_NG`` of one valid grasp (no input checks: for inner loops)."""
-    n, alpha = z
-    sn, cn = np.sin(n * np.pi), np.cos(n * np.pi)
-    ca, sa = np.cos(alpha), np.sin(alpha)
-    Rp = np.array([[1.0, 0.0, 0.0], [0.0, sn, cn], [0.0, -cn, sn]])
-    Rr = np.array([[ca, 0.0, sa], [0.0, 1.0, 0.0], [-sa, 0.0, ca]])
-    X = np.eye(4)
-    X[:3, :3] = Rp @ Rr
-    X[:3, 3] = (0.0, -radius * cn, -radius * sn)
-    return X
+def _grasp_transform_unchecked(z, radius: float) -> np.ndarray:
+    """``X_NG`` of one valid grasp (no input checks: for inner loops), in plain floats:
+    ``Tp(n) Ry(α)`` multiplied out (each entry is a single product, as in the matrix product)."""
+    n, alpha = float(z[0]), float(z[1])
+    sn, cn = math.sin(n * math.pi), math.cos(n * math.pi)
+    ca, sa = math.cos(alpha), math.sin(alpha)
+    return np.array([[ca, 0.0, sa, 0.0], [cn * -sa, sn, cn * ca, -radius * cn], [sn * -sa, -cn, sn * ca, -radius * sn],
+                     [0.0, 0.0, 0.0, 1.0]])
 
 
 def _grasp_jacobian_unchecked(z: np.ndarray, radius: float) -> np.ndarray:
@@ -82,6 +79,10 @@ def grasp_transform(z, radius: float) -> np.ndarray:
     Returns:
       (4, 4) or (N, 4, 4).
     """
+    if np.shape(z) == (2,) and isinstance(radius, float) and 0.0 < radius < math.inf:
+        n, alpha = float(z[0]), float(z[1])
+        if 0.0 <= n <= N_STAR and ALPHA_MIN <= alpha <= ALPHA_MAX:  # one valid grasp (NaN fails here)
+            return _grasp_transform_unchecked((n, alpha), radius)
     r = positive(radius, "radius")
     zb, single = check_grasp(z)
     if single:

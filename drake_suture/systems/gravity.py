@@ -51,6 +51,7 @@ class GravityCompensation(LeafSystem):
         if np.any(~np.isfinite(self._damping)) or np.any(self._damping < 0):
             raise ValueError(f"damping must be finite and >= 0; got {damping}")
         self._scratch = plant.CreateDefaultContext()
+        self._v_idx = plant.GetVelocitiesFromArray(instance, np.arange(plant.num_velocities(), dtype=float)).astype(int)
         self._state = self.DeclareVectorInputPort("state", self._nq + self._nv)
         self.DeclareVectorOutputPort("actuation", BasicVector(self._S.shape[0]), self._calc_actuation)
 
@@ -58,6 +59,5 @@ class GravityCompensation(LeafSystem):
         x = self._state.Eval(context)
         q, v = x[: self._nq], x[self._nq:]
         self._plant.SetPositions(self._scratch, self._instance, q)
-        tau_g = self._plant.GetVelocitiesFromArray(
-            self._instance, self._plant.CalcGravityGeneralizedForces(self._scratch))
+        tau_g = self._plant.CalcGravityGeneralizedForces(self._scratch)[self._v_idx]
         output.SetFromVector(self._S @ (-tau_g - self._damping * v))
