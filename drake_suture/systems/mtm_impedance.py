@@ -289,21 +289,27 @@ class MtmImpedanceController(LeafSystem):
         discrete_state.set_value(self._sat_state, sat.astype(float))
         discrete_state.set_value(self._fault_state, [1.0 if fault else 0.0])
 
-    def kinematics(self, q, v):
-        """Handle pose X (4×4), J (6×7 ``[v; ω]``), J̇q̇ (6) and M, Cq̇, τ_g (MTM block) at (q, v)."""
+    def kinematics(self, q, v, forces: bool = True):
+        """Handle pose X (4×4), J (6×7 ``[v; ω]``), J̇q̇ (6) and M, Cq̇, τ_g (MTM block) at (q, v).
+
+        With ``forces=False``, Cq̇ and τ_g are not computed (None): the commanded
+        acceleration does not need them.
+        """
         plant, ctx = self._plant, self._scratch
         plant.SetPositions(ctx, self._instance, q)
         plant.SetVelocities(ctx, self._instance, v)
         M = plant.CalcMassMatrix(ctx)
-        Cv = plant.CalcBiasTerm(ctx)
-        tau_g = plant.CalcGravityGeneralizedForces(ctx)
+        Cv = plant.CalcBiasTerm(ctx) if forces else None
+        tau_g = plant.CalcGravityGeneralizedForces(ctx) if forces else None
         J = paper_jacobian_from_drake(plant.CalcJacobianSpatialVelocity(
             ctx, JacobianWrtVariable.kV, self._frame, self._origin, self._world, self._world))
         Jdv = paper_from_drake(plant.CalcBiasSpatialAcceleration(
             ctx, JacobianWrtVariable.kV, self._frame, self._origin, self._world, self._world).get_coeffs())
         if not self._mtm_only:
             idx = self._v_idx
-            M, Cv, tau_g, J = M[np.ix_(idx, idx)], Cv[idx], tau_g[idx], J[:, idx]
+            M, J = M[np.ix_(idx, idx)], J[:, idx]
+            if forces:
+                Cv, tau_g = Cv[idx], tau_g[idx]
         X = self._frame.CalcPoseInWorld(ctx).GetAsMatrix4()
         return X, J, Jdv, M, Cv, tau_g
 
@@ -322,7 +328,7 @@ class MtmImpedanceController(LeafSystem):
         """
         g = self._gains
         q, v, w_h = np.asarray(q, float), np.asarray(v, float), np.asarray(w_h, float)
-        X, J, Jdv, M, Cv, tau_g = self.kinematics(q, v)
+        X, J, Jdv, M, Cv, tau_g = self.kinematics(q, v, forces=not return_acceleration)
         # The SO(3) parts in plain floats (3×3 matrices row by row).
         X12, Xd12 = pose12(X), pose12(X_d)
         r = rotation_error9(X12, Xd12)  # chart coordinate of the handle orientation: log(R R_dᵀ)
