@@ -665,10 +665,12 @@ def clik_step(q, X_desired, V_desired, dt: float, gain: float = 100.0, saturate:
 
 
 def _clik_step_one(q: list, X_desired: tuple, V_desired: list, dt: float, gain: float, saturate: bool,
-                   damping_matrix: np.ndarray) -> tuple[list, list, list]:
+                   damping_matrix: np.ndarray, frames: list | None = None) -> tuple[list, list, list]:
     """:func:`clik_step` in plain floats (q and the twist as lists, the pose as a 12-tuple;
-    ``damping_matrix`` is ``damping² I``). Returns lists (q_next, qdot, saturated flags)."""
-    frames = _chain(q)
+    ``damping_matrix`` is ``damping² I``; ``frames``: ``_chain(q)`` if the caller has it).
+    Returns lists (q_next, qdot, saturated flags)."""
+    if frames is None:
+        frames = _chain(q)
     tip = frames[6]
     J = _jacobian_at(frames, tip[9:])
     ex, ey, ez = rotation_error9(X_desired, tip)

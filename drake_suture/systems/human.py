@@ -236,6 +236,7 @@ class HumanOperator(LeafSystem):
         self._p_BoBq_B = self._frame.GetFixedPoseInBodyFrame().translation()
         self._pushes = disturbance is not None and bool(disturbance.shove or disturbance.oscillation)
         self._reach_key, self._reach_memo = None, None  # memo of the reach's dp, φ (derived data, not state)
+        self._reference_memo = None  # (t, start, reference) of the last reference (derived data, not state)
 
         self._state_in = self.DeclareVectorInputPort("mtm_state", self._nq + self._nv)
         self._start = self.DeclareAbstractState(Value(start_pose if start_pose is not None else RigidTransform()))
@@ -284,14 +285,20 @@ class HumanOperator(LeafSystem):
             self._reach_key = key
         return self._reach_memo
 
-    def _reference(self, t: float, X_start: np.ndarray) -> tuple[tuple, list]:
-        """:meth:`reference` in plain floats (the pose as a 12-tuple)."""
+    def _reference(self, t: float, X_start: np.ndarray) -> tuple[tuple, tuple]:
+        """:meth:`reference` in plain floats (the pose as a 12-tuple; memoized on t and the start pose:
+        the wrench is evaluated twice at the 5 ms samples)."""
+        dp, phi, X0 = self._reach(X_start)
+        memo = self._reference_memo
+        if memo is not None and memo[0] == t and memo[1] is X0:
+            return memo[2]
         s, ds = _minimum_jerk_one((t - self._t0) / self._T)
         s_dot = ds / self._T if self._t0 <= t <= self._t0 + self._T else 0.0
-        dp, phi, X0 = self._reach(X_start)
         R_ref = matmul9(rotation_exp9((s * phi[0], s * phi[1], s * phi[2])), X0)
         X_ref = R_ref + (X0[9] + s * dp[0], X0[10] + s * dp[1], X0[11] + s * dp[2])
-        return X_ref, [s_dot * x for x in dp + phi]
+        result = X_ref, tuple(s_dot * x for x in dp + phi)
+        self._reference_memo = (t, X0, result)
+        return result
 
     def tremor(self, t: float) -> np.ndarray:
         """The tremor force [N] at time t (world)."""
@@ -300,7 +307,7 @@ class HumanOperator(LeafSystem):
         a = np.sin(2 * np.pi * self._tremor_freq * t + self._tremor_phase)
         return self._tremor_amp / 3.0 * (a @ self._tremor_dir)
 
-    def _errors(self, context) -> tuple[list, list, list]:
+    def _errors(self, context) -> tuple[list, list, tuple]:
         """Pose error ``e = [p_ref − p; log(R_ref Rᵀ)]``, handle twist and reference twist (6 floats each)."""
         X, V = self._handle_pose_and_twist(self._state_in.Eval(context))
         X_ref, V_ref = self._reference(context.get_time(), self._start_pose(context))

@@ -66,6 +66,7 @@ class StitchExecutor(LeafSystem):
         self._p_0C = tuple((self._X_0W[:3, :3] @ self._stitch.c + self._X_0W[:3, 3]).tolist())
         self._damping_matrix = 1e-8 * np.eye(6)  # damping² I of psm.clik_step's default damping 1e-4
         self._memo_key, self._memo = None, None  # memo of X_NG(z) (derived data, not state)
+        self._frames_memo = (None, None)  # (q, psm._chain(q)) of the last command (derived data, not state)
         # Discrete state, one group per output that copies it (state output ports: no Python call to read them).
         self._command = self.DeclareDiscreteState(12)  # [q_cmd; q̇_cmd]
         self._saturated = self.DeclareDiscreteState(6)
@@ -181,9 +182,12 @@ class StitchExecutor(LeafSystem):
             V = [0.0] * 6
         elif s_next >= 1.0:
             V = [0.0] * 6
-        q_next, qdot, sat = psm._clik_step_one(q, X_0T, V, self._period, self._gain, True, self._damping_matrix)
+        q_frames = self._frames_memo[1] if self._frames_memo[0] == q else None
+        q_next, qdot, sat = psm._clik_step_one(q, X_0T, V, self._period, self._gain, True, self._damping_matrix,
+                                               q_frames)
         # TOV measure at the new command along the stitch's twist direction there
         frames = psm._chain(q_next)
+        self._frames_memo = (q_next, frames)  # the next step's CLIK starts from q_next
         J = psm._jacobian_at(frames, psm._point_on_tool(frames[6], self._p_TE))
         y = np.linalg.solve(J, xhat)
         discrete_state.set_value(self._command, q_next + qdot)
