@@ -430,7 +430,7 @@ def _ik_branch_one(p: tuple, R06: tuple, x5: tuple) -> list[float]:
     # rows of R_30: x_3 = (-s1 s2, -c2, c1 s2), y_3 = (-c1, 0, -s1), z_3 = u
     ax, ay, az = -s1 * s2, -c2, c1 * s2
     bx, bz = -c1, -s1
-    m00, m01, m02, m10, m11, m12, m20, m21, m22 = R06
+    m00, _, m02, m10, _, m12, m20, _, m22 = R06  # the middle column is not needed
     # the entries of R_36 = R_30 R_06 and x5 in frame 3 that the closed form needs
     r36_00 = ax * m00 + ay * m10 + az * m20
     r36_10 = bx * m00 + bz * m20
