@@ -66,6 +66,7 @@ class GraspOptimizer(LeafSystem):
         self._lam = lam
         self._iterations_per_tick = int(iterations_per_tick)
         self._problems: dict[tuple, GraspProblem] = {}  # memo of immutable precomputations
+        self._last_problem: tuple[bytes | None, GraspProblem | None] = (None, None)  # (stitch bytes, its problem)
 
         start = grasp.descent_start(self._problem(_stitch_vector(scene.stitch)),
                                     scene.z0 if z0 is None else z0, settings)
@@ -92,6 +93,9 @@ class GraspOptimizer(LeafSystem):
 
     # --- helpers ----------------------------------------------------------------------
     def _problem(self, stitch: np.ndarray) -> GraspProblem:
+        raw = np.asarray(stitch, dtype=float).tobytes()
+        if raw == self._last_problem[0]:  # the same stitch as the last call (every call of a run)
+            return self._last_problem[1]
         key = tuple(np.round(stitch, 12))
         if key not in self._problems:
             scene = Scene(**{**self._scene.__dict__,
@@ -100,6 +104,7 @@ class GraspOptimizer(LeafSystem):
             if len(self._problems) > 16:
                 self._problems.clear()
             self._problems[key] = GraspProblem(scene, self._num_samples, self._lam)
+        self._last_problem = (raw, self._problems[key])
         return self._problems[key]
 
     def _x(self, context) -> np.ndarray:

@@ -72,10 +72,11 @@ class GuidanceGate(LeafSystem):
 
     def _calc_pose(self, context, output):
         sigma = self._sigma(context)
-        X_d = self._target.Eval(context).GetAsMatrix4()
+        target = self._target.Eval(context)
+        X_d = target.GetAsMatrix4()
         finite = bool(np.all(np.isfinite(X_d)))
         if sigma >= 1.0 and finite:
-            output.set_value(RigidTransform(X_d))
+            output.set_value(target)
             return
         q = np.asarray(self._mtm.Eval(context))[:7]
         X_h = mtm_handle_pose(q, self._X_W_Mtm) if np.all(np.isfinite(q)) else np.eye(4)

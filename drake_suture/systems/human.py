@@ -232,8 +232,10 @@ class HumanOperator(LeafSystem):
         self._X_goal = target_pose.GetAsMatrix4()
         # the 1 ms path in plain floats: gains per axis, the handle's body and offset
         self._gains6 = tuple(tuple(np.repeat(g, 3).tolist()) for g in (self._K, self._Ki, self._D))
-        self._body_index = self._frame.body().index()
-        self._p_BoBq_B = self._frame.GetFixedPoseInBodyFrame().translation()
+        # the applied force's body and point, set once (handle_spatial_force, with the frame read once)
+        self._force = ExternallyAppliedSpatialForce()
+        self._force.body_index = self._frame.body().index()
+        self._force.p_BoBq_B = self._frame.GetFixedPoseInBodyFrame().translation()
         self._pushes = disturbance is not None and bool(disturbance.shove or disturbance.oscillation)
         self._reach_key, self._reach_memo = None, None  # memo of the reach's dp, φ (derived data, not state)
         self._reference_memo = None  # (t, start, reference) of the last reference (derived data, not state)
@@ -338,11 +340,8 @@ class HumanOperator(LeafSystem):
 
     def _calc_spatial_force(self, context, output):
         w = finite_array(self._wrench_port.Eval(context), "wrench")
-        F = ExternallyAppliedSpatialForce()  # as handle_spatial_force, with the handle's body read once
-        F.body_index = self._body_index
-        F.p_BoBq_B = self._p_BoBq_B
-        F.F_Bq_W = SpatialForce(w[3:], w[:3])
-        output.set_value([F])
+        self._force.F_Bq_W = SpatialForce(w[3:], w[:3])
+        output.set_value([self._force])  # (copied into the output value)
 
     def _calc_reference_pose(self, context, output):
         X_ref, _ = self.reference(context.get_time(), self._start_pose(context))

@@ -296,8 +296,7 @@ class MtmImpedanceController(LeafSystem):
         acceleration does not need them.
         """
         plant, ctx = self._plant, self._scratch
-        plant.SetPositions(ctx, self._instance, q)
-        plant.SetVelocities(ctx, self._instance, v)
+        plant.SetPositionsAndVelocities(ctx, self._instance, np.concatenate([q, v]))
         M = plant.CalcMassMatrix(ctx)
         Cv = plant.CalcBiasTerm(ctx) if forces else None
         tau_g = plant.CalcGravityGeneralizedForces(ctx) if forces else None
