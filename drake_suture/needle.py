@@ -12,6 +12,7 @@ tangent and ``α`` rolls the gripper about it. Twists are ``[v; ω]``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,17 +51,14 @@ def grasp_position(n, radius: float) -> np.ndarray:
     return np.stack([np.zeros_like(n), -radius * np.cos(n * np.pi), -radius * np.sin(n * np.pi)], -1)
 
 
-def _grasp_transform_unchecked(z: np.ndarray, radius: float) -> np.ndarray:
-    """``X_NG`` of one valid grasp (no input checks: for inner loops)."""
-    n, alpha = z
-    sn, cn = np.sin(n * np.pi), np.cos(n * np.pi)
-    ca, sa = np.cos(alpha), np.sin(alpha)
-    Rp = np.array([[1.0, 0.0, 0.0], [0.0, sn, cn], [0.0, -cn, sn]])
-    Rr = np.array([[ca, 0.0, sa], [0.0, 1.0, 0.0], [-sa, 0.0, ca]])
-    X = np.eye(4)
-    X[:3, :3] = Rp @ Rr
-    X[:3, 3] = (0.0, -radius * cn, -radius * sn)
-    return X
+def _grasp_transform_unchecked(z, radius: float) -> np.ndarray:
+    """``X_NG`` of one valid grasp (no input checks: for inner loops), in plain floats:
+    ``Tp(n) Ry(α)`` multiplied out (each entry is a single product, as in the matrix product)."""
+    n, alpha = float(z[0]), float(z[1])
+    sn, cn = math.sin(n * math.pi), math.cos(n * math.pi)
+    ca, sa = math.cos(alpha), math.sin(alpha)
+    return np.array([[ca, 0.0, sa, 0.0], [cn * -sa, sn, cn * ca, -radius * cn], [sn * -sa, -cn, sn * ca, -radius * sn],
+                     [0.0, 0.0, 0.0, 1.0]])
 
 
 def _grasp_jacobian_unchecked(z: np.ndarray, radius: float) -> np.ndarray:
@@ -81,11 +79,16 @@ def grasp_transform(z, radius: float) -> np.ndarray:
     Returns:
       (4, 4) or (N, 4, 4).
     """
+    if np.shape(z) == (2,) and isinstance(radius, float) and 0.0 < radius < math.inf:
+        n, alpha = float(z[0]), float(z[1])
+        if 0.0 <= n <= N_STAR and ALPHA_MIN <= alpha <= ALPHA_MAX:  # one valid grasp (NaN fails here)
+            return _grasp_transform_unchecked((n, alpha), radius)
     r = positive(radius, "radius")
     zb, single = check_grasp(z)
+    if single:
+        return _grasp_transform_unchecked(zb[0], r)
     R = _tp_rotation(zb[:, 0]) @ rot_y(zb[:, 1])
-    X = homogeneous(R, grasp_position(zb[:, 0], r))
-    return X[0] if single else X
+    return homogeneous(R, grasp_position(zb[:, 0], r))
 
 
 def grasp_jacobian(z, radius: float) -> np.ndarray:
@@ -180,6 +183,9 @@ class Stitch:
 
     def tip_position(self, s) -> np.ndarray:
         """Needle-tip position ``p_WT(s)``, shape (..., 3)."""
+        if isinstance(s, float) and 0.0 <= s <= 1.0:  # one s: the second column of R_WN0 Rx(sweep s)
+            angle = self.sweep * s
+            return self.c + self.radius * (self.R_WN0[:, 1] * math.cos(angle) + self.R_WN0[:, 2] * math.sin(angle))
         R = self.needle_rotation(s)
         return self.c + self.radius * R[..., :, 1]
 

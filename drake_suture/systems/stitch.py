@@ -10,12 +10,11 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from drake_suture import psm
 from drake_suture.needle import grasp_transform
 from drake_suture.scene import Scene
-from drake_suture.spatial import cross3, homogeneous, inverse_pose, pose_error, rotation_exp, rotation_log
+from drake_suture.spatial import (compose12, homogeneous, inverse_pose, matrix_of_pose12, pose12, pose_error,
+                                  rotate12, rotation_exp, rotation_log)
 
-# discrete state layout
-_ACTIVE, _T0, _Z, _Q, _QD, _SAT, _TOV, _TA, _QA = (0, 1, slice(2, 4), slice(4, 10), slice(10, 16), slice(16, 22),
-                                                   22, 23, slice(24, 30))
-_SIZE = 30
+# layout of the plan's discrete state: stitch start (after the alignment), alignment start, grasp, grasp configuration
+_T0, _TA, _Z, _QA = 0, 1, slice(2, 4), slice(4, 10)
 
 
 class StitchExecutor(LeafSystem):
@@ -62,28 +61,30 @@ class StitchExecutor(LeafSystem):
         self._duration = duration
         self._X_0W = inverse_pose(scene.X_W_RCM.GetAsMatrix4())
         self._X_ET = inverse_pose(scene.X_TE)
-        self._p_TE = scene.X_TE[:3, 3].copy()
-        self._R_0N0 = self._X_0W[:3, :3] @ self._stitch.R_WN0
-        self._p_0C = self._X_0W[:3, :3] @ self._stitch.c + self._X_0W[:3, 3]
+        self._p_TE = tuple(scene.X_TE[:3, 3].tolist())
+        self._R_0N0 = tuple((self._X_0W[:3, :3] @ self._stitch.R_WN0).ravel().tolist())
+        self._p_0C = tuple((self._X_0W[:3, :3] @ self._stitch.c + self._X_0W[:3, 3]).tolist())
+        self._damping_matrix = 1e-8 * np.eye(6)  # damping² I of psm.clik_step's default damping 1e-4
         self._memo_key, self._memo = None, None  # memo of X_NG(z) (derived data, not state)
-        self._state = self.DeclareDiscreteState(BasicVector(np.zeros(_SIZE)))
+        self._frames_memo = (None, None)  # (q, psm._chain(q)) of the last command (derived data, not state)
+        # Discrete state, one group per output that copies it (state output ports: no Python call to read them).
+        self._command = self.DeclareDiscreteState(12)  # [q_cmd; q̇_cmd]
+        self._saturated = self.DeclareDiscreteState(6)
+        self._active = self.DeclareDiscreteState(1)
+        self._tov = self.DeclareDiscreteState(BasicVector([np.nan]))  # NaN until the first step
+        self._plan = self.DeclareDiscreteState(10)  # see _T0, _TA, _Z, _QA
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
-        deps = {self.xd_ticket()}
-        self.DeclareVectorOutputPort("psm_desired_state", 12,
-                                     lambda c, o: o.SetFromVector(self._x(c)[_Q.start:_QD.stop]),
-                                     prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("saturated", 6, lambda c, o: o.SetFromVector(self._x(c)[_SAT]),
-                                     prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("active", 1, lambda c, o: o.SetAtIndex(0, self._x(c)[_ACTIVE]),
-                                     prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("stitching", 1, self._calc_stitching,
-                                     prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
+        self.DeclareStateOutputPort("psm_desired_state", self._command)
+        self.DeclareStateOutputPort("saturated", self._saturated)
+        self.DeclareStateOutputPort("active", self._active)
+        timed = {self.xd_ticket(), self.time_ticket()}
+        self.DeclareVectorOutputPort("stitching", 1, self._calc_stitching, prerequisites_of_calc=timed)
         self.DeclareVectorOutputPort("stitch_progress", 1, lambda c, o: o.SetAtIndex(0, self._progress(c)),
-                                     prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
+                                     prerequisites_of_calc=timed)
         self.DeclareVectorOutputPort("needle_tip_desired", 3,
                                      lambda c, o: o.SetFromVector(self._stitch.tip_position(self._progress(c))),
-                                     prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
-        self.DeclareVectorOutputPort("tov_manipulability", 1, self._calc_tov, prerequisites_of_calc=deps)
+                                     prerequisites_of_calc=timed)
+        self.DeclareStateOutputPort("tov_manipulability", self._tov)
 
     # --- control by the run loop --------------------------------------------------------
     def start(self, context, t_start: float, z, q_now) -> None:
@@ -93,92 +94,105 @@ class StitchExecutor(LeafSystem):
         X_plan0 = self._tool_tip_target(0.0, z)[0]
         offset = np.abs(pose_error(X_plan0, psm.forward_kinematics(q_now))).max()
         align = self._align_time if offset > 1e-9 else 0.0
-        x = self._x(context).copy()
-        x[_ACTIVE] = 1.0
-        x[_TA] = t_start
-        x[_T0] = t_start + align
-        x[_Z] = z
-        x[_Q] = q_now
-        x[_QA] = q_now
-        x[_QD] = 0.0
-        x[_SAT] = 0.0
-        x[_TOV] = np.nan
-        context.get_mutable_discrete_state(self._state).SetFromVector(x)
+        plan = np.empty(10)
+        plan[_TA] = t_start
+        plan[_T0] = t_start + align
+        plan[_Z] = z
+        plan[_QA] = q_now
+        state = context.get_mutable_discrete_state()
+        state.set_value(self._plan, plan)
+        state.set_value(self._command, np.concatenate([q_now, np.zeros(6)]))
+        state.set_value(self._saturated, np.zeros(6))
+        state.set_value(self._tov, [np.nan])
+        state.set_value(self._active, [1.0])
 
     def start_configuration(self, z) -> np.ndarray:
         """The PSM configuration holding grasp ``z`` at the stitch start (closed-form IK)."""
         return psm.inverse_kinematics(self._tool_tip_target(0.0, np.asarray(z, float))[0])
 
     # --- helpers -----------------------------------------------------------------------
-    def _x(self, context) -> np.ndarray:
-        return context.get_discrete_state(self._state).get_value()
+    def _is_active(self, context) -> bool:
+        return context.get_discrete_state(self._active).GetAtIndex(0) != 0
 
     def _calc_stitching(self, context, output):
-        x = self._x(context)
-        output.SetAtIndex(0, float(x[_ACTIVE] > 0 and context.get_time() >= x[_T0] - 1e-12))
+        t0 = context.get_discrete_state(self._plan).GetAtIndex(_T0)
+        output.SetAtIndex(0, float(self._is_active(context) and context.get_time() >= t0 - 1e-12))
 
     def _progress(self, context) -> float:
-        x = self._x(context)
-        if x[_ACTIVE] == 0:
+        if not self._is_active(context):
             return 0.0
-        return float(np.clip((context.get_time() - x[_T0]) / self._duration, 0.0, 1.0))
+        t0 = context.get_discrete_state(self._plan).GetAtIndex(_T0)
+        return min(max((context.get_time() - t0) / self._duration, 0.0), 1.0)
 
-    def _grasp_offsets(self, z: np.ndarray):
-        """``X_NG(z)`` and ``X_NT = X_NG X_ET`` (memoized: z is fixed during a stitch)."""
+    def _grasp_offsets(self, z) -> tuple[tuple, tuple]:
+        """``X_NG(z)`` and ``X_NT = X_NG X_ET`` as 12-tuples (memoized: z is fixed during a stitch)."""
         key = (float(z[0]), float(z[1]))
         if self._memo_key != key:
-            X_NG = grasp_transform(z, self._stitch.radius)
-            self._memo = (X_NG, X_NG @ self._X_ET)
+            X_NG = grasp_transform(np.array(key), self._stitch.radius)
+            self._memo = (pose12(X_NG), pose12(X_NG @ self._X_ET))
             self._memo_key = key
         return self._memo
 
-    def _tool_tip_target(self, s: float, z: np.ndarray):
+    def _tool_tip_target(self, s: float, z) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Tool-tip pose (RCM frame), its twist [v; ω] (RCM frame, per second) and the
         unit twist direction x̂ of F_e (RCM frame) at stitch parameter s."""
+        X_0T, V_T, xhat = self._target(s, z)
+        return matrix_of_pose12(X_0T), np.array(V_T), np.array(xhat)
+
+    def _target(self, s: float, z) -> tuple[tuple, list, list]:
+        """:meth:`_tool_tip_target` in plain floats (the pose as a 12-tuple)."""
         X_NG, X_NT = self._grasp_offsets(z)
         angle = self._stitch.sweep * s
         c, sn = math.cos(angle), math.sin(angle)
-        R_0N = self._R_0N0 @ np.array([[1.0, 0.0, 0.0], [0.0, c, -sn], [0.0, sn, c]])
-        p_0C = self._p_0C
-        p_0E = p_0C + R_0N @ X_NG[:3, 3]
-        X_0T = np.eye(4)
-        X_0T[:3, :3] = R_0N @ X_NT[:3, :3]
-        X_0T[:3, 3] = p_0C + R_0N @ X_NT[:3, 3]
+        # R_0N = R_0N0 Rx(angle), as a 12-tuple at the needle centre
+        a00, a01, a02, a10, a11, a12, a20, a21, a22 = self._R_0N0
+        cx, cy, cz = self._p_0C
+        X_0N = (a00, a01 * c + a02 * sn, a01 * -sn + a02 * c, a10, a11 * c + a12 * sn, a11 * -sn + a12 * c,
+                a20, a21 * c + a22 * sn, a21 * -sn + a22 * c, cx, cy, cz)
+        ex, ey, ez = rotate12(X_0N, X_NG[9:])
+        p_E = (cx + ex, cy + ey, cz + ez)
+        X_0T = compose12(X_0N, X_NT)
         # the needle turns about x_N through its centre: ω = sweep·x_N, v_E = ω × (p_E − c)
-        omega = (self._stitch.sweep / self._duration) * R_0N[:, 0]
-        v_E = cross3(omega, p_0E - p_0C)
-        V_E = np.concatenate([v_E, omega])
-        V_T = np.concatenate([v_E + cross3(omega, X_0T[:3, 3] - p_0E), omega])
-        return X_0T, V_T, V_E / math.sqrt(V_E @ V_E)
+        k = self._stitch.sweep / self._duration
+        wx, wy, wz = k * X_0N[0], k * X_0N[3], k * X_0N[6]
+        ex, ey, ez = p_E[0] - cx, p_E[1] - cy, p_E[2] - cz
+        v_E = (wy * ez - wz * ey, wz * ex - wx * ez, wx * ey - wy * ex)
+        rx, ry, rz = X_0T[9] - p_E[0], X_0T[10] - p_E[1], X_0T[11] - p_E[2]
+        V_T = [v_E[0] + (wy * rz - wz * ry), v_E[1] + (wz * rx - wx * rz), v_E[2] + (wx * ry - wy * rx), wx, wy, wz]
+        V_E = v_E + (wx, wy, wz)
+        norm = math.sqrt(sum(v * v for v in V_E))
+        return X_0T, V_T, [v / norm for v in V_E]
 
     def _update(self, context, discrete_state):
-        x = self._x(context).copy()
-        if x[_ACTIVE] == 0:
+        if not self._is_active(context):
             return
+        plan = context.get_discrete_state(self._plan).get_value().tolist()
+        q = context.get_discrete_state(self._command).get_value()[:6].tolist()
         t_next = context.get_time() + self._period
-        s_next = float(np.clip((t_next - x[_T0]) / self._duration, 0.0, 1.0))
-        z = x[_Z]
-        X_0T, V, xhat = self._tool_tip_target(s_next, z)
-        if t_next < x[_T0] - 1e-12:  # aligning: minimum-jerk blend from the grasp pose
-            tau = (t_next - x[_TA]) / (x[_T0] - x[_TA])
+        t0 = plan[_T0]
+        s_next = min(max((t_next - t0) / self._duration, 0.0), 1.0)
+        X_0T, V, xhat = self._target(s_next, plan[_Z])
+        if t_next < t0 - 1e-12:  # aligning: minimum-jerk blend from the grasp pose
+            tau = (t_next - plan[_TA]) / (t0 - plan[_TA])
             sigma = tau**3 * (10 - 15 * tau + 6 * tau**2)
-            X_a = psm.forward_kinematics(x[_QA])
-            R = X_a[:3, :3] @ rotation_exp(sigma * rotation_log(X_a[:3, :3].T @ X_0T[:3, :3]))
-            X_0T = homogeneous(R, X_a[:3, 3] + sigma * (X_0T[:3, 3] - X_a[:3, 3]))
-            V = np.zeros(6)
+            X_a = psm.forward_kinematics(plan[_QA])
+            X_d = matrix_of_pose12(X_0T)
+            R = X_a[:3, :3] @ rotation_exp(sigma * rotation_log(X_a[:3, :3].T @ X_d[:3, :3]))
+            X_0T = pose12(homogeneous(R, X_a[:3, 3] + sigma * (X_d[:3, 3] - X_a[:3, 3])))
+            V = [0.0] * 6
         elif s_next >= 1.0:
-            V = np.zeros(6)
-        q_next, qdot, sat = psm.clik_step(x[_Q], X_0T, V, self._period, self._gain, saturate=True)
-        x[_Q], x[_QD], x[_SAT] = q_next, qdot, sat.astype(float)
+            V = [0.0] * 6
+        q_frames = self._frames_memo[1] if self._frames_memo[0] == q else None
+        q_next, qdot, sat = psm._clik_step_one(q, X_0T, V, self._period, self._gain, True, self._damping_matrix,
+                                               q_frames)
         # TOV measure at the new command along the stitch's twist direction there
-        J = psm.jacobian_of_frame(q_next, self._p_TE)
+        frames = psm._chain(q_next)
+        self._frames_memo = (q_next, frames)  # the next step's CLIK starts from q_next
+        J = psm._jacobian_at(frames, psm._point_on_tool(frames[6], self._p_TE))
         y = np.linalg.solve(J, xhat)
-        x[_TOV] = float(y @ y) ** -0.5
-        discrete_state.get_mutable_vector(self._state).SetFromVector(x)
-
-    def _calc_tov(self, context, output):
-        x = self._x(context)
-        output.SetAtIndex(0, x[_TOV] if x[_ACTIVE] else np.nan)
+        discrete_state.set_value(self._command, q_next + qdot)
+        discrete_state.set_value(self._saturated, [1.0 if b else 0.0 for b in sat])
+        discrete_state.set_value(self._tov, [float(y @ y) ** -0.5])
 
 
 class PsmCommandSwitch(LeafSystem):
