@@ -53,6 +53,10 @@ MIN_TIP_DISTANCE_FROM_RCM = 0.001
 #: Below this distance of the RCM from the jaw (yaw) axis the wrist pitch point is
 #: not determined by the tool pose (the yaw axis passes through the RCM) [m].
 WRIST_DEGENERACY_TOLERANCE = 1e-6
+#: |(u_x, u_z)| of the unit shaft direction below which the shaft is taken to lie on the
+#: outer-yaw axis (q2 = ±90°, the gimbal pole): q1 is then undetermined by the pose and
+#: the reference's q1 is used (the value only rounding noise would otherwise give).
+POLE_TOLERANCE = 1e-12
 
 _R_T6 = R_6T.T
 
@@ -272,8 +276,11 @@ def _wrap(angle: np.ndarray) -> np.ndarray:
     return (angle + np.pi) % (2.0 * np.pi) - np.pi
 
 
-def _ik_branch(p: np.ndarray, R_06: np.ndarray, x5: np.ndarray, joint_axes: bool = False):
+def _ik_branch(p: np.ndarray, R_06: np.ndarray, x5: np.ndarray, joint_axes: bool = False, q1_ref=0.0):
     """Closed-form IK for one choice of the wrist common-normal direction ``x5``.
+
+    ``q1_ref`` (scalar or (N,)) is q1 where the shaft lies on the outer-yaw axis
+    (within :data:`POLE_TOLERANCE`), where the pose does not determine it.
 
     With ``joint_axes`` also returns the joint axes ``z_i`` and the origins of the
     revolute joints' frames (each (N, 6, 3), RCM frame) at the solution: the
@@ -283,8 +290,9 @@ def _ik_branch(p: np.ndarray, R_06: np.ndarray, x5: np.ndarray, joint_axes: bool
     length = np.sqrt(np.einsum("ni,ni->n", p_w, p_w))
     u = p_w / length[:, None]  # shaft direction z_3 = (s1 c2, -s2, -c1 c2)
     q = np.empty((len(p), NUM_JOINTS))
-    q[:, 0] = q1 = np.arctan2(u[:, 0], -u[:, 2])
-    q[:, 1] = q2 = np.arctan2(-u[:, 1], np.hypot(u[:, 0], u[:, 2]))
+    h = np.hypot(u[:, 0], u[:, 2])
+    q[:, 0] = q1 = np.where(h < POLE_TOLERANCE, q1_ref, np.arctan2(u[:, 0], -u[:, 2]))
+    q[:, 1] = q2 = np.arctan2(-u[:, 1], h)
     q[:, 2] = length - INSERTION_TO_WRIST
     c1, s1, c2, s2 = np.cos(q1), np.sin(q1), np.cos(q2), np.sin(q2)
     # Rows of R_30 = R_03ᵀ: x_3 = (-s1 s2, -c2, c1 s2), y_3 = (-c1, 0, -s1), z_3 = u.
@@ -375,10 +383,11 @@ def _wrist_normal(p: np.ndarray, R_06: np.ndarray):
     return w / w_norm[:, None], reachable, reason
 
 
-def _both_branches(X: np.ndarray):
+def _both_branches(X: np.ndarray, q1_ref=0.0):
     """IK for both wrist branches; returns (q_plus, q_minus, reachable, reason)."""
     p, R_06, unit, reachable, reason = _wrist_geometry(X)
-    return _ik_branch(p, R_06, unit), _ik_branch(p, R_06, -unit), reachable, reason
+    return (_ik_branch(p, R_06, unit, q1_ref=q1_ref), _ik_branch(p, R_06, -unit, q1_ref=q1_ref),
+            reachable, reason)
 
 
 def _verify(q: np.ndarray, X: np.ndarray, reachable: np.ndarray, reason: np.ndarray) -> None:
@@ -415,17 +424,18 @@ def _wrap_one(angle: float) -> float:
     return (angle + math.pi) % _TWO_PI - math.pi
 
 
-def _ik_branch_one(p: tuple, R06: tuple, x5: tuple) -> list[float]:
+def _ik_branch_one(p: tuple, R06: tuple, x5: tuple, q1_ref: float = 0.0) -> list[float]:
     """:func:`_ik_branch` for one pose in plain-float arithmetic (a fast path; same formulas).
 
     ``p`` is the tool-tip position, ``R06`` the rotation ``R_06`` row by row (9 floats),
-    ``x5`` the wrist common normal.
+    ``x5`` the wrist common normal, ``q1_ref`` q1 at the gimbal pole.
     """
     wx, wy, wz = p[0] - _A6 * x5[0], p[1] - _A6 * x5[1], p[2] - _A6 * x5[2]  # wrist-pitch point
     length = math.sqrt(wx * wx + wy * wy + wz * wz)
     ux, uy, uz = wx / length, wy / length, wz / length
-    q1 = math.atan2(ux, -uz)
-    q2 = math.atan2(-uy, math.hypot(ux, uz))
+    h = math.hypot(ux, uz)
+    q1 = q1_ref if h < POLE_TOLERANCE else math.atan2(ux, -uz)
+    q2 = math.atan2(-uy, h)
     c1, s1, c2, s2 = math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2)
     # rows of R_30: x_3 = (-s1 s2, -c2, c1 s2), y_3 = (-c1, 0, -s1), z_3 = u
     ax, ay, az = -s1 * s2, -c2, c1 * s2
@@ -493,7 +503,7 @@ def _ik_pose(X: tuple, q_ref) -> tuple[list, list | None, str]:
     ux, uy, uz = wx / w_norm, wy / w_norm, wz / w_norm
     best, best_d = None, math.inf
     for x5 in ((ux, uy, uz), (-ux, -uy, -uz)):
-        q = _ik_branch_one(p, R06, x5)
+        q = _ik_branch_one(p, R06, x5, q_ref[0])
         q[3] += _TWO_PI * round((q_ref[3] - q[3]) / _TWO_PI)
         d = _distance_one(q, q_ref)
         if d < best_d:
@@ -536,7 +546,7 @@ def inverse_kinematics_with_status(X, q_near=None) -> IkSolution:
         if len(q_ref) not in (1, n):
             raise ValueError(f"q_near must have shape (6,) or ({n}, 6); got {np.shape(q_near)}")
         q_ref = np.broadcast_to(q_ref, (n, NUM_JOINTS))
-    q_plus, q_minus, reachable, reason = _both_branches(Xb)
+    q_plus, q_minus, reachable, reason = _both_branches(Xb, q_ref[:, 0])
     for q in (q_plus, q_minus):
         q[:, 3] = _unwrap_near(q[:, 3], q_ref[:, 3])
     use_plus = _distance(q_plus, q_ref) <= _distance(q_minus, q_ref)

@@ -67,17 +67,19 @@ def test_ik_inverts_fk_at_and_near_the_limits_and_beyond_pi(q):
     q_ik = psm.inverse_kinematics(X, q_near=q)
     # The pose always round-trips.
     np.testing.assert_allclose(psm.forward_kinematics(q_ik), X, atol=1e-12)
-    if abs(np.cos(q[1])) >= 1e-7:
+    c2 = abs(np.cos(q[1]))
+    if c2 >= 1e-7 or c2 < psm.POLE_TOLERANCE:
+        # Off the outer-pitch singularity, and on it (q2 = ±90° to rounding, its Table II
+        # limits: the shaft along the yaw axis, where the pose leaves q1 undetermined and
+        # the IK takes q_near's), the IK returns q itself. Regression: before q_near's q1
+        # was used there, q = [-60°, 90°, 0.05, 180°, -90°, -90°] came back as
+        # [120°, 62.1°, 0.0545, 180°, -117.9°, 90°] (q1 from atan2 of rounding noise).
         np.testing.assert_allclose(q_ik, q, rtol=0, atol=1e-8)
     else:
-        event("outer-pitch singularity")
-        # q2 = ±90° (its Table II limits; |cos q2| < 1e-7 here) is the outer-pitch
-        # singularity: the shaft lies along the yaw axis, q1 is not determined by the
-        # pose (the closed form reads it from rounding noise), the rest follows from it
-        # and the wrist branch is chosen between two such candidates, so q_near does
-        # not pick the answer: only the pose round-trips (asserted above). Reported:
-        # q = [-60°, 90°, 0.05, 180°, -90°, -90°] comes back as
-        # [120°, 62.1°, 0.0545, 180°, -117.9°, 90°], outside the limits.
+        event("near the outer-pitch singularity")
+        # 1e-12 <= |cos q2| < 1e-7: q1 comes from atan2 of components ~|cos q2| carrying
+        # rounding errors ~1e-16, so q1 (and q4 with it) is off by up to ~1e-4 rad while the
+        # pose still round-trips (asserted above).
         assert psm.inverse_kinematics_with_status(X, q_near=q).reachable[0]
 
 
@@ -88,10 +90,11 @@ def test_batched_ik_equals_one_pose_at_a_time(qs):
     X = psm.forward_kinematics(q)
     batch = psm.inverse_kinematics(X, q_near=q)
     single = np.array([psm.inverse_kinematics(X[k], q_near=q[k]) for k in range(len(q))])
-    regular = np.abs(np.cos(q[:, 1])) >= 1e-7
+    c2 = np.abs(np.cos(q[:, 1]))
+    regular = (c2 >= 1e-7) | (c2 < psm.POLE_TOLERANCE)
     np.testing.assert_allclose(batch[regular], single[regular], rtol=0, atol=1e-12)
-    # At the outer-pitch singularity (q2 = ±90°, see above) the two code paths may
-    # return different solutions of the same pose.
+    # Next to the outer-pitch singularity (see above) the two code paths may return
+    # different solutions of the same pose.
     if not regular.all():
         np.testing.assert_allclose(psm.forward_kinematics(batch[~regular]), X[~regular], atol=1e-12)
 

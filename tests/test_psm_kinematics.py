@@ -188,3 +188,21 @@ def test_branch_choice_treats_angles_modulo_two_pi():
     for q_ik in (psm.inverse_kinematics(X, q_near=q), psm.inverse_kinematics(X[None], q_near=q[None])[0]):
         np.testing.assert_allclose(q_ik[:4], q[:4], atol=1e-9)
         np.testing.assert_allclose(np.cos(q_ik[4:] - q[4:]), 1.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("q", [
+    [-np.pi / 3, np.pi / 2, 0.05, np.pi, -np.pi / 2, -np.pi / 2],  # all at Table II limits
+    [0.3, -np.pi / 2, 0.15, 0.2, 0.1, -0.2],
+])
+def test_ik_at_the_outer_pitch_pole_takes_q1_from_q_near(q):
+    # q2 = ±90°: the shaft lies on the outer-yaw axis and the pose leaves q1 free (q1 and
+    # q4 turn about the same line); the IK must return q_near's q1 and the q4 that goes with it.
+    q = np.array(q)
+    X = psm.forward_kinematics(q)
+    np.testing.assert_allclose(psm.inverse_kinematics(X, q_near=q), q, atol=1e-12)
+    np.testing.assert_allclose(psm.inverse_kinematics(np.stack([X, X]), q_near=np.stack([q, q])),
+                               np.stack([q, q]), atol=1e-12)
+    # another q1 reference: a different joint solution of the same pose
+    q_other = psm.inverse_kinematics(X, q_near=q + [0.5, 0, 0, 0, 0, 0])
+    assert q_other[0] == pytest.approx(q[0] + 0.5)
+    np.testing.assert_allclose(psm.forward_kinematics(q_other), X, atol=1e-12)
