@@ -442,6 +442,9 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None) -> Diagram:
 
         visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
         visualizer.set_name("meshcat_visualizer")
+        # frame the suture: the needle centre from 0.6 m away, above and to the side
+        centre = np.asarray(scene.stitch.c, float)
+        meshcat.SetCameraPose(camera_in_world=centre + [0.35, -0.4, 0.3], target_in_world=centre)
     diagram = builder.Build()
     diagram.set_name("drake_suture")
     return diagram
