@@ -18,7 +18,6 @@ import time
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 
-from drake_suture import psm
 from drake_suture.arms import add_mtm
 from drake_suture.haptics import simulate_mtm_loop
 from drake_suture.scene import experiment
@@ -56,14 +55,14 @@ def main(argv=None) -> None:
         qdd = ctrl.compute(q, v, X_d, w, return_acceleration=True)
         ctrl.compute(q + 0.002 * v + 2e-6 * qdd, v + 0.002 * qdd, X_d, w)
 
+    # the follower's own 1 ms update callback (IK, feedforward, limits) on a fixed MTM state
     follower = PsmFollower(experiment(1))
-    q_psm = psm.inverse_kinematics(follower.tool_tip_target(MTM_HOME, np.zeros(7))[0])
+    f_context = follower.CreateDefaultContext()
+    follower.GetInputPort("mtm_state").FixValue(f_context, np.concatenate([q, v]))
+    f_state = follower.AllocateDiscreteVariables()
 
     def follow():
-        X, V = follower.tool_tip_target(q, v)
-        sol = psm.inverse_kinematics_with_status(X, q_near=q_psm)
-        J = psm.jacobian(sol.q[0])
-        np.linalg.solve(J @ J.T + 1e-8 * np.eye(6), V)
+        follower._update(f_context, f_state)
 
     for label, fn, period in (("MtmImpedanceController sample", sample, 0.005),
                               ("ForceObserver update", lambda: obs.momentum_terms(q, v), 0.001),

@@ -32,9 +32,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from drake_suture import psm
-from drake_suture._checks import finite_array, positive
+from drake_suture._checks import positive
 from drake_suture.needle import (Z_LOWER, Z_UPPER, _grasp_jacobian_unchecked, _grasp_transform_unchecked,
-                                 check_grasp, grasp_position)
+                                 check_grasp)
 from drake_suture.scene import Scene
 from drake_suture.spatial import cross, inverse_pose
 
@@ -213,8 +213,7 @@ class GraspProblem:
         dh_dz = np.einsum("ni,nij->nj", dhj_dq + dhs_dq, dq_dz)
 
         # x̂ depends on n through p_E: dV/dn = [ω × R_0N dp_NG/dn; 0].
-        dp_dn = np.pi * self.radius * np.array([0.0, np.sin(np.pi * z[0]), -np.cos(np.pi * z[0])])
-        dv = cross(self.omega_0, self.R_0N @ dp_dn)  # the angular part of dV/dn is 0
+        dv = cross(self.omega_0, RJg[:, :3, 0])  # R_0N dp_NG/dn; the angular part of dV/dn is 0
         dxhat = -xhat * (np.einsum("ni,ni->n", xhat[:, :3], dv) / V_norm)[:, None]
         dxhat[:, :3] += dv / V_norm[:, None]
         dh_dz[:, 0] += 2.0 * np.einsum("ni,ni->n", u, dxhat)
@@ -444,17 +443,9 @@ def grid_search(scene: Scene, n_points: int = 41, alpha_points: int = 41,
     return np.array([ns[k[0]], alphas[k[1]]]), float(H[k]), ns, alphas, H
 
 
-def desired_grasp_pose(X_WN, z, radius: float) -> np.ndarray:
-    """``x_g,d``: the world pose (4×4) of the gripper frame F_e grasping the needle at ``z``."""
-    from drake_suture.needle import grasp_transform
-
-    X_WN = finite_array(X_WN, "X_WN")
-    return X_WN @ grasp_transform(z, radius)
-
-
 __all__ = [
     "GraspProblem", "GraspEvaluation", "cost_and_gradient", "optimize", "OptimizationResult",
     "DescentSettings", "DescentState", "descent_start", "descent_iterate", "optimize_with_drake",
-    "grid_search", "joint_limit_cost", "project", "projected_gradient_norm", "desired_grasp_pose",
-    "DEFAULT_NUM_SAMPLES", "DEFAULT_LAMBDA", "grasp_position",
+    "grid_search", "joint_limit_cost", "project", "projected_gradient_norm",
+    "DEFAULT_NUM_SAMPLES", "DEFAULT_LAMBDA",
 ]

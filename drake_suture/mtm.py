@@ -8,10 +8,12 @@ Per row: ``T_i = RotZ(theta_i) TransZ(d_i) TransX(a_i) RotX(alpha_i)``,
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from drake_suture._checks import batch_of
-from drake_suture.spatial import homogeneous, rot_x, rot_z
+from drake_suture.spatial import matrix_of_pose12
 
 JOINT_NAMES = ("outer_yaw", "shoulder_pitch", "elbow_pitch", "wrist_platform", "wrist_pitch", "wrist_yaw", "wrist_roll")
 NUM_JOINTS = 7
@@ -28,13 +30,50 @@ UPPER_LIMITS = np.array([0.698, 1.134, 0.611, 3.578, 3.229, 0.785, 7.854])
 VELOCITY_LIMITS = np.array([np.deg2rad(90)] * 6 + [np.deg2rad(360)])
 
 
+_IDENTITY12 = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
+
+
+#: The DH table as Python floats, per joint: (offset, cos α, sin α, a, d).
+_DH_ROWS = tuple((float(DH_OFFSET[i]), math.cos(float(DH_ALPHA[i])), math.sin(float(DH_ALPHA[i])),
+                  float(DH_A[i]), float(DH_D[i])) for i in range(NUM_JOINTS))
+
+
+def chain(q, base: tuple = _IDENTITY12) -> list[tuple]:
+    """Poses of the MTM's DH frames 0–7 as 12-tuples (see :func:`drake_suture.spatial.pose12`),
+    in plain-float arithmetic, for seven joint angles ``q`` and the base pose ``base`` (a
+    12-tuple; default the base frame itself). The single-configuration kinematics the
+    simulation runs on."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz = base
+    frames = [base]
+    for (offset, ca, sa, a, d), qi in zip(_DH_ROWS, q):
+        # X_i = X_(i-1) RotZ(θ) TransZ(d) TransX(a) RotX(α):
+        # T = [[ct, -st ca, st sa, a ct], [st, ct ca, -ct sa, a st], [0, sa, ca, d]]
+        th = qi + offset
+        ct, st = math.cos(th), math.sin(th)
+        m01, m02, m11, m12, tx, ty = -st * ca, st * sa, ct * ca, -ct * sa, a * ct, a * st
+        px, py, pz = (r00 * tx + r01 * ty + r02 * d + px, r10 * tx + r11 * ty + r12 * d + py,
+                      r20 * tx + r21 * ty + r22 * d + pz)
+        r00, r01, r02 = r00 * ct + r01 * st, r00 * m01 + r01 * m11 + r02 * sa, r00 * m02 + r01 * m12 + r02 * ca
+        r10, r11, r12 = r10 * ct + r11 * st, r10 * m01 + r11 * m11 + r12 * sa, r10 * m02 + r11 * m12 + r12 * ca
+        r20, r21, r22 = r20 * ct + r21 * st, r20 * m01 + r21 * m11 + r22 * sa, r20 * m02 + r21 * m12 + r22 * ca
+        frames.append((r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz))
+    return frames
+
+
+def jacobian_columns(frames: list[tuple]) -> list[tuple]:
+    """Columns ``[z_(i-1) × (p − o_(i-1)); z_(i-1)]`` of the handle's geometric Jacobian
+    (world, ``[v; ω]``) from the frames of :func:`chain`."""
+    x, y, z = frames[7][9:]
+    cols = []
+    for f in frames[:7]:
+        zx, zy, zz = f[2], f[5], f[8]
+        rx, ry, rz = x - f[9], y - f[10], z - f[11]
+        cols.append((zy * rz - zz * ry, zz * rx - zx * rz, zx * ry - zy * rx, zx, zy, zz))
+    return cols
+
+
 def forward_kinematics(q) -> np.ndarray:
     """Pose of DH frame 7 (the handle) in the MTM base frame 0; (4, 4) or (N, 4, 4)."""
     qb, single = batch_of(q, "q", (NUM_JOINTS,))
-    X = np.broadcast_to(np.eye(4), (len(qb), 4, 4))
-    for i in range(NUM_JOINTS):
-        theta = qb[:, i] + DH_OFFSET[i]
-        R = rot_z(theta) @ rot_x(np.full_like(theta, DH_ALPHA[i]))
-        p = np.stack([DH_A[i] * np.cos(theta), DH_A[i] * np.sin(theta), np.full_like(theta, DH_D[i])], -1)
-        X = X @ homogeneous(R, p)
+    X = np.array([matrix_of_pose12(chain(qi)[7]) for qi in qb.tolist()])
     return X[0] if single else X

@@ -111,7 +111,3 @@ def place_free_needle(plant_context, needle: NeedleHandles, X_WN: RigidTransform
     """Sets the free (ungrasped) needle's joint so that the needle sits at ``X_WN``."""
     X_WE = needle.joint.frame_on_parent().CalcPoseInWorld(plant_context)
     needle.joint.SetPose(plant_context, X_WE.inverse() @ X_WN)
-
-
-def is_grasped(plant_context, needle: NeedleHandles) -> bool:
-    return needle.joint.is_locked(plant_context)

@@ -53,6 +53,9 @@ MIN_TIP_DISTANCE_FROM_RCM = 0.001
 #: Below this distance of the RCM from the jaw (yaw) axis the wrist pitch point is
 #: not determined by the tool pose (the yaw axis passes through the RCM) [m].
 WRIST_DEGENERACY_TOLERANCE = 1e-6
+#: Default damping of the damped-least-squares inverse ``Jᵀ (J Jᵀ + damping² I)⁻¹`` (CLIK,
+#: the teleoperation velocity feedforward).
+DLS_DAMPING = 1e-4
 #: |(u_x, u_z)| of the unit shaft direction below which the shaft is taken to lie on the
 #: outer-yaw axis (q2 = ±90°, the gimbal pole): q1 is then undetermined by the pose and
 #: the reference's q1 is used (the value only rounding noise would otherwise give).
@@ -355,7 +358,7 @@ def _distance(q: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
     """Squared distance between configurations, revolute differences taken modulo 2π
     (q5 = π and q5 = −π are the same joint angle)."""
     d = np.asarray(q - q_ref, dtype=float)
-    d = np.where(PRISMATIC, d, (d + np.pi) % (2.0 * np.pi) - np.pi)
+    d = np.where(PRISMATIC, d, _wrap(d))
     return np.sum(d**2, axis=-1)
 
 
@@ -364,6 +367,12 @@ def _wrist_geometry(X: np.ndarray):
     p = X[:, :3, 3]
     R_06 = X[:, :3, :3] @ _R_T6
     return (p, R_06) + _wrist_normal(p, R_06)
+
+
+#: Why a pose has no IK solution.
+_TIP_TOO_CLOSE = f"tool tip within {MIN_TIP_DISTANCE_FROM_RCM * 1e3:g} mm of the RCM"
+_WRIST_UNDETERMINED = "jaw (yaw) axis passes through the RCM: wrist position undetermined"
+_NOT_EXACT = "no exact solution (closed form did not reproduce the pose)"
 
 
 def _wrist_normal(p: np.ndarray, R_06: np.ndarray):
@@ -376,8 +385,8 @@ def _wrist_normal(p: np.ndarray, R_06: np.ndarray):
     reachable = ~(too_close | degenerate)
     reason = np.full(len(p), "", dtype=object)
     if not reachable.all():
-        reason[degenerate] = "jaw (yaw) axis passes through the RCM: wrist position undetermined"
-        reason[too_close] = f"tool tip within {MIN_TIP_DISTANCE_FROM_RCM * 1e3:g} mm of the RCM"
+        reason[degenerate] = _WRIST_UNDETERMINED
+        reason[too_close] = _TIP_TOO_CLOSE
         w = np.where(reachable[:, None], w, np.array([1.0, 0.0, 0.0]))
         w_norm = np.where(reachable, w_norm, 1.0)
     return w / w_norm[:, None], reachable, reason
@@ -395,7 +404,7 @@ def _verify(q: np.ndarray, X: np.ndarray, reachable: np.ndarray, reason: np.ndar
     X_fk = forward_kinematics(q)
     bad = reachable & (np.max(np.abs(X_fk[:, :3, :] - X[:, :3, :]), axis=(-1, -2)) > 1e-8)
     reachable &= ~bad
-    reason[bad] = "no exact solution (closed form did not reproduce the pose)"
+    reason[bad] = _NOT_EXACT
 
 
 def _pose_batch(X) -> tuple[np.ndarray, bool]:
@@ -472,9 +481,6 @@ def _distance_one(q: list, q_ref) -> float:
     return total
 
 
-_TIP_TOO_CLOSE = f"tool tip within {MIN_TIP_DISTANCE_FROM_RCM * 1e3:g} mm of the RCM"
-_WRIST_UNDETERMINED = "jaw (yaw) axis passes through the RCM: wrist position undetermined"
-_NOT_EXACT = "no exact solution (closed form did not reproduce the pose)"
 
 
 def _ik_pose(X: tuple, q_ref) -> tuple[list, list | None, str]:
@@ -608,7 +614,7 @@ def ik_path(p_0T: np.ndarray, R_06: np.ndarray, q_start=None, joint_axes: bool =
     """Core of :func:`inverse_kinematics_trajectory` on tool-tip positions ``p_0T``
     (N, 3) and frame-6 rotations ``R_06 = R_0T R_6Tᵀ`` (N, 3, 3), unchecked and
     unverified (the closed form is exact wherever it reports a solution)."""
-    p, R_06 = p_0T, R_06
+    p = p_0T
     unit, reachable, reason = _wrist_normal(p, R_06)
     # One batch: the + branch at every sample and the − branch at the first.
     both = _ik_branch(np.vstack([p, p[:1]]), np.concatenate([R_06, R_06[:1]]), np.vstack([unit, -unit[:1]]),
@@ -652,7 +658,7 @@ class ClikResult:
 
 
 def clik_step(q, X_desired, V_desired, dt: float, gain: float = 100.0, saturate: bool = True,
-              damping: float = 1e-4):
+              damping: float = DLS_DAMPING):
     """One step of closed-loop inverse kinematics (first-order, Euler).
 
     ``q̇ = J⁺ (V_d + K e)``, with ``e = [p_d − p; log(R_d Rᵀ)]`` and ``J⁺`` the damped

@@ -25,11 +25,9 @@ from drake_suture.needle import project_grasp
 from drake_suture.needle_model import NeedleHandles, close_gripper, place_free_needle
 from drake_suture.scenario import MakeSutureDiagram, SutureScenario, needle_rest_pose
 from drake_suture.station import X_W_MTM
-from drake_suture.systems.grasp_optimizer import STATUS_CODES
+from drake_suture.systems.grasp_optimizer import STATUS_NAMES
 from drake_suture.mtm import LOWER_LIMITS as MTM_LOWER, UPPER_LIMITS as MTM_UPPER
 from drake_suture.systems.mapping import MTM_HOME
-
-_STATUS_NAMES = {v: k for k, v in STATUS_CODES.items()}
 
 #: Logged signals and their sampling periods (the rate of the system producing them).
 _FAST = ["psm_state", "psm_command", "needle_tip_position", "needle_tip_desired", "gripper_position",
@@ -250,7 +248,7 @@ def summarize(scenario, logs, events, grasp_z, t_grasp, outcome, wall) -> dict:
             "H": [float(c) for c in cost[first, 0]],
             "z_history": zlog[first].tolist(),
             "iterations": int(it[-1]) if len(it) else 0,
-            "status": _STATUS_NAMES.get(int(status[-1, 0]), "unknown") if len(status) else "unknown",
+            "status": STATUS_NAMES.get(int(status[-1, 0]), "unknown") if len(status) else "unknown",
         },
         "peak_guidance_force_n": float(force[reach].max()) if reach.any() else 0.0,
         "peak_guidance_torque_nm": float(np.linalg.norm(wrench[reach, 3:], axis=1).max()) if reach.any() else 0.0,

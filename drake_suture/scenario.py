@@ -87,6 +87,13 @@ class WrenchLimitsConfig:
     max_force_rate: float = 40.0
     max_torque_rate: float = 3.0
 
+    def build(self) -> WrenchLimits:
+        """The controller's :class:`WrenchLimits` (which checks the values; errors name the field)."""
+        try:
+            return WrenchLimits(self.max_force, self.max_torque, self.max_force_rate, self.max_torque_rate)
+        except ValueError as err:
+            raise ValueError(f"wrench_limits.{err}") from err
+
 
 @dataclasses.dataclass
 class SutureScenario:
@@ -181,7 +188,6 @@ class SutureScenario:
             if low is not None and np.any(arr <= low if strict else arr < low):
                 raise ValueError(f"{name} must be {'>' if strict else '>='} {low:g} in every entry; got {value!r}")
 
-        integer_at_least(self.tracker.seed, "tracker.seed", 0)  # numpy's generator takes no negative seed
         vector(self.reach_start_offset, "reach_start_offset", 3)
         if self.start_grasped and scene.grasp is None:
             raise ValueError("start_grasped needs scene.grasp (the grasp the stitch runs with)")
@@ -204,9 +210,7 @@ class SutureScenario:
         for name in ("grasp_position_tolerance", "grasp_angle_tolerance", "grasp_speed_tolerance",
                      "reach_timeout", "clik_gain", "guidance_length_scale"):
             _positive(getattr(self, name), name)
-        # Checked here too (not only when the systems are built): nothing is built from a bad scenario.
-        for name in ("max_force", "max_torque", "max_force_rate", "max_torque_rate"):
-            _positive(getattr(self.wrench_limits, name), f"wrench_limits.{name}")
+        self.wrench_limits.build()  # checked here too: nothing is built from a bad scenario
         _positive(self.guidance_max_estimate_age, "guidance_max_estimate_age")
         if not (np.isfinite(self.guidance_fade_time) and self.guidance_fade_time >= 0):
             raise ValueError(f"guidance_fade_time must be >= 0 s and finite; got {self.guidance_fade_time}")
@@ -374,10 +378,9 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None) -> Diagram:
     L2 = scenario.guidance_length_scale**2
     gains = ImpedanceGains(M_d=[1.5] * 3 + [1.5 * L2] * 3, K_p=[100.0] * 3 + [100.0 * L2] * 3,
                            K_d=[20.0] * 3 + [20.0 * L2] * 3)
-    lim = scenario.wrench_limits
-    limits = WrenchLimits(lim.max_force, lim.max_torque, lim.max_force_rate, lim.max_torque_rate)
     controller = add("mtm_controller", MtmImpedanceController(control_plant, control_mtm, gains=gains,
-                                                              period=scenario.guidance_period, limits=limits))
+                                                              period=scenario.guidance_period,
+                                                              limits=scenario.wrench_limits.build()))
     builder.Connect(plant.get_state_output_port(mtm_instance), controller.GetInputPort("mtm_state"))
     builder.Connect(gate.GetOutputPort("handle_pose_command"), controller.GetInputPort("handle_pose_desired"))
     builder.Connect(controller.GetOutputPort("mtm_torque"), plant.get_actuation_input_port(mtm_instance))

@@ -38,13 +38,6 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
-def cross3(a, b) -> np.ndarray:
-    """``a × b`` of two 3-vectors (scalar arithmetic: the fast path for one pair)."""
-    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
-    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
-    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
-
-
 def skew(w: np.ndarray) -> np.ndarray:
     """Skew-symmetric matrices ``[w]×`` of shape (..., 3, 3) for w of shape (..., 3)."""
     w = np.asarray(w, dtype=float)
@@ -186,6 +179,13 @@ def _inverse_coefficients_one(theta: float) -> tuple[float, float]:
     beta = 1.0 / theta**2 - cot / (2.0 * theta)
     dbeta = -2.0 / theta**3 + cot / (2.0 * theta**2) + 1.0 / (4.0 * theta * math.sin(half) ** 2)
     return beta, dbeta / theta
+
+
+def interpolate_pose(X_a: np.ndarray, X_b: np.ndarray, sigma: float) -> np.ndarray:
+    """The pose (4×4) a fraction ``sigma`` of the way from ``X_a`` to ``X_b``: the rotation
+    ``R_a exp(σ log(R_aᵀ R_b))`` along the geodesic, the position linearly."""
+    R = X_a[:3, :3] @ rotation_exp(sigma * rotation_log(X_a[:3, :3].T @ X_b[:3, :3]))
+    return homogeneous(R, X_a[:3, 3] + sigma * (X_b[:3, 3] - X_a[:3, 3]))
 
 
 def _is_one(r) -> bool:

@@ -2,10 +2,7 @@
 
 import sys
 
-from drake_suture.cli import main
+from suture_sim import run_experiment
 
 if __name__ == "__main__":
-    args = sys.argv[1:]
-    if "--out" not in args:
-        args += ["--out", "out/exp1"]
-    sys.exit(main(["run", "exp1", *args]))
+    sys.exit(run_experiment("exp1", sys.argv[1:]))

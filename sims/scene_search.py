@@ -39,8 +39,9 @@ from pydrake.math import RollPitchYaw, RotationMatrix
 
 from drake_suture import grasp, psm
 from drake_suture.scene import experiment
+from drake_suture.spatial import rotation_exp
 
-SPAN = psm.UPPER_LIMITS - psm.LOWER_LIMITS
+SPAN = psm.UPPER_LIMITS - psm.LOWER_LIMITS  # the joint ranges
 
 
 def speed_profile(evaluation: grasp.GraspEvaluation) -> dict:
@@ -122,9 +123,9 @@ def score_scene(position, rpy_deg, exp2_margin: float = 0.015, exp3_margin: floa
 
 
 def _axis_angle(u, angle):
-    u = np.asarray(u, float) / np.linalg.norm(u)
-    K = np.array([[0, -u[2], u[1]], [u[2], 0, -u[0]], [-u[1], u[0], 0]])
-    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+    """The rotation by ``angle`` about the direction ``u``."""
+    u = np.asarray(u, float)
+    return rotation_exp(angle / np.linalg.norm(u) * u)
 
 
 def random_scene(rng: np.random.Generator):

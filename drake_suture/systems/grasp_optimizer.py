@@ -21,7 +21,7 @@ STATUS_CODES = {
     grasp.INFEASIBLE_START: 4,
     grasp.LINE_SEARCH_FAILED: 5,
 }
-_STATUS_NAMES = {v: k for k, v in STATUS_CODES.items()}
+STATUS_NAMES = {v: k for k, v in STATUS_CODES.items()}  # code -> status
 
 # Layout of the discrete state vector.
 _Z, _COST, _GRAD, _STEP, _ITER, _STATUS, _STITCH = slice(0, 2), 2, slice(3, 5), 5, 6, 7, slice(8, 17)
@@ -113,7 +113,7 @@ class GraspOptimizer(LeafSystem):
     @staticmethod
     def _read(x: np.ndarray) -> DescentState:
         return DescentState(z=x[_Z].copy(), cost=float(x[_COST]), gradient=x[_GRAD].copy(), step=float(x[_STEP]),
-                            iterations=int(x[_ITER]), status=_STATUS_NAMES[int(x[_STATUS])])
+                            iterations=int(x[_ITER]), status=STATUS_NAMES[int(x[_STATUS])])
 
     @staticmethod
     def _write(x: np.ndarray, state: DescentState) -> None:
@@ -126,7 +126,7 @@ class GraspOptimizer(LeafSystem):
 
     def status_name(self, context) -> str:
         """The optimizer's status as text."""
-        return _STATUS_NAMES[int(self._x(context)[_STATUS])]
+        return STATUS_NAMES[int(self._x(context)[_STATUS])]
 
     # --- events and outputs -------------------------------------------------------------
     def _update(self, context, discrete_state):

@@ -8,6 +8,11 @@ from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 
+def instance_velocity_indices(plant: MultibodyPlant, instance: ModelInstanceIndex) -> np.ndarray:
+    """Indices into the plant's velocity vector of ``instance``'s velocities, in its order."""
+    return plant.GetVelocitiesFromArray(instance, np.arange(plant.num_velocities(), dtype=float)).astype(int)
+
+
 def instance_actuation_selector(plant: MultibodyPlant, instance: ModelInstanceIndex) -> np.ndarray:
     """Matrix S (nu_i × nv_i) taking the instance's generalized forces to its actuation input.
 
@@ -15,8 +20,7 @@ def instance_actuation_selector(plant: MultibodyPlant, instance: ModelInstanceIn
     actuator of gear-free unit transmission (true of the PSM and MTM models).
     """
     B = plant.MakeActuationMatrix()
-    v_rows = np.arange(plant.num_velocities())
-    v_inst = plant.GetVelocitiesFromArray(instance, v_rows.astype(float)).astype(int)
+    v_inst = instance_velocity_indices(plant, instance)
     u_inst = [int(i) for i in plant.GetJointActuatorIndices(instance)]
     B_i = B[np.ix_(v_inst, u_inst)]
     if B_i.shape[0] != B_i.shape[1] or not np.allclose(B_i @ B_i.T, np.eye(len(v_inst))):
@@ -51,7 +55,7 @@ class GravityCompensation(LeafSystem):
         if np.any(~np.isfinite(self._damping)) or np.any(self._damping < 0):
             raise ValueError(f"damping must be finite and >= 0; got {damping}")
         self._scratch = plant.CreateDefaultContext()
-        self._v_idx = plant.GetVelocitiesFromArray(instance, np.arange(plant.num_velocities(), dtype=float)).astype(int)
+        self._v_idx = instance_velocity_indices(plant, instance)
         self._state = self.DeclareVectorInputPort("state", self._nq + self._nv)
         self.DeclareVectorOutputPort("actuation", BasicVector(self._S.shape[0]), self._calc_actuation)
 

@@ -7,7 +7,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from drake_suture.spatial import homogeneous, rotation_exp, rotation_log
+from drake_suture.spatial import interpolate_pose
 from drake_suture.station import X_W_MTM
 from drake_suture.systems.mapping import mtm_handle_pose
 
@@ -83,5 +83,4 @@ class GuidanceGate(LeafSystem):
         if sigma <= 0.0 or not finite:
             output.set_value(RigidTransform(X_h))
             return
-        R = X_h[:3, :3] @ rotation_exp(sigma * rotation_log(X_h[:3, :3].T @ X_d[:3, :3]))
-        output.set_value(RigidTransform(homogeneous(R, X_h[:3, 3] + sigma * (X_d[:3, 3] - X_h[:3, 3]))))
+        output.set_value(RigidTransform(interpolate_pose(X_h, X_d, sigma)))

@@ -55,7 +55,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from drake_suture._checks import finite_array
 from drake_suture.spatial import (matmul9, matrix_of_pose12, paper_from_drake, pose12, rotation_error9,
@@ -232,17 +232,20 @@ class HumanOperator(LeafSystem):
         self._X_goal = target_pose.GetAsMatrix4()
         # the 1 ms path in plain floats: gains per axis, the handle's body and offset
         self._gains6 = tuple(tuple(np.repeat(g, 3).tolist()) for g in (self._K, self._Ki, self._D))
-        # the applied force's body and point, set once (handle_spatial_force, with the frame read once)
-        self._force = ExternallyAppliedSpatialForce()
-        self._force.body_index = self._frame.body().index()
-        self._force.p_BoBq_B = self._frame.GetFixedPoseInBodyFrame().translation()
+        # the applied force's body and point, set once (its wrench is replaced at each evaluation)
+        self._force = handle_spatial_force(plant, self._frame, np.zeros(6))
         self._pushes = disturbance is not None and bool(disturbance.shove or disturbance.oscillation)
         self._reach_key, self._reach_memo = None, None  # memo of the reach's dp, φ (derived data, not state)
-        self._reference_memo = None  # (t, start, reference) of the last reference (derived data, not state)
 
         self._state_in = self.DeclareVectorInputPort("mtm_state", self._nq + self._nv)
         self._start = self.DeclareAbstractState(Value(start_pose if start_pose is not None else RigidTransform()))
         self._z = self.DeclareDiscreteState(6)
+        # the pose error and twists, computed once per (time, MTM state, start) for both the
+        # persistence update and the wrench output
+        self._errors_cache = self.DeclareCacheEntry(
+            "pose error and twists", ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._calc_errors),
+            prerequisites_of_calc={self.time_ticket(), self._state_in.ticket(),
+                                   self.abstract_state_ticket(self._start)})
         if start_pose is None:
             self.DeclareInitializationUnrestrictedUpdateEvent(self._capture_start)
         if self._c < 1.0:
@@ -288,19 +291,13 @@ class HumanOperator(LeafSystem):
         return self._reach_memo
 
     def _reference(self, t: float, X_start: np.ndarray) -> tuple[tuple, tuple]:
-        """:meth:`reference` in plain floats (the pose as a 12-tuple; memoized on t and the start pose:
-        the wrench is evaluated twice at the 5 ms samples)."""
+        """:meth:`reference` in plain floats (the pose as a 12-tuple)."""
         dp, phi, X0 = self._reach(X_start)
-        memo = self._reference_memo
-        if memo is not None and memo[0] == t and memo[1] is X0:
-            return memo[2]
         s, ds = _minimum_jerk_one((t - self._t0) / self._T)
         s_dot = ds / self._T if self._t0 <= t <= self._t0 + self._T else 0.0
         R_ref = matmul9(rotation_exp9((s * phi[0], s * phi[1], s * phi[2])), X0)
         X_ref = R_ref + (X0[9] + s * dp[0], X0[10] + s * dp[1], X0[11] + s * dp[2])
-        result = X_ref, tuple(s_dot * x for x in dp + phi)
-        self._reference_memo = (t, X0, result)
-        return result
+        return X_ref, tuple(s_dot * x for x in dp + phi)
 
     def tremor(self, t: float) -> np.ndarray:
         """The tremor force [N] at time t (world)."""
@@ -311,11 +308,14 @@ class HumanOperator(LeafSystem):
 
     def _errors(self, context) -> tuple[list, list, tuple]:
         """Pose error ``e = [p_ref − p; log(R_ref Rᵀ)]``, handle twist and reference twist (6 floats each)."""
+        return self._errors_cache.Eval(context)
+
+    def _calc_errors(self, context, value):
         X, V = self._handle_pose_and_twist(self._state_in.Eval(context))
         X_ref, V_ref = self._reference(context.get_time(), self._start_pose(context))
         X = pose12(X)
         e = [X_ref[9] - X[9], X_ref[10] - X[10], X_ref[11] - X[11]] + list(rotation_error9(X_ref, X))
-        return e, V.tolist(), V_ref
+        value.set_value((e, V.tolist(), V_ref))
 
     def _update_persistence(self, context, discrete_state):
         e, _, _ = self._errors(context)

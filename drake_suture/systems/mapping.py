@@ -44,7 +44,6 @@ Twists map like poses (``[v; ω]`` order): ``v_g = scale R_cᵀ v_m``, ``ω_g = 
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -84,53 +83,11 @@ def _as_matrix(X) -> np.ndarray:
     return np.asarray(X, dtype=float)
 
 
-#: The MTM's DH table as Python floats, per joint: (offset, cos α, sin α, a, d).
-_DH_ROWS = tuple((float(mtm.DH_OFFSET[i]), math.cos(float(mtm.DH_ALPHA[i])), math.sin(float(mtm.DH_ALPHA[i])),
-                  float(mtm.DH_A[i]), float(mtm.DH_D[i])) for i in range(mtm.NUM_JOINTS))
-
-
-def _mtm_chain(q, base: tuple) -> list[tuple]:
-    """World poses of the MTM's DH frames 0–7 as 12-tuples (see :func:`drake_suture.spatial.pose12`),
-    in plain-float arithmetic, for seven joint angles ``q`` and the base pose ``base`` (12-tuple)."""
-    r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz = base
-    frames = [base]
-    for (offset, ca, sa, a, d), qi in zip(_DH_ROWS, q):
-        # X_i = X_(i-1) RotZ(θ) TransZ(d) TransX(a) RotX(α):
-        # T = [[ct, -st ca, st sa, a ct], [st, ct ca, -ct sa, a st], [0, sa, ca, d]]
-        th = qi + offset
-        ct, st = math.cos(th), math.sin(th)
-        m01, m02, m11, m12, tx, ty = -st * ca, st * sa, ct * ca, -ct * sa, a * ct, a * st
-        px, py, pz = (r00 * tx + r01 * ty + r02 * d + px, r10 * tx + r11 * ty + r12 * d + py,
-                      r20 * tx + r21 * ty + r22 * d + pz)
-        r00, r01, r02 = r00 * ct + r01 * st, r00 * m01 + r01 * m11 + r02 * sa, r00 * m02 + r01 * m12 + r02 * ca
-        r10, r11, r12 = r10 * ct + r11 * st, r10 * m01 + r11 * m11 + r12 * sa, r10 * m02 + r11 * m12 + r12 * ca
-        r20, r21, r22 = r20 * ct + r21 * st, r20 * m01 + r21 * m11 + r22 * sa, r20 * m02 + r21 * m12 + r22 * ca
-        frames.append((r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz))
-    return frames
-
-
-def _mtm_jacobian_columns(frames: list[tuple]) -> list[tuple]:
-    """Columns ``[z_(i-1) × (p − o_(i-1)); z_(i-1)]`` of the handle's geometric Jacobian
-    (world, ``[v; ω]``) from the frames of :func:`_mtm_chain`."""
-    x, y, z = frames[7][9:]
-    cols = []
-    for f in frames[:7]:
-        zx, zy, zz = f[2], f[5], f[8]
-        rx, ry, rz = x - f[9], y - f[10], z - f[11]
-        cols.append((zy * rz - zz * ry, zz * rx - zx * rz, zx * ry - zy * rx, zx, zy, zz))
-    return cols
-
-
 def _checked_mtm_chain(q, X_W_Base) -> list[tuple]:
     q = finite_array(q, "q")
     if q.shape != (mtm.NUM_JOINTS,):
         raise ValueError(f"q must have shape (7,); got {q.shape}")
-    return _mtm_chain(q.tolist(), pose12(_as_matrix(X_W_Base)))
-
-
-def mtm_frames(q, X_W_Base=X_W_MTM) -> np.ndarray:
-    """World poses of the MTM's DH frames 0–7 (standard DH), shape (8, 4, 4)."""
-    return np.array([matrix_of_pose12(f) for f in _checked_mtm_chain(q, X_W_Base)])
+    return mtm.chain(q.tolist(), pose12(_as_matrix(X_W_Base)))
 
 
 def mtm_handle_pose(q, X_W_Base=X_W_MTM) -> np.ndarray:
@@ -141,12 +98,7 @@ def mtm_handle_pose(q, X_W_Base=X_W_MTM) -> np.ndarray:
 def mtm_handle_pose_and_jacobian(q, X_W_Base=X_W_MTM) -> tuple[np.ndarray, np.ndarray]:
     """Handle pose (4×4) and geometric Jacobian (6×7, rows ``[v; ω]``, world) of its origin."""
     frames = _checked_mtm_chain(q, X_W_Base)
-    return matrix_of_pose12(frames[7]), np.array(list(zip(*_mtm_jacobian_columns(frames))))
-
-
-def mtm_handle_jacobian(q, X_W_Base=X_W_MTM) -> np.ndarray:
-    """Geometric Jacobian (6×7, rows ``[v; ω]``, world frame) of the handle frame origin."""
-    return mtm_handle_pose_and_jacobian(q, X_W_Base)[1]
+    return matrix_of_pose12(frames[7]), np.array(list(zip(*mtm.jacobian_columns(frames))))
 
 
 # --- eq. (18) and its inverse --------------------------------------------------------------
@@ -296,6 +248,6 @@ class MasterSlaveMapping(LeafSystem):
 
 __all__ = [
     "MTM_HOME", "NOMINAL_GRIPPER_POSE", "MappingParameters", "MasterSlaveMapping", "default_mapping",
-    "forward_map", "forward_map_twist", "inverse_map", "mtm_frames", "mtm_handle_jacobian",
+    "forward_map", "forward_map_twist", "inverse_map",
     "mtm_handle_pose", "mtm_handle_pose_and_jacobian", "mtm_home_configuration",
 ]

@@ -61,7 +61,7 @@ from drake_suture.spatial import (
     _exp_coefficients, _inverse_coefficients_one, paper_from_drake, paper_jacobian_from_drake, pose12,
     rotation_error9, so3_series9,
 )
-from drake_suture.systems.gravity import instance_actuation_selector
+from drake_suture.systems.gravity import instance_actuation_selector, instance_velocity_indices
 from drake_suture.systems.mapping import MTM_HOME
 
 #: Table I of the paper.
@@ -132,12 +132,8 @@ class WrenchLimits:
                 raise ValueError(f"{name} must be > 0; got {x}")
             object.__setattr__(self, name, x)
 
-    def apply(self, w: np.ndarray, w_prev: np.ndarray, dt: float) -> np.ndarray:
-        """``w`` [f; τ] clamped in magnitude and in its change from ``w_prev`` over ``dt``."""
-        return np.array(self._apply(np.asarray(w, dtype=float).tolist(), np.asarray(w_prev, dtype=float).tolist(), dt))
-
-    def _apply(self, w: list, w_prev: list, dt: float) -> list:
-        """:meth:`apply` on lists of six floats."""
+    def apply(self, w: list, w_prev: list, dt: float) -> list:
+        """``w`` [f; τ] (six floats) clamped in magnitude and in its change from ``w_prev`` over ``dt``."""
         out = []
         for k, cap, rate in ((0, self.max_force, self.max_force_rate), (3, self.max_torque, self.max_torque_rate)):
             part, prev = w[k:k + 3], w_prev[k:k + 3]
@@ -208,8 +204,7 @@ class MtmImpedanceController(LeafSystem):
         self._nq = plant.num_positions(mtm_instance)
         self._nv = plant.num_velocities(mtm_instance)
         self._S = instance_actuation_selector(plant, mtm_instance)
-        all_v = np.arange(plant.num_velocities(), dtype=float)
-        self._v_idx = plant.GetVelocitiesFromArray(mtm_instance, all_v).astype(int)
+        self._v_idx = instance_velocity_indices(plant, mtm_instance)
         self._frame = plant.GetFrameByName(handle_frame, mtm_instance)
         self._world = plant.world_frame()
         self._B = joint_damping(plant, mtm_instance)
@@ -351,11 +346,11 @@ class MtmImpedanceController(LeafSystem):
         w_A = w_h_list[:3] + _mat3T_vec(Jl, w_h_list[3:])
         K_p, K_d, M_d = self._gain_lists
         impedance = [kp * e - kd * xd for kp, kd, e, xd in zip(K_p, K_d, x_err, xdot)]  # K_p x̃ + K_d x̃̇ (ẋ_d = 0)
+        w_r = impedance[:3] + _mat3T_vec(G, impedance[3:])  # the rendered wrench, world [f; τ]
         if self._limits is not None:
-            # Bound the rendered wrench (world [f; τ] = [imp_f; Gᵀ imp_τ]) and map back (G⁻ᵀ = J_lᵀ).
-            w_r = impedance[:3] + _mat3T_vec(G, impedance[3:])
+            # Bound the rendered wrench and map it back (G⁻ᵀ = J_lᵀ).
             prev = [0.0] * 6 if w_prev is None else np.asarray(w_prev, dtype=float).tolist()
-            w_r = self._limits._apply(w_r, prev, self._period)
+            w_r = self._limits.apply(w_r, prev, self._period)
             impedance = w_r[:3] + _mat3T_vec(Jl, w_r[3:])
         a_task = np.array([(imp + wa) / md - jd for imp, wa, md, jd in zip(impedance, w_A, M_d, Jdv_A)])
         # q̈ = J_A# a_task + N a_null with J_A# = M⁻¹J_Aᵀ Λ⁻¹ (Λ⁻¹ = J_A M⁻¹ J_Aᵀ) and N = I − J_A# J_A,
@@ -372,8 +367,7 @@ class MtmImpedanceController(LeafSystem):
         u_v = M @ qdd + Cv + self._B * v - tau_g - J.T @ w_h
         u_v_clipped = np.minimum(np.maximum(u_v, -self._effort), self._effort) if clip else u_v
         saturated = u_v_clipped != u_v
-        w_rendered = np.array(impedance[:3] + _mat3T_vec(G, impedance[3:]))
-        return self._S @ u_v_clipped, w_rendered, self._S @ saturated
+        return self._S @ u_v_clipped, np.array(w_r), self._S @ saturated
 
 
 def _mat3_vec(A: tuple, x) -> list:

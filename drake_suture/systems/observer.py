@@ -35,7 +35,7 @@ from pydrake.systems.framework import LeafSystem
 
 from drake_suture._checks import finite_array
 from drake_suture.spatial import paper_jacobian_from_drake
-from drake_suture.systems.gravity import instance_actuation_selector
+from drake_suture.systems.gravity import instance_actuation_selector, instance_velocity_indices
 from drake_suture.systems.mtm_impedance import joint_damping
 
 
@@ -75,8 +75,7 @@ class ForceObserver(LeafSystem):
         self._nq = plant.num_positions(mtm_instance)
         self._nv = plant.num_velocities(mtm_instance)
         self._S = instance_actuation_selector(plant, mtm_instance)
-        all_v = np.arange(plant.num_velocities(), dtype=float)
-        self._v_idx = plant.GetVelocitiesFromArray(mtm_instance, all_v).astype(int)
+        self._v_idx = instance_velocity_indices(plant, mtm_instance)
         self._frame = plant.GetFrameByName(handle_frame, mtm_instance)
         self._B = joint_damping(plant, mtm_instance)
         self._gain = gain

@@ -102,7 +102,7 @@ class NeedlePoseFilter(LeafSystem):
         if accept:
             state.get_mutable_abstract_state(self._held).set_value(RigidTransform(X))
             info[0] = capture
-            info[2] = 0.0
-        else:
-            info[2] = 1.0 if not (np.isfinite(age) and self._is_rigid(X) and self._near(X, held)) else 0.0
+        # not accepted: non-rigid / non-finite, or a jump not yet confirmed (a pose near the
+        # held one is always accepted), so the measurement is being rejected
+        info[2] = 0.0 if accept else 1.0
         state.get_mutable_discrete_state(self._info).SetFromVector(info)

@@ -27,11 +27,11 @@ import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
-from drake_suture import psm
+from drake_suture import mtm, psm
 from drake_suture._checks import finite_array
-from drake_suture.spatial import compose12, inverse_pose, matrix_of_pose12, pose12, rotate12
+from drake_suture.spatial import compose12, inverse_pose, matmul9, matrix_of_pose12, pose12, rotate12
 from drake_suture.station import X_W_MTM
-from drake_suture.systems.mapping import MappingParameters, _mtm_chain, _mtm_jacobian_columns, default_mapping
+from drake_suture.systems.mapping import MappingParameters, default_mapping
 
 
 #: Speed bound of the command: 95 % of the dVRK joint velocity limits, leaving the
@@ -63,7 +63,7 @@ class PsmFollower(LeafSystem):
     """
 
     def __init__(self, scene, mapping: MappingParameters | None = None, q_initial=None, period: float = 0.001,
-                 X_W_Mtm: RigidTransform = X_W_MTM, damping: float = 1e-4):
+                 X_W_Mtm: RigidTransform = X_W_MTM, damping: float = psm.DLS_DAMPING):
         super().__init__()
         self.set_name("psm_follower")
         if not (hasattr(scene, "X_W_RCM") and hasattr(scene, "X_TE")):
@@ -82,15 +82,13 @@ class PsmFollower(LeafSystem):
         self._damping = float(finite_array(damping, "damping"))
         if self._damping < 0:
             raise ValueError(f"damping must be >= 0; got {self._damping}")
-        self._X_0W = inverse_pose(scene.X_W_RCM.GetAsMatrix4())
-        self._X_ET = inverse_pose(np.asarray(scene.X_TE, dtype=float))
-        self._X_W_Mtm = X_W_Mtm.GetAsMatrix4()
         self._period = period
         # the constants of the 1 ms path as plain floats (see drake_suture.spatial.pose12)
-        self._X_0W12 = pose12(self._X_0W)
-        self._X_ET12 = pose12(self._X_ET)
-        self._X_W_Mtm12 = pose12(self._X_W_Mtm)
-        self._Rc_T12 = tuple(self._mapping.R_c.T.ravel().tolist()) + (0.0, 0.0, 0.0)
+        self._X_0W12 = pose12(inverse_pose(scene.X_W_RCM.GetAsMatrix4()))
+        self._X_ET12 = pose12(inverse_pose(np.asarray(scene.X_TE, dtype=float)))
+        self._X_W_Mtm12 = pose12(X_W_Mtm.GetAsMatrix4())
+        self._Rc_T9 = tuple(self._mapping.R_c.T.ravel().tolist())  # R_cᵀ row by row
+        self._x_c = tuple(self._mapping.x_c.tolist())
         self._damping_matrix = self._damping**2 * np.eye(6)
         # per joint: lower and upper limit, velocity limit, command speed cap, command velocity change per period
         self._joint_bounds = tuple(zip(psm.LOWER_LIMITS.tolist(), psm.UPPER_LIMITS.tolist(),
@@ -132,9 +130,9 @@ class PsmFollower(LeafSystem):
         ``v = scale R_cᵀ v_m``, ``ω = R_cᵀ ω_m``), then ``X_0T = X_0W X_WE X_ET`` with the
         tool-tip velocity ``v_T = v_E + ω × (p_T − p_E)``.
         """
-        frames = _mtm_chain(q_m, self._X_W_Mtm12)
+        frames = mtm.chain(q_m, self._X_W_Mtm12)
         vx = vy = vz = wx = wy = wz = 0.0
-        for (jx, jy, jz, kx, ky, kz), qd in zip(_mtm_jacobian_columns(frames), v_m):
+        for (jx, jy, jz, kx, ky, kz), qd in zip(mtm.jacobian_columns(frames), v_m):
             vx += jx * qd
             vy += jy * qd
             vz += jz * qd
@@ -142,10 +140,10 @@ class PsmFollower(LeafSystem):
             wy += ky * qd
             wz += kz * qd
         X_WM = frames[7]
-        Rt, scale = self._Rc_T12, self._mapping.scale
-        cx, cy, cz = self._mapping.x_c.tolist()
+        Rt, scale = self._Rc_T9, self._mapping.scale
+        cx, cy, cz = self._x_c
         px, py, pz = rotate12(Rt, (X_WM[9] - cx, X_WM[10] - cy, X_WM[11] - cz))
-        X_WE = compose12(Rt, X_WM)[:9] + (scale * px, scale * py, scale * pz)
+        X_WE = matmul9(Rt, X_WM) + (scale * px, scale * py, scale * pz)
         vx, vy, vz = rotate12(Rt, (vx, vy, vz))
         vx, vy, vz = scale * vx, scale * vy, scale * vz
         wx, wy, wz = rotate12(Rt, (wx, wy, wz))

@@ -10,8 +10,8 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from drake_suture import psm
 from drake_suture.needle import grasp_transform
 from drake_suture.scene import Scene
-from drake_suture.spatial import (compose12, homogeneous, inverse_pose, matrix_of_pose12, pose12, pose_error,
-                                  rotate12, rotation_exp, rotation_log)
+from drake_suture.spatial import (compose12, interpolate_pose, inverse_pose, matrix_of_pose12, pose12,
+                                  pose_error, rotate12)
 
 # layout of the plan's discrete state: stitch start (after the alignment), alignment start, grasp, grasp configuration
 _T0, _TA, _Z, _QA = 0, 1, slice(2, 4), slice(4, 10)
@@ -64,7 +64,7 @@ class StitchExecutor(LeafSystem):
         self._p_TE = tuple(scene.X_TE[:3, 3].tolist())
         self._R_0N0 = tuple((self._X_0W[:3, :3] @ self._stitch.R_WN0).ravel().tolist())
         self._p_0C = tuple((self._X_0W[:3, :3] @ self._stitch.c + self._X_0W[:3, 3]).tolist())
-        self._damping_matrix = 1e-8 * np.eye(6)  # damping² I of psm.clik_step's default damping 1e-4
+        self._damping_matrix = psm.DLS_DAMPING**2 * np.eye(6)  # damping² I, as psm.clik_step
         self._memo_key, self._memo = None, None  # memo of X_NG(z) (derived data, not state)
         self._frames_memo = (None, None)  # (q, psm._chain(q)) of the last command (derived data, not state)
         # Discrete state, one group per output that copies it (state output ports: no Python call to read them).
@@ -91,7 +91,7 @@ class StitchExecutor(LeafSystem):
         """Begins at ``t_start`` with grasp ``z`` from configuration ``q_now``."""
         z = np.asarray(z, dtype=float)
         q_now = np.asarray(q_now, dtype=float)
-        X_plan0 = self._tool_tip_target(0.0, z)[0]
+        X_plan0 = self._tool_tip_pose(0.0, z)
         offset = np.abs(pose_error(X_plan0, psm.forward_kinematics(q_now))).max()
         align = self._align_time if offset > 1e-9 else 0.0
         plan = np.empty(10)
@@ -108,7 +108,7 @@ class StitchExecutor(LeafSystem):
 
     def start_configuration(self, z) -> np.ndarray:
         """The PSM configuration holding grasp ``z`` at the stitch start (closed-form IK)."""
-        return psm.inverse_kinematics(self._tool_tip_target(0.0, np.asarray(z, float))[0])
+        return psm.inverse_kinematics(self._tool_tip_pose(0.0, np.asarray(z, float)))
 
     # --- helpers -----------------------------------------------------------------------
     def _is_active(self, context) -> bool:
@@ -133,14 +133,13 @@ class StitchExecutor(LeafSystem):
             self._memo_key = key
         return self._memo
 
-    def _tool_tip_target(self, s: float, z) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Tool-tip pose (RCM frame), its twist [v; ω] (RCM frame, per second) and the
-        unit twist direction x̂ of F_e (RCM frame) at stitch parameter s."""
-        X_0T, V_T, xhat = self._target(s, z)
-        return matrix_of_pose12(X_0T), np.array(V_T), np.array(xhat)
+    def _tool_tip_pose(self, s: float, z) -> np.ndarray:
+        """Tool-tip pose (4×4, RCM frame) at stitch parameter s."""
+        return matrix_of_pose12(self._target(s, z)[0])
 
     def _target(self, s: float, z) -> tuple[tuple, list, list]:
-        """:meth:`_tool_tip_target` in plain floats (the pose as a 12-tuple)."""
+        """Tool-tip pose X_0T (RCM frame, a 12-tuple), its twist [v; ω] (RCM frame, per
+        second) and the unit twist direction x̂ of F_e (RCM frame) at stitch parameter s."""
         X_NG, X_NT = self._grasp_offsets(z)
         angle = self._stitch.sweep * s
         c, sn = math.cos(angle), math.sin(angle)
@@ -175,10 +174,7 @@ class StitchExecutor(LeafSystem):
         if t_next < t0 - 1e-12:  # aligning: minimum-jerk blend from the grasp pose
             tau = (t_next - plan[_TA]) / (t0 - plan[_TA])
             sigma = tau**3 * (10 - 15 * tau + 6 * tau**2)
-            X_a = psm.forward_kinematics(plan[_QA])
-            X_d = matrix_of_pose12(X_0T)
-            R = X_a[:3, :3] @ rotation_exp(sigma * rotation_log(X_a[:3, :3].T @ X_d[:3, :3]))
-            X_0T = pose12(homogeneous(R, X_a[:3, 3] + sigma * (X_d[:3, 3] - X_a[:3, 3])))
+            X_0T = pose12(interpolate_pose(psm.forward_kinematics(plan[_QA]), matrix_of_pose12(X_0T), sigma))
             V = [0.0] * 6
         elif s_next >= 1.0:
             V = [0.0] * 6

@@ -9,6 +9,8 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.tree import RigidBody
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from drake_suture.spatial import rotation_exp
+
 
 @dataclass
 class TrackerConfig:
@@ -57,6 +59,9 @@ class TrackerConfig:
         for jump in self.jumps:
             if len(jump) != 5 or not np.all(np.isfinite(jump)) or jump[0] > jump[1]:
                 raise ValueError(f"tracker.jumps must be [t_start, t_end, dx, dy, dz] with t_start <= t_end; got {jump}")
+        # numpy's generator takes no negative seed
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise ValueError(f"tracker.seed must be an integer >= 0; got {self.seed!r}")
         return self
 
 
@@ -117,8 +122,7 @@ class NeedleTracker(LeafSystem):
         rng = np.random.default_rng([cfg.seed, k])
         dp = rng.normal(0.0, cfg.position_noise, 3)
         dr = rng.normal(0.0, cfg.rotation_noise, 3)
-        angle = np.linalg.norm(dr)
-        R = RotationMatrix() if angle == 0 else RotationMatrix(_axis_angle(dr / angle, angle))
+        R = RotationMatrix(rotation_exp(dr))
         return RigidTransform(R @ X_WN.rotation(), X_WN.translation() + dp)
 
     def _on_frame(self, context, state):
@@ -142,8 +146,3 @@ class NeedleTracker(LeafSystem):
 
 # A measurement of garbage (RigidTransform does not validate in release builds).
 _NAN_POSE = RigidTransform(np.full((4, 4), np.nan))
-
-
-def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
-    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
