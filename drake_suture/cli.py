@@ -3,18 +3,37 @@
 from __future__ import annotations
 
 import argparse
-import json
+import signal
 import sys
-from pathlib import Path
+import traceback
+
+from drake_suture.outputs import dumps
+
+EXIT_STATUS = """exit status:
+  0    the run finished and its files are written, whatever its verdict (the last line
+       prints it: completed, path_lost, joint_limit, no_grasp)
+  1    the run could not be carried out (aborted by a fault: the line says what, when,
+       and what to change; --debug shows the traceback)
+  2    bad input (one line naming the parameter and its range); nothing was simulated
+  130  interrupted (SIGINT); 143 terminated (SIGTERM): nothing written, the output
+       folder keeps its previous contents"""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like SIGINT's KeyboardInterrupt so that the run cleans up."""
 
 
 def _cmd_demo(args) -> int:
     from drake_suture.demo import run_arms_demo
     from drake_suture.scene import experiment
 
-    summary = run_arms_demo(experiment(args.experiment), Path(args.out), args.duration)
-    print(json.dumps(summary, indent=2))
-    print(f"wrote {Path(args.out) / 'arms_demo.png'} and arms_demo.json")
+    from drake_suture.outputs import OutputFolder
+
+    scene = experiment(args.experiment)
+    out = OutputFolder(args.out, "--out")
+    summary = run_arms_demo(scene, out, args.duration)
+    print(dumps(summary))
+    print(f"wrote {out.target / 'arms_demo.png'} and arms_demo.json")
     return 0
 
 
@@ -36,7 +55,7 @@ def _cmd_optimize(args) -> int:
     z0 = np.array(args.z0, dtype=float) if args.z0 is not None else None
     result = optimize(scene, z0)
     if args.json:
-        print(json.dumps(result.to_dict(), indent=2))
+        print(dumps(result.to_dict()))
     else:
         print(f"{scene.name}: z* = [n {result.z_star[0]:.6f}, alpha {result.z_star[1]:.6f}]  "
               f"H(z*) = {result.cost:.6g}  status {result.status}  "
@@ -53,8 +72,11 @@ def _register_optimize(sub) -> None:
 
 
 def _cmd_run(args) -> int:
+    from pydrake.common.yaml import yaml_dump_typed
+
+    from drake_suture.outputs import OutputFolder
     from drake_suture.run import run_scenario
-    from drake_suture.scenario import scenario_preset
+    from drake_suture.scenario import load_scenario, scenario_preset
 
     k = int(args.experiment[3:])
     overrides = []
@@ -65,35 +87,41 @@ def _cmd_run(args) -> int:
     if args.seed is not None:
         overrides.append(f"tracker: {{seed: {int(args.seed)}}}")
     scenario = scenario_preset(k)
-    from drake_suture.scenario import load_scenario
-    from pydrake.common.yaml import yaml_dump_typed
-
     for text in overrides:
         scenario = load_scenario(yaml_dump_typed(scenario), text)
-    meshcat = None
-    if args.meshcat:
-        from pydrake.geometry import StartMeshcat
+    out = OutputFolder(args.out, "--out")  # checked before anything is simulated
+    try:
+        meshcat = None
+        if args.meshcat:
+            from pydrake.geometry import StartMeshcat
 
-        meshcat = StartMeshcat()
-        print(f"meshcat: {meshcat.web_url()}")
-    out = Path(args.out)
-    result = run_scenario(scenario, out, meshcat=meshcat)
+            meshcat = StartMeshcat()
+            print(f"meshcat: {meshcat.web_url()}")
+        result = run_scenario(scenario, out, meshcat=meshcat, plots=not args.no_plots)
+    except KeyboardInterrupt as err:
+        err.out_dir = out.target
+        raise
     s = result.summary
-    print(json.dumps({key: s[key] for key in (
-        "experiment", "outcome", "grasp_z", "saturated_joints", "max_tip_error_m", "peak_guidance_force_n",
-        "min_tov_manipulability", "sim_time_s", "wall_time_s", "real_time_factor")}, indent=2))
-    print(f"wrote {out / 'summary.json'} and the figures in {out}/")
-    return 0 if s["outcome"] == "completed" else 1
+    print(dumps({key: s[key] for key in (
+        "experiment", "outcome", "outcome_reason", "grasp_z", "saturated_joints", "stitch_progress_final",
+        "max_tip_error_m", "peak_guidance_force_n", "min_tov_manipulability", "sim_time_s", "wall_time_s",
+        "real_time_factor")}))
+    print(f"wrote {out.target / 'summary.json'}" + ("" if args.no_plots else " and the figures") + f" in {out.target}/")
+    print(f"outcome: {s['outcome']}" + (f" ({s['outcome_reason']})" if s["outcome_reason"] else "")
+          + f": {s['outcome_detail']}")
+    return 1 if s["outcome"] == "aborted" else 0
 
 
 def _register_run(sub) -> None:
-    run = sub.add_parser("run", help="simulate one of the paper's experiments end to end; write plots and summary.json")
+    run = sub.add_parser("run", help="simulate one of the paper's experiments end to end; write plots and summary.json",
+                         epilog=EXIT_STATUS, formatter_class=argparse.RawDescriptionHelpFormatter)
     run.add_argument("experiment", choices=("exp1", "exp2", "exp3"))
     run.add_argument("--out", default="out", help="output folder (default: out)")
     run.add_argument("--meshcat", action="store_true", help="live Meshcat view; saves meshcat.html (a replay)")
     run.add_argument("--no-guidance", action="store_true", help="the reach without force cues (comparison run)")
     run.add_argument("--seed", type=int, help="tracker noise seed")
     run.add_argument("--override", help="YAML overrides of the scenario, e.g. 'operator: {compliance: 0.5}'")
+    run.add_argument("--no-plots", action="store_true", help="write summary.json only (no figures)")
     run.set_defaults(func=_cmd_run)
 
 
@@ -105,20 +133,53 @@ def _registrars():
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="drake-suture", description=__doc__)
+    parser = argparse.ArgumentParser(prog="drake-suture", description=__doc__, epilog=EXIT_STATUS,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--debug", action="store_true", help="show the traceback of a failure")
     sub = parser.add_subparsers(dest="command", required=True)
     for register in _registrars():
         register(sub)
+    for command in sub.choices.values():
+        command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                             help="show the traceback of a failure")
     return parser
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
 
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    debug = getattr(args, "debug", False)
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return args.func(args)
-    except ValueError as err:
+    except ValueError as err:  # bad input: raised before anything is simulated
+        if debug:
+            traceback.print_exc()
         print(f"drake-suture: error: {err}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader of our output went away (e.g. `| head`)
+        sys.stdout = None
+        return 1
+    except KeyboardInterrupt as err:
+        name, code = ("SIGTERM", 143) if isinstance(err, Terminated) else ("SIGINT", 130)
+        when = getattr(err, "sim_time", None)
+        where = getattr(err, "out_dir", None)
+        print(f"drake-suture: interrupted ({name})" + (f" at t = {when:.3f} s simulated" if when is not None else "")
+              + ("; nothing written: " + f"{where} keeps its previous contents" if where is not None else ""),
+              file=sys.stderr)
+        return code
+    except Exception as err:  # the run could not be carried out
+        if debug:
+            traceback.print_exc()
+        first = str(err).strip().splitlines()[0] if str(err).strip() else ""
+        print(f"drake-suture: failed: {type(err).__name__}: {first} (run with --debug for the traceback)",
+              file=sys.stderr)
+        return 1
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

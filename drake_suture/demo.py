@@ -8,7 +8,6 @@ simulated joints and a JSON summary, every signal taken from Drake log sinks.
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -19,6 +18,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Tr
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_suture import psm
+from drake_suture.outputs import OutputFolder, dumps
 from drake_suture.scene import Scene
 from drake_suture.station import GetPlant, MakeArmsDiagram
 
@@ -33,12 +33,22 @@ def grasp_configurations(scene: Scene, s_end: float = 0.3) -> tuple[np.ndarray, 
     return sol.q[0], sol.q[-1]
 
 
+#: The longest demo [s] (the arms diagram runs about real time: a bound on the wait).
+MAX_DURATION = 60.0
+
+
 def run_arms_demo(scene: Scene, out_dir: Path, duration: float = 1.0) -> dict:
     """Simulates the arms diagram for ``duration`` s; writes ``arms_demo.png`` / ``.json``."""
-    if not (np.isfinite(duration) and duration > 0):
-        raise ValueError(f"duration must be > 0 s; got {duration}")
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    if not (np.isfinite(duration) and 0 < duration <= MAX_DURATION):
+        raise ValueError(f"duration must lie in (0, {MAX_DURATION:g}] s; got {duration}")
+    out = out_dir if isinstance(out_dir, OutputFolder) else OutputFolder(out_dir)  # checked before simulating
+    with out:
+        summary = _simulate_and_write(scene, out.path, duration)
+        out.commit()
+    return summary
+
+
+def _simulate_and_write(scene: Scene, out_dir: Path, duration: float) -> dict:
     q_a, q_b = grasp_configurations(scene)
     T = 0.8 * duration
     path = PiecewisePolynomial.CubicHermite(
@@ -85,7 +95,7 @@ def run_arms_demo(scene: Scene, out_dir: Path, duration: float = 1.0) -> dict:
         "q_end": q_b.tolist(),
     }
     _plot(t, q, q_cmd, out_dir / "arms_demo.png", scene.name)
-    (out_dir / "arms_demo.json").write_text(json.dumps(summary, indent=2))
+    (out_dir / "arms_demo.json").write_text(dumps(summary))
     return summary
 
 

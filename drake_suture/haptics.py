@@ -27,7 +27,6 @@ force (e.g. 2 N with 0.1 N·m, 1 mrad) can therefore read 4–9 % on the rotatio
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +38,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource, LogVectorOutput
 
 from drake_suture._checks import finite_array
+from drake_suture.outputs import OutputFolder, dumps
 from drake_suture.arms import add_mtm
 from drake_suture.spatial import rotation_log
 from drake_suture.station import X_W_MTM, plant_config
@@ -209,6 +209,14 @@ def run_step_response(force, torque=None, out_dir=".", duration: float = 2.0, ga
     if not np.any(w != 0):
         raise ValueError("force and torque are all zero: a step response needs a nonzero wrench")
     g = gains if gains is not None else ImpedanceGains()
+    out = out_dir if isinstance(out_dir, OutputFolder) else OutputFolder(out_dir)  # checked before simulating
+    with out:
+        summary = _simulate_and_write(w, duration, g, use_observer, observer_gain, time_step, out.path, plot)
+        out.commit()
+    return summary
+
+
+def _simulate_and_write(w, duration, g, use_observer, observer_gain, time_step, out: Path, plot: bool) -> dict:
     sim = simulate_mtm_loop(w, duration, g, use_observer, observer_gain, time_step=time_step)
     t = sim["t"]
     delta = handle_displacement(sim["q"], sim["X_desired"])
@@ -231,9 +239,7 @@ def run_step_response(force, torque=None, out_dir=".", duration: float = 2.0, ga
         "wrench_source": "observer" if use_observer else "true",
         "time_step": float(time_step),
     }
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "step_response.json").write_text(json.dumps(summary, indent=2))
+    (out / "step_response.json").write_text(dumps(summary))
     if plot:
         _plot(t, delta, analytic, w, summary, out / "step_response.png")
     return summary
@@ -264,11 +270,12 @@ def _plot(t, delta, analytic, w, summary, path: Path) -> None:
 
 
 def _cmd_step_response(args) -> int:
-    summary = run_step_response(args.force, args.torque, Path(args.out), duration=args.duration,
+    out = OutputFolder(args.out, "--out")
+    summary = run_step_response(args.force, args.torque, out, duration=args.duration,
                                 use_observer=args.observer, observer_gain=args.observer_gain,
                                 time_step=args.time_step)
-    print(json.dumps(summary, indent=2))
-    print(f"wrote {Path(args.out) / 'step_response.json'} and step_response.png")
+    print(dumps(summary))
+    print(f"wrote {out.target / 'step_response.json'} and step_response.png")
     return 0
 
 

@@ -10,7 +10,6 @@ every curve in the plots comes from a Drake log sink of the simulated run.
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,6 +27,8 @@ from drake_suture.station import X_W_MTM
 from drake_suture.systems.grasp_optimizer import STATUS_NAMES
 from drake_suture.mtm import LOWER_LIMITS as MTM_LOWER, UPPER_LIMITS as MTM_UPPER
 from drake_suture.systems.mapping import MTM_HOME
+from drake_suture.outputs import OutputFolder, dumps
+from drake_suture.verdict import decide
 
 #: Logged signals and their sampling periods (the rate of the system producing them).
 _FAST = ["psm_state", "psm_command", "needle_tip_position", "needle_tip_desired", "gripper_position",
@@ -36,10 +37,6 @@ _FAST = ["psm_state", "psm_command", "needle_tip_position", "needle_tip_desired"
 _SLOW = ["grasp", "cost", "optimizer_iterations", "optimizer_status", "grasp_valid", "rendered_wrench",
          "human_wrench_estimate", "mtm_state", "estimate_age", "estimate_rejected", "guiding",
          "controller_input_fault", "mtm_torque"]
-
-
-class SimulationError(RuntimeError):
-    """The simulation could not be completed; the message says why and when."""
 
 
 @dataclass
@@ -57,10 +54,44 @@ def _needle_handles(plant, radius: float) -> NeedleHandles:
                          radius=radius)
 
 
-def run_scenario(scenario: SutureScenario, out_dir: Path | None = None, meshcat=None,
-                 plots: bool = True) -> RunResult:
-    """Simulates ``scenario``; writes ``summary.json`` and the figures into ``out_dir``."""
+def run_scenario(scenario: SutureScenario, out_dir=None, meshcat=None, plots: bool = True) -> RunResult:
+    """Simulates ``scenario``; writes ``summary.json`` and the figures into ``out_dir``.
+
+    ``out_dir`` (a path or an :class:`~drake_suture.outputs.OutputFolder`) is checked
+    before anything is simulated, and filled atomically: the files are written into a
+    staging folder beside it and moved into place together at the end, so an
+    interrupted or failed run leaves its previous contents untouched.
+
+    A fault during the simulation (a Drake error, a non-finite state, an exception
+    in a system) does not raise: the run ends there with ``outcome: aborted`` (its
+    reason and time in the summary) and the files of what was simulated are written.
+    Bad input raises ValueError before anything is built.
+    """
     scenario.validate()
+    out = out_dir if isinstance(out_dir, OutputFolder) or out_dir is None else OutputFolder(out_dir)
+    try:
+        result = _simulate(scenario, meshcat)
+        if out is not None:
+            _write_outputs(result, scenario, out.path, meshcat, plots)
+            out.commit()
+    except BaseException:
+        if out is not None:
+            out.discard()
+        raise
+    return result
+
+
+def _write_outputs(result: RunResult, scenario: SutureScenario, folder: Path, meshcat, plots: bool) -> None:
+    (folder / "summary.json").write_text(dumps(result.summary))
+    if meshcat is not None:
+        (folder / "meshcat.html").write_text(meshcat.StaticHtml())
+    if plots:
+        from drake_suture.plots import write_figures
+
+        write_figures(result.summary, result.logs, scenario, folder)
+
+
+def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
     scene = scenario.resolved_scene()
     builder = DiagramBuilder()
     suture = builder.AddNamedSystem("suture", MakeSutureDiagram(scenario, meshcat))
@@ -88,14 +119,26 @@ def run_scenario(scenario: SutureScenario, out_dir: Path | None = None, meshcat=
     events = []
     grasp_z = None
     t_grasp = None
+    t_end = scenario.reach_timeout
+
+    def start_stitch(t_now: float, z, q_now) -> float:
+        """Starts the executor; returns the run's end (stitch end + settle)."""
+        t0 = round(executor.start(executor_context, t_now, z, q_now), 9)
+        if t0 > t_now:
+            events.append({"t": t_now, "event": "align_start", "detail": "the needle is brought onto the "
+                           f"stitch's start pose in {t0 - t_now:.3f} s"})
+        events.append({"t": t0, "event": "stitch_start"})
+        events.append({"t": t0 + executor.duration, "event": "stitch_end"})
+        return t0 + executor.duration + scenario.settle_time
+
     if scenario.start_grasped:
         grasp_z = np.asarray(scene.grasp, dtype=float)
         q0 = executor.start_configuration(grasp_z)
         plant.SetPositions(plant_context, psm_instance, q0)
         close_gripper(plant, plant_context, needle, grasp_z)
-        executor.start(executor_context, 0.0, grasp_z, q0)
         t_grasp = 0.0
         events.append({"t": 0.0, "event": "start_grasped", "z": grasp_z.tolist()})
+        t_end = start_stitch(0.0, grasp_z, q0)
     else:
         q0 = follower.GetOutputPort("psm_desired_state").Eval(follower.GetMyContextFromRoot(context))[:6]
         plant.SetPositions(plant_context, psm_instance, q0)
@@ -106,39 +149,62 @@ def run_scenario(scenario: SutureScenario, out_dir: Path | None = None, meshcat=
         visualizer = suture.GetSubsystemByName("meshcat_visualizer")
         visualizer.StartRecording()
     simulator = Simulator(diagram, context)
-    simulator.Initialize()
     wall = time.perf_counter()
     t = 0.0
-    t_end = scene.stitch_duration + scenario.settle_time if scenario.start_grasped else scenario.reach_timeout
-    outcome = "completed"
+    aborted = None
+    tol_p, tol_a, tol_v = (scenario.grasp_position_tolerance, scenario.grasp_angle_tolerance,
+                           scenario.grasp_speed_tolerance)
+    closest = None  # the reach's closest approach of the jaws to the needle manifold
     try:
-        while t < t_end - 1e-12:
-            t = min(t + g, t_end)
-            simulator.AdvanceTo(t)
-            if t_grasp is None:
-                X_WE = gripper.CalcPoseInWorld(plant_context)
-                X_WN = plant.EvalBodyPoseInWorld(plant_context, needle.body)
-                z, e_p, e_a = project_grasp((X_WN.inverse() @ X_WE).GetAsMatrix4(), radius)
-                speed = np.linalg.norm(gripper.CalcSpatialVelocityInWorld(plant_context).translational())
-                if (e_p < scenario.grasp_position_tolerance and e_a < scenario.grasp_angle_tolerance
-                        and speed < scenario.grasp_speed_tolerance):
-                    close_gripper(plant, plant_context, needle, z)
-                    q_now = plant.GetPositions(plant_context, psm_instance)
-                    executor.start(executor_context, t, z, q_now)
-                    grasp_z, t_grasp = z, t
-                    t_end = t + scene.stitch_duration + scenario.settle_time
-                    events.append({"t": t, "event": "grasp", "z": z.tolist(), "position_error_m": e_p,
-                                   "angle_error_rad": e_a})
-            state = plant.GetPositions(plant_context)
-            if not np.all(np.isfinite(state)):
-                raise SimulationError(f"the plant state became non-finite at t = {t:.3f} s")
-        if t_grasp is None:
-            outcome = "no_grasp"
+        try:
+            simulator.Initialize()
+            tick = 0
+            while t < t_end - 1e-12:
+                tick += 1
+                t = min(round(tick * g, 9), t_end)
+                simulator.AdvanceTo(t)
+                state = plant.GetPositionsAndVelocities(plant_context)
+                if not np.all(np.isfinite(state)):
+                    aborted = {"reason": "non_finite_state", "t": t, "message": (
+                        "the plant state became non-finite: the closed loop went unstable; lower the operator's "
+                        "stiffness, damping or tremor, or the plant_time_step")}
+                    break
+                if t_grasp is None:
+                    X_WE = gripper.CalcPoseInWorld(plant_context)
+                    X_WN = plant.EvalBodyPoseInWorld(plant_context, needle.body)
+                    z, e_p, e_a = project_grasp((X_WN.inverse() @ X_WE).GetAsMatrix4(), radius)
+                    speed = np.linalg.norm(gripper.CalcSpatialVelocityInWorld(plant_context).translational())
+                    score = max(e_p / tol_p, e_a / tol_a, speed / tol_v)
+                    if closest is None or score < closest["score"]:
+                        closest = {"score": score, "t": t, "position_error_m": float(e_p),
+                                   "angle_error_rad": float(e_a), "speed_m_s": float(speed)}
+                    if e_p < tol_p and e_a < tol_a and speed < tol_v:
+                        close_gripper(plant, plant_context, needle, z)
+                        q_now = plant.GetPositions(plant_context, psm_instance)
+                        grasp_z, t_grasp = z, t
+                        events.append({"t": t, "event": "grasp", "z": z.tolist(), "position_error_m": e_p,
+                                       "angle_error_rad": e_a})
+                        t_end = start_stitch(t, z, q_now)
+        except (KeyboardInterrupt, SystemExit) as err:
+            err.sim_time = context.get_time()  # for the caller's message
+            raise
+        except Exception as err:  # a fault stops the run: the verdict says what and when
+            first = _first_sentence(err)
+            aborted = {"reason": "simulation_error", "t": float(context.get_time()), "message": (
+                f"the simulation failed ({type(err).__name__}: {first}); a smaller plant_time_step or gentler "
+                "operator settings (stiffness, tremor, shove) may avoid it")}
+        t = float(context.get_time())
+        if aborted is None and t_grasp is None:
             events.append({"t": t, "event": "reach_timeout",
                            "detail": f"the jaws did not settle on the needle within {scenario.reach_timeout} s"})
-    except RuntimeError as err:
-        raise SimulationError(f"simulation failed at t = {context.get_time():.4f} s: {err}") from err
-    wall = time.perf_counter() - wall
+        estimate_error = None
+        if t_grasp is None and aborted is None:
+            pose_filter = suture.GetSubsystemByName("needle_pose_filter")
+            X_est = pose_filter.GetOutputPort("needle_pose").Eval(pose_filter.GetMyContextFromRoot(context))
+            X_true = plant.EvalBodyPoseInWorld(plant_context, needle.body)
+            estimate_error = float(np.linalg.norm(X_est.translation() - X_true.translation()))
+    finally:
+        wall = time.perf_counter() - wall
     if visualizer is not None:
         visualizer.StopRecording()
         visualizer.PublishRecording()
@@ -147,18 +213,18 @@ def run_scenario(scenario: SutureScenario, out_dir: Path | None = None, meshcat=
     for name, logger in loggers.items():
         log = logger.FindLog(context)
         logs[name] = (log.sample_times().copy(), log.data().T.copy())
-    summary = summarize(scenario, logs, events, grasp_z, t_grasp, outcome, wall)
-    if out_dir is not None:
-        out_dir = Path(out_dir)
-        out_dir.mkdir(parents=True, exist_ok=True)
-        (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-        if meshcat is not None:
-            (out_dir / "meshcat.html").write_text(meshcat.StaticHtml())
-        if plots:
-            from drake_suture.plots import write_figures
-
-            write_figures(summary, logs, scenario, out_dir)
+    run = {"aborted": aborted, "closest_approach": closest, "estimate_error_m": estimate_error}
+    summary = summarize(scenario, logs, events, grasp_z, t_grasp, run, wall)
     return RunResult(summary=summary, logs=logs, events=events)
+
+
+def _first_sentence(err: BaseException) -> str:
+    """The first sentence of an error's message (Drake's can run to a paragraph)."""
+    text = " ".join(str(err).split())
+    if not text:
+        return type(err).__name__
+    end = text.find(". ")
+    return text if end < 0 else text[:end + 1]
 
 
 def _spans(mask: np.ndarray, t: np.ndarray) -> list[list[float]]:
@@ -175,8 +241,54 @@ def _spans(mask: np.ndarray, t: np.ndarray) -> list[list[float]]:
     return spans
 
 
-def summarize(scenario, logs, events, grasp_z, t_grasp, outcome, wall) -> dict:
-    """The run's summary, computed from the logged signals only."""
+def _no_grasp_reason(scenario, logs, run: dict) -> dict:
+    """Why the gripper never closed (see :data:`drake_suture.verdict.NO_GRASP_REASONS`), from the logs."""
+    ta, valid = logs["grasp_valid"]
+    _, guiding = logs["guiding"]
+    _, age = logs["estimate_age"]
+    _, rejected = logs["estimate_rejected"]
+    tf, teleop_sat = logs["teleop_saturated"]
+    if not len(ta):
+        return {"reason": "jaws_not_within_tolerance", "detail": "the run ended before the first guidance tick"}
+    t_last = ta[-1]
+    if scenario.guidance and not (valid[:, 0] > 0.5).any():
+        return {"reason": "out_of_reach", "detail": "the optimizer found no feasible grasp on this stitch "
+                "(every grasp it tried crosses a joint limit or leaves the workspace): no guidance was rendered"}
+    end = tf >= t_last - 0.5  # the reach's last half second
+    held = np.flatnonzero((teleop_sat[end] > 0.5).all(axis=0)) if end.any() else []
+    if len(held):
+        joints = ", ".join(str(j + 1) for j in held)
+        return {"reason": "out_of_reach", "detail": f"the PSM was held at a joint limit (joint {joints}) for the "
+                "reach's last 0.5 s: the grasp the operator reached for is beyond the PSM's range"}
+    if scenario.guidance and guiding[-1, 0] < 0.5:
+        if age[-1, 0] > scenario.guidance_max_estimate_age or not np.isfinite(age[-1, 0]):
+            return {"reason": "estimate_stale", "detail": f"the needle estimate was {age[-1, 0]:.3f} s old at the "
+                    f"end of the reach (> guidance_max_estimate_age {scenario.guidance_max_estimate_age} s): "
+                    "the guidance had faded out"}
+        if rejected[-1, 0] > 0.5:
+            return {"reason": "estimate_rejected", "detail": "the pose filter was rejecting the tracker's "
+                    "measurements at the end of the reach: the guidance had faded out"}
+    c = run.get("closest_approach")
+    if c is None:
+        return {"reason": "jaws_not_within_tolerance", "detail": "no approach was measured"}
+    detail = (f"closest approach at t = {c['t']:.3f} s: {c['position_error_m'] * 1e3:.2f} mm, "
+              f"{c['angle_error_rad']:.3f} rad, {c['speed_m_s'] * 1e3:.1f} mm/s (tolerances "
+              f"{scenario.grasp_position_tolerance * 1e3:g} mm, {scenario.grasp_angle_tolerance:g} rad, "
+              f"{scenario.grasp_speed_tolerance * 1e3:g} mm/s)")
+    err = run.get("estimate_error_m")
+    if err is not None and err > scenario.grasp_position_tolerance:
+        detail += (f"; the tracked needle pose was {err * 1e3:.1f} mm from the true one at the end of the reach "
+                   "(a biased tracker leads the guidance, and the jaws, off the needle)")
+    return {"reason": "jaws_not_within_tolerance", "detail": detail}
+
+
+def summarize(scenario, logs, events, grasp_z, t_grasp, run, wall) -> dict:
+    """The run's summary, computed from the logged signals only.
+
+    ``run`` holds what the run loop measured besides the logs: ``aborted`` (the
+    fault that stopped it, or None), ``closest_approach`` (the reach's closest
+    approach of the jaws to the needle) and ``estimate_error_m``.
+    """
     scene = scenario.resolved_scene()
     t, x_psm = logs["psm_state"]
     q, v = x_psm[:, :6], x_psm[:, 6:]
@@ -226,21 +338,45 @@ def summarize(scenario, logs, events, grasp_z, t_grasp, outcome, wall) -> dict:
         events.append({"t": faults["optimizer_infeasible"][0][0], "event": "optimizer_infeasible",
                        "detail": "no feasible grasp on this stitch: no guidance force rendered"})
     _, mtm_x = logs["mtm_state"]
+    _, progress = logs["stitch_progress"]
+    progress_final = float(progress[-1, 0]) if len(progress) else 0.0
+    over_tol = np.flatnonzero(in_stitch & (tip_err > scenario.path_tolerance))
+    over_speed = (np.abs(v) > psm.VELOCITY_LIMITS) & in_stitch[:, None]
+    max_tip_error = float(tip_err[in_stitch].max()) if in_stitch.any() else None
+    saturated_joints = [int(i + 1) for i in np.flatnonzero(saturated_any)]
+    saturated_spans = {str(i + 1): _spans(sat[:, i] > 0.5, t) for i in np.flatnonzero(saturated_any)}
+    grasped = t_grasp is not None
+    verdict = decide(aborted=run.get("aborted"), grasped=grasped,
+                     no_grasp=None if grasped or run.get("aborted") else _no_grasp_reason(scenario, logs, run),
+                     saturated_joints=saturated_joints, saturated_spans=saturated_spans,
+                     max_tip_error=max_tip_error if max_tip_error is not None else 0.0,
+                     tip_error_exceeded_at=float(t[over_tol[0]]) if len(over_tol) else None,
+                     progress_final=progress_final, path_tolerance=scenario.path_tolerance)
+    closest = run.get("closest_approach")
     return {
         "experiment": scenario.experiment,
-        "outcome": outcome,
+        "outcome": verdict["outcome"],
+        "outcome_reason": verdict["reason"],
+        "outcome_detail": verdict["detail"],
+        "aborted_at_s": run["aborted"]["t"] if run.get("aborted") else None,
+        "stitch_progress_final": progress_final,
+        "path_tolerance_m": scenario.path_tolerance,
         "guidance": scenario.guidance,
         "grasp_z": None if grasp_z is None else [float(x) for x in grasp_z],
         "grasp_time_s": t_grasp,
-        "saturated_joints": [int(i + 1) for i in np.flatnonzero(saturated_any)],
-        "saturated_spans_s": {str(i + 1): _spans(sat[:, i] > 0.5, t) for i in np.flatnonzero(saturated_any)},
-        "max_tip_error_m": float(tip_err[in_stitch].max()) if in_stitch.any() else None,
-        "peak_joint_speed": peak_speed.tolist(),
-        "peak_joint_speed_normalized": (peak_speed / span).tolist(),
-        "peak_speed_time_s": float(t[k_speed]),
+        "saturated_joints": saturated_joints,
+        "saturated_spans_s": saturated_spans,
+        "max_tip_error_m": max_tip_error,
+        "speed_limit_excursions_s": {str(i + 1): _spans(over_speed[:, i], t)
+                                     for i in np.flatnonzero(over_speed.any(axis=0))},
+        "closest_approach": None if closest is None else {k: closest[k] for k in (
+            "t", "position_error_m", "angle_error_rad", "speed_m_s")},
+        "peak_joint_speed": peak_speed.tolist() if in_stitch.any() else None,
+        "peak_joint_speed_normalized": (peak_speed / span).tolist() if in_stitch.any() else None,
+        "peak_speed_time_s": float(t[k_speed]) if in_stitch.any() else None,
         "min_tov_manipulability": float(np.nanmin(tov_stitch)) if np.any(np.isfinite(tov_stitch)) else None,
-        "min_tov_time_s": float(t[k_tov]),
-        "min_joint_margin_fraction": margin.tolist(),
+        "min_tov_time_s": float(t[k_tov]) if in_stitch.any() else None,
+        "min_joint_margin_fraction": margin.tolist() if in_stitch.any() else None,
         "optimizer": {
             "z0": [float(x) for x in scene.z0],
             "z_star": zlog[-1].tolist() if len(zlog) else None,

@@ -58,7 +58,9 @@ class OperatorConfig:
         reaches for the MTM pose that puts the gripper there.
       stiffness, damping: hand impedance ``[translational, rotational]``.
       reach_duration: minimum-jerk reach time [s]; start_time: when it starts [s].
-      compliance: 0 ignores the force cues, 1 follows them.
+      compliance: 0 ignores the force cues, 1 follows them. It applies to guided
+        runs: without guidance (``guidance: false``) there are no cues to yield to,
+        and the operator reaches for its own intended grasp (compliance 0).
       tremor_amplitude [N], seed: optional seeded tremor.
       shove: ``[t_start, duration, fx, fy, fz]`` extra force [N] (empty: none);
       let_go_time: the hand lets go of the handle then [s] (None: never);
@@ -118,6 +120,8 @@ class SutureScenario:
       grasp_speed_tolerance [m/s]: the gripper closes when the jaws are this close to
         the needle manifold and this slow.
       reach_timeout [s]: the reach is abandoned (and the run says so) after this.
+      path_tolerance [m]: the stitch is ``completed`` only if the needle tip stays
+        this close to the planned path (else ``path_lost``; see :mod:`drake_suture.verdict`).
       settle_time [s]: simulated after the stitch ends.
       clik_gain [1/s]: CLIK error gain of the stitch execution.
       guidance_length_scale [m]: the rotational impedance is Table I's applied at
@@ -146,6 +150,7 @@ class SutureScenario:
     grasp_angle_tolerance: float = 0.15
     grasp_speed_tolerance: float = 0.01
     reach_timeout: float = 6.0
+    path_tolerance: float = 0.002
     settle_time: float = 0.2
     clik_gain: float = 200.0
     guidance_length_scale: float = 0.1
@@ -208,7 +213,7 @@ class SutureScenario:
         integer_at_least(self.num_samples, "num_samples", 3)
         _positive(self.lam, "lam")
         for name in ("grasp_position_tolerance", "grasp_angle_tolerance", "grasp_speed_tolerance",
-                     "reach_timeout", "clik_gain", "guidance_length_scale"):
+                     "reach_timeout", "clik_gain", "guidance_length_scale", "path_tolerance"):
             _positive(getattr(self, name), name)
         self.wrench_limits.build()  # checked here too: nothing is built from a bad scenario
         _positive(self.guidance_max_estimate_age, "guidance_max_estimate_age")
@@ -391,7 +396,7 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None) -> Diagram:
     human = add("human_operator", HumanOperator(
         plant, mtm_instance, operator_target(scene, op.intended_grasp, mapping_params),
         stiffness=op.stiffness, damping=op.damping, reach_duration=op.reach_duration,
-        compliance=op.compliance, start_time=op.start_time, start_pose=X_W_handle_home,
+        compliance=op.compliance if scenario.guidance else 0.0, start_time=op.start_time, start_pose=X_W_handle_home,
         tremor_amplitude=op.tremor_amplitude, seed=op.seed,
         disturbance=HandDisturbance(shove=tuple(op.shove), let_go_time=op.let_go_time,
                                     oscillation=tuple(op.oscillation))))

@@ -48,4 +48,4 @@ def test_cli_demo_and_bad_input(tmp_path, capsys):
     assert main(["demo", "--out", str(tmp_path), "--duration", "0.2"]) == 0
     assert (tmp_path / "arms_demo.png").exists()
     assert main(["demo", "--out", str(tmp_path), "--duration", "-1"]) == 2
-    assert "duration must be > 0" in capsys.readouterr().err
+    assert "duration must lie in (0, 60] s" in capsys.readouterr().err

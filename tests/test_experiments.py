@@ -23,7 +23,7 @@ def runs(tmp_path_factory):
 
 def test_experiment_1_runs_into_the_roll_limit(runs):
     s = runs[1][0].summary
-    assert s["outcome"] == "completed"
+    assert s["outcome"] == "joint_limit" and s["stitch_progress_final"] == 1.0
     assert s["grasp_z"] == [0.15, 0.0]
     # joint 4 (the roll, which carries the needle's half turn in this scene) hits +180 deg
     assert s["saturated_joints"] == [4]
@@ -32,8 +32,11 @@ def test_experiment_1_runs_into_the_roll_limit(runs):
 
 def test_experiment_2_passes_a_singularity_without_saturating(runs):
     s2, s3 = runs[2][0].summary, runs[3][0].summary
-    assert s2["outcome"] == "completed" and s2["saturated_joints"] == []
-    assert s2["max_tip_error_m"] < 0.01  # tracked (errors of a few mm at the speed peak)
+    assert s2["saturated_joints"] == [] and s2["stitch_progress_final"] == 1.0
+    # tracked, with errors of a few mm at the speed peak: more than the default 2 mm path tolerance
+    assert 0.002 < s2["max_tip_error_m"] < 0.01 and s2["outcome"] == "path_lost"
+    # the pass near the singularity drives joint 1 beyond the dVRK's velocity limit: flagged, at the peak
+    assert any(a < s2["peak_speed_time_s"] < b for a, b in s2["speed_limit_excursions_s"]["1"])
     ratio = max(s2["peak_joint_speed_normalized"]) / max(s3["peak_joint_speed_normalized"])
     # the paper reports ~10x; this scene gives ~3.8x (see the README: the q1 limit of
     # +-60 deg bounds how close a stitch can pass the q2 = 90 deg singularity)
@@ -47,7 +50,13 @@ def test_experiment_3_guided_grasp_and_clean_stitch(runs):
     result, out = runs[3]
     s = result.summary
     opt = s["optimizer"]
-    assert s["outcome"] == "completed"
+    assert s["outcome"] == "completed" and s["stitch_progress_final"] == 1.0
+    events = [e["event"] for e in s["events"]]
+    assert events == ["grasp", "align_start", "stitch_start", "stitch_end"]
+    t_ev = {e["event"]: e["t"] for e in s["events"]}
+    assert t_ev["stitch_start"] == pytest.approx(t_ev["grasp"] + 0.25)  # the alignment, its own phase
+    assert t_ev["stitch_end"] == pytest.approx(t_ev["stitch_start"] + 1.0)
+    assert s["sim_time_s"] == pytest.approx(t_ev["stitch_end"] + 0.2)  # + settle_time
     assert np.all(np.diff(opt["H"]) <= 1e-12)  # H non-increasing
     assert opt["status"] == "converged"
     # the guided operator ends within 0.01 in n and 0.02 rad in alpha of z*
@@ -55,7 +64,7 @@ def test_experiment_3_guided_grasp_and_clean_stitch(runs):
     assert abs(s["grasp_z"][1] - opt["z_star"][1]) < 0.02
     assert s["saturated_joints"] == []
     assert min(s["min_joint_margin_fraction"]) > 0.05
-    assert s["max_tip_error_m"] < 0.001
+    assert s["max_tip_error_m"] < 0.002  # the largest error where the stitch stops (a velocity step)
     # guidance strongest early in the reach, decaying as the hand nears the optimum
     t, w = result.logs["rendered_wrench"]
     f = np.linalg.norm(w[:, :3], axis=1)
@@ -99,4 +108,4 @@ def test_same_seed_same_summary_other_seed_same_outcome(runs):
     assert other["grasp_z"] != base["grasp_z"]  # the noise differs...
     assert abs(other["grasp_z"][0] - base["grasp_z"][0]) < 0.01  # ...the outcome does not
     assert abs(other["grasp_z"][1] - base["grasp_z"][1]) < 0.02
-    assert other["saturated_joints"] == [] and other["max_tip_error_m"] < 0.001
+    assert other["saturated_joints"] == [] and other["max_tip_error_m"] < 0.002

@@ -9,7 +9,7 @@ from drake_suture.scenario import scenario_preset
 def test_meshcat_run_shows_the_models_and_writes_a_replay(tmp_path):
     meshcat = StartMeshcat()
     result = run_scenario(scenario_preset(1), tmp_path, meshcat=meshcat, plots=False)
-    assert result.summary["outcome"] == "completed"
+    assert result.summary["outcome"] == "joint_limit"  # experiment 1's point
     for model in ("psm", "mtm", "needle"):
         assert meshcat.HasPath(f"/drake/visualizer/{model}"), model
     # the replay: the viewer (what an empty Meshcat saves) plus the scene and the

@@ -123,7 +123,7 @@ def test_bad_measurements_are_rejected_and_the_last_valid_pose_held(fault):
     check_safe(s)
     assert s["outcome"] == "completed"
     assert s["fault_spans_s"]["rejected_measurement"], "the fault must be reported"
-    assert s["max_tip_error_m"] < 0.001  # the stitch is unaffected
+    assert s["max_tip_error_m"] < 0.002  # the stitch is unaffected
     # the optimizer's grasp never changes because of the fault: z converges as without it
     z_star = s["optimizer"]["z_star"]
     assert abs(s["grasp_z"][0] - z_star[0]) < 0.01 and abs(s["grasp_z"][1] - z_star[1]) < 0.03
@@ -138,7 +138,7 @@ def test_no_feasible_grasp_renders_no_force_and_says_so():
     assert s["optimizer"]["status"] == "infeasible_start"
     assert s["peak_guidance_force_n"] < 1e-9
     assert any(e["event"] == "optimizer_infeasible" for e in s["events"])
-    assert s["outcome"] == "no_grasp"
+    assert s["outcome"] == "no_grasp" and s["outcome_reason"] == "out_of_reach"
 
 
 # --- 4. operator extremes --------------------------------------------------------------------

@@ -87,8 +87,11 @@ class StitchExecutor(LeafSystem):
         self.DeclareStateOutputPort("tov_manipulability", self._tov)
 
     # --- control by the run loop --------------------------------------------------------
-    def start(self, context, t_start: float, z, q_now) -> None:
-        """Begins at ``t_start`` with grasp ``z`` from configuration ``q_now``."""
+    def start(self, context, t_start: float, z, q_now) -> float:
+        """Begins at ``t_start`` with grasp ``z`` from configuration ``q_now``.
+
+        Returns the time the stitch proper starts (after the alignment); it ends
+        ``duration`` later (:attr:`duration`)."""
         z = np.asarray(z, dtype=float)
         q_now = np.asarray(q_now, dtype=float)
         X_plan0 = self._tool_tip_pose(0.0, z)
@@ -105,6 +108,17 @@ class StitchExecutor(LeafSystem):
         state.set_value(self._saturated, np.zeros(6))
         state.set_value(self._tov, [np.nan])
         state.set_value(self._active, [1.0])
+        return float(plan[_T0])
+
+    @property
+    def duration(self) -> float:
+        """The stitch proper's duration [s]."""
+        return self._duration
+
+    @property
+    def align_time(self) -> float:
+        """The post-grasp alignment's duration [s] (skipped when the start pose is already met)."""
+        return self._align_time
 
     def start_configuration(self, z) -> np.ndarray:
         """The PSM configuration holding grasp ``z`` at the stitch start (closed-form IK)."""

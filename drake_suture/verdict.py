@@ -1,0 +1,88 @@
+"""A run's verdict (``outcome``), computed from its measured signals.
+
+The documented set (:data:`OUTCOMES`), in the order they are tested:
+
+``aborted``
+    a fault stopped the run before its end (non-finite state, a Drake solver
+    error, an exception in a system); ``reason`` says what, ``t`` when.
+``no_grasp``
+    the gripper never closed on the needle; ``reason`` is one of
+    :data:`NO_GRASP_REASONS`, with the closest approach of the jaws to the needle.
+``joint_limit``
+    a PSM joint was held at its limit while the stitch executor commanded the
+    PSM (alignment or stitch): ``saturated_spans_s`` says which and when.
+``path_lost``
+    no joint saturated, but the needle tip left the planned path by more than
+    ``path_tolerance`` during the stitch.
+``completed``
+    the stitch ran to the end of its plan (``stitch_progress`` 1), no joint
+    saturated, and the tip stayed within ``path_tolerance`` of the path.
+
+Joint-speed excursions beyond the dVRK's velocity limits during the stitch are
+flagged in the summary (``speed_limit_excursions_s``), not a verdict: experiment
+2's point is exactly such a pass near a singularity.
+"""
+
+from __future__ import annotations
+
+OUTCOMES = {
+    "completed": "the stitch ran to its end, no joint saturated, the tip within path_tolerance of the path",
+    "path_lost": "the stitch ran to its end without saturation, but the tip left the path by more than path_tolerance",
+    "joint_limit": "a PSM joint was held at its limit while the stitch executor commanded it",
+    "no_grasp": "the gripper never closed on the needle (see reason)",
+    "aborted": "a fault stopped the run before its end (see reason and t)",
+}
+
+NO_GRASP_REASONS = {
+    "out_of_reach": "the grasp cannot be reached: the optimizer found no feasible grasp on this stitch, or the "
+                    "PSM was held at a joint limit while the operator reached",
+    "estimate_stale": "the guidance was faded out at the end of the reach: the needle estimate was too old",
+    "estimate_rejected": "the guidance was faded out at the end of the reach: the pose filter rejected the "
+                         "tracker's measurements",
+    "jaws_not_within_tolerance": "the jaws never came within the grasp tolerances of the needle (position, "
+                                 "angle, speed) before the reach timeout",
+}
+
+
+def _mm(x: float) -> str:
+    return f"{x * 1e3:.2f} mm"
+
+
+def decide(*, aborted: dict | None, grasped: bool, no_grasp: dict | None, saturated_joints, saturated_spans,
+           max_tip_error, tip_error_exceeded_at, progress_final: float, path_tolerance: float) -> dict:
+    """``{"outcome", "reason", "detail"}`` of a run from its measured signals.
+
+    Args:
+      aborted: ``{"reason", "t", "message"}`` when a fault stopped the run, else None.
+      grasped: the gripper closed on the needle (or the run started grasped).
+      no_grasp: ``{"reason", "detail"}`` when not grasped (see :data:`NO_GRASP_REASONS`).
+      saturated_joints, saturated_spans: joints (1-based) held at a limit while the
+        stitch executor commanded the PSM, and their ``[start, end]`` spans.
+      max_tip_error: max |p_d − p| of the needle tip during the stitch [m].
+      tip_error_exceeded_at: first time the tip error exceeded ``path_tolerance`` [s] or None.
+      progress_final: the stitch's progress at the end of the run (1: done).
+      path_tolerance: [m].
+    """
+    if aborted is not None:
+        return {"outcome": "aborted", "reason": aborted["reason"],
+                "detail": f"{aborted['message']} (at t = {aborted['t']:.3f} s)"}
+    if not grasped:
+        return {"outcome": "no_grasp", "reason": no_grasp["reason"], "detail": no_grasp["detail"]}
+    if progress_final < 1.0 - 1e-9:
+        return {"outcome": "aborted", "reason": "stitch_incomplete",
+                "detail": f"the run ended with the stitch at {100 * progress_final:.1f} % of its plan"}
+    if saturated_joints:
+        spans = "; ".join(f"joint {j}: {', '.join(f'{a:.3f}–{b:.3f} s' for a, b in saturated_spans[str(j)])}"
+                          for j in saturated_joints)
+        return {"outcome": "joint_limit", "reason": None,
+                "detail": f"held at a joint limit during the stitch ({spans}); max tip error {_mm(max_tip_error)}"}
+    if max_tip_error > path_tolerance:
+        return {"outcome": "path_lost", "reason": None,
+                "detail": f"max tip error {_mm(max_tip_error)} > path_tolerance {_mm(path_tolerance)} "
+                          f"(first at t = {tip_error_exceeded_at:.3f} s)"}
+    return {"outcome": "completed", "reason": None,
+            "detail": f"stitch at 100 %, max tip error {_mm(max_tip_error)} <= path_tolerance "
+                      f"{_mm(path_tolerance)}, no joint saturated"}
+
+
+__all__ = ["OUTCOMES", "NO_GRASP_REASONS", "decide"]
