@@ -102,6 +102,8 @@ def _cmd_run(args) -> int:
         err.out_dir = out.target
         raise
     s = result.summary
+    if result.error is not None and getattr(args, "debug", False):
+        traceback.print_exception(result.error)
     print(dumps({key: s[key] for key in (
         "experiment", "outcome", "outcome_reason", "grasp_z", "saturated_joints", "stitch_progress_final",
         "max_tip_error_m", "peak_guidance_force_n", "min_tov_manipulability", "sim_time_s", "wall_time_s",

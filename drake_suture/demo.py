@@ -20,7 +20,53 @@ from pydrake.trajectories import PiecewisePolynomial
 from drake_suture import psm
 from drake_suture.outputs import OutputFolder, dumps
 from drake_suture.scene import Scene
-from drake_suture.station import GetPlant, MakeArmsDiagram
+from drake_suture.station import (MTM_HANDLE_WRENCH, MTM_MEASURED_JS, MTM_SERVO_JF, PSM_MEASURED_JS, PSM_SERVO_JP,
+                                  GetPlant, MakeDvrkStation)
+
+#: Passive joint damping of the MTM hold in the arms demo [N·m·s/rad].
+MTM_HOLD_DAMPING = 0.01
+
+
+def MakeArmsDemo(scene: Scene, time_step: float = 0.001):
+    """The station with the MTM held still (C++ gravity compensation + a passive damping) and no hand.
+
+    Exported ports: inputs ``psm.servo_jp`` (12) and ``mtm.servo_jf`` (7, added to the
+    hold); outputs ``psm.measured_js`` (12), ``mtm.measured_js`` (14). Subsystem
+    ``station`` (:func:`~drake_suture.station.MakeDvrkStation`) holds the plant.
+    """
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.systems.controllers import InverseDynamics
+    from pydrake.systems.primitives import Adder, MatrixGain
+
+    from drake_suture.arms import add_mtm
+    from drake_suture.mtm import NUM_JOINTS, X_W_MTM
+    from drake_suture.scenario import SutureScenario
+
+    builder = DiagramBuilder()
+    station = builder.AddNamedSystem("station", MakeDvrkStation(SutureScenario(scene=scene,
+                                                                               plant_time_step=time_step)))
+    control = MultibodyPlant(0.0)
+    add_mtm(control, X_W_MTM)
+    control.Finalize()
+    hold = builder.AddNamedSystem("mtm_hold", InverseDynamics(
+        control, InverseDynamics.InverseDynamicsMode.kGravityCompensation))
+    damping = builder.AddNamedSystem("mtm_hold_damping", MatrixGain(
+        np.hstack([np.zeros((NUM_JOINTS, NUM_JOINTS)), -MTM_HOLD_DAMPING * np.eye(NUM_JOINTS)])))
+    total = builder.AddNamedSystem("mtm_torque_sum", Adder(3, NUM_JOINTS))
+    for k, system in enumerate((hold, damping)):
+        builder.Connect(station.GetOutputPort(MTM_MEASURED_JS), system.get_input_port(0))
+        builder.Connect(system.get_output_port(0), total.get_input_port(k))
+    builder.Connect(total.get_output_port(), station.GetInputPort(MTM_SERVO_JF))
+    no_hand = builder.AddNamedSystem("no_hand", ConstantVectorSource(np.zeros(6)))
+    builder.Connect(no_hand.get_output_port(), station.GetInputPort(MTM_HANDLE_WRENCH))
+    builder.ExportInput(station.GetInputPort(PSM_SERVO_JP), PSM_SERVO_JP)
+    builder.ExportInput(total.get_input_port(2), MTM_SERVO_JF)
+    builder.ExportOutput(station.GetOutputPort(PSM_MEASURED_JS), PSM_MEASURED_JS)
+    builder.ExportOutput(station.GetOutputPort(MTM_MEASURED_JS), MTM_MEASURED_JS)
+    diagram = builder.Build()
+    diagram.set_name("arms_demo")
+    diagram._mtm_control_plant = control  # InverseDynamics holds a reference: keep the plant alive
+    return diagram
 
 
 def grasp_configurations(scene: Scene, s_end: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
@@ -55,18 +101,18 @@ def _simulate_and_write(scene: Scene, out_dir: Path, duration: float) -> dict:
         [0.0, T, duration], np.column_stack([q_a, q_b, q_b]), np.zeros((6, 3)))
 
     builder = DiagramBuilder()
-    arms = builder.AddNamedSystem("arms", MakeArmsDiagram(scene))
+    arms = builder.AddNamedSystem("arms", MakeArmsDemo(scene))
     q_src = builder.AddNamedSystem("psm_path", TrajectorySource(path, output_derivative_order=1))
-    builder.Connect(q_src.get_output_port(), arms.GetInputPort("psm_desired_state"))
+    builder.Connect(q_src.get_output_port(), arms.GetInputPort(PSM_SERVO_JP))
     zero = builder.AddNamedSystem("mtm_no_torque", ConstantVectorSource(np.zeros(7)))
-    builder.Connect(zero.get_output_port(), arms.GetInputPort("mtm_torque"))
-    psm_log = LogVectorOutput(arms.GetOutputPort("psm_state"), builder, publish_period=0.001)
+    builder.Connect(zero.get_output_port(), arms.GetInputPort(MTM_SERVO_JF))
+    psm_log = LogVectorOutput(arms.GetOutputPort(PSM_MEASURED_JS), builder, publish_period=0.001)
     cmd_log = LogVectorOutput(q_src.get_output_port(), builder, publish_period=0.001)
-    mtm_log = LogVectorOutput(arms.GetOutputPort("mtm_state"), builder, publish_period=0.001)
+    mtm_log = LogVectorOutput(arms.GetOutputPort(MTM_MEASURED_JS), builder, publish_period=0.001)
     diagram = builder.Build()
 
     context = diagram.CreateDefaultContext()
-    plant = GetPlant(arms)
+    plant = GetPlant(arms.GetSubsystemByName("station"))
     plant_context = plant.GetMyContextFromRoot(context)
     plant.SetPositions(plant_context, plant.GetModelInstanceByName("psm"), q_a)
     simulator = Simulator(diagram, context)

@@ -12,8 +12,14 @@ import math
 
 import numpy as np
 
+from pydrake.math import RigidTransform, RollPitchYaw
+
 from drake_suture._checks import batch_of
 from drake_suture.spatial import matrix_of_pose12
+
+#: Pose of the MTM's DH frame 0 in the world: the surgeon's console, 1 m from the
+#: patient side, joint 1 axis vertical, so the handle at home is in front of the base.
+X_W_MTM = RigidTransform(RollPitchYaw(0.0, 0.0, np.pi / 2), [0.0, 1.0, 0.0])
 
 JOINT_NAMES = ("outer_yaw", "shoulder_pitch", "elbow_pitch", "wrist_platform", "wrist_pitch", "wrist_yaw", "wrist_roll")
 NUM_JOINTS = 7

@@ -22,8 +22,9 @@ from pydrake.systems.primitives import LogVectorOutput
 from drake_suture import psm
 from drake_suture.needle import project_grasp
 from drake_suture.needle_model import NeedleHandles, close_gripper, place_free_needle
-from drake_suture.scenario import MakeSutureDiagram, SutureScenario, needle_rest_pose
-from drake_suture.station import X_W_MTM
+from drake_suture.diagram import MakeSutureDiagram
+from drake_suture.scenario import SutureScenario, needle_rest_pose
+from drake_suture.mtm import X_W_MTM
 from drake_suture.systems.grasp_optimizer import STATUS_NAMES
 from drake_suture.mtm import LOWER_LIMITS as MTM_LOWER, UPPER_LIMITS as MTM_UPPER
 from drake_suture.systems.mapping import MTM_HOME
@@ -44,6 +45,8 @@ class RunResult:
     summary: dict
     logs: dict = field(repr=False)
     events: list = field(default_factory=list)
+    #: the exception that aborted the run (``outcome: aborted``), else None
+    error: BaseException | None = field(default=None, repr=False)
 
 
 def _needle_handles(plant, radius: float) -> NeedleHandles:
@@ -70,10 +73,13 @@ def run_scenario(scenario: SutureScenario, out_dir=None, meshcat=None, plots: bo
     scenario.validate()
     out = out_dir if isinstance(out_dir, OutputFolder) or out_dir is None else OutputFolder(out_dir)
     try:
-        result = _simulate(scenario, meshcat)
-        if out is not None:
-            _write_outputs(result, scenario, out.path, meshcat, plots)
-            out.commit()
+        try:
+            result = _simulate(scenario, meshcat)
+            if out is not None:
+                _write_outputs(result, scenario, out.path, meshcat, plots)
+                out.commit()
+        except ValueError as err:  # the input was validated: this is a failure of the run, not bad input
+            raise RuntimeError(f"{type(err).__name__}: {err}") from err
     except BaseException:
         if out is not None:
             out.discard()
@@ -104,7 +110,8 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
 
-    plant = suture.GetSubsystemByName("plant")
+    station = suture.GetSubsystemByName("station")
+    plant = station.GetSubsystemByName("plant")
     plant_context = plant.GetMyContextFromRoot(context)
     psm_instance = plant.GetModelInstanceByName("psm")
     mtm_instance = plant.GetModelInstanceByName("mtm")
@@ -146,7 +153,7 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
 
     visualizer = None
     if meshcat is not None:
-        visualizer = suture.GetSubsystemByName("meshcat_visualizer")
+        visualizer = station.GetSubsystemByName("meshcat_visualizer")
         visualizer.StartRecording()
     simulator = Simulator(diagram, context)
     wall = time.perf_counter()
@@ -190,9 +197,12 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
             raise
         except Exception as err:  # a fault stops the run: the verdict says what and when
             first = _first_sentence(err)
-            aborted = {"reason": "simulation_error", "t": float(context.get_time()), "message": (
-                f"the simulation failed ({type(err).__name__}: {first}); a smaller plant_time_step or gentler "
-                "operator settings (stiffness, tremor, shove) may avoid it")}
+            numerical = any(k in str(err) for k in ("NaN", "nan", "converge", "finite", "SAP"))
+            hint = ("a smaller plant_time_step or gentler operator settings (stiffness, tremor, shove) may avoid it"
+                    if numerical else "this is a fault in a system: run with --debug for its traceback")
+            aborted = {"reason": "simulation_error", "t": float(context.get_time()),
+                       "message": f"the simulation failed ({type(err).__name__}: {first}); {hint}",
+                       "exception": err}
         t = float(context.get_time())
         if aborted is None and t_grasp is None:
             events.append({"t": t, "event": "reach_timeout",
@@ -215,7 +225,8 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
         logs[name] = (log.sample_times().copy(), log.data().T.copy())
     run = {"aborted": aborted, "closest_approach": closest, "estimate_error_m": estimate_error}
     summary = summarize(scenario, logs, events, grasp_z, t_grasp, run, wall)
-    return RunResult(summary=summary, logs=logs, events=events)
+    return RunResult(summary=summary, logs=logs, events=events,
+                     error=aborted.get("exception") if aborted is not None else None)
 
 
 def _first_sentence(err: BaseException) -> str:
@@ -320,7 +331,8 @@ def summarize(scenario, logs, events, grasp_z, t_grasp, run, wall) -> dict:
     sim_time = float(t[-1]) if len(t) else 0.0
     k_speed = int(np.argmax(np.max(np.abs(v) / span, axis=1) * in_stitch)) if in_stitch.any() else 0
     tov_stitch = tov[in_stitch, 0] if in_stitch.any() else np.array([np.nan])
-    k_tov = int(np.nanargmin(np.where(in_stitch, tov[:, 0], np.nan))) if in_stitch.any() else 0
+    tov_valid = in_stitch & np.isfinite(tov[:, 0])
+    k_tov = int(np.argmin(np.where(tov_valid, tov[:, 0], np.inf))) if tov_valid.any() else None
     ta, age = logs["estimate_age"]
     _, rejected = logs["estimate_rejected"]
     _, guiding = logs["guiding"]
@@ -375,7 +387,7 @@ def summarize(scenario, logs, events, grasp_z, t_grasp, run, wall) -> dict:
         "peak_joint_speed_normalized": (peak_speed / span).tolist() if in_stitch.any() else None,
         "peak_speed_time_s": float(t[k_speed]) if in_stitch.any() else None,
         "min_tov_manipulability": float(np.nanmin(tov_stitch)) if np.any(np.isfinite(tov_stitch)) else None,
-        "min_tov_time_s": float(t[k_tov]) if in_stitch.any() else None,
+        "min_tov_time_s": float(t[k_tov]) if k_tov is not None else None,
         "min_joint_margin_fraction": margin.tolist() if in_stitch.any() else None,
         "optimizer": {
             "z0": [float(x) for x in scene.z0],

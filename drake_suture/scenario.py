@@ -1,18 +1,8 @@
-"""The scenario of a full run (YAML), and the diagram factory ``MakeSutureDiagram``.
+"""The scenario of a full run: dataclasses, validation and YAML loading.
 
-The diagram (named systems; rates in brackets):
-
-    plant [1 ms, SAP]  PSM (joint PD) + MTM (torque) + needle
-    needle_tracker [33 ms camera]  true needle pose → estimate (noise, latency, dropouts)
-    grasp_optimizer [5 ms]  z*, x_g,d from the tracked needle pose
-    mapping (eq. 18) → guidance_gate → mtm_controller [5 ms]  impedance (eqs. 20–21)
-    human_operator  wrench on the MTM handle (applied spatial force)
-    force_observer [5 ms, optional]  estimate of the human wrench for the controller
-    psm_follower [1 ms]  MTM → forward map → PSM IK (teleoperation, reach phase)
-    stitch_executor [1 ms]  CLIK along the stitch (post-grasp)
-    psm_command  routes the follower's or the executor's command to the PSM PD
-    psm_gravity  gravity feedforward of the PSM
-    probe  needle tip and gripper positions for logging
+The diagram a scenario describes is built by
+:func:`drake_suture.diagram.MakeSutureDiagram` (on the station of
+:func:`drake_suture.station.MakeDvrkStation`).
 
 This module is YAML-typed: no ``from __future__ import annotations`` here.
 """
@@ -24,29 +14,14 @@ from importlib import resources
 import numpy as np
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.math import RigidTransform
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
-from pydrake.systems.framework import Diagram, DiagramBuilder
 
 from drake_suture import psm
-from drake_suture.arms import add_mtm, add_psm
 from drake_suture.grasp import DEFAULT_LAMBDA, DEFAULT_NUM_SAMPLES
 from drake_suture.needle import check_grasp
-from drake_suture.needle_model import add_needle
 from drake_suture.scene import Scene, experiment
-from drake_suture.station import X_W_MTM, plant_config
-from drake_suture.systems.gravity import GravityCompensation
-from drake_suture.systems.grasp_optimizer import GraspOptimizer
-from drake_suture.systems.guidance_gate import GuidanceGate
-from drake_suture.systems.human import HandDisturbance, HumanOperator
-from drake_suture.systems.mapping import (MTM_HOME, MappingParameters, MasterSlaveMapping, default_mapping,
-                                         inverse_map, mtm_handle_pose)
-from drake_suture.systems.mtm_impedance import ImpedanceGains, MtmImpedanceController, WrenchLimits
-from drake_suture.systems.observer import ForceObserver
-from drake_suture.systems.probe import PlantProbe
-from drake_suture.systems.psm_follower import PsmFollower
-from drake_suture.systems.stitch import PsmCommandSwitch, StitchExecutor
-from drake_suture.systems.pose_filter import NeedlePoseFilter
-from drake_suture.systems.tracker import NeedleTracker, TrackerConfig
+from drake_suture.systems.human import HandDisturbance
+from drake_suture.systems.mtm_impedance import WrenchLimits
+from drake_suture.systems.tracker import TrackerConfig
 
 
 @dataclasses.dataclass
@@ -115,7 +90,7 @@ class SutureScenario:
       reach_start_offset: where the reach starts, in the gripper frame F_e of the
         operator's intended grasp [m] (default 4 cm back along the approach axis x_E).
         The master–slave map is calibrated so that the MTM's home pose puts the
-        gripper there (see :func:`scene_mapping`).
+        gripper there (see :func:`drake_suture.diagram.scene_mapping`).
       grasp_position_tolerance [m], grasp_angle_tolerance [rad],
       grasp_speed_tolerance [m/s]: the gripper closes when the jaws are this close to
         the needle manifold and this slow.
@@ -289,174 +264,5 @@ def needle_rest_pose(scene: Scene) -> RigidTransform:
     return RigidTransform(scene.stitch_geometry().needle_pose(0.0))
 
 
-def scene_mapping(scene: Scene, intended_grasp, reach_start_offset) -> MappingParameters:
-    """Eq. 18's ``R_c``, ``x_c`` calibrated so that the MTM home handle pose maps to the
-    reach's start: the intended grasp's F_e moved by ``reach_start_offset`` (in F_e)."""
-    X_WE = needle_rest_pose(scene).GetAsMatrix4() @ _grasp_matrix(scene, intended_grasp)
-    p_start = X_WE[:3, 3] + X_WE[:3, :3] @ np.asarray(reach_start_offset, dtype=float)
-    X_m = mtm_handle_pose(MTM_HOME, X_W_MTM)
-    R_c = X_m[:3, :3] @ X_WE[:3, :3].T
-    return MappingParameters(R_c=R_c, x_c=X_m[:3, 3] - R_c @ p_start)
-
-
-def operator_target(scene: Scene, intended_grasp, mapping=None) -> RigidTransform:
-    """The MTM handle pose that puts the gripper at the operator's intended grasp."""
-    X_WE = needle_rest_pose(scene).GetAsMatrix4() @ _grasp_matrix(scene, intended_grasp)
-    return RigidTransform(inverse_map(X_WE, mapping or default_mapping()))
-
-
-def _grasp_matrix(scene: Scene, z) -> np.ndarray:
-    from drake_suture.needle import grasp_transform
-
-    return grasp_transform(z, scene.radius)
-
-
-def MakeSutureDiagram(scenario: SutureScenario, meshcat=None) -> Diagram:
-    """Builds the whole system of the paper as one Drake diagram (see the module docstring).
-
-    Exported outputs: ``psm_state``, ``mtm_state``, ``psm_command``, ``grasp``, ``cost``,
-    ``rendered_wrench``, ``applied_wrench``, ``needle_tip_position``, ``needle_tip_desired``,
-    ``gripper_position``, ``stitch_saturated``, ``teleop_saturated``, ``stitch_active``,
-    ``tov_manipulability``, ``estimate_age``, ``guiding``, ``optimizer_iterations``,
-    ``optimizer_status``, ``human_wrench_estimate``.
-    """
-    scenario.validate()
-    scene = scenario.resolved_scene()
-    builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlant(plant_config(scenario.plant_time_step), builder)
-    psm_instance = add_psm(plant, scene.X_W_RCM)
-    mtm_instance = add_mtm(plant, X_W_MTM)
-    needle = add_needle(plant, psm_instance, scene.radius, needle_rest_pose(scene))
-    plant.Finalize()
-
-    def add(name, system):
-        return builder.AddNamedSystem(name, system)
-
-    # The controllers' model of the MTM: the same model file in a plant of its own (7 DoF:
-    # its M, C, g, J cost a fraction of the full plant's), as Drake's controllers do.
-    control_plant = MultibodyPlant(0.0)
-    control_mtm = add_mtm(control_plant, X_W_MTM)
-    control_plant.Finalize()
-
-    # PSM: PD on the plant + gravity feedforward; command from the follower or the stitch.
-    psm_gravity = add("psm_gravity", GravityCompensation(plant, psm_instance))
-    builder.Connect(plant.get_state_output_port(psm_instance), psm_gravity.get_input_port())
-    builder.Connect(psm_gravity.get_output_port(), plant.get_actuation_input_port(psm_instance))
-    mapping_params = scene_mapping(scene, scenario.operator.intended_grasp, scenario.reach_start_offset)
-    probe_follower = PsmFollower(scene, mapping_params, X_W_Mtm=X_W_MTM)
-    X_0T_home, _ = probe_follower.tool_tip_target(MTM_HOME, np.zeros(7))
-    q_reach_start = np.clip(psm.inverse_kinematics(X_0T_home), psm.LOWER_LIMITS, psm.UPPER_LIMITS)
-    follower = add("psm_follower", PsmFollower(scene, mapping_params, q_initial=q_reach_start,
-                                               period=scenario.teleop_period, X_W_Mtm=X_W_MTM))
-    executor = add("stitch_executor", StitchExecutor(scene, period=scenario.teleop_period, gain=scenario.clik_gain))
-    switch = add("psm_command", PsmCommandSwitch())
-    builder.Connect(plant.get_state_output_port(mtm_instance), follower.GetInputPort("mtm_state"))
-    builder.Connect(follower.GetOutputPort("psm_desired_state"), switch.GetInputPort("teleop_command"))
-    builder.Connect(executor.GetOutputPort("psm_desired_state"), switch.GetInputPort("stitch_command"))
-    builder.Connect(executor.GetOutputPort("active"), switch.GetInputPort("stitch_active"))
-    builder.Connect(executor.GetOutputPort("active"), follower.GetInputPort("hold"))
-    builder.Connect(switch.get_output_port(), plant.get_desired_state_input_port(psm_instance))
-
-    # Guidance: tracker → optimizer → mapping → gate → impedance controller.
-    tracker = add("needle_tracker", NeedleTracker(needle.body, scenario.tracker, needle_rest_pose(scene),
-                                                  radius=scene.radius))
-    builder.Connect(plant.get_body_poses_output_port(), tracker.GetInputPort("body_poses"))
-    pose_filter = add("needle_pose_filter", NeedlePoseFilter(needle_rest_pose(scene), period=scenario.guidance_period))
-    builder.Connect(tracker.GetOutputPort("needle_pose_estimate"), pose_filter.GetInputPort("needle_pose"))
-    builder.Connect(tracker.GetOutputPort("estimate_age"), pose_filter.GetInputPort("estimate_age"))
-    builder.Connect(executor.GetOutputPort("active"), pose_filter.GetInputPort("stitch_active"))
-    optimizer = add("grasp_optimizer", GraspOptimizer(
-        scene, period=scenario.guidance_period, iterations_per_tick=scenario.optimizer_iterations_per_tick,
-        num_samples=scenario.num_samples, lam=scenario.lam))
-    builder.Connect(pose_filter.GetOutputPort("needle_pose"), optimizer.GetInputPort("needle_pose"))
-    mapping = add("mapping", MasterSlaveMapping(mapping_params))
-    builder.Connect(optimizer.GetOutputPort("grasp_pose_desired"), mapping.GetInputPort("grasp_pose_desired"))
-    gate = add("guidance_gate", GuidanceGate(enabled=scenario.guidance, X_W_Mtm=X_W_MTM,
-                                             period=scenario.guidance_period,
-                                             max_estimate_age=scenario.guidance_max_estimate_age,
-                                             fade_time=scenario.guidance_fade_time))
-    builder.Connect(pose_filter.GetOutputPort("estimate_age"), gate.GetInputPort("estimate_age"))
-    builder.Connect(mapping.GetOutputPort("handle_pose_desired"), gate.GetInputPort("handle_pose_desired"))
-    builder.Connect(plant.get_state_output_port(mtm_instance), gate.GetInputPort("mtm_state"))
-    builder.Connect(optimizer.GetOutputPort("valid"), gate.GetInputPort("valid"))
-    builder.Connect(executor.GetOutputPort("active"), gate.GetInputPort("stitch_active"))
-    L2 = scenario.guidance_length_scale**2
-    gains = ImpedanceGains(M_d=[1.5] * 3 + [1.5 * L2] * 3, K_p=[100.0] * 3 + [100.0 * L2] * 3,
-                           K_d=[20.0] * 3 + [20.0 * L2] * 3)
-    controller = add("mtm_controller", MtmImpedanceController(control_plant, control_mtm, gains=gains,
-                                                              period=scenario.guidance_period,
-                                                              limits=scenario.wrench_limits.build()))
-    builder.Connect(plant.get_state_output_port(mtm_instance), controller.GetInputPort("mtm_state"))
-    builder.Connect(gate.GetOutputPort("handle_pose_command"), controller.GetInputPort("handle_pose_desired"))
-    builder.Connect(controller.GetOutputPort("mtm_torque"), plant.get_actuation_input_port(mtm_instance))
-
-    # The simulated surgeon pushes the MTM handle.
-    op = scenario.operator
-    X_W_handle_home = RigidTransform(mtm_handle_pose(MTM_HOME, X_W_MTM))
-    human = add("human_operator", HumanOperator(
-        plant, mtm_instance, operator_target(scene, op.intended_grasp, mapping_params),
-        stiffness=op.stiffness, damping=op.damping, reach_duration=op.reach_duration,
-        compliance=op.compliance if scenario.guidance else 0.0, start_time=op.start_time, start_pose=X_W_handle_home,
-        tremor_amplitude=op.tremor_amplitude, seed=op.seed,
-        disturbance=HandDisturbance(shove=tuple(op.shove), let_go_time=op.let_go_time,
-                                    oscillation=tuple(op.oscillation))))
-    builder.Connect(plant.get_state_output_port(mtm_instance), human.GetInputPort("mtm_state"))
-    builder.Connect(human.GetOutputPort("applied_spatial_force"), plant.get_applied_spatial_force_input_port())
-    if scenario.use_force_observer:
-        observer = add("force_observer", ForceObserver(control_plant, control_mtm, period=scenario.plant_time_step))
-        builder.Connect(plant.get_state_output_port(mtm_instance), observer.GetInputPort("mtm_state"))
-        builder.Connect(controller.GetOutputPort("mtm_torque"), observer.GetInputPort("mtm_torque"))
-        builder.Connect(observer.GetOutputPort("human_wrench_estimate"), controller.GetInputPort("human_wrench"))
-        wrench_estimate = observer.GetOutputPort("human_wrench_estimate")
-    else:
-        builder.Connect(human.GetOutputPort("applied_wrench"), controller.GetInputPort("human_wrench"))
-        wrench_estimate = human.GetOutputPort("applied_wrench")
-
-    probe = add("probe", PlantProbe(plant, needle.body, scene.radius, plant.GetFrameByName("gripper", psm_instance)))
-    builder.Connect(plant.get_body_poses_output_port(), probe.GetInputPort("body_poses"))
-
-    exports = {
-        "psm_state": plant.get_state_output_port(psm_instance),
-        "mtm_state": plant.get_state_output_port(mtm_instance),
-        "psm_command": switch.get_output_port(),
-        "grasp": optimizer.GetOutputPort("grasp"),
-        "cost": optimizer.GetOutputPort("cost"),
-        "optimizer_iterations": optimizer.GetOutputPort("iterations"),
-        "optimizer_status": optimizer.GetOutputPort("status"),
-        "grasp_valid": optimizer.GetOutputPort("valid"),
-        "rendered_wrench": controller.GetOutputPort("rendered_wrench"),
-        "applied_wrench": human.GetOutputPort("applied_wrench"),
-        "human_wrench_estimate": wrench_estimate,
-        "needle_tip_position": probe.GetOutputPort("needle_tip_position"),
-        "gripper_position": probe.GetOutputPort("gripper_position"),
-        "needle_tip_desired": executor.GetOutputPort("needle_tip_desired"),
-        "stitch_saturated": executor.GetOutputPort("saturated"),
-        "stitch_active": executor.GetOutputPort("active"),
-        "stitching": executor.GetOutputPort("stitching"),
-        "stitch_progress": executor.GetOutputPort("stitch_progress"),
-        "tov_manipulability": executor.GetOutputPort("tov_manipulability"),
-        "teleop_saturated": follower.GetOutputPort("saturated"),
-        "estimate_age": pose_filter.GetOutputPort("estimate_age"),
-        "estimate_rejected": pose_filter.GetOutputPort("rejecting"),
-        "controller_input_fault": controller.GetOutputPort("input_fault"),
-        "mtm_torque": controller.GetOutputPort("mtm_torque"),
-        "guiding": gate.GetOutputPort("guiding"),
-        "query_object": scene_graph.get_query_output_port(),
-    }
-    for name, port in exports.items():
-        builder.ExportOutput(port, name)
-    if meshcat is not None:
-        from pydrake.geometry import MeshcatVisualizer
-
-        visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
-        visualizer.set_name("meshcat_visualizer")
-        # frame the suture: the needle centre from 0.6 m away, above and to the side
-        centre = np.asarray(scene.stitch.c, float)
-        meshcat.SetCameraPose(camera_in_world=centre + [0.35, -0.4, 0.3], target_in_world=centre)
-    diagram = builder.Build()
-    diagram.set_name("drake_suture")
-    return diagram
-
-
-__all__ = ["SutureScenario", "OperatorConfig", "MakeSutureDiagram", "load_scenario", "scenario_preset",
-           "needle_rest_pose", "operator_target", "psm"]
+__all__ = ["SutureScenario", "OperatorConfig", "WrenchLimitsConfig", "load_scenario", "scenario_preset",
+           "needle_rest_pose"]

@@ -13,7 +13,7 @@ stitch planes and the needle's half turn about y_W falls mostly on the roll
 joint (joint 4). It was found by a search over RCM poses scored on the three
 experiments (see the README): with it the experiment-1 grasp ``z = [0.15, 0]``
 drives joint 4 past +180° at the end of the stitch, the optimum of experiment 3
-keeps every joint at least 7 % of its range from a limit, and experiment 2's
+keeps every joint at least 6.5 % of its range from a limit, and experiment 2's
 stitch (7 cm closer along y, i.e. along the shaft) passes near the outer
 pitch's singularity ``q2 → 90°`` (the shaft along the yaw axis), where the
 outer yaw's speed peaks.

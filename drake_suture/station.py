@@ -1,28 +1,67 @@
-"""Diagram factories: the arms on one discrete MultibodyPlant.
+"""The dVRK station: the simulated hardware, behind CRTK-named ports.
 
-``MakeArmsDiagram`` is the foundation's diagram: the PSM (position controlled by
-Drake's implicit joint PD on a SAP-family plant, with gravity feedforward) and
-the MTM (torque actuated, held against gravity) at a 1 ms plant step.
+``MakeDvrkStation(scenario)`` builds what stands in for the robot — one discrete
+MultibodyPlant (SAP, ``lagged``) holding the PSM, the MTM and the needle — and
+exports the hardware interface under the names of the dVRK's CRTK clients
+(``measured_js``, ``servo_jp``, ``servo_jf``, ``measured_cp``), as Drake's
+``MakeHardwareStation`` exports its drivers' ports. The task systems
+(:func:`drake_suture.diagram.MakeSutureDiagram`) sit on top; a real arm could stand
+behind the same ports.
+
+Inside: the PSM is position controlled by the plant's implicit joint PD (the gains
+in ``models/psm.sdf``) with gravity feedforward from Drake's C++ ``InverseDynamics``
+in gravity-compensation mode on a PSM-only control plant (the needle's weight, a few
+grams, is not in it: the dVRK's controller does not know it either); the MTM is
+torque actuated; the operator's hand acts on the MTM handle as an externally applied
+spatial force.
+
+Ports (``[v; ω]`` / ``[f; τ]`` order where 6-vectors are spatial, world frame):
+
+=====================  ======  ====================================================
+``psm.servo_jp``       in 12   PSM joint command ``[q_d; q̇_d]`` (positions with
+                               velocity feedforward) for the joint PD
+``mtm.servo_jf``       in 7    MTM joint efforts [N·m] (the controller's, gravity
+                               compensation included)
+``mtm.handle_wrench``  in 6    the operator's wrench on the handle ``[f; τ]``
+                               (world, at the handle frame's origin)
+``psm.measured_js``    out 12  PSM ``[q; v]``
+``psm.measured_jf``    out 6   PSM joint efforts applied (PD + feedforward, after
+                               the effort limits)
+``psm.measured_cp``    out     RigidTransform: the gripper frame F_e in the world
+``mtm.measured_js``    out 14  MTM ``[q; v]``
+``mtm.measured_jf``    out 7   MTM joint efforts applied (after the effort limits)
+``mtm.measured_cp``    out     RigidTransform: the handle frame in the world
+``needle.measured_cp`` out     RigidTransform: the needle's true pose (frame N)
+``body_poses``         out     the plant's body poses (for trackers and probes)
+``query_object``       out     SceneGraph's query object
+=====================  ======  ====================================================
+
+Subsystems: ``plant``, ``scene_graph``, ``psm_gravity``, ``handle_wrench``, the three
+``*_pose`` selectors, and ``meshcat_visualizer`` when a Meshcat is given.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from pydrake.math import RigidTransform, RollPitchYaw
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
-from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import Adder
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import (AddMultibodyPlant, ExternallyAppliedSpatialForce, MultibodyPlant,
+                                     MultibodyPlantConfig)
+from pydrake.systems.controllers import InverseDynamics
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
 from drake_suture.arms import add_mtm, add_psm
-from drake_suture.scene import Scene
-from drake_suture.systems.gravity import GravityCompensation
+from drake_suture.mtm import X_W_MTM
+from drake_suture.needle_model import add_needle
+from drake_suture.systems.gravity import instance_actuation_selector
 
-#: Pose of the MTM's DH frame 0 in the world: the surgeon's console, 1 m from the
-#: patient side, joint 1 axis vertical, so the handle at home is in front of the base.
-X_W_MTM = RigidTransform(RollPitchYaw(0.0, 0.0, np.pi / 2), [0.0, 1.0, 0.0])
-
-#: Passive joint damping of the MTM hold in the arms demo [N·m·s/rad].
-MTM_HOLD_DAMPING = 0.01
+#: The station's CRTK port names.
+PSM_SERVO_JP, PSM_MEASURED_JS, PSM_MEASURED_JF, PSM_MEASURED_CP = (
+    "psm.servo_jp", "psm.measured_js", "psm.measured_jf", "psm.measured_cp")
+MTM_SERVO_JF, MTM_MEASURED_JS, MTM_MEASURED_JF, MTM_MEASURED_CP, MTM_HANDLE_WRENCH = (
+    "mtm.servo_jf", "mtm.measured_js", "mtm.measured_jf", "mtm.measured_cp", "mtm.handle_wrench")
+NEEDLE_MEASURED_CP = "needle.measured_cp"
 
 
 def plant_config(time_step: float = 0.001) -> MultibodyPlantConfig:
@@ -32,44 +71,115 @@ def plant_config(time_step: float = 0.001) -> MultibodyPlantConfig:
     return MultibodyPlantConfig(time_step=time_step, discrete_contact_approximation="lagged")
 
 
-def MakeArmsDiagram(scene: Scene, time_step: float = 0.001, X_W_Mtm: RigidTransform = X_W_MTM) -> Diagram:
-    """Builds PSM + MTM on one discrete plant.
+class FramePose(LeafSystem):
+    """Outputs ``pose`` (RigidTransform): a frame's pose in the world, from the plant's body poses."""
 
-    Exported ports:
-      inputs  ``psm_desired_state`` (12: q_d, v_d), ``mtm_torque`` (7, added to the
-              gravity hold);
-      outputs ``psm_state`` (12), ``mtm_state`` (14), ``query_object``.
-    Subsystems are named ``plant``, ``scene_graph``, ``psm_gravity``, ``mtm_hold``.
+    def __init__(self, frame):
+        super().__init__()
+        self._body = int(frame.body().index())
+        self._X_BF = frame.GetFixedPoseInBodyFrame()
+        self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self.DeclareAbstractOutputPort("pose", lambda: AbstractValue.Make(RigidTransform()), self._calc,
+                                       prerequisites_of_calc={self._poses.ticket()})
+
+    def _calc(self, context, output):
+        output.set_value(self._poses.Eval(context)[self._body] @ self._X_BF)
+
+
+class HandleWrench(LeafSystem):
+    """The operator's wrench ``[f; τ]`` (world, at the handle origin) as the plant's applied spatial force.
+
+    A non-finite wrench raises ValueError (the run is aborted and says so): a garbage
+    input is not silently dropped.
     """
+
+    def __init__(self, handle_frame):
+        super().__init__()
+        self._force = ExternallyAppliedSpatialForce()
+        self._force.body_index = handle_frame.body().index()
+        self._force.p_BoBq_B = handle_frame.GetFixedPoseInBodyFrame().translation()
+        self._wrench = self.DeclareVectorInputPort("wrench", 6)
+        self.DeclareAbstractOutputPort("spatial_forces",
+                                       lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]), self._calc,
+                                       prerequisites_of_calc={self._wrench.ticket()})
+
+    def _calc(self, context, output):
+        w = self._wrench.Eval(context)
+        if not np.all(np.isfinite(w)):
+            raise ValueError(f"mtm.handle_wrench is not finite: {np.asarray(w).tolist()}")
+        self._force.F_Bq_W = SpatialForce(w[3:], w[:3])
+        output.set_value([self._force])  # (copied into the output value)
+
+
+def MakeDvrkStation(scenario, meshcat=None) -> Diagram:
+    """The simulated dVRK (PSM, MTM, needle) with CRTK-named ports (see the module docstring).
+
+    Args:
+      scenario: a :class:`~drake_suture.scenario.SutureScenario` (its scene places the
+        PSM and the needle; ``plant_time_step`` sets the plant's step).
+      meshcat: an optional Meshcat; a ``MeshcatVisualizer`` is added for it.
+    """
+    from drake_suture.scenario import needle_rest_pose
+
+    scene = scenario.resolved_scene()
     builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlant(plant_config(time_step), builder)
+    plant, scene_graph = AddMultibodyPlant(plant_config(scenario.plant_time_step), builder)
     psm = add_psm(plant, scene.X_W_RCM)
-    mtm = add_mtm(plant, X_W_Mtm)
+    mtm = add_mtm(plant, X_W_MTM)
+    add_needle(plant, psm, scene.radius, needle_rest_pose(scene))
     plant.Finalize()
 
-    psm_gravity = builder.AddNamedSystem("psm_gravity", GravityCompensation(plant, psm))
-    builder.Connect(plant.get_state_output_port(psm), psm_gravity.get_input_port())
-    builder.Connect(psm_gravity.get_output_port(), plant.get_actuation_input_port(psm))
+    # PSM gravity feedforward in C++ on a PSM-only control plant (the same model file).
+    control_plant = MultibodyPlant(0.0)
+    add_psm(control_plant, scene.X_W_RCM)
+    control_plant.Finalize()
+    if not np.array_equal(instance_actuation_selector(plant, psm), np.eye(plant.num_velocities(psm))):
+        raise ValueError("the PSM model's actuators must follow its joint order")  # (true of models/psm.sdf)
+    gravity = builder.AddNamedSystem("psm_gravity", InverseDynamics(
+        control_plant, InverseDynamics.InverseDynamicsMode.kGravityCompensation))
+    builder.Connect(plant.get_state_output_port(psm), gravity.get_input_port_estimated_state())
+    builder.Connect(gravity.get_output_port_generalized_force(), plant.get_actuation_input_port(psm))
 
-    mtm_hold = builder.AddNamedSystem("mtm_hold", GravityCompensation(plant, mtm, damping=MTM_HOLD_DAMPING))
-    builder.Connect(plant.get_state_output_port(mtm), mtm_hold.get_input_port())
-    mtm_sum = builder.AddNamedSystem("mtm_torque_sum", Adder(2, plant.num_actuated_dofs(mtm)))
-    builder.Connect(mtm_hold.get_output_port(), mtm_sum.get_input_port(0))
-    builder.Connect(mtm_sum.get_output_port(), plant.get_actuation_input_port(mtm))
+    wrench = builder.AddNamedSystem("handle_wrench", HandleWrench(plant.GetFrameByName("handle", mtm)))
+    builder.Connect(wrench.get_output_port(), plant.get_applied_spatial_force_input_port())
+    poses = {}
+    for name, frame in (("psm_gripper_pose", plant.GetFrameByName("gripper", psm)),
+                        ("mtm_handle_pose", plant.GetFrameByName("handle", mtm)),
+                        ("needle_pose", plant.GetBodyByName("needle").body_frame())):
+        poses[name] = builder.AddNamedSystem(name, FramePose(frame))
+        builder.Connect(plant.get_body_poses_output_port(), poses[name].get_input_port())
 
-    builder.ExportInput(plant.get_desired_state_input_port(psm), "psm_desired_state")
-    builder.ExportInput(mtm_sum.get_input_port(1), "mtm_torque")
-    builder.ExportOutput(plant.get_state_output_port(psm), "psm_state")
-    builder.ExportOutput(plant.get_state_output_port(mtm), "mtm_state")
+    builder.ExportInput(plant.get_desired_state_input_port(psm), PSM_SERVO_JP)
+    builder.ExportInput(plant.get_actuation_input_port(mtm), MTM_SERVO_JF)
+    builder.ExportInput(wrench.get_input_port(), MTM_HANDLE_WRENCH)
+    builder.ExportOutput(plant.get_state_output_port(psm), PSM_MEASURED_JS)
+    builder.ExportOutput(plant.get_net_actuation_output_port(psm), PSM_MEASURED_JF)
+    builder.ExportOutput(poses["psm_gripper_pose"].get_output_port(), PSM_MEASURED_CP)
+    builder.ExportOutput(plant.get_state_output_port(mtm), MTM_MEASURED_JS)
+    builder.ExportOutput(plant.get_net_actuation_output_port(mtm), MTM_MEASURED_JF)
+    builder.ExportOutput(poses["mtm_handle_pose"].get_output_port(), MTM_MEASURED_CP)
+    builder.ExportOutput(poses["needle_pose"].get_output_port(), NEEDLE_MEASURED_CP)
+    builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
     builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
+    if meshcat is not None:
+        from pydrake.geometry import MeshcatVisualizer
+
+        visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
+        visualizer.set_name("meshcat_visualizer")
     diagram = builder.Build()
-    diagram.set_name("arms")
+    diagram.set_name("dvrk_station")
+    diagram._psm_control_plant = control_plant  # InverseDynamics holds a reference: keep the plant alive
     return diagram
 
 
-def GetPlant(diagram: Diagram):
-    """The MultibodyPlant inside a diagram built here."""
-    return diagram.GetSubsystemByName("plant")
+def GetPlant(station: Diagram) -> MultibodyPlant:
+    """The MultibodyPlant inside a station (or a diagram holding one named ``station``)."""
+    try:
+        return station.GetSubsystemByName("plant")
+    except RuntimeError:
+        return station.GetSubsystemByName("station").GetSubsystemByName("plant")
 
 
-__all__ = ["MakeArmsDiagram", "GetPlant", "plant_config", "X_W_MTM"]
+__all__ = ["MakeDvrkStation", "GetPlant", "plant_config", "FramePose", "HandleWrench", "X_W_MTM",
+           "PSM_SERVO_JP", "PSM_MEASURED_JS", "PSM_MEASURED_JF", "PSM_MEASURED_CP", "MTM_SERVO_JF",
+           "MTM_MEASURED_JS", "MTM_MEASURED_JF", "MTM_MEASURED_CP", "MTM_HANDLE_WRENCH", "NEEDLE_MEASURED_CP"]

@@ -6,18 +6,22 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from drake_suture.cli import main
-from drake_suture.demo import run_arms_demo
+from drake_suture.demo import MakeArmsDemo, run_arms_demo
 from drake_suture.scene import experiment
-from drake_suture.station import GetPlant, MakeArmsDiagram
+from drake_suture.station import GetPlant
+
+
+def _plant(diagram):
+    return GetPlant(diagram.GetSubsystemByName("station"))
 
 
 def test_arms_diagram_ports_and_step():
-    diagram = MakeArmsDiagram(experiment(1))
-    plant = GetPlant(diagram)
+    diagram = MakeArmsDemo(experiment(1))
+    plant = _plant(diagram)
     assert plant.time_step() == 0.001
-    assert diagram.GetInputPort("psm_desired_state").size() == 12
-    assert diagram.GetInputPort("mtm_torque").size() == 7
-    assert diagram.GetOutputPort("mtm_state").size() == 14
+    assert diagram.GetInputPort("psm.servo_jp").size() == 12
+    assert diagram.GetInputPort("mtm.servo_jf").size() == 7
+    assert diagram.GetOutputPort("mtm.measured_js").size() == 14
 
 
 def test_psm_tracks_a_joint_trajectory_and_mtm_holds(tmp_path):
@@ -30,15 +34,15 @@ def test_psm_tracks_a_joint_trajectory_and_mtm_holds(tmp_path):
 
 
 def test_psm_settles_on_a_step_command():
-    diagram = MakeArmsDiagram(experiment(1))
+    diagram = MakeArmsDemo(experiment(1))
     context = diagram.CreateDefaultContext()
-    plant = GetPlant(diagram)
+    plant = _plant(diagram)
     instance = plant.GetModelInstanceByName("psm")
     q0 = np.array([0.1, 0.1, 0.15, 0.2, 0.1, 0.1])
     plant.SetPositions(plant.GetMyContextFromRoot(context), instance, q0)
     q_goal = q0 + np.array([0.05, -0.05, 0.01, 0.3, -0.2, 0.2])
-    diagram.GetInputPort("psm_desired_state").FixValue(context, np.r_[q_goal, np.zeros(6)])
-    diagram.GetInputPort("mtm_torque").FixValue(context, np.zeros(7))
+    diagram.GetInputPort("psm.servo_jp").FixValue(context, np.r_[q_goal, np.zeros(6)])
+    diagram.GetInputPort("mtm.servo_jf").FixValue(context, np.zeros(7))
     Simulator(diagram, context).AdvanceTo(0.5)
     q = plant.GetPositions(plant.GetMyContextFromRoot(context), instance)
     np.testing.assert_allclose(q, q_goal, atol=1e-6)  # gravity feedforward: no offset

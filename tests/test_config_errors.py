@@ -8,9 +8,11 @@ import pytest
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
-import drake_suture.scenario as scenario_module
+import drake_suture.diagram as diagram_module
+import drake_suture.station as station_module
 from drake_suture.config_check import check_data, check_yaml
-from drake_suture.scenario import MakeSutureDiagram, SutureScenario, load_scenario, scenario_preset
+from drake_suture.diagram import MakeSutureDiagram
+from drake_suture.scenario import SutureScenario, load_scenario, scenario_preset
 from drake_suture.scene import Scene, experiment, load_scene
 
 EXP1_STITCH = "{p_i: [-0.08, -0.08, -0.106], p_e: [0.14, -0.08, -0.106], c: [0.03, -0.08, -0.105]}"
@@ -221,8 +223,9 @@ def no_diagram(monkeypatch):
         built.append(args)
         raise AssertionError("a diagram was built from a bad scenario")
 
-    monkeypatch.setattr(scenario_module, "DiagramBuilder", forbidden)
-    monkeypatch.setattr(scenario_module, "AddMultibodyPlant", forbidden)
+    monkeypatch.setattr(diagram_module, "DiagramBuilder", forbidden)
+    monkeypatch.setattr(station_module, "DiagramBuilder", forbidden)
+    monkeypatch.setattr(station_module, "AddMultibodyPlant", forbidden)
     return built
 
 

@@ -7,7 +7,8 @@ import pytest
 
 from drake_suture import psm
 from drake_suture.run import run_scenario
-from drake_suture.scenario import MakeSutureDiagram, scenario_preset
+from drake_suture.diagram import MakeSutureDiagram
+from drake_suture.scenario import scenario_preset
 
 SPAN = psm.UPPER_LIMITS - psm.LOWER_LIMITS
 
@@ -84,7 +85,7 @@ def test_diagram_runs_the_papers_rates():
                for name in ("grasp_optimizer", "mtm_controller", "psm_follower", "stitch_executor")}
     assert periods == {"grasp_optimizer": 0.005, "mtm_controller": 0.005, "psm_follower": 0.001,
                        "stitch_executor": 0.001}
-    assert diagram.GetSubsystemByName("plant").time_step() == 0.001
+    assert diagram.GetSubsystemByName("station").GetSubsystemByName("plant").time_step() == 0.001
 
 
 def test_logged_rates(runs):

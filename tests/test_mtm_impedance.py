@@ -15,7 +15,7 @@ from drake_suture.spatial import (
     homogeneous, rotation_exp, rotation_log, so3_left_jacobian, so3_left_jacobian_inverse,
     so3_left_jacobian_inverse_rate,
 )
-from drake_suture.station import X_W_MTM
+from drake_suture.mtm import X_W_MTM
 from drake_suture.systems.human import handle_spatial_force
 from drake_suture.systems.mapping import MTM_HOME, mtm_handle_pose, mtm_handle_pose_and_jacobian
 from drake_suture.systems.mtm_impedance import ImpedanceGains, MtmImpedanceController

@@ -8,7 +8,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from drake_suture.arms import add_mtm
 from drake_suture.run import run_scenario
 from drake_suture.scenario import scenario_preset
-from drake_suture.station import X_W_MTM
+from drake_suture.mtm import X_W_MTM
 from drake_suture.systems.mapping import MTM_HOME, mtm_handle_pose
 from drake_suture.systems.mtm_impedance import ImpedanceGains, MtmImpedanceController, WrenchLimits
 

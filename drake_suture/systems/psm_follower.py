@@ -30,7 +30,7 @@ from pydrake.systems.framework import LeafSystem
 from drake_suture import mtm, psm
 from drake_suture._checks import finite_array
 from drake_suture.spatial import compose12, inverse_pose, matmul9, matrix_of_pose12, pose12, rotate12
-from drake_suture.station import X_W_MTM
+from drake_suture.mtm import X_W_MTM
 from drake_suture.systems.mapping import MappingParameters, default_mapping
 
 

@@ -1,0 +1,228 @@
+"""``MakeSutureDiagram``: the dVRK station plus the task systems of the paper — wiring only.
+
+The diagram (named systems; rates in brackets)::
+
+    station  MakeDvrkStation: plant [1 ms, SAP] PSM (joint PD + C++ gravity ff), MTM
+             (torque), needle; CRTK ports (psm.servo_jp, mtm.servo_jf, mtm.handle_wrench, ...)
+    needle_tracker [33 ms camera]  true needle pose → estimate (noise, latency, dropouts)
+    needle_pose_filter [5 ms]  rejects bad measurements, holds the last valid pose
+    grasp_optimizer [5 ms]  z*, x_g,d from the tracked needle pose
+    mapping (eq. 18) → guidance_gate [5 ms] → mtm_controller [5 ms]  impedance (eqs. 20–21)
+    human_operator [1 ms]  the simulated surgeon's wrench on the handle (operator="simulated")
+    force_observer [1 ms, optional]  estimate of the human wrench for the controller
+    psm_follower [1 ms]  MTM → forward map → PSM IK (teleoperation, reach phase)
+    stitch_executor [1 ms]  CLIK along the stitch (post-grasp)
+    psm_command  routes the follower's or the executor's command to the PSM
+    probe  needle tip and gripper positions for logging
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.framework import Diagram, DiagramBuilder
+
+from drake_suture import psm
+from drake_suture.arms import add_mtm
+from drake_suture.mtm import X_W_MTM
+from drake_suture.needle import grasp_transform
+from drake_suture.scenario import SutureScenario, needle_rest_pose
+from drake_suture.scene import Scene
+from drake_suture.station import (MTM_HANDLE_WRENCH, MTM_MEASURED_JS, MTM_SERVO_JF, PSM_MEASURED_JS, PSM_SERVO_JP,
+                                  MakeDvrkStation)
+from drake_suture.systems.grasp_optimizer import GraspOptimizer
+from drake_suture.systems.guidance_gate import GuidanceGate
+from drake_suture.systems.human import HandDisturbance, HumanOperator
+from drake_suture.systems.mapping import (MTM_HOME, MappingParameters, MasterSlaveMapping, default_mapping,
+                                         inverse_map, mtm_handle_pose)
+from drake_suture.systems.mtm_impedance import ImpedanceGains, MtmImpedanceController
+from drake_suture.systems.observer import ForceObserver
+from drake_suture.systems.pose_filter import NeedlePoseFilter
+from drake_suture.systems.probe import PlantProbe
+from drake_suture.systems.psm_follower import PsmFollower
+from drake_suture.systems.stitch import PsmCommandSwitch, StitchExecutor
+from drake_suture.systems.tracker import NeedleTracker
+
+#: ``operator`` choices of :func:`MakeSutureDiagram`.
+OPERATORS = ("simulated", None)
+
+
+def scene_mapping(scene: Scene, intended_grasp, reach_start_offset) -> MappingParameters:
+    """Eq. 18's ``R_c``, ``x_c`` calibrated so that the MTM home handle pose maps to the
+    reach's start: the intended grasp's F_e moved by ``reach_start_offset`` (in F_e)."""
+    X_WE = needle_rest_pose(scene).GetAsMatrix4() @ grasp_transform(intended_grasp, scene.radius)
+    p_start = X_WE[:3, 3] + X_WE[:3, :3] @ np.asarray(reach_start_offset, dtype=float)
+    X_m = mtm_handle_pose(MTM_HOME, X_W_MTM)
+    R_c = X_m[:3, :3] @ X_WE[:3, :3].T
+    return MappingParameters(R_c=R_c, x_c=X_m[:3, 3] - R_c @ p_start)
+
+
+def operator_target(scene: Scene, intended_grasp, mapping=None) -> RigidTransform:
+    """The MTM handle pose that puts the gripper at the operator's intended grasp."""
+    X_WE = needle_rest_pose(scene).GetAsMatrix4() @ grasp_transform(intended_grasp, scene.radius)
+    return RigidTransform(inverse_map(X_WE, mapping or default_mapping()))
+
+
+def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | None = "simulated") -> Diagram:
+    """Builds the whole system of the paper as one Drake diagram (see the module docstring).
+
+    Args:
+      scenario: the run's configuration (validated here).
+      meshcat: an optional Meshcat to visualize the station in.
+      operator: ``"simulated"`` wires the :class:`HumanOperator` to the station's
+        ``mtm.handle_wrench``; ``None`` exports ``mtm.handle_wrench`` (6: the
+        operator's wrench ``[f; τ]`` on the handle, world frame) as the diagram's
+        input, so that any source can drive the MTM.
+
+    Exported outputs: ``psm_state``, ``mtm_state``, ``psm_command``, ``grasp``, ``cost``,
+    ``rendered_wrench``, ``applied_wrench`` (the operator's wrench), ``needle_tip_position``,
+    ``needle_tip_desired``, ``gripper_position``, ``stitch_saturated``, ``teleop_saturated``,
+    ``stitch_active``, ``stitching``, ``stitch_progress``, ``tov_manipulability``,
+    ``estimate_age``, ``estimate_rejected``, ``guiding``, ``optimizer_iterations``,
+    ``optimizer_status``, ``grasp_valid``, ``human_wrench_estimate``, ``controller_input_fault``,
+    ``mtm_torque``, ``query_object``. Subsystem ``station`` holds the plant.
+    """
+    if operator not in OPERATORS:
+        raise ValueError(f"operator must be one of {OPERATORS}; got {operator!r}")
+    scenario.validate()
+    scene = scenario.resolved_scene()
+    builder = DiagramBuilder()
+
+    def add(name, system):
+        return builder.AddNamedSystem(name, system)
+
+    station = add("station", MakeDvrkStation(scenario, meshcat))
+    plant = station.GetSubsystemByName("plant")
+    psm_instance = plant.GetModelInstanceByName("psm")
+    mtm_instance = plant.GetModelInstanceByName("mtm")
+    needle_body = plant.GetBodyByName("needle")
+    mtm_state = station.GetOutputPort(MTM_MEASURED_JS)
+
+    # The controllers' model of the MTM: the same model file in a plant of its own (7 DoF:
+    # its M, C, g, J cost a fraction of the full plant's), as Drake's controllers do.
+    control_plant = MultibodyPlant(0.0)
+    control_mtm = add_mtm(control_plant, X_W_MTM)
+    control_plant.Finalize()
+
+    # PSM: teleoperation (follower) or the stitch (executor), routed to psm.servo_jp.
+    mapping_params = scene_mapping(scene, scenario.operator.intended_grasp, scenario.reach_start_offset)
+    probe_follower = PsmFollower(scene, mapping_params, X_W_Mtm=X_W_MTM)
+    X_0T_home, _ = probe_follower.tool_tip_target(MTM_HOME, np.zeros(7))
+    q_reach_start = np.clip(psm.inverse_kinematics(X_0T_home), psm.LOWER_LIMITS, psm.UPPER_LIMITS)
+    follower = add("psm_follower", PsmFollower(scene, mapping_params, q_initial=q_reach_start,
+                                               period=scenario.teleop_period, X_W_Mtm=X_W_MTM))
+    executor = add("stitch_executor", StitchExecutor(scene, period=scenario.teleop_period, gain=scenario.clik_gain))
+    switch = add("psm_command", PsmCommandSwitch())
+    builder.Connect(mtm_state, follower.GetInputPort("mtm_state"))
+    builder.Connect(follower.GetOutputPort("psm_desired_state"), switch.GetInputPort("teleop_command"))
+    builder.Connect(executor.GetOutputPort("psm_desired_state"), switch.GetInputPort("stitch_command"))
+    builder.Connect(executor.GetOutputPort("active"), switch.GetInputPort("stitch_active"))
+    builder.Connect(executor.GetOutputPort("active"), follower.GetInputPort("hold"))
+    builder.Connect(switch.get_output_port(), station.GetInputPort(PSM_SERVO_JP))
+
+    # Guidance: tracker → pose filter → optimizer → mapping → gate → impedance controller.
+    tracker = add("needle_tracker", NeedleTracker(needle_body, scenario.tracker, needle_rest_pose(scene),
+                                                  radius=scene.radius))
+    builder.Connect(station.GetOutputPort("body_poses"), tracker.GetInputPort("body_poses"))
+    pose_filter = add("needle_pose_filter", NeedlePoseFilter(needle_rest_pose(scene), period=scenario.guidance_period))
+    builder.Connect(tracker.GetOutputPort("needle_pose_estimate"), pose_filter.GetInputPort("needle_pose"))
+    builder.Connect(tracker.GetOutputPort("estimate_age"), pose_filter.GetInputPort("estimate_age"))
+    builder.Connect(executor.GetOutputPort("active"), pose_filter.GetInputPort("stitch_active"))
+    optimizer = add("grasp_optimizer", GraspOptimizer(
+        scene, period=scenario.guidance_period, iterations_per_tick=scenario.optimizer_iterations_per_tick,
+        num_samples=scenario.num_samples, lam=scenario.lam))
+    builder.Connect(pose_filter.GetOutputPort("needle_pose"), optimizer.GetInputPort("needle_pose"))
+    mapping = add("mapping", MasterSlaveMapping(mapping_params))
+    builder.Connect(optimizer.GetOutputPort("grasp_pose_desired"), mapping.GetInputPort("grasp_pose_desired"))
+    gate = add("guidance_gate", GuidanceGate(enabled=scenario.guidance, X_W_Mtm=X_W_MTM,
+                                             period=scenario.guidance_period,
+                                             max_estimate_age=scenario.guidance_max_estimate_age,
+                                             fade_time=scenario.guidance_fade_time))
+    builder.Connect(pose_filter.GetOutputPort("estimate_age"), gate.GetInputPort("estimate_age"))
+    builder.Connect(mapping.GetOutputPort("handle_pose_desired"), gate.GetInputPort("handle_pose_desired"))
+    builder.Connect(mtm_state, gate.GetInputPort("mtm_state"))
+    builder.Connect(optimizer.GetOutputPort("valid"), gate.GetInputPort("valid"))
+    builder.Connect(executor.GetOutputPort("active"), gate.GetInputPort("stitch_active"))
+    L2 = scenario.guidance_length_scale**2
+    gains = ImpedanceGains(M_d=[1.5] * 3 + [1.5 * L2] * 3, K_p=[100.0] * 3 + [100.0 * L2] * 3,
+                           K_d=[20.0] * 3 + [20.0 * L2] * 3)
+    controller = add("mtm_controller", MtmImpedanceController(control_plant, control_mtm, gains=gains,
+                                                              period=scenario.guidance_period,
+                                                              limits=scenario.wrench_limits.build()))
+    builder.Connect(mtm_state, controller.GetInputPort("mtm_state"))
+    builder.Connect(gate.GetOutputPort("handle_pose_command"), controller.GetInputPort("handle_pose_desired"))
+    builder.Connect(controller.GetOutputPort("mtm_torque"), station.GetInputPort(MTM_SERVO_JF))
+
+    # The operator on the MTM handle: the simulated surgeon, or the diagram's input.
+    exports = {}
+    if operator == "simulated":
+        op = scenario.operator
+        X_W_handle_home = RigidTransform(mtm_handle_pose(MTM_HOME, X_W_MTM))
+        human = add("human_operator", HumanOperator(
+            plant, mtm_instance, operator_target(scene, op.intended_grasp, mapping_params),
+            stiffness=op.stiffness, damping=op.damping, reach_duration=op.reach_duration,
+            compliance=op.compliance if scenario.guidance else 0.0, start_time=op.start_time,
+            start_pose=X_W_handle_home, tremor_amplitude=op.tremor_amplitude, seed=op.seed,
+            disturbance=HandDisturbance(shove=tuple(op.shove), let_go_time=op.let_go_time,
+                                        oscillation=tuple(op.oscillation))))
+        builder.Connect(mtm_state, human.GetInputPort("mtm_state"))
+        builder.Connect(human.GetOutputPort("applied_wrench"), station.GetInputPort(MTM_HANDLE_WRENCH))
+        hand_wrench = human.GetOutputPort("applied_wrench")
+        exports["applied_wrench"] = hand_wrench
+    else:
+        builder.ExportInput(station.GetInputPort(MTM_HANDLE_WRENCH), MTM_HANDLE_WRENCH)
+        hand_wrench = None
+    if scenario.use_force_observer:
+        observer = add("force_observer", ForceObserver(control_plant, control_mtm, period=scenario.plant_time_step))
+        builder.Connect(mtm_state, observer.GetInputPort("mtm_state"))
+        builder.Connect(controller.GetOutputPort("mtm_torque"), observer.GetInputPort("mtm_torque"))
+        builder.Connect(observer.GetOutputPort("human_wrench_estimate"), controller.GetInputPort("human_wrench"))
+        exports["human_wrench_estimate"] = observer.GetOutputPort("human_wrench_estimate")
+    elif hand_wrench is not None:
+        builder.Connect(hand_wrench, controller.GetInputPort("human_wrench"))
+        exports["human_wrench_estimate"] = hand_wrench
+    else:  # the controller is told the wrench the outside source applies
+        builder.ConnectInput(MTM_HANDLE_WRENCH, controller.GetInputPort("human_wrench"))
+
+    probe = add("probe", PlantProbe(plant, needle_body, scene.radius, plant.GetFrameByName("gripper", psm_instance)))
+    builder.Connect(station.GetOutputPort("body_poses"), probe.GetInputPort("body_poses"))
+
+    exports.update({
+        "psm_state": station.GetOutputPort(PSM_MEASURED_JS),
+        "mtm_state": mtm_state,
+        "psm_command": switch.get_output_port(),
+        "grasp": optimizer.GetOutputPort("grasp"),
+        "cost": optimizer.GetOutputPort("cost"),
+        "optimizer_iterations": optimizer.GetOutputPort("iterations"),
+        "optimizer_status": optimizer.GetOutputPort("status"),
+        "grasp_valid": optimizer.GetOutputPort("valid"),
+        "rendered_wrench": controller.GetOutputPort("rendered_wrench"),
+        "needle_tip_position": probe.GetOutputPort("needle_tip_position"),
+        "gripper_position": probe.GetOutputPort("gripper_position"),
+        "needle_tip_desired": executor.GetOutputPort("needle_tip_desired"),
+        "stitch_saturated": executor.GetOutputPort("saturated"),
+        "stitch_active": executor.GetOutputPort("active"),
+        "stitching": executor.GetOutputPort("stitching"),
+        "stitch_progress": executor.GetOutputPort("stitch_progress"),
+        "tov_manipulability": executor.GetOutputPort("tov_manipulability"),
+        "teleop_saturated": follower.GetOutputPort("saturated"),
+        "estimate_age": pose_filter.GetOutputPort("estimate_age"),
+        "estimate_rejected": pose_filter.GetOutputPort("rejecting"),
+        "controller_input_fault": controller.GetOutputPort("input_fault"),
+        "mtm_torque": controller.GetOutputPort("mtm_torque"),
+        "guiding": gate.GetOutputPort("guiding"),
+        "query_object": station.GetOutputPort("query_object"),
+    })
+    for name, port in exports.items():
+        builder.ExportOutput(port, name)
+    if meshcat is not None:
+        # frame the suture: the needle centre from 0.6 m away, above and to the side
+        centre = np.asarray(scene.stitch.c, float)
+        meshcat.SetCameraPose(camera_in_world=centre + [0.35, -0.4, 0.3], target_in_world=centre)
+    diagram = builder.Build()
+    diagram.set_name("drake_suture")
+    return diagram
+
+
+__all__ = ["MakeSutureDiagram", "OPERATORS", "operator_target", "scene_mapping"]
