@@ -74,6 +74,7 @@ def check_yaml(text: str, schema: type, what: str, required: typing.Optional[Req
       ValueError: naming the first bad field (dotted path), what it expects and what
         it got; or the YAML does not parse or is not a mapping.
     """
+    check_duplicate_keys(text, what)
     try:
         data = yaml_load_data(text)
     except yaml.YAMLError as err:
@@ -82,11 +83,155 @@ def check_yaml(text: str, schema: type, what: str, required: typing.Optional[Req
     return data
 
 
+_MERGE_TAG = "tag:yaml.org,2002:merge"
+
+
+def check_duplicate_keys(text: str, what: str) -> None:
+    """Raises ValueError naming a key given twice in one mapping of YAML ``text``, and its line.
+
+    YAML leaves a duplicate key's meaning to the loader, and PyYAML (which Drake's
+    loaders use) silently keeps the last value: ``{guidance: true, guidance: false}``
+    would run without guidance. Every mapping, nested ones included, is checked on
+    the composed node tree (before any value is constructed), so the message gives
+    the key's dotted path and the 1-based lines of both occurrences. Merge keys
+    (``<<: *anchor``) are not duplicates: a key given next to a merge overrides the
+    merged one, as YAML specifies.
+
+    Raises:
+      ValueError: ``"<what> YAML: duplicate key 'operator.compliance' at line 3 (first given at line 2)"``;
+        or ``"<what> YAML does not parse: ..."``.
+    """
+    try:
+        root = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.YAMLError as err:
+        raise ValueError(f"{what} YAML does not parse: {err}") from err
+    seen_nodes, duplicates = set(), []
+    stack = [(root, "")]
+    while stack:
+        node, path = stack.pop()
+        if node is None or id(node) in seen_nodes:  # an alias shares its anchor's node
+            continue
+        seen_nodes.add(id(node))
+        if isinstance(node, yaml.MappingNode):
+            first_line = {}
+            for key_node, value_node in node.value:
+                if key_node.tag == _MERGE_TAG:
+                    stack.append((value_node, path))
+                    continue
+                if isinstance(key_node, yaml.ScalarNode):
+                    key, shown = (key_node.tag, key_node.value), key_node.value
+                else:  # a complex key (rare): compared by its text
+                    key, shown = (key_node.tag, _node_text(key_node)), _node_text(key_node)
+                line = key_node.start_mark.line + 1
+                dotted = f"{path}.{shown}" if path else shown
+                if key in first_line:
+                    duplicates.append((line, dotted, first_line[key]))
+                else:
+                    first_line[key] = line
+                stack.append((value_node, dotted))
+        elif isinstance(node, yaml.SequenceNode):
+            stack.extend((item, f"{path}[{k}]") for k, item in enumerate(node.value))
+    if duplicates:  # the first in the text
+        line, dotted, first = min(duplicates)
+        raise ValueError(f"{what} YAML: duplicate key '{dotted}' at line {line} (first given at line {first})")
+
+
+def _node_text(node) -> str:
+    if isinstance(node, yaml.ScalarNode):
+        return node.value
+    if isinstance(node, yaml.SequenceNode):
+        return "[" + ", ".join(_node_text(n) for n in node.value) + "]"
+    return "{" + ", ".join(f"{_node_text(k)}: {_node_text(v)}" for k, v in node.value) + "}"
+
+
 def check_data(data, schema: type, what: str, required: typing.Optional[Required] = None) -> None:
     """:func:`check_yaml` on already parsed YAML data."""
     if not isinstance(data, collections.abc.Mapping):
         raise ValueError(f"{what} YAML must be a mapping of {schema.__name__} fields; got {_show(data)}")
     _Checker(what, required or {}).struct(data, schema, "")
+
+
+def check_instance(obj, prefix: str = "") -> None:
+    """Checks the Python types of a config dataclass's fields against its type hints, nested too.
+
+    The ``validate()`` methods call this first, so a scenario built in Python with
+    ``None`` for a section, a string or a bool where a number belongs, or a mapping
+    where a list belongs fails with a ``ValueError`` naming the field (dotted path
+    below ``prefix``) instead of an ``AttributeError`` or NumPy ``TypeError`` from
+    inside. Numbers are Python or NumPy ints and floats (an int is a float; a bool
+    is neither); lists may be lists, tuples or 1-D arrays. Sizes and ranges are left
+    to the ``validate()`` methods.
+
+    Raises:
+      ValueError: ``"operator.stiffness[1] must be a number; got 'stiff' (str)"``,
+        ``"operator must be an OperatorConfig; got None"``.
+    """
+    hints = typing.get_type_hints(type(obj))
+    for f in dataclasses.fields(obj):
+        _check_python(getattr(obj, f.name), hints[f.name], prefix + f.name)
+
+
+def _check_python(value, hint, path: str) -> None:
+    from drake_suture._checks import _show, is_number
+
+    def fail(expected: str):
+        raise ValueError(f"{path} must be {expected}; got {_show(value)}")
+
+    inner = _optional_inner(hint)
+    if inner is not None:
+        if value is not None:
+            try:
+                _check_python(value, inner, path)
+            except ValueError as err:
+                if str(err).startswith(f"{path} must be "):  # the value itself, not an entry of it
+                    fail(_describe_python(hint))
+                raise
+        return
+    origin = typing.get_origin(hint)
+    if hint is float:
+        if not is_number(value):
+            fail("a number")
+    elif hint is int:
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+            fail("an integer")
+    elif hint is bool:
+        if not isinstance(value, (bool, np.bool_)):
+            fail("True or False")
+    elif hint is str:
+        if not isinstance(value, str):
+            fail("a string")
+    elif origin in (list, collections.abc.Sequence):
+        if not isinstance(value, (list, tuple, np.ndarray)) or (isinstance(value, np.ndarray) and value.ndim == 0):
+            fail(_describe_python(hint))
+        (item,) = typing.get_args(hint) or (typing.Any,)
+        if item is not typing.Any:
+            for k, v in enumerate(value):
+                _check_python(v, item, f"{path}[{k}]")
+    elif origin in (dict, collections.abc.Mapping):
+        if not isinstance(value, collections.abc.Mapping):
+            fail("a mapping")
+    elif dataclasses.is_dataclass(hint) and isinstance(hint, type):
+        if not isinstance(value, hint):
+            fail(_describe_python(hint))
+        check_instance(value, path + ".")
+    # Anything else (Drake config structs, Any): left to the validate() methods.
+
+
+def _describe_python(hint) -> str:
+    """What a Python value of type ``hint`` is, for messages."""
+    inner = _optional_inner(hint)
+    if inner is not None:
+        return f"{_describe_python(inner)} or None"
+    if typing.get_origin(hint) in (list, collections.abc.Sequence):
+        (item,) = typing.get_args(hint) or (typing.Any,)
+        if item is typing.Any:
+            return "a list"
+        return "a list of " + {float: "numbers", int: "integers", bool: "booleans", str: "strings"}.get(
+            item, _describe_python(item).replace("a list", "lists", 1))
+    if dataclasses.is_dataclass(hint) and isinstance(hint, type):
+        article = "an" if hint.__name__[0] in "AEIOU" else "a"
+        return f"{article} {hint.__name__}"
+    return {float: "a number", int: "an integer", bool: "True or False", str: "a string"}.get(hint, str(hint))
 
 
 def _fields(schema) -> typing.Optional[typing.Dict[str, typing.Any]]:
@@ -252,5 +397,5 @@ class _Checker:
                 self._number(v, f"{path}[{k}]")
 
 
-__all__ = ["check_yaml", "check_data", "describe", "REQUIRED_IN_SCENE", "REQUIRED_IN_SCENARIO",
+__all__ = ["check_yaml", "check_data", "check_duplicate_keys", "check_instance", "describe", "REQUIRED_IN_SCENE", "REQUIRED_IN_SCENARIO",
            "REQUIRED_IN_SCENARIO_OVERRIDES"]

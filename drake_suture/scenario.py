@@ -14,6 +14,93 @@ The diagram (named systems; rates in brackets):
     psm_gravity  gravity feedforward of the PSM
     probe  needle tip and gripper positions for logging
 
+Bounds checked at validation. Every magnitude a scenario, a scene or the
+``step-response`` command takes has a range, chosen so that a run means
+something physically, stays numerically sound on the 1 ms plant, and ends: a
+run's simulated time — the reach (up to ``reach_timeout``; none when
+``start_grasped``), the 0.25 s alignment, ``scene.stitch_duration`` and
+``settle_time`` — is at most :data:`MAX_SIMULATED_TIME` = 60 s. A value outside
+its range is a ``ValueError`` naming the field and the range, raised before
+anything is built. Ranges (``(`` open, ``[`` closed):
+
+=================================  =========================  ==========================================
+field                              range                      why
+=================================  =========================  ==========================================
+reach_timeout                      (0, 30] s                  a reach of a few cm takes 1–5 s
+settle_time                        [0, 10] s                  the arm settles in well under a second
+scene.stitch_duration              [0.05, 30] s               ≥ 50 CLIK steps of 1 ms; 0.1 s is a legal
+                                                              too-fast stitch (joints at 3–5× their
+                                                              limits, the tip off the path) that fails
+                                                              honestly; a real throw takes 2–10 s
+run total (see above)              ≤ 60 s                     :data:`MAX_SIMULATED_TIME`
+plant_time_step                    [0.0001, 0.002] s          the paper's 1 ms; below 0.1 ms a 60 s run
+                                                              takes hours, above 2 ms SAP contact and the
+                                                              light MTM gimbal lose accuracy
+teleop_period                      (0, 0.01] s                the paper's 1 kHz; under 100 Hz is not
+                                                              teleoperation (a multiple of the step)
+guidance_period                    (0, 0.02] s                the paper's 200 Hz; under 50 Hz a haptic
+                                                              loop buzzes (a multiple of the step)
+clik_gain                          (0, 2/teleop_period) 1/s   the discrete CLIK's stability
+grasp_position_tolerance           (0, 0.01] m                within the 10.2 mm jaws
+grasp_angle_tolerance              (0, π/2] rad               beyond a right angle is no grasp
+grasp_speed_tolerance              (0, 1] m/s                 the jaws close on a nearly still gripper
+guidance_length_scale              [0.01, 1] m                a hand's lever arm on the MTM handle; under
+                                                              1 cm the rendered wrist inertia is below
+                                                              the gimbal's own and the wrist spins
+guidance_max_estimate_age          (0, 60] s                  no longer than a run
+guidance_fade_time                 [0, 10] s                  a fade of seconds at most
+optimizer_iterations_per_tick      integer in [1, 100]        wall time per 5 ms tick
+num_samples                        integer in [3, 1001]       N = 51 is within 6e-5 of N = 801 (grasp.py)
+lam                                (0, 1000]                  eq. 8's λ (default 24)
+reach_start_offset                 each in [-0.1, 0.1] m      within 10 cm of the intended grasp
+operator.stiffness                 (0, 5000] N/m,             a human hand's endpoint stiffness
+                                   (0, 20] N·m/rad            (0.2–4 kN/m; wrist 1–20 N·m/rad); stable
+                                                              on the 1 ms plant up to these
+operator.damping                   [0, 100] N·s/m,            a hand's damping is 5–50 N·s/m; the
+                                   [0, 0.5] N·m·s/rad         rotational one acts on a ~3e-4 kg·m² gimbal
+operator.reach_duration            [0.1, 10] s                a minimum-jerk reach of a few cm
+operator.start_time                [0, 10] s                  the reach starts within the run
+operator.compliance                [0, 1]                     a fraction
+operator.tremor_amplitude          [0, 10] N                  physiological tremor is 0.01–0.5 N
+operator.shove                     t_start, duration in       within the run; a hard human push on the
+                                   [0, 60] s, |f| ≤ 50 N      handle
+operator.let_go_time               null or [0, 60] s          within the run
+operator.oscillation               t_start ≤ t_end in         within the run; amplitude a hard push;
+                                   [0, 60] s, amplitude       at least 10 plant samples per period;
+                                   [0, 50] N, frequency       a nonzero direction
+                                   (0, 100] Hz
+wrench_limits.max_force            (0, 20] N                  the MTM renders a few newtons (a cue)
+wrench_limits.max_torque           (0, 1] N·m                 the MTM wrist motors' ~1 N·m
+wrench_limits.max_force_rate       (0, 2000] N/s              a step to 20 N in 10 ms
+wrench_limits.max_torque_rate      (0, 100] N·m/s             a step to 1 N·m in 10 ms
+tracker.period                     (0, 0.2] s                 a camera of at least 5 Hz
+tracker.latency                    [0, 1] s                   a multiple of the period
+tracker.position_noise             [0, 0.01] m                beyond 1 cm the estimate is useless
+tracker.rotation_noise             [0, 0.5] rad               beyond ~30° likewise
+tracker spans (dropouts, ...)      t_start ≤ t_end in         within the run
+                                   [0, 60] s
+tracker.jumps offsets              each in [-1, 1] m          a mis-detection within the scene
+scene.rcm_position, stitch points  each in [-2, 2] m          the operating table (a stitch out of the
+                                                              PSM's reach still runs, and fails)
+scene.rcm_rpy_deg                  each in [-360, 360] deg    angles
+needle radius (|p_i − c|)          [0.001, 0.5] m             a needle, not a point or a hoop
+scene.gripper_depth                [0, 0.0102] m              on the jaws
+step-response --force              |f| ≤ 20 N                 a firm push on the handle (the MTM's
+                                                              motors saturate well below)
+step-response --torque             |τ| ≤ 2 N·m                likewise on the wrist
+step-response --duration           [1, 20] s                  the 1 s deviation window; the response
+                                                              settles in about 1 s
+step-response --time-step          [0.0001, 0.002] s          as plant_time_step
+step-response --observer-gain      (0, 2/time_step) 1/s       the discrete observer's stability
+=================================  =========================  ==========================================
+
+Types. ``validate()`` (here, :meth:`Scene.validate`, :meth:`TrackerConfig.validate`,
+:meth:`OperatorConfig.validate`, :meth:`WrenchLimitsConfig.validate`) first checks
+every field's Python type against the dataclass's hints
+(:func:`~drake_suture.config_check.check_instance`): ``None`` for a section, a
+string or a bool for a number, a mapping for a list are a ``ValueError`` naming
+the field, never an ``AttributeError`` or ``TypeError`` from inside.
+
 This module is YAML-typed: no ``from __future__ import annotations`` here.
 """
 
@@ -28,7 +115,9 @@ from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
 from drake_suture import psm
+from drake_suture._checks import integer_in, number_in, numbers, numbers_in
 from drake_suture.arms import add_mtm, add_psm
+from drake_suture.config_check import check_instance
 from drake_suture.grasp import DEFAULT_LAMBDA, DEFAULT_NUM_SAMPLES
 from drake_suture.needle import check_grasp
 from drake_suture.needle_model import add_needle
@@ -48,6 +137,15 @@ from drake_suture.systems.stitch import PsmCommandSwitch, StitchExecutor
 from drake_suture.systems.pose_filter import NeedlePoseFilter
 from drake_suture.systems.tracker import NeedleTracker, TrackerConfig
 
+#: A run's simulated time is at most this [s]: the reach (``reach_timeout``; none when
+#: ``start_grasped``), the alignment, the stitch and the settling (see the module docstring).
+MAX_SIMULATED_TIME = 60.0
+#: The post-grasp alignment [s]: the :class:`StitchExecutor`'s default ``align_time``, which
+#: :func:`MakeSutureDiagram` uses.
+ALIGN_TIME = 0.25
+#: Forces a simulated hand adds (shove, oscillation) are at most this [N]: a hard human push.
+MAX_HAND_FORCE = 50.0
+
 
 @dataclasses.dataclass
 class OperatorConfig:
@@ -63,6 +161,13 @@ class OperatorConfig:
       shove: ``[t_start, duration, fx, fy, fz]`` extra force [N] (empty: none);
       let_go_time: the hand lets go of the handle then [s] (None: never);
       oscillation: ``[t_start, t_end, amplitude N, frequency Hz, ax, ay, az]``.
+
+    Bounds (:meth:`validate`; why: the module docstring's table): stiffness
+    (0, 5000] N/m and (0, 20] N·m/rad; damping [0, 100] N·s/m and [0, 0.5]
+    N·m·s/rad; reach_duration [0.1, 10] s; start_time [0, 10] s; compliance [0, 1];
+    tremor_amplitude [0, 10] N; seed an integer >= 0; shove and oscillation times in
+    [0, 60] s, forces up to 50 N, oscillation frequency (0, 100] Hz; let_go_time
+    None or [0, 60] s; intended_grasp inside eq. 12's box.
     """
 
     intended_grasp: typing.List[float] = dataclasses.field(default_factory=lambda: [0.15, 0.0])
@@ -77,18 +182,73 @@ class OperatorConfig:
     let_go_time: typing.Optional[float] = None
     oscillation: typing.List[float] = dataclasses.field(default_factory=list)
 
+    def validate(self) -> "OperatorConfig":
+        """Raises ValueError naming the first bad field (``operator.<field>``); returns self."""
+        check_instance(self, "operator.")
+        check_grasp(numbers(self.intended_grasp, "operator.intended_grasp", 2), "operator.intended_grasp")
+        # The hand's impedance: stiffness positive definite (diagonal > 0), damping positive semidefinite.
+        numbers_in(self.stiffness, "operator.stiffness", 2, 0.0, [5000.0, 20.0], ["N/m", "N*m/rad"], low_open=True,
+                   labels=("translational", "rotational"))
+        numbers_in(self.damping, "operator.damping", 2, 0.0, [100.0, 0.5], ["N*s/m", "N*m*s/rad"],
+                   labels=("translational", "rotational"))
+        number_in(self.reach_duration, "operator.reach_duration", 0.1, 10.0, "s")
+        number_in(self.start_time, "operator.start_time", 0.0, 10.0, "s")
+        number_in(self.compliance, "operator.compliance", 0.0, 1.0)
+        number_in(self.tremor_amplitude, "operator.tremor_amplitude", 0.0, 10.0, "N")
+        integer_in(self.seed, "operator.seed", 0)
+        T, F = MAX_SIMULATED_TIME, MAX_HAND_FORCE
+        if len(self.shove):
+            shove = numbers(self.shove, "operator.shove (t_start, duration, fx, fy, fz)", 5)
+            number_in(shove[0], "operator.shove t_start", 0.0, T, "s")
+            number_in(shove[1], "operator.shove duration", 0.0, T, "s")
+            number_in(float(np.linalg.norm(shove[2:])) if np.all(np.isfinite(shove[2:])) else np.nan,
+                      "operator.shove force |(fx, fy, fz)|", 0.0, F, "N")
+        if self.let_go_time is not None:
+            number_in(self.let_go_time, "operator.let_go_time (or None)", 0.0, T, "s")
+        if len(self.oscillation):
+            o = numbers(self.oscillation, "operator.oscillation (t_start, t_end, amplitude, frequency, ax, ay, az)", 7)
+            number_in(o[0], "operator.oscillation t_start", 0.0, T, "s")
+            number_in(o[1], f"operator.oscillation t_end (>= t_start {o[0]:g})", o[0], T, "s")
+            number_in(o[2], "operator.oscillation amplitude", 0.0, F, "N")
+            number_in(o[3], "operator.oscillation frequency", 0.0, 100.0, "Hz", low_open=True)
+            direction = o[4:]
+            if not (np.all(np.abs(direction) <= 1e3) and np.linalg.norm(direction) >= 1e-6):
+                raise ValueError("operator.oscillation direction (ax, ay, az) must be nonzero with entries in "
+                                 f"[-1000, 1000]; got {direction.tolist()}")
+        try:
+            HandDisturbance(shove=tuple(self.shove), let_go_time=self.let_go_time, oscillation=tuple(self.oscillation))
+        except ValueError as err:
+            raise ValueError(f"operator.{err}") from err
+        return self
+
 
 @dataclasses.dataclass
 class WrenchLimitsConfig:
-    """Bounds on the rendered guidance wrench (see :class:`~drake_suture.systems.mtm_impedance.WrenchLimits`)."""
+    """Bounds on the rendered guidance wrench (see :class:`~drake_suture.systems.mtm_impedance.WrenchLimits`).
+
+    Attributes (and their own bounds, :meth:`validate`):
+      max_force [N], (0, 20]: the MTM renders a few newtons (a cue, not a push).
+      max_torque [N·m], (0, 1]: the MTM's wrist motors give about 1 N·m.
+      max_force_rate [N/s], (0, 2000]: a step to 20 N in 10 ms.
+      max_torque_rate [N·m/s], (0, 100]: a step to 1 N·m in 10 ms.
+    """
 
     max_force: float = 4.0
     max_torque: float = 0.3
     max_force_rate: float = 40.0
     max_torque_rate: float = 3.0
 
+    def validate(self) -> "WrenchLimitsConfig":
+        """Raises ValueError naming the first bad field (``wrench_limits.<field>``); returns self."""
+        check_instance(self, "wrench_limits.")
+        for name, high, unit in (("max_force", 20.0, "N"), ("max_torque", 1.0, "N*m"),
+                                 ("max_force_rate", 2000.0, "N/s"), ("max_torque_rate", 100.0, "N*m/s")):
+            number_in(getattr(self, name), f"wrench_limits.{name}", 0.0, high, unit, low_open=True)
+        return self
+
     def build(self) -> WrenchLimits:
         """The controller's :class:`WrenchLimits` (which checks the values; errors name the field)."""
+        self.validate()
         try:
             return WrenchLimits(self.max_force, self.max_torque, self.max_force_rate, self.max_torque_rate)
         except ValueError as err:
@@ -129,6 +289,9 @@ class SutureScenario:
       guidance_fade_time [s]: the fade's duration.
       wrench_limits: the rendered guidance wrench's magnitude and rate bounds.
       optimizer_iterations_per_tick, num_samples, lam: grasp optimizer settings.
+
+    Every field has a range (the module docstring's table gives each one and why);
+    :meth:`validate` also bounds the run's simulated time by :data:`MAX_SIMULATED_TIME`.
     """
 
     experiment: int = 3
@@ -160,79 +323,58 @@ class SutureScenario:
         return self.scene if self.scene is not None else experiment(self.experiment)
 
     def validate(self) -> "SutureScenario":
-        """Raises ValueError naming the first bad field; returns self."""
+        """Raises ValueError naming the first bad field; returns self.
+
+        Types first (every field, nested sections too), then the ranges of the module
+        docstring's table, then the bound on the run's simulated time.
+        """
+        check_instance(self)
         if self.experiment not in (1, 2, 3):
             raise ValueError(f"experiment must be 1, 2 or 3; got {self.experiment!r}")
         try:
             scene = self.resolved_scene().validate()
         except ValueError as err:
             raise ValueError(f"scene: {err}") from err
-        h = _positive(self.plant_time_step, "plant_time_step")
-        for name in ("teleop_period", "guidance_period"):
-            p = _positive(getattr(self, name), name)
+        h = number_in(self.plant_time_step, "plant_time_step", 1e-4, 0.002, "s")
+        for name, high in (("teleop_period", 0.01), ("guidance_period", 0.02)):
+            p = number_in(getattr(self, name), name, 0.0, high, "s", low_open=True)
             _multiple_of(p, h, name)
         self.tracker.validate()
         _multiple_of(self.tracker.period, h, "tracker.period")
-
-        def integer_at_least(value, name: str, low: int) -> None:
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-                raise ValueError(f"{name} must be an integer >= {low}; got {value!r}")
-
-        def vector(value, name: str, size: int, low: float | None = None, strict: bool = False) -> None:
-            try:
-                arr = np.asarray(value, dtype=float)
-            except (TypeError, ValueError) as err:
-                raise ValueError(f"{name} must be a list of {size} numbers; got {value!r}") from err
-            if arr.shape != (size,) or not np.all(np.isfinite(arr)):
-                raise ValueError(f"{name} must be a list of {size} finite numbers; got {value!r}")
-            if low is not None and np.any(arr <= low if strict else arr < low):
-                raise ValueError(f"{name} must be {'>' if strict else '>='} {low:g} in every entry; got {value!r}")
-
-        vector(self.reach_start_offset, "reach_start_offset", 3)
+        numbers_in(self.reach_start_offset, "reach_start_offset", 3, -0.1, 0.1, "m")
         if self.start_grasped and scene.grasp is None:
             raise ValueError("start_grasped needs scene.grasp (the grasp the stitch runs with)")
-        op = self.operator
-        check_grasp(op.intended_grasp, "operator.intended_grasp")
-        for name in ("reach_duration",):
-            _positive(getattr(op, name), f"operator.{name}")
-        if not 0.0 <= op.compliance <= 1.0:
-            raise ValueError(f"operator.compliance must lie in [0, 1]; got {op.compliance}")
-        # The hand's impedance: stiffness positive definite (diagonal > 0), damping positive semidefinite.
-        vector(op.stiffness, "operator.stiffness", 2, 0.0, strict=True)  # [N/m, N*m/rad]
-        vector(op.damping, "operator.damping", 2, 0.0)  # [N*s/m, N*m*s/rad]
-        for name in ("start_time", "tremor_amplitude"):
-            if not (np.isfinite(getattr(op, name)) and getattr(op, name) >= 0):
-                raise ValueError(f"operator.{name} must be >= 0 and finite; got {getattr(op, name)}")
-        integer_at_least(op.seed, "operator.seed", 0)
-        integer_at_least(self.optimizer_iterations_per_tick, "optimizer_iterations_per_tick", 1)
-        integer_at_least(self.num_samples, "num_samples", 3)
-        _positive(self.lam, "lam")
-        for name in ("grasp_position_tolerance", "grasp_angle_tolerance", "grasp_speed_tolerance",
-                     "reach_timeout", "clik_gain", "guidance_length_scale"):
-            _positive(getattr(self, name), name)
-        self.wrench_limits.build()  # checked here too: nothing is built from a bad scenario
-        _positive(self.guidance_max_estimate_age, "guidance_max_estimate_age")
-        if not (np.isfinite(self.guidance_fade_time) and self.guidance_fade_time >= 0):
-            raise ValueError(f"guidance_fade_time must be >= 0 s and finite; got {self.guidance_fade_time}")
-        try:
-            HandDisturbance(shove=tuple(op.shove), let_go_time=op.let_go_time, oscillation=tuple(op.oscillation))
-        except ValueError as err:
-            raise ValueError(f"operator.{err}") from err
-        if not (np.isfinite(self.settle_time) and self.settle_time >= 0):
-            raise ValueError(f"settle_time must be >= 0 s and finite; got {self.settle_time}")
-        if self.clik_gain * self.teleop_period >= 2:
-            raise ValueError(f"clik_gain * teleop_period must be < 2 for a stable CLIK; got {self.clik_gain}")
+        self.operator.validate()
+        integer_in(self.optimizer_iterations_per_tick, "optimizer_iterations_per_tick", 1, 100)
+        integer_in(self.num_samples, "num_samples", 3, 1001)
+        number_in(self.lam, "lam", 0.0, 1000.0, low_open=True)
+        number_in(self.grasp_position_tolerance, "grasp_position_tolerance", 0.0, 0.01, "m", low_open=True)
+        number_in(self.grasp_angle_tolerance, "grasp_angle_tolerance", 0.0, np.pi / 2, "rad", low_open=True)
+        number_in(self.grasp_speed_tolerance, "grasp_speed_tolerance", 0.0, 1.0, "m/s", low_open=True)
+        number_in(self.reach_timeout, "reach_timeout", 0.0, 30.0, "s", low_open=True)
+        number_in(self.settle_time, "settle_time", 0.0, 10.0, "s")
+        # the discrete CLIK is stable for clik_gain * teleop_period < 2
+        number_in(self.clik_gain, "clik_gain", 0.0, 2.0 / self.teleop_period,
+                  "1/s (clik_gain * teleop_period < 2 for a stable CLIK)", low_open=True, high_open=True)
+        number_in(self.guidance_length_scale, "guidance_length_scale", 0.01, 1.0, "m")
+        self.wrench_limits.validate()  # checked here too: nothing is built from a bad scenario
+        number_in(self.guidance_max_estimate_age, "guidance_max_estimate_age", 0.0, MAX_SIMULATED_TIME, "s",
+                  low_open=True)
+        number_in(self.guidance_fade_time, "guidance_fade_time", 0.0, 10.0, "s")
+        total = self.simulated_time_bound()
+        if total > MAX_SIMULATED_TIME + 1e-9:
+            reach = "" if self.start_grasped else f"reach_timeout {self.reach_timeout:g} s + "
+            raise ValueError(f"the run's simulated time ({reach}alignment {ALIGN_TIME:g} s + scene.stitch_duration "
+                             f"{scene.stitch_duration:g} s + settle_time {self.settle_time:g} s = {total:g} s) must be "
+                             f"at most {MAX_SIMULATED_TIME:g} s")
         return self
 
-
-def _positive(value, name: str) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError) as err:
-        raise ValueError(f"{name} must be a number; got {value!r}") from err
-    if not (np.isfinite(x) and x > 0):
-        raise ValueError(f"{name} must be > 0; got {value!r}")
-    return x
+    def simulated_time_bound(self) -> float:
+        """The longest simulated time this scenario's run can take [s] (bounded by
+        :data:`MAX_SIMULATED_TIME` once validated): the reach (unless ``start_grasped``),
+        the alignment, the stitch and the settling."""
+        reach = 0.0 if self.start_grasped else float(self.reach_timeout)
+        return reach + ALIGN_TIME + float(self.resolved_scene().stitch_duration) + float(self.settle_time)
 
 
 def _multiple_of(value: float, step: float, name: str) -> None:

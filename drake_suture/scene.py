@@ -30,9 +30,17 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.math import RigidTransform, RollPitchYaw
 
 from drake_suture import psm
+from drake_suture._checks import number_in, numbers, numbers_in
+from drake_suture.config_check import check_instance
 from drake_suture.model_writer import GRIPPER_DEPTH, R_TE
 from drake_suture.needle import Stitch, check_grasp
 from drake_suture.spatial import homogeneous, inverse_pose
+
+
+#: Bounds of a scene's fields (see :class:`Scene`): coordinates [m], needle radius [m], stitch duration [s].
+MAX_COORDINATE = 2.0
+MIN_RADIUS, MAX_RADIUS = 0.001, 0.5
+MIN_STITCH_DURATION, MAX_STITCH_DURATION = 0.05, 30.0
 
 
 @dataclasses.dataclass
@@ -62,6 +70,16 @@ class Scene:
       gripper_depth: distance of the gripper frame F_e from the tool tip along the
         jaws, where the needle is held [m], in [0, jaw length].
       stitch_duration: time the stitch takes [s].
+
+    Bounds (:meth:`validate`; why: the table in :mod:`drake_suture.scenario`):
+    ``rcm_position`` and the stitch points within 2 m of the world origin in every
+    coordinate (the operating table; a stitch out of the PSM's reach is still a
+    legal, failing experiment); ``rcm_rpy_deg`` in [-360, 360];
+    the needle radius (``|p_i − c|``, or ``needle_radius``) in [0.001, 0.5] m;
+    ``gripper_depth`` in [0, jaw length 0.0102] m; ``stitch_duration`` in
+    [0.05, 30] s — at least 50 CLIK steps of 1 ms, so a too-fast stitch (0.1 s:
+    the joints at 3–5× their speed limits) still runs and fails honestly, and at
+    most 30 s, which keeps a run within the scenario's 60 s of simulated time.
     """
 
     name: str = "custom"
@@ -80,29 +98,25 @@ class Scene:
     # --- validation ------------------------------------------------------------------
     def validate(self) -> "Scene":
         """Raises ValueError naming the first bad field; returns self."""
-        for field in ("rcm_position", "rcm_rpy_deg"):
-            _vector(getattr(self, field), field, 3)
+        check_instance(self)
+        numbers_in(self.rcm_position, "rcm_position", 3, -MAX_COORDINATE, MAX_COORDINATE, "m")
+        numbers_in(self.rcm_rpy_deg, "rcm_rpy_deg", 3, -360.0, 360.0, "deg")
         for field in ("p_i", "p_e", "c"):
-            _vector(getattr(self.stitch, field), f"stitch.{field}", 3)
+            numbers_in(getattr(self.stitch, field), f"stitch.{field}", 3, -MAX_COORDINATE, MAX_COORDINATE, "m")
         stitch = self.stitch_geometry()  # raises on coincident / collinear points
+        number_in(stitch.radius, "the stitch's needle radius |p_i - c|", MIN_RADIUS, MAX_RADIUS, "m")
         if self.needle_radius is not None:
-            r = _scalar(self.needle_radius, "needle_radius")
-            if not r > 0:
-                raise ValueError(f"needle_radius must be > 0; got {r}")
+            r = number_in(self.needle_radius, "needle_radius", 0.0, MAX_RADIUS, "m", low_open=True)
             if abs(r - stitch.radius) > 5e-4:
                 raise ValueError(
                     f"needle_radius = {r} m disagrees with the stitch (|p_i - c| = {stitch.radius:.6f} m) "
                     "by more than 0.5 mm"
                 )
         if self.grasp is not None:
-            check_grasp(_vector(self.grasp, "grasp", 2), "grasp")
-        check_grasp(_vector(self.z0, "z0", 2), "z0")
-        depth = _scalar(self.gripper_depth, "gripper_depth")
-        if not 0.0 <= depth <= psm.JAW_LENGTH:
-            raise ValueError(f"gripper_depth must lie in [0, {psm.JAW_LENGTH}] m; got {depth}")
-        duration = _scalar(self.stitch_duration, "stitch_duration")
-        if not duration > 0:
-            raise ValueError(f"stitch_duration must be > 0 s; got {duration}")
+            check_grasp(numbers(self.grasp, "grasp", 2), "grasp")
+        check_grasp(numbers(self.z0, "z0", 2), "z0")
+        number_in(self.gripper_depth, "gripper_depth", 0.0, psm.JAW_LENGTH, "m")
+        number_in(self.stitch_duration, "stitch_duration", MIN_STITCH_DURATION, MAX_STITCH_DURATION, "s")
         return self
 
     # --- derived geometry --------------------------------------------------------------
@@ -132,28 +146,6 @@ class Scene:
 
     def to_yaml(self) -> str:
         return yaml_dump_typed(self)
-
-
-def _vector(value, name: str, size: int) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as err:
-        raise ValueError(f"{name} must be a list of {size} numbers; got {value!r}") from err
-    if arr.shape != (size,):
-        raise ValueError(f"{name} must be a list of {size} numbers; got {value!r}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite; got {value!r}")
-    return arr
-
-
-def _scalar(value, name: str) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError) as err:
-        raise ValueError(f"{name} must be a number; got {value!r}") from err
-    if not np.isfinite(x):
-        raise ValueError(f"{name} must be finite; got {value!r}")
-    return x
 
 
 def load_scene(source: str | Path) -> Scene:

@@ -124,40 +124,40 @@ def test_a_complete_scene_is_accepted_and_overrides_edit_an_existing_scene():
 # --- out of range: negative radius, non-positive / NaN values ----------------------------
 
 @pytest.mark.parametrize("overrides, message", [
-    (f"scene: {{needle_radius: -0.1, stitch: {EXP1_STITCH}}}", "scene: needle_radius must be > 0; got -0.1"),
-    (f"scene: {{needle_radius: 0, stitch: {EXP1_STITCH}}}", "scene: needle_radius must be > 0; got 0.0"),
+    (f"scene: {{needle_radius: -0.1, stitch: {EXP1_STITCH}}}", "scene: needle_radius must lie in (0, 0.5] m; got -0.1"),
+    (f"scene: {{needle_radius: 0, stitch: {EXP1_STITCH}}}", "scene: needle_radius must lie in (0, 0.5] m; got 0"),
     (f"scene: {{needle_radius: .nan, stitch: {EXP1_STITCH}}}",
      "scenario field 'scene.needle_radius': expected a number, got NaN"),
-    (f"scene: {{stitch_duration: -1, stitch: {EXP1_STITCH}}}", "scene: stitch_duration must be > 0 s; got -1.0"),
-    ("plant_time_step: 0", "plant_time_step must be > 0; got 0.0"),
-    ("teleop_period: -0.001", "teleop_period must be > 0; got -0.001"),
+    (f"scene: {{stitch_duration: -1, stitch: {EXP1_STITCH}}}", "scene: stitch_duration must lie in [0.05, 30] s; got -1"),
+    ("plant_time_step: 0", "plant_time_step must lie in [0.0001, 0.002] s; got 0"),
+    ("teleop_period: -0.001", "teleop_period must lie in (0, 0.01] s; got -0.001"),
     ("guidance_period: .nan", "scenario field 'guidance_period': expected a number, got NaN"),
     ("lam: nan", "scenario field 'lam': expected a number, got NaN"),
-    ("tracker: {period: 0}", "tracker.period must be > 0 s; got 0.0"),
-    ("tracker: {position_noise: -0.001}", "tracker.position_noise must be >= 0; got -0.001"),
+    ("tracker: {period: 0}", "tracker.period must lie in (0, 0.2] s; got 0"),
+    ("tracker: {position_noise: -0.001}", "tracker.position_noise must lie in [0, 0.01] m; got -0.001"),
     ("tracker: {seed: -1}", "tracker.seed must be an integer >= 0; got -1"),
-    ("lam: 0", "lam must be > 0; got 0.0"),
-    ("lam: -24", "lam must be > 0; got -24.0"),
-    ("num_samples: 2", "num_samples must be an integer >= 3; got 2"),
-    ("optimizer_iterations_per_tick: 0", "optimizer_iterations_per_tick must be an integer >= 1; got 0"),
-    ("operator: {stiffness: [300, 0]}", "operator.stiffness must be > 0 in every entry; got [300.0, 0.0]"),
-    ("operator: {stiffness: [-300, 1]}", "operator.stiffness must be > 0 in every entry"),
-    ("operator: {stiffness: [300]}", "operator.stiffness must be a list of 2 finite numbers; got [300.0]"),
-    ("operator: {damping: [-1, 0.05]}", "operator.damping must be >= 0 in every entry; got [-1.0, 0.05]"),
-    ("operator: {damping: [10, .inf]}", "operator.damping must be a list of 2 finite numbers"),
-    ("operator: {reach_duration: 0}", "operator.reach_duration must be > 0; got 0.0"),
+    ("lam: 0", "lam must lie in (0, 1000]; got 0"),
+    ("lam: -24", "lam must lie in (0, 1000]; got -24"),
+    ("num_samples: 2", "num_samples must be an integer in [3, 1001]; got 2"),
+    ("optimizer_iterations_per_tick: 0", "optimizer_iterations_per_tick must be an integer in [1, 100]; got 0"),
+    ("operator: {stiffness: [300, 0]}", "operator.stiffness[1] (rotational) must lie in (0, 20] N*m/rad; got 0"),
+    ("operator: {stiffness: [-300, 1]}", "operator.stiffness[0] (translational) must lie in (0, 5000] N/m; got -300"),
+    ("operator: {stiffness: [300]}", "operator.stiffness must be a list of 2 numbers; got 1 entries: [300.0]"),
+    ("operator: {damping: [-1, 0.05]}", "operator.damping[0] (translational) must lie in [0, 100] N*s/m; got -1"),
+    ("operator: {damping: [10, .inf]}", "operator.damping[1] (rotational) must lie in [0, 0.5] N*m*s/rad; got inf"),
+    ("operator: {reach_duration: 0}", "operator.reach_duration must lie in [0.1, 10] s; got 0"),
     ("operator: {compliance: 1.5}", "operator.compliance must lie in [0, 1]; got 1.5"),
-    ("operator: {tremor_amplitude: -1}", "operator.tremor_amplitude must be >= 0 and finite; got -1.0"),
-    ("operator: {start_time: .inf}", "operator.start_time must be >= 0 and finite; got inf"),
+    ("operator: {tremor_amplitude: -1}", "operator.tremor_amplitude must lie in [0, 10] N; got -1"),
+    ("operator: {start_time: .inf}", "operator.start_time must lie in [0, 10] s; got inf"),
     ("operator: {seed: -3}", "operator.seed must be an integer >= 0; got -3"),
     ("operator: {intended_grasp: [1.5, 0]}", "operator.intended_grasp: n = 1.5 is outside its bound [0, 1]"),
-    ("clik_gain: 2500", "clik_gain * teleop_period must be < 2 for a stable CLIK"),
-    ("clik_gain: 0", "clik_gain must be > 0; got 0.0"),
-    ("settle_time: -0.1", "settle_time must be >= 0 s and finite; got -0.1"),
-    ("reach_timeout: .inf", "reach_timeout must be > 0; got inf"),
-    ("grasp_position_tolerance: 0", "grasp_position_tolerance must be > 0; got 0.0"),
-    ("guidance_length_scale: -0.1", "guidance_length_scale must be > 0; got -0.1"),
-    ("reach_start_offset: [0, 0]", "reach_start_offset must be a list of 3 finite numbers; got [0.0, 0.0]"),
+    ("clik_gain: 2500", "clik_gain must lie in (0, 2000) 1/s (clik_gain * teleop_period < 2 for a stable CLIK); got 2500"),
+    ("clik_gain: 0", "clik_gain must lie in (0, 2000) 1/s"),
+    ("settle_time: -0.1", "settle_time must lie in [0, 10] s; got -0.1"),
+    ("reach_timeout: .inf", "reach_timeout must lie in (0, 30] s; got inf"),
+    ("grasp_position_tolerance: 0", "grasp_position_tolerance must lie in (0, 0.01] m; got 0"),
+    ("guidance_length_scale: -0.1", "guidance_length_scale must lie in [0.01, 1] m; got -0.1"),
+    ("reach_start_offset: [0, 0]", "reach_start_offset must be a list of 3 numbers; got 2 entries: [0.0, 0.0]"),
     ("experiment: 4", "experiment must be 1, 2 or 3; got 4"),
     ("start_grasped: true", "start_grasped needs scene.grasp"),  # experiment 3's grasp is optimized
 ])
@@ -167,13 +167,13 @@ def test_out_of_range_value_names_the_field_and_the_range(overrides, message):
 
 
 @pytest.mark.parametrize("overrides, message", [
-    ("wrench_limits: {max_force: 0}", "wrench_limits.max_force must be > 0; got 0.0"),
-    ("wrench_limits: {max_torque_rate: -3}", "wrench_limits.max_torque_rate must be > 0; got -3.0"),
+    ("wrench_limits: {max_force: 0}", "wrench_limits.max_force must lie in (0, 20] N; got 0"),
+    ("wrench_limits: {max_torque_rate: -3}", "wrench_limits.max_torque_rate must lie in (0, 100] N*m/s; got -3"),
     ("wrench_limits: {max_forse: 4}", "unknown field 'wrench_limits.max_forse' (did you mean 'max_force'?"),
-    ("guidance_max_estimate_age: 0", "guidance_max_estimate_age must be > 0; got 0.0"),
-    ("guidance_fade_time: -0.3", "guidance_fade_time must be >= 0 s and finite; got -0.3"),
-    ("operator: {shove: [0.5, -1, 0, 0, 1]}", "operator.shove must be (t_start, duration >= 0, fx, fy, fz)"),
-    ("operator: {let_go_time: .inf}", "operator.let_go_time must be finite or None; got inf"),
+    ("guidance_max_estimate_age: 0", "guidance_max_estimate_age must lie in (0, 60] s; got 0"),
+    ("guidance_fade_time: -0.3", "guidance_fade_time must lie in [0, 10] s; got -0.3"),
+    ("operator: {shove: [0.5, -1, 0, 0, 1]}", "operator.shove duration must lie in [0, 60] s; got -1"),
+    ("operator: {let_go_time: .inf}", "operator.let_go_time (or None) must lie in [0, 60] s; got inf"),
     ("operator: {let_go_time: soon}", "scenario field 'operator.let_go_time': expected a number or null, got 'soon'"),
 ])
 def test_safety_settings_are_checked_when_loading(no_diagram, overrides, message):
@@ -183,7 +183,7 @@ def test_safety_settings_are_checked_when_loading(no_diagram, overrides, message
 
 
 def test_negative_radius_in_a_scene_yaml():
-    with raises_exactly("needle_radius must be > 0; got -0.1"):
+    with raises_exactly("needle_radius must lie in (0, 0.5] m; got -0.1"):
         load_scene(f"needle_radius: -0.1\nstitch: {EXP1_STITCH}\n")
 
 

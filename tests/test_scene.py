@@ -39,14 +39,14 @@ def test_tool_tip_pose_puts_the_gripper_frame_on_the_grasp():
 
 
 @pytest.mark.parametrize("yaml, match", [
-    ("needle_radius: -0.1\n", "needle_radius must be > 0"),
+    ("needle_radius: -0.1\n", r"needle_radius must lie in \(0, 0.5\] m; got -0.1"),
     ("needle_radius: 0.05\n", "disagrees with the stitch"),
     ("grasp: [2.0, 0.0]\n", "grasp: n = 2 is outside"),
     ("z0: [0.5]\n", "z0 must be a list of 2 numbers"),
     ("stitch: {p_i: [0, 0, 0], p_e: [0, 0, 0], c: [0, 0, 1]}\n", "coincide"),
     ("stitch: {p_i: [-1, 0, 0], p_e: [1, 0, 0], c: [0, 0, 0]}\n", "collinear"),
     ("gripper_depth: 0.5\n", "gripper_depth must lie in"),
-    ("stitch_duration: 0\n", "stitch_duration must be > 0"),
+    ("stitch_duration: 0\n", r"stitch_duration must lie in \[0.05, 30\] s; got 0"),
     ("rcm_position: [0, 0]\n", "rcm_position must be a list of 3 numbers"),
     ("bogus_field: 1\n", "bogus_field"),
     ("stitch_duration: fast\n", "invalid scene YAML"),

@@ -9,6 +9,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.tree import RigidBody
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from drake_suture._checks import integer_in, number_in, numbers, numbers_in
 from drake_suture.spatial import rotation_exp
 
 
@@ -28,6 +29,12 @@ class TrackerConfig:
         in the world during the span (a sudden mis-detection).
       wrong_frame_spans: spans whose measurements are of the wrong frame — the needle
         tip's (11 cm from the centre, turned 90° about x_N) instead of the centre's.
+
+    Bounds (:meth:`validate`; why: the table in :mod:`drake_suture.scenario`):
+    period (0, 0.2] s (a camera of at least 5 Hz); latency [0, 1] s, a multiple of
+    the period; position_noise [0, 0.01] m; rotation_noise [0, 0.5] rad; seed an
+    integer >= 0; every span's times in [0, 60] s (a run's longest), t_start <= t_end;
+    a jump's offsets in [-1, 1] m.
     """
 
     period: float = 0.033
@@ -41,28 +48,35 @@ class TrackerConfig:
     wrong_frame_spans: list[list[float]] = field(default_factory=list)
 
     def validate(self) -> "TrackerConfig":
-        if not (np.isfinite(self.period) and self.period > 0):
-            raise ValueError(f"tracker.period must be > 0 s; got {self.period}")
-        if not (np.isfinite(self.latency) and self.latency >= 0):
-            raise ValueError(f"tracker.latency must be >= 0 s; got {self.latency}")
-        k = self.latency / self.period
+        """Raises ValueError naming the first bad field (``tracker.<field>``); returns self."""
+        from drake_suture.config_check import check_instance
+
+        check_instance(self, "tracker.")
+        period = number_in(self.period, "tracker.period", 0.0, 0.2, "s", low_open=True)
+        latency = number_in(self.latency, "tracker.latency", 0.0, 1.0, "s")
+        k = latency / period
         if abs(k - round(k)) > 1e-9:
-            raise ValueError(f"tracker.latency ({self.latency}) must be a multiple of tracker.period ({self.period})")
-        for name in ("position_noise", "rotation_noise"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v >= 0):
-                raise ValueError(f"tracker.{name} must be >= 0; got {v}")
-        for name in ("dropouts", "nan_spans", "wrong_frame_spans"):
-            for span in getattr(self, name):
-                if len(span) != 2 or not (np.isfinite(span[0]) and np.isfinite(span[1]) and span[0] <= span[1]):
-                    raise ValueError(f"tracker.{name} must be [t_start, t_end] pairs with t_start <= t_end; got {span}")
-        for jump in self.jumps:
-            if len(jump) != 5 or not np.all(np.isfinite(jump)) or jump[0] > jump[1]:
-                raise ValueError(f"tracker.jumps must be [t_start, t_end, dx, dy, dz] with t_start <= t_end; got {jump}")
-        # numpy's generator takes no negative seed
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
-            raise ValueError(f"tracker.seed must be an integer >= 0; got {self.seed!r}")
+            raise ValueError(f"tracker.latency ({latency}) must be a multiple of tracker.period ({period})")
+        number_in(self.position_noise, "tracker.position_noise", 0.0, 0.01, "m")
+        number_in(self.rotation_noise, "tracker.rotation_noise", 0.0, 0.5, "rad")
+        for name in ("dropouts", "nan_spans", "wrong_frame_spans", "jumps"):
+            size, what = (5, "[t_start, t_end, dx, dy, dz]") if name == "jumps" else (2, "[t_start, t_end]")
+            for i, span in enumerate(getattr(self, name)):
+                where = f"tracker.{name}[{i}]"
+                try:
+                    values = numbers(span, where, size)
+                except ValueError as err:
+                    raise ValueError(f"tracker.{name} must be {what} lists; {err}") from err
+                t0 = number_in(values[0], f"{where} t_start", 0.0, MAX_SPAN_TIME, "s")
+                number_in(values[1], f"{where} t_end (t_start <= t_end)", t0, MAX_SPAN_TIME, "s")
+                if name == "jumps":
+                    numbers_in(values[2:], f"{where} offset (dx, dy, dz)", 3, -1.0, 1.0, "m")
+        integer_in(self.seed, "tracker.seed", 0)  # numpy's generator takes no negative seed
         return self
+
+
+#: The latest time a tracker fault span may name [s]: the longest run (drake_suture.scenario.MAX_SIMULATED_TIME).
+MAX_SPAN_TIME = 60.0
 
 
 class NeedleTracker(LeafSystem):
