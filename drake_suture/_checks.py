@@ -113,6 +113,13 @@ def numbers_in(value, name: str, size: int, low, high, unit="", low_open: bool =
     return arr
 
 
+def magnitude(vector) -> float:
+    """Euclidean norm of a finite vector without overflow (``|(1e300, 0, 0)|`` is 1e300, not inf)."""
+    v = np.asarray(vector, dtype=float)
+    m = float(np.max(np.abs(v))) if v.size else 0.0
+    return 0.0 if m == 0.0 or not np.isfinite(m) else m * float(np.linalg.norm(v / m))
+
+
 def _show(value) -> str:
     """A value for a message: its repr (cut at 60 characters) and, for non-numbers, its type."""
     text = repr(value)

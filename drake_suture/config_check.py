@@ -98,7 +98,7 @@ def check_duplicate_keys(text: str, what: str) -> None:
     merged one, as YAML specifies.
 
     Raises:
-      ValueError: ``"<what> YAML: duplicate key 'operator.compliance' at line 3 (first given at line 2)"``;
+      ValueError: ``"<what>: duplicate key 'operator.compliance' at line 3 (first given at line 2)"``;
         or ``"<what> YAML does not parse: ..."``.
     """
     try:
@@ -133,7 +133,7 @@ def check_duplicate_keys(text: str, what: str) -> None:
             stack.extend((item, f"{path}[{k}]") for k, item in enumerate(node.value))
     if duplicates:  # the first in the text
         line, dotted, first = min(duplicates)
-        raise ValueError(f"{what} YAML: duplicate key '{dotted}' at line {line} (first given at line {first})")
+        raise ValueError(f"{what}: duplicate key '{dotted}' at line {line} (first given at line {first})")
 
 
 def _node_text(node) -> str:
@@ -397,5 +397,5 @@ class _Checker:
                 self._number(v, f"{path}[{k}]")
 
 
-__all__ = ["check_yaml", "check_data", "check_duplicate_keys", "check_instance", "describe", "REQUIRED_IN_SCENE", "REQUIRED_IN_SCENARIO",
-           "REQUIRED_IN_SCENARIO_OVERRIDES"]
+__all__ = ["check_yaml", "check_data", "check_duplicate_keys", "check_instance", "describe", "REQUIRED_IN_SCENE",
+           "REQUIRED_IN_SCENARIO", "REQUIRED_IN_SCENARIO_OVERRIDES"]

@@ -38,7 +38,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource, LogVectorOutput
 
-from drake_suture._checks import finite_array
+from drake_suture._checks import finite_array, magnitude, number_in
 from drake_suture.arms import add_mtm
 from drake_suture.spatial import rotation_log
 from drake_suture.station import X_W_MTM, plant_config
@@ -49,6 +49,12 @@ from drake_suture.systems.observer import ForceObserver
 
 #: The deviation is measured over this initial window [s] (the issue's "first second").
 DEVIATION_WINDOW = 1.0
+#: Bounds of the step (why: the table in :mod:`drake_suture.scenario`): a firm push of a hand on the
+#: handle [N] and on the wrist [N*m] (the MTM's motors saturate well below), the simulated time [s]
+#: (the response settles in about 1 s), the plant step [s] (as a scenario's plant_time_step).
+MAX_STEP_FORCE, MAX_STEP_TORQUE = 20.0, 2.0
+MAX_DURATION = 20.0
+MIN_TIME_STEP, MAX_TIME_STEP = 1e-4, 0.002
 
 
 def second_order_step(t, m, d, k) -> np.ndarray:
@@ -95,7 +101,19 @@ def _wrench(force, torque) -> np.ndarray:
         raise ValueError(f"force must have 3 components FX FY FZ [N]; got shape {f.shape}")
     if tq.shape != (3,):
         raise ValueError(f"torque must have 3 components TX TY TZ [N*m]; got shape {tq.shape}")
+    number_in(magnitude(f), "force |(FX, FY, FZ)|", 0.0, MAX_STEP_FORCE, "N")
+    number_in(magnitude(tq), "torque |(TX, TY, TZ)|", 0.0, MAX_STEP_TORQUE, "N*m")
     return np.concatenate([f, tq])
+
+
+def _time_step(time_step) -> float:
+    return number_in(float(finite_array(time_step, "time_step")), "time_step", MIN_TIME_STEP, MAX_TIME_STEP, "s")
+
+
+def _observer_gain(gain, time_step: float) -> float:
+    """The observer's K_o: the discrete observer is stable for K_o * time_step < 2."""
+    return number_in(float(finite_array(gain, "observer_gain")), "observer_gain", 0.0, 2.0 / time_step,
+                     "1/s (observer_gain * time_step < 2 for a stable observer)", low_open=True, high_open=True)
 
 
 def simulate_mtm_loop(wrench=None, duration: float = 2.0, gains: ImpedanceGains | None = None,
@@ -105,13 +123,13 @@ def simulate_mtm_loop(wrench=None, duration: float = 2.0, gains: ImpedanceGains 
 
     Args:
       wrench: constant wrench (6,) the hand applies to the handle from t = 0 (default 0).
-      duration: simulated time [s].
+      duration: simulated time [s], in (0, 20].
       gains: impedance gains (default Table I).
       use_observer: feed the controller the ForceObserver's estimate instead of the truth.
       observer_gain: the observer's K_o [1/s].
       q0, v0: initial MTM joint positions (default home) and velocities (default 0).
       X_desired: desired handle pose (4×4 world; default the handle pose at q0).
-      time_step: the plant's discrete step [s] (default 1 ms; the observer runs at it).
+      time_step: the plant's discrete step [s] (default 1 ms; the observer runs at it), in [0.0001, 0.002].
       controller_kwargs: passed to :class:`MtmImpedanceController`.
     Returns:
       dict with ``t`` (N,), ``q`` (N, 7), ``v`` (N, 7), ``X_desired`` (4, 4), ``torque``
@@ -120,9 +138,11 @@ def simulate_mtm_loop(wrench=None, duration: float = 2.0, gains: ImpedanceGains 
     w = np.zeros(6) if wrench is None else finite_array(wrench, "wrench")
     if w.shape != (6,):
         raise ValueError(f"wrench must be a 6-vector [f; tau]; got shape {w.shape}")
-    duration = float(finite_array(duration, "duration"))
-    if not duration > 0:
-        raise ValueError(f"duration must be > 0 s; got {duration:g}")
+    duration = number_in(float(finite_array(duration, "duration")), "duration", 0.0, MAX_DURATION, "s",
+                         low_open=True)
+    time_step = _time_step(time_step)
+    if use_observer:
+        observer_gain = _observer_gain(observer_gain, time_step)
     q0 = MTM_HOME if q0 is None else finite_array(q0, "q0")
     v0 = np.zeros(7) if v0 is None else finite_array(v0, "v0")
 
@@ -183,16 +203,19 @@ def run_step_response(force, torque=None, out_dir=".", duration: float = 2.0, ga
     """Runs the step response and writes ``out_dir/step_response.json`` (and ``.png``).
 
     Args:
-      force: step force (3,) [N] the hand applies to the handle, world frame.
-      torque: step torque (3,) [N·m] (default zero).
+      force: step force (3,) [N] the hand applies to the handle, world frame; magnitude <= 20 N.
+      torque: step torque (3,) [N·m] (default zero); magnitude <= 2 N·m.
       out_dir: output folder (created).
-      duration: simulated time [s], >= 1 (the deviation is measured over the first second;
+      duration: simulated time [s], in [1, 20] (the deviation is measured over the first second;
         the final offset is the displacement at the end).
       gains: impedance gains (default Table I).
       use_observer: run the controller on the ForceObserver's estimate instead of the true wrench.
-      observer_gain: the observer's K_o [1/s].
+      observer_gain: the observer's K_o [1/s], in (0, 2/time_step).
       plot: write ``step_response.png``.
-      time_step: the MTM plant's step [s] (default 1 ms, the project's plant).
+      time_step: the MTM plant's step [s] (default 1 ms, the project's plant), in [0.0001, 0.002].
+
+    Raises:
+      ValueError: an argument out of its range (the message names it and the range).
 
     Returns:
       The summary written to the JSON file: ``max_deviation_ratio`` (the larger of the
@@ -203,9 +226,11 @@ def run_step_response(force, torque=None, out_dir=".", duration: float = 2.0, ga
       ``wrench``, ``duration``, ``wrench_source``.
     """
     w = _wrench(force, torque)
-    duration = float(finite_array(duration, "duration"))
-    if not duration >= DEVIATION_WINDOW:
-        raise ValueError(f"duration must be >= {DEVIATION_WINDOW:g} s (the deviation window); got {duration:g}")
+    duration = number_in(float(finite_array(duration, "duration")), "duration (>= the 1 s deviation window)",
+                         DEVIATION_WINDOW, MAX_DURATION, "s")
+    time_step = _time_step(time_step)
+    if use_observer:
+        observer_gain = _observer_gain(observer_gain, time_step)
     if not np.any(w != 0):
         raise ValueError("force and torque are all zero: a step response needs a nonzero wrench")
     g = gains if gains is not None else ImpedanceGains()
@@ -278,14 +303,16 @@ def register(subparsers) -> None:
         "step-response",
         help="MTM + impedance controller under a step human wrench; compares with eq. (22); writes JSON + PNG")
     p.add_argument("--force", nargs=3, type=float, required=True, metavar=("FX", "FY", "FZ"),
-                   help="step force the hand applies to the handle, world frame [N]")
+                   help="step force the hand applies to the handle, world frame [N]; |f| <= 20")
     p.add_argument("--torque", nargs=3, type=float, default=None, metavar=("TX", "TY", "TZ"),
-                   help="step torque [N*m] (default 0 0 0)")
+                   help="step torque [N*m], |tau| <= 2 (default 0 0 0)")
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--duration", type=float, default=2.0, help="simulated time [s], >= 1 (default 2)")
+    p.add_argument("--duration", type=float, default=2.0, help="simulated time [s], in [1, 20] (default 2)")
     p.add_argument("--observer", action="store_true", help="run the controller on the force observer's estimate")
-    p.add_argument("--observer-gain", type=float, default=200.0, help="observer gain K_o [1/s] (default 200)")
-    p.add_argument("--time-step", type=float, default=0.001, help="MTM plant step [s] (default 0.001)")
+    p.add_argument("--observer-gain", type=float, default=200.0,
+                   help="observer gain K_o [1/s], in (0, 2/time-step) (default 200)")
+    p.add_argument("--time-step", type=float, default=0.001,
+                   help="MTM plant step [s], in [0.0001, 0.002] (default 0.001)")
     p.set_defaults(func=_cmd_step_response)
 
 

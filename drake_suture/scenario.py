@@ -26,6 +26,7 @@ anything is built. Ranges (``(`` open, ``[`` closed):
 =================================  =========================  ==========================================
 field                              range                      why
 =================================  =========================  ==========================================
+experiment                         1, 2 or 3                  the paper's three experiments
 reach_timeout                      (0, 30] s                  a reach of a few cm takes 1–5 s
 settle_time                        [0, 10] s                  the arm settles in well under a second
 scene.stitch_duration              [0.05, 30] s               ≥ 50 CLIK steps of 1 ms; 0.1 s is a legal
@@ -34,8 +35,8 @@ scene.stitch_duration              [0.05, 30] s               ≥ 50 CLIK steps 
                                                               honestly; a real throw takes 2–10 s
 run total (see above)              ≤ 60 s                     :data:`MAX_SIMULATED_TIME`
 plant_time_step                    [0.0001, 0.002] s          the paper's 1 ms; below 0.1 ms a 60 s run
-                                                              takes hours, above 2 ms SAP contact and the
-                                                              light MTM gimbal lose accuracy
+                                                              takes hours; above 2 ms untested (the hand
+                                                              acts on a ~3e-4 kg·m² gimbal each step)
 teleop_period                      (0, 0.01] s                the paper's 1 kHz; under 100 Hz is not
                                                               teleoperation (a multiple of the step)
 guidance_period                    (0, 0.02] s                the paper's 200 Hz; under 50 Hz a haptic
@@ -45,8 +46,9 @@ grasp_position_tolerance           (0, 0.01] m                within the 10.2 mm
 grasp_angle_tolerance              (0, π/2] rad               beyond a right angle is no grasp
 grasp_speed_tolerance              (0, 1] m/s                 the jaws close on a nearly still gripper
 guidance_length_scale              [0.01, 1] m                a hand's lever arm on the MTM handle; under
-                                                              1 cm the rendered wrist inertia is below
-                                                              the gimbal's own and the wrist spins
+                                                              1 cm the rendered wrist inertia 1.5 ℓ²
+                                                              falls below the gimbal's own and the
+                                                              wrist spins up (58 rad/s at 1 mm)
 guidance_max_estimate_age          (0, 60] s                  no longer than a run
 guidance_fade_time                 [0, 10] s                  a fade of seconds at most
 optimizer_iterations_per_tick      integer in [1, 100]        wall time per 5 ms tick
@@ -77,13 +79,17 @@ tracker.period                     (0, 0.2] s                 a camera of at lea
 tracker.latency                    [0, 1] s                   a multiple of the period
 tracker.position_noise             [0, 0.01] m                beyond 1 cm the estimate is useless
 tracker.rotation_noise             [0, 0.5] rad               beyond ~30° likewise
-tracker spans (dropouts, ...)      t_start ≤ t_end in         within the run
-                                   [0, 60] s
+tracker.seed, operator.seed        integer ≥ 0                NumPy's generator takes no negative seed
+tracker.dropouts, nan_spans,       t_start ≤ t_end in         within the run
+wrong_frame_spans, jumps           [0, 60] s
 tracker.jumps offsets              each in [-1, 1] m          a mis-detection within the scene
-scene.rcm_position, stitch points  each in [-2, 2] m          the operating table (a stitch out of the
-                                                              PSM's reach still runs, and fails)
+scene.rcm_position, stitch p_i,    each in [-2, 2] m          the operating table (a stitch out of the
+p_e, c                                                        PSM's reach still runs, and fails)
 scene.rcm_rpy_deg                  each in [-360, 360] deg    angles
-needle radius (|p_i − c|)          [0.001, 0.5] m             a needle, not a point or a hoop
+scene.needle_radius, |p_i − c|     [0.001, 0.5] m             a needle, not a point or a hoop
+scene.grasp, scene.z0,             eq. 12's box:              the needle's wire from tail to tip
+operator.intended_grasp            n in [0, 1],
+                                   α in [-π/2, π/2]
 scene.gripper_depth                [0, 0.0102] m              on the jaws
 step-response --force              |f| ≤ 20 N                 a firm push on the handle (the MTM's
                                                               motors saturate well below)
@@ -115,7 +121,7 @@ from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
 from drake_suture import psm
-from drake_suture._checks import integer_in, number_in, numbers, numbers_in
+from drake_suture._checks import integer_in, magnitude, number_in, numbers, numbers_in
 from drake_suture.arms import add_mtm, add_psm
 from drake_suture.config_check import check_instance
 from drake_suture.grasp import DEFAULT_LAMBDA, DEFAULT_NUM_SAMPLES
@@ -201,7 +207,7 @@ class OperatorConfig:
             shove = numbers(self.shove, "operator.shove (t_start, duration, fx, fy, fz)", 5)
             number_in(shove[0], "operator.shove t_start", 0.0, T, "s")
             number_in(shove[1], "operator.shove duration", 0.0, T, "s")
-            number_in(float(np.linalg.norm(shove[2:])) if np.all(np.isfinite(shove[2:])) else np.nan,
+            number_in(magnitude(shove[2:]) if np.all(np.isfinite(shove[2:])) else np.nan,
                       "operator.shove force |(fx, fy, fz)|", 0.0, F, "N")
         if self.let_go_time is not None:
             number_in(self.let_go_time, "operator.let_go_time (or None)", 0.0, T, "s")
@@ -212,7 +218,7 @@ class OperatorConfig:
             number_in(o[2], "operator.oscillation amplitude", 0.0, F, "N")
             number_in(o[3], "operator.oscillation frequency", 0.0, 100.0, "Hz", low_open=True)
             direction = o[4:]
-            if not (np.all(np.abs(direction) <= 1e3) and np.linalg.norm(direction) >= 1e-6):
+            if not (np.all(np.abs(direction) <= 1e3) and magnitude(direction) >= 1e-6):
                 raise ValueError("operator.oscillation direction (ax, ay, az) must be nonzero with entries in "
                                  f"[-1000, 1000]; got {direction.tolist()}")
         try:

@@ -1,17 +1,24 @@
 """Bad configuration (issue 6): every bad scenario / scene YAML fails with a ValueError
 naming the field, before any diagram is built or simulated."""
 
+import collections.abc
+import copy
 import dataclasses
 import re
+import typing
 
+import numpy as np
 import pytest
+import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
 import drake_suture.scenario as scenario_module
 from drake_suture.config_check import check_data, check_yaml
-from drake_suture.scenario import MakeSutureDiagram, SutureScenario, load_scenario, scenario_preset
-from drake_suture.scene import Scene, experiment, load_scene
+from drake_suture.scenario import (MakeSutureDiagram, OperatorConfig, SutureScenario, WrenchLimitsConfig, load_scenario,
+                                   scenario_preset)
+from drake_suture.scene import Scene, StitchPoints, experiment, load_scene
+from drake_suture.systems.tracker import TrackerConfig
 
 EXP1_STITCH = "{p_i: [-0.08, -0.08, -0.106], p_e: [0.14, -0.08, -0.106], c: [0.03, -0.08, -0.105]}"
 
@@ -256,3 +263,203 @@ def test_checker_walks_drake_config_structs_and_reports_the_root():
     with raises_exactly("scene YAML must be a mapping of Scene fields; got null"):
         check_yaml("# nothing but a comment\n", Scene, "scene")
     assert check_yaml("name: x\n", Scene, "scene") == {"name": "x"}
+
+
+# --- duplicate YAML keys -------------------------------------------------------------------
+
+@pytest.mark.parametrize("text, key, line, first", [
+    ("{guidance: true, guidance: false}", "guidance", 1, 1),
+    ("operator: {compliance: 1, compliance: 0}", "operator.compliance", 1, 1),
+    ("guidance: true\nreach_timeout: 5\nguidance: false\n", "guidance", 3, 1),
+    ("operator:\n  compliance: 1\n  reach_duration: 1.5\n  compliance: 0\n", "operator.compliance", 4, 2),
+    ("tracker:\n  dropouts: [[0.1, 0.2]]\n  period: 0.033\ntracker: {period: 0.066}\n", "tracker", 4, 1),
+    (f"scene:\n  stitch: {EXP1_STITCH}\n  grasp: [0.1, 0]\n  grasp: [0.2, 0]\n", "scene.grasp", 4, 3),
+    ("scene:\n  stitch:\n    p_i: [0, 0, 0]\n    p_e: [1, 0, 0]\n    c: [0.5, 0, 0.1]\n    p_i: [0, 0, 1]\n",
+     "scene.stitch.p_i", 6, 3),
+    ("tracker: {jumps: [[0.1, 0.2, 0, 0, 0]]}\nwrench_limits:\n  max_force: 4\n  'max_force': 2\n",
+     "wrench_limits.max_force", 4, 3),  # quoted or not, the same key
+])
+def test_duplicate_key_is_an_error_naming_the_key_and_its_line(text, key, line, first):
+    # PyYAML alone accepts each of these, the last value silently winning
+    yaml.safe_load(text)
+    message = f"scenario: duplicate key '{key}' at line {line} (first given at line {first})"
+    with raises_exactly("invalid scenario YAML: " + message):
+        load_scenario(text)
+    with raises_exactly("invalid scenario overrides YAML: " + message):
+        scenario_preset(3, text)
+
+
+def test_drake_alone_lets_the_last_duplicate_win():
+    """What the check prevents: without it the run would go unguided, silently."""
+    assert yaml_load_typed(schema=SutureScenario, data="{guidance: true, guidance: false}").guidance is False
+
+
+def test_duplicate_key_in_a_scene_yaml_names_the_key_the_line_and_the_file(tmp_path):
+    with raises_exactly("invalid scene YAML (text): scene: duplicate key 'name' at line 3 (first given at line 1)"):
+        load_scene(f"name: a\nstitch: {EXP1_STITCH}\nname: b\n")
+    path = tmp_path / "twice.yaml"
+    path.write_text(f"stitch_duration: 2.0\nstitch:\n  p_i: [-0.08, -0.08, -0.106]\n  p_e: [0.14, -0.08, -0.106]\n"
+                    f"  c: [0.03, -0.08, -0.105]\n  c: [0.03, -0.08, -0.104]\n")
+    with raises_exactly(f"invalid scene YAML ({path}): scene: duplicate key 'stitch.c' at line 6 "
+                        "(first given at line 5)"):
+        load_scene(path)
+
+
+def test_keys_that_only_look_alike_and_merge_keys_are_not_duplicates():
+    # the same key in different mappings, and a key next to a merge (<<) overriding the merged one
+    s = load_scenario("tracker: {seed: 1, period: 0.033}\n"
+                      "_template: &op {compliance: 0.5, reach_duration: 2.0, seed: 2}\n"
+                      "operator: {<<: *op, compliance: 0.2}\n")
+    assert (s.tracker.seed, s.operator.seed, s.operator.compliance, s.operator.reach_duration) == (1, 2, 0.2, 2.0)
+
+
+def test_the_cli_reports_a_duplicate_key_in_one_line(tmp_path, capsys, monkeypatch):
+    from drake_suture.cli import main
+
+    monkeypatch.setattr(scenario_module, "DiagramBuilder", _forbidden)
+    assert main(["run", "exp3", "--out", str(tmp_path / "out"), "--override", "{guidance: true, guidance: false}"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert "duplicate key 'guidance' at line 1" in err and err.startswith("drake-suture: error:")
+
+
+def _forbidden(*args, **kwargs):
+    raise AssertionError("a diagram was built from a bad scenario")
+
+
+# --- the Python API: validate() names the field for wrong types ------------------------------
+
+def _config_classes() -> list:
+    """SutureScenario and every config dataclass nested in it, walked from the type hints."""
+    found, todo = [], [SutureScenario]
+    while todo:
+        cls = todo.pop(0)
+        if cls in found:
+            continue
+        found.append(cls)
+        for hint in typing.get_type_hints(cls).values():
+            for h in (hint,) + typing.get_args(hint):
+                if dataclasses.is_dataclass(h) and isinstance(h, type):
+                    todo.append(h)
+    return found
+
+
+CONFIG_CLASSES = _config_classes()
+#: list fields whose empty value means "none" (no shove, no dropouts, ...)
+EMPTY_OK = {"shove", "oscillation", "dropouts", "nan_spans", "jumps", "wrong_frame_spans"}
+
+
+def _scenario_with(cls, name: str, value) -> SutureScenario:
+    """A valid scenario (experiment 3, its scene given) whose ``cls`` section has ``name = value``.
+
+    The value is set on a copy without construction (``Scene.__post_init__`` validates)."""
+    def setting(obj):
+        obj = copy.copy(obj)
+        object.__setattr__(obj, name, value)
+        return obj
+
+    s = dataclasses.replace(SutureScenario(), scene=experiment(3))
+    if cls is SutureScenario:
+        return setting(s)
+    section = {OperatorConfig: "operator", TrackerConfig: "tracker", WrenchLimitsConfig: "wrench_limits",
+               Scene: "scene"}.get(cls)
+    if section is not None:
+        return dataclasses.replace(s, **{section: setting(getattr(s, section))})
+    assert cls is StitchPoints, f"a new config class {cls.__name__}: add it here"
+    scene = copy.copy(s.scene)
+    scene.stitch = setting(scene.stitch)
+    return dataclasses.replace(s, scene=scene)
+
+
+def _wrong_values(hint, name: str) -> list:
+    """Values of the wrong type for a field of type ``hint``."""
+    origin = typing.get_origin(hint)
+    optional = origin is typing.Union and type(None) in typing.get_args(hint)
+    inner = [a for a in typing.get_args(hint) if a is not type(None)][0] if optional else hint
+    is_list = typing.get_origin(inner) in (list, collections.abc.Sequence)
+    wrong = [{}, object()]
+    if not optional:
+        wrong.append(None)
+    if inner is not str:
+        wrong.append("abc")
+    if inner is not bool:
+        wrong.append(True)
+    if is_list:
+        wrong += [5.0, ["abc"], [None], [{}]]
+        if name not in EMPTY_OK:
+            wrong.append([])
+    else:
+        wrong.append([])
+    if inner in (float, int):
+        wrong += [[1.0], np.array([1.0, 2.0])]
+    if inner is int:
+        wrong.append(2.5)
+    return wrong
+
+
+SWEEP = [pytest.param(cls, f.name, value, id=f"{cls.__name__}.{f.name}={value!r}"[:80])
+         for cls in CONFIG_CLASSES
+         for f in dataclasses.fields(cls)
+         for value in _wrong_values(typing.get_type_hints(cls)[f.name], f.name)]
+
+
+def test_the_sweep_covers_every_config_class():
+    assert {c.__name__ for c in CONFIG_CLASSES} == {"SutureScenario", "OperatorConfig", "TrackerConfig",
+                                                    "WrenchLimitsConfig", "Scene", "StitchPoints"}
+    assert len(SWEEP) > 300
+    SutureScenario().validate()  # the base the sweep edits is valid: each error comes from the bad value
+    dataclasses.replace(SutureScenario(), scene=experiment(3)).validate()
+
+
+@pytest.mark.parametrize("cls, name, value", SWEEP)
+def test_wrong_type_in_python_is_a_value_error_naming_the_field(cls, name, value):
+    scenario = _scenario_with(cls, name, value)
+    with pytest.raises(ValueError) as info:  # never AttributeError / TypeError from inside
+        scenario.validate()
+    assert name in str(info.value)
+    assert "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("make, name", [
+    (lambda v: OperatorConfig(stiffness=v).validate(), "operator.stiffness"),
+    (lambda v: TrackerConfig(period=v).validate(), "tracker.period"),
+    (lambda v: WrenchLimitsConfig(max_force=v).validate(), "wrench_limits.max_force"),
+    (lambda v: WrenchLimitsConfig(max_torque=v).build(), "wrench_limits.max_torque"),
+    (lambda v: Scene(stitch_duration=v), "stitch_duration"),  # Scene.__post_init__ validates
+    (lambda v: Scene(stitch=v), "stitch"),
+])
+@pytest.mark.parametrize("value", [None, "abc", True, {}])
+def test_each_config_class_validates_on_its_own(make, name, value):
+    with pytest.raises(ValueError, match=re.escape(name)):
+        make(value)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(operator=None), "operator must be an OperatorConfig; got None"),
+    (dict(tracker=None), "tracker must be a TrackerConfig; got None"),
+    (dict(wrench_limits={"max_force": 4.0}), "wrench_limits must be a WrenchLimitsConfig; got {'max_force': 4.0} (dict)"),
+    (dict(scene="exp1"), "scene must be a Scene or None; got 'exp1' (str)"),
+    (dict(plant_time_step="0.001"), "plant_time_step must be a number; got '0.001' (str)"),
+    (dict(guidance=1), "guidance must be True or False; got 1"),
+    (dict(experiment=True), "experiment must be an integer; got True (bool)"),
+    (dict(num_samples=51.0), "num_samples must be an integer; got 51.0"),
+    (dict(reach_start_offset=[0.0, "a", 0.0]), "reach_start_offset[1] must be a number; got 'a' (str)"),
+    (dict(reach_start_offset=[0.0, 0.0]), "reach_start_offset must be a list of 3 numbers; got 2 entries"),
+    (dict(operator=OperatorConfig(stiffness=[300.0, 1.0, 1.0])), "operator.stiffness must be a list of 2 numbers"),
+    (dict(operator=OperatorConfig(damping=[10.0, True])), "operator.damping[1] must be a number; got True (bool)"),
+    (dict(operator=OperatorConfig(shove=[0.1, 0.2])), "operator.shove (t_start, duration, fx, fy, fz) must be a list "
+                                                      "of 5 numbers; got 2 entries"),
+    (dict(tracker=TrackerConfig(dropouts=[[0.1, "x"]])), "tracker.dropouts[0][1] must be a number; got 'x' (str)"),
+    (dict(tracker=TrackerConfig(jumps=[[0.1, 0.2, 0.0]])), "tracker.jumps must be [t_start, t_end, dx, dy, dz] lists"),
+    (dict(tracker=TrackerConfig(seed=1.0)), "tracker.seed must be an integer; got 1.0"),
+])
+def test_python_type_errors_name_the_field_the_type_and_the_value(kwargs, message):
+    with raises_exactly(message):
+        SutureScenario(**kwargs).validate()
+
+
+def test_numpy_values_are_numbers_and_lists():
+    s = SutureScenario(plant_time_step=np.float64(0.001), num_samples=np.int64(51),
+                       reach_start_offset=np.array([-0.04, 0.0, 0.0]),
+                       operator=OperatorConfig(stiffness=(300.0, 1.0), seed=np.int32(3)))
+    assert s.validate() is s

@@ -70,7 +70,7 @@ class TrackerConfig:
                 t0 = number_in(values[0], f"{where} t_start", 0.0, MAX_SPAN_TIME, "s")
                 number_in(values[1], f"{where} t_end (t_start <= t_end)", t0, MAX_SPAN_TIME, "s")
                 if name == "jumps":
-                    numbers_in(values[2:], f"{where} offset (dx, dy, dz)", 3, -1.0, 1.0, "m")
+                    numbers_in(values[2:], f"{where} offset", 3, -1.0, 1.0, "m", labels=("dx", "dy", "dz"))
         integer_in(self.seed, "tracker.seed", 0)  # numpy's generator takes no negative seed
         return self
 
