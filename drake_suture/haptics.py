@@ -226,8 +226,8 @@ def run_step_response(force, torque=None, out_dir=".", duration: float = 2.0, ga
       ``wrench``, ``duration``, ``wrench_source``.
     """
     w = _wrench(force, torque)
-    duration = number_in(float(finite_array(duration, "duration")), "duration (>= the 1 s deviation window)",
-                         DEVIATION_WINDOW, MAX_DURATION, "s")
+    duration = number_in(float(finite_array(duration, "duration")), "duration", DEVIATION_WINDOW, MAX_DURATION,
+                         f"s (at least the {DEVIATION_WINDOW:g} s deviation window)")
     time_step = _time_step(time_step)
     if use_observer:
         observer_gain = _observer_gain(observer_gain, time_step)

@@ -92,7 +92,7 @@ def test_cli_step_response_and_bad_input(tmp_path, capsys):
     assert summary["max_deviation_ratio"] < 0.05
     assert (out / "step_response.png").exists()
     assert main(["step-response", "--force", "1", "0", "0", "--out", str(out), "--duration", "0.5"]) == 2
-    assert "duration must be >= 1 s" in capsys.readouterr().err
+    assert "duration must lie in [1, 20] s (at least the 1 s deviation window); got 0.5" in capsys.readouterr().err
     assert main(["step-response", "--force", "1", "nan", "0", "--out", str(out)]) == 2
     assert "force must contain only finite numbers" in capsys.readouterr().err
     assert main(["step-response", "--force", "0", "0", "0", "--out", str(out)]) == 2
