@@ -122,7 +122,8 @@ def simulate_mtm_loop(wrench=None, duration: float = 2.0, gains: ImpedanceGains 
     """Simulates MTM plant + impedance controller under a constant hand wrench.
 
     Args:
-      wrench: constant wrench (6,) the hand applies to the handle from t = 0 (default 0).
+      wrench: constant wrench (6,) the hand applies to the handle from t = 0 (default 0);
+        force magnitude <= 20 N, torque magnitude <= 2 N·m.
       duration: simulated time [s], in (0, 20].
       gains: impedance gains (default Table I).
       use_observer: feed the controller the ForceObserver's estimate instead of the truth.
@@ -138,6 +139,7 @@ def simulate_mtm_loop(wrench=None, duration: float = 2.0, gains: ImpedanceGains 
     w = np.zeros(6) if wrench is None else finite_array(wrench, "wrench")
     if w.shape != (6,):
         raise ValueError(f"wrench must be a 6-vector [f; tau]; got shape {w.shape}")
+    w = _wrench(w[:3], w[3:])  # within the step's force and torque bounds
     duration = number_in(float(finite_array(duration, "duration")), "duration", 0.0, MAX_DURATION, "s",
                          low_open=True)
     time_step = _time_step(time_step)

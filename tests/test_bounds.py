@@ -245,3 +245,16 @@ def test_step_response_at_its_force_and_torque_bounds_runs_and_saturates(tmp_pat
     assert summary["torque_saturated"] and np.isfinite(summary["max_deviation_ratio"])
     with pytest.raises(ValueError, match=re.escape("force |(FX, FY, FZ)| must lie in [0, 20] N; got 20.0")):
         run_step_response([12.0, 16.0001, 0.0], None, tmp_path, duration=1.0, plot=False)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(wrench=[1e300, 0, 0, 0, 0, 0]), "force |(FX, FY, FZ)| must lie in [0, 20] N; got 1e+300"),
+    (dict(wrench=[0, 0, 0, 0, 0, -2.5]), "torque |(TX, TY, TZ)| must lie in [0, 2] N*m; got 2.5"),
+    (dict(duration=1e300), "duration must lie in (0, 20] s; got 1e+300"),
+    (dict(duration=0.0), "duration must lie in (0, 20] s; got 0"),
+    (dict(time_step=0.01), "time_step must lie in [0.0001, 0.002] s; got 0.01"),
+    (dict(use_observer=True, observer_gain=-1.0), "observer_gain must lie in (0, 2000) 1/s"),
+])
+def test_the_mtm_loop_simulation_checks_its_arguments_before_building(kwargs, message, nothing_built):
+    with pytest.raises(ValueError, match="^" + re.escape(message)):
+        haptics.simulate_mtm_loop(**kwargs)
