@@ -78,7 +78,7 @@ def check_yaml(text: str, schema: type, what: str, required: typing.Optional[Req
     try:
         data = yaml_load_data(text)
     except yaml.YAMLError as err:
-        raise ValueError(f"{what} YAML does not parse: {err}") from err
+        raise ValueError(f"{what} YAML does not parse: {_parse_error(err)}") from err
     check_data(data, schema, what, required)
     return data
 
@@ -104,7 +104,7 @@ def check_duplicate_keys(text: str, what: str) -> None:
     try:
         root = yaml.compose(text, Loader=yaml.SafeLoader)
     except yaml.YAMLError as err:
-        raise ValueError(f"{what} YAML does not parse: {err}") from err
+        raise ValueError(f"{what} YAML does not parse: {_parse_error(err)}") from err
     seen_nodes, duplicates = set(), []
     stack = [(root, "")]
     while stack:
@@ -134,6 +134,15 @@ def check_duplicate_keys(text: str, what: str) -> None:
     if duplicates:  # the first in the text
         line, dotted, first = min(duplicates)
         raise ValueError(f"{what}: duplicate key '{dotted}' at line {line} (first given at line {first})")
+
+
+def _parse_error(err: yaml.YAMLError) -> str:
+    """PyYAML's error in one line: what is wrong and where (1-based line and column)."""
+    if isinstance(err, yaml.MarkedYAMLError) and err.problem_mark is not None:
+        mark = err.problem_mark
+        context = f" ({err.context})" if err.context else ""
+        return f"{err.problem}{context} at line {mark.line + 1}, column {mark.column + 1}"
+    return " ".join(str(err).split())
 
 
 def _node_text(node) -> str:

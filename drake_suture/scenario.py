@@ -68,7 +68,7 @@ operator.shove                     t_start, duration in       within the run; a 
                                    [0, 60] s, |f| ≤ 50 N      handle
 operator.let_go_time               null or [0, 60] s          within the run
 operator.oscillation               t_start ≤ t_end in         within the run; amplitude a hard push;
-                                   [0, 60] s, amplitude       at least 10 plant samples per period;
+                                   [0, 60] s, amplitude       ≥ 10 samples a period on the 1 ms plant;
                                    [0, 50] N, frequency       a nonzero direction
                                    (0, 100] Hz
 wrench_limits.max_force            (0, 20] N                  the MTM renders a few newtons (a cue)

@@ -463,3 +463,17 @@ def test_numpy_values_are_numbers_and_lists():
                        reach_start_offset=np.array([-0.04, 0.0, 0.0]),
                        operator=OperatorConfig(stiffness=(300.0, 1.0), seed=np.int32(3)))
     assert s.validate() is s
+
+
+@pytest.mark.parametrize("text, message", [
+    ("a: [1", "scenario YAML does not parse: expected ',' or ']', but got '<stream end>' (while parsing a flow "
+              "sequence) at line 1, column 6"),
+    ("guidance: true\noperator:\n\tcompliance: 1\n", "scenario YAML does not parse: found character '\\t' that "
+                                                    "cannot start any token (while scanning for the next token) at "
+                                                    "line 3, column 1"),
+    ("x: *nowhere", "scenario YAML does not parse: found undefined alias 'nowhere' at line 1, column 4"),
+])
+def test_a_yaml_syntax_error_is_one_line_with_its_line_and_column(text, message):
+    with pytest.raises(ValueError) as info:
+        load_scenario(text)
+    assert str(info.value) == "invalid scenario YAML: " + message
