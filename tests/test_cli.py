@@ -207,7 +207,7 @@ def test_no_guidance_reaches_for_the_operators_own_grasp(tmp_path):
 
 
 def test_a_biased_tracker_says_why_there_was_no_grasp():
-    s = run_scenario(scenario_preset(3, "tracker: {jumps: [[0.0, 100.0, 0.008, 0.0, 0.0]]}\nreach_timeout: 2.0"),
+    s = run_scenario(scenario_preset(3, "tracker: {jumps: [[0.0, 60.0, 0.008, 0.0, 0.0]]}\nreach_timeout: 2.0"),
                      None, plots=False).summary
     assert s["outcome"] == "no_grasp" and s["outcome_reason"] == "jaws_not_within_tolerance"
     c = s["closest_approach"]
@@ -218,7 +218,7 @@ def test_a_biased_tracker_says_why_there_was_no_grasp():
 
 
 def test_a_stale_estimate_at_the_end_of_the_reach_is_the_reason():
-    s = run_scenario(scenario_preset(3, "tracker: {dropouts: [[0.3, 100.0]]}\nreach_timeout: 1.5"),
+    s = run_scenario(scenario_preset(3, "tracker: {dropouts: [[0.3, 60.0]]}\nreach_timeout: 1.5"),
                      None, plots=False).summary
     assert s["outcome"] == "no_grasp" and s["outcome_reason"] == "estimate_stale"
 
