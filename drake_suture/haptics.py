@@ -130,6 +130,8 @@ def simulate_mtm_loop(wrench=None, duration: float = 2.0, gains: ImpedanceGains 
     plant, _ = AddMultibodyPlant(plant_config(time_step), builder)
     mtm = add_mtm(plant, X_W_MTM)
     plant.Finalize()
+    # The controller drives this 1 ms plant: its (M + h B) term takes the plant's step.
+    controller_kwargs.setdefault("plant_time_step", time_step)
     controller = builder.AddSystem(MtmImpedanceController(plant, mtm, gains, **controller_kwargs))
     builder.Connect(plant.get_state_output_port(mtm), controller.GetInputPort("mtm_state"))
     builder.Connect(controller.GetOutputPort("mtm_torque"), plant.get_actuation_input_port(mtm))

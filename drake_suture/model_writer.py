@@ -5,9 +5,26 @@ regenerates them, and a test checks the committed files are what this writes, so
 the MultibodyPlant models and the NumPy kinematics share one DH table.
 
 The dynamics (masses, inertias, reflected rotor inertias, damping, effort limits,
-PD gains) are chosen here, stated once, and read back from the plant by every
-model-based controller. There are no trustworthy published per-link parameters
-(DVRK_KINEMATICS.md): these are plausible values of the right order.
+PD gains) are stated once here and read back from the plant by every model-based
+controller. Where they come from:
+
+- Effort limits, both arms: the dVRK's maximum joint efforts, :data:`DVRK_EFFORT_LIMITS`
+  (one table; sawIntuitiveResearchKit's arm configuration, ``share/kinematic/PSM.json``
+  with the large needle driver's ``tool/LARGE_NEEDLE_DRIVER_400006.json`` and
+  ``share/kinematic/MTMR.json``: the per-joint maximum effort the dVRK software
+  allows, from the sawRobotIO1394 current limits and torque constants).
+- MTM distal link masses (links 4–7) and the MTM's viscous joint damping: identified
+  on a real MTM by the dVRK dynamics identification package (Wang, Gondokaryono,
+  Munawar, Fischer, "A convex optimization-based dynamic model identification
+  package for the da Vinci Research Kit", RA-L 2019; WPI-AIM/dvrk_dynamics_identification,
+  ``data/mtm/dynamic_params/params.json``: ``m`` and ``Fv`` of its links 6–9 for
+  joints 4–7, of links 1, 2 and 4 for joints 1–3), rounded; see :data:`MTM_MASSES`
+  and :data:`MTM_DAMPING`.
+- Everything else (the PSM's and the proximal MTM links' masses and inertias, the
+  link inertias from rod/box shapes, rotor inertias, the PSM's damping and PD gains)
+  is a plausible value of the right order, not a published one: the identified
+  parameter sets lump the parallelograms, counterweights and springs, which these
+  serial models do not have (DVRK_KINEMATICS.md).
 """
 
 from __future__ import annotations
@@ -152,22 +169,33 @@ def _model(name: str, comment: str, parts: list[str]) -> str:
 
 GREY, DARK, METAL, GOLD = "0.6 0.6 0.65 1", "0.2 0.2 0.25 1", "0.75 0.75 0.8 1", "0.85 0.7 0.2 1"
 
-#: Per-joint effort limits, reflected rotor inertias and PD gains of the PSM.
+#: The dVRK's maximum joint efforts [N·m; N for the PSM's insertion], the one table
+#: both models' ``<effort>`` limits are written from (sources in the module docstring).
+#: Drake (>= 1.51) clamps each actuator's total effort — the PSM's implicit PD plus its
+#: feedforward, the MTM's commanded torque — to these.
+DVRK_EFFORT_LIMITS = {
+    "psm": (3.32, 3.32, 9.88, 0.33, 0.25, 0.20),
+    "mtm": (1.86, 3.22, 1.96, 0.309, 0.097, 0.097, 0.0229),
+}
+
+#: Reflected rotor inertias and PD gains of the PSM (plausible values).
 #: Gains give roughly 25 Hz closed-loop joint bandwidth, near critical damping.
 PSM_JOINTS = [
-    JointSpec("outer_yaw", "revolute", 0, 0, effort=10.0, velocity=psm.VELOCITY_LIMITS[0], damping=0.05,
+    JointSpec("outer_yaw", "revolute", 0, 0, effort=0, velocity=psm.VELOCITY_LIMITS[0], damping=0.05,
               rotor_inertia=5e-6, gear_ratio=60.0, pd=(2000.0, 25.0)),
-    JointSpec("outer_pitch", "revolute", 0, 0, effort=10.0, velocity=psm.VELOCITY_LIMITS[1], damping=0.05,
+    JointSpec("outer_pitch", "revolute", 0, 0, effort=0, velocity=psm.VELOCITY_LIMITS[1], damping=0.05,
               rotor_inertia=5e-6, gear_ratio=60.0, pd=(2000.0, 25.0)),
-    JointSpec("outer_insertion", "prismatic", 0, 0, effort=30.0, velocity=psm.VELOCITY_LIMITS[2], damping=0.5,
+    JointSpec("outer_insertion", "prismatic", 0, 0, effort=0, velocity=psm.VELOCITY_LIMITS[2], damping=0.5,
               rotor_inertia=1e-6, gear_ratio=500.0, pd=(20000.0, 200.0)),
-    JointSpec("outer_roll", "revolute", 0, 0, effort=1.0, velocity=psm.VELOCITY_LIMITS[3], damping=1e-4,
+    JointSpec("outer_roll", "revolute", 0, 0, effort=0, velocity=psm.VELOCITY_LIMITS[3], damping=1e-4,
               rotor_inertia=1e-6, gear_ratio=30.0, pd=(20.0, 0.27)),
-    JointSpec("wrist_pitch", "revolute", 0, 0, effort=1.0, velocity=psm.VELOCITY_LIMITS[4], damping=1e-4,
+    JointSpec("wrist_pitch", "revolute", 0, 0, effort=0, velocity=psm.VELOCITY_LIMITS[4], damping=1e-4,
               rotor_inertia=1e-6, gear_ratio=30.0, pd=(20.0, 0.27)),
-    JointSpec("wrist_yaw", "revolute", 0, 0, effort=1.0, velocity=psm.VELOCITY_LIMITS[5], damping=1e-4,
+    JointSpec("wrist_yaw", "revolute", 0, 0, effort=0, velocity=psm.VELOCITY_LIMITS[5], damping=1e-4,
               rotor_inertia=1e-6, gear_ratio=30.0, pd=(20.0, 0.27)),
 ]
+for _spec, _effort in zip(PSM_JOINTS, DVRK_EFFORT_LIMITS["psm"]):
+    _spec.effort = float(_effort)
 for _spec, _lo, _hi in zip(PSM_JOINTS, psm.LOWER_LIMITS, psm.UPPER_LIMITS):
     _spec.lower, _spec.upper = float(_lo), float(_hi)
 
@@ -187,9 +215,10 @@ def _psm_bodies() -> list[Body]:
     rod_t, rod_a = _rod_inertia(0.08, shaft_len, 0.0042)
     return [
         # 1 outer yaw: the arm's yaw link behind the RCM (the shaft points along -x_1 at q2 = 0).
-        Body(1.0, (0.20, 0, 0), t1, [_box_visual("yaw_link", (0.20, 0, 0), (0.30, 0.05, 0.05), GREY)]),
+        # Counterbalanced (COM_BALANCED): its mass centre on the RCM, on the yaw and pitch axes.
+        Body(1.0, (0, 0, 0), t1, [_box_visual("yaw_link", (0.20, 0, 0), (0.30, 0.05, 0.05), GREY)]),
         # 2 outer pitch: the parallelogram, behind the RCM along +y_2 (the shaft is along -y_2).
-        Body(0.8, (0, 0.25, 0), t2, [_box_visual("pitch_link", (0, 0.25, 0), (0.04, 0.35, 0.04), GREY)]),
+        Body(0.8, (0, 0, 0), t2, [_box_visual("pitch_link", (0, 0.25, 0), (0.04, 0.35, 0.04), GREY)]),
         # 3 insertion carriage carrying the tool housing, at the back end of the shaft.
         Body(0.4, (0, 0, 0), t3, [_box_visual("tool_housing", (0, 0, -0.02), (0.06, 0.06, 0.08), DARK)]),
         # 4 outer roll: the tool shaft, from the housing to the wrist (frame 4 is at the wrist).
@@ -239,21 +268,29 @@ def psm_sdf() -> str:
 # --- MTM ------------------------------------------------------------------------------
 
 #: MTM link masses [kg] (yaw base, upper arm, forearm, wrist platform, wrist pitch,
-#: wrist yaw, roll/handle). No counterweights are modelled: the controller
-#: compensates the gravity it reads from the plant.
-MTM_MASSES = (0.8, 0.6, 0.4, 0.15, 0.08, 0.05, 0.03)
+#: wrist yaw, roll/handle). Links 4–7 are the identified masses (params.json links
+#: 6–9: 0.2078, 0.0660, 0.0500, 0.0200 kg); links 1–3 are plausible values (the
+#: identified set lumps the parallelogram and counterweight, which are not modelled
+#: here: the controller compensates the gravity it reads from the plant).
+MTM_MASSES = (0.8, 0.6, 0.4, 0.208, 0.066, 0.050, 0.020)
 
-#: MTM effort limits [N·m], joint damping B of eq. (19) [N·m·s/rad] and motor
-#: gearing: reflected rotor inertia ``rotor · gear²`` of 2.5e-3 kg·m² on joints
-#: 1–3 and 4e-4 kg·m² on the wrist (small capstan-driven motors).
+#: MTM viscous joint damping B of eq. (19) [N·m·s/rad], identified (params.json ``Fv``
+#: of links 1, 2, 4, 6, 7, 8, 9: 0.0491, 0.0925, 0.0619, 0.0048, 0.0007, 0.0023, 0.0001).
+MTM_DAMPING = (0.049, 0.093, 0.06, 0.0048, 0.0007, 0.0023, 0.0001)
+
+#: MTM motor gearing (plausible): reflected rotor inertia ``rotor · gear²`` of
+#: 2.5e-3 kg·m² on joints 1–3 and 4e-4 kg·m² on the wrist (small capstan-driven motors).
 MTM_JOINTS = [
-    JointSpec(name, "revolute", float(lo), float(hi), effort=effort, velocity=float(vel), damping=damping,
+    JointSpec(name, "revolute", float(lo), float(hi), effort=float(effort), velocity=float(vel), damping=damping,
               rotor_inertia=1e-6, gear_ratio=gear)
     for name, lo, hi, vel, effort, damping, gear in zip(
         mtm.JOINT_NAMES, mtm.LOWER_LIMITS, mtm.UPPER_LIMITS, mtm.VELOCITY_LIMITS,
-        (10.0, 10.0, 10.0, 2.0, 2.0, 1.0, 1.0), (0.02, 0.02, 0.02, 0.005, 0.005, 0.002, 0.002),
-        (50.0, 50.0, 50.0, 20.0, 20.0, 20.0, 20.0))
+        DVRK_EFFORT_LIMITS["mtm"], MTM_DAMPING, (50.0, 50.0, 50.0, 20.0, 20.0, 20.0, 20.0))
 ]
+
+
+#: 0-based MTM links whose mass centre sits on their joint axis (the counterweight, COM_BALANCED).
+MTM_BALANCED_LINKS = (1, 2)
 
 
 def _mtm_body(i: int) -> Body:
@@ -268,7 +305,9 @@ def _mtm_body(i: int) -> Body:
         # Rod principal moments expressed along the link axes (the rod lies along x or z).
         inertia = (ax, t, t) if a > 0 else (t, t, ax)
         visuals = [_cylinder_visual(f"link{i + 1}", (0, 0, 0), end, 0.015, colour)]
-        return Body(mass, tuple(end / 2), inertia, visuals)
+        # Upper arm and forearm counterbalanced (COM_BALANCED): mass centre on their joint axis.
+        com = (0.0, 0.0, 0.0) if i in MTM_BALANCED_LINKS else tuple(end / 2)
+        return Body(mass, com, inertia, visuals)
     size = 0.06 if i == 0 else 0.03
     return Body(mass, (0, 0, 0), _box_inertia(mass, size, size, size),
                 [_box_visual(f"link{i + 1}", (0, 0, 0), (size, size, size), colour)])

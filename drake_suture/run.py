@@ -21,6 +21,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from drake_suture import psm
+from drake_suture.effort_metrics import effort_summary
 from drake_suture.needle import project_grasp
 from drake_suture.needle_model import NeedleHandles, close_gripper, place_free_needle
 from drake_suture.scenario import MakeSutureDiagram, SutureScenario, needle_rest_pose
@@ -32,10 +33,10 @@ from drake_suture.systems.mapping import MTM_HOME
 #: Logged signals and their sampling periods (the rate of the system producing them).
 _FAST = ["psm_state", "psm_command", "needle_tip_position", "needle_tip_desired", "gripper_position",
          "stitch_saturated", "teleop_saturated", "stitch_active", "stitching", "stitch_progress", "tov_manipulability",
-         "applied_wrench"]
+         "applied_wrench", "psm_net_actuation", "psm_feedforward"]
 _SLOW = ["grasp", "cost", "optimizer_iterations", "optimizer_status", "grasp_valid", "rendered_wrench",
          "human_wrench_estimate", "mtm_state", "estimate_age", "estimate_rejected", "guiding",
-         "controller_input_fault", "mtm_torque"]
+         "controller_input_fault", "mtm_torque", "mtm_torque_demand", "mtm_torque_saturated"]
 
 
 class SimulationError(RuntimeError):
@@ -148,6 +149,7 @@ def run_scenario(scenario: SutureScenario, out_dir: Path | None = None, meshcat=
         log = logger.FindLog(context)
         logs[name] = (log.sample_times().copy(), log.data().T.copy())
     summary = summarize(scenario, logs, events, grasp_z, t_grasp, outcome, wall)
+    summary.update(effort_summary(logs, scenario.plant_time_step))
     if out_dir is not None:
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)

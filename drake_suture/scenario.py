@@ -313,7 +313,10 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None) -> Diagram:
     ``rendered_wrench``, ``applied_wrench``, ``needle_tip_position``, ``needle_tip_desired``,
     ``gripper_position``, ``stitch_saturated``, ``teleop_saturated``, ``stitch_active``,
     ``tov_manipulability``, ``estimate_age``, ``guiding``, ``optimizer_iterations``,
-    ``optimizer_status``, ``human_wrench_estimate``.
+    ``optimizer_status``, ``human_wrench_estimate``, ``mtm_torque`` (applied, within the
+    effort limits), ``mtm_torque_demand`` (before the clip), ``mtm_torque_saturated``,
+    ``psm_net_actuation`` (the plant's applied PSM efforts, PD included, after its
+    effort-limit clamp), ``psm_feedforward`` (the PSM's gravity feedforward).
     """
     scenario.validate()
     scene = scenario.resolved_scene()
@@ -380,7 +383,8 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None) -> Diagram:
                            K_d=[20.0] * 3 + [20.0 * L2] * 3)
     controller = add("mtm_controller", MtmImpedanceController(control_plant, control_mtm, gains=gains,
                                                               period=scenario.guidance_period,
-                                                              limits=scenario.wrench_limits.build()))
+                                                              limits=scenario.wrench_limits.build(),
+                                                              plant_time_step=scenario.plant_time_step))
     builder.Connect(plant.get_state_output_port(mtm_instance), controller.GetInputPort("mtm_state"))
     builder.Connect(gate.GetOutputPort("handle_pose_command"), controller.GetInputPort("handle_pose_desired"))
     builder.Connect(controller.GetOutputPort("mtm_torque"), plant.get_actuation_input_port(mtm_instance))
@@ -435,6 +439,10 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None) -> Diagram:
         "estimate_rejected": pose_filter.GetOutputPort("rejecting"),
         "controller_input_fault": controller.GetOutputPort("input_fault"),
         "mtm_torque": controller.GetOutputPort("mtm_torque"),
+        "mtm_torque_demand": controller.GetOutputPort("mtm_torque_demand"),
+        "mtm_torque_saturated": controller.GetOutputPort("torque_saturated"),
+        "psm_net_actuation": plant.get_net_actuation_output_port(psm_instance),
+        "psm_feedforward": psm_gravity.get_output_port(),
         "guiding": gate.GetOutputPort("guiding"),
         "query_object": scene_graph.get_query_output_port(),
     }

@@ -21,7 +21,7 @@ Conventions.
 
 The law (eqs. 20–21, with the joint damping B of eq. 19 compensated)::
 
-    u = M v + C q̇ + B q̇ − τ_g(q) − Jᵀ w_h
+    u = (M + h B) v + C q̇ + B q̇ − τ_g(q) − Jᵀ w_h
     v = J_A# (M_d⁻¹ (K_p x̃ + K_d x̃̇ + w_h,A) − J̇_A q̇) + N (K_n (q_posture − q) − D_n q̇)
 
 ``τ_g`` is Drake's gravity generalized force (``= −g(q)`` of eq. 19). ``J_A#`` is
@@ -32,13 +32,26 @@ displacement ``δ = x − x_d = −x̃``::
 
     M_d δ̈ + K_d δ̇ + K_p δ = w_h,A        (eq. 22, with the paper's w_h = −ours)
 
-and a constant push settles at ``δ = K_p⁻¹ w_h``. The null-space term damps the
+and a constant push settles at ``δ = K_p⁻¹ w_h``. ``h`` is the time step of the
+*simulated* plant (``plant_time_step``; 0 on a continuous plant): Drake's discrete
+plant applies the joint damping implicitly, at the step's end velocity
+``q̇ + h q̈``, so a torque ``M v + B q̇ + …`` is realized as the acceleration
+``(M + h B)⁻¹ M v``, short of ``v`` by ``h B`` relative to ``M``. On the light
+wrist (``M`` ≈ 4·10⁻⁴ kg·m² with the rotors, ``B`` up to 2.3·10⁻³ N·m·s/rad) the
+wrist joints then fall short of the counter-rotation that keeps the handle's
+orientation while the arm translates, which the explicit ``B q̇`` term does not
+cancel; with Table I's rotational impedance a 0.02 N·m step moves the handle only
+0.2 mrad, so the shortfall read as 28 % of the rotation on a 1.8 N + 0.02 N·m step
+before ``h B`` was added (MTM_RESULT_TO_REMEASURE). The controller's model plant is continuous, so ``h``
+is passed explicitly by whoever builds it. The null-space term damps the
 7th DoF's self-motion (rate ``D_n``; without it the compensated arm's self-motion
 is a free, undamped mass and drifts) and optionally pulls it toward a posture.
 
 The command is recomputed every ``period`` (5 ms, Table I) and held in discrete
-state; torques are clipped to the actuators' effort limits read from the plant,
-with a per-joint flag. ``rendered_wrench`` is the guidance wrench the operator
+state; torques are clipped joint by joint to the actuators' effort limits read
+from the plant (the dVRK's maximum efforts,
+:data:`drake_suture.model_writer.DVRK_EFFORT_LIMITS` — the same clamp the plant
+applies), with a per-joint flag and the pre-clip demand as outputs. ``rendered_wrench`` is the guidance wrench the operator
 feels, ``T(r)ᵀ (K_p x̃ + K_d x̃̇)`` — the impedance force of eq. 22 as a physical
 world wrench ``[f; τ]`` at the handle (with isotropic rotational stiffness, as in
 Table I, its static part is exactly ``K_p x̃``, since ``J_l(r)⁻ᵀ r = r``).
@@ -161,7 +174,12 @@ class MtmImpedanceController(LeafSystem):
       q_posture: posture for the optional null-space stiffness (default
         :data:`~drake_suture.systems.mapping.MTM_HOME`).
       prediction_horizon: delay compensation [s] (see below); default
-        ``(period − plant.time_step()) / 2``, 0 disables it.
+        ``(period − plant_time_step) / 2``, 0 disables it.
+      limits: optional :class:`WrenchLimits` on the rendered wrench.
+      plant_time_step: the time step ``h`` [s] of the simulated plant the torques
+        drive (the ``(M + h B)`` term of the law and the default horizon); default
+        ``plant.time_step()``, right only when ``plant`` is the simulated plant
+        itself: pass it when ``plant`` is a continuous control model. In [0, period].
 
     Delay compensation. A command computed at ``t_k`` from the sampled state first
     acts on the plant's step after ``t_k`` (the plant reads the pre-update value) and
@@ -169,23 +187,26 @@ class MtmImpedanceController(LeafSystem):
     the plant's own rate, the held command lags by the mean of 0..N−1 steps,
     ``(period − h)/2`` (2 ms at 5 ms / 1 ms). The law is therefore evaluated at the
     state predicted that far ahead with its own commanded acceleration,
-    ``q + v δ + ½ q̈ δ²``, ``v + q̈ δ``. For a step of (2, −1, 1) N with (0.3, 0.2,
-    −0.3) N·m, the deviation from eq. (22) drops from 0.8 % to 0.24 % in translation
-    and from 15 % to 0.5 % in rotation (the arm's motion must be cancelled at the
-    light wrist within each hold); what remains is the 1 ms plant's own time
-    stepping (:mod:`drake_suture.haptics`). The measured optimum horizon matches
-    ``(period − h)/2`` for 1, 3 and 5 ms periods and for a 0.1 ms plant.
+    ``q + v δ + ½ q̈ δ²``, ``v + q̈ δ``. Measured on the step-response tool (Table I,
+    1.8 N with 0.02 N·m): without it the deviation from eq. (22) is 0.9 % in
+    translation and 68 % in rotation (the arm's motion must be cancelled at the light
+    wrist within each hold); with it 0.25 % and 4 %. What remains is the 5 ms hold
+    itself (the same on a 0.1 ms plant; 0.4 % with the controller at 1 ms), see
+    :mod:`drake_suture.haptics`. HORIZON_NUMBERS_TO_REMEASURE
 
     Ports:
       inputs ``mtm_state`` (14: q, q̇), ``handle_pose_desired`` (abstract RigidTransform,
       world), ``human_wrench`` (6, world ``[f; τ]`` at the handle, applied by the hand);
-      outputs ``mtm_torque`` (7, actuation, held), ``rendered_wrench`` (6),
-      ``torque_saturated`` (7, 1.0 where the effort limit clipped the joint).
+      outputs ``mtm_torque`` (7, actuation, held, within the effort limits),
+      ``rendered_wrench`` (6), ``torque_saturated`` (7, 1.0 where the effort limit
+      clipped the joint), ``mtm_torque_demand`` (7, the torque the law asked for,
+      before the clip), ``input_fault`` (1).
     """
 
     def __init__(self, plant: MultibodyPlant, mtm_instance: ModelInstanceIndex, gains: ImpedanceGains | None = None,
                  period: float = 0.005, handle_frame: str = "handle", q_posture=None,
-                 prediction_horizon: float | None = None, limits: "WrenchLimits | None" = None):
+                 prediction_horizon: float | None = None, limits: "WrenchLimits | None" = None,
+                 plant_time_step: float | None = None):
         super().__init__()
         if limits is not None and not isinstance(limits, WrenchLimits):
             raise ValueError(f"limits must be a WrenchLimits or None; got {type(limits).__name__}")
@@ -208,7 +229,7 @@ class MtmImpedanceController(LeafSystem):
         self._frame = plant.GetFrameByName(handle_frame, mtm_instance)
         self._world = plant.world_frame()
         self._B = joint_damping(plant, mtm_instance)
-        self._effort = self._S.T @ actuator_effort_limits(plant, mtm_instance)  # velocity order
+        self._effort_u = actuator_effort_limits(plant, mtm_instance)  # actuation order
         if q_posture is None:
             q_posture = MTM_HOME
         self._q_posture = finite_array(q_posture, "q_posture")
@@ -221,8 +242,13 @@ class MtmImpedanceController(LeafSystem):
         self._period = period
         self._gain_lists = tuple(getattr(self._gains, name).tolist() for name in ("K_p", "K_d", "M_d"))
         self._eye6 = np.eye(6)
+        if plant_time_step is None:
+            plant_time_step = plant.time_step()
+        self._h = float(finite_array(plant_time_step, "plant_time_step"))
+        if not 0.0 <= self._h <= period:
+            raise ValueError(f"plant_time_step must lie in [0, period = {period:g}] s; got {self._h:g}")
         if prediction_horizon is None:
-            prediction_horizon = max(0.0, 0.5 * (period - plant.time_step()))
+            prediction_horizon = max(0.0, 0.5 * (period - self._h))
         self._horizon = float(finite_array(prediction_horizon, "prediction_horizon"))
         if not 0.0 <= self._horizon <= period:
             raise ValueError(f"prediction_horizon must lie in [0, period = {period:g}] s; got {self._horizon:g}")
@@ -234,9 +260,11 @@ class MtmImpedanceController(LeafSystem):
         self._u_state = self.DeclareDiscreteState(nu)
         self._w_state = self.DeclareDiscreteState(6)
         self._sat_state = self.DeclareDiscreteState(nu)
+        self._demand_state = self.DeclareDiscreteState(nu)
         self.DeclareStateOutputPort("mtm_torque", self._u_state)
         self.DeclareStateOutputPort("rendered_wrench", self._w_state)
         self.DeclareStateOutputPort("torque_saturated", self._sat_state)
+        self.DeclareStateOutputPort("mtm_torque_demand", self._demand_state)
         # 1 when the last update met a non-finite input and fell back to holding the arm.
         self._fault_state = self.DeclareDiscreteState(1)
         self.DeclareStateOutputPort("input_fault", self._fault_state)
@@ -263,6 +291,8 @@ class MtmImpedanceController(LeafSystem):
         if not np.all(np.isfinite(x)):
             # No trustworthy state: command nothing (the arm's own damping holds it).
             discrete_state.set_value(self._u_state, np.zeros(self._S.shape[0]))
+            discrete_state.set_value(self._demand_state, np.zeros(self._S.shape[0]))
+            discrete_state.set_value(self._sat_state, np.zeros(self._S.shape[0]))
             discrete_state.set_value(self._w_state, np.zeros(6))
             discrete_state.set_value(self._fault_state, [1.0])
             return
@@ -276,10 +306,12 @@ class MtmImpedanceController(LeafSystem):
             qdd = self.compute(q, v, X_d, w_h, return_acceleration=True, w_prev=w_prev)
             h = self._horizon
             q, v = q + h * v + 0.5 * h * h * qdd, v + h * qdd
-        u, w_r, sat = self.compute(q, v, X_d, w_h, w_prev=w_prev)
-        if not (np.all(np.isfinite(u)) and np.all(np.isfinite(w_r))):
-            u, w_r, fault = np.zeros_like(u), np.zeros(6), True
+        demand, w_r, _ = self.compute(q, v, X_d, w_h, clip=False, w_prev=w_prev)
+        if not (np.all(np.isfinite(demand)) and np.all(np.isfinite(w_r))):
+            demand, w_r, fault = np.zeros_like(demand), np.zeros(6), True
+        u, sat = self.saturate(demand)
         discrete_state.set_value(self._u_state, u)
+        discrete_state.set_value(self._demand_state, demand)
         discrete_state.set_value(self._w_state, w_r)
         discrete_state.set_value(self._sat_state, sat.astype(float))
         discrete_state.set_value(self._fault_state, [1.0 if fault else 0.0])
@@ -364,10 +396,29 @@ class MtmImpedanceController(LeafSystem):
         qdd = a_null + Minv_JT @ np.linalg.solve(Lambda_inv + 1e-12 * scale * self._eye6, a_task - J_A @ a_null)
         if return_acceleration:
             return qdd
-        u_v = M @ qdd + Cv + self._B * v - tau_g - J.T @ w_h
-        u_v_clipped = np.minimum(np.maximum(u_v, -self._effort), self._effort) if clip else u_v
-        saturated = u_v_clipped != u_v
-        return self._S @ u_v_clipped, np.array(w_r), self._S @ saturated
+        # (M + h B) q̈: the simulated discrete plant applies the joint damping implicitly (at v + h q̈).
+        u_v = M @ qdd + self._h * (self._B * qdd) + Cv + self._B * v - tau_g - J.T @ w_h
+        u = self._S @ u_v
+        if not clip:
+            return u, np.array(w_r), np.zeros(u.shape, dtype=bool)
+        u_clipped, saturated = self.saturate(u)
+        return u_clipped, np.array(w_r), saturated
+
+    @property
+    def effort_limits(self) -> np.ndarray:
+        """The actuators' effort limits [N·m] read from the plant, actuation order."""
+        return self._effort_u.copy()
+
+    def saturate(self, u) -> tuple[np.ndarray, np.ndarray]:
+        """``u`` (actuation order) clipped joint by joint to the effort limits, and the mask of clipped joints.
+
+        The same per-actuator clamp the plant applies to its actuation input (Drake >= 1.51),
+        so the torque this controller outputs is the torque the arm receives and the force
+        observer's model of it is exact.
+        """
+        u = np.asarray(u, dtype=float)
+        clipped = np.minimum(np.maximum(u, -self._effort_u), self._effort_u)
+        return clipped, clipped != u
 
 
 def _mat3_vec(A: tuple, x) -> list:
