@@ -33,7 +33,15 @@ def test_experiment_1_runs_into_the_roll_limit(runs):
 def test_experiment_2_passes_a_singularity_without_saturating(runs):
     s2, s3 = runs[2][0].summary, runs[3][0].summary
     assert s2["outcome"] == "completed" and s2["saturated_joints"] == []
-    assert s2["max_tip_error_m"] < 0.01  # tracked (errors of a few mm at the speed peak)
+    # The speed peak asks the PSM's outer yaw for ~50x the dVRK's 3.32 N·m: the PD saturates there (the
+    # plant clamps it to the hardware's effort, issue 11) and the tip falls behind by ~15 mm (5 mm before
+    # the hardware limits), then recovers.
+    spans = s2["psm_effort_saturated"]["1"]
+    t_peak = s2["peak_speed_time_s"]
+    near = sum(max(0.0, min(b, t_peak + 0.1) - max(a, t_peak - 0.1)) for a, b in spans)
+    assert near > 0.1  # saturated for most of the 0.2 s around the speed peak
+    assert s2["psm_effort_demand_fraction"][0] > 10
+    assert s2["max_tip_error_m"] < 0.02
     ratio = max(s2["peak_joint_speed_normalized"]) / max(s3["peak_joint_speed_normalized"])
     # the paper reports ~10x; this scene gives ~3.8x (see the README: the q1 limit of
     # +-60 deg bounds how close a stitch can pass the q2 = 90 deg singularity)
@@ -50,9 +58,13 @@ def test_experiment_3_guided_grasp_and_clean_stitch(runs):
     assert s["outcome"] == "completed"
     assert np.all(np.diff(opt["H"]) <= 1e-12)  # H non-increasing
     assert opt["status"] == "converged"
-    # the guided operator ends within 0.01 in n and 0.02 rad in alpha of z*
+    # the guided operator ends within 0.01 in n and 0.06 rad in alpha of z* (the rotational cue is capped
+    # at 0.12 N·m so that the MTM's wrist stays within its motors: 0.05 rad short of z*'s alpha)
     assert abs(s["grasp_z"][0] - opt["z_star"][0]) < 0.01
-    assert abs(s["grasp_z"][1] - opt["z_star"][1]) < 0.02
+    assert abs(s["grasp_z"][1] - opt["z_star"][1]) < 0.06
+    # the guided reach within the MTM's hardware torques (demand before any clip < the dVRK's maxima)
+    assert max(s["mtm_torque_demand_fraction"]) < 1.0 and s["mtm_torque_saturated"] == {}
+    assert len(s["mtm_torque_demand_fraction"]) == 7 and len(s["psm_effort_demand_fraction"]) == 6
     assert s["saturated_joints"] == []
     assert min(s["min_joint_margin_fraction"]) > 0.05
     assert s["max_tip_error_m"] < 0.001
@@ -100,3 +112,19 @@ def test_same_seed_same_summary_other_seed_same_outcome(runs):
     assert abs(other["grasp_z"][0] - base["grasp_z"][0]) < 0.01  # ...the outcome does not
     assert abs(other["grasp_z"][1] - base["grasp_z"][1]) < 0.02
     assert other["saturated_joints"] == [] and other["max_tip_error_m"] < 0.001
+
+
+def test_psm_effort_demand_is_what_the_plant_applies(runs):
+    """The PD demand recomputed from the logs (effort_metrics) clamped to the limits equals the plant's own
+    net actuation of the step, to rounding, in every experiment."""
+    from drake_suture.effort_metrics import psm_effort_demand
+    from drake_suture.model_writer import DVRK_EFFORT_LIMITS
+
+    limit = np.array(DVRK_EFFORT_LIMITS["psm"])
+    for k in (1, 2, 3):
+        logs = runs[k][0].logs
+        t, x = logs["psm_state"]
+        _, demand = psm_effort_demand(t, x, logs["psm_command"][1], logs["psm_feedforward"][1], 0.001)
+        applied = logs["psm_net_actuation"][1][1:]  # reported after the step it was applied over
+        np.testing.assert_allclose(np.clip(demand, -limit, limit), applied, atol=1e-9)
+        assert np.all(np.abs(applied) <= limit + 1e-12)

@@ -78,3 +78,41 @@ def test_mtm_dynamics_are_real(arms):
     masses = [plant.GetBodyByName(f"mtm_link{i}", m).default_mass() for i in range(1, 8)]
     assert masses == list(model_writer.MTM_MASSES)
     assert all(0.02 <= mass <= 1.0 for mass in masses)
+
+
+#: The dVRK's maximum joint efforts (sawIntuitiveResearchKit's arm configuration, issue 11).
+DVRK_PSM_EFFORT = [3.32, 3.32, 9.88, 0.33, 0.25, 0.20]
+DVRK_MTM_EFFORT = [1.86, 3.22, 1.96, 0.309, 0.097, 0.097, 0.0229]
+
+
+def test_both_models_carry_the_dvrk_effort_limits(arms):
+    plant, p, m, _ = arms
+    for instance, expected in ((p, DVRK_PSM_EFFORT), (m, DVRK_MTM_EFFORT)):
+        limits = [plant.get_joint_actuator(a).effort_limit() for a in plant.GetJointActuatorIndices(instance)]
+        assert limits == expected
+    assert list(model_writer.DVRK_EFFORT_LIMITS["psm"]) == DVRK_PSM_EFFORT
+    assert list(model_writer.DVRK_EFFORT_LIMITS["mtm"]) == DVRK_MTM_EFFORT
+
+
+def test_mtm_distal_masses_and_damping_are_the_identified_ones(arms):
+    """WPI-AIM/dvrk_dynamics_identification, data/mtm/dynamic_params/params.json (m of links 6-9, Fv)."""
+    plant, _, m, _ = arms
+    masses = [plant.GetBodyByName(f"mtm_link{i}", m).default_mass() for i in range(4, 8)]
+    np.testing.assert_allclose(masses, [0.2078, 0.0660, 0.0500, 0.0200], atol=6e-4)
+    damping = [plant.GetJointByName(name, m).default_damping() for name in mtm.JOINT_NAMES]
+    np.testing.assert_allclose(damping, [0.0491, 0.0925, 0.0619, 0.0048, 0.0007, 0.0023, 0.0001], atol=2e-3)
+
+
+def test_counterbalanced_links_keep_gravity_within_the_motors(arms):
+    """Gravity alone needs at most 48 % (PSM) and 91 % (MTM, at the worst pose in range) of an actuator's limit."""
+    plant, p, m, context = arms
+    rng = np.random.default_rng(4)
+    worst = {p: 0.0, m: 0.0}
+    for _ in range(300):
+        plant.SetPositions(context, p, rng.uniform(psm.LOWER_LIMITS, psm.UPPER_LIMITS))
+        plant.SetPositions(context, m, rng.uniform(mtm.LOWER_LIMITS, mtm.UPPER_LIMITS))
+        tau_g = plant.CalcGravityGeneralizedForces(context)
+        for instance, limit in ((p, DVRK_PSM_EFFORT), (m, DVRK_MTM_EFFORT)):
+            worst[instance] = max(worst[instance], np.max(np.abs(plant.GetVelocitiesFromArray(instance, tau_g)) / limit))
+    assert worst[p] < 0.5
+    assert worst[m] < 0.95

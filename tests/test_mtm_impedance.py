@@ -5,7 +5,7 @@ import pytest
 from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.plant import DiscreteContactApproximation, MultibodyPlant
 from pydrake.systems.analysis import Simulator
 
 from drake_suture.arms import add_mtm, add_psm
@@ -45,7 +45,8 @@ def test_ports_defaults_and_validation(discrete):
     sizes = {ctrl.get_input_port(i).get_name(): ctrl.get_input_port(i).size() for i in range(ctrl.num_input_ports())}
     assert sizes == {"mtm_state": 14, "handle_pose_desired": 0, "human_wrench": 6}
     outs = {ctrl.get_output_port(i).get_name(): ctrl.get_output_port(i).size() for i in range(ctrl.num_output_ports())}
-    assert outs == {"mtm_torque": 7, "rendered_wrench": 6, "torque_saturated": 7, "input_fault": 1}
+    assert outs == {"mtm_torque": 7, "rendered_wrench": 6, "torque_saturated": 7, "input_fault": 1,
+                    "mtm_torque_demand": 7}
     g = ctrl.gains  # Table I
     np.testing.assert_array_equal(g.M_d, 1.5)
     np.testing.assert_array_equal(g.K_p, 100.0)
@@ -61,6 +62,10 @@ def test_ports_defaults_and_validation(discrete):
         MtmImpedanceController(plant, instance, period=0.0)
     with pytest.raises(ValueError, match="prediction_horizon must lie in"):
         MtmImpedanceController(plant, instance, prediction_horizon=0.01)
+    with pytest.raises(ValueError, match="plant_time_step must lie in"):
+        MtmImpedanceController(plant, instance, plant_time_step=-0.001)
+    with pytest.raises(ValueError, match="plant_time_step must contain only finite"):
+        MtmImpedanceController(plant, instance, plant_time_step=float("nan"))
 
 
 def _chart(q, R_d):
@@ -76,13 +81,16 @@ def test_one_sample_renders_eq22_on_the_plant_dynamics(discrete, continuous):
     rng = np.random.default_rng(11)
     q = MTM_HOME + rng.uniform(-0.2, 0.2, 7)
     v = rng.uniform(-0.5, 0.5, 7)
-    X_d = mtm_handle_pose(q) @ homogeneous(rotation_exp([0.1, -0.15, 0.05]), [0.01, -0.02, 0.015])
-    w_h = np.r_[rng.uniform(-2, 2, 3), rng.uniform(-0.2, 0.2, 3)]
-    g = ImpedanceGains(M_d=[1.5, 1.2, 1.8, 1.5, 1.4, 1.6], K_p=[100, 80, 120, 100, 90, 110], K_d=20.0)
+    X_d = mtm_handle_pose(q) @ homogeneous(rotation_exp([0.01, -0.015, 0.005]), [0.01, -0.02, 0.015])
+    w_h = np.r_[rng.uniform(-2, 2, 3), rng.uniform(-0.02, 0.02, 3)]
+    # rotational gains at the scenario's 0.1 m lever arm: the dVRK's wrist motors (<= 0.097 N·m) can render them
+    g = ImpedanceGains(M_d=[1.5, 1.2, 1.8, 0.015, 0.014, 0.016], K_p=[100, 80, 120, 1.0, 0.9, 1.1],
+                       K_d=[20, 20, 20, 0.2, 0.2, 0.2])
     qdd = {}
     for damping in (20.0, 0.0):
+        # plant_time_step = 0: the law for a continuous plant (no implicit-damping term).
         ctrl = MtmImpedanceController(plant, instance, g if damping else ImpedanceGains(
-            g.M_d, g.K_p, g.K_d, null_space_damping=0.0), prediction_horizon=0.0)
+            g.M_d, g.K_p, g.K_d, null_space_damping=0.0), prediction_horizon=0.0, plant_time_step=0.0)
         u, w_rendered, sat = ctrl.compute(q, v, X_d, w_h)
         assert not np.any(sat)
         # The plant's own forward dynamics (masses, rotor inertias, joint damping, gravity).
@@ -113,10 +121,43 @@ def test_one_sample_renders_eq22_on_the_plant_dynamics(discrete, continuous):
     # The null-space damping changes the joint motion, not the task.
     assert np.linalg.norm(qdd[20.0] - qdd[0.0]) > 1e-3
     # Static part of the rendered wrench with Table I's isotropic gains: K_p x̃ (at v = 0).
-    ctrl = MtmImpedanceController(plant, instance, prediction_horizon=0.0)
+    ctrl = MtmImpedanceController(plant, instance, prediction_horizon=0.0, plant_time_step=0.0)
     _, w_rendered, _ = ctrl.compute(q, np.zeros(7), X_d, w_h)
     x_err = np.r_[X_d[:3, 3] - mtm_handle_pose(q)[:3, 3], -_chart(q, R_d)[3:]]
     np.testing.assert_allclose(w_rendered, 100.0 * x_err, atol=1e-12)
+
+
+def test_one_discrete_plant_step_realizes_the_commanded_acceleration(discrete):
+    """Drake's discrete plant applies the joint damping implicitly: with (M + h B) in the law, one 1 ms
+    step gives (v⁺ − v)/h = q̈_cmd to 1e-4 of it; with M alone (h = 0) the wrist falls short by h B / M."""
+    plant = MultibodyPlant(0.001)
+    plant.set_discrete_contact_approximation(DiscreteContactApproximation.kLagged)  # the simulated plant's
+    instance = add_mtm(plant, X_W_MTM)
+    plant.Finalize()
+    rng = np.random.default_rng(5)
+    q = MTM_HOME + rng.uniform(-0.2, 0.2, 7)
+    v = rng.uniform(-0.5, 0.5, 7)
+    X_d = mtm_handle_pose(q) @ homogeneous(rotation_exp([0.02, -0.01, 0.03]), [0.005, -0.004, 0.003])
+    w_h = np.r_[0.5, -0.3, 0.2, 0.01, 0.0, -0.01]
+    realized = {}
+    for h in (0.001, 0.0):
+        ctrl = MtmImpedanceController(plant, instance, prediction_horizon=0.0, plant_time_step=h)
+        qdd = ctrl.compute(q, v, X_d, w_h, return_acceleration=True)
+        u, _, sat = ctrl.compute(q, v, X_d, w_h)
+        assert not np.any(sat)
+        ctx = plant.CreateDefaultContext()
+        plant.SetPositions(ctx, instance, q)
+        plant.SetVelocities(ctx, instance, v)
+        plant.get_actuation_input_port(instance).FixValue(ctx, u)
+        force = handle_spatial_force(plant, plant.GetFrameByName("handle", instance), w_h)
+        plant.get_applied_spatial_force_input_port().FixValue(ctx, AbstractValue.Make([force]))
+        Simulator(plant, ctx).AdvanceTo(0.001)  # one plant step
+        realized[h] = ((plant.GetVelocities(ctx, instance) - v) / 0.001, qdd)
+    a, qdd = realized[0.001]
+    np.testing.assert_allclose(a, qdd, atol=1e-4 * np.abs(qdd).max())
+    a0, qdd0 = realized[0.0]
+    # without the term the wrist (4-7) falls short by about h B_j / M_jj of its acceleration
+    assert np.abs(a0 - qdd0).max() > 100 * np.abs(a - qdd).max()
 
 
 def test_effort_limits_clip_and_flag(discrete):
@@ -125,7 +166,7 @@ def test_effort_limits_clip_and_flag(discrete):
     context = ctrl.CreateDefaultContext()
     ctrl.GetInputPort("mtm_state").FixValue(context, np.r_[MTM_HOME, np.zeros(7)])
     ctrl.GetInputPort("handle_pose_desired").FixValue(context, RigidTransform(mtm_handle_pose(MTM_HOME)))
-    w_h = np.array([0.0, 0.0, 60.0, 0.0, 0.0, 0.0])  # cancelling it needs -J^T w_h, beyond 10 N·m
+    w_h = np.array([0.0, 0.0, -8.0, 0.05, 0.0, 0.0])  # cancelling it needs -J^T w_h, beyond the dVRK's efforts
     ctrl.GetInputPort("human_wrench").FixValue(context, w_h)
     Simulator(ctrl, context).Initialize()  # the initialization event computes the first command
     u = ctrl.GetOutputPort("mtm_torque").Eval(context)
@@ -137,6 +178,9 @@ def test_effort_limits_clip_and_flag(discrete):
     np.testing.assert_array_equal(sat, over.astype(float))
     np.testing.assert_allclose(u, np.clip(raw, -effort, effort), atol=1e-12)
     assert np.all(np.abs(u) <= effort)
+    # the demand output is the law before the clip; the limits are the dVRK's (model table)
+    np.testing.assert_allclose(ctrl.GetOutputPort("mtm_torque_demand").Eval(context), raw, atol=1e-12)
+    np.testing.assert_array_equal(ctrl.effort_limits, [1.86, 3.22, 1.96, 0.309, 0.097, 0.097, 0.0229])
 
 
 def test_finite_torques_at_singularity_and_half_turn(discrete):

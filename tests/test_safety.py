@@ -59,10 +59,10 @@ def test_rendered_wrench_is_bounded_in_size_and_rate(controller):
     x = np.r_[MTM_HOME, np.zeros(7)]
     X_far = mtm_handle_pose(MTM_HOME, X_W_MTM)
     X_far[:3, 3] += [0.5, -0.3, 0.2]  # 60 cm away: 60 N of spring
-    u, w, sat, fault = update(controller, x, RigidTransform(X_far), np.zeros(6), w_prev=np.zeros(6))
+    u, w, sat, fault, _ = update(controller, x, RigidTransform(X_far), np.zeros(6), w_prev=np.zeros(6))
     # one 5 ms update from rest may change the force by 40 N/s * 5 ms = 0.2 N
     assert np.linalg.norm(w[:3]) == pytest.approx(LIMITS.max_force_rate * 0.005)
-    u, w, sat, fault = update(controller, x, RigidTransform(X_far), np.zeros(6), w_prev=np.r_[3.95, 0, 0, 0, 0, 0])
+    u, w, sat, fault, _ = update(controller, x, RigidTransform(X_far), np.zeros(6), w_prev=np.r_[3.95, 0, 0, 0, 0, 0])
     assert np.linalg.norm(w[:3]) <= LIMITS.max_force + 1e-12
     assert np.all(np.isfinite(u)) and fault[0] == 0.0
 
@@ -79,7 +79,7 @@ def test_non_finite_inputs_never_reach_the_torques(controller, what):
     else:
         x = x.copy()
         x[3] = np.nan
-    u, w, sat, fault = update(controller, x, X_d, w_h)
+    u, w, sat, fault, _ = update(controller, x, X_d, w_h)
     assert np.all(np.isfinite(u)) and np.all(np.isfinite(w))
     assert fault[0] == 1.0
     assert np.linalg.norm(w) < 1e-9  # no guidance wrench from a garbage target
@@ -107,9 +107,10 @@ def test_dropouts_fade_guidance_out_and_back_in(span):
         assert s["min_guidance_gain_before_grasp"] < 0.05
     else:
         assert stale == []
-    # guidance returns: the operator still ends at the optimum
+    # guidance returns: the operator still ends at the optimum (alpha within 0.06 rad: the rotational cue is
+    # capped at 0.12 N·m in exp 3 to stay within the MTM wrist motors, and leaves the handle 0.05 rad short)
     z_star = s["optimizer"]["z_star"]
-    assert abs(s["grasp_z"][0] - z_star[0]) < 0.01 and abs(s["grasp_z"][1] - z_star[1]) < 0.03
+    assert abs(s["grasp_z"][0] - z_star[0]) < 0.01 and abs(s["grasp_z"][1] - z_star[1]) < 0.06
 
 
 @pytest.mark.parametrize("fault", [
@@ -126,7 +127,7 @@ def test_bad_measurements_are_rejected_and_the_last_valid_pose_held(fault):
     assert s["max_tip_error_m"] < 0.001  # the stitch is unaffected
     # the optimizer's grasp never changes because of the fault: z converges as without it
     z_star = s["optimizer"]["z_star"]
-    assert abs(s["grasp_z"][0] - z_star[0]) < 0.01 and abs(s["grasp_z"][1] - z_star[1]) < 0.03
+    assert abs(s["grasp_z"][0] - z_star[0]) < 0.01 and abs(s["grasp_z"][1] - z_star[1]) < 0.06
 
 
 # --- 3. optimizer faults ---------------------------------------------------------------------

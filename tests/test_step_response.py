@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 
 from drake_suture.cli import main
-from drake_suture.haptics import analytic_step_response, run_step_response, second_order_step
+from drake_suture.haptics import (analytic_step_response, handle_displacement, run_step_response,
+                                  second_order_step, simulate_mtm_loop)
+from drake_suture.systems.mapping import MTM_HOME, mtm_handle_pose_and_jacobian
 from drake_suture.systems.mtm_impedance import ImpedanceGains
 
 
@@ -50,21 +52,44 @@ def test_2N_step_follows_eq22(tmp_path):
     assert (tmp_path / "step_response.png").stat().st_size > 20_000
 
 
-def test_force_and_torque_step_follows_eq22(tmp_path):
-    summary = run_step_response([1.0, -1.0, 1.5], [0.1, 0.05, -0.1], tmp_path, plot=False)
+@pytest.mark.parametrize("force, torque", [
+    ([0.0, 1.5, -1.0], [0.02, 0.0, 0.0]),   # the issue's step (28 % on the rotation before (M + h B))
+    ([2.0, 0.0, 0.0], [0.0, 0.03, 0.0]),
+    ([-3.0, 0.0, 0.0], [0.0, 0.0, 0.05]),
+    ([0.0, 3.0, 0.0], [0.0, 0.0, -0.05]),
+])
+def test_combined_force_and_torque_steps_follow_eq22(tmp_path, force, torque):
+    """Combined steps up to 3 N and 0.05 N·m that the dVRK's motors can hold: both parts within 5 %."""
+    summary = run_step_response(force, torque, tmp_path, duration=1.0, plot=False)
+    assert not summary["torque_saturated"]
     assert summary["translation_deviation_ratio"] < 0.05
     assert summary["rotation_deviation_ratio"] < 0.05
-    final, expected = np.array(summary["final_offset"]), np.array(summary["expected_offset"])
-    assert np.all(np.abs(final - expected) <= 0.02 * np.abs(expected) + 1e-6)
 
 
-def test_rotation_floor_of_a_combined_step_is_the_plant_time_step(tmp_path):
-    """2 N with 0.1 N·m about x: the rotation's deviation is set by the 1 ms plant, not the controller."""
-    coarse = run_step_response([0.0, 0.0, 2.0], [0.1, 0.0, 0.0], tmp_path, duration=1.0, plot=False)
-    fine = run_step_response([0.0, 0.0, 2.0], [0.1, 0.0, 0.0], tmp_path, duration=1.0, plot=False, time_step=1e-4)
-    assert fine["rotation_deviation_ratio"] < 0.015
-    assert fine["rotation_deviation_ratio"] < coarse["rotation_deviation_ratio"] / 5
-    assert fine["translation_deviation_ratio"] < 0.005
+def test_without_the_implicit_damping_term_the_rotation_falls_short(tmp_path):
+    """The mechanism: the discrete plant realizes (M + h B)⁻¹ M q̈. The same loop with the law's h set to 0
+    (as if the plant were continuous) deviates on the rotation by 19 % (> 10 %); with h = 1 ms, 2.9 % (< 5 %)."""
+    w = np.array([0.0, 1.5, -1.0, 0.02, 0.0, 0.0])
+    ratios = {}
+    for h in (0.0, 0.001):
+        sim = simulate_mtm_loop(w, duration=1.0, plant_time_step=h, prediction_horizon=0.002)
+        delta = handle_displacement(sim["q"], sim["X_desired"])
+        analytic = analytic_step_response(sim["t"], w)
+        err = np.linalg.norm(delta[:, 3:] - analytic[:, 3:], axis=1).max()
+        ratios[h] = err / np.linalg.norm(analytic[:, 3:], axis=1).max()
+    assert ratios[0.0] > 0.1  # measured 19 %
+    assert ratios[0.001] < 0.05
+
+
+def test_a_roll_torque_beyond_the_roll_motor_is_flagged(tmp_path):
+    """0.05 N·m about the handle's roll axis needs more than the MTM roll motor's 0.0229 N·m to hold
+    statically ((Jᵀ w)_7, from the kinematics): the step saturates and the tool says so."""
+    w = np.array([0.0, 0.0, 0.0, 0.05, 0.0, 0.0])
+    _, J = mtm_handle_pose_and_jacobian(MTM_HOME)
+    assert abs((J.T @ w)[6]) > 0.0229
+    summary = run_step_response(w[:3], w[3:], tmp_path, duration=1.0, plot=False)
+    assert summary["torque_saturated"]
+    assert summary["final_offset_relative_error"] > 0.5
 
 
 def test_step_on_the_observer_estimate_stays_within_10_percent(tmp_path):
@@ -86,7 +111,7 @@ def test_gains_other_than_table_I_are_rendered_too(tmp_path):
 
 def test_cli_step_response_and_bad_input(tmp_path, capsys):
     out = tmp_path / "cli"
-    assert main(["step-response", "--force", "0", "2", "0", "--torque", "0", "0", "0.3",
+    assert main(["step-response", "--force", "0", "2", "0", "--torque", "0", "0", "0.05",
                  "--out", str(out), "--duration", "1.2"]) == 0
     summary = json.loads((out / "step_response.json").read_text())
     assert summary["max_deviation_ratio"] < 0.05

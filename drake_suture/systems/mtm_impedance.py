@@ -260,14 +260,14 @@ class MtmImpedanceController(LeafSystem):
         self._u_state = self.DeclareDiscreteState(nu)
         self._w_state = self.DeclareDiscreteState(6)
         self._sat_state = self.DeclareDiscreteState(nu)
-        self._demand_state = self.DeclareDiscreteState(nu)
         self.DeclareStateOutputPort("mtm_torque", self._u_state)
         self.DeclareStateOutputPort("rendered_wrench", self._w_state)
         self.DeclareStateOutputPort("torque_saturated", self._sat_state)
-        self.DeclareStateOutputPort("mtm_torque_demand", self._demand_state)
         # 1 when the last update met a non-finite input and fell back to holding the arm.
         self._fault_state = self.DeclareDiscreteState(1)
         self.DeclareStateOutputPort("input_fault", self._fault_state)
+        self._demand_state = self.DeclareDiscreteState(nu)  # the law's torque before the clip
+        self.DeclareStateOutputPort("mtm_torque_demand", self._demand_state)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         # The first command is computed at initialization, so the plant's first step
         # (which reads the pre-update value) already holds the arm.
