@@ -15,14 +15,41 @@ Bounds the tests hold it to (default gains, home configuration): with the true
 wrench, deviation < 5 % of the analytic peak and final offset within 2 % of
 ``K_p⁻¹ w_h``; with the observer's estimate (force steps), deviation < 10 %.
 
-What limits the match. Pure force or pure torque steps: about 0.25 % and 0.15 %.
-The rotational channel renders 1.5 kg·m² on a 2–4·10⁻⁴ kg·m² gimbal, so whatever
-the arm's translation does to the wrist must be cancelled almost exactly; with a
-force step the 1 ms plant's own time stepping leaves 0.02–0.04 mrad per newton
-of rotational error (the same with the controller at 1 ms; under 1 % of the
-rotation on a 0.1 ms plant). A combined step whose torque is small next to its
-force (e.g. 2 N with 0.1 N·m, 1 mrad) can therefore read 4–9 % on the rotation;
-``--time-step 0.0001`` shows the controller's own fidelity.
+What limits the match (re-measured for issue 11, 1 ms plant, 5 ms controller).
+
+- Implicit joint damping. Drake's discrete plant applies the joint damping ``B``
+  implicitly (at the step's end velocity), so a torque meant to give ``q̈`` gives
+  ``(M + h B)⁻¹ M q̈``. The rotational channel renders 1.5 kg·m² on a gimbal of about
+  4·10⁻⁴ kg·m² (the reflected rotors), so whatever the arm's translation does to the
+  wrist must be cancelled almost exactly; the few-tenths-of-a-percent shortfall of
+  the wrist's counter-rotation read as 28 % of the rotation on a 1.8 N + 0.02 N·m
+  step. The law now uses ``(M + h B)`` with the simulated plant's ``h`` (passed to
+  the controller; here the plant's own step): 2.9 % on that step; the same loop with
+  ``h = 0`` in the law, 19 % (the identified MTM damping of :mod:`drake_suture.model_writer`).
+- The 5 ms hold. A constant torque over the hold matches the wrist's velocity at the
+  hold's end (the law is evaluated mid-hold) but leaves a position error of about
+  ``j T³/12`` per hold, ``j`` the rate of change of the counter-rotation's
+  acceleration; the heavy rendered rotation corrects it slowly. Averaging the law
+  over the hold (two to five evaluations) does not change it (measured); a 1 ms
+  controller gives 0.4 %. It scales with the force next to the torque: pure force
+  steps 0.26 % (translation), pure torque steps 0.25–0.27 %; the issue's
+  1.8 N + 0.02 N·m step 2.9 % (rotation), 0.25 % (translation); combined steps within
+  the motors' limits over 8 random directions each: 1 N with 0.02 N·m ≤ 1.9 %,
+  3 N with 0.03 N·m ≤ 3.9 %, 3 N with 0.02 N·m up to 5.3 % (one of 8). On a 0.1 ms
+  plant the issue's step reads 3.1 %: the hold, not the plant's step, is what is left.
+- The dVRK's effort limits (the models carry them; the controller clips to them and
+  the summary says ``torque_saturated``). A torque the MTM's motors cannot hold is not
+  rendered at all: the roll motor's 0.0229 N·m is below 0.05 N·m about the handle's
+  roll axis (mostly world −x at home), so such a step saturates, the handle turns
+  away and the deviation is meaningless (of 8 random directions at 0.05 N·m, 7
+  saturate). Likewise a push straight down beyond about 2.7 N: with the wrist's
+  weight, joints 2 and 3 (3.22 and 1.96 N·m) hold 2.5 N at 0.85× and 0.93× of their
+  maxima, 3 N not at all.
+- With the observer's estimate, the hand's torque acts on the bare gimbal until the
+  estimate catches up (about 5 ms at K_o = 200 /s): the rotation overshoots eq. (22)
+  by 115–205× its analytic peak on 0.02–0.05 N·m steps (unchanged by the ``h B``
+  term: 112–206× before), while translation stays within 8 %; the estimate itself
+  converges (its torque part to 0.1 % after 0.1 s, ``tests/test_observer.py``).
 """
 
 from __future__ import annotations

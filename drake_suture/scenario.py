@@ -123,7 +123,7 @@ class SutureScenario:
       guidance_length_scale [m]: the rotational impedance is Table I's applied at
         this lever arm — ``K_p,rot = K_p ℓ²`` (N·m/rad), likewise ``K_d``, ``M_d`` —
         since Table I states one number for all six axes and 100 N·m/rad would ask
-        the MTM's ~1 N·m wrist motors for tens of N·m.
+        the MTM's wrist motors (the dVRK's 0.097 N·m, 0.0229 N·m for the roll) for tens of N·m.
       guidance_max_estimate_age [s]: guidance fades out once the needle estimate is
         older than this (tracker dropout, rejected measurements) and back in after;
       guidance_fade_time [s]: the fade's duration.

@@ -79,13 +79,19 @@ def test_residual_is_the_discrete_first_order_filter_of_the_external_torque(mtm)
 
 
 def test_estimate_converges_to_a_constant_applied_wrench_within_5_percent():
-    """Closed loop on the estimate, under a constant push and twist; the arm moves while it converges."""
-    w = np.array([2.0, -1.0, 1.5, 0.05, 0.0, -0.05])
+    """Closed loop on the estimate, under a constant push and twist; the arm moves while it converges.
+
+    The twist is within the MTM's wrist motors (its roll-axis part 0.011 N·m of the roll's 0.0229 N·m):
+    measured after 0.1 s, the whole estimate within 0.34 % and its torque part within 0.09 %."""
+    w = np.array([2.0, -1.0, 1.5, 0.02, 0.0, -0.02])
     sim = simulate_mtm_loop(w, duration=1.0, use_observer=True)
+    assert not np.any(sim["saturated"])
     t, w_hat = sim["t"], sim["wrench_estimate"]
     late = t >= 0.1
     rel = np.linalg.norm(w_hat[late] - w, axis=1) / np.linalg.norm(w)
     assert rel.max() < 0.05
+    rel_torque = np.linalg.norm(w_hat[late, 3:] - w[3:], axis=1) / np.linalg.norm(w[3:])
+    assert rel_torque.max() < 0.01
     assert np.linalg.norm(w_hat[-1] - w) / np.linalg.norm(w) < 1e-3
     moving = np.abs(sim["v"][late]).max()
     assert moving > 0.05  # the estimate holds while the arm moves (not only at rest)

@@ -94,7 +94,7 @@ def test_a_roll_torque_beyond_the_roll_motor_is_flagged(tmp_path):
 
 def test_step_on_the_observer_estimate_stays_within_10_percent(tmp_path):
     """Stated looser bound with the estimate (K_o = 200 /s): the hand's push acts on the arm's real
-    inertia (0.4-1.1 kg) until the estimate catches up (about 5 ms), so the handle starts faster."""
+    inertia (0.37-0.95 kg) until the estimate catches up (about 5 ms), so the handle starts faster."""
     summary = run_step_response([2.0, 0.0, 0.0], None, tmp_path, use_observer=True, plot=False)
     assert summary["wrench_source"] == "observer"
     assert summary["max_deviation_ratio"] < 0.10

@@ -24,14 +24,15 @@ to the force cues:
   settles where the guidance force ``K_p x̃`` balances ``(1 − c)(K_h + K_i/κ) e``:
   moving monotonically from the operator's target (c → 0) to the guidance (c → 1).
 
-Hand impedance and the gimbal. The MTM's wrist is very light (about 2–4·10⁻⁴ kg·m²
-about the handle, reflected rotors included) while eq. (22) renders 1.5 kg·m²: the
+Hand impedance and the gimbal. The MTM's wrist is very light (about 2.2–4.2·10⁻⁴ kg·m²
+about the handle, reflected rotors included; the identified link masses of
+issue 11 leave it unchanged, the rotors dominate) while eq. (22) renders 1.5 kg·m²: the
 hand's wrench reaches the plant every 1 ms step but is cancelled by the 5 ms
 controller only at its samples, so in between it acts on the bare gimbal. A
 rotational hand damping is stable only while ``D · 5 ms`` stays well below that
 inertia; the defaults (1 N·m/rad, 0.05 N·m·s/rad) are, and the rotational
 persistence gain (300 N·m/(rad·s)) rather than the stiffness moves the heavy
-rendered orientation. The translational channel (about 0.4–1.1 kg) takes
+rendered orientation. The translational channel (about 0.37–0.95 kg at home) takes
 realistic hand values (300 N/m, 10 N·s/m, 2000 N/(m·s)). (An operator that
 counter-pushed the felt wrench directly would feed the rendered damping
 ``K_d = 20 N·m·s/rad`` back onto the bare gimbal with a one-sample lag: unstable.)

@@ -37,13 +37,14 @@ and a constant push settles at ``δ = K_p⁻¹ w_h``. ``h`` is the time step of 
 plant applies the joint damping implicitly, at the step's end velocity
 ``q̇ + h q̈``, so a torque ``M v + B q̇ + …`` is realized as the acceleration
 ``(M + h B)⁻¹ M v``, short of ``v`` by ``h B`` relative to ``M``. On the light
-wrist (``M`` ≈ 4·10⁻⁴ kg·m² with the rotors, ``B`` up to 2.3·10⁻³ N·m·s/rad) the
+wrist (``M`` ≈ 4·10⁻⁴ kg·m² with the rotors, ``B`` up to 4.8·10⁻³ N·m·s/rad) the
 wrist joints then fall short of the counter-rotation that keeps the handle's
 orientation while the arm translates, which the explicit ``B q̇`` term does not
 cancel; with Table I's rotational impedance a 0.02 N·m step moves the handle only
 0.2 mrad, so the shortfall read as 28 % of the rotation on a 1.8 N + 0.02 N·m step
-before ``h B`` was added (MTM_RESULT_TO_REMEASURE). The controller's model plant is continuous, so ``h``
-is passed explicitly by whoever builds it. The null-space term damps the
+before ``h B`` was added (2.9 % with it, the identified damping of the model
+writer). The controller's model plant is continuous, so ``h`` is passed explicitly
+by whoever builds it. The null-space term damps the
 7th DoF's self-motion (rate ``D_n``; without it the compensated arm's self-motion
 is a free, undamped mass and drifts) and optionally pulls it toward a posture.
 
@@ -189,10 +190,10 @@ class MtmImpedanceController(LeafSystem):
     state predicted that far ahead with its own commanded acceleration,
     ``q + v δ + ½ q̈ δ²``, ``v + q̈ δ``. Measured on the step-response tool (Table I,
     1.8 N with 0.02 N·m): without it the deviation from eq. (22) is 0.9 % in
-    translation and 68 % in rotation (the arm's motion must be cancelled at the light
-    wrist within each hold); with it 0.25 % and 4 %. What remains is the 5 ms hold
-    itself (the same on a 0.1 ms plant; 0.4 % with the controller at 1 ms), see
-    :mod:`drake_suture.haptics`. HORIZON_NUMBERS_TO_REMEASURE
+    translation and 55 % in rotation (the arm's motion must be cancelled at the light
+    wrist within each hold); with it 0.25 % and 2.9 %. What remains is the 5 ms hold
+    itself (3.1 % on a 0.1 ms plant; 0.4 % with the controller at 1 ms), see
+    :mod:`drake_suture.haptics`.
 
     Ports:
       inputs ``mtm_state`` (14: q, q̇), ``handle_pose_desired`` (abstract RigidTransform,
