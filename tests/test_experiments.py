@@ -128,3 +128,22 @@ def test_psm_effort_demand_is_what_the_plant_applies(runs):
         applied = logs["psm_net_actuation"][1][1:]  # reported after the step it was applied over
         np.testing.assert_allclose(np.clip(demand, -limit, limit), applied, atol=1e-9)
         assert np.all(np.abs(applied) <= limit + 1e-12)
+
+
+def test_effort_metrics_reject_bad_input():
+    from drake_suture.effort_metrics import effort_summary, psm_effort_demand
+
+    t = np.arange(4) * 0.001
+    x, cmd, ff = np.zeros((4, 12)), np.zeros((4, 12)), np.zeros((4, 6))
+    with pytest.raises(ValueError, match="h must be > 0"):
+        psm_effort_demand(t, x, cmd, ff, 0.0)
+    with pytest.raises(ValueError, match="psm logs must be"):
+        psm_effort_demand(t, x, cmd, np.zeros((4, 7)), 0.001)
+    with pytest.raises(ValueError, match="sampled at the plant step"):
+        psm_effort_demand(t * 5, x, cmd, ff, 0.001)
+    with pytest.raises(ValueError, match=r"logs is missing \['mtm_torque_demand'"):
+        effort_summary({}, 0.001)
+    # at rest on target the demand is the feedforward alone
+    ff[:, 1] = 0.7
+    _, demand = psm_effort_demand(t, x, cmd, ff, 0.001)
+    np.testing.assert_array_equal(demand[:, 1], 0.7)

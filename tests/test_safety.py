@@ -7,6 +7,7 @@ from pydrake.multibody.plant import MultibodyPlant
 
 from drake_suture.arms import add_mtm
 from drake_suture.run import run_scenario
+from drake_suture.model_writer import DVRK_EFFORT_LIMITS
 from drake_suture.scenario import scenario_preset
 from drake_suture.station import X_W_MTM
 from drake_suture.systems.mapping import MTM_HOME, mtm_handle_pose
@@ -151,6 +152,15 @@ def test_no_feasible_grasp_renders_no_force_and_says_so():
     "oscillation: [0.1, 1.5, 5.0, 10.0, 0.0, 1.0, 1.0]",
 ])
 def test_operator_extremes_stay_stable_and_within_limits(disturbance):
-    s = run(f"operator: {{{disturbance}}}\nreach_timeout: 1.5").summary
+    result = run(f"operator: {{{disturbance}}}\nreach_timeout: 1.5")
+    s = result.summary
     check_safe(s)
     assert s["outcome"] in ("completed", "no_grasp")
+    # the MTM's torques never exceed the dVRK's maximum efforts, whatever the law asks
+    _, u = result.logs["mtm_torque"]
+    assert np.all(np.abs(u) <= np.array(DVRK_EFFORT_LIMITS["mtm"]) + 1e-12)
+    if disturbance.startswith("shove"):
+        # the 30 N shove (from 0.3 s) asks more than the motors have: clipped, flagged from its onset
+        assert max(s["mtm_torque_demand_fraction"]) > 1.0
+        first = min(span[0] for spans in s["mtm_torque_saturated"].values() for span in spans)
+        assert 0.3 <= first < 0.35
