@@ -11,8 +11,9 @@ controller. Where they come from:
 - Effort limits, both arms: the dVRK's maximum joint efforts, :data:`DVRK_EFFORT_LIMITS`
   (one table; sawIntuitiveResearchKit's arm configuration, ``share/kinematic/PSM.json``
   with the large needle driver's ``tool/LARGE_NEEDLE_DRIVER_400006.json`` and
-  ``share/kinematic/MTMR.json``: the per-joint maximum effort the dVRK software
-  allows, from the sawRobotIO1394 current limits and torque constants).
+  ``share/kinematic/MTMR.json``: the per-joint maximum effort ``ftmax`` the dVRK
+  software allows, the sawRobotIO1394 current limit over the torque constant; the
+  figures as read from that configuration by the check of issue 11).
 - MTM distal link masses (links 4–7) and the MTM's viscous joint damping: identified
   on a real MTM by the dVRK dynamics identification package (Wang, Gondokaryono,
   Munawar, Fischer, "A convex optimization-based dynamic model identification

@@ -113,6 +113,7 @@ def test_counterbalanced_links_keep_gravity_within_the_motors(arms):
         plant.SetPositions(context, m, rng.uniform(mtm.LOWER_LIMITS, mtm.UPPER_LIMITS))
         tau_g = plant.CalcGravityGeneralizedForces(context)
         for instance, limit in ((p, DVRK_PSM_EFFORT), (m, DVRK_MTM_EFFORT)):
-            worst[instance] = max(worst[instance], np.max(np.abs(plant.GetVelocitiesFromArray(instance, tau_g)) / limit))
+            load = np.abs(plant.GetVelocitiesFromArray(instance, tau_g)) / limit
+            worst[instance] = max(worst[instance], load.max())
     assert worst[p] < 0.5
     assert worst[m] < 0.95

@@ -52,9 +52,10 @@ The command is recomputed every ``period`` (5 ms, Table I) and held in discrete
 state; torques are clipped joint by joint to the actuators' effort limits read
 from the plant (the dVRK's maximum efforts,
 :data:`drake_suture.model_writer.DVRK_EFFORT_LIMITS` — the same clamp the plant
-applies), with a per-joint flag and the pre-clip demand as outputs. ``rendered_wrench`` is the guidance wrench the operator
-feels, ``T(r)ᵀ (K_p x̃ + K_d x̃̇)`` — the impedance force of eq. 22 as a physical
-world wrench ``[f; τ]`` at the handle (with isotropic rotational stiffness, as in
+applies), with a per-joint flag and the pre-clip demand as outputs.
+``rendered_wrench`` is the guidance wrench the operator feels,
+``T(r)ᵀ (K_p x̃ + K_d x̃̇)`` — the impedance force of eq. 22 as a physical world
+wrench ``[f; τ]`` at the handle (with isotropic rotational stiffness, as in
 Table I, its static part is exactly ``K_p x̃``, since ``J_l(r)⁻ᵀ r = r``).
 """
 
