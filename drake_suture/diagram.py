@@ -29,8 +29,8 @@ from drake_suture.mtm import X_W_MTM
 from drake_suture.needle import grasp_transform
 from drake_suture.scenario import SutureScenario, needle_rest_pose
 from drake_suture.scene import Scene
-from drake_suture.station import (MTM_HANDLE_WRENCH, MTM_MEASURED_JS, MTM_SERVO_JF, PSM_MEASURED_JS, PSM_SERVO_JP,
-                                  MakeDvrkStation)
+from drake_suture.station import (MTM_HANDLE_WRENCH, MTM_MEASURED_JS, MTM_SERVO_JF, PSM_FEEDFORWARD_JF, PSM_MEASURED_JF,
+                                  PSM_MEASURED_JS, PSM_SERVO_JP, MakeDvrkStation)
 from drake_suture.systems.grasp_optimizer import GraspOptimizer
 from drake_suture.systems.guidance_gate import GuidanceGate
 from drake_suture.systems.human import HandDisturbance, HumanOperator
@@ -81,7 +81,10 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
     ``stitch_active``, ``stitching``, ``stitch_progress``, ``tov_manipulability``,
     ``estimate_age``, ``estimate_rejected``, ``guiding``, ``optimizer_iterations``,
     ``optimizer_status``, ``grasp_valid``, ``human_wrench_estimate``, ``controller_input_fault``,
-    ``mtm_torque``, ``query_object``. Subsystem ``station`` holds the plant.
+    ``mtm_torque`` (applied, within the effort limits), ``mtm_torque_demand`` (before the
+    clip), ``mtm_torque_saturated``, ``psm_net_actuation`` (the plant's applied PSM efforts, PD
+    included, after its effort-limit clamp), ``psm_feedforward`` (the PSM's gravity
+    feedforward), ``query_object``. Subsystem ``station`` holds the plant.
     """
     if operator not in OPERATORS:
         raise ValueError(f"operator must be one of {OPERATORS}; got {operator!r}")
@@ -149,7 +152,8 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
                            K_d=[20.0] * 3 + [20.0 * L2] * 3)
     controller = add("mtm_controller", MtmImpedanceController(control_plant, control_mtm, gains=gains,
                                                               period=scenario.guidance_period,
-                                                              limits=scenario.wrench_limits.build()))
+                                                              limits=scenario.wrench_limits.build(),
+                                                              plant_time_step=scenario.plant_time_step))
     builder.Connect(mtm_state, controller.GetInputPort("mtm_state"))
     builder.Connect(gate.GetOutputPort("handle_pose_command"), controller.GetInputPort("handle_pose_desired"))
     builder.Connect(controller.GetOutputPort("mtm_torque"), station.GetInputPort(MTM_SERVO_JF))
@@ -211,6 +215,10 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
         "estimate_rejected": pose_filter.GetOutputPort("rejecting"),
         "controller_input_fault": controller.GetOutputPort("input_fault"),
         "mtm_torque": controller.GetOutputPort("mtm_torque"),
+        "mtm_torque_demand": controller.GetOutputPort("mtm_torque_demand"),
+        "mtm_torque_saturated": controller.GetOutputPort("torque_saturated"),
+        "psm_net_actuation": station.GetOutputPort(PSM_MEASURED_JF),
+        "psm_feedforward": station.GetOutputPort(PSM_FEEDFORWARD_JF),
         "guiding": gate.GetOutputPort("guiding"),
         "query_object": station.GetOutputPort("query_object"),
     })

@@ -20,6 +20,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from drake_suture import psm
+from drake_suture.effort_metrics import effort_summary
 from drake_suture.needle import project_grasp
 from drake_suture.needle_model import NeedleHandles, close_gripper, place_free_needle
 from drake_suture.diagram import MakeSutureDiagram
@@ -34,10 +35,10 @@ from drake_suture.verdict import decide
 #: Logged signals and their sampling periods (the rate of the system producing them).
 _FAST = ["psm_state", "psm_command", "needle_tip_position", "needle_tip_desired", "gripper_position",
          "stitch_saturated", "teleop_saturated", "stitch_active", "stitching", "stitch_progress", "tov_manipulability",
-         "applied_wrench"]
+         "applied_wrench", "psm_net_actuation", "psm_feedforward"]
 _SLOW = ["grasp", "cost", "optimizer_iterations", "optimizer_status", "grasp_valid", "rendered_wrench",
          "human_wrench_estimate", "mtm_state", "estimate_age", "estimate_rejected", "guiding",
-         "controller_input_fault", "mtm_torque"]
+         "controller_input_fault", "mtm_torque", "mtm_torque_demand", "mtm_torque_saturated"]
 
 
 @dataclass
@@ -225,6 +226,7 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
         logs[name] = (log.sample_times().copy(), log.data().T.copy())
     run = {"aborted": aborted, "closest_approach": closest, "estimate_error_m": estimate_error}
     summary = summarize(scenario, logs, events, grasp_z, t_grasp, run, wall)
+    summary.update(effort_summary(logs, scenario.plant_time_step))
     return RunResult(summary=summary, logs=logs, events=events,
                      error=aborted.get("exception") if aborted is not None else None)
 

@@ -28,6 +28,7 @@ Ports (``[v; ω]`` / ``[f; τ]`` order where 6-vectors are spatial, world frame)
 ``psm.measured_jf``    out 6   PSM joint efforts applied (PD + feedforward, after
                                the effort limits)
 ``psm.measured_cp``    out     RigidTransform: the gripper frame F_e in the world
+``psm.feedforward_jf`` out 6   the gravity feedforward added to the PD [N·m, N]
 ``mtm.measured_js``    out 14  MTM ``[q; v]``
 ``mtm.measured_jf``    out 7   MTM joint efforts applied (after the effort limits)
 ``mtm.measured_cp``    out     RigidTransform: the handle frame in the world
@@ -57,8 +58,8 @@ from drake_suture.needle_model import add_needle
 from drake_suture.systems.gravity import instance_actuation_selector
 
 #: The station's CRTK port names.
-PSM_SERVO_JP, PSM_MEASURED_JS, PSM_MEASURED_JF, PSM_MEASURED_CP = (
-    "psm.servo_jp", "psm.measured_js", "psm.measured_jf", "psm.measured_cp")
+PSM_SERVO_JP, PSM_MEASURED_JS, PSM_MEASURED_JF, PSM_MEASURED_CP, PSM_FEEDFORWARD_JF = (
+    "psm.servo_jp", "psm.measured_js", "psm.measured_jf", "psm.measured_cp", "psm.feedforward_jf")
 MTM_SERVO_JF, MTM_MEASURED_JS, MTM_MEASURED_JF, MTM_MEASURED_CP, MTM_HANDLE_WRENCH = (
     "mtm.servo_jf", "mtm.measured_js", "mtm.measured_jf", "mtm.measured_cp", "mtm.handle_wrench")
 NEEDLE_MEASURED_CP = "needle.measured_cp"
@@ -155,6 +156,7 @@ def MakeDvrkStation(scenario, meshcat=None) -> Diagram:
     builder.ExportOutput(plant.get_state_output_port(psm), PSM_MEASURED_JS)
     builder.ExportOutput(plant.get_net_actuation_output_port(psm), PSM_MEASURED_JF)
     builder.ExportOutput(poses["psm_gripper_pose"].get_output_port(), PSM_MEASURED_CP)
+    builder.ExportOutput(gravity.get_output_port_generalized_force(), PSM_FEEDFORWARD_JF)
     builder.ExportOutput(plant.get_state_output_port(mtm), MTM_MEASURED_JS)
     builder.ExportOutput(plant.get_net_actuation_output_port(mtm), MTM_MEASURED_JF)
     builder.ExportOutput(poses["mtm_handle_pose"].get_output_port(), MTM_MEASURED_CP)
@@ -181,5 +183,5 @@ def GetPlant(station: Diagram) -> MultibodyPlant:
 
 
 __all__ = ["MakeDvrkStation", "GetPlant", "plant_config", "FramePose", "HandleWrench", "X_W_MTM",
-           "PSM_SERVO_JP", "PSM_MEASURED_JS", "PSM_MEASURED_JF", "PSM_MEASURED_CP", "MTM_SERVO_JF",
+           "PSM_SERVO_JP", "PSM_MEASURED_JS", "PSM_MEASURED_JF", "PSM_MEASURED_CP", "PSM_FEEDFORWARD_JF", "MTM_SERVO_JF",
            "MTM_MEASURED_JS", "MTM_MEASURED_JF", "MTM_MEASURED_CP", "MTM_HANDLE_WRENCH", "NEEDLE_MEASURED_CP"]

@@ -25,7 +25,7 @@ def test_crtk_ports_and_sizes(station):
     inputs = {s.get_input_port(i).get_name(): s.get_input_port(i).size() for i in range(s.num_input_ports())}
     assert inputs == {"psm.servo_jp": 12, "mtm.servo_jf": 7, "mtm.handle_wrench": 6}
     outputs = {s.get_output_port(i).get_name() for i in range(s.num_output_ports())}
-    assert {"psm.measured_js", "psm.measured_jf", "psm.measured_cp", "mtm.measured_js", "mtm.measured_jf",
+    assert {"psm.measured_js", "psm.measured_jf", "psm.measured_cp", "psm.feedforward_jf", "mtm.measured_js", "mtm.measured_jf",
             "mtm.measured_cp", "needle.measured_cp", "body_poses", "query_object"} == outputs
 
 
