@@ -53,14 +53,34 @@ def _add_welded(plant: MultibodyPlant, url: str, base: str, X_WB: RigidTransform
     return instance
 
 
-def add_psm(plant: MultibodyPlant, X_W_RCM: RigidTransform, name: str = "psm") -> ModelInstanceIndex:
+def add_psm(plant: MultibodyPlant, X_W_RCM: RigidTransform, name: str = "psm",
+            limits=None) -> ModelInstanceIndex:
     """Adds the PSM with its RCM frame (DH frame 0) welded at ``X_W_RCM``.
 
     The PSM's actuators carry PD gains (``<drake:controller_gains>``): on a discrete
     SAP-family plant they are Drake's implicit joint PD, driven by
     ``plant.get_desired_state_input_port(instance)``.
+
+    ``limits`` (a :class:`drake_suture.psm.JointLimits`): the joints' position limits
+    are set to it (``Joint.set_position_limits``, before ``Finalize``); ``None`` keeps
+    the model file's, Table II (``psm.PAPER``). One model file serves every set.
     """
-    return _add_welded(plant, PSM_URL, "psm_base", X_W_RCM, name)
+    instance = _add_welded(plant, PSM_URL, "psm_base", X_W_RCM, name)
+    if limits is not None:
+        set_psm_position_limits(plant, instance, limits)
+    return instance
+
+
+def set_psm_position_limits(plant: MultibodyPlant, instance: ModelInstanceIndex, limits) -> None:
+    """Sets the PSM joints' position limits to ``limits`` (a ``psm.JointLimits``; before ``Finalize``)."""
+    from drake_suture import psm
+
+    if not isinstance(limits, psm.JointLimits):
+        raise ValueError(f"limits must be a drake_suture.psm.JointLimits; got {type(limits).__name__}")
+    if plant.is_finalized():
+        raise ValueError("the PSM's joint limits must be set before plant.Finalize()")
+    for i, joint_name in enumerate(psm.JOINT_NAMES):
+        plant.GetJointByName(joint_name, instance).set_position_limits([limits.lower[i]], [limits.upper[i]])
 
 
 def add_mtm(plant: MultibodyPlant, X_W_Base: RigidTransform, name: str = "mtm") -> ModelInstanceIndex:

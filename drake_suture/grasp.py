@@ -17,7 +17,7 @@ gradient returned is the exact gradient of this discrete ``H``, including the
 dependence of ``x̂`` on ``z`` that the paper's eq. 17 leaves out.
 
 Infeasible grasps: if any sample has no IK solution or a joint at or beyond a
-Table II limit, ``H = +inf`` and the gradient is NaN (documented; the
+limit (of the problem's :class:`~drake_suture.psm.JointLimits`, default Table II), ``H = +inf`` and the gradient is NaN (documented; the
 optimizers here treat such a step as rejected and never report it as a
 minimum).
 
@@ -47,18 +47,16 @@ DEFAULT_NUM_SAMPLES = 51
 #: of this scene (h_s ≈ 1–3), so neither term swamps the other.
 DEFAULT_LAMBDA = 24.0
 
-_SPAN = psm.UPPER_LIMITS - psm.LOWER_LIMITS
-
-
-def joint_limit_cost(q, lam: float = DEFAULT_LAMBDA):
-    """``h_j(q)`` of eq. 8 per configuration and its gradient ``∂h_j/∂q``.
+def joint_limit_cost(q, lam: float = DEFAULT_LAMBDA, limits: psm.JointLimits = psm.PAPER):
+    """``h_j(q)`` of eq. 8 per configuration and its gradient ``∂h_j/∂q``, for the
+    limits ``q⁻, q⁺`` of ``limits`` (default Table II).
 
     Returns ``(+inf, nan)`` rows for configurations at or beyond a limit.
     """
     q = np.asarray(q, dtype=float)
-    up = psm.UPPER_LIMITS - q
-    lo = q - psm.LOWER_LIMITS
-    scale = _SPAN**2 / lam
+    up = limits.upper - q
+    lo = q - limits.lower
+    scale = limits.span**2 / lam
     if np.all(up > 0) and np.all(lo > 0):
         den = up * lo
         return (scale / den).sum(axis=-1), -scale * (up - lo) / den**2
@@ -103,11 +101,16 @@ class GraspProblem:
       scene: the scene (stitch, RCM pose, gripper frame).
       num_samples: stitch samples N (>= 3).
       lam: λ of eq. 8 (> 0).
+      limits: the PSM joint limits of eq. 8 and of feasibility (default Table II).
     """
 
-    def __init__(self, scene: Scene, num_samples: int = DEFAULT_NUM_SAMPLES, lam: float = DEFAULT_LAMBDA):
+    def __init__(self, scene: Scene, num_samples: int = DEFAULT_NUM_SAMPLES, lam: float = DEFAULT_LAMBDA,
+                 limits: psm.JointLimits = psm.PAPER):
         if not isinstance(num_samples, (int, np.integer)) or num_samples < 3:
             raise ValueError(f"num_samples must be an integer >= 3; got {num_samples!r}")
+        if not isinstance(limits, psm.JointLimits):
+            raise ValueError(f"limits must be a drake_suture.psm.JointLimits; got {type(limits).__name__}")
+        self.limits = limits
         self.scene = scene
         self.lam = positive(lam, "lam")
         self.num_samples = int(num_samples)
@@ -155,10 +158,10 @@ class GraspProblem:
             k = int(np.argmin(sol.reachable))
             return GraspEvaluation(z, np.inf, nan2, False, f"no IK at s={self.s[k]:.3f}: {sol.reason[k]}",
                                    self.s, q, empty, empty)
-        h_j, dhj_dq = joint_limit_cost(q, self.lam)
+        h_j, dhj_dq = joint_limit_cost(q, self.lam, self.limits)
         if not np.all(np.isfinite(h_j)):
             k = int(np.argmax(~np.isfinite(h_j)))
-            outside = np.flatnonzero((q[k] >= psm.UPPER_LIMITS) | (q[k] <= psm.LOWER_LIMITS))
+            outside = np.flatnonzero((q[k] >= self.limits.upper) | (q[k] <= self.limits.lower))
             return GraspEvaluation(
                 z, np.inf, nan2, False,
                 f"joint {outside[0] + 1} reaches its limit at s={self.s[k]:.3f} (q={q[k, outside[0]]:.4f})",
@@ -360,10 +363,11 @@ class OptimizationResult:
 
 def optimize(scene: Scene, z0=None, settings: DescentSettings = DescentSettings(),
              num_samples: int = DEFAULT_NUM_SAMPLES, lam: float = DEFAULT_LAMBDA,
-             problem: GraspProblem | None = None) -> OptimizationResult:
-    """Projected gradient descent of ``H`` from ``z0`` (default ``scene.z0``)."""
+             problem: GraspProblem | None = None, limits: psm.JointLimits = psm.PAPER) -> OptimizationResult:
+    """Projected gradient descent of ``H`` from ``z0`` (default ``scene.z0``), with the
+    joint limits ``limits`` (default Table II) unless a ``problem`` is given."""
     start = time.perf_counter()
-    problem = problem or GraspProblem(scene, num_samples, lam)
+    problem = problem or GraspProblem(scene, num_samples, lam, limits)
     z0 = np.asarray(scene.z0 if z0 is None else z0, dtype=float)
     state = descent_start(problem, z0, settings)
     zs, Hs = [state.z.copy()], [state.cost]

@@ -33,14 +33,18 @@ def write_figures(summary: dict, logs: dict, scenario, out_dir: Path) -> list[Pa
     _, stitching_log = logs["stitching"]
     stitching = stitching_log[:, 0] > 0.5
     name = f"exp{summary['experiment']}"
+    limits = scenario.joint_limits()
 
     # joint values with limits and saturated spans (Figs. 6a / 8a)
     fig, axes = plt.subplots(2, 3, figsize=(13, 6.5), sharex=True)
     for i, ax in enumerate(axes.flat):
         k, unit = _unit(i)
         ax.plot(t, q[:, i] * k, "C0", lw=1.4, label="q (simulated)")
-        for lim in (psm.LOWER_LIMITS[i], psm.UPPER_LIMITS[i]):
+        for lim in (limits.lower[i], limits.upper[i]):
             ax.axhline(lim * k, color="r", ls="--", lw=1)
+        if limits != psm.DVRK:  # the hardware's range for comparison
+            for lim in (psm.DVRK.lower[i], psm.DVRK.upper[i]):
+                ax.axhline(lim * k, color="0.4", ls=":", lw=1)
         for a, b in summary["saturated_spans_s"].get(str(i + 1), []):
             ax.axvspan(a, b, color="gold", alpha=0.4, label="saturated")
         if summary.get("grasp_time_s") not in (None, 0.0):
@@ -50,7 +54,8 @@ def write_figures(summary: dict, logs: dict, scenario, out_dir: Path) -> list[Pa
     for ax in axes[1]:
         ax.set_xlabel("time [s]")
     axes[0, 0].legend(loc="best", fontsize=8)
-    fig.suptitle(f"{name}: PSM joint values, limits (red) and saturated spans (yellow)")
+    fig.suptitle(f"{name}: PSM joint values, {limits.name} limits (red), the dVRK's range "
+                 "(grey dotted) and saturated spans (yellow)")
     fig.tight_layout()
     written.append(_save(fig, out_dir / "joints.png"))
 
@@ -76,7 +81,7 @@ def write_figures(summary: dict, logs: dict, scenario, out_dir: Path) -> list[Pa
     fig, (ax, ax2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     for i in range(6):
         k, unit = _unit(i)
-        ax.plot(t[stitching], v[stitching, i] / (psm.UPPER_LIMITS[i] - psm.LOWER_LIMITS[i]),
+        ax.plot(t[stitching], v[stitching, i] / limits.span[i],
                 label=f"q{i + 1}")
     ax.set_ylabel("joint velocity / joint range [1/s]")
     ax.set_title(f"{name}: joint velocities during the stitch (normalized by range)")

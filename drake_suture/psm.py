@@ -45,6 +45,78 @@ LOWER_LIMITS = np.array([np.deg2rad(-60), np.deg2rad(-90), 0.05, np.deg2rad(-180
 UPPER_LIMITS = np.array([np.deg2rad(60), np.deg2rad(90), 0.25, np.deg2rad(180), np.deg2rad(90), np.deg2rad(90)])
 #: dVRK joint-trajectory velocity limits (rad/s; joint 3 m/s).
 VELOCITY_LIMITS = np.array([np.deg2rad(90), np.deg2rad(90), 0.2, np.deg2rad(1080), np.deg2rad(1080), np.deg2rad(1080)])
+#: The dVRK PSM's hardware joint range (rad; joint 3 in m), from sawIntuitiveResearchKit:
+#: ``share/kinematic/PSM.json`` (yaw ±1.588, pitch ±0.925025, insertion 0–0.24 m) and
+#: ``share/arm/LARGE_NEEDLE_DRIVER_400006.json`` (roll ±4.53786, wrist pitch/yaw ±1.39626).
+DVRK_LOWER_LIMITS = np.array([-1.588, -0.925025, 0.0, -4.53786, -1.39626, -1.39626])
+DVRK_UPPER_LIMITS = np.array([1.588, 0.925025, 0.24, 4.53786, 1.39626, 1.39626])
+
+
+@dataclass(frozen=True, eq=False)
+class JointLimits:
+    """An immutable set of PSM joint position limits (rad; joint 3 in m).
+
+    Attributes:
+      name: the set's name (``"paper"``, ``"dvrk"``): what a scenario's ``psm_joint_limits`` says.
+      lower, upper: (6,) read-only arrays, ``lower < upper``.
+    """
+
+    name: str
+    lower: np.ndarray
+    upper: np.ndarray
+
+    def __post_init__(self):
+        lower = np.array(self.lower, dtype=float)
+        upper = np.array(self.upper, dtype=float)
+        if lower.shape != (NUM_JOINTS,) or upper.shape != (NUM_JOINTS,):
+            raise ValueError(f"joint limits must have 6 entries each; got {lower.shape} and {upper.shape}")
+        if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper)) and np.all(lower < upper)):
+            raise ValueError(f"joint limits must be finite with lower < upper; got {lower} and {upper}")
+        lower.flags.writeable = False
+        upper.flags.writeable = False
+        object.__setattr__(self, "lower", lower)
+        object.__setattr__(self, "upper", upper)
+
+    @property
+    def span(self) -> np.ndarray:
+        """Each joint's range ``upper − lower``."""
+        return self.upper - self.lower
+
+    def clip(self, q) -> np.ndarray:
+        """``q`` clipped into the range."""
+        return np.clip(q, self.lower, self.upper)
+
+    def margin_fraction(self, q) -> np.ndarray:
+        """Distance of ``q`` to the nearer limit, as a fraction of each range (negative outside)."""
+        q = np.asarray(q, dtype=float)
+        return np.minimum(self.upper - q, q - self.lower) / self.span
+
+    def excursion(self, q) -> np.ndarray:
+        """How far ``q`` lies beyond the range, per joint (0 inside)."""
+        q = np.asarray(q, dtype=float)
+        return np.maximum(np.maximum(q - self.upper, self.lower - q), 0.0)
+
+    def __eq__(self, other) -> bool:
+        return (isinstance(other, JointLimits) and self.name == other.name
+                and np.array_equal(self.lower, other.lower) and np.array_equal(self.upper, other.upper))
+
+    def __hash__(self) -> int:
+        return hash((self.name, self.lower.tobytes(), self.upper.tobytes()))
+
+
+#: Table II's limits (the default everywhere).
+PAPER = JointLimits("paper", LOWER_LIMITS, UPPER_LIMITS)
+#: The dVRK hardware's limits.
+DVRK = JointLimits("dvrk", DVRK_LOWER_LIMITS, DVRK_UPPER_LIMITS)
+#: The sets a scenario's ``psm_joint_limits`` may name.
+JOINT_LIMIT_SETS = {"paper": PAPER, "dvrk": DVRK}
+
+
+def joint_limit_set(name: str) -> JointLimits:
+    """The :class:`JointLimits` called ``name``; ValueError naming the allowed names otherwise."""
+    if not isinstance(name, str) or name not in JOINT_LIMIT_SETS:
+        raise ValueError(f"psm_joint_limits must be one of {', '.join(map(repr, JOINT_LIMIT_SETS))}; got {name!r}")
+    return JOINT_LIMIT_SETS[name]
 
 #: The wrist-pitch point sits at distance ``q3 + INSERTION_TO_WRIST`` from the RCM along the shaft.
 INSERTION_TO_WRIST = DH_OFFSET[2] + DH_D[3]  # -0.0156 m
@@ -240,14 +312,14 @@ def jacobian_of_frame(q, p_TF) -> np.ndarray:
     return J
 
 
-def within_limits(q, margin: float = 0.0) -> np.ndarray:
-    """True where every joint lies strictly inside its Table II range shrunk by ``margin``.
+def within_limits(q, margin: float = 0.0, limits: JointLimits = PAPER) -> np.ndarray:
+    """True where every joint lies strictly inside its range (default Table II) shrunk by ``margin``.
 
     ``margin`` is a fraction of each joint's range (0 ≤ margin < 0.5).
     """
     qb, single = _joint_batch(q)
-    span = UPPER_LIMITS - LOWER_LIMITS
-    ok = np.all((qb > LOWER_LIMITS + margin * span) & (qb < UPPER_LIMITS - margin * span), axis=-1)
+    span = limits.span
+    ok = np.all((qb > limits.lower + margin * span) & (qb < limits.upper - margin * span), axis=-1)
     return ok[0] if single else ok
 
 
@@ -658,13 +730,13 @@ class ClikResult:
 
 
 def clik_step(q, X_desired, V_desired, dt: float, gain: float = 100.0, saturate: bool = True,
-              damping: float = DLS_DAMPING):
+              damping: float = DLS_DAMPING, limits: JointLimits = PAPER):
     """One step of closed-loop inverse kinematics (first-order, Euler).
 
     ``q̇ = J⁺ (V_d + K e)``, with ``e = [p_d − p; log(R_d Rᵀ)]`` and ``J⁺`` the damped
     least-squares inverse ``Jᵀ (J Jᵀ + damping² I)⁻¹`` (the damping keeps the step
     finite at a singularity; 1e-4 changes nothing away from one). With ``saturate``,
-    joints that would cross a Table II limit are held at it.
+    joints that would cross a limit of ``limits`` (default Table II) are held at it.
 
     Returns:
       (q_next, qdot, saturated mask).
@@ -676,14 +748,17 @@ def clik_step(q, X_desired, V_desired, dt: float, gain: float = 100.0, saturate:
     if V.shape != (6,):
         raise ValueError(f"V_desired must have shape (6,); got {V.shape}")
     X = np.asarray(X_desired, dtype=float)
-    q_next, qdot, sat = _clik_step_one(q.tolist(), pose12(X), V.tolist(), dt, gain, saturate, damping**2 * np.eye(6))
+    q_next, qdot, sat = _clik_step_one(q.tolist(), pose12(X), V.tolist(), dt, gain, saturate, damping**2 * np.eye(6),
+                                       bounds=_bounds(limits))
     return np.array(q_next), np.array(qdot), np.array(sat)
 
 
 def _clik_step_one(q: list, X_desired: tuple, V_desired: list, dt: float, gain: float, saturate: bool,
-                   damping_matrix: np.ndarray, frames: list | None = None) -> tuple[list, list, list]:
+                   damping_matrix: np.ndarray, frames: list | None = None,
+                   bounds: tuple[list, list] | None = None) -> tuple[list, list, list]:
     """:func:`clik_step` in plain floats (q and the twist as lists, the pose as a 12-tuple;
-    ``damping_matrix`` is ``damping² I``; ``frames``: ``_chain(q)`` if the caller has it).
+    ``damping_matrix`` is ``damping² I``; ``frames``: ``_chain(q)`` if the caller has it;
+    ``bounds``: ``(lower, upper)`` as lists, default Table II — see :func:`_bounds`).
     Returns lists (q_next, qdot, saturated flags)."""
     if frames is None:
         frames = _chain(q)
@@ -696,7 +771,8 @@ def _clik_step_one(q: list, X_desired: tuple, V_desired: list, dt: float, gain: 
     q_next = [qi + dt * qd for qi, qd in zip(q, qdot)]
     sat = [False] * NUM_JOINTS
     if saturate:
-        clipped = [min(max(x, lo), hi) for x, lo, hi in zip(q_next, _LOWER, _UPPER)]
+        lower, upper = bounds if bounds is not None else (_LOWER, _UPPER)
+        clipped = [min(max(x, lo), hi) for x, lo, hi in zip(q_next, lower, upper)]
         sat = [c != x for c, x in zip(clipped, q_next)]
         q_next = clipped
         qdot = [(x - qi) / dt for x, qi in zip(q_next, q)]
@@ -706,7 +782,13 @@ def _clik_step_one(q: list, X_desired: tuple, V_desired: list, dt: float, gain: 
 _LOWER, _UPPER = LOWER_LIMITS.tolist(), UPPER_LIMITS.tolist()
 
 
-def clik_track(X_desired, V_desired, dt: float, q0, gain: float = 100.0, saturate: bool = True) -> ClikResult:
+def _bounds(limits: JointLimits) -> tuple[list, list]:
+    """``(lower, upper)`` of ``limits`` as lists of floats (the plain-float paths' form)."""
+    return limits.lower.tolist(), limits.upper.tolist()
+
+
+def clik_track(X_desired, V_desired, dt: float, q0, gain: float = 100.0, saturate: bool = True,
+               limits: JointLimits = PAPER) -> ClikResult:
     """Follows a tool-tip pose trajectory by CLIK from ``q0``.
 
     Args:
@@ -715,6 +797,7 @@ def clik_track(X_desired, V_desired, dt: float, q0, gain: float = 100.0, saturat
       dt: sample period [s] (> 0).
       q0: (6,) start configuration.
       gain: CLIK error gain K [1/s]; stable for ``gain·dt < 2``.
+      limits: the joint limits the saturation holds the joints at (default Table II).
     """
     Xd, _ = _pose_batch(X_desired)
     Vd, _ = batch_of(V_desired, "V_desired", (6,))
@@ -730,7 +813,7 @@ def clik_track(X_desired, V_desired, dt: float, q0, gain: float = 100.0, saturat
     sat = np.zeros((n, NUM_JOINTS), dtype=bool)
     q[0] = finite_array(q0, "q0")
     for k in range(n - 1):
-        q[k + 1], qdot[k], sat[k + 1] = clik_step(q[k], Xd[k], Vd[k], dt, gain, saturate)
+        q[k + 1], qdot[k], sat[k + 1] = clik_step(q[k], Xd[k], Vd[k], dt, gain, saturate, limits=limits)
     qdot[-1] = qdot[-2] if n > 1 else 0.0
     err = pose_error(Xd, forward_kinematics(q))
     return ClikResult(q=q, qdot=qdot, saturated=sat, error=err)
@@ -738,6 +821,7 @@ def clik_track(X_desired, V_desired, dt: float, q0, gain: float = 100.0, saturat
 
 __all__ = [
     "JOINT_NAMES", "LOWER_LIMITS", "UPPER_LIMITS", "VELOCITY_LIMITS", "R_6T", "JAW_LENGTH",
+    "JointLimits", "PAPER", "DVRK", "JOINT_LIMIT_SETS", "joint_limit_set", "DVRK_LOWER_LIMITS", "DVRK_UPPER_LIMITS",
     "forward_kinematics", "jacobian", "jacobian_of_frame", "link_frames", "within_limits",
     "inverse_kinematics", "inverse_kinematics_with_status", "inverse_kinematics_trajectory",
     "InverseKinematicsError", "IkSolution", "clik_step", "clik_track", "ClikResult", "inverse_pose",

@@ -21,6 +21,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from drake_suture import psm
+from drake_suture.limit_metrics import limit_summary
 from drake_suture.needle import project_grasp
 from drake_suture.needle_model import NeedleHandles, close_gripper, place_free_needle
 from drake_suture.scenario import MakeSutureDiagram, SutureScenario, needle_rest_pose
@@ -35,7 +36,7 @@ _FAST = ["psm_state", "psm_command", "needle_tip_position", "needle_tip_desired"
          "applied_wrench"]
 _SLOW = ["grasp", "cost", "optimizer_iterations", "optimizer_status", "grasp_valid", "rendered_wrench",
          "human_wrench_estimate", "mtm_state", "estimate_age", "estimate_rejected", "guiding",
-         "controller_input_fault", "mtm_torque"]
+         "controller_input_fault", "mtm_torque", "stitch_duration"]
 
 
 class SimulationError(RuntimeError):
@@ -93,7 +94,7 @@ def run_scenario(scenario: SutureScenario, out_dir: Path | None = None, meshcat=
         q0 = executor.start_configuration(grasp_z)
         plant.SetPositions(plant_context, psm_instance, q0)
         close_gripper(plant, plant_context, needle, grasp_z)
-        executor.start(executor_context, 0.0, grasp_z, q0)
+        stitch_duration = executor.start(executor_context, 0.0, grasp_z, q0)
         t_grasp = 0.0
         events.append({"t": 0.0, "event": "start_grasped", "z": grasp_z.tolist()})
     else:
@@ -109,7 +110,7 @@ def run_scenario(scenario: SutureScenario, out_dir: Path | None = None, meshcat=
     simulator.Initialize()
     wall = time.perf_counter()
     t = 0.0
-    t_end = scene.stitch_duration + scenario.settle_time if scenario.start_grasped else scenario.reach_timeout
+    t_end = stitch_duration + scenario.settle_time if scenario.start_grasped else scenario.reach_timeout
     outcome = "completed"
     try:
         while t < t_end - 1e-12:
@@ -124,9 +125,9 @@ def run_scenario(scenario: SutureScenario, out_dir: Path | None = None, meshcat=
                         and speed < scenario.grasp_speed_tolerance):
                     close_gripper(plant, plant_context, needle, z)
                     q_now = plant.GetPositions(plant_context, psm_instance)
-                    executor.start(executor_context, t, z, q_now)
+                    stitch_duration = executor.start(executor_context, t, z, q_now)
                     grasp_z, t_grasp = z, t
-                    t_end = t + scene.stitch_duration + scenario.settle_time
+                    t_end = t + stitch_duration + scenario.settle_time
                     events.append({"t": t, "event": "grasp", "z": z.tolist(), "position_error_m": e_p,
                                    "angle_error_rad": e_a})
             state = plant.GetPositions(plant_context)
@@ -148,6 +149,7 @@ def run_scenario(scenario: SutureScenario, out_dir: Path | None = None, meshcat=
         log = logger.FindLog(context)
         logs[name] = (log.sample_times().copy(), log.data().T.copy())
     summary = summarize(scenario, logs, events, grasp_z, t_grasp, outcome, wall)
+    summary.update(limit_summary(logs, scenario))
     if out_dir is not None:
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -187,13 +189,14 @@ def summarize(scenario, logs, events, grasp_z, t_grasp, outcome, wall) -> dict:
     _, tip = logs["needle_tip_position"]
     _, tip_d = logs["needle_tip_desired"]
     _, tov = logs["tov_manipulability"]
-    span = psm.UPPER_LIMITS - psm.LOWER_LIMITS
+    limits = scenario.joint_limits()
+    span = limits.span
     tip_err = np.linalg.norm(tip - tip_d, axis=1)
     in_stitch = stitching.copy()
     commanding = active[:, 0] > 0.5
     saturated_any = (sat[commanding] > 0.5).any(axis=0) if commanding.any() else np.zeros(6, bool)
     peak_speed = np.abs(v[in_stitch]).max(axis=0) if in_stitch.any() else np.zeros(6)
-    margin = (np.minimum(psm.UPPER_LIMITS - q[in_stitch], q[in_stitch] - psm.LOWER_LIMITS) / span).min(axis=0) \
+    margin = (np.minimum(limits.upper - q[in_stitch], q[in_stitch] - limits.lower) / span).min(axis=0) \
         if in_stitch.any() else np.full(6, np.nan)
     tg, zlog = logs["grasp"]
     _, cost = logs["cost"]
@@ -261,7 +264,7 @@ def summarize(scenario, logs, events, grasp_z, t_grasp, outcome, wall) -> dict:
         if (~commanding).any() else [0.0] * 6,
         "mtm_max_speed_rad_s": float(np.abs(mtm_x[:, 7:]).max()),
         "mtm_within_limits": bool(np.all(mtm_x[:, :7] >= MTM_LOWER - 1e-3) and np.all(mtm_x[:, :7] <= MTM_UPPER + 1e-3)),
-        "psm_within_limits": bool(np.all(q >= psm.LOWER_LIMITS - 1e-3) and np.all(q <= psm.UPPER_LIMITS + 1e-3)),
+        "psm_within_limits": bool(np.all(q >= limits.lower - 1e-3) and np.all(q <= limits.upper + 1e-3)),
         "sim_time_s": sim_time,
         "wall_time_s": wall,
         "real_time_factor": sim_time / wall if wall > 0 else None,

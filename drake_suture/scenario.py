@@ -44,7 +44,7 @@ from drake_suture.systems.mtm_impedance import ImpedanceGains, MtmImpedanceContr
 from drake_suture.systems.observer import ForceObserver
 from drake_suture.systems.probe import PlantProbe
 from drake_suture.systems.psm_follower import PsmFollower
-from drake_suture.systems.stitch import PsmCommandSwitch, StitchExecutor
+from drake_suture.systems.stitch import STITCH_TIMINGS, PsmCommandSwitch, StitchExecutor
 from drake_suture.systems.pose_filter import NeedlePoseFilter
 from drake_suture.systems.tracker import NeedleTracker, TrackerConfig
 
@@ -129,6 +129,14 @@ class SutureScenario:
       guidance_fade_time [s]: the fade's duration.
       wrench_limits: the rendered guidance wrench's magnitude and rate bounds.
       optimizer_iterations_per_tick, num_samples, lam: grasp optimizer settings.
+      psm_joint_limits: the PSM joint-limit set, ``paper`` (Table II, the default) or
+        ``dvrk`` (the hardware's range, ``psm.DVRK``): applied to the plant's joints,
+        the grasp cost, the follower's and the stitch's saturation and the reach
+        start's IK clipping (see :meth:`joint_limits`).
+      stitch_timing: ``fixed`` (the scene's ``stitch_duration``, the paper's) or
+        ``velocity_limited`` (stretched at the stitch's start so that the planned joint
+        speeds stay within the dVRK's velocity limits; see
+        :class:`~drake_suture.systems.stitch.StitchExecutor`).
     """
 
     experiment: int = 3
@@ -155,9 +163,15 @@ class SutureScenario:
     optimizer_iterations_per_tick: int = 1
     num_samples: int = DEFAULT_NUM_SAMPLES
     lam: float = DEFAULT_LAMBDA
+    psm_joint_limits: str = "paper"
+    stitch_timing: str = "fixed"
 
     def resolved_scene(self) -> Scene:
         return self.scene if self.scene is not None else experiment(self.experiment)
+
+    def joint_limits(self) -> psm.JointLimits:
+        """The :class:`~drake_suture.psm.JointLimits` that ``psm_joint_limits`` names."""
+        return psm.joint_limit_set(self.psm_joint_limits)
 
     def validate(self) -> "SutureScenario":
         """Raises ValueError naming the first bad field; returns self."""
@@ -222,6 +236,11 @@ class SutureScenario:
             raise ValueError(f"settle_time must be >= 0 s and finite; got {self.settle_time}")
         if self.clik_gain * self.teleop_period >= 2:
             raise ValueError(f"clik_gain * teleop_period must be < 2 for a stable CLIK; got {self.clik_gain}")
+        # --- the PSM joint-limit set and the stitch timing (issue 11) ---
+        self.joint_limits()  # ValueError naming psm_joint_limits and the allowed sets
+        if self.stitch_timing not in STITCH_TIMINGS:
+            raise ValueError(f"stitch_timing must be one of {', '.join(map(repr, STITCH_TIMINGS))}; "
+                             f"got {self.stitch_timing!r}")
         return self
 
 
@@ -312,14 +331,15 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None) -> Diagram:
     Exported outputs: ``psm_state``, ``mtm_state``, ``psm_command``, ``grasp``, ``cost``,
     ``rendered_wrench``, ``applied_wrench``, ``needle_tip_position``, ``needle_tip_desired``,
     ``gripper_position``, ``stitch_saturated``, ``teleop_saturated``, ``stitch_active``,
-    ``tov_manipulability``, ``estimate_age``, ``guiding``, ``optimizer_iterations``,
+    ``tov_manipulability``, ``stitch_duration``, ``estimate_age``, ``guiding``, ``optimizer_iterations``,
     ``optimizer_status``, ``human_wrench_estimate``.
     """
     scenario.validate()
     scene = scenario.resolved_scene()
+    limits = scenario.joint_limits()
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(plant_config(scenario.plant_time_step), builder)
-    psm_instance = add_psm(plant, scene.X_W_RCM)
+    psm_instance = add_psm(plant, scene.X_W_RCM, limits=limits)
     mtm_instance = add_mtm(plant, X_W_MTM)
     needle = add_needle(plant, psm_instance, scene.radius, needle_rest_pose(scene))
     plant.Finalize()
@@ -340,10 +360,11 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None) -> Diagram:
     mapping_params = scene_mapping(scene, scenario.operator.intended_grasp, scenario.reach_start_offset)
     probe_follower = PsmFollower(scene, mapping_params, X_W_Mtm=X_W_MTM)
     X_0T_home, _ = probe_follower.tool_tip_target(MTM_HOME, np.zeros(7))
-    q_reach_start = np.clip(psm.inverse_kinematics(X_0T_home), psm.LOWER_LIMITS, psm.UPPER_LIMITS)
+    q_reach_start = limits.clip(psm.inverse_kinematics(X_0T_home))
     follower = add("psm_follower", PsmFollower(scene, mapping_params, q_initial=q_reach_start,
-                                               period=scenario.teleop_period, X_W_Mtm=X_W_MTM))
-    executor = add("stitch_executor", StitchExecutor(scene, period=scenario.teleop_period, gain=scenario.clik_gain))
+                                               period=scenario.teleop_period, X_W_Mtm=X_W_MTM, limits=limits))
+    executor = add("stitch_executor", StitchExecutor(scene, period=scenario.teleop_period, gain=scenario.clik_gain,
+                                                     limits=limits, timing=scenario.stitch_timing))
     switch = add("psm_command", PsmCommandSwitch())
     builder.Connect(plant.get_state_output_port(mtm_instance), follower.GetInputPort("mtm_state"))
     builder.Connect(follower.GetOutputPort("psm_desired_state"), switch.GetInputPort("teleop_command"))
@@ -362,7 +383,7 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None) -> Diagram:
     builder.Connect(executor.GetOutputPort("active"), pose_filter.GetInputPort("stitch_active"))
     optimizer = add("grasp_optimizer", GraspOptimizer(
         scene, period=scenario.guidance_period, iterations_per_tick=scenario.optimizer_iterations_per_tick,
-        num_samples=scenario.num_samples, lam=scenario.lam))
+        num_samples=scenario.num_samples, lam=scenario.lam, limits=limits))
     builder.Connect(pose_filter.GetOutputPort("needle_pose"), optimizer.GetInputPort("needle_pose"))
     mapping = add("mapping", MasterSlaveMapping(mapping_params))
     builder.Connect(optimizer.GetOutputPort("grasp_pose_desired"), mapping.GetInputPort("grasp_pose_desired"))
@@ -430,6 +451,7 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None) -> Diagram:
         "stitching": executor.GetOutputPort("stitching"),
         "stitch_progress": executor.GetOutputPort("stitch_progress"),
         "tov_manipulability": executor.GetOutputPort("tov_manipulability"),
+        "stitch_duration": executor.GetOutputPort("stitch_duration"),
         "teleop_saturated": follower.GetOutputPort("saturated"),
         "estimate_age": pose_filter.GetOutputPort("estimate_age"),
         "estimate_rejected": pose_filter.GetOutputPort("rejecting"),

@@ -7,7 +7,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from drake_suture import grasp
+from drake_suture import grasp, psm
 from drake_suture.grasp import DescentSettings, DescentState, GraspProblem
 from drake_suture.needle import grasp_transform
 from drake_suture.scene import Scene, StitchPoints
@@ -50,11 +50,14 @@ class GraspOptimizer(LeafSystem):
       grasp_pose_desired: ``RigidTransform`` ``x_g,d = X_WN · X_NG(z)`` of F_e;
       valid (1): 1 when ``H(z)`` is finite and the needle pose is finite, else 0;
       status (1): code of :data:`STATUS_CODES`; iterations (1).
+
+    ``limits`` are the PSM joint limits of the cost (eq. 8) and of feasibility
+    (default Table II; see :class:`~drake_suture.psm.JointLimits`).
     """
 
     def __init__(self, scene: Scene, period: float = 0.005, iterations_per_tick: int = 5,
                  settings: DescentSettings = DescentSettings(), num_samples: int = grasp.DEFAULT_NUM_SAMPLES,
-                 lam: float = grasp.DEFAULT_LAMBDA, z0=None):
+                 lam: float = grasp.DEFAULT_LAMBDA, z0=None, limits: psm.JointLimits = psm.PAPER):
         super().__init__()
         if not (np.isfinite(period) and period > 0):
             raise ValueError(f"period must be > 0 s; got {period}")
@@ -64,6 +67,7 @@ class GraspOptimizer(LeafSystem):
         self._settings = settings
         self._num_samples = num_samples
         self._lam = lam
+        self._limits = limits
         self._iterations_per_tick = int(iterations_per_tick)
         self._problems: dict[tuple, GraspProblem] = {}  # memo of immutable precomputations
         self._last_problem: tuple[bytes | None, GraspProblem | None] = (None, None)  # (stitch bytes, its problem)
@@ -103,7 +107,7 @@ class GraspOptimizer(LeafSystem):
                              "needle_radius": None})
             if len(self._problems) > 16:
                 self._problems.clear()
-            self._problems[key] = GraspProblem(scene, self._num_samples, self._lam)
+            self._problems[key] = GraspProblem(scene, self._num_samples, self._lam, self._limits)
         self._last_problem = (raw, self._problems[key])
         return self._problems[key]
 

@@ -11,7 +11,8 @@ discrete state, with the roll joint unwrapped next to it (never wrapped into
 feedforward is ``q̇_d = J_s(q_d)⁻¹ V_T`` (damped least squares) from the mapped
 handle twist, clipped to the dVRK velocity limits.
 
-Joint limits (Table II) are enforced by saturation: a joint whose solution leaves
+Joint limits (the follower's :class:`~drake_suture.psm.JointLimits`, default
+Table II) are enforced by saturation: a joint whose solution leaves
 its range is commanded at the limit with zero velocity, and its ``saturated``
 flag is 1. A pose with no IK solution (tool tip at the RCM, jaw axis through the
 RCM) holds the previous command and sets ``ik_unreachable``.
@@ -55,6 +56,7 @@ class PsmFollower(LeafSystem):
       period: update period [s] (default 0.001).
       X_W_Mtm: pose of the MTM base (DH frame 0) in the world.
       damping: damped-least-squares damping of the velocity feedforward.
+      limits: the joint limits the command saturates at (default Table II, ``psm.PAPER``).
 
     Ports:
       inputs ``mtm_state`` (14), ``hold`` (1, optional: > 0.5 keeps the last command);
@@ -63,7 +65,8 @@ class PsmFollower(LeafSystem):
     """
 
     def __init__(self, scene, mapping: MappingParameters | None = None, q_initial=None, period: float = 0.001,
-                 X_W_Mtm: RigidTransform = X_W_MTM, damping: float = psm.DLS_DAMPING):
+                 X_W_Mtm: RigidTransform = X_W_MTM, damping: float = psm.DLS_DAMPING,
+                 limits: psm.JointLimits = psm.PAPER):
         super().__init__()
         self.set_name("psm_follower")
         if not (hasattr(scene, "X_W_RCM") and hasattr(scene, "X_TE")):
@@ -82,6 +85,8 @@ class PsmFollower(LeafSystem):
         self._damping = float(finite_array(damping, "damping"))
         if self._damping < 0:
             raise ValueError(f"damping must be >= 0; got {self._damping}")
+        if not isinstance(limits, psm.JointLimits):
+            raise ValueError(f"limits must be a drake_suture.psm.JointLimits; got {type(limits).__name__}")
         self._period = period
         # the constants of the 1 ms path as plain floats (see drake_suture.spatial.pose12)
         self._X_0W12 = pose12(inverse_pose(scene.X_W_RCM.GetAsMatrix4()))
@@ -91,7 +96,7 @@ class PsmFollower(LeafSystem):
         self._x_c = tuple(self._mapping.x_c.tolist())
         self._damping_matrix = self._damping**2 * np.eye(6)
         # per joint: lower and upper limit, velocity limit, command speed cap, command velocity change per period
-        self._joint_bounds = tuple(zip(psm.LOWER_LIMITS.tolist(), psm.UPPER_LIMITS.tolist(),
+        self._joint_bounds = tuple(zip(limits.lower.tolist(), limits.upper.tolist(),
                                        psm.VELOCITY_LIMITS.tolist(), COMMAND_SPEED_LIMITS.tolist(),
                                        (period * ACCELERATION_LIMITS).tolist()))
 
@@ -100,7 +105,7 @@ class PsmFollower(LeafSystem):
         # the follower keeps its last command and skips the IK.
         self._hold_in = self.DeclareVectorInputPort("hold", 1)
         self._q_ik = self.DeclareDiscreteState(q0)  # last unsaturated IK solution (branch memory)
-        self._desired = self.DeclareDiscreteState(np.concatenate([np.clip(q0, psm.LOWER_LIMITS, psm.UPPER_LIMITS),
+        self._desired = self.DeclareDiscreteState(np.concatenate([limits.clip(q0),
                                                                   np.zeros(6)]))
         self._sat = self.DeclareDiscreteState(6)
         self._unreachable = self.DeclareDiscreteState(1)

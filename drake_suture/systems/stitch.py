@@ -13,8 +13,21 @@ from drake_suture.scene import Scene
 from drake_suture.spatial import (compose12, interpolate_pose, inverse_pose, matrix_of_pose12, pose12,
                                   pose_error, rotate12)
 
-# layout of the plan's discrete state: stitch start (after the alignment), alignment start, grasp, grasp configuration
-_T0, _TA, _Z, _QA = 0, 1, slice(2, 4), slice(4, 10)
+# layout of the plan's discrete state: stitch start (after the alignment), alignment start, grasp, grasp
+# configuration, the stitch's duration
+_T0, _TA, _Z, _QA, _DUR = 0, 1, slice(2, 4), slice(4, 10), 10
+_PLAN_SIZE = 11
+
+#: Stitch timings: ``fixed`` (the scene's ``stitch_duration``, the paper's) or
+#: ``velocity_limited`` (stretched so the planned joint speeds stay within the dVRK's).
+STITCH_TIMINGS = ("fixed", "velocity_limited")
+#: Fraction of the dVRK velocity limits (``psm.VELOCITY_LIMITS``) the fastest joint of a
+#: ``velocity_limited`` stitch's plan reaches: the 5 % left is the CLIK's and the joint
+#: PD's room to run ahead of the plan (the teleoperation follower's command cap,
+#: ``COMMAND_SPEED_LIMITS``, is the same 95 %).
+PLANNED_SPEED_FRACTION = 0.95
+#: Samples of the stitch parameter on which a ``velocity_limited`` stitch's joint path is planned.
+PLAN_SAMPLES = 2001
 
 
 class StitchExecutor(LeafSystem):
@@ -26,12 +39,28 @@ class StitchExecutor(LeafSystem):
     start, onto the stitch's start pose along a minimum-jerk blend of
     ``align_time`` (skipped when the start pose is already met); then, every
     ``period``, one CLIK step (:func:`drake_suture.psm.clik_step`, error gain
-    ``gain``, joint saturation at the Table II limits) toward the tool-tip pose of
-    the stitch at ``s = (t − t_stitch) / duration``, with the stitch's twist as
-    feedforward.
+    ``gain``, joint saturation at ``limits``, default Table II) toward the tool-tip
+    pose of the stitch at ``s = (t − t_stitch) / duration``, with the stitch's twist
+    as feedforward.
+
+    Timing (``timing``): ``"fixed"`` runs the stitch in ``duration`` (default the
+    scene's ``stitch_duration``, the paper's 1 s). ``"velocity_limited"`` chooses
+    the duration at :meth:`start`, since the grasp — and with it the joint path —
+    is only known then (after the reach in experiment 3): the joint path ``q(s)``
+    that holds the grasp along the stitch is planned by closed-form IK on
+    :data:`PLAN_SAMPLES` samples of ``s``, continued from the configuration at
+    the start; its joint rates per unit ``s`` are ``dq/ds = J(q)⁻¹ V_T(s)`` (``V_T``
+    the tool tip's twist per unit ``s``), and a stitch of duration ``D`` moves
+    joint ``j`` at ``|dq_j/ds| / D``. The duration is the shortest that keeps
+    every joint's planned peak speed within :data:`PLANNED_SPEED_FRACTION` of its
+    dVRK velocity limit — ``D = max_j peak|dq_j/ds| / (0.95 v_j)`` — and never
+    shorter than ``duration`` (the timing only stretches the stitch). The plan
+    ignores the joint limits (a joint the CLIK saturates moves slower than
+    planned) and the alignment blend before the stitch. See :meth:`planned_joint_path`.
 
     Outputs:
       psm_desired_state (12): ``[q_cmd; q̇_cmd]`` for the PSM's joint PD;
+      stitch_duration (1): the duration of the stitch started (``duration`` before a start) [s];
       saturated (6): 1 where a joint is held at a limit this step;
       active (1): 1 from :meth:`start` on (it commands the PSM; after the end it holds);
       stitching (1): 1 from the stitch proper's start (after the alignment) on;
@@ -42,8 +71,14 @@ class StitchExecutor(LeafSystem):
     """
 
     def __init__(self, scene: Scene, period: float = 0.001, gain: float = 200.0, duration: float | None = None,
-                 align_time: float = 0.25):
+                 align_time: float = 0.25, limits: psm.JointLimits = psm.PAPER, timing: str = "fixed"):
         super().__init__()
+        if not isinstance(limits, psm.JointLimits):
+            raise ValueError(f"limits must be a drake_suture.psm.JointLimits; got {type(limits).__name__}")
+        if timing not in STITCH_TIMINGS:
+            raise ValueError(f"stitch_timing must be one of {', '.join(map(repr, STITCH_TIMINGS))}; got {timing!r}")
+        self._bounds = psm._bounds(limits)
+        self._timing = timing
         if not (np.isfinite(align_time) and align_time >= 0):
             raise ValueError(f"align_time must be >= 0 s; got {align_time}")
         self._align_time = float(align_time)
@@ -72,7 +107,9 @@ class StitchExecutor(LeafSystem):
         self._saturated = self.DeclareDiscreteState(6)
         self._active = self.DeclareDiscreteState(1)
         self._tov = self.DeclareDiscreteState(BasicVector([np.nan]))  # NaN until the first step
-        self._plan = self.DeclareDiscreteState(10)  # see _T0, _TA, _Z, _QA
+        plan0 = np.zeros(_PLAN_SIZE)
+        plan0[_DUR] = duration
+        self._plan = self.DeclareDiscreteState(plan0)  # see _T0, _TA, _Z, _QA, _DUR
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         self.DeclareStateOutputPort("psm_desired_state", self._command)
         self.DeclareStateOutputPort("saturated", self._saturated)
@@ -85,16 +122,24 @@ class StitchExecutor(LeafSystem):
                                      lambda c, o: o.SetFromVector(self._stitch.tip_position(self._progress(c))),
                                      prerequisites_of_calc=timed)
         self.DeclareStateOutputPort("tov_manipulability", self._tov)
+        self.DeclareVectorOutputPort("stitch_duration", 1,
+                                     lambda c, o: o.SetAtIndex(0, c.get_discrete_state(self._plan).GetAtIndex(_DUR)),
+                                     prerequisites_of_calc={self.xd_ticket()})
 
     # --- control by the run loop --------------------------------------------------------
-    def start(self, context, t_start: float, z, q_now) -> None:
-        """Begins at ``t_start`` with grasp ``z`` from configuration ``q_now``."""
+    def start(self, context, t_start: float, z, q_now) -> float:
+        """Begins at ``t_start`` with grasp ``z`` from configuration ``q_now``; returns
+        the stitch's duration (the timing's; see the class docstring)."""
         z = np.asarray(z, dtype=float)
         q_now = np.asarray(q_now, dtype=float)
         X_plan0 = self._tool_tip_pose(0.0, z)
         offset = np.abs(pose_error(X_plan0, psm.forward_kinematics(q_now))).max()
         align = self._align_time if offset > 1e-9 else 0.0
-        plan = np.empty(10)
+        duration = self._duration
+        if self._timing == "velocity_limited":
+            duration = max(duration, self.velocity_limited_duration(z, q_now))
+        plan = np.empty(_PLAN_SIZE)
+        plan[_DUR] = duration
         plan[_TA] = t_start
         plan[_T0] = t_start + align
         plan[_Z] = z
@@ -105,6 +150,51 @@ class StitchExecutor(LeafSystem):
         state.set_value(self._saturated, np.zeros(6))
         state.set_value(self._tov, [np.nan])
         state.set_value(self._active, [1.0])
+        return duration
+
+    def stitch_duration(self, context) -> float:
+        """The duration [s] of the stitch :meth:`start` began (the fixed one before a start)."""
+        return float(context.get_discrete_state(self._plan).GetAtIndex(_DUR))
+
+    def planned_joint_path(self, z, q_start, num_samples: int = PLAN_SAMPLES):
+        """The joint path that holds grasp ``z`` along the stitch, and its rates per unit ``s``.
+
+        Closed-form IK (:func:`psm.inverse_kinematics_trajectory`) of the stitch's tool-tip
+        poses at ``num_samples`` uniform ``s ∈ [0, 1]``, continued from ``q_start``; the
+        rates are ``dq/ds = J(q)⁻¹ V_T(s)`` with ``V_T`` the tool tip's twist per unit ``s``
+        (``[v; ω]``, RCM frame). Joint limits are not applied.
+
+        Returns:
+          ``(s, q, dq_ds)``: (N,), (N, 6), (N, 6); rows where the IK has no solution
+          (or ``J`` is singular) are NaN.
+        """
+        z = np.asarray(z, dtype=float)
+        s = np.linspace(0.0, 1.0, int(num_samples))
+        X = np.empty((len(s), 4, 4))
+        V = np.empty((len(s), 6))
+        for k, sk in enumerate(s.tolist()):
+            X_0T, V_T, _ = self._target(sk, z, 1.0)
+            X[k] = matrix_of_pose12(X_0T)
+            V[k] = V_T
+        sol = psm.inverse_kinematics_trajectory(X, q_start=np.asarray(q_start, dtype=float), validate=False)
+        q = np.where(sol.reachable[:, None], sol.q, np.nan)
+        dq_ds = np.full_like(q, np.nan)
+        ok = sol.reachable
+        if ok.any():
+            J = psm.jacobian(sol.q[ok])
+            with np.errstate(all="ignore"):
+                dq_ds[ok] = np.linalg.solve(J, V[ok][..., None])[..., 0]
+        return s, q, dq_ds
+
+    def velocity_limited_duration(self, z, q_start) -> float:
+        """The shortest stitch duration [s] whose planned joint speeds stay within
+        :data:`PLANNED_SPEED_FRACTION` of ``psm.VELOCITY_LIMITS`` (from :meth:`planned_joint_path`;
+        the fixed duration if no sample of the plan is usable)."""
+        _, _, dq_ds = self.planned_joint_path(z, q_start)
+        rates = np.abs(dq_ds[np.all(np.isfinite(dq_ds), axis=1)])
+        if len(rates) == 0:
+            return self._duration
+        return float(np.max(rates.max(axis=0) / (PLANNED_SPEED_FRACTION * psm.VELOCITY_LIMITS)))
 
     def start_configuration(self, z) -> np.ndarray:
         """The PSM configuration holding grasp ``z`` at the stitch start (closed-form IK)."""
@@ -121,8 +211,9 @@ class StitchExecutor(LeafSystem):
     def _progress(self, context) -> float:
         if not self._is_active(context):
             return 0.0
-        t0 = context.get_discrete_state(self._plan).GetAtIndex(_T0)
-        return min(max((context.get_time() - t0) / self._duration, 0.0), 1.0)
+        plan = context.get_discrete_state(self._plan)
+        t0, duration = plan.GetAtIndex(_T0), plan.GetAtIndex(_DUR)
+        return min(max((context.get_time() - t0) / duration, 0.0), 1.0)
 
     def _grasp_offsets(self, z) -> tuple[tuple, tuple]:
         """``X_NG(z)`` and ``X_NT = X_NG X_ET`` as 12-tuples (memoized: z is fixed during a stitch)."""
@@ -135,11 +226,12 @@ class StitchExecutor(LeafSystem):
 
     def _tool_tip_pose(self, s: float, z) -> np.ndarray:
         """Tool-tip pose (4×4, RCM frame) at stitch parameter s."""
-        return matrix_of_pose12(self._target(s, z)[0])
+        return matrix_of_pose12(self._target(s, z, self._duration)[0])
 
-    def _target(self, s: float, z) -> tuple[tuple, list, list]:
+    def _target(self, s: float, z, duration: float) -> tuple[tuple, list, list]:
         """Tool-tip pose X_0T (RCM frame, a 12-tuple), its twist [v; ω] (RCM frame, per
-        second) and the unit twist direction x̂ of F_e (RCM frame) at stitch parameter s."""
+        second for a stitch of ``duration``) and the unit twist direction x̂ of F_e (RCM
+        frame) at stitch parameter s."""
         X_NG, X_NT = self._grasp_offsets(z)
         angle = self._stitch.sweep * s
         c, sn = math.cos(angle), math.sin(angle)
@@ -152,7 +244,7 @@ class StitchExecutor(LeafSystem):
         p_E = (cx + ex, cy + ey, cz + ez)
         X_0T = compose12(X_0N, X_NT)
         # the needle turns about x_N through its centre: ω = sweep·x_N, v_E = ω × (p_E − c)
-        k = self._stitch.sweep / self._duration
+        k = self._stitch.sweep / duration
         wx, wy, wz = k * X_0N[0], k * X_0N[3], k * X_0N[6]
         ex, ey, ez = p_E[0] - cx, p_E[1] - cy, p_E[2] - cz
         v_E = (wy * ez - wz * ey, wz * ex - wx * ez, wx * ey - wy * ex)
@@ -169,8 +261,9 @@ class StitchExecutor(LeafSystem):
         q = context.get_discrete_state(self._command).get_value()[:6].tolist()
         t_next = context.get_time() + self._period
         t0 = plan[_T0]
-        s_next = min(max((t_next - t0) / self._duration, 0.0), 1.0)
-        X_0T, V, xhat = self._target(s_next, plan[_Z])
+        duration = plan[_DUR]
+        s_next = min(max((t_next - t0) / duration, 0.0), 1.0)
+        X_0T, V, xhat = self._target(s_next, plan[_Z], duration)
         if t_next < t0 - 1e-12:  # aligning: minimum-jerk blend from the grasp pose
             tau = (t_next - plan[_TA]) / (t0 - plan[_TA])
             sigma = tau**3 * (10 - 15 * tau + 6 * tau**2)
@@ -180,7 +273,7 @@ class StitchExecutor(LeafSystem):
             V = [0.0] * 6
         q_frames = self._frames_memo[1] if self._frames_memo[0] == q else None
         q_next, qdot, sat = psm._clik_step_one(q, X_0T, V, self._period, self._gain, True, self._damping_matrix,
-                                               q_frames)
+                                               q_frames, self._bounds)
         # TOV measure at the new command along the stitch's twist direction there
         frames = psm._chain(q_next)
         self._frames_memo = (q_next, frames)  # the next step's CLIK starts from q_next
@@ -208,4 +301,4 @@ class PsmCommandSwitch(LeafSystem):
             output.SetFromVector(self._teleop.Eval(context))
 
 
-__all__ = ["StitchExecutor", "PsmCommandSwitch"]
+__all__ = ["StitchExecutor", "PsmCommandSwitch", "STITCH_TIMINGS", "PLANNED_SPEED_FRACTION"]
