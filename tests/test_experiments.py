@@ -69,6 +69,27 @@ def test_experiment_3_guided_grasp_and_clean_stitch(runs):
     assert json.loads((out / "summary.json").read_text())["experiment"] == 3
 
 
+def test_summaries_report_the_runs_against_the_dvrk_hardware(runs):
+    """Table II runs with the paper's 1 s stitch: the pitch beyond the hardware's +-53 deg,
+    the outer yaw beyond its velocity limit (issue 11's figures)."""
+    for k in (1, 2, 3):
+        result = runs[k][0]
+        s = result.summary
+        assert s["psm_joint_limits"] == "paper" and s["stitch_timing"] == "fixed"
+        assert s["stitch_duration_s"] == 1.0
+        _, x = result.logs["psm_state"]
+        q = x[:, :6]
+        excursion = s["hardware_limit_excursion"]
+        # the outer pitch goes down to -62.8 / -76.9 / -61.2 deg; the rest stays in the hardware's range
+        assert excursion[1] == pytest.approx(psm.DVRK.lower[1] - q[:, 1].min(), abs=1e-12)
+        assert excursion[1] == pytest.approx(np.deg2rad({1: 62.8, 2: 76.9, 3: 61.2}[k]) - 0.925025, abs=2e-3)
+        assert excursion[:1] + excursion[2:] == [0.0] * 5
+        fraction = s["stitch_speed_fraction_of_limit"]
+        assert fraction == pytest.approx((np.asarray(s["peak_joint_speed"]) / psm.VELOCITY_LIMITS).tolist())
+    # experiment 3's stitch asks the outer yaw for 3.89 rad/s, 2.5x the dVRK's 1.57 rad/s
+    assert runs[3][0].summary["stitch_speed_fraction_of_limit"][0] == pytest.approx(3.887 / (np.pi / 2), abs=1e-3)
+
+
 def test_diagram_runs_the_papers_rates():
     diagram = MakeSutureDiagram(scenario_preset(3))
     periods = {name: diagram.GetSubsystemByName(name).GetUniquePeriodicDiscreteUpdateAttribute().period_sec()

@@ -1,0 +1,258 @@
+"""PSM joint-limit sets (paper Table II / dVRK hardware) and the stitch against the dVRK's
+velocity limits (issue 11): the plant, the grasp cost, the saturations, the summary."""
+
+import re
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.framework import DiagramBuilder
+
+from drake_suture import grasp, psm
+from drake_suture.limit_metrics import limit_summary
+from drake_suture.needle import grasp_transform
+from drake_suture.run import run_scenario
+from drake_suture.scenario import MakeSutureDiagram, SutureScenario, scenario_preset
+from drake_suture.scene import experiment
+from drake_suture.station import X_W_MTM
+from drake_suture.systems.mapping import MTM_HOME, MappingParameters, mtm_handle_pose
+from drake_suture.systems.psm_follower import PsmFollower
+from drake_suture.systems.stitch import PLANNED_SPEED_FRACTION, StitchExecutor
+
+
+# --- the sets -------------------------------------------------------------------------
+
+def test_the_two_sets_hold_table_ii_and_the_dvrk_configuration():
+    assert np.array_equal(psm.PAPER.lower, psm.LOWER_LIMITS) and np.array_equal(psm.PAPER.upper, psm.UPPER_LIMITS)
+    assert np.rad2deg(psm.PAPER.upper[[0, 1, 3, 4, 5]]) == pytest.approx([60, 90, 180, 90, 90])
+    # sawIntuitiveResearchKit kinematic/PSM.json and tool/LARGE_NEEDLE_DRIVER_400006.json
+    assert psm.DVRK.upper.tolist() == [1.588, 0.925025, 0.24, 4.53786, 1.39626, 1.39626]
+    assert psm.DVRK.lower.tolist() == [-1.588, -0.925025, 0.0, -4.53786, -1.39626, -1.39626]
+    assert np.rad2deg(psm.DVRK.upper[[1, 3, 4]]) == pytest.approx([53, 260, 80], abs=0.01)
+    assert psm.joint_limit_set("paper") is psm.PAPER and psm.joint_limit_set("dvrk") is psm.DVRK
+
+
+def test_a_set_is_immutable_and_checked():
+    with pytest.raises(ValueError):
+        psm.DVRK.lower[0] = 0.0
+    with pytest.raises(AttributeError):
+        psm.DVRK.name = "x"
+    with pytest.raises(ValueError, match="lower < upper"):
+        psm.JointLimits("bad", psm.DVRK.upper, psm.DVRK.lower)
+    with pytest.raises(ValueError, match="6 entries"):
+        psm.JointLimits("bad", [0.0] * 5, [1.0] * 5)
+    with pytest.raises(ValueError, match=re.escape("psm_joint_limits must be one of 'paper', 'dvrk'; got 'foo'")):
+        psm.joint_limit_set("foo")
+
+
+def test_excursion_and_margin_against_hand_values():
+    q = np.array([[2.0, 0.0, 0.3, 0.0, 0.0, -2.0], [0.0, -1.0, -0.01, 4.6, 0.0, 0.0]])
+    assert psm.DVRK.excursion(q) == pytest.approx(np.array(
+        [[2.0 - 1.588, 0, 0.06, 0, 0, 2.0 - 1.39626], [0, 1.0 - 0.925025, 0.01, 4.6 - 4.53786, 0, 0]]))
+    centre = (psm.DVRK.lower + psm.DVRK.upper) / 2
+    assert psm.DVRK.margin_fraction(centre) == pytest.approx(np.full(6, 0.5))
+    assert psm.DVRK.excursion(centre).tolist() == [0.0] * 6
+
+
+@pytest.mark.parametrize("overrides, fragment", [
+    ("psm_joint_limits: foo", "psm_joint_limits must be one of 'paper', 'dvrk'; got 'foo'"),
+    ("stitch_timing: slow", "stitch_timing must be one of 'fixed', 'velocity_limited'; got 'slow'"),
+])
+def test_bad_choice_names_the_field_and_the_allowed_values(overrides, fragment):
+    with pytest.raises(ValueError, match=re.escape(fragment)):
+        scenario_preset(1, overrides)
+    with pytest.raises(ValueError, match=re.escape(fragment)):
+        SutureScenario(**{overrides.split(":")[0]: overrides.split(": ")[1]}).validate()
+
+
+# --- the plant, the grasp cost, the saturations -------------------------------------
+
+@pytest.mark.parametrize("name", ["paper", "dvrk"])
+def test_the_plant_joints_carry_the_chosen_limits(name):
+    diagram = MakeSutureDiagram(scenario_preset(1, f"psm_joint_limits: {name}"))
+    plant = diagram.GetSubsystemByName("plant")
+    arm = plant.GetModelInstanceByName("psm")
+    expected = psm.JOINT_LIMIT_SETS[name]
+    lower = [plant.GetJointByName(j, arm).position_lower_limits()[0] for j in psm.JOINT_NAMES]
+    upper = [plant.GetJointByName(j, arm).position_upper_limits()[0] for j in psm.JOINT_NAMES]
+    assert lower == expected.lower.tolist() and upper == expected.upper.tolist()
+    # and the plant's own vectors (what the SAP solver enforces)
+    assert plant.GetPositionLowerLimits()[plant.GetJointByName("outer_pitch", arm).position_start()] == \
+        expected.lower[1]
+
+
+def test_grasp_cost_uses_the_chosen_limits():
+    lam = grasp.DEFAULT_LAMBDA
+    centre = (psm.DVRK.lower + psm.DVRK.upper) / 2
+    h, _ = grasp.joint_limit_cost(centre, lam, psm.DVRK)
+    assert h == pytest.approx(4 * 6 / lam)  # each term span² / (λ (span/2)²) = 4/λ
+    q = centre.copy()
+    q[1] = 1.0  # beyond the dVRK's pitch (0.925), inside Table II's (1.571)
+    assert np.isinf(grasp.joint_limit_cost(q, lam, psm.DVRK)[0])
+    assert np.isfinite(grasp.joint_limit_cost(q, lam, psm.PAPER)[0])
+    # the gradient under the dVRK set against central differences
+    q = centre + np.array([0.3, 0.4, 0.05, -2.0, 0.7, -0.9])
+    _, g = grasp.joint_limit_cost(q, lam, psm.DVRK)
+    fd = [(grasp.joint_limit_cost(q + e, lam, psm.DVRK)[0] - grasp.joint_limit_cost(q - e, lam, psm.DVRK)[0]) / 2e-7
+          for e in 1e-7 * np.eye(6)]
+    assert g == pytest.approx(fd, rel=1e-5)
+    # the whole problem: the shipped scene's experiment-1 grasp is feasible under Table II, not on the hardware
+    scene = experiment(1)
+    assert grasp.GraspProblem(scene).evaluate(scene.z0, gradient=False).feasible
+    ev = grasp.GraspProblem(scene, limits=psm.DVRK).evaluate(scene.z0, gradient=False)
+    assert not ev.feasible and "joint 2" in ev.reason
+
+
+def test_follower_saturates_at_the_chosen_limits():
+    scene = experiment(3)
+    # a mapping that puts the MTM's home on a PSM configuration with the pitch at -63 deg:
+    # inside Table II's +-90 deg, beyond the hardware's +-53 deg
+    q_target = np.array([0.3, np.deg2rad(-63.0), 0.12, 0.5, 0.2, -0.3])
+    X_WE = scene.X_W_RCM.GetAsMatrix4() @ psm.forward_kinematics(q_target) @ scene.X_TE
+    X_m = mtm_handle_pose(MTM_HOME, X_W_MTM)
+    R_c = X_m[:3, :3] @ X_WE[:3, :3].T
+    mapping = MappingParameters(R_c=R_c, x_c=X_m[:3, 3] - R_c @ X_WE[:3, 3])
+    out = {}
+    for limits in (psm.PAPER, psm.DVRK):
+        follower = PsmFollower(scene, mapping, q_initial=q_target, X_W_Mtm=X_W_MTM, limits=limits)
+        X_0T, _ = follower.tool_tip_target(MTM_HOME, np.zeros(7))
+        assert psm.inverse_kinematics(X_0T, q_target) == pytest.approx(q_target, abs=1e-9)
+        context = follower.CreateDefaultContext()
+        follower.GetInputPort("mtm_state").FixValue(context, np.concatenate([MTM_HOME, np.zeros(7)]))
+        Simulator(follower, context).AdvanceTo(0.5)
+        out[limits.name] = (follower.GetOutputPort("psm_desired_state").Eval(context)[:6],
+                            follower.GetOutputPort("saturated").Eval(context))
+    q_paper, sat_paper = out["paper"]
+    assert q_paper == pytest.approx(q_target, abs=1e-9) and sat_paper.tolist() == [0.0] * 6
+    q_dvrk, sat_dvrk = out["dvrk"]
+    assert q_dvrk[1] == psm.DVRK.lower[1] and sat_dvrk.tolist() == [0, 1, 0, 0, 0, 0]
+    assert np.delete(q_dvrk, 1) == pytest.approx(np.delete(q_target, 1), abs=1e-9)
+
+
+def _run_executor(executor, z, q0, duration):
+    builder = DiagramBuilder()
+    builder.AddSystem(executor)
+    logs = {name: LogVectorOutput(executor.GetOutputPort(name), builder, 0.001)
+            for name in ("psm_desired_state", "saturated", "stitch_duration")}
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    executor.start(executor.GetMyMutableContextFromRoot(context), 0.0, z, q0)
+    Simulator(diagram, context).AdvanceTo(duration)
+    return {name: log.FindLog(context).data().T for name, log in logs.items()}
+
+
+def test_stitch_executor_saturates_at_the_chosen_limits():
+    scene = experiment(1)
+    z = np.asarray(scene.grasp)
+    for limits in (psm.PAPER, psm.DVRK):
+        executor = StitchExecutor(scene, limits=limits)
+        q0 = executor.start_configuration(z)
+        log = _run_executor(executor, z, q0, 1.0)
+        q = log["psm_desired_state"][:, :6]
+        assert np.all(q >= limits.lower - 1e-12) and np.all(q <= limits.upper + 1e-12)
+        if limits is psm.DVRK:  # the pitch at -62.8 deg under Table II is held at the hardware's -53 deg
+            assert q[:, 1].min() == psm.DVRK.lower[1] and log["saturated"][:, 1].max() == 1.0
+        else:
+            assert q[:, 1].min() < psm.DVRK.lower[1] - 0.1 and log["saturated"][:, 1].max() == 0.0
+
+
+# --- the velocity-limited stitch ------------------------------------------------------
+
+@pytest.mark.parametrize("k", [1, 2])
+def test_velocity_limited_plan_peaks_at_the_dvrk_limits(k):
+    scene = experiment(k)
+    z = np.asarray(scene.grasp)
+    executor = StitchExecutor(scene, timing="velocity_limited")
+    q0 = executor.start_configuration(z)
+    duration = executor.velocity_limited_duration(z, q0)
+    s, q, dq_ds = executor.planned_joint_path(z, q0)
+    assert np.all(np.isfinite(q))
+    # the plan holds the grasp: the gripper frame on the needle's grasp frame all along the stitch
+    stitch = scene.stitch_geometry()
+    X_WE = scene.X_W_RCM.GetAsMatrix4() @ psm.forward_kinematics(q) @ scene.X_TE
+    X_WG = stitch.needle_pose(s) @ grasp_transform(z, scene.radius)
+    assert np.abs(X_WE - X_WG).max() < 1e-9
+    # its speeds by finite differences (independent of the executor's J⁻¹ V), at the chosen duration
+    speed = np.abs(np.diff(q, axis=0) / np.diff(s)[:, None]) / duration
+    fraction = speed.max(axis=0) / psm.VELOCITY_LIMITS
+    assert fraction.max() <= PLANNED_SPEED_FRACTION * (1 + 1e-3)
+    assert fraction.max() == pytest.approx(PLANNED_SPEED_FRACTION, rel=1e-3)  # the shortest: one joint at it
+    assert np.argmax(fraction) == 0  # the outer yaw, the joint that outruns the hardware at 1 s
+    assert duration > scene.stitch_duration  # 1 s is too fast for the hardware in this scene
+    # the analytic rates agree with the finite differences
+    mid = (dq_ds[1:] + dq_ds[:-1]) / 2
+    assert np.abs(mid - np.diff(q, axis=0) / np.diff(s)[:, None]).max() < 1e-3 * np.abs(dq_ds).max()
+
+
+def test_velocity_limited_never_shortens_the_stitch():
+    scene = experiment(3)
+    scene.stitch_duration = 30.0  # far slower than the hardware needs
+    executor = StitchExecutor(scene, timing="velocity_limited")
+    q0 = executor.start_configuration([0.0, 1.0])
+    assert executor.velocity_limited_duration([0.0, 1.0], q0) < 30.0
+    context = executor.CreateDefaultContext()
+    assert executor.start(context, 0.0, [0.0, 1.0], q0) == 30.0
+    assert executor.stitch_duration(context) == 30.0
+
+
+def test_velocity_limited_run_stays_within_the_hardware_speeds(tmp_path):
+    # (the fixed-timing runs' figures: tests/test_experiments.py)
+    result = run_scenario(scenario_preset(1, "stitch_timing: velocity_limited"), tmp_path, plots=False)
+    s = result.summary
+    assert s["stitch_timing"] == "velocity_limited"
+    executor = StitchExecutor(experiment(1))
+    z = np.asarray(experiment(1).grasp)
+    assert s["stitch_duration_s"] == pytest.approx(executor.velocity_limited_duration(z, executor.start_configuration(z)))
+    # the executed stitch (the plant's joint speeds) stays within the dVRK's velocity limits
+    t, x = result.logs["psm_state"]
+    stitching = result.logs["stitching"][1][:, 0] > 0.5
+    peak = np.abs(x[stitching, 6:]).max(axis=0)
+    assert s["stitch_speed_fraction_of_limit"] == pytest.approx((peak / psm.VELOCITY_LIMITS).tolist())
+    assert max(s["stitch_speed_fraction_of_limit"]) <= 1.0
+    assert max(s["stitch_speed_fraction_of_limit"]) > 0.9
+    assert result.logs["stitch_progress"][1][:, 0].max() == 1.0  # the whole stitch ran
+    assert t[stitching][-1] - t[stitching][0] >= s["stitch_duration_s"] - 1e-9
+
+
+# --- the summary ----------------------------------------------------------------------
+
+def test_dvrk_run_reports_its_set_and_stays_in_the_hardware_range():
+    result = run_scenario(scenario_preset(1, "psm_joint_limits: dvrk"), None, plots=False)
+    s = result.summary
+    _, x = result.logs["psm_state"]
+    q = x[:, :6]
+    assert s["psm_joint_limits"] == "dvrk"
+    assert 2 in s["saturated_joints"]  # the pitch held at the hardware's -53 deg
+    assert q[:, 1].min() == pytest.approx(psm.DVRK.lower[1], abs=2e-3)
+    assert max(s["hardware_limit_excursion"]) < 2e-3  # the plant's limit constraint is compliant
+    assert s["psm_within_limits"]
+    stitching = result.logs["stitching"][1][:, 0] > 0.5
+    margin = np.minimum(psm.DVRK.upper - q[stitching], q[stitching] - psm.DVRK.lower) / (psm.DVRK.upper - psm.DVRK.lower)
+    assert s["min_joint_margin_fraction"] == pytest.approx(margin.min(axis=0).tolist())
+
+
+def test_limit_summary_on_synthetic_logs():
+    t = np.arange(5) * 0.001
+    q = np.zeros((5, 6))
+    q[2, 1] = -1.1  # 0.174975 beyond the dVRK pitch
+    q[3, 3] = 5.0
+    q[:, 2] = 0.1
+    v = np.zeros((5, 6))
+    v[1, 0] = -3.0  # outside the stitch: not counted
+    v[3, 0] = 0.5 * np.pi
+    v[3, 2] = -0.1
+    logs = {"psm_state": (t, np.hstack([q, v])),
+            "stitching": (t, np.array([[0, 0, 1, 1, 1]], float).T),
+            "stitch_active": (t, np.ones((5, 1))),
+            "stitch_duration": (t, np.full((5, 1), 2.5))}
+    scenario = SutureScenario(psm_joint_limits="dvrk", stitch_timing="velocity_limited")
+    out = limit_summary(logs, scenario)
+    assert out["psm_joint_limits"] == "dvrk" and out["stitch_timing"] == "velocity_limited"
+    assert out["stitch_duration_s"] == 2.5
+    assert out["hardware_limit_excursion"] == pytest.approx([0, 1.1 - 0.925025, 0, 5.0 - 4.53786, 0, 0])
+    assert out["stitch_speed_fraction_of_limit"] == pytest.approx([1.0, 0, 0.5, 0, 0, 0])
+    logs["stitch_active"] = (t, np.zeros((5, 1)))
+    logs["stitching"] = (t, np.zeros((5, 1)))
+    out = limit_summary(logs, scenario)
+    assert out["stitch_duration_s"] is None and out["stitch_speed_fraction_of_limit"] == [0.0] * 6
