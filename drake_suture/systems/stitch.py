@@ -166,7 +166,7 @@ class StitchExecutor(LeafSystem):
 
         Returns:
           ``(s, q, dq_ds)``: (N,), (N, 6), (N, 6); rows where the IK has no solution
-          (or ``J`` is singular) are NaN.
+          are NaN, rates at an exactly singular ``J`` are +inf.
         """
         z = np.asarray(z, dtype=float)
         s = np.linspace(0.0, 1.0, int(num_samples))
@@ -182,17 +182,23 @@ class StitchExecutor(LeafSystem):
         ok = sol.reachable
         if ok.any():
             J = psm.jacobian(sol.q[ok])
-            with np.errstate(all="ignore"):
+            try:
                 dq_ds[ok] = np.linalg.solve(J, V[ok][..., None])[..., 0]
+            except np.linalg.LinAlgError:  # a sample exactly at a singularity: no finite rate there
+                det = np.linalg.det(J)
+                rows = np.flatnonzero(ok)[det != 0.0]
+                dq_ds[rows] = np.linalg.solve(J[det != 0.0], V[rows][..., None])[..., 0]
+                dq_ds[np.flatnonzero(ok)[det == 0.0]] = np.inf
         return s, q, dq_ds
 
     def velocity_limited_duration(self, z, q_start) -> float:
         """The shortest stitch duration [s] whose planned joint speeds stay within
         :data:`PLANNED_SPEED_FRACTION` of ``psm.VELOCITY_LIMITS`` (from :meth:`planned_joint_path`;
-        the fixed duration if no sample of the plan is usable)."""
+        the fixed duration if no sample of the plan is reachable, or the plan passes exactly
+        through a singularity, where no finite duration would do)."""
         _, _, dq_ds = self.planned_joint_path(z, q_start)
-        rates = np.abs(dq_ds[np.all(np.isfinite(dq_ds), axis=1)])
-        if len(rates) == 0:
+        rates = np.abs(dq_ds[~np.any(np.isnan(dq_ds), axis=1)])
+        if len(rates) == 0 or not np.all(np.isfinite(rates)):  # unplannable, or through a singularity
             return self._duration
         return float(np.max(rates.max(axis=0) / (PLANNED_SPEED_FRACTION * psm.VELOCITY_LIMITS)))
 
