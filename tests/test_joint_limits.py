@@ -5,6 +5,7 @@ import re
 
 import numpy as np
 import pytest
+from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.primitives import LogVectorOutput
 from pydrake.systems.framework import DiagramBuilder
@@ -17,6 +18,7 @@ from drake_suture.scenario import MakeSutureDiagram, SutureScenario, scenario_pr
 from drake_suture.scene import experiment
 from drake_suture.station import X_W_MTM
 from drake_suture.systems.mapping import MTM_HOME, MappingParameters, mtm_handle_pose
+from drake_suture.systems.grasp_optimizer import GraspOptimizer
 from drake_suture.systems.psm_follower import PsmFollower
 from drake_suture.systems.stitch import PLANNED_SPEED_FRACTION, StitchExecutor
 
@@ -102,6 +104,29 @@ def test_grasp_cost_uses_the_chosen_limits():
     assert grasp.GraspProblem(scene).evaluate(scene.z0, gradient=False).feasible
     ev = grasp.GraspProblem(scene, limits=psm.DVRK).evaluate(scene.z0, gradient=False)
     assert not ev.feasible and "joint 2" in ev.reason
+
+
+def test_grasp_optimizer_system_optimizes_under_its_limits():
+    scene = experiment(3)
+    lower, upper = psm.PAPER.lower.copy(), psm.PAPER.upper.copy()
+    lower[1], upper[1] = np.deg2rad([-65.0, 65.0])  # the pitch narrowed: exp 3's optimum takes it to -61 deg
+    narrow = psm.JointLimits("narrow", lower, upper)
+    z_paper = grasp.optimize(scene).z_star
+    z_narrow = grasp.optimize(scene, limits=narrow).z_star
+    assert abs(z_narrow[1] - z_paper[1]) > 0.05  # the limits move the optimum
+    for limits, z_expected in ((psm.PAPER, z_paper), (narrow, z_narrow)):
+        system = GraspOptimizer(scene, iterations_per_tick=5, limits=limits)
+        context = system.CreateDefaultContext()
+        system.GetInputPort("needle_pose").FixValue(context, RigidTransform())
+        Simulator(system, context).AdvanceTo(0.1)
+        assert system.status_name(context) == "converged"
+        assert system.GetOutputPort("grasp").Eval(context) == pytest.approx(z_expected, abs=1e-6)
+    # under the dVRK's range no grasp of the shipped stitch is feasible: no valid target, no guidance
+    system = GraspOptimizer(scene, limits=psm.DVRK)
+    context = system.CreateDefaultContext()
+    system.GetInputPort("needle_pose").FixValue(context, RigidTransform())
+    assert system.status_name(context) == "infeasible_start"
+    assert system.GetOutputPort("valid").Eval(context)[0] == 0.0
 
 
 def test_follower_saturates_at_the_chosen_limits():
