@@ -242,8 +242,23 @@ def test_velocity_limited_run_stays_within_the_hardware_speeds(tmp_path):
 
 # --- the summary ----------------------------------------------------------------------
 
-def test_dvrk_run_reports_its_set_and_stays_in_the_hardware_range():
-    result = run_scenario(scenario_preset(1, "psm_joint_limits: dvrk"), None, plots=False)
+def test_dvrk_run_reports_its_set_and_stays_in_the_hardware_range(tmp_path, monkeypatch):
+    import drake_suture.plots as plots
+
+    limit_lines = {}
+    save = plots._save
+
+    def record(fig, path):  # the joints figure's red (limit) lines, per joint
+        if path.name == "joints.png":
+            for i, ax in enumerate(fig.axes):
+                limit_lines[i] = sorted(line.get_ydata()[0] for line in ax.get_lines() if line.get_color() == "r")
+        return save(fig, path)
+
+    monkeypatch.setattr(plots, "_save", record)
+    result = run_scenario(scenario_preset(1, "psm_joint_limits: dvrk"), tmp_path)
+    for i in range(6):
+        scale = 1.0 if psm.PRISMATIC[i] else np.rad2deg(1.0)
+        assert limit_lines[i] == pytest.approx([psm.DVRK.lower[i] * scale, psm.DVRK.upper[i] * scale])
     s = result.summary
     _, x = result.logs["psm_state"]
     q = x[:, :6]
