@@ -78,7 +78,7 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
     Exported outputs: ``psm_state``, ``mtm_state``, ``psm_command``, ``grasp``, ``cost``,
     ``rendered_wrench``, ``applied_wrench`` (the operator's wrench), ``needle_tip_position``,
     ``needle_tip_desired``, ``gripper_position``, ``stitch_saturated``, ``teleop_saturated``,
-    ``stitch_active``, ``stitching``, ``stitch_progress``, ``tov_manipulability``,
+    ``stitch_active``, ``stitching``, ``stitch_progress``, ``tov_manipulability``, ``stitch_duration``,
     ``estimate_age``, ``estimate_rejected``, ``guiding``, ``optimizer_iterations``,
     ``optimizer_status``, ``grasp_valid``, ``human_wrench_estimate``, ``controller_input_fault``,
     ``mtm_torque`` (applied, within the effort limits), ``mtm_torque_demand`` (before the
@@ -90,6 +90,7 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
         raise ValueError(f"operator must be one of {OPERATORS}; got {operator!r}")
     scenario.validate()
     scene = scenario.resolved_scene()
+    limits = scenario.joint_limits()
     builder = DiagramBuilder()
 
     def add(name, system):
@@ -112,10 +113,11 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
     mapping_params = scene_mapping(scene, scenario.operator.intended_grasp, scenario.reach_start_offset)
     probe_follower = PsmFollower(scene, mapping_params, X_W_Mtm=X_W_MTM)
     X_0T_home, _ = probe_follower.tool_tip_target(MTM_HOME, np.zeros(7))
-    q_reach_start = np.clip(psm.inverse_kinematics(X_0T_home), psm.LOWER_LIMITS, psm.UPPER_LIMITS)
+    q_reach_start = limits.clip(psm.inverse_kinematics(X_0T_home))
     follower = add("psm_follower", PsmFollower(scene, mapping_params, q_initial=q_reach_start,
-                                               period=scenario.teleop_period, X_W_Mtm=X_W_MTM))
-    executor = add("stitch_executor", StitchExecutor(scene, period=scenario.teleop_period, gain=scenario.clik_gain))
+                                               period=scenario.teleop_period, X_W_Mtm=X_W_MTM, limits=limits))
+    executor = add("stitch_executor", StitchExecutor(scene, period=scenario.teleop_period, gain=scenario.clik_gain,
+                                                     limits=limits, timing=scenario.stitch_timing))
     switch = add("psm_command", PsmCommandSwitch())
     builder.Connect(mtm_state, follower.GetInputPort("mtm_state"))
     builder.Connect(follower.GetOutputPort("psm_desired_state"), switch.GetInputPort("teleop_command"))
@@ -134,7 +136,7 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
     builder.Connect(executor.GetOutputPort("active"), pose_filter.GetInputPort("stitch_active"))
     optimizer = add("grasp_optimizer", GraspOptimizer(
         scene, period=scenario.guidance_period, iterations_per_tick=scenario.optimizer_iterations_per_tick,
-        num_samples=scenario.num_samples, lam=scenario.lam))
+        num_samples=scenario.num_samples, lam=scenario.lam, limits=limits))
     builder.Connect(pose_filter.GetOutputPort("needle_pose"), optimizer.GetInputPort("needle_pose"))
     mapping = add("mapping", MasterSlaveMapping(mapping_params))
     builder.Connect(optimizer.GetOutputPort("grasp_pose_desired"), mapping.GetInputPort("grasp_pose_desired"))
@@ -210,6 +212,7 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
         "stitching": executor.GetOutputPort("stitching"),
         "stitch_progress": executor.GetOutputPort("stitch_progress"),
         "tov_manipulability": executor.GetOutputPort("tov_manipulability"),
+        "stitch_duration": executor.GetOutputPort("stitch_duration"),
         "teleop_saturated": follower.GetOutputPort("saturated"),
         "estimate_age": pose_filter.GetOutputPort("estimate_age"),
         "estimate_rejected": pose_filter.GetOutputPort("rejecting"),

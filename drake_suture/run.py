@@ -21,6 +21,7 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from drake_suture import psm
 from drake_suture.effort_metrics import effort_summary
+from drake_suture.limit_metrics import limit_summary
 from drake_suture.needle import project_grasp
 from drake_suture.needle_model import NeedleHandles, close_gripper, place_free_needle
 from drake_suture.diagram import MakeSutureDiagram
@@ -38,7 +39,9 @@ _FAST = ["psm_state", "psm_command", "needle_tip_position", "needle_tip_desired"
          "applied_wrench", "psm_net_actuation", "psm_feedforward"]
 _SLOW = ["grasp", "cost", "optimizer_iterations", "optimizer_status", "grasp_valid", "rendered_wrench",
          "human_wrench_estimate", "mtm_state", "estimate_age", "estimate_rejected", "guiding",
-         "controller_input_fault", "mtm_torque", "mtm_torque_demand", "mtm_torque_saturated"]
+         "controller_input_fault", "mtm_torque", "mtm_torque_demand", "mtm_torque_saturated",
+         "stitch_duration"]
+
 
 
 @dataclass
@@ -136,8 +139,9 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
             events.append({"t": t_now, "event": "align_start", "detail": "the needle is brought onto the "
                            f"stitch's start pose in {t0 - t_now:.3f} s"})
         events.append({"t": t0, "event": "stitch_start"})
-        events.append({"t": t0 + executor.duration, "event": "stitch_end"})
-        return t0 + executor.duration + scenario.settle_time
+        duration = executor.stitch_duration(executor_context)
+        events.append({"t": round(t0 + duration, 9), "event": "stitch_end", "duration_s": duration})
+        return round(t0 + duration, 9) + scenario.settle_time
 
     if scenario.start_grasped:
         grasp_z = np.asarray(scene.grasp, dtype=float)
@@ -227,6 +231,7 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
     run = {"aborted": aborted, "closest_approach": closest, "estimate_error_m": estimate_error}
     summary = summarize(scenario, logs, events, grasp_z, t_grasp, run, wall)
     summary.update(effort_summary(logs, scenario.plant_time_step))
+    summary.update(limit_summary(logs, scenario))
     return RunResult(summary=summary, logs=logs, events=events,
                      error=aborted.get("exception") if aborted is not None else None)
 
@@ -312,13 +317,14 @@ def summarize(scenario, logs, events, grasp_z, t_grasp, run, wall) -> dict:
     _, tip = logs["needle_tip_position"]
     _, tip_d = logs["needle_tip_desired"]
     _, tov = logs["tov_manipulability"]
-    span = psm.UPPER_LIMITS - psm.LOWER_LIMITS
+    limits = scenario.joint_limits()
+    span = limits.span
     tip_err = np.linalg.norm(tip - tip_d, axis=1)
     in_stitch = stitching.copy()
     commanding = active[:, 0] > 0.5
     saturated_any = (sat[commanding] > 0.5).any(axis=0) if commanding.any() else np.zeros(6, bool)
     peak_speed = np.abs(v[in_stitch]).max(axis=0) if in_stitch.any() else np.zeros(6)
-    margin = (np.minimum(psm.UPPER_LIMITS - q[in_stitch], q[in_stitch] - psm.LOWER_LIMITS) / span).min(axis=0) \
+    margin = (np.minimum(limits.upper - q[in_stitch], q[in_stitch] - limits.lower) / span).min(axis=0) \
         if in_stitch.any() else np.full(6, np.nan)
     tg, zlog = logs["grasp"]
     _, cost = logs["cost"]
@@ -411,7 +417,7 @@ def summarize(scenario, logs, events, grasp_z, t_grasp, run, wall) -> dict:
         if (~commanding).any() else [0.0] * 6,
         "mtm_max_speed_rad_s": float(np.abs(mtm_x[:, 7:]).max()),
         "mtm_within_limits": bool(np.all(mtm_x[:, :7] >= MTM_LOWER - 1e-3) and np.all(mtm_x[:, :7] <= MTM_UPPER + 1e-3)),
-        "psm_within_limits": bool(np.all(q >= psm.LOWER_LIMITS - 1e-3) and np.all(q <= psm.UPPER_LIMITS + 1e-3)),
+        "psm_within_limits": bool(np.all(q >= limits.lower - 1e-3) and np.all(q <= limits.upper + 1e-3)),
         "sim_time_s": sim_time,
         "wall_time_s": wall,
         "real_time_factor": sim_time / wall if wall > 0 else None,

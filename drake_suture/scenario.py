@@ -115,9 +115,10 @@ from drake_suture._checks import integer_in, magnitude, number_in, numbers, numb
 from drake_suture.config_check import check_instance
 from drake_suture.grasp import DEFAULT_LAMBDA, DEFAULT_NUM_SAMPLES
 from drake_suture.needle import check_grasp
-from drake_suture.scene import Scene, experiment
+from drake_suture.scene import MAX_STITCH_DURATION, Scene, experiment
 from drake_suture.systems.human import HandDisturbance
 from drake_suture.systems.mtm_impedance import WrenchLimits
+from drake_suture.systems.stitch import STITCH_TIMINGS
 from drake_suture.systems.tracker import TrackerConfig
 
 #: A run's simulated time is at most this [s]: the reach (``reach_timeout``; none when
@@ -276,6 +277,14 @@ class SutureScenario:
       guidance_fade_time [s]: the fade's duration.
       wrench_limits: the rendered guidance wrench's magnitude and rate bounds.
       optimizer_iterations_per_tick, num_samples, lam: grasp optimizer settings.
+      psm_joint_limits: the PSM joint-limit set, ``paper`` (Table II, the default) or
+        ``dvrk`` (the hardware's range, ``psm.DVRK``): applied to the plant's joints,
+        the grasp cost, the follower's and the stitch's saturation and the reach
+        start's IK clipping (see :meth:`joint_limits`).
+      stitch_timing: ``fixed`` (the scene's ``stitch_duration``, the paper's) or
+        ``velocity_limited`` (stretched at the stitch's start so that the planned joint
+        speeds stay within the dVRK's velocity limits; see
+        :class:`~drake_suture.systems.stitch.StitchExecutor`).
 
     Every field has a range (the module docstring's table gives each one and why);
     :meth:`validate` also bounds the run's simulated time by :data:`MAX_SIMULATED_TIME`.
@@ -306,9 +315,15 @@ class SutureScenario:
     optimizer_iterations_per_tick: int = 1
     num_samples: int = DEFAULT_NUM_SAMPLES
     lam: float = DEFAULT_LAMBDA
+    psm_joint_limits: str = "paper"
+    stitch_timing: str = "fixed"
 
     def resolved_scene(self) -> Scene:
         return self.scene if self.scene is not None else experiment(self.experiment)
+
+    def joint_limits(self) -> psm.JointLimits:
+        """The :class:`~drake_suture.psm.JointLimits` that ``psm_joint_limits`` names."""
+        return psm.joint_limit_set(self.psm_joint_limits)
 
     def validate(self) -> "SutureScenario":
         """Raises ValueError naming the first bad field; returns self.
@@ -353,17 +368,26 @@ class SutureScenario:
         total = self.simulated_time_bound()
         if total > MAX_SIMULATED_TIME + 1e-9:
             reach = "" if self.start_grasped else f"reach_timeout {self.reach_timeout:g} s + "
-            raise ValueError(f"the run's simulated time ({reach}alignment {ALIGN_TIME:g} s + scene.stitch_duration "
-                             f"{scene.stitch_duration:g} s + settle_time {self.settle_time:g} s = {total:g} s) must be "
-                             f"at most {MAX_SIMULATED_TIME:g} s")
+            stitch = (f"the velocity-limited stitch's longest {MAX_STITCH_DURATION:g} s"
+                      if self.stitch_timing == "velocity_limited" else f"scene.stitch_duration {scene.stitch_duration:g} s")
+            raise ValueError(f"the run's simulated time ({reach}alignment {ALIGN_TIME:g} s + {stitch} + settle_time "
+                             f"{self.settle_time:g} s = {total:g} s) must be at most {MAX_SIMULATED_TIME:g} s")
+        # --- the PSM joint-limit set and the stitch timing (issue 11) ---
+        self.joint_limits()  # ValueError naming psm_joint_limits and the allowed sets
+        if self.stitch_timing not in STITCH_TIMINGS:
+            raise ValueError(f"stitch_timing must be one of {', '.join(map(repr, STITCH_TIMINGS))}; "
+                             f"got {self.stitch_timing!r}")
         return self
 
     def simulated_time_bound(self) -> float:
         """The longest simulated time this scenario's run can take [s] (bounded by
         :data:`MAX_SIMULATED_TIME` once validated): the reach (unless ``start_grasped``),
-        the alignment, the stitch and the settling."""
+        the alignment, the stitch (up to the scene's ``MAX_STITCH_DURATION`` when
+        ``stitch_timing`` is ``velocity_limited``: the timing is chosen at the stitch's
+        start) and the settling."""
         reach = 0.0 if self.start_grasped else float(self.reach_timeout)
-        return reach + ALIGN_TIME + float(self.resolved_scene().stitch_duration) + float(self.settle_time)
+        stitch = MAX_STITCH_DURATION if self.stitch_timing == "velocity_limited" else self.resolved_scene().stitch_duration
+        return reach + ALIGN_TIME + float(stitch) + float(self.settle_time)
 
 
 def _multiple_of(value: float, step: float, name: str) -> None:

@@ -125,14 +125,14 @@ def MakeDvrkStation(scenario, meshcat=None) -> Diagram:
     scene = scenario.resolved_scene()
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(plant_config(scenario.plant_time_step), builder)
-    psm = add_psm(plant, scene.X_W_RCM)
+    psm = add_psm(plant, scene.X_W_RCM, limits=scenario.joint_limits())
     mtm = add_mtm(plant, X_W_MTM)
     add_needle(plant, psm, scene.radius, needle_rest_pose(scene))
     plant.Finalize()
 
     # PSM gravity feedforward in C++ on a PSM-only control plant (the same model file).
     control_plant = MultibodyPlant(0.0)
-    add_psm(control_plant, scene.X_W_RCM)
+    add_psm(control_plant, scene.X_W_RCM, limits=scenario.joint_limits())
     control_plant.Finalize()
     if not np.array_equal(instance_actuation_selector(plant, psm), np.eye(plant.num_velocities(psm))):
         raise ValueError("the PSM model's actuators must follow its joint order")  # (true of models/psm.sdf)
