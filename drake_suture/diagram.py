@@ -11,8 +11,9 @@ The diagram (named systems; rates in brackets)::
     human_operator [1 ms]  the simulated surgeon's wrench on the handle (operator="simulated")
     force_observer [1 ms, optional]  estimate of the human wrench for the controller
     psm_follower [1 ms]  MTM → forward map → PSM IK (teleoperation, reach phase)
-    stitch_executor [1 ms]  CLIK along the stitch (post-grasp)
-    psm_command  routes the follower's or the executor's command to the PSM
+    stitch_executor [1 ms]  CLIK along the stitch (post-grasp), started by the supervisor
+    supervisor [5 ms]  the task's phase; detects the grasp, starts the stitch, switches the command
+    psm_command  Drake's PortSwitch: the follower's or the executor's command to the PSM
     probe  needle tip and gripper positions for logging
 """
 
@@ -22,6 +23,7 @@ import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import PortSwitch
 
 from drake_suture import psm
 from drake_suture.arms import add_mtm
@@ -29,8 +31,9 @@ from drake_suture.mtm import X_W_MTM
 from drake_suture.needle import grasp_transform
 from drake_suture.scenario import SutureScenario, needle_rest_pose
 from drake_suture.scene import Scene
-from drake_suture.station import (MTM_HANDLE_WRENCH, MTM_MEASURED_JS, MTM_SERVO_JF, PSM_FEEDFORWARD_JF, PSM_MEASURED_JF,
-                                  PSM_MEASURED_JS, PSM_SERVO_JP, MakeDvrkStation)
+from drake_suture.station import (MTM_HANDLE_WRENCH, MTM_MEASURED_JS, MTM_SERVO_JF, NEEDLE_MEASURED_CP, PSM_FEEDFORWARD_JF,
+                                  PSM_MEASURED_CP, PSM_MEASURED_CV, PSM_MEASURED_JF, PSM_MEASURED_JS, PSM_SERVO_JP,
+                                  MakeDvrkStation)
 from drake_suture.systems.grasp_optimizer import GraspOptimizer
 from drake_suture.systems.guidance_gate import GuidanceGate
 from drake_suture.systems.human import HandDisturbance, HumanOperator
@@ -41,7 +44,8 @@ from drake_suture.systems.observer import ForceObserver
 from drake_suture.systems.pose_filter import NeedlePoseFilter
 from drake_suture.systems.probe import PlantProbe
 from drake_suture.systems.psm_follower import PsmFollower
-from drake_suture.systems.stitch import PsmCommandSwitch, StitchExecutor
+from drake_suture.systems.stitch import StitchExecutor
+from drake_suture.systems.supervisor import STITCH_PORT, TELEOP_PORT, Supervisor
 from drake_suture.systems.tracker import NeedleTracker
 
 #: ``operator`` choices of :func:`MakeSutureDiagram`.
@@ -118,12 +122,30 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
                                                period=scenario.teleop_period, X_W_Mtm=X_W_MTM, limits=limits))
     executor = add("stitch_executor", StitchExecutor(scene, period=scenario.teleop_period, gain=scenario.clik_gain,
                                                      limits=limits, timing=scenario.stitch_timing))
-    switch = add("psm_command", PsmCommandSwitch())
+    # The task's phase: the supervisor detects the grasp, starts the executor, switches the command.
+    supervisor = add("supervisor", Supervisor(
+        scene.radius, period=scenario.guidance_period, position_tolerance=scenario.grasp_position_tolerance,
+        angle_tolerance=scenario.grasp_angle_tolerance, speed_tolerance=scenario.grasp_speed_tolerance,
+        reach_timeout=scenario.reach_timeout, settle_time=scenario.settle_time,
+        start_grasp=scene.grasp if scenario.start_grasped else None))
+    builder.Connect(station.GetOutputPort(PSM_MEASURED_CP), supervisor.GetInputPort("gripper_pose"))
+    builder.Connect(station.GetOutputPort(PSM_MEASURED_CV), supervisor.GetInputPort("gripper_velocity"))
+    builder.Connect(station.GetOutputPort(NEEDLE_MEASURED_CP), supervisor.GetInputPort("needle_pose"))
+    builder.Connect(station.GetOutputPort(PSM_MEASURED_JS), supervisor.GetInputPort("psm_state"))
+    for name in ("stitching", "stitch_progress", "stitch_end_time"):
+        builder.Connect(executor.GetOutputPort(name), supervisor.GetInputPort(name))
+    builder.Connect(supervisor.GetOutputPort("grasp_command"), executor.GetInputPort("grasp_command"))
+    builder.Connect(station.GetOutputPort(PSM_MEASURED_JS), executor.GetInputPort("psm_state"))
+    stitch_active = supervisor.GetOutputPort("stitch_active")
+    switch = add("psm_command", PortSwitch(12))
+    teleop_in = switch.DeclareInputPort("teleop")
+    stitch_in = switch.DeclareInputPort("stitch")
+    assert (int(teleop_in.get_index()), int(stitch_in.get_index())) == (TELEOP_PORT, STITCH_PORT)
+    builder.Connect(supervisor.GetOutputPort("control_mode"), switch.get_port_selector_input_port())
     builder.Connect(mtm_state, follower.GetInputPort("mtm_state"))
-    builder.Connect(follower.GetOutputPort("psm_desired_state"), switch.GetInputPort("teleop_command"))
-    builder.Connect(executor.GetOutputPort("psm_desired_state"), switch.GetInputPort("stitch_command"))
-    builder.Connect(executor.GetOutputPort("active"), switch.GetInputPort("stitch_active"))
-    builder.Connect(executor.GetOutputPort("active"), follower.GetInputPort("hold"))
+    builder.Connect(follower.GetOutputPort("psm_desired_state"), teleop_in)
+    builder.Connect(executor.GetOutputPort("psm_desired_state"), stitch_in)
+    builder.Connect(stitch_active, follower.GetInputPort("hold"))
     builder.Connect(switch.get_output_port(), station.GetInputPort(PSM_SERVO_JP))
 
     # Guidance: tracker → pose filter → optimizer → mapping → gate → impedance controller.
@@ -133,7 +155,7 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
     pose_filter = add("needle_pose_filter", NeedlePoseFilter(needle_rest_pose(scene), period=scenario.guidance_period))
     builder.Connect(tracker.GetOutputPort("needle_pose_estimate"), pose_filter.GetInputPort("needle_pose"))
     builder.Connect(tracker.GetOutputPort("estimate_age"), pose_filter.GetInputPort("estimate_age"))
-    builder.Connect(executor.GetOutputPort("active"), pose_filter.GetInputPort("stitch_active"))
+    builder.Connect(stitch_active, pose_filter.GetInputPort("stitch_active"))
     optimizer = add("grasp_optimizer", GraspOptimizer(
         scene, period=scenario.guidance_period, iterations_per_tick=scenario.optimizer_iterations_per_tick,
         num_samples=scenario.num_samples, lam=scenario.lam, limits=limits))
@@ -148,7 +170,7 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
     builder.Connect(mapping.GetOutputPort("handle_pose_desired"), gate.GetInputPort("handle_pose_desired"))
     builder.Connect(mtm_state, gate.GetInputPort("mtm_state"))
     builder.Connect(optimizer.GetOutputPort("valid"), gate.GetInputPort("valid"))
-    builder.Connect(executor.GetOutputPort("active"), gate.GetInputPort("stitch_active"))
+    builder.Connect(stitch_active, gate.GetInputPort("stitch_active"))
     L2 = scenario.guidance_length_scale**2
     gains = ImpedanceGains(M_d=[1.5] * 3 + [1.5 * L2] * 3, K_p=[100.0] * 3 + [100.0 * L2] * 3,
                            K_d=[20.0] * 3 + [20.0 * L2] * 3)
@@ -223,6 +245,10 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
         "psm_net_actuation": station.GetOutputPort(PSM_MEASURED_JF),
         "psm_feedforward": station.GetOutputPort(PSM_FEEDFORWARD_JF),
         "guiding": gate.GetOutputPort("guiding"),
+        "phase": supervisor.GetOutputPort("phase"),
+        "grasp_command": supervisor.GetOutputPort("grasp_command"),
+        "grasp_check": supervisor.GetOutputPort("grasp_check"),
+        "done": supervisor.GetOutputPort("done"),
         "query_object": station.GetOutputPort("query_object"),
     })
     for name, port in exports.items():

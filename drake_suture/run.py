@@ -16,13 +16,12 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import LogVectorOutput
 
 from drake_suture import psm
 from drake_suture.effort_metrics import effort_summary
 from drake_suture.limit_metrics import limit_summary
-from drake_suture.needle import project_grasp
 from drake_suture.needle_model import NeedleHandles, close_gripper, place_free_needle
 from drake_suture.diagram import MakeSutureDiagram
 from drake_suture.scenario import SutureScenario, needle_rest_pose
@@ -40,7 +39,7 @@ _FAST = ["psm_state", "psm_command", "needle_tip_position", "needle_tip_desired"
 _SLOW = ["grasp", "cost", "optimizer_iterations", "optimizer_status", "grasp_valid", "rendered_wrench",
          "human_wrench_estimate", "mtm_state", "estimate_age", "estimate_rejected", "guiding",
          "controller_input_fault", "mtm_torque", "mtm_torque_demand", "mtm_torque_saturated",
-         "stitch_duration"]
+         "stitch_duration", "grasp_command", "grasp_check", "phase"]
 
 
 
@@ -124,33 +123,14 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
     follower = suture.GetSubsystemByName("psm_follower")
     radius = scene.radius  # (a property that rebuilds the stitch geometry: read once)
     needle = _needle_handles(plant, radius)
-    gripper = plant.GetFrameByName("gripper", psm_instance)
 
     plant.SetPositions(plant_context, mtm_instance, MTM_HOME)
-    events = []
-    grasp_z = None
-    t_grasp = None
-    t_end = scenario.reach_timeout
-
-    def start_stitch(t_now: float, z, q_now) -> float:
-        """Starts the executor; returns the run's end (stitch end + settle)."""
-        t0 = round(executor.start(executor_context, t_now, z, q_now), 9)
-        if t0 > t_now:
-            events.append({"t": t_now, "event": "align_start", "detail": "the needle is brought onto the "
-                           f"stitch's start pose in {t0 - t_now:.3f} s"})
-        events.append({"t": t0, "event": "stitch_start"})
-        duration = executor.stitch_duration(executor_context)
-        events.append({"t": round(t0 + duration, 9), "event": "stitch_end", "duration_s": duration})
-        return round(t0 + duration, 9) + scenario.settle_time
-
+    supervisor = suture.GetSubsystemByName("supervisor")
     if scenario.start_grasped:
         grasp_z = np.asarray(scene.grasp, dtype=float)
         q0 = executor.start_configuration(grasp_z)
         plant.SetPositions(plant_context, psm_instance, q0)
-        close_gripper(plant, plant_context, needle, grasp_z)
-        t_grasp = 0.0
-        events.append({"t": 0.0, "event": "start_grasped", "z": grasp_z.tolist()})
-        t_end = start_stitch(0.0, grasp_z, q0)
+        close_gripper(plant, plant_context, needle, grasp_z)  # initial conditions: the needle in the jaws
     else:
         q0 = follower.GetOutputPort("psm_desired_state").Eval(follower.GetMyContextFromRoot(context))[:6]
         plant.SetPositions(plant_context, psm_instance, q0)
@@ -161,42 +141,41 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
         visualizer = station.GetSubsystemByName("meshcat_visualizer")
         visualizer.StartRecording()
     simulator = Simulator(diagram, context)
-    wall = time.perf_counter()
-    t = 0.0
+    supervisor_context = supervisor.GetMyContextFromRoot(context)
+    check_port, done_port = supervisor.GetOutputPort("grasp_check"), supervisor.GetOutputPort("done")
     aborted = None
-    tol_p, tol_a, tol_v = (scenario.grasp_position_tolerance, scenario.grasp_angle_tolerance,
-                           scenario.grasp_speed_tolerance)
-    closest = None  # the reach's closest approach of the jaws to the needle manifold
+    pending = []  # the grasp the monitor stopped at, for the needle to be locked into the jaws
+
+    def monitor(root_context):
+        """Stops the simulation at the grasp (to lock the needle), at the end, or at a non-finite state."""
+        nonlocal aborted
+        t_now = root_context.get_time()
+        k = t_now / g
+        if abs(k - round(k)) < 1e-6:  # the 5 ms tick
+            if not np.all(np.isfinite(plant.GetPositionsAndVelocities(plant_context))):
+                aborted = {"reason": "non_finite_state", "t": t_now, "message": (
+                    "the plant state became non-finite: the closed loop went unstable; lower the operator's "
+                    "stiffness, damping or tremor, or the plant_time_step")}
+                return EventStatus.ReachedTermination(supervisor, "non-finite state")
+            check = check_port.Eval(supervisor_context)  # [e_p, e_a, speed, ready, n, α] at the tick
+            if check[3] > 0.5 and not needle.joint.is_locked(plant_context):
+                pending.append(np.array(check[4:6]))
+                return EventStatus.ReachedTermination(supervisor, "grasp")
+        if done_port.Eval(supervisor_context)[0] > 0.5:
+            return EventStatus.ReachedTermination(supervisor, "done")
+        return EventStatus.Succeeded()
+
+    simulator.set_monitor(monitor)
+    wall = time.perf_counter()
     try:
         try:
             simulator.Initialize()
-            tick = 0
-            while t < t_end - 1e-12:
-                tick += 1
-                t = min(round(tick * g, 9), t_end)
-                simulator.AdvanceTo(t)
-                state = plant.GetPositionsAndVelocities(plant_context)
-                if not np.all(np.isfinite(state)):
-                    aborted = {"reason": "non_finite_state", "t": t, "message": (
-                        "the plant state became non-finite: the closed loop went unstable; lower the operator's "
-                        "stiffness, damping or tremor, or the plant_time_step")}
+            t_final = scenario.simulated_time_bound()
+            while True:
+                simulator.AdvanceTo(t_final)
+                if not pending:
                     break
-                if t_grasp is None:
-                    X_WE = gripper.CalcPoseInWorld(plant_context)
-                    X_WN = plant.EvalBodyPoseInWorld(plant_context, needle.body)
-                    z, e_p, e_a = project_grasp((X_WN.inverse() @ X_WE).GetAsMatrix4(), radius)
-                    speed = np.linalg.norm(gripper.CalcSpatialVelocityInWorld(plant_context).translational())
-                    score = max(e_p / tol_p, e_a / tol_a, speed / tol_v)
-                    if closest is None or score < closest["score"]:
-                        closest = {"score": score, "t": t, "position_error_m": float(e_p),
-                                   "angle_error_rad": float(e_a), "speed_m_s": float(speed)}
-                    if e_p < tol_p and e_a < tol_a and speed < tol_v:
-                        close_gripper(plant, plant_context, needle, z)
-                        q_now = plant.GetPositions(plant_context, psm_instance)
-                        grasp_z, t_grasp = z, t
-                        events.append({"t": t, "event": "grasp", "z": z.tolist(), "position_error_m": e_p,
-                                       "angle_error_rad": e_a})
-                        t_end = start_stitch(t, z, q_now)
+                close_gripper(plant, plant_context, needle, pending.pop())  # what only the outside can do
         except (KeyboardInterrupt, SystemExit) as err:
             err.sim_time = context.get_time()  # for the caller's message
             raise
@@ -208,12 +187,8 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
             aborted = {"reason": "simulation_error", "t": float(context.get_time()),
                        "message": f"the simulation failed ({type(err).__name__}: {first}); {hint}",
                        "exception": err}
-        t = float(context.get_time())
-        if aborted is None and t_grasp is None:
-            events.append({"t": t, "event": "reach_timeout",
-                           "detail": f"the jaws did not settle on the needle within {scenario.reach_timeout} s"})
         estimate_error = None
-        if t_grasp is None and aborted is None:
+        if supervisor.grasp(supervisor_context) is None and aborted is None:
             pose_filter = suture.GetSubsystemByName("needle_pose_filter")
             X_est = pose_filter.GetOutputPort("needle_pose").Eval(pose_filter.GetMyContextFromRoot(context))
             X_true = plant.EvalBodyPoseInWorld(plant_context, needle.body)
@@ -228,12 +203,58 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
     for name, logger in loggers.items():
         log = logger.FindLog(context)
         logs[name] = (log.sample_times().copy(), log.data().T.copy())
+    events, grasp_z, t_grasp, closest = _events(scenario, logs, aborted)
     run = {"aborted": aborted, "closest_approach": closest, "estimate_error_m": estimate_error}
     summary = summarize(scenario, logs, events, grasp_z, t_grasp, run, wall)
     summary.update(effort_summary(logs, scenario.plant_time_step))
     summary.update(limit_summary(logs, scenario))
     return RunResult(summary=summary, logs=logs, events=events,
                      error=aborted.get("exception") if aborted is not None else None)
+
+
+def _events(scenario, logs, aborted):
+    """The run's events, its grasp ``z`` and time, and the reach's closest approach, from the logs.
+
+    Returns ``(events, grasp_z, t_grasp, closest_approach)``.
+    """
+    events = []
+    tg, command = logs["grasp_command"]
+    _, check = logs["grasp_check"]
+    grasped = np.flatnonzero(command[:, 0] > 0.5)
+    grasp_z = t_grasp = None
+    if len(grasped):
+        t_grasp = round(float(command[grasped[0], 1]), 9)  # the latch's time of the grasp
+        if scenario.start_grasped:
+            grasp_z = command[grasped[0], 2:4].copy()
+            events.append({"t": 0.0, "event": "start_grasped", "z": grasp_z.tolist()})
+        else:
+            k = int(np.argmin(np.abs(tg - t_grasp)))  # the check at the grasp tick: the jaws' projection
+            grasp_z = check[k, 4:6].copy()
+            events.append({"t": t_grasp, "event": "grasp", "z": grasp_z.tolist(),
+                           "position_error_m": float(check[k, 0]), "angle_error_rad": float(check[k, 1])})
+        ts, stitching = logs["stitching"]
+        started = np.flatnonzero(stitching[:, 0] > 0.5)
+        if len(started):
+            t0 = round(float(ts[started[0]]), 9)
+            if t0 > t_grasp:
+                events.append({"t": t_grasp, "event": "align_start", "detail": "the needle is brought onto the "
+                               f"stitch's start pose in {t0 - t_grasp:.3f} s"})
+            events.append({"t": t0, "event": "stitch_start"})
+            duration = float(logs["stitch_duration"][1][-1, 0])
+            events.append({"t": round(t0 + duration, 9), "event": "stitch_end", "duration_s": duration})
+    elif aborted is None:
+        t_end = round(float(logs["psm_state"][0][-1]), 9)
+        events.append({"t": t_end, "event": "reach_timeout",
+                       "detail": f"the jaws did not settle on the needle within {scenario.reach_timeout} s"})
+    closest = None
+    tol = np.array([scenario.grasp_position_tolerance, scenario.grasp_angle_tolerance, scenario.grasp_speed_tolerance])
+    measured = np.flatnonzero(np.all(np.isfinite(check[:, :3]), axis=1))
+    if len(measured):
+        score = np.max(check[measured, :3] / tol, axis=1)
+        k = measured[int(np.argmin(score))]
+        closest = {"score": float(score.min()), "t": round(float(tg[k]), 9), "position_error_m": float(check[k, 0]),
+                   "angle_error_rad": float(check[k, 1]), "speed_m_s": float(check[k, 2])}
+    return events, grasp_z, t_grasp, closest
 
 
 def _first_sentence(err: BaseException) -> str:

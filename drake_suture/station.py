@@ -28,6 +28,7 @@ Ports (``[v; ω]`` / ``[f; τ]`` order where 6-vectors are spatial, world frame)
 ``psm.measured_jf``    out 6   PSM joint efforts applied (PD + feedforward, after
                                the effort limits)
 ``psm.measured_cp``    out     RigidTransform: the gripper frame F_e in the world
+``psm.measured_cv``    out 6   the gripper frame's twist ``[v; ω]`` (world)
 ``psm.feedforward_jf`` out 6   the gravity feedforward added to the PD [N·m, N]
 ``mtm.measured_js``    out 14  MTM ``[q; v]``
 ``mtm.measured_jf``    out 7   MTM joint efforts applied (after the effort limits)
@@ -38,7 +39,7 @@ Ports (``[v; ω]`` / ``[f; τ]`` order where 6-vectors are spatial, world frame)
 =====================  ======  ====================================================
 
 Subsystems: ``plant``, ``scene_graph``, ``psm_gravity``, ``handle_wrench``, the three
-``*_pose`` selectors, and ``meshcat_visualizer`` when a Meshcat is given.
+``*_pose`` selectors, ``psm_gripper_velocity``, and ``meshcat_visualizer`` when a Meshcat is given.
 """
 
 from __future__ import annotations
@@ -58,8 +59,8 @@ from drake_suture.needle_model import add_needle
 from drake_suture.systems.gravity import instance_actuation_selector
 
 #: The station's CRTK port names.
-PSM_SERVO_JP, PSM_MEASURED_JS, PSM_MEASURED_JF, PSM_MEASURED_CP, PSM_FEEDFORWARD_JF = (
-    "psm.servo_jp", "psm.measured_js", "psm.measured_jf", "psm.measured_cp", "psm.feedforward_jf")
+PSM_SERVO_JP, PSM_MEASURED_JS, PSM_MEASURED_JF, PSM_MEASURED_CP, PSM_MEASURED_CV, PSM_FEEDFORWARD_JF = (
+    "psm.servo_jp", "psm.measured_js", "psm.measured_jf", "psm.measured_cp", "psm.measured_cv", "psm.feedforward_jf")
 MTM_SERVO_JF, MTM_MEASURED_JS, MTM_MEASURED_JF, MTM_MEASURED_CP, MTM_HANDLE_WRENCH = (
     "mtm.servo_jf", "mtm.measured_js", "mtm.measured_jf", "mtm.measured_cp", "mtm.handle_wrench")
 NEEDLE_MEASURED_CP = "needle.measured_cp"
@@ -85,6 +86,29 @@ class FramePose(LeafSystem):
 
     def _calc(self, context, output):
         output.set_value(self._poses.Eval(context)[self._body] @ self._X_BF)
+
+
+class FrameVelocity(LeafSystem):
+    """Outputs ``velocity`` (6, ``[v; ω]`` world): the spatial velocity of a frame's origin,
+    from the plant's body poses and spatial velocities (``v_F = v_B + ω × R_WB p_BF``)."""
+
+    def __init__(self, frame):
+        super().__init__()
+        self._body = int(frame.body().index())
+        self._p_BF = frame.GetFixedPoseInBodyFrame().translation().copy()
+        self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        from pydrake.multibody.math import SpatialVelocity
+
+        self._velocities = self.DeclareAbstractInputPort("body_spatial_velocities",
+                                                         AbstractValue.Make([SpatialVelocity()]))
+        self.DeclareVectorOutputPort("velocity", 6, self._calc,
+                                     prerequisites_of_calc={self._poses.ticket(), self._velocities.ticket()})
+
+    def _calc(self, context, output):
+        R = self._poses.Eval(context)[self._body].rotation()
+        V = self._velocities.Eval(context)[self._body]
+        w = V.rotational()
+        output.SetFromVector(np.concatenate([V.translational() + np.cross(w, R.multiply(self._p_BF)), w]))
 
 
 class HandleWrench(LeafSystem):
@@ -155,7 +179,12 @@ def MakeDvrkStation(scenario, meshcat=None) -> Diagram:
     builder.ExportInput(wrench.get_input_port(), MTM_HANDLE_WRENCH)
     builder.ExportOutput(plant.get_state_output_port(psm), PSM_MEASURED_JS)
     builder.ExportOutput(plant.get_net_actuation_output_port(psm), PSM_MEASURED_JF)
+    gripper_velocity = builder.AddNamedSystem("psm_gripper_velocity", FrameVelocity(plant.GetFrameByName("gripper", psm)))
+    builder.Connect(plant.get_body_poses_output_port(), gripper_velocity.GetInputPort("body_poses"))
+    builder.Connect(plant.get_body_spatial_velocities_output_port(),
+                    gripper_velocity.GetInputPort("body_spatial_velocities"))
     builder.ExportOutput(poses["psm_gripper_pose"].get_output_port(), PSM_MEASURED_CP)
+    builder.ExportOutput(gripper_velocity.get_output_port(), PSM_MEASURED_CV)
     builder.ExportOutput(gravity.get_output_port_generalized_force(), PSM_FEEDFORWARD_JF)
     builder.ExportOutput(plant.get_state_output_port(mtm), MTM_MEASURED_JS)
     builder.ExportOutput(plant.get_net_actuation_output_port(mtm), MTM_MEASURED_JF)
@@ -183,5 +212,5 @@ def GetPlant(station: Diagram) -> MultibodyPlant:
 
 
 __all__ = ["MakeDvrkStation", "GetPlant", "plant_config", "FramePose", "HandleWrench", "X_W_MTM",
-           "PSM_SERVO_JP", "PSM_MEASURED_JS", "PSM_MEASURED_JF", "PSM_MEASURED_CP", "PSM_FEEDFORWARD_JF", "MTM_SERVO_JF",
+           "PSM_SERVO_JP", "PSM_MEASURED_JS", "PSM_MEASURED_JF", "PSM_MEASURED_CP", "PSM_MEASURED_CV", "PSM_FEEDFORWARD_JF", "MTM_SERVO_JF",
            "MTM_MEASURED_JS", "MTM_MEASURED_JF", "MTM_MEASURED_CP", "MTM_HANDLE_WRENCH", "NEEDLE_MEASURED_CP"]

@@ -157,9 +157,7 @@ def test_psm_effort_demand_is_what_the_plant_applies(runs):
         t, x = logs["psm_state"]
         _, demand = psm_effort_demand(t, x, logs["psm_command"][1], logs["psm_feedforward"][1], 0.001)
         applied = logs["psm_net_actuation"][1][1:]  # reported after the step it was applied over
-        # (the run loop writes the executor's command at the grasp after that tick's sample is logged)
-        keep = ~np.isclose(t[:-1], runs[k][0].summary["grasp_time_s"]) if k == 3 else slice(None)
-        np.testing.assert_allclose(np.clip(demand, -limit, limit)[keep], applied[keep], atol=1e-9)
+        np.testing.assert_allclose(np.clip(demand, -limit, limit), applied, atol=1e-9)
         assert np.all(np.abs(applied) <= limit + 1e-12)
 
 

@@ -25,7 +25,7 @@ def test_crtk_ports_and_sizes(station):
     inputs = {s.get_input_port(i).get_name(): s.get_input_port(i).size() for i in range(s.num_input_ports())}
     assert inputs == {"psm.servo_jp": 12, "mtm.servo_jf": 7, "mtm.handle_wrench": 6}
     outputs = {s.get_output_port(i).get_name() for i in range(s.num_output_ports())}
-    assert {"psm.measured_js", "psm.measured_jf", "psm.measured_cp", "psm.feedforward_jf", "mtm.measured_js", "mtm.measured_jf",
+    assert {"psm.measured_js", "psm.measured_jf", "psm.measured_cp", "psm.measured_cv", "psm.feedforward_jf", "mtm.measured_js", "mtm.measured_jf",
             "mtm.measured_cp", "needle.measured_cp", "body_poses", "query_object"} == outputs
 
 
@@ -52,6 +52,14 @@ def test_measured_poses_match_the_kinematics(station):
     np.testing.assert_allclose(X_WE, X_expected, atol=1e-12)
     np.testing.assert_allclose(s.GetOutputPort("mtm.measured_cp").Eval(context).GetAsMatrix4(),
                                mtm_handle_pose(q_mtm, X_W_MTM), atol=1e-12)
+    # the gripper's twist against the NumPy Jacobian at the point F_e (RCM frame, rotated to the world)
+    plant = GetPlant(s)
+    v = np.array([0.3, -0.2, 0.05, 0.7, -0.4, 0.9])
+    plant.SetVelocities(plant.GetMyContextFromRoot(context), plant.GetModelInstanceByName("psm"), v)
+    R_W0 = scene.X_W_RCM.rotation().matrix()
+    V_0 = psm.jacobian_of_frame(q_psm, scene.X_TE[:3, 3]) @ v
+    V_W = s.GetOutputPort("psm.measured_cv").Eval(context)
+    np.testing.assert_allclose(V_W, np.r_[R_W0 @ V_0[:3], R_W0 @ V_0[3:]], atol=1e-12)
     plant = GetPlant(s)
     pc = plant.GetMyContextFromRoot(context)
     from drake_suture.run import _needle_handles

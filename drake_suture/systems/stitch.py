@@ -1,4 +1,4 @@
-"""Post-grasp stitch execution by CLIK at 1 ms, and the PSM command switch."""
+"""Post-grasp stitch execution by CLIK at 1 ms."""
 
 from __future__ import annotations
 
@@ -33,8 +33,10 @@ PLAN_SAMPLES = 2001
 class StitchExecutor(LeafSystem):
     """Drives the PSM's gripper frame F_e along the stitch ``X_WN(s) X_NG(z)`` by CLIK.
 
-    Idle until :meth:`start` (called by the run loop when the gripper closes, or
-    before the run for a stitch that starts grasped). It first brings the needle,
+    Idle until its ``grasp_command`` input (the supervisor's ``[grasped, n, α]``) reads
+    grasped: it then starts from the measured ``psm_state`` — at initialization for a
+    run that starts grasped, else at the tick of the grasp — (:meth:`start` does the
+    same on a context of its own, outside a diagram). It first brings the needle,
     which the closing jaws seated up to the grasp tolerance away from its planned
     start, onto the stitch's start pose along a minimum-jerk blend of
     ``align_time`` (skipped when the start pose is already met); then, every
@@ -58,8 +60,13 @@ class StitchExecutor(LeafSystem):
     ignores the joint limits (a joint the CLIK saturates moves slower than
     planned) and the alignment blend before the stitch. See :meth:`planned_joint_path`.
 
+    Inputs: ``grasp_command`` (10: ``[grasped, t_grasp, n, α, q at the grasp]``), ``psm_state`` (12: the
+    measured ``[q; v]``, for a run that starts grasped and the hold before the start).
+
     Outputs:
-      psm_desired_state (12): ``[q_cmd; q̇_cmd]`` for the PSM's joint PD;
+      psm_desired_state (12): ``[q_cmd; q̇_cmd]`` for the PSM's joint PD (before the start:
+        the measured ``q`` with zero velocity);
+      stitch_end_time (1): when the stitch proper ends [s] (inf before the start);
       stitch_duration (1): the duration of the stitch started (``duration`` before a start) [s];
       saturated (6): 1 where a joint is held at a limit this step;
       active (1): 1 from :meth:`start` on (it commands the PSM; after the end it holds);
@@ -110,8 +117,13 @@ class StitchExecutor(LeafSystem):
         plan0 = np.zeros(_PLAN_SIZE)
         plan0[_DUR] = duration
         self._plan = self.DeclareDiscreteState(plan0)  # see _T0, _TA, _Z, _QA, _DUR
+        # started by the supervisor's grasp command ([grasped, n, α]) from the measured PSM state
+        self._grasp_in = self.DeclareVectorInputPort("grasp_command", 10)
+        self._psm_state = self.DeclareVectorInputPort("psm_state", 12)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
-        self.DeclareStateOutputPort("psm_desired_state", self._command)
+        self.DeclareVectorOutputPort("psm_desired_state", 12, self._calc_command,
+                                     prerequisites_of_calc={self.xd_ticket(), self._psm_state.ticket()})
         self.DeclareStateOutputPort("saturated", self._saturated)
         self.DeclareStateOutputPort("active", self._active)
         timed = {self.xd_ticket(), self.time_ticket()}
@@ -125,13 +137,25 @@ class StitchExecutor(LeafSystem):
         self.DeclareVectorOutputPort("stitch_duration", 1,
                                      lambda c, o: o.SetAtIndex(0, c.get_discrete_state(self._plan).GetAtIndex(_DUR)),
                                      prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort("stitch_end_time", 1, self._calc_end_time, prerequisites_of_calc={self.xd_ticket()})
 
-    # --- control by the run loop --------------------------------------------------------
+    # --- the start: from the grasp command, or by hand on a context of its own -------------------
     def start(self, context, t_start: float, z, q_now) -> float:
-        """Begins at ``t_start`` with grasp ``z`` from configuration ``q_now``.
+        """Begins at ``t_start`` with grasp ``z`` from configuration ``q_now`` (on this
+        system's own ``context``: for use outside a diagram, where the ``grasp_command``
+        input starts it).
 
         Returns the time the stitch proper starts (after the alignment); it lasts
         :meth:`stitch_duration` (the timing's; see the class docstring)."""
+        self._write_start(context.get_mutable_discrete_state(), t_start, z, q_now)
+        return float(context.get_discrete_state(self._plan).GetAtIndex(_T0))
+
+    def _start_requested(self, context) -> bool:
+        return (not self._is_active(context) and self._grasp_in.HasValue(context)
+                and self._grasp_in.Eval(context)[0] > 0.5)
+
+    def _write_start(self, state, t_start: float, z, q_now) -> None:
+        """Writes the plan of a stitch that starts at ``t_start`` into the discrete ``state``."""
         z = np.asarray(z, dtype=float)
         q_now = np.asarray(q_now, dtype=float)
         X_plan0 = self._tool_tip_pose(0.0, z)
@@ -147,13 +171,29 @@ class StitchExecutor(LeafSystem):
         plan[_T0] = t_start + align
         plan[_Z] = z
         plan[_QA] = q_now
-        state = context.get_mutable_discrete_state()
         state.set_value(self._plan, plan)
         state.set_value(self._command, np.concatenate([q_now, np.zeros(6)]))
         state.set_value(self._saturated, np.zeros(6))
         state.set_value(self._tov, [np.nan])
         state.set_value(self._active, [1.0])
-        return float(plan[_T0])
+
+    def _initialize(self, context, discrete_state):
+        """A run that starts grasped starts the stitch at initialization (before t = 0's step)."""
+        if self._start_requested(context):
+            z = self._grasp_in.Eval(context)[2:4]
+            self._write_start(discrete_state, context.get_time(), z, self._psm_state.Eval(context)[:6])
+
+    def _calc_command(self, context, output):
+        """The plan's command once started; before, hold the measured configuration (so the tick
+        the grasp is detected, when the switch already routes this output, commands ``[q; 0]``)."""
+        if self._is_active(context) or not self._psm_state.HasValue(context):
+            output.SetFromVector(context.get_discrete_state(self._command).get_value())
+        else:
+            output.SetFromVector(np.concatenate([self._psm_state.Eval(context)[:6], np.zeros(6)]))
+
+    def _calc_end_time(self, context, output):
+        plan = context.get_discrete_state(self._plan)
+        output.SetAtIndex(0, plan.GetAtIndex(_T0) + plan.GetAtIndex(_DUR) if self._is_active(context) else np.inf)
 
     @property
     def align_time(self) -> float:
@@ -269,10 +309,16 @@ class StitchExecutor(LeafSystem):
         return X_0T, V_T, [v / norm for v in V_E]
 
     def _update(self, context, discrete_state):
-        if not self._is_active(context):
+        if self._start_requested(context):  # the grasp: plan the stitch, then take its first step
+            command = self._grasp_in.Eval(context)
+            self._write_start(discrete_state, context.get_time(), command[2:4], command[4:10])
+            plan = discrete_state.get_vector(int(self._plan)).get_value().tolist()
+            q = discrete_state.get_vector(int(self._command)).get_value()[:6].tolist()
+        elif not self._is_active(context):
             return
-        plan = context.get_discrete_state(self._plan).get_value().tolist()
-        q = context.get_discrete_state(self._command).get_value()[:6].tolist()
+        else:
+            plan = context.get_discrete_state(self._plan).get_value().tolist()
+            q = context.get_discrete_state(self._command).get_value()[:6].tolist()
         t_next = context.get_time() + self._period
         t0 = plan[_T0]
         duration = plan[_DUR]
@@ -298,21 +344,4 @@ class StitchExecutor(LeafSystem):
         discrete_state.set_value(self._tov, [float(y @ y) ** -0.5])
 
 
-class PsmCommandSwitch(LeafSystem):
-    """Routes the PSM joint command: the stitch executor's while it is active, else teleoperation."""
-
-    def __init__(self):
-        super().__init__()
-        self._teleop = self.DeclareVectorInputPort("teleop_command", 12)
-        self._stitch = self.DeclareVectorInputPort("stitch_command", 12)
-        self._active = self.DeclareVectorInputPort("stitch_active", 1)
-        self.DeclareVectorOutputPort("psm_desired_state", 12, self._calc)
-
-    def _calc(self, context, output):
-        if self._active.Eval(context)[0] > 0.5:
-            output.SetFromVector(self._stitch.Eval(context))
-        else:
-            output.SetFromVector(self._teleop.Eval(context))
-
-
-__all__ = ["StitchExecutor", "PsmCommandSwitch", "STITCH_TIMINGS", "PLANNED_SPEED_FRACTION"]
+__all__ = ["StitchExecutor", "STITCH_TIMINGS", "PLANNED_SPEED_FRACTION"]
