@@ -23,15 +23,39 @@ class Terminated(KeyboardInterrupt):
     """SIGTERM, raised like SIGINT's KeyboardInterrupt so that the run cleans up."""
 
 
+def _scenario(args, *extra_overrides):
+    """The scenario ``args.name`` of ``--scenario-file`` (default: the shipped scenarios), with
+    ``--override`` and then ``extra_overrides`` applied (each a YAML string)."""
+    from pydrake.common.yaml import yaml_dump_typed
+
+    from drake_suture.scenario import LoadScenario, load_scenario
+
+    scenario = LoadScenario(filename=getattr(args, "scenario_file", None), scenario_name=args.name,
+                            scenario_text=getattr(args, "override", None))
+    for text in extra_overrides:
+        scenario = load_scenario(yaml_dump_typed(scenario), text)
+    return scenario
+
+
+def _add_scenario_arguments(parser, overrides: bool = True, default: str | None = None) -> None:
+    if default is None:
+        parser.add_argument("name", metavar="NAME", help="a scenario of the scenarios file (shipped: exp1, exp2, exp3)")
+    else:
+        parser.add_argument("name", metavar="NAME", nargs="?", default=default,
+                            help=f"a scenario of the scenarios file, for its scene (default: {default})")
+    parser.add_argument("--scenario-file", metavar="FILE", help="a YAML file of named scenarios (default: the shipped one)")
+    if overrides:
+        parser.add_argument("--override", metavar="YAML",
+                            help="YAML overrides of the scenario, e.g. 'operator: {compliance: 0.5}'")
+
+
 def _cmd_demo(args) -> int:
     from drake_suture.demo import run_arms_demo
-    from drake_suture.scene import experiment
-
     from drake_suture.outputs import OutputFolder
 
-    scene = experiment(args.experiment)
+    scenario = _scenario(args)
     out = OutputFolder(args.out, "--out")
-    summary = run_arms_demo(scene, out, args.duration)
+    summary = run_arms_demo(scenario.scene, out, args.duration, name=scenario.name)
     print(dumps(summary))
     print(f"wrote {out.target / 'arms_demo.png'} and arms_demo.json")
     return 0
@@ -39,8 +63,8 @@ def _cmd_demo(args) -> int:
 
 def _register_demo(sub) -> None:
     demo = sub.add_parser("demo", help="both arms on a 1 ms plant; the PSM tracks a joint path; writes a plot")
+    _add_scenario_arguments(demo, overrides=False, default="exp1")
     demo.add_argument("--out", default="out", help="output folder (default: out)")
-    demo.add_argument("--experiment", type=int, choices=(1, 2, 3), default=1, help="scene preset (default 1)")
     demo.add_argument("--duration", type=float, default=1.0, help="simulated time [s] (default 1)")
     demo.set_defaults(func=_cmd_demo)
 
@@ -49,46 +73,42 @@ def _cmd_optimize(args) -> int:
     import numpy as np
 
     from drake_suture.grasp import optimize
-    from drake_suture.scene import experiment
 
-    scene = experiment(int(args.experiment[3:]))
+    scenario = _scenario(args)
+    scene = scenario.scene
     z0 = np.array(args.z0, dtype=float) if args.z0 is not None else None
-    result = optimize(scene, z0)
+    if z0 is not None:
+        from drake_suture.needle import check_grasp
+
+        check_grasp(z0, "--z0")
+    result = optimize(scene, z0, num_samples=scenario.num_samples, lam=scenario.lam, limits=scenario.joint_limits())
     if args.json:
-        print(dumps(result.to_dict()))
+        print(dumps({"scenario": scenario.name, **result.to_dict()}))
     else:
-        print(f"{scene.name}: z* = [n {result.z_star[0]:.6f}, alpha {result.z_star[1]:.6f}]  "
+        print(f"{scenario.name}: z* = [n {result.z_star[0]:.6f}, alpha {result.z_star[1]:.6f}]  "
               f"H(z*) = {result.cost:.6g}  status {result.status}  "
               f"{result.iterations} iterations  {result.seconds * 1e3:.1f} ms")
     return 0
 
 
 def _register_optimize(sub) -> None:
-    opt = sub.add_parser("optimize", help="optimize the grasp on an experiment's stitch (projected gradient descent)")
-    opt.add_argument("experiment", choices=("exp1", "exp2", "exp3"))
+    opt = sub.add_parser("optimize", help="optimize the grasp on a scenario's stitch (projected gradient descent)")
+    _add_scenario_arguments(opt)
     opt.add_argument("--z0", nargs=2, type=float, metavar=("N", "ALPHA"), help="start grasp (default: the scene's z0)")
     opt.add_argument("--json", action="store_true", help="print JSON (z_star, cost, status, iterations, history, seconds)")
     opt.set_defaults(func=_cmd_optimize)
 
 
 def _cmd_run(args) -> int:
-    from pydrake.common.yaml import yaml_dump_typed
-
     from drake_suture.outputs import OutputFolder
     from drake_suture.run import run_scenario
-    from drake_suture.scenario import load_scenario, scenario_preset
 
-    k = int(args.experiment[3:])
-    overrides = []
-    if args.override:
-        overrides.append(args.override)
+    extra = []
     if args.no_guidance:
-        overrides.append("guidance: false")
+        extra.append("guidance: false")
     if args.seed is not None:
-        overrides.append(f"tracker: {{seed: {int(args.seed)}}}")
-    scenario = scenario_preset(k)
-    for text in overrides:
-        scenario = load_scenario(yaml_dump_typed(scenario), text)
+        extra.append(f"tracker: {{seed: {int(args.seed)}}}")
+    scenario = _scenario(args, *extra)
     out = OutputFolder(args.out, "--out")  # checked before anything is simulated
     try:
         meshcat = None
@@ -105,7 +125,7 @@ def _cmd_run(args) -> int:
     if result.error is not None and getattr(args, "debug", False):
         traceback.print_exception(result.error)
     print(dumps({key: s[key] for key in (
-        "experiment", "outcome", "outcome_reason", "grasp_z", "saturated_joints", "stitch_progress_final",
+        "scenario", "outcome", "outcome_reason", "grasp_z", "saturated_joints", "stitch_progress_final",
         "max_tip_error_m", "peak_guidance_force_n", "min_tov_manipulability", "sim_time_s", "wall_time_s",
         "real_time_factor")}))
     print(f"wrote {out.target / 'summary.json'}" + ("" if args.no_plots else " and the figures") + f" in {out.target}/")
@@ -115,14 +135,13 @@ def _cmd_run(args) -> int:
 
 
 def _register_run(sub) -> None:
-    run = sub.add_parser("run", help="simulate one of the paper's experiments end to end; write plots and summary.json",
+    run = sub.add_parser("run", help="simulate a scenario end to end; write plots and summary.json",
                          epilog=EXIT_STATUS, formatter_class=argparse.RawDescriptionHelpFormatter)
-    run.add_argument("experiment", choices=("exp1", "exp2", "exp3"))
+    _add_scenario_arguments(run)
     run.add_argument("--out", default="out", help="output folder (default: out)")
     run.add_argument("--meshcat", action="store_true", help="live Meshcat view; saves meshcat.html (a replay)")
     run.add_argument("--no-guidance", action="store_true", help="the reach without force cues (comparison run)")
     run.add_argument("--seed", type=int, help="tracker noise seed")
-    run.add_argument("--override", help="YAML overrides of the scenario, e.g. 'operator: {compliance: 0.5}'")
     run.add_argument("--no-plots", action="store_true", help="write summary.json only (no figures)")
     run.set_defaults(func=_cmd_run)
 

@@ -49,7 +49,7 @@ from pydrake.common.yaml import yaml_load_data
 Required = typing.Mapping[str, typing.Tuple[typing.Tuple[str, ...], str]]
 
 _STITCH_POINTS = (("p_i", "p_e", "c"), "a stitch needs p_i, p_e and c")
-_SCENE_STITCH = (("stitch",), "a scene given in a scenario replaces the experiment's scene, so it must give "
+_SCENE_STITCH = (("stitch",), "a scene given in a scenario replaces the default scene, so it must give "
                               "its stitch (p_i, p_e and c)")
 #: Required-if-given fields of a scene YAML.
 REQUIRED_IN_SCENE: Required = {"stitch": _STITCH_POINTS}
@@ -74,13 +74,23 @@ def check_yaml(text: str, schema: type, what: str, required: typing.Optional[Req
       ValueError: naming the first bad field (dotted path), what it expects and what
         it got; or the YAML does not parse or is not a mapping.
     """
-    check_duplicate_keys(text, what)
-    try:
-        data = yaml_load_data(text)
-    except yaml.YAMLError as err:
-        raise ValueError(f"{what} YAML does not parse: {_parse_error(err)}") from err
+    data = parse_yaml(text, what)
     check_data(data, schema, what, required)
     return data
+
+
+def parse_yaml(text: str, what: str):
+    """YAML ``text`` parsed as ``yaml_load_typed`` parses it, a duplicate key anywhere refused.
+
+    Raises:
+      ValueError: one line naming ``what``: the duplicate key and its lines, or where the
+        YAML does not parse.
+    """
+    check_duplicate_keys(text, what)
+    try:
+        return yaml_load_data(text)
+    except yaml.YAMLError as err:
+        raise ValueError(f"{what} YAML does not parse: {_parse_error(err)}") from err
 
 
 _MERGE_TAG = "tag:yaml.org,2002:merge"
@@ -406,5 +416,5 @@ class _Checker:
                 self._number(v, f"{path}[{k}]")
 
 
-__all__ = ["check_yaml", "check_data", "check_duplicate_keys", "check_instance", "describe", "REQUIRED_IN_SCENE",
+__all__ = ["check_yaml", "check_data", "parse_yaml", "check_duplicate_keys", "check_instance", "describe", "REQUIRED_IN_SCENE",
            "REQUIRED_IN_SCENARIO", "REQUIRED_IN_SCENARIO_OVERRIDES"]

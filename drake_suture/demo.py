@@ -83,18 +83,18 @@ def grasp_configurations(scene: Scene, s_end: float = 0.3) -> tuple[np.ndarray, 
 MAX_DURATION = 60.0
 
 
-def run_arms_demo(scene: Scene, out_dir: Path, duration: float = 1.0) -> dict:
+def run_arms_demo(scene: Scene, out_dir: Path, duration: float = 1.0, name: str = "scene") -> dict:
     """Simulates the arms diagram for ``duration`` s; writes ``arms_demo.png`` / ``.json``."""
     if not (np.isfinite(duration) and 0 < duration <= MAX_DURATION):
         raise ValueError(f"duration must lie in (0, {MAX_DURATION:g}] s; got {duration}")
     out = out_dir if isinstance(out_dir, OutputFolder) else OutputFolder(out_dir)  # checked before simulating
     with out:
-        summary = _simulate_and_write(scene, out.path, duration)
+        summary = _simulate_and_write(scene, out.path, duration, name)
         out.commit()
     return summary
 
 
-def _simulate_and_write(scene: Scene, out_dir: Path, duration: float) -> dict:
+def _simulate_and_write(scene: Scene, out_dir: Path, duration: float, name: str) -> dict:
     q_a, q_b = grasp_configurations(scene)
     T = 0.8 * duration
     path = PiecewisePolynomial.CubicHermite(
@@ -140,7 +140,7 @@ def _simulate_and_write(scene: Scene, out_dir: Path, duration: float) -> dict:
         "q_start": q_a.tolist(),
         "q_end": q_b.tolist(),
     }
-    _plot(t, q, q_cmd, out_dir / "arms_demo.png", scene.name)
+    _plot(t, q, q_cmd, out_dir / "arms_demo.png", name)
     (out_dir / "arms_demo.json").write_text(dumps(summary))
     return summary
 

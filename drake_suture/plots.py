@@ -32,7 +32,7 @@ def write_figures(summary: dict, logs: dict, scenario, out_dir: Path) -> list[Pa
     _, sat = logs["stitch_saturated"]
     _, stitching_log = logs["stitching"]
     stitching = stitching_log[:, 0] > 0.5
-    name = f"exp{summary['experiment']}"
+    name = summary["scenario"]
     limits = scenario.joint_limits()
 
     # joint values with limits and saturated spans (Figs. 6a / 8a)

@@ -395,7 +395,7 @@ def summarize(scenario, logs, events, grasp_z, t_grasp, run, wall) -> dict:
                      progress_final=progress_final, path_tolerance=scenario.path_tolerance)
     closest = run.get("closest_approach")
     return {
-        "experiment": scenario.experiment,
+        "scenario": scenario.name,
         "outcome": verdict["outcome"],
         "outcome_reason": verdict["reason"],
         "outcome_detail": verdict["detail"],

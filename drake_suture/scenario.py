@@ -16,7 +16,6 @@ anything is built. Ranges (``(`` open, ``[`` closed):
 =================================  =========================  ==========================================
 field                              range                      why
 =================================  =========================  ==========================================
-experiment                         1, 2 or 3                  the paper's three experiments
 reach_timeout                      (0, 30] s                  a reach of a few cm takes 1–5 s
 settle_time                        [0, 10] s                  the arm settles in well under a second
 path_tolerance                     (0, 0.1] m                 the verdict's tip-error bound (default 2 mm);
@@ -115,7 +114,7 @@ from drake_suture._checks import integer_in, magnitude, number_in, numbers, numb
 from drake_suture.config_check import check_instance
 from drake_suture.grasp import DEFAULT_LAMBDA, DEFAULT_NUM_SAMPLES
 from drake_suture.needle import check_grasp
-from drake_suture.scene import MAX_STITCH_DURATION, Scene, experiment
+from drake_suture.scene import MAX_STITCH_DURATION, Scene
 from drake_suture.systems.human import HandDisturbance
 from drake_suture.systems.mtm_impedance import WrenchLimits
 from drake_suture.systems.stitch import STITCH_TIMINGS
@@ -243,11 +242,13 @@ class WrenchLimitsConfig:
 
 @dataclasses.dataclass
 class SutureScenario:
-    """Everything one run needs. Presets: ``presets/scenario_exp{1,2,3}.yaml``.
+    """Everything one run needs. The shipped ones are named in ``scenarios.yaml``
+    (:func:`LoadScenario`).
 
     Attributes:
-      experiment: which preset scene (1, 2, 3) when ``scene`` is not given.
-      scene: the scene (RCM pose, stitch, grasp); ``None`` takes ``experiment(k)``.
+      name: the scenario's name (figures, the summary); :func:`LoadScenario` sets it to
+        the name it loads.
+      scene: the scene (RCM pose, stitch, grasp, needle).
       start_grasped: the run starts with the needle held at ``scene.grasp`` and the
         stitch executing (experiments 1 and 2); otherwise it starts with the reach.
       guidance: render the force cues during the reach (False: the comparison run).
@@ -290,8 +291,8 @@ class SutureScenario:
     :meth:`validate` also bounds the run's simulated time by :data:`MAX_SIMULATED_TIME`.
     """
 
-    experiment: int = 3
-    scene: typing.Optional[Scene] = None
+    name: str = "custom"
+    scene: Scene = dataclasses.field(default_factory=Scene)
     start_grasped: bool = False
     guidance: bool = True
     use_force_observer: bool = False
@@ -319,7 +320,7 @@ class SutureScenario:
     stitch_timing: str = "fixed"
 
     def resolved_scene(self) -> Scene:
-        return self.scene if self.scene is not None else experiment(self.experiment)
+        return self.scene
 
     def joint_limits(self) -> psm.JointLimits:
         """The :class:`~drake_suture.psm.JointLimits` that ``psm_joint_limits`` names."""
@@ -332,8 +333,8 @@ class SutureScenario:
         docstring's table, then the bound on the run's simulated time.
         """
         check_instance(self)
-        if self.experiment not in (1, 2, 3):
-            raise ValueError(f"experiment must be 1, 2 or 3; got {self.experiment!r}")
+        if not self.name.strip():
+            raise ValueError("name must be a non-empty string")
         try:
             scene = self.resolved_scene().validate()
         except ValueError as err:
@@ -397,41 +398,113 @@ def _multiple_of(value: float, step: float, name: str) -> None:
 
 
 def load_scenario(text: str, overrides: str | None = None) -> SutureScenario:
-    """A scenario from YAML text, with an optional second YAML string of overrides.
+    """A scenario from YAML text (one scenario's fields), with an optional second YAML
+    string of overrides (which edit it: ``scene: {stitch_duration: 2}`` changes one field).
 
     Both texts are checked field by field (:mod:`drake_suture.config_check`) before
     Drake reads them, and the result is validated: nothing is built or simulated
     from a bad scenario.
 
     Raises:
-      ValueError: naming the first bad field — wrong type, unknown, missing (a
-        ``stitch`` needs ``p_i``, ``p_e`` and ``c``; a ``scene`` needs its ``stitch``)
-        or out of range.
+      ValueError: naming the first bad field — wrong type, unknown, duplicated,
+        missing (a ``stitch`` needs ``p_i``, ``p_e`` and ``c``; a ``scene`` needs its
+        ``stitch``) or out of range.
     """
-    from drake_suture.config_check import REQUIRED_IN_SCENARIO, REQUIRED_IN_SCENARIO_OVERRIDES, check_yaml
+    from drake_suture.config_check import REQUIRED_IN_SCENARIO, check_yaml
 
     try:
         check_yaml(text, SutureScenario, "scenario", REQUIRED_IN_SCENARIO)
         scenario = yaml_load_typed(schema=SutureScenario, data=text)
     except (RuntimeError, ValueError, TypeError) as err:
         raise ValueError(f"invalid scenario YAML: {err}") from err
+    return _with_overrides(scenario, overrides)
+
+
+def _with_overrides(scenario: SutureScenario, overrides: str | None) -> SutureScenario:
+    from drake_suture.config_check import REQUIRED_IN_SCENARIO_OVERRIDES, check_yaml
+
     if overrides:
         try:
-            # A scene in the overrides edits the scenario's scene if it has one, else replaces the preset's.
-            check_yaml(overrides, SutureScenario, "scenario",
-                       REQUIRED_IN_SCENARIO if scenario.scene is None else REQUIRED_IN_SCENARIO_OVERRIDES)
+            check_yaml(overrides, SutureScenario, "scenario", REQUIRED_IN_SCENARIO_OVERRIDES)
             scenario = yaml_load_typed(schema=SutureScenario, data=overrides, defaults=scenario)
         except (RuntimeError, ValueError, TypeError) as err:
             raise ValueError(f"invalid scenario overrides YAML: {err}") from err
     return scenario.validate()
 
 
+#: The shipped scenarios file (beside this module).
+SCENARIOS_FILE = "scenarios.yaml"
+
+
+def scenario_names(filename=None) -> list[str]:
+    """The scenarios a scenarios file names (its top-level keys not starting with ``_``)."""
+    from drake_suture.config_check import parse_yaml
+
+    text, where = _scenarios_text(filename)
+    data = parse_yaml(text, f"scenarios file {where}")
+    if not isinstance(data, dict):
+        raise ValueError(f"scenarios file {where} must be a mapping of scenario names to scenarios")
+    return [str(k) for k in data if not str(k).startswith("_")]
+
+
+def _scenarios_text(filename) -> tuple[str, str]:
+    if filename is None:
+        return resources.files("drake_suture").joinpath(SCENARIOS_FILE).read_text(), "(shipped)"
+    from pathlib import Path
+
+    path = Path(filename)
+    try:
+        return path.read_text(), str(path)
+    except OSError as err:
+        raise ValueError(f"--scenario-file {str(path)!r}: cannot read it ({err.strerror or err})") from err
+
+
+def LoadScenario(*, filename=None, scenario_name: str | None = None, scenario_text: str | None = None
+                 ) -> SutureScenario:
+    """A named scenario, as Drake's ``hardware_sim`` loads one.
+
+    Args:
+      filename: a YAML file of named scenarios (default: the shipped ``scenarios.yaml``,
+        with ``exp1``, ``exp2``, ``exp3``); keys starting with ``_`` hold shared parts
+        (YAML anchors) and are not scenarios.
+      scenario_name: which scenario of the file (required when the file has more than one).
+      scenario_text: YAML overrides applied on top (they edit the named scenario).
+    Returns:
+      The validated scenario, its ``name`` the one loaded unless the file sets one.
+    Raises:
+      ValueError: an unknown name (the message lists the file's), an unreadable file,
+        or a bad field (named, with its range).
+    """
+    from drake_suture.config_check import REQUIRED_IN_SCENARIO, check_data, parse_yaml
+
+    text, where = _scenarios_text(filename)
+    data = parse_yaml(text, f"scenarios file {where}")
+    names = [str(k) for k in data if not str(k).startswith("_")] if isinstance(data, dict) else []
+    if not names:
+        raise ValueError(f"scenarios file {where} names no scenario (a mapping of names to scenarios)")
+    if scenario_name is None:
+        if len(names) > 1:
+            raise ValueError(f"scenario_name must name one of the scenarios in {where}: {', '.join(names)}")
+        scenario_name = names[0]
+    if scenario_name not in names:
+        raise ValueError(f"unknown scenario {scenario_name!r} in {where}; known: {', '.join(names)}")
+    child = data[scenario_name]
+    try:
+        check_data(child if child is not None else {}, SutureScenario, f"scenario {scenario_name!r}",
+                   REQUIRED_IN_SCENARIO)
+        scenario = yaml_load_typed(schema=SutureScenario, data=text, child_name=scenario_name)
+    except (RuntimeError, ValueError, TypeError) as err:
+        raise ValueError(f"invalid scenario {scenario_name!r} in {where}: {err}") from err
+    if not (isinstance(child, dict) and "name" in child):
+        scenario.name = scenario_name
+    return _with_overrides(scenario, scenario_text)
+
+
 def scenario_preset(k: int, overrides: str | None = None) -> SutureScenario:
-    """The shipped scenario of experiment ``k``."""
+    """The shipped scenario of the paper's experiment ``k`` (``exp1``, ``exp2``, ``exp3``)."""
     if k not in (1, 2, 3):
         raise ValueError(f"experiment number must be 1, 2 or 3; got {k!r}")
-    text = resources.files("drake_suture").joinpath(f"presets/scenario_exp{k}.yaml").read_text()
-    return load_scenario(text, overrides)
+    return LoadScenario(scenario_name=f"exp{k}", scenario_text=overrides)
 
 
 def needle_rest_pose(scene: Scene) -> RigidTransform:
@@ -439,5 +512,5 @@ def needle_rest_pose(scene: Scene) -> RigidTransform:
     return RigidTransform(scene.stitch_geometry().needle_pose(0.0))
 
 
-__all__ = ["SutureScenario", "OperatorConfig", "WrenchLimitsConfig", "load_scenario", "scenario_preset",
-           "needle_rest_pose"]
+__all__ = ["SutureScenario", "OperatorConfig", "WrenchLimitsConfig", "LoadScenario", "load_scenario",
+           "scenario_names", "scenario_preset", "needle_rest_pose", "SCENARIOS_FILE"]

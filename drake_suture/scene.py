@@ -1,8 +1,9 @@
-"""The scene: where the PSM stands, the needle, the stitch, and the experiment presets.
+"""The scene: where the PSM stands, the needle, the stitch.
 
-A :class:`Scene` is a plain dataclass (YAML via Drake's ``yaml_load_typed``).
-The three experiments of the paper (SPEC §6) ship as ``presets/exp{1,2,3}.yaml``
-and are returned by :func:`experiment`.
+A :class:`Scene` is a plain dataclass (YAML via Drake's ``yaml_load_typed``), part
+of a scenario. The three experiments of the paper (SPEC §6) are the shipped
+scenarios ``exp1``, ``exp2``, ``exp3`` (``scenarios.yaml``); :func:`experiment`
+returns their scenes.
 
 The scene chosen for all three experiments (the paper does not give its own):
 the RCM at ``[-0.024, 0.085, -0.104]`` m — 16.5 cm from the experiment-1 stitch
@@ -57,7 +58,6 @@ class Scene:
     """Everything the grasp cost and the simulations need to know about the task.
 
     Attributes:
-      name: a label for logs and plots.
       rcm_position: position of the PSM's RCM (DH frame 0) in the world [m].
       rcm_rpy_deg: orientation of the RCM frame in the world, roll-pitch-yaw [deg]
         (``R = Rz(yaw) Ry(pitch) Rx(roll)``, Drake's convention).
@@ -82,7 +82,6 @@ class Scene:
     most 30 s, which keeps a run within the scenario's 60 s of simulated time.
     """
 
-    name: str = "custom"
     rcm_position: list[float] = dataclasses.field(default_factory=lambda: [-0.024, 0.085, -0.104])
     rcm_rpy_deg: list[float] = dataclasses.field(default_factory=lambda: [62.6, 47.5, 196.8])
     stitch: StitchPoints = dataclasses.field(default_factory=StitchPoints)
@@ -168,8 +167,8 @@ def load_scene(source: str | Path) -> Scene:
 
 
 def experiment(k: int) -> Scene:
-    """The scene of the paper's experiment ``k`` (1: joint limit, 2: singularity, 3: guided grasp)."""
-    if k not in (1, 2, 3):
-        raise ValueError(f"experiment number must be 1, 2 or 3; got {k!r}")
-    text = resources.files("drake_suture").joinpath(f"presets/exp{k}.yaml").read_text()
-    return load_scene(text)
+    """The scene of the paper's experiment ``k`` (1: joint limit, 2: singularity, 3: guided
+    grasp): the scene of the shipped scenario ``exp{k}``."""
+    from drake_suture.scenario import scenario_preset
+
+    return scenario_preset(k).scene

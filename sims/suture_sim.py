@@ -1,9 +1,9 @@
-"""Simulates one of the paper's experiments end to end and writes its figures.
+"""Simulates a named scenario end to end and writes its figures.
 
-    python sims/suture_sim.py exp3 --out out/exp3 [--meshcat] [--no-guidance] [--override YAML]
+    python sims/suture_sim.py exp3 --out out/exp3 [--scenario-file F] [--meshcat] [--no-guidance] [--override YAML]
 
-The same as ``drake-suture run``: loads the experiment's scenario preset
-(``drake_suture/presets/scenario_exp{k}.yaml``), builds the diagram, simulates,
+The same as ``drake-suture run``: loads the scenario by name (``LoadScenario``: the
+shipped ``drake_suture/scenarios.yaml`` or ``--scenario-file``), builds the diagram, simulates,
 logs, writes ``summary.json`` and the PNG figures. ``sims/exp{1,2,3}.py`` run one
 experiment through :func:`run_experiment`.
 """

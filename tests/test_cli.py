@@ -126,7 +126,7 @@ def test_a_run_replaces_the_previous_set_and_keeps_the_users_files(tmp_path):
     assert {"summary.json", "joints.png", "tip_error.png", "joint_velocities.png", "tip_path.png"} <= names
     assert "meshcat.html" not in names and (out / "notes.txt").read_text() == "my notes"
     assert (out / "mine" / "data.csv").read_text() == "1,2"
-    assert strict_loads((out / "summary.json").read_text())["experiment"] == 1
+    assert strict_loads((out / "summary.json").read_text())["scenario"] == "exp1"
     assert not list(tmp_path.glob(".out.*"))
 
 
@@ -224,7 +224,7 @@ def test_a_stale_estimate_at_the_end_of_the_reach_is_the_reason():
 
 
 def test_a_too_fast_stitch_is_not_reported_as_a_success():
-    scene = ("scene: {name: exp1, grasp: [0.15, 0.0], stitch_duration: 0.1, stitch: {p_i: [-0.08, -0.08, -0.106], "
+    scene = ("scene: {grasp: [0.15, 0.0], stitch_duration: 0.1, stitch: {p_i: [-0.08, -0.08, -0.106], "
              "p_e: [0.14, -0.08, -0.106], c: [0.03, -0.08, -0.105]}}")
     s = run_scenario(scenario_preset(1, scene), None, plots=False).summary
     assert s["outcome"] in ("joint_limit", "path_lost") and s["max_tip_error_m"] > 0.05

@@ -37,7 +37,7 @@ def raises_exactly(fragment: str):
     ("guidance: maybe", "scenario field 'guidance': expected true or false, got 'maybe'"),
     ("guidance: 1", "scenario field 'guidance': expected true or false, got 1"),
     ("start_grasped: null", "scenario field 'start_grasped': expected true or false, got null"),
-    ("experiment: 2.5", "scenario field 'experiment': expected an integer, got 2.5"),
+    ("name: 2.5", "scenario field 'name': expected a string, got 2.5"),
     ("num_samples: many", "scenario field 'num_samples': expected an integer, got 'many'"),
     ("lam: true", "scenario field 'lam': expected a number, got true"),
     ("reach_start_offset: 0.04", "scenario field 'reach_start_offset': expected a list of numbers, got 0.04"),
@@ -48,8 +48,9 @@ def raises_exactly(fragment: str):
     ("tracker: {dropouts: [[0.1, later]]}", "scenario field 'tracker.dropouts[0][1]': expected a number, got 'later'"),
     ("tracker: {dropouts: [0.1, 0.2]}",
      "scenario field 'tracker.dropouts[0]': expected a list of numbers, got 0.1"),
-    ("scene: 3", "scenario field 'scene': expected a mapping of Scene fields or null, got 3"),
-    (f"scene: {{name: 7, stitch: {EXP1_STITCH}}}", "scenario field 'scene.name': expected a string, got 7"),
+    ("scene: 3", "scenario field 'scene': expected a mapping of Scene fields, got 3"),
+    (f"scene: {{stitch_duration: fast, stitch: {EXP1_STITCH}}}",
+     "scenario field 'scene.stitch_duration': expected a number, got 'fast'"),
     ("scene: {stitch: {p_i: [0, 0, x], p_e: [1, 0, 0], c: [0.5, 0, 0.1]}}",
      "scenario field 'scene.stitch.p_i[2]': expected a number, got 'x'"),
     (f"scene: {{grasp: [0.1, zero], stitch: {EXP1_STITCH}}}",
@@ -73,11 +74,11 @@ def test_wrong_type_in_overrides_names_the_field():
 
 
 def test_what_drake_accepts_is_accepted():
-    s = load_scenario("lam: 1e-3\nexperiment: 2.0\nnum_samples: '61'\nguidance: 'false'\ntracker: {period: 3.3e-2}\n"
-                      "_template: &op {compliance: 0.5}\noperator: *op\n")
-    assert (s.lam, s.experiment, s.num_samples, s.guidance) == (0.001, 2, 61, False)
+    s = load_scenario("lam: 1e-3\noptimizer_iterations_per_tick: 2.0\nnum_samples: '61'\nguidance: 'false'\n"
+                      "tracker: {period: 3.3e-2}\n_template: &op {compliance: 0.5}\noperator: *op\n")
+    assert (s.lam, s.optimizer_iterations_per_tick, s.num_samples, s.guidance) == (0.001, 2, 61, False)
     assert s.tracker.period == 0.033 and s.operator.compliance == 0.5
-    assert isinstance(s.experiment, int) and isinstance(s.num_samples, int)
+    assert isinstance(s.optimizer_iterations_per_tick, int) and isinstance(s.num_samples, int)
 
 
 # --- unknown fields --------------------------------------------------------------------
@@ -86,7 +87,7 @@ def test_what_drake_accepts_is_accepted():
     ("operator: {stifness: [300, 1]}",
      "scenario: unknown field 'operator.stifness' (did you mean 'stiffness'? known: intended_grasp, stiffness, "
      "damping,"),
-    ("bogus: 1", "scenario: unknown field 'bogus' (known: experiment, scene, start_grasped,"),
+    ("bogus: 1", "scenario: unknown field 'bogus' (known: name, scene, start_grasped,"),
     ("tracker: {perod: 0.033}", "scenario: unknown field 'tracker.perod' (did you mean 'period'? known: period,"),
     (f"scene: {{radius: 0.1, stitch: {EXP1_STITCH}}}", "scenario: unknown field 'scene.radius' ("),
     ("scene: {stitch: {p_i: [0, 0, 0], p_e: [1, 0, 0], c: [0.5, 0, 0.1], centre: [0, 0, 0]}}",
@@ -111,18 +112,18 @@ def test_partial_stitch_is_rejected_naming_the_missing_point():
 
 
 def test_scene_in_a_scenario_must_give_its_stitch():
-    message = "scenario field 'scene.stitch' is missing: a scene given in a scenario replaces the experiment's scene"
+    message = "scenario field 'scene.stitch' is missing: a scene given in a scenario replaces the default scene"
     with raises_exactly(message):
-        load_scenario("experiment: 2\nscene: {grasp: [0.0, -0.31]}")  # would silently run experiment 1's stitch
-    with raises_exactly("invalid scenario overrides YAML: " + message):
-        scenario_preset(2, "scene: {grasp: [0.0, -0.31]}")
+        load_scenario("scene: {grasp: [0.0, -0.31]}")  # would silently run the default (experiment 1's) stitch
     with raises_exactly(message):
         load_scenario("scene: {}")
+    # overrides of a scenario edit its scene: a grasp alone is fine there
+    assert scenario_preset(2, "scene: {grasp: [0.0, -0.3]}").scene.stitch == experiment(2).stitch
 
 
 def test_a_complete_scene_is_accepted_and_overrides_edit_an_existing_scene():
-    s = load_scenario(f"experiment: 2\nscene: {{name: mine, grasp: [0.1, 0.0], stitch: {EXP1_STITCH}}}")
-    assert s.scene.name == "mine" and s.scene.stitch.c == [0.03, -0.08, -0.105]
+    s = load_scenario(f"name: mine\nscene: {{grasp: [0.1, 0.0], stitch: {EXP1_STITCH}}}")
+    assert s.name == "mine" and s.scene.stitch.c == [0.03, -0.08, -0.105]
     with_scene = yaml_dump_typed(dataclasses.replace(scenario_preset(2), scene=experiment(2)))
     edited = load_scenario(with_scene, "scene: {grasp: [0.05, -0.2]}")
     assert edited.scene.grasp == [0.05, -0.2]
@@ -166,7 +167,7 @@ def test_a_complete_scene_is_accepted_and_overrides_edit_an_existing_scene():
     ("grasp_position_tolerance: 0", "grasp_position_tolerance must lie in (0, 0.01] m; got 0"),
     ("guidance_length_scale: -0.1", "guidance_length_scale must lie in [0.01, 1] m; got -0.1"),
     ("reach_start_offset: [0, 0]", "reach_start_offset must be a list of 3 numbers; got 2 entries: [0.0, 0.0]"),
-    ("experiment: 4", "experiment must be 1, 2 or 3; got 4"),
+    ("name: ' '", "name must be a non-empty string"),
     ("start_grasped: true", "start_grasped needs scene.grasp"),  # experiment 3's grasp is optimized
 ])
 def test_out_of_range_value_names_the_field_and_the_range(overrides, message):
@@ -236,7 +237,7 @@ def no_diagram(monkeypatch):
 
 
 @pytest.mark.parametrize("overrides", [
-    "tracker: {period: fast}", "operator: {stifness: [1, 2]}", "scene: {grasp: [0.1, 0]}",
+    "tracker: {period: fast}", "operator: {stifness: [1, 2]}", "scene: {grasp: [2.0, 0]}",
     "teleop_period: 0.0015", "lam: -1",
 ])
 def test_errors_come_from_loading_not_from_building(no_diagram, overrides):
@@ -244,7 +245,7 @@ def test_errors_come_from_loading_not_from_building(no_diagram, overrides):
         scenario_preset(3, overrides)
     assert not no_diagram
     frames = {entry.name for entry in info.traceback}
-    assert "load_scenario" in frames and "MakeSutureDiagram" not in frames
+    assert "_with_overrides" in frames and "MakeSutureDiagram" not in frames
 
 
 def test_a_scenario_made_in_python_is_validated_before_building(no_diagram):
@@ -264,7 +265,7 @@ def test_checker_walks_drake_config_structs_and_reports_the_root():
     check_data({"accuracy": 1e-3, "integration_scheme": "runge_kutta3"}, SimulatorConfig, "simulator")
     with raises_exactly("scene YAML must be a mapping of Scene fields; got null"):
         check_yaml("# nothing but a comment\n", Scene, "scene")
-    assert check_yaml("name: x\n", Scene, "scene") == {"name": "x"}
+    assert check_yaml("z0: [0.1, 0]\n", Scene, "scene") == {"z0": [0.1, 0]}
 
 
 # --- duplicate YAML keys -------------------------------------------------------------------
@@ -440,10 +441,10 @@ def test_each_config_class_validates_on_its_own(make, name, value):
     (dict(operator=None), "operator must be an OperatorConfig; got None"),
     (dict(tracker=None), "tracker must be a TrackerConfig; got None"),
     (dict(wrench_limits={"max_force": 4.0}), "wrench_limits must be a WrenchLimitsConfig; got {'max_force': 4.0} (dict)"),
-    (dict(scene="exp1"), "scene must be a Scene or None; got 'exp1' (str)"),
+    (dict(scene="exp1"), "scene must be a Scene; got 'exp1' (str)"),
     (dict(plant_time_step="0.001"), "plant_time_step must be a number; got '0.001' (str)"),
     (dict(guidance=1), "guidance must be True or False; got 1"),
-    (dict(experiment=True), "experiment must be an integer; got True (bool)"),
+    (dict(name=True), "name must be a string; got True (bool)"),
     (dict(num_samples=51.0), "num_samples must be an integer; got 51.0"),
     (dict(reach_start_offset=[0.0, "a", 0.0]), "reach_start_offset[1] must be a number; got 'a' (str)"),
     (dict(reach_start_offset=[0.0, 0.0]), "reach_start_offset must be a list of 3 numbers; got 2 entries"),

@@ -87,7 +87,7 @@ def test_experiment_3_guided_grasp_and_clean_stitch(runs):
     for name in ("joints.png", "tip_error.png", "joint_velocities.png", "tip_path.png",
                  "optimizer_guidance.png", "summary.json"):
         assert (out / name).stat().st_size > 1000, name
-    assert json.loads((out / "summary.json").read_text())["experiment"] == 3
+    assert json.loads((out / "summary.json").read_text())["scenario"] == "exp3"
 
 
 def test_summaries_report_the_runs_against_the_dvrk_hardware(runs):

@@ -55,10 +55,10 @@ def test_tool_tip_pose_puts_the_gripper_frame_on_the_grasp():
     ("rcm_position: [0, zero, 0]\n", r"scene field 'rcm_position\[1\]': expected a number, got 'zero'"),
     ("rcm_rpy_deg: 90\n", r"scene field 'rcm_rpy_deg': expected a list of numbers, got 90"),
     ("grasp: 0.15\n", r"scene field 'grasp': expected a list of numbers or null, got 0.15"),
-    ("name: [a]\n", r"scene field 'name': expected a string, got a list \['a'\]"),
+    ("z0: [a, 0]\n", r"scene field 'z0\[0\]': expected a number, got 'a'"),
     ("needle_radius: .nan\n", r"scene field 'needle_radius': expected a number, got NaN"),
     ("stitch: [0, 0, 0]\n", r"scene field 'stitch': expected a mapping of StitchPoints fields, got a list"),
-    ("bogus_field: 1\n", r"scene: unknown field 'bogus_field' \(known: name, rcm_position, rcm_rpy_deg, stitch"),
+    ("bogus_field: 1\n", r"scene: unknown field 'bogus_field' \(known: rcm_position, rcm_rpy_deg, stitch"),
     ("stitch: {p_i: [0, 0, 0], p_e: [1, 0, 0], c: [0, 1, 0], p_x: [0, 0, 0]}\n", r"unknown field 'stitch.p_x'"),
     # a stitch given in part would take the default (experiment 1) points for the rest
     ("stitch: {p_i: [0, 0, 0], p_e: [1, 0, 0]}\n", r"scene field 'stitch.c' is missing: a stitch needs p_i, p_e and c"),

@@ -1,0 +1,59 @@
+# The shipped scenarios, by name: `drake-suture run NAME`, LoadScenario(scenario_name=NAME).
+# Every field not given takes its default (the tables in the README list them).
+# Keys starting with "_" hold shared parts (YAML anchors) and are not scenarios.
+
+_stitch_exp1: &stitch_exp1
+  # the stitch of experiments 1 and 3 (world frame, m): insertion, exit, needle centre
+  p_i: [-0.08, -0.08, -0.106]
+  p_e: [0.14, -0.08, -0.106]
+  c: [0.03, -0.08, -0.105]
+
+_executed: &executed
+  # experiments 1 and 2 start with the needle in the jaws and the stitch executing
+  start_grasped: true
+  guidance: false
+
+# Experiment 1 (paper Sec. VI): the stitch executed by CLIK (with joint saturation)
+# from the grasp z = [0.15, 0] chosen by eye: it runs into a joint limit.
+exp1:
+  <<: *executed
+  scene:
+    stitch: *stitch_exp1
+    grasp: [0.15, 0.0]
+
+# Experiment 2 (paper Sec. VI): the same stitch moved 7 cm along y; the grasp meets no
+# joint limit but passes near a singularity (the grasp is ours: the paper does not
+# state it; it keeps every joint >= 1.5 % of its range from a limit).
+exp2:
+  <<: *executed
+  scene:
+    stitch:
+      p_i: [-0.08, -0.01, -0.106]
+      p_e: [0.14, -0.01, -0.106]
+      c: [0.03, -0.01, -0.105]
+    grasp: [0.0, -0.31]
+
+# Experiment 3 (paper Sec. VI): the stitch of experiment 1, the grasp optimized from z0;
+# the operator reaches for the grasp they would choose by eye while the force cues
+# guide them to the optimizer's grasp; the gripper closes, then the stitch runs by CLIK.
+exp3:
+  start_grasped: false
+  guidance: true
+  scene:
+    stitch: *stitch_exp1
+    z0: [0.0, 0.0]
+  operator:
+    intended_grasp: [0.15, 0.0]
+    compliance: 1.0
+    reach_duration: 1.5
+    start_time: 0.1
+  tracker:
+    period: 0.033
+    position_noise: 0.0002
+    rotation_noise: 0.002
+    seed: 1
+  # The rendered guidance torque is capped at 0.12 N*m (the default 0.3 asks the MTM's
+  # wrist pitch and roll motors for 1.06x and 1.05x their maximum efforts, 0.097 and
+  # 0.0229 N*m; 0.12 keeps them at 0.92x and 0.92x, issue 11).
+  wrench_limits:
+    max_torque: 0.12
