@@ -262,4 +262,52 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
     return diagram
 
 
-__all__ = ["MakeSutureDiagram", "OPERATORS", "operator_target", "scene_mapping"]
+__all__ = ["MakeSutureDiagram", "OPERATORS", "graphviz", "operator_target", "scene_mapping"]
+
+
+def graphviz(scenario: SutureScenario | None = None, max_depth: int = 1) -> str:
+    """The diagram's Graphviz text (``GetGraphvizString``) with its system ids renumbered in
+    order of appearance and its edges sorted, so that the same wiring gives the same text
+    from build to build."""
+    import re
+
+    from drake_suture.scenario import scenario_preset
+
+    text = MakeSutureDiagram(scenario or scenario_preset(3)).GetGraphvizString(max_depth=max_depth)
+    ids = {}
+
+    def renumber(match):
+        return match.group(1) + str(ids.setdefault(match.group(2), len(ids)))
+
+    lines = re.sub(r"(\b_|\bcluster|\bclusters|\bs)(\d+)", renumber, text).splitlines()
+    edges = iter(sorted(line for line in lines if " -> " in line))
+    return "\n".join(next(edges) if " -> " in line else line for line in lines) + "\n"
+
+
+def main(argv=None) -> int:
+    """``python -m drake_suture.diagram [FOLDER]``: writes ``diagram.dot`` (and ``diagram.png``
+    when Graphviz's ``dot`` is installed) of experiment 3's diagram into FOLDER (default docs/)."""
+    import argparse
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    parser = argparse.ArgumentParser(prog="python -m drake_suture.diagram", description=main.__doc__)
+    parser.add_argument("folder", nargs="?", default="docs")
+    args = parser.parse_args(argv)
+    folder = Path(args.folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "diagram.dot").write_text(graphviz())
+    if shutil.which("dot") is None:
+        print(f"wrote {folder / 'diagram.dot'} (install Graphviz's dot for the PNG)")
+        return 0
+    subprocess.run(["dot", "-Tpng", "-Gdpi=80", str(folder / "diagram.dot"), "-o", str(folder / "diagram.png")],
+                   check=True)
+    print(f"wrote {folder / 'diagram.dot'} and {folder / 'diagram.png'}")
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())
