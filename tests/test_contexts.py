@@ -1,0 +1,62 @@
+"""State lives in the Context: two Contexts of one diagram, simulated interleaved, give the logs
+each gives alone (issue 12)."""
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
+
+from drake_suture.diagram import MakeSutureDiagram
+from drake_suture.needle_model import place_free_needle
+from drake_suture.run import _needle_handles
+from drake_suture.scenario import needle_rest_pose, scenario_preset
+from drake_suture.systems.mapping import MTM_HOME
+
+LOGGED = ("psm_state", "mtm_state", "psm_command", "grasp", "cost", "rendered_wrench", "applied_wrench",
+          "guiding", "estimate_age", "grasp_check", "stitch_active", "tov_manipulability")
+
+
+def _build():
+    scenario = scenario_preset(3, "tracker: {dropouts: [[0.3, 0.5]]}")
+    builder = DiagramBuilder()
+    suture = builder.AddNamedSystem("suture", MakeSutureDiagram(scenario))
+    loggers = {name: LogVectorOutput(suture.GetOutputPort(name), builder, publish_period=0.005) for name in LOGGED}
+    return scenario, suture, builder.Build(), loggers
+
+
+def _context(scenario, suture, diagram, mtm_offset):
+    context = diagram.CreateDefaultContext()
+    plant = suture.GetSubsystemByName("station").GetSubsystemByName("plant")
+    pc = plant.GetMyContextFromRoot(context)
+    plant.SetPositions(pc, plant.GetModelInstanceByName("mtm"), MTM_HOME + mtm_offset)
+    follower = suture.GetSubsystemByName("psm_follower")
+    q0 = follower.GetOutputPort("psm_desired_state").Eval(follower.GetMyContextFromRoot(context))[:6]
+    plant.SetPositions(pc, plant.GetModelInstanceByName("psm"), q0)
+    place_free_needle(pc, _needle_handles(plant, scenario.scene.radius), needle_rest_pose(scenario.scene))
+    return context
+
+
+def _logs(loggers, context):
+    return {name: logger.FindLog(context).data().copy() for name, logger in loggers.items()}
+
+
+def test_two_contexts_interleaved_give_the_logs_of_each_alone():
+    scenario, suture, diagram, loggers = _build()
+    offsets = (np.zeros(7), np.array([0.02, -0.03, 0.02, 0.1, -0.05, 0.05, 0.2]))
+    T = 1.2  # the reach, the grasp tick, the start of the alignment
+    alone = []
+    for offset in offsets:
+        context = _context(scenario, suture, diagram, offset)
+        Simulator(diagram, context).AdvanceTo(T)
+        alone.append(_logs(loggers, context))
+    contexts = [_context(scenario, suture, diagram, offset) for offset in offsets]
+    simulators = [Simulator(diagram, c) for c in contexts]
+    for k in range(1, int(round(T / 0.003)) + 1):  # 3 ms slices: off the 5 ms tick on purpose
+        for simulator in simulators:
+            simulator.AdvanceTo(min(k * 0.003, T))
+    for context, expected in zip(contexts, alone):
+        got = _logs(loggers, context)
+        for name in LOGGED:
+            np.testing.assert_array_equal(got[name], expected[name], err_msg=name)
+    # the two runs differ (the check is not of two copies of one run)
+    assert np.abs(alone[0]["mtm_state"] - alone[1]["mtm_state"]).max() > 1e-3
