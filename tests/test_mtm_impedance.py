@@ -162,7 +162,7 @@ def test_one_discrete_plant_step_realizes_the_commanded_acceleration(discrete):
 
 def test_effort_limits_clip_and_flag(discrete):
     plant, instance = discrete
-    ctrl = MtmImpedanceController(plant, instance, prediction_horizon=0.0)
+    ctrl = MtmImpedanceController(plant, instance, prediction_horizon=0.0, hold_compensation=False)
     context = ctrl.CreateDefaultContext()
     ctrl.GetInputPort("mtm_state").FixValue(context, np.r_[MTM_HOME, np.zeros(7)])
     ctrl.GetInputPort("handle_pose_desired").FixValue(context, RigidTransform(mtm_handle_pose(MTM_HOME)))

@@ -208,7 +208,7 @@ class MtmImpedanceController(LeafSystem):
     def __init__(self, plant: MultibodyPlant, mtm_instance: ModelInstanceIndex, gains: ImpedanceGains | None = None,
                  period: float = 0.005, handle_frame: str = "handle", q_posture=None,
                  prediction_horizon: float | None = None, limits: "WrenchLimits | None" = None,
-                 plant_time_step: float | None = None):
+                 plant_time_step: float | None = None, hold_compensation: bool = True):
         super().__init__()
         if limits is not None and not isinstance(limits, WrenchLimits):
             raise ValueError(f"limits must be a WrenchLimits or None; got {type(limits).__name__}")
@@ -255,6 +255,8 @@ class MtmImpedanceController(LeafSystem):
         if not 0.0 <= self._horizon <= period:
             raise ValueError(f"prediction_horizon must lie in [0, period = {period:g}] s; got {self._horizon:g}")
 
+        self._hold_compensation = bool(hold_compensation)
+
         self._state_in = self.DeclareVectorInputPort("mtm_state", self._nq + self._nv)
         self._pose_in = self.DeclareAbstractInputPort("handle_pose_desired", Value(RigidTransform()))
         self._wrench_in = self.DeclareVectorInputPort("human_wrench", 6)
@@ -270,10 +272,12 @@ class MtmImpedanceController(LeafSystem):
         self.DeclareStateOutputPort("input_fault", self._fault_state)
         self._demand_state = self.DeclareDiscreteState(nu)  # the law's torque before the clip
         self.DeclareStateOutputPort("mtm_torque_demand", self._demand_state)
+        # The law torque's rate of change over the last hold (actuation order), for the hold compensation.
+        self._rate_state = self.DeclareDiscreteState(nu)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         # The first command is computed at initialization, so the plant's first step
         # (which reads the pre-update value) already holds the arm.
-        self.DeclareInitializationDiscreteUpdateEvent(self._update)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
 
     @property
     def gains(self) -> ImpedanceGains:
@@ -282,6 +286,11 @@ class MtmImpedanceController(LeafSystem):
     @property
     def period(self) -> float:
         return self._period
+
+    def _initialize(self, context, discrete_state):
+        self._update(context, discrete_state)
+        # Before the first hold the arm is taken as at rest under a constant torque (no torque rate yet).
+        discrete_state.set_value(self._rate_state, np.zeros(self._S.shape[0]))
 
     def _update(self, context, discrete_state):
         x = np.asarray(self._state_in.Eval(context), dtype=float)
@@ -297,6 +306,7 @@ class MtmImpedanceController(LeafSystem):
             discrete_state.set_value(self._sat_state, np.zeros(self._S.shape[0]))
             discrete_state.set_value(self._w_state, np.zeros(6))
             discrete_state.set_value(self._fault_state, [1.0])
+            discrete_state.set_value(self._rate_state, np.zeros(self._S.shape[0]))
             return
         if not np.all(np.isfinite(X_d)):  # no valid target: no spring force
             X_d = self.kinematics(q, v)[0]
@@ -304,13 +314,33 @@ class MtmImpedanceController(LeafSystem):
         if not np.all(np.isfinite(w_h)):
             w_h = np.zeros(6)
             fault = True
+        T = self._period
+        rate_prev = np.asarray(context.get_discrete_state(self._rate_state).get_value(), dtype=float)
+        offset = None
+        if self._hold_compensation:
+            # The velocity offset the previous holds left on purpose (see "Hold compensation").
+            M = self.kinematics(q, v, forces=False)[3]
+            offset = -(T * T / 12.0) * np.linalg.solve(M, self._S.T @ rate_prev)
+        qdd = None
+        if self._horizon > 0 or self._hold_compensation:
+            qdd = self.compute(q, v, X_d, w_h, return_acceleration=True, w_prev=w_prev, velocity_offset=offset)
+        q_s, v_s = q, v
         if self._horizon > 0:
-            qdd = self.compute(q, v, X_d, w_h, return_acceleration=True, w_prev=w_prev)
             h = self._horizon
             q, v = q + h * v + 0.5 * h * h * qdd, v + h * qdd
-        demand, w_r, _ = self.compute(q, v, X_d, w_h, clip=False, w_prev=w_prev)
-        if not (np.all(np.isfinite(demand)) and np.all(np.isfinite(w_r))):
-            demand, w_r, fault = np.zeros_like(demand), np.zeros(6), True
+        demand, w_r, _ = self.compute(q, v, X_d, w_h, clip=False, w_prev=w_prev, velocity_offset=offset)
+        rate = np.zeros_like(demand)
+        if self._hold_compensation:
+            # The law's torque along the hold (the state predicted over it, as for the horizon): its rate.
+            ends = []
+            for s in (self._horizon - 0.5 * T, self._horizon + 0.5 * T):
+                ends.append(self.compute(q_s + s * v_s + 0.5 * s * s * qdd, v_s + s * qdd, X_d, w_h, clip=False,
+                                         w_prev=w_prev, velocity_offset=offset)[0])
+            rate = (ends[1] - ends[0]) / T
+            demand = demand - (T / 12.0) * (rate - rate_prev)
+        if not (np.all(np.isfinite(demand)) and np.all(np.isfinite(w_r)) and np.all(np.isfinite(rate))):
+            demand, w_r, rate, fault = np.zeros_like(demand), np.zeros(6), np.zeros_like(demand), True
+        discrete_state.set_value(self._rate_state, rate)
         u, sat = self.saturate(demand)
         discrete_state.set_value(self._u_state, u)
         discrete_state.set_value(self._demand_state, demand)
@@ -341,7 +371,8 @@ class MtmImpedanceController(LeafSystem):
         X = self._frame.CalcPoseInWorld(ctx).GetAsMatrix4()
         return X, J, Jdv, M, Cv, tau_g
 
-    def compute(self, q, v, X_d, w_h, return_acceleration: bool = False, clip: bool = True, w_prev=None):
+    def compute(self, q, v, X_d, w_h, return_acceleration: bool = False, clip: bool = True, w_prev=None,
+                velocity_offset=None):
         """The control law at one sample (no delay compensation).
 
         Args:
@@ -351,6 +382,9 @@ class MtmImpedanceController(LeafSystem):
           return_acceleration: return only the commanded joint acceleration q̈ (7,).
           clip: clip the torques to the effort limits.
           w_prev: the previously rendered wrench, for the rate limit of ``limits``.
+          velocity_offset: a joint-velocity offset (7,) the impedance's velocity feedback does not
+            see (the hold compensation's deliberate offset): ``x̃̇`` and the null-space damping use
+            ``v − velocity_offset``; the dynamics (``C q̇``, ``B q̇``, ``J̇ q̇``) the true ``v``.
         Returns:
           (actuation u (7,), rendered wrench (6,), saturated mask (7,)), actuation order.
         """
@@ -368,8 +402,11 @@ class MtmImpedanceController(LeafSystem):
         V = (J @ v).tolist()
         w = V[3:]
         r_dot = _mat3_vec(G, w)
+        v_fb = v if velocity_offset is None else v - velocity_offset  # the velocity the feedback sees
+        V_fb = V if velocity_offset is None else (J @ v_fb).tolist()
+        r_dot_fb = r_dot if velocity_offset is None else _mat3_vec(G, V_fb[3:])
         x_err = [Xd12[9] - X12[9], Xd12[10] - X12[10], Xd12[11] - X12[11], -r[0], -r[1], -r[2]]
-        xdot = V[:3] + r_dot
+        xdot = V_fb[:3] + r_dot_fb
         J_A = J.copy()
         J_A[3:] = np.array(G).reshape(3, 3) @ J[3:]
         # J̇_A q̇ = T J̇ q̇ + Ṫ J q̇, with Ṫ = d/dt J_l⁻¹ = −½[ṙ] + γ (rᵀṙ) [r]² + β ([ṙ][r] + [r][ṙ])
@@ -394,7 +431,7 @@ class MtmImpedanceController(LeafSystem):
         # Tiny Tikhonov term: exact away from singularities, finite at one.
         scale = (Lambda_inv[0, 0] + Lambda_inv[1, 1] + Lambda_inv[2, 2] + Lambda_inv[3, 3] + Lambda_inv[4, 4]
                  + Lambda_inv[5, 5]) / 6.0
-        a_null = g.null_space_stiffness * (self._q_posture - q) - g.null_space_damping * v
+        a_null = g.null_space_stiffness * (self._q_posture - q) - g.null_space_damping * v_fb
         qdd = a_null + Minv_JT @ np.linalg.solve(Lambda_inv + 1e-12 * scale * self._eye6, a_task - J_A @ a_null)
         if return_acceleration:
             return qdd
