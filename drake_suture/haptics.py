@@ -24,19 +24,29 @@ What limits the match (re-measured for issue 11, 1 ms plant, 5 ms controller).
   wrist must be cancelled almost exactly; the few-tenths-of-a-percent shortfall of
   the wrist's counter-rotation read as 28 % of the rotation on a 1.8 N + 0.02 N·m
   step. The law now uses ``(M + h B)`` with the simulated plant's ``h`` (passed to
-  the controller; here the plant's own step): 2.9 % on that step; the same loop with
-  ``h = 0`` in the law, 19 % (the identified MTM damping of :mod:`drake_suture.model_writer`).
-- The 5 ms hold. A constant torque over the hold matches the wrist's velocity at the
-  hold's end (the law is evaluated mid-hold) but leaves a position error of about
-  ``j T³/12`` per hold, ``j`` the rate of change of the counter-rotation's
-  acceleration; the heavy rendered rotation corrects it slowly. Averaging the law
-  over the hold (two to five evaluations) does not change it (measured); a 1 ms
-  controller gives 0.4 %. It scales with the force next to the torque: pure force
-  steps 0.26 % (translation), pure torque steps 0.25–0.27 %; the issue's
-  1.8 N + 0.02 N·m step 2.9 % (rotation), 0.25 % (translation); combined steps within
-  the motors' limits over 8 random directions each: 1 N with 0.02 N·m ≤ 1.9 %,
-  3 N with 0.03 N·m ≤ 3.9 %, 3 N with 0.02 N·m up to 5.3 % (one of 8). On a 0.1 ms
-  plant the issue's step reads 3.1 %: the hold, not the plant's step, is what is left.
+  the controller; here the plant's own step): 2.9 % on that step (1.2 % with the hold
+  compensation below); the same loop with ``h = 0`` in the law, 19 % (20 % with the hold
+  compensation, whose discrete-step term is then off; the identified MTM damping of
+  :mod:`drake_suture.model_writer`).
+- The 5 ms hold (the controller's hold compensation, issue 11). A torque held for 5 ms cannot
+  follow the law's torque as it changes within the hold (on the light wrist mostly its damping
+  ``B q̇`` and the counter-rotation that keeps the handle's orientation while the arm translates):
+  with the hold's mean acceleration right, each hold ends ``(T³/12) M⁻¹ τ̇*`` ahead in position
+  (measured −321 nrad on the first hold of a 3 N step against the continuous closed loop,
+  predicted −316 nrad), and the heavy rendered rotation does not pull it back, so it adds up with
+  the force next to the torque. Averaging the law over the hold does not touch it (the mean
+  was already right). The controller now carries the velocity offset that cancels it (hidden from
+  its velocity feedback) and sets the hold's mean acceleration with the plant's own discrete
+  step (see :class:`~drake_suture.systems.mtm_impedance.MtmImpedanceController`). Measured, 3 N
+  with 0.02 / 0.03 / 0.05 N·m over 32 random and 36 axis-aligned direction pairs (two seeds;
+  only steps the motors can render): worst rotation 5.76 / 3.94 / 2.49 % before, 2.32 / 1.57 /
+  0.98 % now (worst: force along ±y, the arm's shoulder yaw); translation 0.26 % before,
+  0.13 % now; pure torque steps 0.13 %, pure force 0.13 %; the issue's 1.8 N + 0.02 N·m step
+  1.2 % (2.9 % before). Without the compensation the worst step reads 5.8 %, with a 1 ms
+  controller 0.7 %, on a 0.1 ms plant 0.4 %. What remains is an absolute error of about
+  1.5 µrad per newton of force; the ratio divides it by the torque's own peak, so a 3 N
+  push with less than about 0.01 N·m reads over 5 % (3 N + 0.01 N·m: 4.6 %; 3 N + 0.005 N·m:
+  9.1 %; 1 N + 0.005 N·m: 3.0 %).
 - The dVRK's effort limits (the models carry them; the controller clips to them and
   the summary says ``torque_saturated``). A torque the MTM's motors cannot hold is not
   rendered at all: the roll motor's 0.0229 N·m is below 0.05 N·m about the handle's
@@ -47,8 +57,9 @@ What limits the match (re-measured for issue 11, 1 ms plant, 5 ms controller).
   maxima, 3 N not at all.
 - With the observer's estimate, the hand's torque acts on the bare gimbal until the
   estimate catches up (about 5 ms at K_o = 200 /s): the rotation overshoots eq. (22)
-  by 115–205× its analytic peak on 0.02–0.05 N·m steps (unchanged by the ``h B``
-  term: 112–206× before), while translation stays within 8 %; the estimate itself
+  by 116–206× its analytic peak on 0.02–0.05 N·m steps (re-measured with the hold
+  compensation: 115–205× without it, 112–206× before the ``h B`` term), while translation
+  stays within 8 % (7.4 %); the estimate itself
   converges (its torque part to 0.1 % after 0.1 s, ``tests/test_observer.py``).
 """
 

@@ -160,6 +160,32 @@ def test_one_discrete_plant_step_realizes_the_commanded_acceleration(discrete):
     assert np.abs(a0 - qdd0).max() > 100 * np.abs(a - qdd).max()
 
 
+def test_the_hold_model_is_the_discrete_plant(discrete):
+    """The hold compensation predicts the velocity after the 5 ms hold with the plant's own step (implicit
+    damping, the rest explicit): against Drake's discrete plant over 5 steps under a held torque, to 1e-9."""
+    plant = MultibodyPlant(0.001)
+    plant.set_discrete_contact_approximation(DiscreteContactApproximation.kLagged)  # the simulated plant's
+    instance = add_mtm(plant, X_W_MTM)
+    plant.Finalize()
+    rng = np.random.default_rng(7)
+    q = MTM_HOME + rng.uniform(-0.2, 0.2, 7)
+    v = rng.uniform(-0.5, 0.5, 7)
+    w_h = np.r_[1.0, -2.0, 0.5, 0.01, -0.02, 0.005]
+    ctrl = MtmImpedanceController(plant, instance)
+    u, _, _ = ctrl.compute(q, v, mtm_handle_pose(q), w_h)
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, instance, q)
+    plant.SetVelocities(ctx, instance, v)
+    plant.get_actuation_input_port(instance).FixValue(ctx, u)
+    force = handle_spatial_force(plant, plant.GetFrameByName("handle", instance), w_h)
+    plant.get_applied_spatial_force_input_port().FixValue(ctx, AbstractValue.Make([force]))
+    simulator = Simulator(plant, ctx)
+    for k in range(1, 6):  # five plant steps (stepping to k ms avoids a rounding-skipped step)
+        simulator.AdvanceTo(k * 0.001 - 1e-7)
+    v_drake = plant.GetVelocities(ctx, instance)
+    np.testing.assert_allclose(ctrl._discrete_hold(q, v, u, w_h, 5), v_drake, rtol=0, atol=1e-9)
+
+
 def test_effort_limits_clip_and_flag(discrete):
     plant, instance = discrete
     ctrl = MtmImpedanceController(plant, instance, prediction_horizon=0.0, hold_compensation=False)

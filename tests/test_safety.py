@@ -60,10 +60,10 @@ def test_rendered_wrench_is_bounded_in_size_and_rate(controller):
     x = np.r_[MTM_HOME, np.zeros(7)]
     X_far = mtm_handle_pose(MTM_HOME, X_W_MTM)
     X_far[:3, 3] += [0.5, -0.3, 0.2]  # 60 cm away: 60 N of spring
-    u, w, sat, fault, _ = update(controller, x, RigidTransform(X_far), np.zeros(6), w_prev=np.zeros(6))
+    u, w, sat, fault, *_ = update(controller, x, RigidTransform(X_far), np.zeros(6), w_prev=np.zeros(6))
     # one 5 ms update from rest may change the force by 40 N/s * 5 ms = 0.2 N
     assert np.linalg.norm(w[:3]) == pytest.approx(LIMITS.max_force_rate * 0.005)
-    u, w, sat, fault, _ = update(controller, x, RigidTransform(X_far), np.zeros(6), w_prev=np.r_[3.95, 0, 0, 0, 0, 0])
+    u, w, sat, fault, *_ = update(controller, x, RigidTransform(X_far), np.zeros(6), w_prev=np.r_[3.95, 0, 0, 0, 0, 0])
     assert np.linalg.norm(w[:3]) <= LIMITS.max_force + 1e-12
     assert np.all(np.isfinite(u)) and fault[0] == 0.0
 
@@ -80,7 +80,7 @@ def test_non_finite_inputs_never_reach_the_torques(controller, what):
     else:
         x = x.copy()
         x[3] = np.nan
-    u, w, sat, fault, _ = update(controller, x, X_d, w_h)
+    u, w, sat, fault, *_ = update(controller, x, X_d, w_h)
     assert np.all(np.isfinite(u)) and np.all(np.isfinite(w))
     assert fault[0] == 1.0
     assert np.linalg.norm(w) < 1e-9  # no guidance wrench from a garbage target

@@ -52,23 +52,52 @@ def test_2N_step_follows_eq22(tmp_path):
     assert (tmp_path / "step_response.png").stat().st_size > 20_000
 
 
-@pytest.mark.parametrize("force, torque", [
-    ([0.0, 1.5, -1.0], [0.02, 0.0, 0.0]),   # the issue's step (28 % on the rotation before (M + h B))
-    ([2.0, 0.0, 0.0], [0.0, 0.03, 0.0]),
-    ([-3.0, 0.0, 0.0], [0.0, 0.0, 0.05]),
+#: Combined steps (3 N with 0.02-0.05 N·m unless noted) the dVRK's motors can render; the rotation ratios
+#: measured without -> with the hold compensation (tests below) in the comments.
+COMBINED_STEPS = [
+    ([0.0, 3.0, 0.0], [0.0, -0.02, 0.0]),      # the sweep's former worst: 5.76 % -> 2.26 %
+    ([0.0, 3.0, 0.0], [0.0, 0.0, -0.02]),      # worst after the fix: 5.73 % -> 2.32 %
+    ([0.073, 2.986, 0.281], [-0.0096, -0.0057, -0.0166]),  # random direction: 5.75 % -> 2.30 %
+    ([1.095, 2.772, -0.342], [0.0175, -0.0085, 0.0045]),   # random direction: 5.54 % -> 2.24 %
+    ([0.0, -3.0, 0.0], [0.0, -0.02, 0.0]),     # 5.65 % -> 2.19 %
+    ([0.0, 1.5, -1.0], [0.02, 0.0, 0.0]),      # the issue's step (28 % before (M + h B)): 2.9 % -> 1.1 %
+    ([2.0, 0.0, 0.0], [0.0, 0.03, 0.0]),       # the issue's example
     ([0.0, 3.0, 0.0], [0.0, 0.0, -0.05]),
-])
+]
+
+
+@pytest.mark.parametrize("force, torque", COMBINED_STEPS)
 def test_combined_force_and_torque_steps_follow_eq22(tmp_path, force, torque):
-    """Combined steps up to 3 N and 0.05 N·m that the dVRK's motors can hold: both parts within 5 %."""
+    """Combined steps up to 3 N and 0.05 N·m that the dVRK's motors can hold: both parts within 5 %
+    (measured: rotation <= 2.4 %, translation 0.13 %)."""
     summary = run_step_response(force, torque, tmp_path, duration=1.0, plot=False)
     assert not summary["torque_saturated"]
-    assert summary["translation_deviation_ratio"] < 0.05
+    assert summary["translation_deviation_ratio"] < 0.003
     assert summary["rotation_deviation_ratio"] < 0.05
 
 
+def test_the_hold_is_what_the_compensation_removes():
+    """The mechanism: a torque held for 5 ms cannot follow the law's torque as it changes over the hold
+    (the wrist's counter-rotation against the arm's translation, its damping), which leaves a first-moment
+    position error each hold. The same loop without the hold compensation deviates 5.8 % on the rotation
+    (> 5 %); with it 2.3 % (< 3 %), and on a 1 ms controller (no hold to speak of) < 1 %."""
+    w = np.array([0.0, 3.0, 0.0, 0.0, -0.02, 0.0])
+    ratios = {}
+    for name, kwargs in (("off", dict(hold_compensation=False)), ("on", {}), ("1ms", dict(period=0.001))):
+        sim = simulate_mtm_loop(w, duration=1.0, **kwargs)
+        delta = handle_displacement(sim["q"], sim["X_desired"])
+        analytic = analytic_step_response(sim["t"], w)
+        err = np.linalg.norm(delta[:, 3:] - analytic[:, 3:], axis=1).max()
+        ratios[name] = err / np.linalg.norm(analytic[:, 3:], axis=1).max()
+    assert ratios["off"] > 0.05  # measured 5.8 %
+    assert ratios["on"] < 0.03  # measured 2.3 %
+    assert ratios["1ms"] < 0.01
+
+
 def test_without_the_implicit_damping_term_the_rotation_falls_short(tmp_path):
-    """The mechanism: the discrete plant realizes (M + h B)⁻¹ M q̈. The same loop with the law's h set to 0
-    (as if the plant were continuous) deviates on the rotation by 19 % (> 10 %); with h = 1 ms, 2.9 % (< 5 %)."""
+    """The implicit damping: the discrete plant realizes (M + h B)⁻¹ M q̈. The same loop with the law's h set
+    to 0 (as if the plant were continuous; the hold compensation's discrete model then off too) deviates on
+    the rotation by 19 % (> 10 %); with h = 1 ms, < 5 %."""
     w = np.array([0.0, 1.5, -1.0, 0.02, 0.0, 0.0])
     ratios = {}
     for h in (0.0, 0.001):
@@ -77,7 +106,7 @@ def test_without_the_implicit_damping_term_the_rotation_falls_short(tmp_path):
         analytic = analytic_step_response(sim["t"], w)
         err = np.linalg.norm(delta[:, 3:] - analytic[:, 3:], axis=1).max()
         ratios[h] = err / np.linalg.norm(analytic[:, 3:], axis=1).max()
-    assert ratios[0.0] > 0.1  # measured 19 %
+    assert ratios[0.0] > 0.1
     assert ratios[0.001] < 0.05
 
 

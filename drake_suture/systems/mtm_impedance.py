@@ -43,10 +43,11 @@ orientation while the arm translates, which the explicit ``B q̇`` term does not
 cancel; with Table I's rotational impedance a 0.02 N·m step moves the handle only
 0.2 mrad, so the shortfall read as 28 % of the rotation on a 1.8 N + 0.02 N·m step
 before ``h B`` was added (2.9 % with it, the identified damping of the model
-writer). The controller's model plant is continuous, so ``h`` is passed explicitly
-by whoever builds it. The null-space term damps the
-7th DoF's self-motion (rate ``D_n``; without it the compensated arm's self-motion
-is a free, undamped mass and drifts) and optionally pulls it toward a posture.
+writer; 1.2 % with the hold compensation of :class:`MtmImpedanceController`). The
+controller's model plant is continuous, so ``h`` is passed explicitly by whoever builds it.
+The null-space term damps the 7th DoF's self-motion (rate ``D_n``; without it the
+compensated arm's self-motion is a free, undamped mass and drifts) and optionally pulls it
+toward a posture.
 
 The command is recomputed every ``period`` (5 ms, Table I) and held in discrete
 state; torques are clipped joint by joint to the actuators' effort limits read
@@ -182,19 +183,41 @@ class MtmImpedanceController(LeafSystem):
         drive (the ``(M + h B)`` term of the law and the default horizon); default
         ``plant.time_step()``, right only when ``plant`` is the simulated plant
         itself: pass it when ``plant`` is a continuous control model. In [0, period].
+      hold_compensation: compensate the 5 ms hold (below); default True.
 
-    Delay compensation. A command computed at ``t_k`` from the sampled state first
-    acts on the plant's step after ``t_k`` (the plant reads the pre-update value) and
-    is held for ``N = period / h`` plant steps; relative to a controller running at
-    the plant's own rate, the held command lags by the mean of 0..N−1 steps,
-    ``(period − h)/2`` (2 ms at 5 ms / 1 ms). The law is therefore evaluated at the
-    state predicted that far ahead with its own commanded acceleration,
-    ``q + v δ + ½ q̈ δ²``, ``v + q̈ δ``. Measured on the step-response tool (Table I,
-    1.8 N with 0.02 N·m): without it the deviation from eq. (22) is 0.9 % in
-    translation and 55 % in rotation (the arm's motion must be cancelled at the light
-    wrist within each hold); with it 0.25 % and 2.9 %. What remains is the 5 ms hold
-    itself (3.1 % on a 0.1 ms plant; 0.4 % with the controller at 1 ms), see
-    :mod:`drake_suture.haptics`.
+    Delay compensation. With the plant's sampled output ports, the command computed at ``t_k`` is
+    computed from the state after the plant's step at ``t_k`` and is held for ``N = period / h`` plant
+    steps from that state on. The law is evaluated at the state predicted ``prediction_horizon`` ahead
+    with its own commanded acceleration, ``q + v δ + ½ q̈ δ²``, ``v + q̈ δ``; the default
+    ``(period − h)/2`` (2 ms at 5 ms / 1 ms) puts the explicit terms at the mean of the steps' start
+    states and, with the ``h B`` term, the implicit damping at the mean of their end velocities.
+    Measured on the step-response tool (Table I, 1.8 N with 0.02 N·m, before the hold compensation):
+    without it the deviation from eq. (22) is 0.9 % in translation and 55 % in rotation; with it
+    0.25 % and 2.9 %.
+
+    Hold compensation (``hold_compensation``, default on; issue 11). A torque held over the hold
+    cannot follow the law's torque as it changes within the hold, ``τ*(t_k + s) ≈ τ*_mid + τ̇* (s − T/2)``
+    — on the light wrist (``M⁻¹`` ≈ 2400 kg⁻¹m⁻²) mostly its damping ``B q̇`` and the counter-rotation
+    that keeps the handle's orientation while the arm translates. Matching the hold's mean acceleration
+    leaves the first moment: each hold ends ``(T³/12) M⁻¹ τ̇*`` ahead in position with the right velocity,
+    and these add up (the heavy rendered rotation, 1.5 kg·m², does not pull them back). Measured per hold
+    against the continuous closed loop: −321 nrad, predicted −316 nrad. Two terms remove it:
+
+    1. The rate ``τ̇*`` is taken from the law at both ends of the hold (the predicted state) and kept in
+       discrete state. The command adds ``−(T/12)(τ̇*_k − τ̇*_{k−1})``, so the joints carry the velocity
+       offset ``−(T²/12) M⁻¹ τ̇*`` that cancels each hold's first moment, and the impedance's velocity
+       feedback (``x̃̇``, the null-space damping) is evaluated at ``q̇`` less that offset, so the law
+       does not damp the offset away (``velocity_offset`` of :meth:`compute`).
+    2. The hold's mean acceleration from the plant's own discrete response: the velocity after the
+       ``N`` steps of the discrete plant (implicit damping, the rest explicit,
+       :meth:`_discrete_hold`) under the command is compared with the continuous law's,
+       ``q̇ + T q̈*(mid-hold)`` plus the offset change of 1., and the command corrected by
+       ``(M + h B)/T`` times the difference (skipped on a continuous plant, ``h = 0``).
+
+    Measured on the step-response tool at 5 ms (3 N with 0.02–0.05 N·m, 32 random and 36
+    axis-aligned direction pairs, steps the motors can render): worst rotation 5.76 % before,
+    2.32 % with both (4.90 % with 1. alone), translation 0.26 % -> 0.13 %; see
+    :mod:`drake_suture.haptics`. Off, the controller is the single-sample law above.
 
     Ports:
       inputs ``mtm_state`` (14: q, q̇), ``handle_pose_desired`` (abstract RigidTransform,
@@ -337,7 +360,20 @@ class MtmImpedanceController(LeafSystem):
                 ends.append(self.compute(q_s + s * v_s + 0.5 * s * s * qdd, v_s + s * qdd, X_d, w_h, clip=False,
                                          w_prev=w_prev, velocity_offset=offset)[0])
             rate = (ends[1] - ends[0]) / T
-            demand = demand - (T / 12.0) * (rate - rate_prev)
+            fom = -(T / 12.0) * (rate - rate_prev)
+            demand = demand + fom
+            n_steps = int(round(T / self._h)) if self._h > 0 else 0
+            if n_steps > 0:
+                # The hold's mean acceleration from the plant's own discrete response: the velocity after
+                # the n_steps implicit-damping steps under this torque, against the continuous law's
+                # (its acceleration mid-hold) plus the velocity change the compensation above intends.
+                s = 0.5 * T
+                a_mid = self.compute(q_s + s * v_s + 0.5 * s * s * qdd, v_s + s * qdd, X_d, w_h,
+                                     return_acceleration=True, w_prev=w_prev, velocity_offset=offset)
+                Mh = M + self._h * np.diag(self._B)
+                target = v_s + T * a_mid + T * np.linalg.solve(Mh, self._S.T @ fom)
+                v_end = self._discrete_hold(q_s, v_s, demand, w_h, n_steps)
+                demand = demand + self._S @ (Mh @ (target - v_end)) / T
         if not (np.all(np.isfinite(demand)) and np.all(np.isfinite(w_r)) and np.all(np.isfinite(rate))):
             demand, w_r, rate, fault = np.zeros_like(demand), np.zeros(6), np.zeros_like(demand), True
         discrete_state.set_value(self._rate_state, rate)
@@ -347,6 +383,26 @@ class MtmImpedanceController(LeafSystem):
         discrete_state.set_value(self._w_state, w_r)
         discrete_state.set_value(self._sat_state, sat.astype(float))
         discrete_state.set_value(self._fault_state, [1.0 if fault else 0.0])
+
+    def _discrete_hold(self, q, v, u, w_h, n_steps: int) -> np.ndarray:
+        """The MTM's velocity after ``n_steps`` steps of the discrete plant under the held actuation ``u``.
+
+        The step of Drake's discrete plant for this arm: joint damping implicit, the rest explicit,
+        ``(M + h B) v⁺ = M v + h (Sᵀu − C v + τ_g + Jᵀ w_h)``, ``q⁺ = q + h v⁺``.
+        """
+        plant, ctx, idx = self._plant, self._scratch, self._v_idx
+        h, Bd = self._h, np.diag(self._B)
+        tau = self._S.T @ u
+        for _ in range(n_steps):
+            plant.SetPositionsAndVelocities(ctx, self._instance, np.concatenate([q, v]))
+            M, Cv, tau_g = plant.CalcMassMatrix(ctx), plant.CalcBiasTerm(ctx), plant.CalcGravityGeneralizedForces(ctx)
+            J = paper_jacobian_from_drake(plant.CalcJacobianSpatialVelocity(
+                ctx, JacobianWrtVariable.kV, self._frame, self._origin, self._world, self._world))
+            if not self._mtm_only:
+                M, Cv, tau_g, J = M[np.ix_(idx, idx)], Cv[idx], tau_g[idx], J[:, idx]
+            v = np.linalg.solve(M + h * Bd, M @ v + h * (tau - Cv + tau_g + J.T @ w_h))
+            q = q + h * v
+        return v
 
     def kinematics(self, q, v, forces: bool = True):
         """Handle pose X (4×4), J (6×7 ``[v; ω]``), J̇q̇ (6) and M, Cq̇, τ_g (MTM block) at (q, v).
