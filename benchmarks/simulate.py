@@ -1,11 +1,14 @@
-"""Real-time factor of each experiment's full closed-loop run (target: >= 1x for exp 3).
+"""Real-time factor of each experiment's closed loop, side by side with the plant alone's.
 
     python benchmarks/simulate.py [--repeat N] [--profile]
 
-Prints, per experiment, simulated time, and wall time and real-time factor over
-``--repeat`` runs (default 3: this kind of machine's speed varies by ~1.5x from run
-to run, so one run says little); with ``--profile``, the systems that dominate the
-1 kHz path of experiment 3.
+Prints, per experiment, the simulated time, the wall time and the real-time factor
+over ``--repeat`` runs (default 3), and next to it the real-time factor of the
+station alone (``MakeDvrkStation``: the plant with the PSM's PD and C++ gravity
+feedforward, constant inputs, the same 1 ms step) measured interleaved with them —
+this machine's speed varies ~1.5x by the hour, so the ratio closed loop / plant
+alone, measured in one run, is the figure that means something (issue 12's target:
+>= 1/6). With ``--profile``, the functions that dominate experiment 3.
 """
 
 from __future__ import annotations
@@ -16,8 +19,31 @@ import pstats
 
 import numpy as np
 
+import time
+
+from pydrake.systems.analysis import Simulator
+
 from drake_suture.run import run_scenario
 from drake_suture.scenario import scenario_preset
+from drake_suture.station import MakeDvrkStation
+
+
+def plant_alone_factor(scenario, duration: float = 2.0) -> float:
+    """Real-time factor of the station alone for ``duration`` s: the PSM held by its PD at its
+    zero configuration (+ gravity feedforward), the MTM at zero torque, no hand."""
+    station = MakeDvrkStation(scenario)
+    context = station.CreateDefaultContext()
+    q = np.array([0.0, 0.0, 0.12, 0.0, 0.0, 0.0])
+    plant = station.GetSubsystemByName("plant")
+    plant.SetPositions(plant.GetMyContextFromRoot(context), plant.GetModelInstanceByName("psm"), q)
+    station.GetInputPort("psm.servo_jp").FixValue(context, np.r_[q, np.zeros(6)])
+    station.GetInputPort("mtm.servo_jf").FixValue(context, np.zeros(7))
+    station.GetInputPort("mtm.handle_wrench").FixValue(context, np.zeros(6))
+    simulator = Simulator(station, context)
+    simulator.Initialize()
+    wall = time.perf_counter()
+    simulator.AdvanceTo(duration)
+    return duration / (time.perf_counter() - wall)
 
 
 def main(argv=None) -> None:
@@ -28,11 +54,18 @@ def main(argv=None) -> None:
     if args.repeat < 1:
         parser.error("--repeat must be >= 1")
     for k in (1, 2, 3):
-        runs = [run_scenario(scenario_preset(k), None, plots=False).summary for _ in range(args.repeat)]
+        scenario = scenario_preset(k)
+        runs, plant = [], []
+        for _ in range(args.repeat):  # interleaved: the two see the same machine
+            runs.append(run_scenario(scenario, None, plots=False).summary)
+            plant.append(plant_alone_factor(scenario))
         wall = np.array([s["wall_time_s"] for s in runs])
         rtf = np.array([s["real_time_factor"] for s in runs])
+        plant = np.array(plant)
+        ratio = rtf / plant
         print(f"exp{k}: sim {runs[0]['sim_time_s']:.3f} s  wall median {np.median(wall):.3f} s  "
-              f"real-time factor median {np.median(rtf):.2f}x (min {rtf.min():.2f}x, max {rtf.max():.2f}x, "
+              f"closed loop {np.median(rtf):.2f}x (min {rtf.min():.2f}x, max {rtf.max():.2f}x)  "
+              f"plant alone {np.median(plant):.1f}x  ratio {np.median(ratio):.3f} (1/{1 / np.median(ratio):.1f}; "
               f"{args.repeat} runs)")
     if args.profile:
         profiler = cProfile.Profile()

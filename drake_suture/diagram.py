@@ -14,7 +14,6 @@ The diagram (named systems; rates in brackets)::
     stitch_executor [1 ms]  CLIK along the stitch (post-grasp), started by the supervisor
     supervisor [5 ms]  the task's phase; detects the grasp, starts the stitch, switches the command
     psm_command  Drake's PortSwitch: the follower's or the executor's command to the PSM
-    probe  needle tip and gripper positions for logging
 """
 
 from __future__ import annotations
@@ -42,7 +41,6 @@ from drake_suture.systems.mapping import (MTM_HOME, MappingParameters, MasterSla
 from drake_suture.systems.mtm_impedance import ImpedanceGains, MtmImpedanceController
 from drake_suture.systems.observer import ForceObserver
 from drake_suture.systems.pose_filter import NeedlePoseFilter
-from drake_suture.systems.probe import PlantProbe
 from drake_suture.systems.psm_follower import PsmFollower
 from drake_suture.systems.stitch import StitchExecutor
 from drake_suture.systems.supervisor import STITCH_PORT, TELEOP_PORT, Supervisor
@@ -80,8 +78,8 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
         input, so that any source can drive the MTM.
 
     Exported outputs: ``psm_state``, ``mtm_state``, ``psm_command``, ``grasp``, ``cost``,
-    ``rendered_wrench``, ``applied_wrench`` (the operator's wrench), ``needle_tip_position``,
-    ``needle_tip_desired``, ``gripper_position``, ``stitch_saturated``, ``teleop_saturated``,
+    ``rendered_wrench``, ``applied_wrench`` (the operator's wrench), ``needle_tip_desired``,
+    ``stitch_saturated``, ``teleop_saturated``,
     ``stitch_active``, ``stitching``, ``stitch_progress``, ``tov_manipulability``, ``stitch_duration``,
     ``estimate_age``, ``estimate_rejected``, ``guiding``, ``optimizer_iterations``,
     ``optimizer_status``, ``grasp_valid``, ``human_wrench_estimate``, ``controller_input_fault``,
@@ -213,9 +211,6 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
     else:  # the controller is told the wrench the outside source applies
         builder.ConnectInput(MTM_HANDLE_WRENCH, controller.GetInputPort("human_wrench"))
 
-    probe = add("probe", PlantProbe(plant, needle_body, scene.radius, plant.GetFrameByName("gripper", psm_instance)))
-    builder.Connect(station.GetOutputPort("body_poses"), probe.GetInputPort("body_poses"))
-
     exports.update({
         "psm_state": station.GetOutputPort(PSM_MEASURED_JS),
         "mtm_state": mtm_state,
@@ -226,8 +221,6 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
         "optimizer_status": optimizer.GetOutputPort("status"),
         "grasp_valid": optimizer.GetOutputPort("valid"),
         "rendered_wrench": controller.GetOutputPort("rendered_wrench"),
-        "needle_tip_position": probe.GetOutputPort("needle_tip_position"),
-        "gripper_position": probe.GetOutputPort("gripper_position"),
         "needle_tip_desired": executor.GetOutputPort("needle_tip_desired"),
         "stitch_saturated": executor.GetOutputPort("saturated"),
         "stitch_active": executor.GetOutputPort("active"),
@@ -235,6 +228,7 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
         "stitch_progress": executor.GetOutputPort("stitch_progress"),
         "tov_manipulability": executor.GetOutputPort("tov_manipulability"),
         "stitch_duration": executor.GetOutputPort("stitch_duration"),
+        "stitch_end_time": executor.GetOutputPort("stitch_end_time"),
         "teleop_saturated": follower.GetOutputPort("saturated"),
         "estimate_age": pose_filter.GetOutputPort("estimate_age"),
         "estimate_rejected": pose_filter.GetOutputPort("rejecting"),

@@ -33,13 +33,15 @@ from drake_suture.outputs import OutputFolder, dumps
 from drake_suture.verdict import decide
 
 #: Logged signals and their sampling periods (the rate of the system producing them).
-_FAST = ["psm_state", "psm_command", "needle_tip_position", "needle_tip_desired", "gripper_position",
-         "stitch_saturated", "teleop_saturated", "stitch_active", "stitching", "stitch_progress", "tov_manipulability",
+_FAST = ["psm_state", "psm_command", "stitch_saturated", "teleop_saturated", "stitch_active", "stitching",
          "applied_wrench", "psm_net_actuation", "psm_feedforward"]
+#: Signals for logging only, computed after the run from the logged ones with the systems'
+#: own formulas (:func:`derived_signals`), not in the 1 kHz loop.
+_DERIVED = ["stitch_progress", "needle_tip_desired", "needle_tip_position", "tov_manipulability"]
 _SLOW = ["grasp", "cost", "optimizer_iterations", "optimizer_status", "grasp_valid", "rendered_wrench",
          "human_wrench_estimate", "mtm_state", "estimate_age", "estimate_rejected", "guiding",
          "controller_input_fault", "mtm_torque", "mtm_torque_demand", "mtm_torque_saturated",
-         "stitch_duration", "grasp_command", "grasp_check", "phase"]
+         "stitch_duration", "stitch_end_time", "grasp_command", "grasp_check", "phase"]
 
 
 
@@ -204,12 +206,60 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
         log = logger.FindLog(context)
         logs[name] = (log.sample_times().copy(), log.data().T.copy())
     events, grasp_z, t_grasp, closest = _events(scenario, logs, aborted)
+    logs.update(derived_signals(scenario, executor, logs, grasp_z, t_grasp))
     run = {"aborted": aborted, "closest_approach": closest, "estimate_error_m": estimate_error}
     summary = summarize(scenario, logs, events, grasp_z, t_grasp, run, wall)
     summary.update(effort_summary(logs, scenario.plant_time_step))
     summary.update(limit_summary(logs, scenario))
     return RunResult(summary=summary, logs=logs, events=events,
                      error=aborted.get("exception") if aborted is not None else None)
+
+
+def derived_signals(scenario, executor, logs, grasp_z, t_grasp) -> dict:
+    """The logging-only signals of :data:`_DERIVED`, at the 1 kHz log's times, from the logs.
+
+    ``stitch_progress`` and ``needle_tip_desired`` are the stitch executor's ``s`` and
+    planned tip ``p_WT(s)`` (its plan's start and duration from the 5 ms log);
+    ``tov_manipulability`` is :meth:`StitchExecutor.tov_measure` of the logged command;
+    ``needle_tip_position`` is the needle's tip carried by the jaws — ``X_W0 · FK(q) · X_TE ·
+    X_NG(z)⁻¹`` applied to ``p_NT = [0, r, 0]``, the needle's joint locked at the grasp — and,
+    before the grasp, the tip of the needle at rest (it lies in its holder).
+    """
+    scene = scenario.scene
+    t, x = logs["psm_state"]
+    _, command = logs["psm_command"]
+    _, active_log = logs["stitch_active"]
+    active = active_log[:, 0] > 0.5
+    n = len(t)
+    progress = np.zeros(n)
+    tip_desired = np.zeros((n, 3))
+    tov = np.full(n, np.nan)
+    stitch = scene.stitch_geometry()
+    ts, end = logs["stitch_end_time"]
+    _, duration_log = logs["stitch_duration"]
+    started = np.flatnonzero(np.isfinite(end[:, 0]))
+    if len(started):
+        duration = float(duration_log[started[0], 0])
+        t0 = float(end[started[0], 0]) - duration
+        z = np.asarray(grasp_z, dtype=float)
+        for k in np.flatnonzero(active):
+            s_k = min(max((t[k] - t0) / duration, 0.0), 1.0)
+            progress[k] = s_k
+            if t[k] > t_grasp + 1e-12:  # a CLIK step has produced this command
+                tov[k] = executor.tov_measure(command[k, :6], s_k, z, duration)
+    for k in range(n):
+        tip_desired[k] = stitch.tip_position(float(progress[k]))
+    tip = np.tile(stitch.tip_position(0.0), (n, 1))  # at rest, before the grasp
+    if grasp_z is not None:
+        held = t > t_grasp + 1e-12 if not scenario.start_grasped else np.ones(n, bool)
+        if held.any():
+            from drake_suture.needle import grasp_transform
+
+            X_EN = np.linalg.inv(grasp_transform(np.asarray(grasp_z, dtype=float), scene.radius))
+            X = scene.X_W_RCM.GetAsMatrix4() @ psm.forward_kinematics(x[held, :6]) @ scene.X_TE @ X_EN
+            tip[held] = X[:, :3, :3] @ np.array([0.0, scene.radius, 0.0]) + X[:, :3, 3]
+    return {"stitch_progress": (t, progress[:, None]), "needle_tip_desired": (t, tip_desired),
+            "needle_tip_position": (t, tip), "tov_manipulability": (t, tov[:, None])}
 
 
 def _events(scenario, logs, aborted):

@@ -188,3 +188,41 @@ def test_the_committed_diagram_picture_is_the_current_wiring():
 
     committed = (Path(__file__).resolve().parent.parent / "docs" / "diagram.dot").read_text()
     assert graphviz() == committed, "run `python -m drake_suture.diagram docs` to regenerate docs/diagram.*"
+
+
+def test_logging_only_signals_computed_after_the_run_match_the_systems(runs, monkeypatch):
+    """needle_tip_position (against the plant itself: the station with the logged PSM state and the
+    needle locked at the grasp), and the executor's own progress / planned tip / TOV ports logged at
+    1 kHz against derived_signals on the same logs."""
+    import drake_suture.run as run_module
+    from drake_suture.needle_model import close_gripper
+    from drake_suture.station import MakeDvrkStation
+
+    result = runs[3][0]
+    scenario = scenario_preset(3)
+    station = MakeDvrkStation(scenario)
+    context = station.CreateDefaultContext()
+    plant = station.GetSubsystemByName("plant")
+    pc = plant.GetMyContextFromRoot(context)
+    close_gripper(plant, pc, run_module._needle_handles(plant, scenario.scene.radius), result.summary["grasp_z"])
+    t, x = result.logs["psm_state"]
+    _, tip = result.logs["needle_tip_position"]
+    for k in np.linspace(np.searchsorted(t, result.summary["grasp_time_s"]) + 1, len(t) - 1, 7).astype(int):
+        plant.SetPositions(pc, plant.GetModelInstanceByName("psm"), x[k, :6])
+        X_WN = station.GetOutputPort("needle.measured_cp").Eval(context)
+        np.testing.assert_allclose(tip[k], X_WN.multiply([0.0, scenario.scene.radius, 0.0]), atol=1e-12)
+
+    extra = ["stitch_progress", "needle_tip_desired", "tov_manipulability"]
+    monkeypatch.setattr(run_module, "_FAST", run_module._FAST + extra)
+    captured = {}
+    derived = run_module.derived_signals
+
+    def keep(scenario, executor, logs, grasp_z, t_grasp):
+        captured.update({name: logs[name][1].copy() for name in extra})
+        return derived(scenario, executor, logs, grasp_z, t_grasp)
+
+    monkeypatch.setattr(run_module, "derived_signals", keep)
+    again = run_scenario(scenario, None, plots=False)
+    for name in extra:
+        np.testing.assert_allclose(again.logs[name][1], captured[name], rtol=0, atol=1e-12, equal_nan=True,
+                                   err_msg=name)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem
 
 from drake_suture import psm
 from drake_suture.needle import grasp_transform
@@ -108,12 +108,10 @@ class StitchExecutor(LeafSystem):
         self._p_0C = tuple((self._X_0W[:3, :3] @ self._stitch.c + self._X_0W[:3, 3]).tolist())
         self._damping_matrix = psm.DLS_DAMPING**2 * np.eye(6)  # damping² I, as psm.clik_step
         self._memo_key, self._memo = None, None  # memo of X_NG(z) (derived data, not state)
-        self._frames_memo = (None, None)  # (q, psm._chain(q)) of the last command (derived data, not state)
         # Discrete state, one group per output that copies it (state output ports: no Python call to read them).
         self._command = self.DeclareDiscreteState(12)  # [q_cmd; q̇_cmd]
         self._saturated = self.DeclareDiscreteState(6)
         self._active = self.DeclareDiscreteState(1)
-        self._tov = self.DeclareDiscreteState(BasicVector([np.nan]))  # NaN until the first step
         plan0 = np.zeros(_PLAN_SIZE)
         plan0[_DUR] = duration
         self._plan = self.DeclareDiscreteState(plan0)  # see _T0, _TA, _Z, _QA, _DUR
@@ -133,7 +131,7 @@ class StitchExecutor(LeafSystem):
         self.DeclareVectorOutputPort("needle_tip_desired", 3,
                                      lambda c, o: o.SetFromVector(self._stitch.tip_position(self._progress(c))),
                                      prerequisites_of_calc=timed)
-        self.DeclareStateOutputPort("tov_manipulability", self._tov)
+        self.DeclareVectorOutputPort("tov_manipulability", 1, self._calc_tov, prerequisites_of_calc=timed)
         self.DeclareVectorOutputPort("stitch_duration", 1,
                                      lambda c, o: o.SetAtIndex(0, c.get_discrete_state(self._plan).GetAtIndex(_DUR)),
                                      prerequisites_of_calc={self.xd_ticket()})
@@ -174,7 +172,6 @@ class StitchExecutor(LeafSystem):
         state.set_value(self._plan, plan)
         state.set_value(self._command, np.concatenate([q_now, np.zeros(6)]))
         state.set_value(self._saturated, np.zeros(6))
-        state.set_value(self._tov, [np.nan])
         state.set_value(self._active, [1.0])
 
     def _initialize(self, context, discrete_state):
@@ -331,17 +328,28 @@ class StitchExecutor(LeafSystem):
             V = [0.0] * 6
         elif s_next >= 1.0:
             V = [0.0] * 6
-        q_frames = self._frames_memo[1] if self._frames_memo[0] == q else None
         q_next, qdot, sat = psm._clik_step_one(q, X_0T, V, self._period, self._gain, True, self._damping_matrix,
-                                               q_frames, self._bounds)
-        # TOV measure at the new command along the stitch's twist direction there
-        frames = psm._chain(q_next)
-        self._frames_memo = (q_next, frames)  # the next step's CLIK starts from q_next
-        J = psm._jacobian_at(frames, psm._point_on_tool(frames[6], self._p_TE))
-        y = np.linalg.solve(J, xhat)
+                                               None, self._bounds)
         discrete_state.set_value(self._command, q_next + qdot)
         discrete_state.set_value(self._saturated, [1.0 if b else 0.0 for b in sat])
-        discrete_state.set_value(self._tov, [float(y @ y) ** -0.5])
+
+    def tov_measure(self, q_cmd, s: float, z, duration: float) -> float:
+        """The TOV measure ``(x̂ᵀ (J Jᵀ)⁻¹ x̂)^(-1/2)`` at the command ``q_cmd``, along the
+        stitch's twist direction ``x̂`` at ``s`` (grasp ``z``, a stitch of ``duration``)."""
+        xhat = self._target(float(s), z, float(duration))[2]
+        frames = psm._chain([float(x) for x in q_cmd])
+        J = psm._jacobian_at(frames, psm._point_on_tool(frames[6], self._p_TE))
+        y = np.linalg.solve(J, xhat)
+        return float(y @ y) ** -0.5
+
+    def _calc_tov(self, context, output):
+        """The TOV measure of the current command (computed on demand: it is for logging only)."""
+        plan = context.get_discrete_state(self._plan).get_value()
+        if not self._is_active(context) or context.get_time() <= plan[_TA] + 1e-12:
+            output.SetAtIndex(0, np.nan)  # no CLIK step yet
+            return
+        q = context.get_discrete_state(self._command).get_value()[:6]
+        output.SetAtIndex(0, self.tov_measure(q, self._progress(context), plan[_Z], plan[_DUR]))
 
 
 __all__ = ["StitchExecutor", "STITCH_TIMINGS", "PLANNED_SPEED_FRACTION"]
