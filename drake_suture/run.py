@@ -144,14 +144,20 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
         visualizer.StartRecording()
     simulator = Simulator(diagram, context)
     supervisor_context = supervisor.GetMyContextFromRoot(context)
-    check_port, done_port = supervisor.GetOutputPort("grasp_check"), supervisor.GetOutputPort("done")
+    check_port = supervisor.GetOutputPort("grasp_check")
+    end_port = executor.GetOutputPort("stitch_end_time")
     aborted = None
     pending = []  # the grasp the monitor stopped at, for the needle to be locked into the jaws
+    t_done = [None]  # the run's end once the stitch has started: its end + settle_time
 
     def monitor(root_context):
-        """Stops the simulation at the grasp (to lock the needle), at the end, or at a non-finite state."""
+        """Stops the simulation at the grasp (to lock the needle), at the end (the supervisor's
+        ``done``: the stitch's end + settle, or the reach timeout), or at a non-finite state."""
         nonlocal aborted
         t_now = root_context.get_time()
+        if t_done[0] is not None:
+            if t_now >= t_done[0] - 1e-12:
+                return EventStatus.ReachedTermination(supervisor, "done")
         k = t_now / g
         if abs(k - round(k)) < 1e-6:  # the 5 ms tick
             if not np.all(np.isfinite(plant.GetPositionsAndVelocities(plant_context))):
@@ -159,12 +165,19 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
                     "the plant state became non-finite: the closed loop went unstable; lower the operator's "
                     "stiffness, damping or tremor, or the plant_time_step")}
                 return EventStatus.ReachedTermination(supervisor, "non-finite state")
-            check = check_port.Eval(supervisor_context)  # [e_p, e_a, speed, ready, n, α] at the tick
-            if check[3] > 0.5 and not needle.joint.is_locked(plant_context):
-                pending.append(np.array(check[4:6]))
-                return EventStatus.ReachedTermination(supervisor, "grasp")
-        if done_port.Eval(supervisor_context)[0] > 0.5:
-            return EventStatus.ReachedTermination(supervisor, "done")
+            if t_done[0] is None:
+                end = end_port.Eval(executor_context)[0]
+                if np.isfinite(end):  # the stitch has started: the run ends settle_time after it
+                    t_done[0] = end + scenario.settle_time
+                    if t_now >= t_done[0] - 1e-12:
+                        return EventStatus.ReachedTermination(supervisor, "done")
+                elif supervisor.grasp(supervisor_context) is None:
+                    check = check_port.Eval(supervisor_context)  # [e_p, e_a, speed, ready, n, α] at the tick
+                    if check[3] > 0.5 and not needle.joint.is_locked(plant_context):
+                        pending.append(np.array(check[4:6]))
+                        return EventStatus.ReachedTermination(supervisor, "grasp")
+        if t_done[0] is None and t_now >= scenario.reach_timeout - 1e-12 and supervisor.grasp(supervisor_context) is None:
+            return EventStatus.ReachedTermination(supervisor, "no grasp")
         return EventStatus.Succeeded()
 
     simulator.set_monitor(monitor)
