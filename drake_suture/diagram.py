@@ -30,7 +30,7 @@ from drake_suture.mtm import X_W_MTM
 from drake_suture.needle import grasp_transform
 from drake_suture.scenario import SutureScenario, needle_rest_pose
 from drake_suture.scene import Scene
-from drake_suture.station import (MTM_HANDLE_WRENCH, MTM_MEASURED_JS, MTM_SERVO_JF, NEEDLE_MEASURED_CP, PSM_FEEDFORWARD_JF,
+from drake_suture.station import (MTM_HANDLE_WRENCH, MTM_MEASURED_CP, MTM_MEASURED_CV, MTM_MEASURED_JS, MTM_SERVO_JF, NEEDLE_MEASURED_CP, PSM_FEEDFORWARD_JF,
                                   PSM_MEASURED_CP, PSM_MEASURED_CV, PSM_MEASURED_JF, PSM_MEASURED_JS, PSM_SERVO_JP,
                                   MakeDvrkStation)
 from drake_suture.systems.grasp_optimizer import GraspOptimizer
@@ -141,6 +141,9 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
     assert (int(teleop_in.get_index()), int(stitch_in.get_index())) == (TELEOP_PORT, STITCH_PORT)
     builder.Connect(supervisor.GetOutputPort("control_mode"), switch.get_port_selector_input_port())
     builder.Connect(mtm_state, follower.GetInputPort("mtm_state"))
+    handle_pose, handle_velocity = station.GetOutputPort(MTM_MEASURED_CP), station.GetOutputPort(MTM_MEASURED_CV)
+    builder.Connect(handle_pose, follower.GetInputPort("handle_pose"))
+    builder.Connect(handle_velocity, follower.GetInputPort("handle_velocity"))
     builder.Connect(follower.GetOutputPort("psm_desired_state"), teleop_in)
     builder.Connect(executor.GetOutputPort("psm_desired_state"), stitch_in)
     builder.Connect(stitch_active, follower.GetInputPort("hold"))
@@ -193,6 +196,8 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
             disturbance=HandDisturbance(shove=tuple(op.shove), let_go_time=op.let_go_time,
                                         oscillation=tuple(op.oscillation))))
         builder.Connect(mtm_state, human.GetInputPort("mtm_state"))
+        builder.Connect(handle_pose, human.GetInputPort("handle_pose"))
+        builder.Connect(handle_velocity, human.GetInputPort("handle_velocity"))
         builder.Connect(human.GetOutputPort("applied_wrench"), station.GetInputPort(MTM_HANDLE_WRENCH))
         hand_wrench = human.GetOutputPort("applied_wrench")
         exports["applied_wrench"] = hand_wrench

@@ -33,13 +33,14 @@ Ports (``[v; ω]`` / ``[f; τ]`` order where 6-vectors are spatial, world frame)
 ``mtm.measured_js``    out 14  MTM ``[q; v]``
 ``mtm.measured_jf``    out 7   MTM joint efforts applied (after the effort limits)
 ``mtm.measured_cp``    out     RigidTransform: the handle frame in the world
+``mtm.measured_cv``    out 6   the handle's twist ``[v; ω]`` (world)
 ``needle.measured_cp`` out     RigidTransform: the needle's true pose (frame N)
 ``body_poses``         out     the plant's body poses (for trackers and probes)
 ``query_object``       out     SceneGraph's query object
 =====================  ======  ====================================================
 
 Subsystems: ``plant``, ``scene_graph``, ``psm_gravity``, ``handle_wrench``, the three
-``*_pose`` selectors, ``psm_gripper_velocity``, and ``meshcat_visualizer`` when a Meshcat is given.
+``*_pose`` selectors, ``psm_gripper_velocity``, ``mtm_handle_velocity``, and ``meshcat_visualizer`` when a Meshcat is given.
 """
 
 from __future__ import annotations
@@ -61,8 +62,8 @@ from drake_suture.systems.gravity import instance_actuation_selector
 #: The station's CRTK port names.
 PSM_SERVO_JP, PSM_MEASURED_JS, PSM_MEASURED_JF, PSM_MEASURED_CP, PSM_MEASURED_CV, PSM_FEEDFORWARD_JF = (
     "psm.servo_jp", "psm.measured_js", "psm.measured_jf", "psm.measured_cp", "psm.measured_cv", "psm.feedforward_jf")
-MTM_SERVO_JF, MTM_MEASURED_JS, MTM_MEASURED_JF, MTM_MEASURED_CP, MTM_HANDLE_WRENCH = (
-    "mtm.servo_jf", "mtm.measured_js", "mtm.measured_jf", "mtm.measured_cp", "mtm.handle_wrench")
+MTM_SERVO_JF, MTM_MEASURED_JS, MTM_MEASURED_JF, MTM_MEASURED_CP, MTM_MEASURED_CV, MTM_HANDLE_WRENCH = (
+    "mtm.servo_jf", "mtm.measured_js", "mtm.measured_jf", "mtm.measured_cp", "mtm.measured_cv", "mtm.handle_wrench")
 NEEDLE_MEASURED_CP = "needle.measured_cp"
 
 
@@ -96,6 +97,7 @@ class FrameVelocity(LeafSystem):
         super().__init__()
         self._body = int(frame.body().index())
         self._p_BF = frame.GetFixedPoseInBodyFrame().translation().copy()
+        self._p_BF_floats = tuple(self._p_BF.tolist())
         self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         from pydrake.multibody.math import SpatialVelocity
 
@@ -105,10 +107,14 @@ class FrameVelocity(LeafSystem):
                                      prerequisites_of_calc={self._poses.ticket(), self._velocities.ticket()})
 
     def _calc(self, context, output):
-        R = self._poses.Eval(context)[self._body].rotation()
-        V = self._velocities.Eval(context)[self._body]
-        w = V.rotational()
-        output.SetFromVector(np.concatenate([V.translational() + np.cross(w, R.multiply(self._p_BF)), w]))
+        R = self._poses.Eval(context)[self._body].rotation().matrix()
+        V = self._velocities.Eval(context)[self._body].get_coeffs()  # [ω; v] (Drake's order)
+        px, py, pz = self._p_BF_floats
+        rx = R[0, 0] * px + R[0, 1] * py + R[0, 2] * pz
+        ry = R[1, 0] * px + R[1, 1] * py + R[1, 2] * pz
+        rz = R[2, 0] * px + R[2, 1] * py + R[2, 2] * pz
+        wx, wy, wz, vx, vy, vz = V.tolist()
+        output.SetFromVector([vx + wy * rz - wz * ry, vy + wz * rx - wx * rz, vz + wx * ry - wy * rx, wx, wy, wz])
 
 
 class HandleWrench(LeafSystem):
@@ -189,6 +195,11 @@ def MakeDvrkStation(scenario, meshcat=None) -> Diagram:
     builder.ExportOutput(plant.get_state_output_port(mtm), MTM_MEASURED_JS)
     builder.ExportOutput(plant.get_net_actuation_output_port(mtm), MTM_MEASURED_JF)
     builder.ExportOutput(poses["mtm_handle_pose"].get_output_port(), MTM_MEASURED_CP)
+    handle_velocity = builder.AddNamedSystem("mtm_handle_velocity", FrameVelocity(plant.GetFrameByName("handle", mtm)))
+    builder.Connect(plant.get_body_poses_output_port(), handle_velocity.GetInputPort("body_poses"))
+    builder.Connect(plant.get_body_spatial_velocities_output_port(),
+                    handle_velocity.GetInputPort("body_spatial_velocities"))
+    builder.ExportOutput(handle_velocity.get_output_port(), MTM_MEASURED_CV)
     builder.ExportOutput(poses["needle_pose"].get_output_port(), NEEDLE_MEASURED_CP)
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
     builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
@@ -213,4 +224,4 @@ def GetPlant(station: Diagram) -> MultibodyPlant:
 
 __all__ = ["MakeDvrkStation", "GetPlant", "plant_config", "FramePose", "HandleWrench", "X_W_MTM",
            "PSM_SERVO_JP", "PSM_MEASURED_JS", "PSM_MEASURED_JF", "PSM_MEASURED_CP", "PSM_MEASURED_CV", "PSM_FEEDFORWARD_JF", "MTM_SERVO_JF",
-           "MTM_MEASURED_JS", "MTM_MEASURED_JF", "MTM_MEASURED_CP", "MTM_HANDLE_WRENCH", "NEEDLE_MEASURED_CP"]
+           "MTM_MEASURED_JS", "MTM_MEASURED_JF", "MTM_MEASURED_CP", "MTM_MEASURED_CV", "MTM_HANDLE_WRENCH", "NEEDLE_MEASURED_CP"]

@@ -26,7 +26,7 @@ def test_crtk_ports_and_sizes(station):
     assert inputs == {"psm.servo_jp": 12, "mtm.servo_jf": 7, "mtm.handle_wrench": 6}
     outputs = {s.get_output_port(i).get_name() for i in range(s.num_output_ports())}
     assert {"psm.measured_js", "psm.measured_jf", "psm.measured_cp", "psm.measured_cv", "psm.feedforward_jf", "mtm.measured_js", "mtm.measured_jf",
-            "mtm.measured_cp", "needle.measured_cp", "body_poses", "query_object"} == outputs
+            "mtm.measured_cp", "mtm.measured_cv", "needle.measured_cp", "body_poses", "query_object"} == outputs
 
 
 def _fixed_context(s, q_psm, q_mtm):
@@ -60,6 +60,13 @@ def test_measured_poses_match_the_kinematics(station):
     V_0 = psm.jacobian_of_frame(q_psm, scene.X_TE[:3, 3]) @ v
     V_W = s.GetOutputPort("psm.measured_cv").Eval(context)
     np.testing.assert_allclose(V_W, np.r_[R_W0 @ V_0[:3], R_W0 @ V_0[3:]], atol=1e-12)
+    # the handle's twist against the MTM's own Jacobian (drake_suture.mtm, from its DH table)
+    from drake_suture import mtm
+    from drake_suture.spatial import pose12
+    v_m = np.array([0.2, -0.1, 0.3, 0.5, -0.4, 0.6, 1.0])
+    plant.SetVelocities(plant.GetMyContextFromRoot(context), plant.GetModelInstanceByName("mtm"), v_m)
+    J_m = np.array(mtm.jacobian_columns(mtm.chain(q_mtm.tolist(), pose12(X_W_MTM.GetAsMatrix4())))).T
+    np.testing.assert_allclose(s.GetOutputPort("mtm.measured_cv").Eval(context), J_m @ v_m, atol=1e-12)
     plant = GetPlant(s)
     pc = plant.GetMyContextFromRoot(context)
     from drake_suture.run import _needle_handles

@@ -164,7 +164,8 @@ class HumanOperator(LeafSystem):
       handle_frame: the MTM frame the hand holds.
 
     Ports:
-      input ``mtm_state`` (14);
+      inputs ``mtm_state`` (14); optional ``handle_pose`` (RigidTransform) and
+      ``handle_velocity`` (6, ``[v; ω]`` world), the handle as the station measures it;
       outputs ``applied_spatial_force`` (abstract list of ExternallyAppliedSpatialForce,
       for ``plant.get_applied_spatial_force_input_port()``), ``applied_wrench`` (6, world
       ``[f; τ]`` at the handle: the true wrench, for logging and for the controller),
@@ -239,14 +240,18 @@ class HumanOperator(LeafSystem):
         self._reach_key, self._reach_memo = None, None  # memo of the reach's dp, φ (derived data, not state)
 
         self._state_in = self.DeclareVectorInputPort("mtm_state", self._nq + self._nv)
+        # Optional: the handle's pose and twist as the station measures them (``mtm.measured_cp``,
+        # ``mtm.measured_cv``); unconnected, they are computed from ``mtm_state`` here.
+        self._pose_in = self.DeclareAbstractInputPort("handle_pose", AbstractValue.Make(RigidTransform()))
+        self._twist_in = self.DeclareVectorInputPort("handle_velocity", 6)
         self._start = self.DeclareAbstractState(Value(start_pose if start_pose is not None else RigidTransform()))
         self._z = self.DeclareDiscreteState(6)
         # the pose error and twists, computed once per (time, MTM state, start) for both the
         # persistence update and the wrench output
         self._errors_cache = self.DeclareCacheEntry(
             "pose error and twists", ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._calc_errors),
-            prerequisites_of_calc={self.time_ticket(), self._state_in.ticket(),
-                                   self.abstract_state_ticket(self._start)})
+            prerequisites_of_calc={self.time_ticket(), self._state_in.ticket(), self._pose_in.ticket(),
+                                   self._twist_in.ticket(), self.abstract_state_ticket(self._start)})
         if start_pose is None:
             self.DeclareInitializationUnrestrictedUpdateEvent(self._capture_start)
         if self._c < 1.0:
@@ -312,7 +317,10 @@ class HumanOperator(LeafSystem):
         return self._errors_cache.Eval(context)
 
     def _calc_errors(self, context, value):
-        X, V = self._handle_pose_and_twist(self._state_in.Eval(context))
+        if self._pose_in.HasValue(context):
+            X, V = self._pose_in.Eval(context).GetAsMatrix4(), np.asarray(self._twist_in.Eval(context))
+        else:
+            X, V = self._handle_pose_and_twist(self._state_in.Eval(context))
         X_ref, V_ref = self._reference(context.get_time(), self._start_pose(context))
         X = pose12(X)
         e = [X_ref[9] - X[9], X_ref[10] - X[10], X_ref[11] - X[11]] + list(rotation_error9(X_ref, X))

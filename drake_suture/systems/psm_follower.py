@@ -25,6 +25,7 @@ SAP-family discrete plant).
 from __future__ import annotations
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
@@ -104,6 +105,10 @@ class PsmFollower(LeafSystem):
         # Optional: while ``hold`` reads > 0.5 (e.g. the stitch executor drives the PSM)
         # the follower keeps its last command and skips the IK.
         self._hold_in = self.DeclareVectorInputPort("hold", 1)
+        # Optional: the handle's pose and twist as the station measures them (``mtm.measured_cp``,
+        # ``mtm.measured_cv``); unconnected, the MTM's kinematics gives them from ``mtm_state``.
+        self._pose_in = self.DeclareAbstractInputPort("handle_pose", AbstractValue.Make(RigidTransform()))
+        self._twist_in = self.DeclareVectorInputPort("handle_velocity", 6)
         self._q_ik = self.DeclareDiscreteState(q0)  # last unsaturated IK solution (branch memory)
         self._desired = self.DeclareDiscreteState(np.concatenate([limits.clip(q0),
                                                                   np.zeros(6)]))
@@ -144,7 +149,12 @@ class PsmFollower(LeafSystem):
             wx += kx * qd
             wy += ky * qd
             wz += kz * qd
-        X_WM = frames[7]
+        return self._forward_map(frames[7], (vx, vy, vz, wx, wy, wz))
+
+    def _forward_map(self, X_WM: tuple, V_WM) -> tuple[tuple, list]:
+        """The forward map of the handle pose ``X_WM`` (12-tuple) and twist ``V_WM`` ([v; ω],
+        world) to the tool-tip pose X_0T (12-tuple) and twist (RCM frame)."""
+        vx, vy, vz, wx, wy, wz = V_WM
         Rt, scale = self._Rc_T9, self._mapping.scale
         cx, cy, cz = self._x_c
         px, py, pz = rotate12(Rt, (X_WM[9] - cx, X_WM[10] - cy, X_WM[11] - cz))
@@ -160,9 +170,14 @@ class PsmFollower(LeafSystem):
     def _update(self, context, discrete_state):
         if self._hold_in.HasValue(context) and self._hold_in.Eval(context)[0] > 0.5:
             return
-        x = finite_array(self._mtm_in.Eval(context), "mtm_state").tolist()
         q_prev = context.get_discrete_state(self._q_ik).get_value().tolist()
-        X_0T, V_0T = self._target(x[:7], x[7:])
+        if self._pose_in.HasValue(context):
+            X_WM = self._pose_in.Eval(context).GetAsMatrix4()
+            V_WM = finite_array(self._twist_in.Eval(context), "handle_velocity").tolist()
+            X_0T, V_0T = self._forward_map(pose12(finite_array(X_WM, "handle_pose")), V_WM)
+        else:
+            x = finite_array(self._mtm_in.Eval(context), "mtm_state").tolist()
+            X_0T, V_0T = self._target(x[:7], x[7:])
         q, frames, _ = psm._ik_pose(X_0T, q_prev)
         if frames is None:
             discrete_state.set_value(self._unreachable, [1.0])
