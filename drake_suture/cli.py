@@ -149,8 +149,9 @@ def _register_run(sub) -> None:
 def _registrars():
     """Each subcommand's ``register(subparsers)``; a module adds its own here."""
     from drake_suture.haptics import register as register_step_response
+    from drake_suture.study import register as register_study
 
-    return [_register_demo, _register_optimize, _register_run, register_step_response]
+    return [_register_demo, _register_optimize, _register_run, register_step_response, register_study]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -191,7 +191,8 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
             plant, mtm_instance, operator_target(scene, op.intended_grasp, mapping_params),
             stiffness=op.stiffness, damping=op.damping, reach_duration=op.reach_duration,
             compliance=op.compliance if scenario.guidance else 0.0, start_time=op.start_time,
-            start_pose=X_W_handle_home, tremor_amplitude=op.tremor_amplitude, seed=op.seed,
+            start_pose=X_W_handle_home, tremor_amplitude=op.tremor_amplitude, tremor_band=tuple(op.tremor_band),
+            seed=op.seed,
             disturbance=HandDisturbance(shove=tuple(op.shove), let_go_time=op.let_go_time,
                                         oscillation=tuple(op.oscillation))))
         builder.Connect(mtm_state, human.GetInputPort("mtm_state"))

@@ -143,6 +143,7 @@ class OperatorConfig:
         runs: without guidance (``guidance: false``) there are no cues to yield to,
         and the operator reaches for its own intended grasp (compliance 0).
       tremor_amplitude [N], seed: optional seeded tremor.
+      tremor_band: ``[low, high]`` the tremor's frequency band [Hz] (0 < low <= high).
       shove: ``[t_start, duration, fx, fy, fz]`` extra force [N] (empty: none);
       let_go_time: the hand lets go of the handle then [s] (None: never);
       oscillation: ``[t_start, t_end, amplitude N, frequency Hz, ax, ay, az]``.
@@ -150,7 +151,7 @@ class OperatorConfig:
     Bounds (:meth:`validate`; why: the module docstring's table): stiffness
     (0, 5000] N/m and (0, 20] N·m/rad; damping [0, 100] N·s/m and [0, 0.5]
     N·m·s/rad; reach_duration [0.1, 10] s; start_time [0, 10] s; compliance [0, 1];
-    tremor_amplitude [0, 10] N; seed an integer >= 0; shove and oscillation times in
+    tremor_amplitude [0, 10] N; tremor_band (0, 100] Hz, low <= high; seed an integer >= 0; shove and oscillation times in
     [0, 60] s, forces up to 50 N, oscillation frequency (0, 100] Hz; let_go_time
     None or [0, 60] s; intended_grasp inside eq. 12's box.
     """
@@ -163,6 +164,7 @@ class OperatorConfig:
     compliance: float = 1.0
     tremor_amplitude: float = 0.0
     seed: int = 0
+    tremor_band: typing.List[float] = dataclasses.field(default_factory=lambda: [8.0, 12.0])
     shove: typing.List[float] = dataclasses.field(default_factory=list)
     let_go_time: typing.Optional[float] = None
     oscillation: typing.List[float] = dataclasses.field(default_factory=list)
@@ -180,6 +182,9 @@ class OperatorConfig:
         number_in(self.start_time, "operator.start_time", 0.0, 10.0, "s")
         number_in(self.compliance, "operator.compliance", 0.0, 1.0)
         number_in(self.tremor_amplitude, "operator.tremor_amplitude", 0.0, 10.0, "N")
+        band = numbers_in(self.tremor_band, "operator.tremor_band", 2, 0.0, 100.0, "Hz", low_open=True)
+        if band[0] > band[1]:
+            raise ValueError(f"operator.tremor_band must be [low, high] with low <= high; got {list(self.tremor_band)!r}")
         integer_in(self.seed, "operator.seed", 0)
         T, F = MAX_SIMULATED_TIME, MAX_HAND_FORCE
         if len(self.shove):

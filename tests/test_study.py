@@ -1,0 +1,186 @@
+"""The simulated user study (drake_suture.study): the real entry point in subprocesses, on Ray.
+
+One small study (experiment 3, 2 operators, 2 workers, a 2.5 s reach timeout; one run
+made to raise inside its worker through the documented test hook) is the reference;
+the other tests resume it, kill and restart a copy, and feed bad input.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from drake_suture import study
+from drake_suture.needle import ALPHA_MAX, ALPHA_MIN
+
+ARGS = ["study", "exp3", "--operators", "2", "--workers", "2", "--seed", "3", "--override", "reach_timeout: 2.5"]
+ENV = {**os.environ, study.INJECT_FAILURE_ENV: "1:unguided", "MPLBACKEND": "Agg"}
+
+
+def _cli(args, env=ENV, **kwargs):
+    return subprocess.run([sys.executable, "-m", "drake_suture.cli", *args], env=env, capture_output=True,
+                          text=True, timeout=180, **kwargs)
+
+
+def _strict(text: str):
+    def bad(name):
+        raise ValueError(f"non-finite {name} in JSON")
+
+    return json.loads(text, parse_constant=bad)
+
+
+def _rows(path: Path) -> list[dict]:
+    return list(csv.DictReader(io.StringIO(path.read_text())))
+
+
+def _without_timings(path: Path) -> list[dict]:
+    return [{k: v for k, v in r.items() if k not in study.TIMING_COLUMNS} for r in _rows(path)]
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    out = tmp_path_factory.mktemp("study") / "ref"
+    result = _cli([*ARGS, "--out", str(out)])
+    assert result.returncode == 0, result.stderr
+    return out, result
+
+
+def test_table_stats_and_figures(reference):
+    out, result = reference
+    rows = _rows(out / "runs.csv")
+    assert tuple(rows[0]) == study.COLUMNS
+    assert sorted((int(r["operator"]), r["guidance"]) for r in rows) == [
+        (0, "false"), (0, "true"), (1, "false"), (1, "true")]
+    for i in (0, 1):  # a paired design: the same operator and seed with and without guidance
+        pair = [r for r in rows if r["operator"] == str(i)]
+        assert {k: v for k, v in pair[0].items() if k in study.PARAMETERS + ("seed",)} == \
+               {k: v for k, v in pair[1].items() if k in study.PARAMETERS + ("seed",)}
+    stats = _strict((out / "stats.json").read_text())
+    assert stats["runs"] == 4 and stats["pairs"] == 2 and stats["errors"] == 1
+    for arm in ("guided", "unguided"):
+        s = stats["success"][arm]
+        assert s["runs"] == 2 and 0.0 <= s["ci95"][0] <= s["ci95"][1] <= 1.0
+    assert set(stats["metrics"]) == set(study.METRICS)
+    for name in ("study_paired.png", "study_grasps.png", "study_compliance.png"):
+        assert (out / name).stat().st_size > 10_000
+    assert "4 runs computed" in result.stdout
+
+
+def test_a_run_that_raises_in_its_worker_is_a_row_with_its_error(reference):
+    out, _ = reference
+    rows = {(r["operator"], r["guidance"]): r for r in _rows(out / "runs.csv")}
+    failed = rows[("1", "false")]
+    assert failed["outcome"] == "error"
+    assert "RuntimeError: injected failure in the worker" in failed["error"]
+    assert all(r["outcome"] != "error" and not r["error"] for k, r in rows.items() if k != ("1", "false"))
+
+
+def test_a_second_identical_invocation_recomputes_nothing(reference, tmp_path, monkeypatch):
+    out, _ = reference
+    copy = tmp_path / "again"
+    copy.mkdir()
+    for f in out.iterdir():
+        if f.is_file():
+            (copy / f.name).write_bytes(f.read_bytes())
+    before = (copy / "runs.csv").read_bytes()
+    monkeypatch.setattr(study, "_execute", lambda *a, **k: pytest.fail("Ray was started for nothing"))
+    from drake_suture.cli import main
+
+    assert main([*ARGS, "--out", str(copy)]) == 0
+    assert (copy / "runs.csv").read_bytes() == before
+    assert _strict((copy / "stats.json").read_text()) == _strict((out / "stats.json").read_text())
+
+
+def test_killed_mid_way_and_restarted_gives_the_same_table(reference, tmp_path):
+    """SIGTERM after the first row, then the same command again: the table of an
+    uninterrupted study (timings aside) — which also checks same seed → same table."""
+    out, _ = reference
+    target = tmp_path / "killed"
+    args = [*ARGS, "--out", str(target), "--no-figures"]
+    proc = subprocess.Popen([sys.executable, "-m", "drake_suture.cli", *args], env=ENV,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    table = target / "runs.csv"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if table.exists() and len(_rows(table)) >= 1:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 143, stderr
+    partial = _rows(table)
+    assert 1 <= len(partial) < 4
+    assert "resume" in stderr
+    result = _cli(args)
+    assert result.returncode == 0, result.stderr
+    assert f"{4 - len(partial)} runs computed" in result.stdout
+    assert _without_timings(table) == _without_timings(out / "runs.csv")
+
+
+def _closed_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.parametrize("args, words", [
+    (["study", "exp3", "--operators", "0"], "--operators must be an integer >= 1"),
+    (["study", "exp3", "--operators", "-2"], "--operators must be an integer >= 1"),
+    (["study", "exp9", "--operators", "2"], "unknown scenario 'exp9'"),
+    (["study", "exp3", "--operators", "2", "--address", "PORT"], "cannot reach a Ray cluster"),
+])
+def test_bad_input_is_one_line_exit_2_nothing_started(args, words, tmp_path):
+    args = [a.replace("PORT", f"127.0.0.1:{_closed_port()}") for a in args]
+    t = time.monotonic()
+    result = _cli([*args, "--out", str(tmp_path / "s")])
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and words in lines[0], result.stderr
+    assert not (tmp_path / "s").exists()
+    assert time.monotonic() - t < 15
+
+
+def test_a_folder_of_another_study_is_refused(reference, tmp_path):
+    out, _ = reference
+    with pytest.raises(ValueError, match="holds another study"):
+        study.run_study("exp3", 2, out, seed=4, override="reach_timeout: 2.5")
+
+
+def test_operators_are_sampled_within_the_documented_bounds_and_independently_of_n():
+    d = study.OperatorDistribution()
+    draws = [d.sample(7, i) for i in range(50)]
+    assert d.sample(7, 3) == draws[3]  # operator i does not depend on how many are drawn
+    assert d.sample(8, 3) != draws[3]
+    for p in draws:
+        assert 0.0 <= p["intended_n"] <= 1.0 and ALPHA_MIN <= p["intended_alpha"] <= ALPHA_MAX
+        assert 0.0 <= p["compliance"] <= 1.0 and 0.1 <= p["reaction_delay_s"] <= 0.5
+        assert p["tracker_latency_frames"] in (0, 1, 2)
+    base = study.resolve_scenario("exp3")
+    s = study.operator_scenario(base, draws[0], guidance=False)
+    assert not s.guidance and s.operator.seed == s.tracker.seed == draws[0]["seed"]
+    assert s.tracker.latency == pytest.approx(draws[0]["tracker_latency_frames"] * s.tracker.period)
+    assert base.guidance  # the base scenario is not modified
+
+
+def test_statistics_against_hand_values():
+    assert study.wilson_interval(0, 0) is None
+    lo, hi = study.wilson_interval(8, 10)  # textbook: 0.490 - 0.943
+    assert lo == pytest.approx(0.4902, abs=1e-4) and hi == pytest.approx(0.9433, abs=1e-4)
+    assert study.rank_biserial([1.0, 2.0, 3.0]) == 1.0
+    assert study.rank_biserial([-1.0, 2.0, 0.0]) == pytest.approx((2 - 1) / 3)
+    cmp = study.paired_comparison([2.0, 3.0, 4.0, 5.0, 6.0, 7.0], [1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
+    assert cmp["p_value"] == pytest.approx(2 / 2**6)  # exact two-sided: all six differences positive
+    assert cmp["effect_size"]["value"] == 1.0 and cmp["median_difference"] == 3.5
+    assert study.paired_comparison([1.0], [1.0])["p_value"] is None
+    assert math.isfinite(study.paired_comparison([1.0, 2.0], [0.0, 0.0])["p_value"])
