@@ -119,6 +119,57 @@ class OperatorDistribution:
     tracker_rotation_noise: tuple[float, float] = (0.0, 5e-3)
     tracker_latency_frames: tuple[int, int] = (0, 2)
 
+    def validate(self) -> "OperatorDistribution":
+        """Raises ValueError naming the first range that is not ``[low, high]``, low <= high,
+        inside what the scenario accepts (the grasp inside the manifold, compliance in [0, 1],
+        positive stiffness, nonnegative damping, noise, tremor and delay)."""
+        from drake_suture.needle import ALPHA_MAX, ALPHA_MIN, N_STAR
+
+        limits = {"grasp_n": (0.0, N_STAR), "grasp_alpha": (ALPHA_MIN, ALPHA_MAX), "compliance": (0.0, 1.0)}
+        positive = ("stiffness_translational", "stiffness_rotational")
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.name == "tremor_bandwidth":
+                if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                    raise ValueError(f"distribution.tremor_bandwidth must be a number >= 0; got {value!r}")
+                continue
+            try:
+                lo, hi = (float(v) for v in value)
+            except (TypeError, ValueError):
+                raise ValueError(f"distribution.{f.name} must be [low, high]; got {value!r}") from None
+            low_bound, high_bound = limits.get(f.name, (0.0, math.inf))
+            if not (math.isfinite(lo) and math.isfinite(hi) and low_bound <= lo <= hi <= high_bound):
+                raise ValueError(f"distribution.{f.name} must be [low, high] with {low_bound:g} <= low <= high"
+                                 f"{'' if math.isinf(high_bound) else f' <= {high_bound:g}'}; got {list(value)!r}")
+            if f.name in positive and lo <= 0:
+                raise ValueError(f"distribution.{f.name} must be > 0; got {list(value)!r}")
+            if f.name == "tracker_latency_frames" and not all(float(v).is_integer() for v in value):
+                raise ValueError(f"distribution.tracker_latency_frames must be whole frames; got {list(value)!r}")
+            if f.name == "tremor_frequency" and lo - self.tremor_bandwidth / 2 <= 0:
+                raise ValueError("distribution.tremor_frequency's low end must exceed tremor_bandwidth / 2 "
+                                 f"(the band's low edge > 0 Hz); got {list(value)!r}")
+        return self
+
+    def with_overrides(self, text: str | None) -> "OperatorDistribution":
+        """This distribution with the fields of a YAML mapping replaced (e.g. ``'grasp_n: [0, 0.3]'``); validated."""
+        if not text:
+            return self.validate()
+        import yaml
+
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as err:
+            raise ValueError(f"--distribution is not YAML: {' '.join(str(err).split())}") from err
+        if not isinstance(data, dict):
+            raise ValueError(f"--distribution must be a YAML mapping of fields; got {text!r}")
+        names = [f.name for f in dataclasses.fields(self)]
+        changes = {}
+        for key, value in data.items():
+            if key not in names:
+                raise ValueError(f"--distribution: unknown field {key!r}; known: {', '.join(names)}")
+            changes[key] = tuple(value) if isinstance(value, list) else value
+        return dataclasses.replace(self, **changes).validate()
+
     def sample(self, seed: int, index: int) -> dict:
         """Operator ``index`` of the study seeded ``seed``: its parameters (plain numbers)
         and its run ``seed``, from ``numpy.random.default_rng([seed, index])``."""
@@ -128,6 +179,7 @@ class OperatorDistribution:
             return float(rng.uniform(bounds[0], bounds[1]))
 
         run_seed = int(rng.integers(0, 2**31 - 1))
+        lat_lo, lat_hi = (int(v) for v in self.tracker_latency_frames)
         return {
             "seed": run_seed,
             "intended_n": u(self.grasp_n),
@@ -142,8 +194,7 @@ class OperatorDistribution:
             "reaction_delay_s": u(self.reaction_delay),
             "tracker_position_noise_m": u(self.tracker_position_noise),
             "tracker_rotation_noise_rad": u(self.tracker_rotation_noise),
-            "tracker_latency_frames": int(rng.integers(self.tracker_latency_frames[0],
-                                                       self.tracker_latency_frames[1] + 1)),
+            "tracker_latency_frames": int(rng.integers(lat_lo, lat_hi + 1)),
         }
 
 
@@ -501,7 +552,7 @@ def _injected_failures() -> set:
 def run_study(name: str, operators: int, out, seed: int = 0, workers: int | None = None,
               address: str | None = None, override: str | None = None, progress: bool = True,
               retry_errors: bool = False, figures: bool = True,
-              distribution: OperatorDistribution = OperatorDistribution()) -> StudyResult:
+              distribution: OperatorDistribution | str | None = None) -> StudyResult:
     """Runs (or resumes) a study; see the module docstring.
 
     Args:
@@ -515,6 +566,8 @@ def run_study(name: str, operators: int, out, seed: int = 0, workers: int | None
       progress: show a tqdm progress bar (stderr).
       retry_errors: run again the runs recorded with ``outcome = error``.
       figures: write the figures.
+      distribution: the operators' :class:`OperatorDistribution` (default: the documented
+        one), or YAML overrides of its fields (``'grasp_n: [0, 0.3]'``).
     Raises:
       ValueError: bad input, before anything is started or written.
     """
@@ -525,6 +578,10 @@ def run_study(name: str, operators: int, out, seed: int = 0, workers: int | None
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, (int, np.integer))
                                 or workers <= 0):
         raise ValueError(f"--workers must be an integer >= 1; got {workers!r}")
+    if distribution is None or isinstance(distribution, str):
+        distribution = OperatorDistribution().with_overrides(distribution)
+    else:
+        distribution.validate()
     base = resolve_scenario(name, override)
     failures = _injected_failures()
     if address:
@@ -654,7 +711,7 @@ def _execute(specs: list[dict], table: RunTable, workers, address, progress: boo
 def _cmd_study(args) -> int:
     result = run_study(args.name, args.operators, args.out, seed=args.seed, workers=args.workers,
                        address=args.address, override=args.override, progress=not args.no_progress,
-                       retry_errors=args.retry_errors, figures=not args.no_figures)
+                       retry_errors=args.retry_errors, figures=not args.no_figures, distribution=args.distribution)
     s = result.stats
     lines = [f"{result.computed} runs computed, {s['runs']} in the table ({s['errors']} errors): {result.out / 'runs.csv'}"]
     for arm in ("guided", "unguided"):
@@ -689,6 +746,9 @@ def register(subparsers) -> None:
                    help="an existing Ray cluster's HOST:PORT (from `ray start --head`), or ray://HOST:PORT")
     p.add_argument("--out", required=True, metavar="DIR", help="the study folder")
     p.add_argument("--override", help="YAML overrides of the base scenario, e.g. 'reach_timeout: 4.0'")
+    p.add_argument("--distribution", metavar="YAML",
+                   help="YAML overrides of the operator distribution's ranges, e.g. 'grasp_n: [0, 0.3]' "
+                        "(see drake_suture.study.OperatorDistribution)")
     p.add_argument("--retry-errors", action="store_true", help="run again the runs recorded as errors")
     p.add_argument("--no-figures", action="store_true", help="write runs.csv and stats.json only")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

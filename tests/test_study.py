@@ -139,6 +139,8 @@ def _closed_port() -> int:
     (["study", "exp3", "--operators", "-2"], "--operators must be an integer >= 1"),
     (["study", "exp9", "--operators", "2"], "unknown scenario 'exp9'"),
     (["study", "exp3", "--operators", "2", "--address", "PORT"], "cannot reach a Ray cluster"),
+    (["study", "exp3", "--operators", "2", "--distribution", "grasp_n: [0, 2]"], "distribution.grasp_n must be"),
+    (["study", "exp3", "--operators", "2", "--distribution", "grasp: 1"], "unknown field 'grasp'"),
 ])
 def test_bad_input_is_one_line_exit_2_nothing_started(args, words, tmp_path):
     args = [a.replace("PORT", f"127.0.0.1:{_closed_port()}") for a in args]
@@ -166,6 +168,9 @@ def test_operators_are_sampled_within_the_documented_bounds_and_independently_of
         assert 0.0 <= p["intended_n"] <= 1.0 and ALPHA_MIN <= p["intended_alpha"] <= ALPHA_MAX
         assert 0.0 <= p["compliance"] <= 1.0 and 0.1 <= p["reaction_delay_s"] <= 0.5
         assert p["tracker_latency_frames"] in (0, 1, 2)
+    narrow = d.with_overrides("grasp_n: [0, 0.3]\ngrasp_alpha: [-0.5, 0.5]")
+    assert all(0 <= narrow.sample(7, i)["intended_n"] <= 0.3 for i in range(20))
+    assert narrow.sample(7, 3)["seed"] == draws[3]["seed"]
     base = study.resolve_scenario("exp3")
     s = study.operator_scenario(base, draws[0], guidance=False)
     assert not s.guidance and s.operator.seed == s.tracker.seed == draws[0]["seed"]
