@@ -34,8 +34,11 @@ again.
 
 Test hook (documented, used by ``tests/test_study.py``): the environment variable
 ``DRAKE_SUTURE_STUDY_INJECT_FAILURE`` of the *driver*, a comma-separated list of
-``OPERATOR:guided|unguided`` (e.g. ``1:unguided``), marks those runs' task specs so
-that the worker raises ``RuntimeError`` at the start of the run, inside the worker.
+``OPERATOR:guided|unguided[:raise|exit]`` (e.g. ``1:unguided,0:guided:exit``), marks
+those runs' task specs so that, inside the worker, the run raises ``RuntimeError`` at
+its start (``raise``, the default) or the worker process dies (``exit``: ``os._exit``).
+A worker's death is recorded as ``WorkerCrashedError`` (Ray's full message goes to
+stderr: it holds process ids, and the table is kept the same from run to run).
 """
 
 from __future__ import annotations
@@ -274,6 +277,8 @@ def run_one(spec: dict) -> dict:
 
     t = time.perf_counter()
     try:
+        if spec.get("inject_failure") == "exit":
+            os._exit(3)
         if spec.get("inject_failure"):
             raise RuntimeError(f"injected failure in the worker (test hook {INJECT_FAILURE_ENV})")
         summary = run_scenario(spec["scenario"], None, plots=False).summary
@@ -540,12 +545,13 @@ def _check_out(out) -> Path:
 
 def _injected_failures() -> set:
     text = os.environ.get(INJECT_FAILURE_ENV, "").strip()
-    out = set()
+    out = {}
     for item in filter(None, (s.strip() for s in text.split(","))):
-        index, _, arm = item.partition(":")
-        if not index.isdigit() or arm not in ("guided", "unguided"):
-            raise ValueError(f"{INJECT_FAILURE_ENV} must be OPERATOR:guided|unguided items; got {item!r}")
-        out.add((int(index), arm == "guided"))
+        index, arm, *kind = item.split(":")
+        kind = kind[0] if kind else "raise"
+        if not index.isdigit() or arm not in ("guided", "unguided") or kind not in ("raise", "exit"):
+            raise ValueError(f"{INJECT_FAILURE_ENV} must be OPERATOR:guided|unguided[:raise|exit] items; got {item!r}")
+        out[(int(index), arm == "guided")] = kind
     return out
 
 
@@ -620,7 +626,7 @@ def run_study(name: str, operators: int, out, seed: int = 0, workers: int | None
                     continue
                 specs.append({"operator": i, "guidance": guidance, "params": p,
                               "scenario": operator_scenario(base, p, guidance, distribution.tremor_bandwidth),
-                              "inject_failure": (i, guidance) in failures})
+                              "inject_failure": failures.get((i, guidance))})
         computed = 0
         if specs:
             computed = _execute(specs, table, workers, address, progress, name)
@@ -666,8 +672,12 @@ def _execute(specs: list[dict], table: RunTable, workers, address, progress: boo
         ray.init(address=address, **{k: v for k, v in common.items() if k != "include_dashboard"})
     else:
         ray.init(num_cpus=int(workers or os.cpu_count() or 1), _node_ip_address="127.0.0.1", **common)
-    for s, h in handlers.items():  # Ray installs its own; keep the CLI's (exit 130/143, rows kept)
-        signal.signal(s, h)
+    # SIGINT/SIGTERM are deferred to between waits and then handed to the handlers that were
+    # there before (the CLI's: exit 130/143). Raised inside Ray's blocking calls they would
+    # come out as a plain KeyboardInterrupt; Ray also installs handlers of its own.
+    received = []
+    for s in handlers:
+        signal.signal(s, lambda signum, frame: received.append(signum))
     task = ray.remote(num_cpus=1, max_retries=0)(run_one)
     pending = {}
     count = 0
@@ -678,13 +688,18 @@ def _execute(specs: list[dict], table: RunTable, workers, address, progress: boo
         for spec in specs:
             pending[task.remote({"scenario": spec["scenario"], "inject_failure": spec["inject_failure"]})] = spec
         while pending:
+            if received:
+                _deliver(received[0], handlers)
             ready, _ = ray.wait(list(pending), num_returns=1, timeout=0.5)  # short: signals get handled
             for ref in ready:
                 spec = pending.pop(ref)
                 try:
                     fields = ray.get(ref)
                 except ray.exceptions.RayError as err:  # the worker died, or Ray lost the task
-                    fields = _error_fields(f"{type(err).__name__}: {str(err).strip().splitlines()[0]}", None)
+                    fields = _error_fields(f"{type(err).__name__}: the worker process died or Ray lost the task "
+                                           "(Ray's message on stderr)", None)
+                    bar.write(f"operator {spec['operator']} {'guided' if spec['guidance'] else 'unguided'}: "
+                              f"{type(err).__name__}: {' '.join(str(err).split())[:400]}", file=sys.stderr)
                 row = {"operator": spec["operator"], "guidance": spec["guidance"], **spec["params"], **fields}
                 table.append(row)
                 count += 1
@@ -705,7 +720,21 @@ def _execute(specs: list[dict], table: RunTable, workers, address, progress: boo
             except Exception:  # already finished or gone
                 pass
         ray.shutdown()
+        for s, h in handlers.items():
+            signal.signal(s, h)
     return count
+
+
+def _deliver(signum: int, handlers: dict) -> None:
+    """Calls the handler that was in place for ``signum`` before the study (it raises)."""
+    import signal
+
+    handler = handlers.get(signum)
+    if callable(handler):
+        handler(signum, None)
+    if handler == signal.SIG_IGN:
+        return
+    raise KeyboardInterrupt() if signum == signal.SIGINT else SystemExit(128 + signum)
 
 
 def _cmd_study(args) -> int:

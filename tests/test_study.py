@@ -1,7 +1,8 @@
 """The simulated user study (drake_suture.study): the real entry point in subprocesses, on Ray.
 
-One small study (experiment 3, 2 operators, 2 workers, a 2.5 s reach timeout; one run
-made to raise inside its worker through the documented test hook) is the reference;
+One small study (experiment 3, 2 operators, 2 workers, a 2.5 s reach timeout; through
+the documented test hook one run raises inside its worker and another kills its
+worker) is the reference;
 the other tests resume it, kill and restart a copy, and feed bad input.
 """
 
@@ -25,7 +26,7 @@ from drake_suture import study
 from drake_suture.needle import ALPHA_MAX, ALPHA_MIN
 
 ARGS = ["study", "exp3", "--operators", "2", "--workers", "2", "--seed", "3", "--override", "reach_timeout: 2.5"]
-ENV = {**os.environ, study.INJECT_FAILURE_ENV: "1:unguided", "MPLBACKEND": "Agg"}
+ENV = {**os.environ, study.INJECT_FAILURE_ENV: "1:unguided,0:guided:exit", "MPLBACKEND": "Agg"}
 
 
 def _cli(args, env=ENV, **kwargs):
@@ -67,7 +68,7 @@ def test_table_stats_and_figures(reference):
         assert {k: v for k, v in pair[0].items() if k in study.PARAMETERS + ("seed",)} == \
                {k: v for k, v in pair[1].items() if k in study.PARAMETERS + ("seed",)}
     stats = _strict((out / "stats.json").read_text())
-    assert stats["runs"] == 4 and stats["pairs"] == 2 and stats["errors"] == 1
+    assert stats["runs"] == 4 and stats["pairs"] == 2 and stats["errors"] == 2
     for arm in ("guided", "unguided"):
         s = stats["success"][arm]
         assert s["runs"] == 2 and 0.0 <= s["ci95"][0] <= s["ci95"][1] <= 1.0
@@ -77,13 +78,16 @@ def test_table_stats_and_figures(reference):
     assert "4 runs computed" in result.stdout
 
 
-def test_a_run_that_raises_in_its_worker_is_a_row_with_its_error(reference):
-    out, _ = reference
+def test_a_run_that_raises_or_kills_its_worker_is_a_row_with_its_error(reference):
+    out, result = reference
     rows = {(r["operator"], r["guidance"]): r for r in _rows(out / "runs.csv")}
-    failed = rows[("1", "false")]
-    assert failed["outcome"] == "error"
-    assert "RuntimeError: injected failure in the worker" in failed["error"]
-    assert all(r["outcome"] != "error" and not r["error"] for k, r in rows.items() if k != ("1", "false"))
+    raised, crashed = rows[("1", "false")], rows[("0", "true")]
+    assert raised["outcome"] == crashed["outcome"] == "error"
+    assert "RuntimeError: injected failure in the worker" in raised["error"]
+    assert crashed["error"].startswith("WorkerCrashedError")
+    assert "WorkerCrashedError" in result.stderr  # Ray's own message, for the user
+    others = [r for k, r in rows.items() if k not in (("1", "false"), ("0", "true"))]
+    assert len(others) == 2 and all(r["outcome"] != "error" and not r["error"] for r in others)
 
 
 def test_a_second_identical_invocation_recomputes_nothing(reference, tmp_path, monkeypatch):
@@ -189,3 +193,21 @@ def test_statistics_against_hand_values():
     assert cmp["effect_size"]["value"] == 1.0 and cmp["median_difference"] == 3.5
     assert study.paired_comparison([1.0], [1.0])["p_value"] is None
     assert math.isfinite(study.paired_comparison([1.0, 2.0], [0.0, 0.0])["p_value"])
+
+
+def test_compute_stats_pairs_runs_by_operator():
+    def row(i, guided, outcome, margin):
+        r = {c: None for c in study.COLUMNS}
+        r.update(operator=i, guidance=guided, seed=i, compliance=0.5, outcome=outcome, min_joint_margin=margin,
+                 grasp_time_s=1.0 if margin is not None else None)
+        return r
+
+    rows = [row(0, True, "completed", 0.2), row(0, False, "joint_limit", 0.0),
+            row(1, True, "completed", 0.1), row(1, False, "completed", 0.05),
+            row(2, True, "no_grasp", None), row(2, False, "error", None), row(3, True, "completed", 0.3)]
+    s = study.compute_stats(rows, 3)  # operator 3 is beyond N: left out
+    assert s["runs"] == 6 and s["pairs"] == 3 and s["errors"] == 1
+    assert s["success"]["guided"]["successes"] == 2 and s["success"]["unguided"]["successes"] == 1
+    assert s["success"]["paired_test"]["guided_only"] == 1 and s["success"]["paired_test"]["unguided_only"] == 0
+    m = s["metrics"]["min_joint_margin"]
+    assert m["pairs"] == 2 and m["median_guided"] == pytest.approx(0.15) and m["effect_size"]["value"] == 1.0
