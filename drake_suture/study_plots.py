@@ -88,7 +88,7 @@ def write_study_figures(rows: list[dict], scene, folder, num_samples: int | None
         kwargs["lam"] = lam
     _, _, ns, alphas, H = grasp.grid_search(scene, grid, grid, **kwargs)
     z_star = grasp.optimize(scene, **kwargs).z_star
-    fig, ax = plt.subplots(figsize=(7.0, 5.0))
+    fig, ax = plt.subplots(figsize=(7.0, 5.6))
     Hm = np.ma.masked_invalid(np.where(np.isfinite(H), H, np.nan))
     if Hm.count():
         mesh = ax.pcolormesh(ns, alphas, np.log10(Hm.T), shading="nearest", cmap="viridis")
@@ -108,8 +108,8 @@ def write_study_figures(rows: list[dict], scene, folder, num_samples: int | None
     ax.set_xlabel("n (0 swage, 1 tip)")
     ax.set_ylabel("α [rad]")
     ax.set_title(f"grasps on the manifold over H(z): {scene.name}", fontsize=10)
-    ax.legend(fontsize=8, loc="upper right", framealpha=0.8)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    fig.legend(*ax.get_legend_handles_labels(), fontsize=8, loc="lower center", ncol=4, frameon=False)
     written.append(_save(fig, folder, FIGURES[1]))
 
     # 3. success rate against compliance
