@@ -671,7 +671,9 @@ def _execute(specs: list[dict], table: RunTable, workers, address, progress: boo
     if address:
         ray.init(address=address, **{k: v for k, v in common.items() if k != "include_dashboard"})
     else:
-        ray.init(num_cpus=int(workers or os.cpu_count() or 1), _node_ip_address="127.0.0.1", **common)
+        # address="local": always a private instance, even when a cluster runs on this machine
+        ray.init(address="local", num_cpus=int(workers or os.cpu_count() or 1), _node_ip_address="127.0.0.1",
+                 **common)
     # SIGINT/SIGTERM are deferred to between waits and then handed to the handlers that were
     # there before (the CLI's: exit 130/143). Raised inside Ray's blocking calls they would
     # come out as a plain KeyboardInterrupt; Ray also installs handlers of its own.
