@@ -30,7 +30,8 @@ Resumable and lossless: a re-run of the same command skips the runs already in
 a killed study loses at most the runs in flight. A run that raises, or whose worker
 dies, is a row with ``outcome = error`` and the error in ``error``; the study goes on.
 Such rows count as done (the error is the run's result); ``--retry-errors`` runs them
-again.
+again. stats.json and the figures cover operators ``0 .. N − 1``: a study resumed with a
+smaller N keeps the table's other rows but leaves them out.
 
 Test hook (documented, used by ``tests/test_study.py``): the environment variable
 ``DRAKE_SUTURE_STUDY_INJECT_FAILURE`` of the *driver*, a comma-separated list of
