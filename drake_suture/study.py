@@ -62,22 +62,17 @@ from drake_suture.outputs import dumps
 
 INJECT_FAILURE_ENV = "DRAKE_SUTURE_STUDY_INJECT_FAILURE"
 
-#: The scenario names ``study`` accepts today (see :func:`resolve_scenario`).
-SCENARIO_NAMES = ("exp1", "exp2", "exp3")
-
-
-def resolve_scenario(name: str, override: str | None = None):
-    """The base scenario of a study called ``name`` (today: an experiment preset, exp1|exp2|exp3),
-    with optional YAML ``override`` applied. The one place a name becomes a scenario.
+def resolve_scenario(name: str, override: str | None = None, scenario_file=None):
+    """The base scenario of a study: scenario ``name`` of ``scenario_file`` (default: the shipped
+    scenarios, exp1|exp2|exp3), with optional YAML ``override`` applied
+    (:func:`drake_suture.scenario.LoadScenario`). The one place a name becomes a scenario.
 
     Raises:
-      ValueError: an unknown name (listing the known ones) or bad overrides.
+      ValueError: an unknown name (listing the file's), an unreadable file or bad overrides.
     """
-    from drake_suture.scenario import scenario_preset
+    from drake_suture.scenario import LoadScenario
 
-    if name not in SCENARIO_NAMES:
-        raise ValueError(f"unknown scenario {name!r}; known: {', '.join(SCENARIO_NAMES)}")
-    return scenario_preset(int(name[3:]), override or None)
+    return LoadScenario(filename=scenario_file, scenario_name=name, scenario_text=override or None)
 
 
 @dataclass(frozen=True)
@@ -557,7 +552,7 @@ def _injected_failures() -> set:
 
 
 def run_study(name: str, operators: int, out, seed: int = 0, workers: int | None = None,
-              address: str | None = None, override: str | None = None, progress: bool = True,
+              address: str | None = None, override: str | None = None, scenario_file=None, progress: bool = True,
               retry_errors: bool = False, figures: bool = True,
               distribution: OperatorDistribution | str | None = None) -> StudyResult:
     """Runs (or resumes) a study; see the module docstring.
@@ -570,6 +565,7 @@ def run_study(name: str, operators: int, out, seed: int = 0, workers: int | None
       workers: local Ray worker processes (default: all cores); ignored with ``address``.
       address: an existing Ray cluster (``HOST:PORT``, ``ray://HOST:PORT`` or ``auto``).
       override: YAML overrides of the base scenario (the sampled fields replace theirs).
+      scenario_file: the scenarios file ``name`` is in (default: the shipped one).
       progress: show a tqdm progress bar (stderr).
       retry_errors: run again the runs recorded with ``outcome = error``.
       figures: write the figures.
@@ -589,12 +585,13 @@ def run_study(name: str, operators: int, out, seed: int = 0, workers: int | None
         distribution = OperatorDistribution().with_overrides(distribution)
     else:
         distribution.validate()
-    base = resolve_scenario(name, override)
+    base = resolve_scenario(name, override, scenario_file)
     failures = _injected_failures()
     if address:
         check_address(address)
     folder = _check_out(out)
-    identity = {"scenario": name, "seed": int(seed), "override": override or None,
+    identity = {"scenario": name, "scenario_file": None if scenario_file is None else str(Path(scenario_file).absolute()),
+                "seed": int(seed), "override": override or None,
                 "distribution": dataclasses.asdict(distribution), "columns": list(COLUMNS)}
     meta = folder / "study.json"
     if meta.exists():
@@ -641,7 +638,8 @@ def run_study(name: str, operators: int, out, seed: int = 0, workers: int | None
             from drake_suture.study_plots import write_study_figures
 
             written = write_study_figures([r for r in table.rows if r["operator"] < operators],
-                                          base.resolved_scene(), folder, num_samples=base.num_samples, lam=base.lam)
+                                          base.resolved_scene(), folder, num_samples=base.num_samples, lam=base.lam,
+                                          limits=base.joint_limits(), name=name)
         return StudyResult(out=folder, stats=stats, rows=table.rows, computed=computed, figures=written)
     finally:
         lock.close()
@@ -742,7 +740,8 @@ def _deliver(signum: int, handlers: dict) -> None:
 
 def _cmd_study(args) -> int:
     result = run_study(args.name, args.operators, args.out, seed=args.seed, workers=args.workers,
-                       address=args.address, override=args.override, progress=not args.no_progress,
+                       address=args.address, override=args.override, scenario_file=args.scenario_file,
+                       progress=not args.no_progress,
                        retry_errors=args.retry_errors, figures=not args.no_figures, distribution=args.distribution)
     s = result.stats
     lines = [f"{result.computed} runs computed, {s['runs']} in the table ({s['errors']} errors): {result.out / 'runs.csv'}"]
@@ -769,7 +768,8 @@ def register(subparsers) -> None:
         description="Samples N operators (see drake_suture.study.OperatorDistribution), runs each with and "
                     "without guidance (same seed) as Ray tasks, and writes runs.csv, stats.json and figures. "
                     "Resumable: the same command again computes only the missing runs.")
-    p.add_argument("name", metavar="NAME", help=f"the scenario ({'|'.join(SCENARIO_NAMES)})")
+    p.add_argument("name", metavar="NAME", help="a scenario of the scenarios file (shipped: exp1, exp2, exp3)")
+    p.add_argument("--scenario-file", metavar="FILE", help="a YAML file of named scenarios (default: the shipped one)")
     p.add_argument("--operators", type=int, required=True, metavar="N", help="how many operators (>= 1)")
     p.add_argument("--seed", type=int, default=0, help="the study's seed (default 0)")
     p.add_argument("--workers", type=int, default=None, metavar="K",

@@ -44,7 +44,7 @@ def _save(fig, folder: Path, name: str) -> Path:
 
 
 def write_study_figures(rows: list[dict], scene, folder, num_samples: int | None = None,
-                        lam: float | None = None, grid: int = 41) -> list[Path]:
+                        lam: float | None = None, grid: int = 41, limits=None, name: str = "") -> list[Path]:
     """Writes the three figures into ``folder``; returns their paths."""
     import matplotlib
 
@@ -87,7 +87,7 @@ def write_study_figures(rows: list[dict], scene, folder, num_samples: int | None
     if lam is not None:
         kwargs["lam"] = lam
     _, _, ns, alphas, H = grasp.grid_search(scene, grid, grid, **kwargs)
-    z_star = grasp.optimize(scene, **kwargs).z_star
+    z_star = grasp.optimize(scene, **kwargs, **({} if limits is None else {"limits": limits})).z_star
     fig, ax = plt.subplots(figsize=(7.0, 5.6))
     Hm = np.ma.masked_invalid(np.where(np.isfinite(H), H, np.nan))
     if Hm.count():
@@ -107,7 +107,7 @@ def write_study_figures(rows: list[dict], scene, folder, num_samples: int | None
     ax.set_ylim(alphas[0], alphas[-1])
     ax.set_xlabel("n (0 swage, 1 tip)")
     ax.set_ylabel("α [rad]")
-    ax.set_title(f"grasps on the manifold over H(z): {scene.name}", fontsize=10)
+    ax.set_title("grasps on the manifold over H(z)" + (f": {name}" if name else ""), fontsize=10)
     fig.tight_layout(rect=(0, 0.07, 1, 1))
     fig.legend(*ax.get_legend_handles_labels(), fontsize=8, loc="lower center", ncol=4, frameon=False)
     written.append(_save(fig, folder, FIGURES[1]))
