@@ -55,6 +55,8 @@ operator.reach_duration            [0.1, 10] s                a minimum-jerk rea
 operator.start_time                [0, 10] s                  the reach starts within the run
 operator.compliance                [0, 1]                     a fraction
 operator.tremor_amplitude          [0, 10] N                  physiological tremor is 0.01–0.5 N
+operator.tremor_band               (0, 100] Hz, low ≤ high    physiological tremor is 8–12 Hz; ≥ 10
+                                                              samples a period on the 1 ms plant
 operator.shove                     t_start, duration in       within the run; a hard human push on the
                                    [0, 60] s, |f| ≤ 50 N      handle
 operator.let_go_time               null or [0, 60] s          within the run
