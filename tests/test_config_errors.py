@@ -400,7 +400,11 @@ def _wrong_values(hint, name: str) -> list:
     return wrong
 
 
-SWEEP = [pytest.param(cls, f.name, value, id=f"{cls.__name__}.{f.name}={value!r}"[:80])
+def _show_id(value) -> str:
+    return "object()" if type(value) is object else repr(value)  # (an object's repr holds its address)
+
+
+SWEEP = [pytest.param(cls, f.name, value, id=f"{cls.__name__}.{f.name}={_show_id(value)}"[:80])
          for cls in CONFIG_CLASSES
          for f in dataclasses.fields(cls)
          for value in _wrong_values(typing.get_type_hints(cls)[f.name], f.name)]
