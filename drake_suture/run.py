@@ -28,6 +28,12 @@ from drake_suture.scenario import SutureScenario, needle_rest_pose
 from drake_suture.mtm import X_W_MTM
 from drake_suture.systems.grasp_optimizer import STATUS_NAMES
 from drake_suture.mtm import LOWER_LIMITS as MTM_LOWER, UPPER_LIMITS as MTM_UPPER
+from drake_suture.mtm import VELOCITY_LIMITS as MTM_VELOCITY_LIMITS
+
+#: A run is aborted as ``unstable`` once an MTM joint moves faster than this many times its
+#: dVRK velocity limit: a surgeon's reach stays below 1x and a 30 N shove on the handle
+#: reaches ~7x (tests/test_safety.py), while a diverging hand-controller loop passes 100x.
+UNSTABLE_SPEED_FACTOR = 10.0
 from drake_suture.systems.mapping import MTM_HOME
 from drake_suture.outputs import OutputFolder, dumps
 from drake_suture.verdict import decide
@@ -165,6 +171,18 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
                     "the plant state became non-finite: the closed loop went unstable; lower the operator's "
                     "stiffness, damping or tremor, or the plant_time_step")}
                 return EventStatus.ReachedTermination(supervisor, "non-finite state")
+            v_mtm = np.abs(plant.GetVelocities(plant_context, mtm_instance))
+            over = v_mtm / MTM_VELOCITY_LIMITS
+            if over.max() > UNSTABLE_SPEED_FACTOR:
+                j = int(np.argmax(over))
+                aborted = {"reason": "unstable", "t": t_now, "message": (
+                    f"the MTM diverged: joint {j + 1} at {v_mtm[j]:.1f} rad/s, {over[j]:.1f}x its velocity limit "
+                    f"(the hand and the impedance controller oscillate on the wrist; "
+                    + ("a partly compliant operator (operator.compliance "
+                       f"{scenario.operator.compliance:g} < 1) pushing against the guidance is a known unstable case: "
+                       "use compliance 1, or --no-guidance" if scenario.guidance and scenario.operator.compliance < 1
+                       else "lower the operator's stiffness, damping or tremor") + ")")}
+                return EventStatus.ReachedTermination(supervisor, "unstable")
             if t_done[0] is None:
                 end = end_port.Eval(executor_context)[0]
                 if np.isfinite(end):  # the stitch has started: the run ends settle_time after it

@@ -230,3 +230,12 @@ def test_a_too_fast_stitch_is_not_reported_as_a_success():
     assert s["outcome"] in ("joint_limit", "path_lost") and s["max_tip_error_m"] > 0.05
     assert s["stitch_progress_final"] == 1.0
     assert {"1", "2", "3"} <= set(s["speed_limit_excursions_s"])  # the dVRK's velocity limits, exceeded
+
+
+def test_a_diverging_hand_and_mtm_is_aborted_as_unstable_not_a_no_grasp():
+    """A partly compliant operator fighting the guidance drives the MTM wrist into a growing
+    oscillation (a known instability of the simulated hand): the run must say so."""
+    s = run_scenario(scenario_preset(3, "operator: {compliance: 0.5}\nreach_timeout: 1.5"), None, plots=False).summary
+    assert s["outcome"] == "aborted" and s["outcome_reason"] == "unstable"
+    assert "joint 5" in s["outcome_detail"] and "use compliance 1, or --no-guidance" in s["outcome_detail"]
+    assert 0.5 < s["aborted_at_s"] < 1.0
