@@ -55,7 +55,8 @@ def _cmd_demo(args) -> int:
 
     scenario = _scenario(args)
     out = OutputFolder(args.out, "--out")
-    summary = run_arms_demo(scenario.scene, out, args.duration, name=scenario.name)
+    with out:  # (an error before the commit removes the staging folder)
+        summary = run_arms_demo(scenario.scene, out, args.duration, name=scenario.name)
     print(dumps(summary))
     print(f"wrote {out.target / 'arms_demo.png'} and arms_demo.json")
     return 0
@@ -111,6 +112,7 @@ def _cmd_run(args) -> int:
     scenario = _scenario(args, *extra)
     out = OutputFolder(args.out, "--out")  # checked before anything is simulated
     try:
+
         meshcat = None
         if args.meshcat:
             from pydrake.geometry import StartMeshcat
@@ -120,6 +122,10 @@ def _cmd_run(args) -> int:
         result = run_scenario(scenario, out, meshcat=meshcat, plots=not args.no_plots)
     except KeyboardInterrupt as err:
         err.out_dir = out.target
+        out.discard()
+        raise
+    except BaseException:
+        out.discard()
         raise
     s = result.summary
     if result.error is not None and getattr(args, "debug", False):

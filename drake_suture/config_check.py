@@ -91,6 +91,9 @@ def parse_yaml(text: str, what: str):
         return yaml_load_data(text)
     except yaml.YAMLError as err:
         raise ValueError(f"{what} YAML does not parse: {_parse_error(err)}") from err
+    except (AttributeError, TypeError) as err:  # Drake's loader reads every key as a string
+        raise ValueError(f"{what} YAML: every key must be a string (a key such as 1, true or null names "
+                         "no field)") from err
 
 
 _MERGE_TAG = "tag:yaml.org,2002:merge"
@@ -340,6 +343,9 @@ class _Checker:
             self._fail(path, schema, data)
         prefix = f"{path}." if path else ""
         for key in data:
+            if not isinstance(key, str):
+                raise ValueError(f"{self._what}: field names are strings; got {_show(key)} in "
+                                 f"{'the document' if not path else repr(path)} (known: {', '.join(fields)})")
             if key == "_tag":  # a variant's tag (yaml_load_data); yaml_load_typed checks it
                 continue
             if key not in fields:

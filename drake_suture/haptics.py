@@ -338,9 +338,10 @@ def _plot(t, delta, analytic, w, summary, path: Path) -> None:
 
 def _cmd_step_response(args) -> int:
     out = OutputFolder(args.out, "--out")
-    summary = run_step_response(args.force, args.torque, out, duration=args.duration,
-                                use_observer=args.observer, observer_gain=args.observer_gain,
-                                time_step=args.time_step)
+    with out:  # (an error before the commit removes the staging folder)
+        summary = run_step_response(args.force, args.torque, out, duration=args.duration,
+                                    use_observer=args.observer, observer_gain=args.observer_gain,
+                                    time_step=args.time_step)
     print(dumps(summary))
     print(f"wrote {out.target / 'step_response.json'} and step_response.png")
     return 0

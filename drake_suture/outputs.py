@@ -10,8 +10,11 @@ beside it (``.NAME.partial-XXXX``) to write into. :meth:`OutputFolder.commit` pu
 the complete set in place in one step — on Linux by ``renameat2(RENAME_EXCHANGE)``,
 which swaps the staging and the old folder atomically; elsewhere by two renames — so
 a reader sees either the previous contents or the complete new set, never a mix.
-Files in the old folder that are not outputs of this package (``OUTPUT_NAMES``) are
-carried over into the new set (hard links; nothing the user had is lost).
+Since the folder is replaced as a whole, a target that holds anything but this
+package's outputs (``OUTPUT_NAMES``), or that holds the current folder, is refused up
+front: nothing the user had is lost. A symbolic link to a folder is followed (the
+folder it names is replaced, the link stays); the new folder gets the old one's
+permissions (a new one, the usual ``0777 & ~umask``).
 :meth:`OutputFolder.discard` (an interrupted or failed run) removes the staging
 folder and leaves the target as it was.
 """
@@ -101,8 +104,25 @@ class OutputFolder:
             raise ValueError(f"{label} must name a folder; got an empty path")
         self.target = Path(text).expanduser().absolute()
         self.label = label
+        if self.target.is_symlink() and self.target.is_dir():
+            self.target = self.target.resolve()  # replace the folder it names; the link stays
         if self.target.exists() and not self.target.is_dir():
             raise ValueError(f"{label} {text!r} is a file, not a folder")
+        cwd = Path.cwd().resolve()
+        if self.target.exists() and (cwd == self.target.resolve() or self.target.resolve() in cwd.parents):
+            raise ValueError(f"{label} {text!r} is (or holds) the current folder; a run replaces its output "
+                             "folder as a whole: give it a folder of its own")
+        if self.target.is_dir():
+            try:
+                foreign = sorted(e.name for e in self.target.iterdir()
+                                 if e.name not in OUTPUT_NAMES and not e.name.startswith("."))
+            except OSError as err:
+                raise ValueError(f"{label} {text!r}: cannot read it ({err.strerror or err})") from err
+            if foreign:
+                shown = ", ".join(foreign[:3]) + (", ..." if len(foreign) > 3 else "")
+                raise ValueError(f"{label} {text!r} holds files this package did not write ({shown}); a run "
+                                 "replaces its output folder as a whole: give an empty folder, a new one, or "
+                                 "one with an earlier run's outputs")
         parent = self.target.parent
         try:
             parent.mkdir(parents=True, exist_ok=True)
@@ -113,6 +133,13 @@ class OutputFolder:
             raise ValueError(f"{label} {text!r}: {str(parent)!r} is not a folder")
         try:
             self.staging = Path(tempfile.mkdtemp(prefix=f".{self.target.name}.partial-", dir=parent))
+            if self.target.is_dir():
+                mode = self.target.stat().st_mode & 0o7777
+            else:
+                umask = os.umask(0)
+                os.umask(umask)
+                mode = 0o777 & ~umask
+            os.chmod(self.staging, mode)
         except OSError as err:
             raise ValueError(f"{label} {text!r}: cannot write in {str(parent)!r} ({err.strerror or err})") from err
         self._done = False
@@ -127,7 +154,6 @@ class OutputFolder:
         if self._done:
             raise RuntimeError("this output folder was already committed or discarded")
         if self.target.is_dir():
-            self._carry_over()
             if _exchange(self.staging, self.target):
                 shutil.rmtree(self.staging, ignore_errors=True)  # now the old contents
             else:
@@ -147,34 +173,12 @@ class OutputFolder:
             shutil.rmtree(self.staging, ignore_errors=True)
             self._done = True
 
-    def _carry_over(self) -> None:
-        for entry in self.target.iterdir():
-            if entry.name in OUTPUT_NAMES or (self.staging / entry.name).exists():
-                continue
-            dst = self.staging / entry.name
-            try:
-                if entry.is_dir() and not entry.is_symlink():
-                    shutil.copytree(entry, dst, symlinks=True, copy_function=_link_or_copy)
-                elif entry.is_symlink():
-                    os.symlink(os.readlink(entry), dst)
-                else:
-                    _link_or_copy(entry, dst)
-            except OSError as err:
-                raise OSError(f"could not keep {entry} in the new output folder: {err}") from err
-
     def __enter__(self) -> "OutputFolder":
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
         if exc_type is not None:
             self.discard()
-
-
-def _link_or_copy(src, dst) -> None:
-    try:
-        os.link(src, dst)
-    except OSError:
-        shutil.copy2(src, dst)
 
 
 __all__ = ["OUTPUT_NAMES", "OutputFolder", "dumps", "strict"]

@@ -448,10 +448,16 @@ def scenario_names(filename=None) -> list[str]:
     from drake_suture.config_check import parse_yaml
 
     text, where = _scenarios_text(filename)
-    data = parse_yaml(text, f"scenarios file {where}")
+    return _names(parse_yaml(text, f"scenarios file {where}"), where)
+
+
+def _names(data, where: str) -> list[str]:
     if not isinstance(data, dict):
         raise ValueError(f"scenarios file {where} must be a mapping of scenario names to scenarios")
-    return [str(k) for k in data if not str(k).startswith("_")]
+    bad = [k for k in data if not isinstance(k, str)]
+    if bad:
+        raise ValueError(f"scenarios file {where}: scenario names are strings; got {bad[0]!r}")
+    return [k for k in data if not k.startswith("_")]
 
 
 def _scenarios_text(filename) -> tuple[str, str]:
@@ -463,7 +469,9 @@ def _scenarios_text(filename) -> tuple[str, str]:
     try:
         return path.read_text(), str(path)
     except OSError as err:
-        raise ValueError(f"--scenario-file {str(path)!r}: cannot read it ({err.strerror or err})") from err
+        raise ValueError(f"scenario file {str(path)!r}: cannot read it ({err.strerror or err})") from err
+    except UnicodeDecodeError as err:
+        raise ValueError(f"scenario file {str(path)!r}: not a YAML text file ({err.reason})") from err
 
 
 def LoadScenario(*, filename=None, scenario_name: str | None = None, scenario_text: str | None = None
@@ -486,7 +494,7 @@ def LoadScenario(*, filename=None, scenario_name: str | None = None, scenario_te
 
     text, where = _scenarios_text(filename)
     data = parse_yaml(text, f"scenarios file {where}")
-    names = [str(k) for k in data if not str(k).startswith("_")] if isinstance(data, dict) else []
+    names = _names(data, where)
     if not names:
         raise ValueError(f"scenarios file {where} names no scenario (a mapping of names to scenarios)")
     if scenario_name is None:

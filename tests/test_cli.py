@@ -5,6 +5,7 @@ atomically, interrupted runs, contained faults.
 """
 
 import json
+import os
 import re
 import signal
 import subprocess
@@ -89,11 +90,9 @@ def test_bad_out_is_refused_before_anything_is_simulated(tmp_path, make_out, mes
 
 def _old_run(folder: Path) -> dict:
     folder.mkdir()
-    old = {"summary.json": '{"old": true}', "meshcat.html": "old replay", "notes.txt": "my notes"}
+    old = {"summary.json": '{"old": true}', "meshcat.html": "old replay"}
     for name, text in old.items():
         (folder / name).write_text(text)
-    (folder / "mine").mkdir()
-    (folder / "mine" / "data.csv").write_text("1,2")
     return old
 
 
@@ -111,23 +110,51 @@ def test_an_interrupted_run_leaves_the_previous_contents_untouched(tmp_path, sig
     _, err = p.communicate(timeout=60)
     assert p.returncode == code, err
     assert "interrupted" in err and "keeps its previous contents" in err
-    assert {f.name for f in out.iterdir()} == set(old) | {"mine"}
+    assert {f.name for f in out.iterdir()} == set(old)
     assert all((out / name).read_text() == text for name, text in old.items())
     assert not list(tmp_path.glob(".out.*"))  # no staging folder left behind
 
 
-def test_a_run_replaces_the_previous_set_and_keeps_the_users_files(tmp_path):
-    out = tmp_path / "out"
-    _old_run(out)
-    r = drake_suture("run", "exp1", "--out", str(out))
+def test_a_run_replaces_the_previous_set_keeping_the_folders_mode_and_link(tmp_path):
+    real = tmp_path / "real"
+    _old_run(real)
+    real.chmod(0o750)
+    (tmp_path / "link").symlink_to(real)
+    r = drake_suture("run", "exp1", "--out", str(tmp_path / "link"))
     assert r.returncode == 0, r.stderr
-    names = {f.name for f in out.iterdir()}
-    # the new set; the old run's replay (not produced by this run) gone; the user's files kept
+    names = {f.name for f in real.iterdir()}
+    # the new set; the old run's replay (not produced by this run) gone
     assert {"summary.json", "joints.png", "tip_error.png", "joint_velocities.png", "tip_path.png"} <= names
-    assert "meshcat.html" not in names and (out / "notes.txt").read_text() == "my notes"
-    assert (out / "mine" / "data.csv").read_text() == "1,2"
-    assert strict_loads((out / "summary.json").read_text())["scenario"] == "exp1"
-    assert not list(tmp_path.glob(".out.*"))
+    assert "meshcat.html" not in names
+    assert strict_loads((real / "summary.json").read_text())["scenario"] == "exp1"
+    assert (tmp_path / "link").is_symlink() and (real.stat().st_mode & 0o777) == 0o750
+    assert not list(tmp_path.glob(".*partial*"))
+
+
+def test_a_folder_with_other_files_or_the_current_folder_is_refused(tmp_path):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("my notes")
+    r = drake_suture("run", "exp3", "--out", str(mine))
+    assert r.returncode == 2 and "holds files this package did not write (notes.txt)" in r.stderr
+    assert [f.name for f in mine.iterdir()] == ["notes.txt"]
+    r = subprocess.run([EXE, "step-response", "--force", "1", "0", "0", "--out", "."], cwd=tmp_path,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "is (or holds) the current folder" in r.stderr
+    new = tmp_path / "new"
+    assert drake_suture("demo", "--out", str(new), "--duration", "0.05").returncode == 0
+    assert (new.stat().st_mode & 0o777) == 0o777 & ~_umask()
+    # bad input after the folder is checked leaves nothing behind
+    assert drake_suture("step-response", "--force", "1", "0", "0", "--duration", "0.5",
+                        "--out", str(tmp_path / "sr")).returncode == 2
+    assert drake_suture("demo", "--duration", "0", "--out", str(tmp_path / "d")).returncode == 2
+    assert not list(tmp_path.glob(".*partial*"))
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def test_output_folder_commit_and_discard(tmp_path):

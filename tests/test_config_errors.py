@@ -484,3 +484,23 @@ def test_a_yaml_syntax_error_is_one_line_with_its_line_and_column(text, message)
     with pytest.raises(ValueError) as info:
         load_scenario(text)
     assert str(info.value) == "invalid scenario YAML: " + message
+
+
+@pytest.mark.parametrize("text", ["1: 2", "true: 1", "null: 1", "operator: {3: 1}"])
+def test_a_key_that_is_not_a_string_is_a_value_error(text):
+    with pytest.raises(ValueError, match="string"):
+        load_scenario(text)
+    with pytest.raises(ValueError, match="string"):
+        scenario_preset(3, text)
+
+
+def test_a_scenario_file_that_is_not_text_or_has_a_number_for_a_name(tmp_path):
+    from drake_suture.scenario import LoadScenario
+
+    binary = tmp_path / "b.yaml"
+    binary.write_bytes(b"\xff\xfe\x00")
+    with pytest.raises(ValueError, match="not a YAML text file"):
+        LoadScenario(filename=binary, scenario_name="a")
+    numbered = tmp_path / "n.yaml"
+    numbered.write_text("exp: {guidance: true}\n_x: 1\n")
+    assert LoadScenario(filename=numbered, scenario_name="exp").guidance is True
