@@ -63,4 +63,5 @@ def test_cli_runs_a_scenario_of_a_users_file(tmp_path, capsys):
     assert main(["run", "exp9", "--out", str(tmp_path / "o")]) == 2
     assert "unknown scenario 'exp9' in (shipped); known: exp1, exp2, exp3" in capsys.readouterr().err
     assert main(["run", "slow", "--scenario-file", str(tmp_path / "none.yaml"), "--out", str(tmp_path / "o")]) == 2
-    assert "--scenario-file" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "scenario file" in err and "none.yaml': cannot read it" in err
