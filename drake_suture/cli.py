@@ -19,6 +19,13 @@ EXIT_STATUS = """exit status:
        folder keeps its previous contents"""
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors in one line (``drake-suture: error: ...``), exit 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 class Terminated(KeyboardInterrupt):
     """SIGTERM, raised like SIGINT's KeyboardInterrupt so that the run cleans up."""
 
@@ -161,10 +168,10 @@ def _registrars():
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="drake-suture", description=__doc__, epilog=EXIT_STATUS,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = _Parser(prog="drake-suture", description=__doc__, epilog=EXIT_STATUS,
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--debug", action="store_true", help="show the traceback of a failure")
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for register in _registrars():
         register(sub)
     for command in sub.choices.values():

@@ -36,7 +36,7 @@ def limit_summary(logs: dict, scenario) -> dict:
         "stitch_timing": scenario.stitch_timing,
         "stitch_duration_s": float(durations[-1]) if active.any() and len(durations) else None,
         "hardware_limit_excursion": excursion.tolist(),
-        "stitch_speed_fraction_of_limit": (peak_speed / psm.VELOCITY_LIMITS).tolist(),
+        "stitch_speed_fraction_of_limit": (peak_speed / psm.VELOCITY_LIMITS).tolist() if stitching.any() else None,
     }
 
 

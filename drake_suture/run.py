@@ -381,13 +381,13 @@ def _no_grasp_reason(scenario, logs, run: dict) -> dict:
         return {"reason": "out_of_reach", "detail": f"the PSM was held at a joint limit (joint {joints}) for the "
                 "reach's last 0.5 s: the grasp the operator reached for is beyond the PSM's range"}
     if scenario.guidance and guiding[-1, 0] < 0.5:
+        if rejected[-1, 0] > 0.5:  # (a rejected measurement also ages the estimate: this first)
+            return {"reason": "estimate_rejected", "detail": "the pose filter was rejecting the tracker's "
+                    "measurements at the end of the reach: the guidance had faded out"}
         if age[-1, 0] > scenario.guidance_max_estimate_age or not np.isfinite(age[-1, 0]):
             return {"reason": "estimate_stale", "detail": f"the needle estimate was {age[-1, 0]:.3f} s old at the "
                     f"end of the reach (> guidance_max_estimate_age {scenario.guidance_max_estimate_age} s): "
                     "the guidance had faded out"}
-        if rejected[-1, 0] > 0.5:
-            return {"reason": "estimate_rejected", "detail": "the pose filter was rejecting the tracker's "
-                    "measurements at the end of the reach: the guidance had faded out"}
     c = run.get("closest_approach")
     if c is None:
         return {"reason": "jaws_not_within_tolerance", "detail": "no approach was measured"}
@@ -396,7 +396,7 @@ def _no_grasp_reason(scenario, logs, run: dict) -> dict:
               f"{scenario.grasp_position_tolerance * 1e3:g} mm, {scenario.grasp_angle_tolerance:g} rad, "
               f"{scenario.grasp_speed_tolerance * 1e3:g} mm/s)")
     err = run.get("estimate_error_m")
-    if err is not None and err > scenario.grasp_position_tolerance:
+    if err is not None and err > max(scenario.grasp_position_tolerance, 0.002):  # beyond the camera's noise
         detail += (f"; the tracked needle pose was {err * 1e3:.1f} mm from the true one at the end of the reach "
                    "(a biased tracker leads the guidance, and the jaws, off the needle)")
     return {"reason": "jaws_not_within_tolerance", "detail": detail}

@@ -12,7 +12,7 @@ The documented set (:data:`OUTCOMES`), in the order they are tested:
     a PSM joint was held at its limit while the stitch executor commanded the
     PSM (alignment or stitch): ``saturated_spans_s`` says which and when.
 ``path_lost``
-    no joint saturated, but the needle tip left the planned path by more than
+    no joint at a limit, but the needle tip left the planned path by more than
     ``path_tolerance`` during the stitch.
 ``completed``
     the stitch ran to the end of its plan (``stitch_progress`` 1), no joint
@@ -26,7 +26,7 @@ flagged in the summary (``speed_limit_excursions_s``), not a verdict: experiment
 from __future__ import annotations
 
 OUTCOMES = {
-    "completed": "the stitch ran to its end, no joint saturated, the tip within path_tolerance of the path",
+    "completed": "the stitch ran to its end, no joint at a limit, the tip within path_tolerance of the path",
     "path_lost": "the stitch ran to its end without saturation, but the tip left the path by more than path_tolerance",
     "joint_limit": "a PSM joint was held at its limit while the stitch executor commanded it",
     "no_grasp": "the gripper never closed on the needle (see reason)",
@@ -82,7 +82,7 @@ def decide(*, aborted: dict | None, grasped: bool, no_grasp: dict | None, satura
                           f"(first at t = {tip_error_exceeded_at:.3f} s)"}
     return {"outcome": "completed", "reason": None,
             "detail": f"stitch at 100 %, max tip error {_mm(max_tip_error)} <= path_tolerance "
-                      f"{_mm(path_tolerance)}, no joint saturated"}
+                      f"{_mm(path_tolerance)}, no joint at a limit"}
 
 
 __all__ = ["OUTCOMES", "NO_GRASP_REASONS", "decide"]

@@ -266,3 +266,10 @@ def test_a_diverging_hand_and_mtm_is_aborted_as_unstable_not_a_no_grasp():
     assert s["outcome"] == "aborted" and s["outcome_reason"] == "unstable"
     assert "joint 5" in s["outcome_detail"] and "use compliance 1, or --no-guidance" in s["outcome_detail"]
     assert 0.5 < s["aborted_at_s"] < 1.0
+
+
+def test_argument_errors_are_one_line_with_exit_2():
+    for argv in (["run", "exp3", "--seed", "abc"], ["step-response", "--out", "x"], []):
+        r = drake_suture(*argv)
+        assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+        assert "error:" in r.stderr and "--help" in r.stderr

@@ -296,4 +296,4 @@ def test_limit_summary_on_synthetic_logs():
     logs["stitch_active"] = (t, np.zeros((5, 1)))
     logs["stitching"] = (t, np.zeros((5, 1)))
     out = limit_summary(logs, scenario)
-    assert out["stitch_duration_s"] is None and out["stitch_speed_fraction_of_limit"] == [0.0] * 6
+    assert out["stitch_duration_s"] is None and out["stitch_speed_fraction_of_limit"] is None  # no stitch: null
