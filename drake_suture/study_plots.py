@@ -126,7 +126,10 @@ def write_study_figures(rows: list[dict], scene, folder, num_samples: int | None
             lo.append(ci[0] if ci else np.nan)
             hi.append(ci[1] if ci else np.nan)
         rates, lo, hi = map(np.array, (rates, lo, hi))
-        ax.errorbar(centres + dx, rates, yerr=[rates - lo, hi - rates], color=color, marker="o", capsize=3,
+        # (a Wilson bound can sit a rounding error on the wrong side of the rate: clip at 0)
+        yerr = [np.maximum(rates - lo, 0.0, where=np.isfinite(lo), out=np.full_like(rates, np.nan)),
+                np.maximum(hi - rates, 0.0, where=np.isfinite(hi), out=np.full_like(rates, np.nan))]
+        ax.errorbar(centres + dx, rates, yerr=yerr, color=color, marker="o", capsize=3,
                     label=label)
     ax.set_xlabel("operator compliance (binned)")
     ax.set_ylabel("success rate (outcome completed)")
