@@ -34,6 +34,8 @@ from drake_suture.mtm import VELOCITY_LIMITS as MTM_VELOCITY_LIMITS
 #: dVRK velocity limit: a surgeon's reach stays below 1x and a 30 N shove on the handle
 #: reaches ~7x (tests/test_safety.py), while a diverging hand-controller loop passes 100x.
 UNSTABLE_SPEED_FACTOR = 10.0
+#: A PSM joint within this distance of its limit [rad, m] counts as at the limit.
+PLANT_LIMIT_CONTACT = 1e-6
 from drake_suture.systems.mapping import MTM_HOME
 from drake_suture.outputs import OutputFolder, dumps
 from drake_suture.verdict import decide
@@ -424,6 +426,10 @@ def summarize(scenario, logs, events, grasp_z, t_grasp, run, wall) -> dict:
     tip_err = np.linalg.norm(tip - tip_d, axis=1)
     in_stitch = stitching.copy()
     commanding = active[:, 0] > 0.5
+    # a joint is at its limit while the executor commands the PSM when the executor held it there
+    # (its saturation flag) or the plant's own joint reached the limit
+    at_limit = (np.minimum(limits.upper - q, q - limits.lower) <= PLANT_LIMIT_CONTACT) & commanding[:, None]
+    sat = np.where(at_limit, 1.0, sat)
     saturated_any = (sat[commanding] > 0.5).any(axis=0) if commanding.any() else np.zeros(6, bool)
     peak_speed = np.abs(v[in_stitch]).max(axis=0) if in_stitch.any() else np.zeros(6)
     margin = (np.minimum(limits.upper - q[in_stitch], q[in_stitch] - limits.lower) / span).min(axis=0) \

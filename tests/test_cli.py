@@ -273,3 +273,11 @@ def test_argument_errors_are_one_line_with_exit_2():
         r = drake_suture(*argv)
         assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
         assert "error:" in r.stderr and "--help" in r.stderr
+
+
+def test_a_joint_at_its_plant_limit_is_a_joint_limit_verdict():
+    """Experiment 2 at 0.1 s drives the insertion onto its limit in the plant (margin <= 0)
+    without the executor's own saturation flag: the verdict still says joint_limit."""
+    s = run_scenario(scenario_preset(2, "scene: {stitch_duration: 0.1}"), None, plots=False).summary
+    assert min(s["min_joint_margin_fraction"]) <= 0.0
+    assert s["outcome"] == "joint_limit" and 3 in s["saturated_joints"]
