@@ -351,6 +351,8 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("out_dir", type=Path, help="folder to write the .sdf files into (models/)")
     args = parser.parse_args(argv)
+    if not args.out_dir.is_dir():
+        parser.error(f"out_dir {str(args.out_dir)!r} is not a folder")
     for name, make in MODEL_FILES.items():
         (args.out_dir / name).write_text(make())
         print(f"wrote {args.out_dir / name}")
