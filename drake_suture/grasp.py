@@ -33,7 +33,7 @@ import numpy as np
 
 from drake_suture import psm
 from drake_suture._checks import positive
-from drake_suture.needle import (Z_LOWER, Z_UPPER, _grasp_jacobian_unchecked, _grasp_transform_unchecked,
+from drake_suture.needle import (Z_LOWER, Z_UPPER, grasp_jacobian_unchecked, grasp_transform_unchecked,
                                  check_grasp)
 from drake_suture.scene import Scene
 from drake_suture.spatial import cross, inverse_pose
@@ -143,7 +143,7 @@ class GraspProblem:
         if z.shape != (2,) or not (np.all(np.isfinite(z)) and np.all(z >= Z_LOWER) and np.all(z <= Z_UPPER)):
             z = check_grasp(z)[0][0]  # raises the detailed error (or returns a valid single grasp)
         n = self.num_samples
-        X_NG = _grasp_transform_unchecked(z, self.radius)
+        X_NG = grasp_transform_unchecked(z, self.radius)
         # F_e on the needle: R_0E = R_0N R_NG; the tool tip T = E · X_TE⁻¹ and frame 6
         # (R_06 = R_0T R_6Tᵀ) follow by constant rotations/offsets for this z.
         R_G6 = X_NG[:3, :3] @ self._R_ET6
@@ -210,7 +210,7 @@ class GraspProblem:
         dhs_dq = -2.0 * (np.einsum("nik,nik->ni", Jw, A) + np.einsum("nik,nik->ni", Jv, B))
 
         # ∂q/∂z = J⁻¹ R̄_0N J_g(z)  (eq. 16, at F_e).
-        Jg = _grasp_jacobian_unchecked(z, self.radius)  # (6, 2), in N
+        Jg = grasp_jacobian_unchecked(z, self.radius)  # (6, 2), in N
         RJg = self._Rbar_0N @ Jg  # (N, 6, 2)
         dq_dz = J_inv @ RJg
         dh_dz = np.einsum("ni,nij->nj", dhj_dq + dhs_dq, dq_dz)

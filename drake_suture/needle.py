@@ -51,7 +51,7 @@ def grasp_position(n, radius: float) -> np.ndarray:
     return np.stack([np.zeros_like(n), -radius * np.cos(n * np.pi), -radius * np.sin(n * np.pi)], -1)
 
 
-def _grasp_transform_unchecked(z, radius: float) -> np.ndarray:
+def grasp_transform_unchecked(z, radius: float) -> np.ndarray:
     """``X_NG`` of one valid grasp (no input checks: for inner loops), in plain floats:
     ``Tp(n) Ry(α)`` multiplied out (each entry is a single product, as in the matrix product)."""
     n, alpha = float(z[0]), float(z[1])
@@ -61,7 +61,7 @@ def _grasp_transform_unchecked(z, radius: float) -> np.ndarray:
                      [0.0, 0.0, 0.0, 1.0]])
 
 
-def _grasp_jacobian_unchecked(z: np.ndarray, radius: float) -> np.ndarray:
+def grasp_jacobian_unchecked(z: np.ndarray, radius: float) -> np.ndarray:
     """``J_g`` of one valid grasp (no input checks: for inner loops)."""
     sn, cn = np.sin(z[0] * np.pi), np.cos(z[0] * np.pi)
     J = np.zeros((6, 2))
@@ -82,11 +82,11 @@ def grasp_transform(z, radius: float) -> np.ndarray:
     if np.shape(z) == (2,) and isinstance(radius, float) and 0.0 < radius < math.inf:
         n, alpha = float(z[0]), float(z[1])
         if 0.0 <= n <= N_STAR and ALPHA_MIN <= alpha <= ALPHA_MAX:  # one valid grasp (NaN fails here)
-            return _grasp_transform_unchecked((n, alpha), radius)
+            return grasp_transform_unchecked((n, alpha), radius)
     r = positive(radius, "radius")
     zb, single = check_grasp(z)
     if single:
-        return _grasp_transform_unchecked(zb[0], r)
+        return grasp_transform_unchecked(zb[0], r)
     R = _tp_rotation(zb[:, 0]) @ rot_y(zb[:, 1])
     return homogeneous(R, grasp_position(zb[:, 0], r))
 

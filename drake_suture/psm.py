@@ -157,7 +157,7 @@ _DH_ROWS = tuple((float(np.cos(DH_ALPHA[i])), float(np.sin(DH_ALPHA[i])), float(
                   float(DH_OFFSET[i]), bool(PRISMATIC[i])) for i in range(NUM_JOINTS))
 
 
-def _chain(q) -> list[tuple]:
+def chain_one(q) -> list[tuple]:
     """Frames ``X_01 … X_06`` and ``X_0T`` of one configuration, in plain-float arithmetic.
 
     The single-pose fast path of :func:`link_frames` (NumPy costs about a microsecond
@@ -187,16 +187,16 @@ def _chain(q) -> list[tuple]:
 
 
 def _frames_one(q: np.ndarray) -> np.ndarray:
-    """:func:`link_frames` of one configuration (from :func:`_chain`), shape (7, 4, 4)."""
+    """:func:`link_frames` of one configuration (from :func:`chain_one`), shape (7, 4, 4)."""
     rows = []
-    for r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz in _chain(q.tolist()):
+    for r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz in chain_one(q.tolist()):
         rows += (r00, r01, r02, px, r10, r11, r12, py, r20, r21, r22, pz, 0.0, 0.0, 0.0, 1.0)
     return np.array(rows).reshape(7, 4, 4)
 
 
 def _jacobian_columns(frames: list[tuple], p) -> list[tuple]:
     """Columns ``[z_i × (p − o_i); z_i]`` (``[z_3; 0]`` for the prismatic joint 3) of the
-    geometric Jacobian at the point ``p`` (3 floats, RCM frame), from :func:`_chain`."""
+    geometric Jacobian at the point ``p`` (3 floats, RCM frame), from :func:`chain_one`."""
     x, y, z = p
     cols = []
     for i in range(NUM_JOINTS):
@@ -243,7 +243,7 @@ def forward_kinematics(q) -> np.ndarray:
     """
     q_one = _one_configuration(q)
     if q_one is not None:
-        return matrix_of_pose12(_chain(q_one)[6])
+        return matrix_of_pose12(chain_one(q_one)[6])
     return link_frames(q)[..., 6, :, :]
 
 
@@ -266,8 +266,8 @@ def jacobian(q) -> np.ndarray:
     """
     q_one = _one_configuration(q)
     if q_one is not None:
-        frames = _chain(q_one)
-        return _jacobian_at(frames, frames[6][9:])
+        frames = chain_one(q_one)
+        return jacobian_at(frames, frames[6][9:])
     X = link_frames(q)
     z = X[:, :6, :3, 2]  # joint axes z_i, (N, 6, 3)
     o = X[:, :6, :3, 3]  # frame origins, (N, 6, 3)
@@ -280,13 +280,13 @@ def jacobian(q) -> np.ndarray:
     return J
 
 
-def _jacobian_at(frames: list[tuple], p) -> np.ndarray:
-    """Geometric Jacobian (6×6, ``[v; ω]``, RCM frame) at the point ``p`` from the frames of :func:`_chain`."""
+def jacobian_at(frames: list[tuple], p) -> np.ndarray:
+    """Geometric Jacobian (6×6, ``[v; ω]``, RCM frame) at the point ``p`` from the frames of :func:`chain_one`."""
     return np.array(list(zip(*_jacobian_columns(frames, p))))
 
 
-def _point_on_tool(tip: tuple, p_TF) -> tuple:
-    """Position (RCM frame) of the point ``p_TF`` (tool-tip frame) for the tool-tip frame ``tip`` of :func:`_chain`."""
+def point_on_tool(tip: tuple, p_TF) -> tuple:
+    """Position (RCM frame) of the point ``p_TF`` (tool-tip frame) for the tool-tip frame ``tip`` of :func:`chain_one`."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz = tip
     x, y, z = p_TF
     return (px + (r00 * x + r01 * y + r02 * z), py + (r10 * x + r11 * y + r12 * z), pz + (r20 * x + r21 * y + r22 * z))
@@ -301,8 +301,8 @@ def jacobian_of_frame(q, p_TF) -> np.ndarray:
     """
     q_one = _one_configuration(q)
     if q_one is not None:
-        frames = _chain(q_one)
-        return _jacobian_at(frames, _point_on_tool(frames[6], np.asarray(p_TF, dtype=float).tolist()))
+        frames = chain_one(q_one)
+        return jacobian_at(frames, point_on_tool(frames[6], np.asarray(p_TF, dtype=float).tolist()))
     X = forward_kinematics(q)
     J = jacobian(q)
     r = np.einsum("...ij,j->...i", X[..., :3, :3], np.asarray(p_TF, dtype=float))
@@ -555,15 +555,15 @@ def _distance_one(q: list, q_ref) -> float:
 
 
 
-def _ik_pose(X: tuple, q_ref) -> tuple[list, list | None, str]:
+def ik_pose(X: tuple, q_ref) -> tuple[list, list | None, str]:
     """Closed-form IK of one tool-tip pose in plain floats.
 
     Args:
       X: the pose ``X_0T`` as a 12-tuple (rotation row by row, then the position; the
-        layout of :func:`_chain`).
+        layout of :func:`chain_one`).
       q_ref: six floats: the branch nearest them is chosen and joint 4 unwrapped next to them.
     Returns:
-      (q as a list of six floats, the frames of :func:`_chain` at q — the verifying
+      (q as a list of six floats, the frames of :func:`chain_one` at q — the verifying
       forward kinematics — or None when unreachable, '' or the reason it is not).
     """
     t00, t01, t02, t10, t11, t12, t20, t21, t22, px, py, pz = X
@@ -586,7 +586,7 @@ def _ik_pose(X: tuple, q_ref) -> tuple[list, list | None, str]:
         d = _distance_one(q, q_ref)
         if d < best_d:
             best, best_d = q, d
-    frames = _chain(best)
+    frames = chain_one(best)
     tip = frames[6]
     if max(abs(a - b) for a, b in zip(tip, X)) > 1e-8:
         return best, None, _NOT_EXACT
@@ -596,7 +596,7 @@ def _ik_pose(X: tuple, q_ref) -> tuple[list, list | None, str]:
 def _ik_one(X: np.ndarray, q_ref: np.ndarray) -> tuple[np.ndarray, bool, str]:
     """Closed-form IK of one pose (fast path of :func:`inverse_kinematics_with_status`)."""
     R, p = X[:3, :3].ravel().tolist(), X[:3, 3].tolist()
-    q, frames, why = _ik_pose(tuple(R + p), q_ref.tolist())
+    q, frames, why = ik_pose(tuple(R + p), q_ref.tolist())
     return np.array(q), frames is not None, why
 
 
@@ -748,22 +748,22 @@ def clik_step(q, X_desired, V_desired, dt: float, gain: float = 100.0, saturate:
     if V.shape != (6,):
         raise ValueError(f"V_desired must have shape (6,); got {V.shape}")
     X = np.asarray(X_desired, dtype=float)
-    q_next, qdot, sat = _clik_step_one(q.tolist(), pose12(X), V.tolist(), dt, gain, saturate, damping**2 * np.eye(6),
-                                       bounds=_bounds(limits))
+    q_next, qdot, sat = clik_step_one(q.tolist(), pose12(X), V.tolist(), dt, gain, saturate, damping**2 * np.eye(6),
+                                       bounds=joint_bounds(limits))
     return np.array(q_next), np.array(qdot), np.array(sat)
 
 
-def _clik_step_one(q: list, X_desired: tuple, V_desired: list, dt: float, gain: float, saturate: bool,
+def clik_step_one(q: list, X_desired: tuple, V_desired: list, dt: float, gain: float, saturate: bool,
                    damping_matrix: np.ndarray, frames: list | None = None,
                    bounds: tuple[list, list] | None = None) -> tuple[list, list, list]:
     """:func:`clik_step` in plain floats (q and the twist as lists, the pose as a 12-tuple;
-    ``damping_matrix`` is ``damping² I``; ``frames``: ``_chain(q)`` if the caller has it;
-    ``bounds``: ``(lower, upper)`` as lists, default Table II — see :func:`_bounds`).
+    ``damping_matrix`` is ``damping² I``; ``frames``: ``chain_one(q)`` if the caller has it;
+    ``bounds``: ``(lower, upper)`` as lists, default Table II — see :func:`joint_bounds`).
     Returns lists (q_next, qdot, saturated flags)."""
     if frames is None:
-        frames = _chain(q)
+        frames = chain_one(q)
     tip = frames[6]
-    J = _jacobian_at(frames, tip[9:])
+    J = jacobian_at(frames, tip[9:])
     ex, ey, ez = rotation_error9(X_desired, tip)
     e = (X_desired[9] - tip[9], X_desired[10] - tip[10], X_desired[11] - tip[11], ex, ey, ez)
     task = [v + gain * ei for v, ei in zip(V_desired, e)]
@@ -782,7 +782,7 @@ def _clik_step_one(q: list, X_desired: tuple, V_desired: list, dt: float, gain: 
 _LOWER, _UPPER = LOWER_LIMITS.tolist(), UPPER_LIMITS.tolist()
 
 
-def _bounds(limits: JointLimits) -> tuple[list, list]:
+def joint_bounds(limits: JointLimits) -> tuple[list, list]:
     """``(lower, upper)`` of ``limits`` as lists of floats (the plain-float paths' form)."""
     return limits.lower.tolist(), limits.upper.tolist()
 
@@ -825,4 +825,6 @@ __all__ = [
     "forward_kinematics", "jacobian", "jacobian_of_frame", "link_frames", "within_limits",
     "inverse_kinematics", "inverse_kinematics_with_status", "inverse_kinematics_trajectory",
     "InverseKinematicsError", "IkSolution", "clik_step", "clik_track", "ClikResult", "inverse_pose",
+    # the single-pose fast paths the systems run on (the batched functions above are cross-tested with them)
+    "chain_one", "jacobian_at", "point_on_tool", "ik_pose", "clik_step_one", "joint_bounds",
 ]

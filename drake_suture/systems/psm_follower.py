@@ -178,7 +178,7 @@ class PsmFollower(LeafSystem):
         else:
             x = finite_array(self._mtm_in.Eval(context), "mtm_state").tolist()
             X_0T, V_0T = self._target(x[:7], x[7:])
-        q, frames, _ = psm._ik_pose(X_0T, q_prev)
+        q, frames, _ = psm.ik_pose(X_0T, q_prev)
         if frames is None:
             discrete_state.set_value(self._unreachable, [1.0])
             desired = context.get_discrete_state(self._desired).get_value().copy()
@@ -186,7 +186,7 @@ class PsmFollower(LeafSystem):
             discrete_state.set_value(self._desired, desired)
             return
         # velocity feedforward q̇ = J⁺ V (damped least squares), J at q (the IK's verifying frames)
-        J = psm._jacobian_at(frames, frames[6][9:])
+        J = psm.jacobian_at(frames, frames[6][9:])
         qdot = (J.T @ np.linalg.solve(J @ J.T + self._damping_matrix, V_0T)).tolist()
         # The dVRK's joint velocity limits, with bounded acceleration: the command
         # velocity is the IK's feedforward plus a correction of the remaining error

@@ -84,7 +84,7 @@ class StitchExecutor(LeafSystem):
             raise ValueError(f"limits must be a drake_suture.psm.JointLimits; got {type(limits).__name__}")
         if timing not in STITCH_TIMINGS:
             raise ValueError(f"stitch_timing must be one of {', '.join(map(repr, STITCH_TIMINGS))}; got {timing!r}")
-        self._bounds = psm._bounds(limits)
+        self._bounds = psm.joint_bounds(limits)
         self._timing = timing
         if not (np.isfinite(align_time) and align_time >= 0):
             raise ValueError(f"align_time must be >= 0 s; got {align_time}")
@@ -328,7 +328,7 @@ class StitchExecutor(LeafSystem):
             V = [0.0] * 6
         elif s_next >= 1.0:
             V = [0.0] * 6
-        q_next, qdot, sat = psm._clik_step_one(q, X_0T, V, self._period, self._gain, True, self._damping_matrix,
+        q_next, qdot, sat = psm.clik_step_one(q, X_0T, V, self._period, self._gain, True, self._damping_matrix,
                                                None, self._bounds)
         discrete_state.set_value(self._command, q_next + qdot)
         discrete_state.set_value(self._saturated, [1.0 if b else 0.0 for b in sat])
@@ -337,8 +337,8 @@ class StitchExecutor(LeafSystem):
         """The TOV measure ``(x̂ᵀ (J Jᵀ)⁻¹ x̂)^(-1/2)`` at the command ``q_cmd``, along the
         stitch's twist direction ``x̂`` at ``s`` (grasp ``z``, a stitch of ``duration``)."""
         xhat = self._target(float(s), z, float(duration))[2]
-        frames = psm._chain([float(x) for x in q_cmd])
-        J = psm._jacobian_at(frames, psm._point_on_tool(frames[6], self._p_TE))
+        frames = psm.chain_one([float(x) for x in q_cmd])
+        J = psm.jacobian_at(frames, psm.point_on_tool(frames[6], self._p_TE))
         y = np.linalg.solve(J, xhat)
         return float(y @ y) ** -0.5
 
