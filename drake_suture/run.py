@@ -20,7 +20,7 @@ from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import LogVectorOutput
 
 from drake_suture import psm
-from drake_suture.effort_metrics import effort_summary
+from drake_suture.effort_metrics import effort_summary, spans as _spans
 from drake_suture.limit_metrics import limit_summary
 from drake_suture.needle_model import NeedleHandles, close_gripper, place_free_needle
 from drake_suture.diagram import MakeSutureDiagram
@@ -129,7 +129,6 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
     psm_instance = plant.GetModelInstanceByName("psm")
     mtm_instance = plant.GetModelInstanceByName("mtm")
     executor = suture.GetSubsystemByName("stitch_executor")
-    executor_context = executor.GetMyMutableContextFromRoot(context)
     follower = suture.GetSubsystemByName("psm_follower")
     radius = scene.radius  # (a property that rebuilds the stitch geometry: read once)
     needle = _needle_handles(plant, radius)
@@ -153,19 +152,15 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
     simulator = Simulator(diagram, context)
     supervisor_context = supervisor.GetMyContextFromRoot(context)
     check_port = supervisor.GetOutputPort("grasp_check")
-    end_port = executor.GetOutputPort("stitch_end_time")
     aborted = None
     pending = []  # the grasp the monitor stopped at, for the needle to be locked into the jaws
-    t_done = [None]  # the run's end once the stitch has started: its end + settle_time
+    t_done = [scenario.reach_timeout]  # the run's end as the supervisor last said (Supervisor.end_time)
 
     def monitor(root_context):
-        """Stops the simulation at the grasp (to lock the needle), at the end (the supervisor's
-        ``done``: the stitch's end + settle, or the reach timeout), or at a non-finite state."""
+        """Stops the simulation at the grasp (to lock the needle), at the run's end (the
+        supervisor's ``end_time``, read at the 5 ms ticks), or at a non-finite or diverging state."""
         nonlocal aborted
         t_now = root_context.get_time()
-        if t_done[0] is not None:
-            if t_now >= t_done[0] - 1e-12:
-                return EventStatus.ReachedTermination(supervisor, "done")
         k = t_now / g
         if abs(k - round(k)) < 1e-6:  # the 5 ms tick
             if not np.all(np.isfinite(plant.GetPositionsAndVelocities(plant_context))):
@@ -185,19 +180,14 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
                        "use compliance 1, or --no-guidance" if scenario.guidance and scenario.operator.compliance < 1
                        else "lower the operator's stiffness, damping or tremor") + ")")}
                 return EventStatus.ReachedTermination(supervisor, "unstable")
-            if t_done[0] is None:
-                end = end_port.Eval(executor_context)[0]
-                if np.isfinite(end):  # the stitch has started: the run ends settle_time after it
-                    t_done[0] = end + scenario.settle_time
-                    if t_now >= t_done[0] - 1e-12:
-                        return EventStatus.ReachedTermination(supervisor, "done")
-                elif supervisor.grasp(supervisor_context) is None:
-                    check = check_port.Eval(supervisor_context)  # [e_p, e_a, speed, ready, n, α] at the tick
-                    if check[3] > 0.5 and not needle.joint.is_locked(plant_context):
-                        pending.append(np.array(check[4:6]))
-                        return EventStatus.ReachedTermination(supervisor, "grasp")
-        if t_done[0] is None and t_now >= scenario.reach_timeout - 1e-12 and supervisor.grasp(supervisor_context) is None:
-            return EventStatus.ReachedTermination(supervisor, "no grasp")
+            if supervisor.grasp(supervisor_context) is None:
+                check = check_port.Eval(supervisor_context)  # [e_p, e_a, speed, ready, n, α] at the tick
+                if check[3] > 0.5 and not needle.joint.is_locked(plant_context):
+                    pending.append(np.array(check[4:6]))
+                    return EventStatus.ReachedTermination(supervisor, "grasp")
+            t_done[0] = supervisor.end_time(supervisor_context)
+        if t_now >= t_done[0] - 1e-12:
+            return EventStatus.ReachedTermination(supervisor, "done")
         return EventStatus.Succeeded()
 
     simulator.set_monitor(monitor)
@@ -347,20 +337,6 @@ def _first_sentence(err: BaseException) -> str:
         return type(err).__name__
     end = text.find(". ")
     return text if end < 0 else text[:end + 1]
-
-
-def _spans(mask: np.ndarray, t: np.ndarray) -> list[list[float]]:
-    """[start, end] times of the True runs of ``mask``."""
-    spans, start = [], None
-    for ti, m in zip(t, mask):
-        if m and start is None:
-            start = ti
-        if not m and start is not None:
-            spans.append([float(start), float(ti)])
-            start = None
-    if start is not None:
-        spans.append([float(start), float(t[-1])])
-    return spans
 
 
 def _no_grasp_reason(scenario, logs, run: dict) -> dict:

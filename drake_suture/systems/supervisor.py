@@ -123,7 +123,7 @@ class Supervisor(LeafSystem):
                                      prerequisites_of_calc={self.xd_ticket(), self._check.ticket()})
         self.DeclareVectorOutputPort("phase", 1, lambda c, o: o.SetAtIndex(0, float(self.phase(c))),
                                      prerequisites_of_calc={self.all_sources_ticket()})
-        self.DeclareVectorOutputPort("done", 1, lambda c, o: o.SetAtIndex(0, float(self.phase(c) in (DONE, NO_GRASP))),
+        self.DeclareVectorOutputPort("done", 1, lambda c, o: o.SetAtIndex(0, float(c.get_time() >= self.end_time(c) - 1e-12)),
                                      prerequisites_of_calc={self.all_sources_ticket()})
 
     # --- the grasp check -------------------------------------------------------------------
@@ -168,17 +168,24 @@ class Supervisor(LeafSystem):
         stitch = self._grasped(context) > 0.5 or self._check_at_tick(context)[3] > 0.5
         output.set_value(InputPortIndex(STITCH_PORT if stitch else TELEOP_PORT))
 
+    def end_time(self, context) -> float:
+        """When the run ends [s]: the reach timeout before a grasp, then the stitch's end plus
+        ``settle_time`` (inf while the executor has not started)."""
+        if context.get_discrete_state(self._latch).GetAtIndex(_GRASPED) < 0.5:
+            return self._timeout
+        return self._end.Eval(context)[0] + self._settle
+
     def phase(self, context) -> int:
         """The task's phase (an index into :data:`PHASES`) in ``context``."""
-        latch = context.get_discrete_state(self._latch).get_value()
         t = context.get_time()
-        if latch[_GRASPED] < 0.5:
-            return NO_GRASP if t >= self._timeout - 1e-12 else REACH
+        done = t >= self.end_time(context) - 1e-12
+        if context.get_discrete_state(self._latch).GetAtIndex(_GRASPED) < 0.5:
+            return NO_GRASP if done else REACH
         if self._stitching.Eval(context)[0] < 0.5:
             return ALIGN
         if self._progress.Eval(context)[0] < 1.0:
             return STITCH
-        return DONE if t >= self._end.Eval(context)[0] + self._settle - 1e-12 else SETTLE
+        return DONE if done else SETTLE
 
     def grasp(self, context):
         """``(t_grasp, z)`` of the latched grasp, or None."""
