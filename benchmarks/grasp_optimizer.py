@@ -14,7 +14,7 @@ import argparse
 import statistics
 import time
 
-from drake_suture import grasp
+from drake_suture.kinematics import grasp
 from drake_suture.scene import experiment
 
 PAPER_STEP_S = 1.0395

@@ -18,10 +18,10 @@ import time
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 
-from drake_suture.arms import add_mtm
+from drake_suture.models.arms import add_mtm
 from drake_suture.haptics import simulate_mtm_loop
 from drake_suture.scene import experiment
-from drake_suture.mtm import X_W_MTM
+from drake_suture.kinematics.mtm import X_W_MTM
 from drake_suture.systems.mapping import MTM_HOME, mtm_handle_pose
 from drake_suture.systems.mtm_impedance import MtmImpedanceController
 from drake_suture.systems.observer import ForceObserver

@@ -80,13 +80,13 @@ def _register_demo(sub) -> None:
 def _cmd_optimize(args) -> int:
     import numpy as np
 
-    from drake_suture.grasp import optimize
+    from drake_suture.kinematics.grasp import optimize
 
     scenario = _scenario(args)
     scene = scenario.scene
     z0 = np.array(args.z0, dtype=float) if args.z0 is not None else None
     if z0 is not None:
-        from drake_suture.needle import check_grasp
+        from drake_suture.kinematics.needle import check_grasp
 
         check_grasp(z0, "--z0")
     result = optimize(scene, z0, num_samples=scenario.num_samples, lam=scenario.lam, limits=scenario.joint_limits())

@@ -17,7 +17,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_suture import psm
+from drake_suture.kinematics import psm
 from drake_suture.outputs import OutputFolder, dumps
 from drake_suture.scene import Scene
 from drake_suture.station import (MTM_HANDLE_WRENCH, MTM_MEASURED_JS, MTM_SERVO_JF, PSM_MEASURED_JS, PSM_SERVO_JP,
@@ -38,8 +38,8 @@ def MakeArmsDemo(scene: Scene, time_step: float = 0.001):
     from pydrake.systems.controllers import InverseDynamics
     from pydrake.systems.primitives import Adder, MatrixGain
 
-    from drake_suture.arms import add_mtm
-    from drake_suture.mtm import NUM_JOINTS, X_W_MTM
+    from drake_suture.models.arms import add_mtm
+    from drake_suture.kinematics.mtm import NUM_JOINTS, X_W_MTM
     from drake_suture.scenario import SutureScenario
 
     builder = DiagramBuilder()

@@ -24,10 +24,10 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import PortSwitch
 
-from drake_suture import psm
-from drake_suture.arms import add_mtm
-from drake_suture.mtm import X_W_MTM
-from drake_suture.needle import grasp_transform
+from drake_suture.kinematics import psm
+from drake_suture.models.arms import add_mtm
+from drake_suture.kinematics.mtm import X_W_MTM
+from drake_suture.kinematics.needle import grasp_transform
 from drake_suture.scenario import SutureScenario, needle_rest_pose
 from drake_suture.scene import Scene
 from drake_suture.station import (MTM_HANDLE_WRENCH, MTM_MEASURED_CP, MTM_MEASURED_CV, MTM_MEASURED_JS, MTM_SERVO_JF, NEEDLE_MEASURED_CP, PSM_FEEDFORWARD_JF,

@@ -27,7 +27,7 @@ What limits the match (re-measured for issue 11, 1 ms plant, 5 ms controller).
   the controller; here the plant's own step): 2.9 % on that step (1.2 % with the hold
   compensation below); the same loop with ``h = 0`` in the law, 19 % (20 % with the hold
   compensation, whose discrete-step term is then off; the identified MTM damping of
-  :mod:`drake_suture.model_writer`).
+  :mod:`drake_suture.models.writer`).
 - The 5 ms hold (the controller's hold compensation, issue 11). A torque held for 5 ms cannot
   follow the law's torque as it changes within the hold (on the light wrist mostly its damping
   ``B q̇`` and the counter-rotation that keeps the handle's orientation while the arm translates):
@@ -77,8 +77,8 @@ from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 
 from drake_suture._checks import finite_array, magnitude, number_in
 from drake_suture.outputs import OutputFolder, dumps
-from drake_suture.arms import add_mtm
-from drake_suture.spatial import rotation_log
+from drake_suture.models.arms import add_mtm
+from drake_suture.kinematics.spatial import rotation_log
 from drake_suture.station import X_W_MTM, plant_config
 from drake_suture.systems.human import handle_spatial_force
 from drake_suture.systems.mapping import MTM_HOME, mtm_handle_pose

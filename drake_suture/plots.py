@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_suture import psm
+from drake_suture.kinematics import psm
 
 
 def _plt():

@@ -19,32 +19,24 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import LogVectorOutput
 
-from drake_suture import psm
-from drake_suture.effort_metrics import effort_summary, spans as _spans
-from drake_suture.limit_metrics import limit_summary
-from drake_suture.needle_model import NeedleHandles, close_gripper, place_free_needle
+from drake_suture import metrics
 from drake_suture.diagram import MakeSutureDiagram
+from drake_suture.kinematics.mtm import VELOCITY_LIMITS as MTM_VELOCITY_LIMITS
+from drake_suture.models.needle import NeedleHandles, close_gripper, place_free_needle
+from drake_suture.outputs import OutputFolder, dumps
 from drake_suture.scenario import SutureScenario, needle_rest_pose
-from drake_suture.mtm import X_W_MTM
-from drake_suture.systems.grasp_optimizer import STATUS_NAMES
-from drake_suture.mtm import LOWER_LIMITS as MTM_LOWER, UPPER_LIMITS as MTM_UPPER
-from drake_suture.mtm import VELOCITY_LIMITS as MTM_VELOCITY_LIMITS
+from drake_suture.systems.mapping import MTM_HOME
 
 #: A run is aborted as ``unstable`` once an MTM joint moves faster than this many times its
 #: dVRK velocity limit: a surgeon's reach stays below 1x and a 30 N shove on the handle
 #: reaches ~7x (tests/test_safety.py), while a diverging hand-controller loop passes 100x.
 UNSTABLE_SPEED_FACTOR = 10.0
-#: A PSM joint within this distance of its limit [rad, m] counts as at the limit.
-PLANT_LIMIT_CONTACT = 1e-6
-from drake_suture.systems.mapping import MTM_HOME
-from drake_suture.outputs import OutputFolder, dumps
-from drake_suture.verdict import decide
 
 #: Logged signals and their sampling periods (the rate of the system producing them).
 _FAST = ["psm_state", "psm_command", "stitch_saturated", "teleop_saturated", "stitch_active", "stitching",
          "applied_wrench", "psm_net_actuation", "psm_feedforward"]
 #: Signals for logging only, computed after the run from the logged ones with the systems'
-#: own formulas (:func:`derived_signals`), not in the 1 kHz loop.
+#: own formulas (:func:`drake_suture.metrics.derived_signals`), not in the 1 kHz loop.
 _DERIVED = ["stitch_progress", "needle_tip_desired", "needle_tip_position", "tov_manipulability"]
 _SLOW = ["grasp", "cost", "optimizer_iterations", "optimizer_status", "grasp_valid", "rendered_wrench",
          "human_wrench_estimate", "mtm_state", "estimate_age", "estimate_rejected", "guiding",
@@ -228,106 +220,14 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
     for name, logger in loggers.items():
         log = logger.FindLog(context)
         logs[name] = (log.sample_times().copy(), log.data().T.copy())
-    events, grasp_z, t_grasp, closest = _events(scenario, logs, aborted)
-    logs.update(derived_signals(scenario, executor, logs, grasp_z, t_grasp))
+    events, grasp_z, t_grasp, closest = metrics.events(scenario, logs, aborted)
+    logs.update(metrics.derived_signals(scenario, executor, logs, grasp_z, t_grasp))
     run = {"aborted": aborted, "closest_approach": closest, "estimate_error_m": estimate_error}
-    summary = summarize(scenario, logs, events, grasp_z, t_grasp, run, wall)
-    summary.update(effort_summary(logs, scenario.plant_time_step))
-    summary.update(limit_summary(logs, scenario))
+    summary = metrics.summarize(scenario, logs, events, grasp_z, t_grasp, run, wall)
+    summary.update(metrics.effort_summary(logs, scenario.plant_time_step))
+    summary.update(metrics.limit_summary(logs, scenario))
     return RunResult(summary=summary, logs=logs, events=events,
                      error=aborted.get("exception") if aborted is not None else None)
-
-
-def derived_signals(scenario, executor, logs, grasp_z, t_grasp) -> dict:
-    """The logging-only signals of :data:`_DERIVED`, at the 1 kHz log's times, from the logs.
-
-    ``stitch_progress`` and ``needle_tip_desired`` are the stitch executor's ``s`` and
-    planned tip ``p_WT(s)`` (its plan's start and duration from the 5 ms log);
-    ``tov_manipulability`` is :meth:`StitchExecutor.tov_measure` of the logged command;
-    ``needle_tip_position`` is the needle's tip carried by the jaws — ``X_W0 · FK(q) · X_TE ·
-    X_NG(z)⁻¹`` applied to ``p_NT = [0, r, 0]``, the needle's joint locked at the grasp — and,
-    before the grasp, the tip of the needle at rest (it lies in its holder).
-    """
-    scene = scenario.scene
-    t, x = logs["psm_state"]
-    _, command = logs["psm_command"]
-    _, active_log = logs["stitch_active"]
-    active = active_log[:, 0] > 0.5
-    n = len(t)
-    progress = np.zeros(n)
-    tip_desired = np.zeros((n, 3))
-    tov = np.full(n, np.nan)
-    stitch = scene.stitch_geometry()
-    ts, end = logs["stitch_end_time"]
-    _, duration_log = logs["stitch_duration"]
-    started = np.flatnonzero(np.isfinite(end[:, 0]))
-    if len(started):
-        duration = float(duration_log[started[0], 0])
-        t0 = float(end[started[0], 0]) - duration
-        z = np.asarray(grasp_z, dtype=float)
-        for k in np.flatnonzero(active):
-            s_k = min(max((t[k] - t0) / duration, 0.0), 1.0)
-            progress[k] = s_k
-            if t[k] > t_grasp + 1e-12:  # a CLIK step has produced this command
-                tov[k] = executor.tov_measure(command[k, :6], s_k, z, duration)
-    for k in range(n):
-        tip_desired[k] = stitch.tip_position(float(progress[k]))
-    tip = np.tile(stitch.tip_position(0.0), (n, 1))  # at rest, before the grasp
-    if grasp_z is not None:
-        held = t > t_grasp + 1e-12 if not scenario.start_grasped else np.ones(n, bool)
-        if held.any():
-            from drake_suture.needle import grasp_transform
-
-            X_EN = np.linalg.inv(grasp_transform(np.asarray(grasp_z, dtype=float), scene.radius))
-            X = scene.X_W_RCM.GetAsMatrix4() @ psm.forward_kinematics(x[held, :6]) @ scene.X_TE @ X_EN
-            tip[held] = X[:, :3, :3] @ np.array([0.0, scene.radius, 0.0]) + X[:, :3, 3]
-    return {"stitch_progress": (t, progress[:, None]), "needle_tip_desired": (t, tip_desired),
-            "needle_tip_position": (t, tip), "tov_manipulability": (t, tov[:, None])}
-
-
-def _events(scenario, logs, aborted):
-    """The run's events, its grasp ``z`` and time, and the reach's closest approach, from the logs.
-
-    Returns ``(events, grasp_z, t_grasp, closest_approach)``.
-    """
-    events = []
-    tg, command = logs["grasp_command"]
-    _, check = logs["grasp_check"]
-    grasped = np.flatnonzero(command[:, 0] > 0.5)
-    grasp_z = t_grasp = None
-    if len(grasped):
-        t_grasp = round(float(command[grasped[0], 1]), 9)  # the latch's time of the grasp
-        if scenario.start_grasped:
-            grasp_z = command[grasped[0], 2:4].copy()
-            events.append({"t": 0.0, "event": "start_grasped", "z": grasp_z.tolist()})
-        else:
-            k = int(np.argmin(np.abs(tg - t_grasp)))  # the check at the grasp tick: the jaws' projection
-            grasp_z = check[k, 4:6].copy()
-            events.append({"t": t_grasp, "event": "grasp", "z": grasp_z.tolist(),
-                           "position_error_m": float(check[k, 0]), "angle_error_rad": float(check[k, 1])})
-        ts, stitching = logs["stitching"]
-        started = np.flatnonzero(stitching[:, 0] > 0.5)
-        if len(started):
-            t0 = round(float(ts[started[0]]), 9)
-            if t0 > t_grasp:
-                events.append({"t": t_grasp, "event": "align_start", "detail": "the needle is brought onto the "
-                               f"stitch's start pose in {t0 - t_grasp:.3f} s"})
-            events.append({"t": t0, "event": "stitch_start"})
-            duration = float(logs["stitch_duration"][1][-1, 0])
-            events.append({"t": round(t0 + duration, 9), "event": "stitch_end", "duration_s": duration})
-    elif aborted is None:
-        t_end = round(float(logs["psm_state"][0][-1]), 9)
-        events.append({"t": t_end, "event": "reach_timeout",
-                       "detail": f"the jaws did not settle on the needle within {scenario.reach_timeout} s"})
-    closest = None
-    tol = np.array([scenario.grasp_position_tolerance, scenario.grasp_angle_tolerance, scenario.grasp_speed_tolerance])
-    measured = np.flatnonzero(np.all(np.isfinite(check[:, :3]), axis=1))
-    if len(measured):
-        score = np.max(check[measured, :3] / tol, axis=1)
-        k = measured[int(np.argmin(score))]
-        closest = {"score": float(score.min()), "t": round(float(tg[k]), 9), "position_error_m": float(check[k, 0]),
-                   "angle_error_rad": float(check[k, 1]), "speed_m_s": float(check[k, 2])}
-    return events, grasp_z, t_grasp, closest
 
 
 def _first_sentence(err: BaseException) -> str:
@@ -337,176 +237,3 @@ def _first_sentence(err: BaseException) -> str:
         return type(err).__name__
     end = text.find(". ")
     return text if end < 0 else text[:end + 1]
-
-
-def _no_grasp_reason(scenario, logs, run: dict) -> dict:
-    """Why the gripper never closed (see :data:`drake_suture.verdict.NO_GRASP_REASONS`), from the logs."""
-    ta, valid = logs["grasp_valid"]
-    _, guiding = logs["guiding"]
-    _, age = logs["estimate_age"]
-    _, rejected = logs["estimate_rejected"]
-    tf, teleop_sat = logs["teleop_saturated"]
-    if not len(ta):
-        return {"reason": "jaws_not_within_tolerance", "detail": "the run ended before the first guidance tick"}
-    t_last = ta[-1]
-    if scenario.guidance and not (valid[:, 0] > 0.5).any():
-        return {"reason": "out_of_reach", "detail": "the optimizer found no feasible grasp on this stitch "
-                "(every grasp it tried crosses a joint limit or leaves the workspace): no guidance was rendered"}
-    end = tf >= t_last - 0.5  # the reach's last half second
-    held = np.flatnonzero((teleop_sat[end] > 0.5).all(axis=0)) if end.any() else []
-    if len(held):
-        joints = ", ".join(str(j + 1) for j in held)
-        return {"reason": "out_of_reach", "detail": f"the PSM was held at a joint limit (joint {joints}) for the "
-                "reach's last 0.5 s: the grasp the operator reached for is beyond the PSM's range"}
-    if scenario.guidance and guiding[-1, 0] < 0.5:
-        if rejected[-1, 0] > 0.5:  # (a rejected measurement also ages the estimate: this first)
-            return {"reason": "estimate_rejected", "detail": "the pose filter was rejecting the tracker's "
-                    "measurements at the end of the reach: the guidance had faded out"}
-        if age[-1, 0] > scenario.guidance_max_estimate_age or not np.isfinite(age[-1, 0]):
-            return {"reason": "estimate_stale", "detail": f"the needle estimate was {age[-1, 0]:.3f} s old at the "
-                    f"end of the reach (> guidance_max_estimate_age {scenario.guidance_max_estimate_age} s): "
-                    "the guidance had faded out"}
-    c = run.get("closest_approach")
-    if c is None:
-        return {"reason": "jaws_not_within_tolerance", "detail": "no approach was measured"}
-    detail = (f"closest approach at t = {c['t']:.3f} s: {c['position_error_m'] * 1e3:.2f} mm, "
-              f"{c['angle_error_rad']:.3f} rad, {c['speed_m_s'] * 1e3:.1f} mm/s (tolerances "
-              f"{scenario.grasp_position_tolerance * 1e3:g} mm, {scenario.grasp_angle_tolerance:g} rad, "
-              f"{scenario.grasp_speed_tolerance * 1e3:g} mm/s)")
-    err = run.get("estimate_error_m")
-    if err is not None and err > max(scenario.grasp_position_tolerance, 0.002):  # beyond the camera's noise
-        detail += (f"; the tracked needle pose was {err * 1e3:.1f} mm from the true one at the end of the reach "
-                   "(a biased tracker leads the guidance, and the jaws, off the needle)")
-    return {"reason": "jaws_not_within_tolerance", "detail": detail}
-
-
-def summarize(scenario, logs, events, grasp_z, t_grasp, run, wall) -> dict:
-    """The run's summary, computed from the logged signals only.
-
-    ``run`` holds what the run loop measured besides the logs: ``aborted`` (the
-    fault that stopped it, or None), ``closest_approach`` (the reach's closest
-    approach of the jaws to the needle) and ``estimate_error_m``.
-    """
-    scene = scenario.resolved_scene()
-    t, x_psm = logs["psm_state"]
-    q, v = x_psm[:, :6], x_psm[:, 6:]
-    _, active = logs["stitch_active"]
-    _, stitching_log = logs["stitching"]
-    stitching = stitching_log[:, 0] > 0.5  # the stitch proper (after the post-grasp alignment)
-    _, sat = logs["stitch_saturated"]
-    _, tip = logs["needle_tip_position"]
-    _, tip_d = logs["needle_tip_desired"]
-    _, tov = logs["tov_manipulability"]
-    limits = scenario.joint_limits()
-    span = limits.span
-    tip_err = np.linalg.norm(tip - tip_d, axis=1)
-    in_stitch = stitching.copy()
-    commanding = active[:, 0] > 0.5
-    # a joint is at its limit while the executor commands the PSM when the executor held it there
-    # (its saturation flag) or the plant's own joint reached the limit
-    at_limit = (np.minimum(limits.upper - q, q - limits.lower) <= PLANT_LIMIT_CONTACT) & commanding[:, None]
-    sat = np.where(at_limit, 1.0, sat)
-    saturated_any = (sat[commanding] > 0.5).any(axis=0) if commanding.any() else np.zeros(6, bool)
-    peak_speed = np.abs(v[in_stitch]).max(axis=0) if in_stitch.any() else np.zeros(6)
-    margin = (np.minimum(limits.upper - q[in_stitch], q[in_stitch] - limits.lower) / span).min(axis=0) \
-        if in_stitch.any() else np.full(6, np.nan)
-    tg, zlog = logs["grasp"]
-    _, cost = logs["cost"]
-    _, iters = logs["optimizer_iterations"]
-    _, status = logs["optimizer_status"]
-    _, wrench = logs["rendered_wrench"]
-    force = np.linalg.norm(wrench[:, :3], axis=1)
-    reach = tg < (t_grasp if t_grasp is not None else np.inf)
-    # the optimizer's iterate history: one entry per accepted iteration count
-    it = iters[:, 0].astype(int)
-    first = np.r_[True, np.diff(it) != 0]
-    sim_time = float(t[-1]) if len(t) else 0.0
-    k_speed = int(np.argmax(np.max(np.abs(v) / span, axis=1) * in_stitch)) if in_stitch.any() else 0
-    tov_stitch = tov[in_stitch, 0] if in_stitch.any() else np.array([np.nan])
-    tov_valid = in_stitch & np.isfinite(tov[:, 0])
-    k_tov = int(np.argmin(np.where(tov_valid, tov[:, 0], np.inf))) if tov_valid.any() else None
-    ta, age = logs["estimate_age"]
-    _, rejected = logs["estimate_rejected"]
-    _, guiding = logs["guiding"]
-    _, valid = logs["grasp_valid"]
-    _, ctrl_fault = logs["controller_input_fault"]
-    _, torque = logs["mtm_torque"]
-    before = ta < (t_grasp if t_grasp is not None else np.inf)
-    faults = {
-        "stale_estimate": _spans((age[:, 0] > scenario.guidance_max_estimate_age) & before, ta),
-        "rejected_measurement": _spans((rejected[:, 0] > 0.5) & before, ta),
-        "optimizer_infeasible": _spans((valid[:, 0] < 0.5) & before, ta),
-        "controller_input_fault": _spans(ctrl_fault[:, 0] > 0.5, ta),
-    }
-    if faults["optimizer_infeasible"] and not any(e.get("event") == "optimizer_infeasible" for e in events):
-        events.append({"t": faults["optimizer_infeasible"][0][0], "event": "optimizer_infeasible",
-                       "detail": "no feasible grasp on this stitch: no guidance force rendered"})
-    _, mtm_x = logs["mtm_state"]
-    _, progress = logs["stitch_progress"]
-    progress_final = float(progress[-1, 0]) if len(progress) else 0.0
-    over_tol = np.flatnonzero(in_stitch & (tip_err > scenario.path_tolerance))
-    over_speed = (np.abs(v) > psm.VELOCITY_LIMITS) & in_stitch[:, None]
-    max_tip_error = float(tip_err[in_stitch].max()) if in_stitch.any() else None
-    saturated_joints = [int(i + 1) for i in np.flatnonzero(saturated_any)]
-    saturated_spans = {str(i + 1): _spans(sat[:, i] > 0.5, t) for i in np.flatnonzero(saturated_any)}
-    grasped = t_grasp is not None
-    verdict = decide(aborted=run.get("aborted"), grasped=grasped,
-                     no_grasp=None if grasped or run.get("aborted") else _no_grasp_reason(scenario, logs, run),
-                     saturated_joints=saturated_joints, saturated_spans=saturated_spans,
-                     max_tip_error=max_tip_error if max_tip_error is not None else 0.0,
-                     tip_error_exceeded_at=float(t[over_tol[0]]) if len(over_tol) else None,
-                     progress_final=progress_final, path_tolerance=scenario.path_tolerance)
-    closest = run.get("closest_approach")
-    return {
-        "scenario": scenario.name,
-        "outcome": verdict["outcome"],
-        "outcome_reason": verdict["reason"],
-        "outcome_detail": verdict["detail"],
-        "aborted_at_s": run["aborted"]["t"] if run.get("aborted") else None,
-        "stitch_progress_final": progress_final,
-        "path_tolerance_m": scenario.path_tolerance,
-        "guidance": scenario.guidance,
-        "grasp_z": None if grasp_z is None else [float(x) for x in grasp_z],
-        "grasp_time_s": t_grasp,
-        "saturated_joints": saturated_joints,
-        "saturated_spans_s": saturated_spans,
-        "max_tip_error_m": max_tip_error,
-        "speed_limit_excursions_s": {str(i + 1): _spans(over_speed[:, i], t)
-                                     for i in np.flatnonzero(over_speed.any(axis=0))},
-        "closest_approach": None if closest is None else {k: closest[k] for k in (
-            "t", "position_error_m", "angle_error_rad", "speed_m_s")},
-        "peak_joint_speed": peak_speed.tolist() if in_stitch.any() else None,
-        "peak_joint_speed_normalized": (peak_speed / span).tolist() if in_stitch.any() else None,
-        "peak_speed_time_s": float(t[k_speed]) if in_stitch.any() else None,
-        "min_tov_manipulability": float(np.nanmin(tov_stitch)) if np.any(np.isfinite(tov_stitch)) else None,
-        "min_tov_time_s": float(t[k_tov]) if k_tov is not None else None,
-        "min_joint_margin_fraction": margin.tolist() if in_stitch.any() else None,
-        "optimizer": {
-            "z0": [float(x) for x in scene.z0],
-            "z_star": zlog[-1].tolist() if len(zlog) else None,
-            "z_at_grasp_time": zlog[reach][-1].tolist() if reach.any() else None,
-            "H": [float(c) for c in cost[first, 0]],
-            "z_history": zlog[first].tolist(),
-            "iterations": int(it[-1]) if len(it) else 0,
-            "status": STATUS_NAMES.get(int(status[-1, 0]), "unknown") if len(status) else "unknown",
-        },
-        "peak_guidance_force_n": float(force[reach].max()) if reach.any() else 0.0,
-        "peak_guidance_torque_nm": float(np.linalg.norm(wrench[reach, 3:], axis=1).max()) if reach.any() else 0.0,
-        "peak_guidance_force_rate_n_per_s": float(np.linalg.norm(np.diff(wrench[:, :3], axis=0), axis=1).max(initial=0.0)
-                                                  / scenario.guidance_period),
-        "fault_spans_s": faults,
-        "min_guidance_gain_before_grasp": float(guiding[before, 0].min()) if before.any() else None,
-        "all_commands_finite": bool(np.all(np.isfinite(torque)) and np.all(np.isfinite(logs["psm_command"][1]))),
-        "peak_psm_speed_over_limit_teleop": (np.abs(v[~commanding]) / psm.VELOCITY_LIMITS).max(axis=0).tolist()
-        if (~commanding).any() else [0.0] * 6,
-        "mtm_max_speed_rad_s": float(np.abs(mtm_x[:, 7:]).max()),
-        "mtm_within_limits": bool(np.all(mtm_x[:, :7] >= MTM_LOWER - 1e-3) and np.all(mtm_x[:, :7] <= MTM_UPPER + 1e-3)),
-        "psm_within_limits": bool(np.all(q >= limits.lower - 1e-3) and np.all(q <= limits.upper + 1e-3)),
-        "sim_time_s": sim_time,
-        "wall_time_s": wall,
-        "real_time_factor": sim_time / wall if wall > 0 else None,
-        "events": events,
-        "scene": {"rcm_position": scene.rcm_position, "rcm_rpy_deg": scene.rcm_rpy_deg,
-                  "stitch": {"p_i": scene.stitch.p_i, "p_e": scene.stitch.p_e, "c": scene.stitch.c}},
-        "mtm_base": X_W_MTM.translation().tolist(),
-    }

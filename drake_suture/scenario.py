@@ -111,11 +111,11 @@ import numpy as np
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.math import RigidTransform
 
-from drake_suture import psm
+from drake_suture.kinematics import psm
 from drake_suture._checks import integer_in, magnitude, number_in, numbers, numbers_in
 from drake_suture.config_check import check_instance
-from drake_suture.grasp import DEFAULT_LAMBDA, DEFAULT_NUM_SAMPLES
-from drake_suture.needle import check_grasp
+from drake_suture.kinematics.grasp import DEFAULT_LAMBDA, DEFAULT_NUM_SAMPLES
+from drake_suture.kinematics.needle import check_grasp
 from drake_suture.scene import MAX_STITCH_DURATION, Scene
 from drake_suture.systems.human import HandDisturbance
 from drake_suture.systems.mtm_impedance import WrenchLimits
@@ -330,7 +330,7 @@ class SutureScenario:
         return self.scene
 
     def joint_limits(self) -> psm.JointLimits:
-        """The :class:`~drake_suture.psm.JointLimits` that ``psm_joint_limits`` names."""
+        """The :class:`~drake_suture.kinematics.psm.JointLimits` that ``psm_joint_limits`` names."""
         return psm.joint_limit_set(self.psm_joint_limits)
 
     def validate(self) -> "SutureScenario":

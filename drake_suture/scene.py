@@ -30,12 +30,12 @@ import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from drake_suture import psm
+from drake_suture.kinematics import psm
 from drake_suture._checks import number_in, numbers, numbers_in
 from drake_suture.config_check import check_instance
-from drake_suture.model_writer import GRIPPER_DEPTH, R_TE
-from drake_suture.needle import Stitch, check_grasp
-from drake_suture.spatial import homogeneous, inverse_pose
+from drake_suture.models.writer import GRIPPER_DEPTH, R_TE
+from drake_suture.kinematics.needle import Stitch, check_grasp
+from drake_suture.kinematics.spatial import homogeneous, inverse_pose
 
 
 #: Bounds of a scene's fields (see :class:`Scene`): coordinates [m], needle radius [m], stitch duration [s].
@@ -120,7 +120,7 @@ class Scene:
 
     # --- derived geometry --------------------------------------------------------------
     def stitch_geometry(self) -> Stitch:
-        """The :class:`~drake_suture.needle.Stitch` of this scene."""
+        """The :class:`~drake_suture.kinematics.needle.Stitch` of this scene."""
         return Stitch.from_points(self.stitch.p_i, self.stitch.p_e, self.stitch.c)
 
     @property

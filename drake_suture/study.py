@@ -81,7 +81,7 @@ class OperatorDistribution:
 
     Attributes:
       grasp_n: the intended grasp's ``n`` ~ U[0, 1] (the whole manifold; 0 swage, 1 tip).
-      grasp_alpha: its ``α`` ~ U[α⁻, α⁺] = U[−π/2, π/2] [rad] (:data:`drake_suture.needle.Z_LOWER`).
+      grasp_alpha: its ``α`` ~ U[α⁻, α⁺] = U[−π/2, π/2] [rad] (:data:`drake_suture.kinematics.needle.Z_LOWER`).
       compliance: how far the operator yields to the cues ~ U[0, 1] (guided runs only).
       stiffness_translational [N/m] ~ U[200, 500]: relaxed to firm hand grips around
         the 300 N/m default.
@@ -122,7 +122,7 @@ class OperatorDistribution:
         """Raises ValueError naming the first range that is not ``[low, high]``, low <= high,
         inside what the scenario accepts (the grasp inside the manifold, compliance in [0, 1],
         positive stiffness, nonnegative damping, noise, tremor and delay)."""
-        from drake_suture.needle import ALPHA_MAX, ALPHA_MIN, N_STAR
+        from drake_suture.kinematics.needle import ALPHA_MAX, ALPHA_MIN, N_STAR
 
         limits = {"grasp_n": (0.0, N_STAR), "grasp_alpha": (ALPHA_MIN, ALPHA_MAX), "compliance": (0.0, 1.0)}
         positive = ("stiffness_translational", "stiffness_rotational")

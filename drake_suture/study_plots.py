@@ -3,7 +3,7 @@
 - ``study_paired.png``: each metric with vs without guidance, one line per operator
   (pairs in which both runs have the metric), with the medians.
 - ``study_grasps.png``: the grasps chosen on the manifold ``z = [n, α]`` over a heat
-  map of the cost ``H(z)`` (:func:`drake_suture.grasp.grid_search`; white where no
+  map of the cost ``H(z)`` (:func:`drake_suture.kinematics.grasp.grid_search`; white where no
   grasp is feasible), with the optimizer's ``z*``, each operator's intended grasp and
   the grasps achieved with and without guidance.
 - ``study_compliance.png``: success rate against compliance (binned), guided and
@@ -79,7 +79,7 @@ def write_study_figures(rows: list[dict], scene, folder, num_samples: int | None
     written.append(_save(fig, folder, FIGURES[0]))
 
     # 2. grasps on the manifold over H(z)
-    from drake_suture import grasp
+    from drake_suture.kinematics import grasp
 
     kwargs = {}
     if num_samples is not None:

@@ -72,7 +72,7 @@ def timing_table(summaries: dict) -> str:
 
 
 def speed_ratio(summaries: dict) -> str:
-    from drake_suture import psm
+    from drake_suture.kinematics import psm
 
     s2, s3 = summaries[(2, "paper")], summaries[(3, "paper")]
     n2, n3 = np.asarray(s2["peak_joint_speed_normalized"]), np.asarray(s3["peak_joint_speed_normalized"])

@@ -37,9 +37,9 @@ import time
 import numpy as np
 from pydrake.math import RollPitchYaw, RotationMatrix
 
-from drake_suture import grasp, psm
+from drake_suture.kinematics import grasp, psm
 from drake_suture.scene import experiment
-from drake_suture.spatial import rotation_exp
+from drake_suture.kinematics.spatial import rotation_exp
 
 SPAN = psm.UPPER_LIMITS - psm.LOWER_LIMITS  # the joint ranges
 

@@ -12,7 +12,7 @@ import pytest
 import drake_suture.haptics as haptics
 import drake_suture.diagram as diagram_module
 import drake_suture.scenario as scenario_module
-from drake_suture import psm
+from drake_suture.kinematics import psm
 from drake_suture.cli import main
 from drake_suture.haptics import run_step_response
 from drake_suture.scenario import (MAX_SIMULATED_TIME, OperatorConfig, SutureScenario, WrenchLimitsConfig,

@@ -203,7 +203,7 @@ def test_cli_reports_an_aborted_run_in_one_line_and_exits_1(tmp_path, monkeypatc
 
 
 def test_an_internal_error_is_one_line_and_exit_1_with_traceback_under_debug(monkeypatch, capsys):
-    import drake_suture.grasp as grasp
+    import drake_suture.kinematics.grasp as grasp
 
     def broken(*args, **kwargs):
         raise RuntimeError("something broke\nsecond line")

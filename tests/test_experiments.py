@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from drake_suture import psm
+from drake_suture.kinematics import psm
 from drake_suture.run import run_scenario
 from drake_suture.diagram import MakeSutureDiagram
 from drake_suture.scenario import scenario_preset
@@ -146,10 +146,10 @@ def test_same_seed_same_summary_other_seed_same_outcome(runs):
 
 
 def test_psm_effort_demand_is_what_the_plant_applies(runs):
-    """The PD demand recomputed from the logs (effort_metrics) clamped to the limits equals the plant's own
+    """The PD demand recomputed from the logs (metrics.effort_summary) clamped to the limits equals the plant's own
     net actuation of the step, to rounding, in every experiment."""
-    from drake_suture.effort_metrics import psm_effort_demand
-    from drake_suture.model_writer import DVRK_EFFORT_LIMITS
+    from drake_suture.metrics import psm_effort_demand
+    from drake_suture.models.writer import DVRK_EFFORT_LIMITS
 
     limit = np.array(DVRK_EFFORT_LIMITS["psm"])
     for k in (1, 2, 3):
@@ -162,7 +162,7 @@ def test_psm_effort_demand_is_what_the_plant_applies(runs):
 
 
 def test_effort_metrics_reject_bad_input():
-    from drake_suture.effort_metrics import effort_summary, psm_effort_demand
+    from drake_suture.metrics import effort_summary, psm_effort_demand
 
     t = np.arange(4) * 0.001
     x, cmd, ff = np.zeros((4, 12)), np.zeros((4, 12)), np.zeros((4, 6))
@@ -194,8 +194,9 @@ def test_logging_only_signals_computed_after_the_run_match_the_systems(runs, mon
     """needle_tip_position (against the plant itself: the station with the logged PSM state and the
     needle locked at the grasp), and the executor's own progress / planned tip / TOV ports logged at
     1 kHz against derived_signals on the same logs."""
+    import drake_suture.metrics as metrics_module
     import drake_suture.run as run_module
-    from drake_suture.needle_model import close_gripper
+    from drake_suture.models.needle import close_gripper
     from drake_suture.station import MakeDvrkStation
 
     result = runs[3][0]
@@ -215,13 +216,13 @@ def test_logging_only_signals_computed_after_the_run_match_the_systems(runs, mon
     extra = ["stitch_progress", "needle_tip_desired", "tov_manipulability"]
     monkeypatch.setattr(run_module, "_FAST", run_module._FAST + extra)
     captured = {}
-    derived = run_module.derived_signals
+    derived = metrics_module.derived_signals
 
     def keep(scenario, executor, logs, grasp_z, t_grasp):
         captured.update({name: logs[name][1].copy() for name in extra})
         return derived(scenario, executor, logs, grasp_z, t_grasp)
 
-    monkeypatch.setattr(run_module, "derived_signals", keep)
+    monkeypatch.setattr(metrics_module, "derived_signals", keep)
     again = run_scenario(scenario, None, plots=False)
     for name in extra:
         np.testing.assert_allclose(again.logs[name][1], captured[name], rtol=0, atol=1e-12, equal_nan=True,

@@ -10,9 +10,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.primitives import LogVectorOutput
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_suture import grasp, psm
-from drake_suture.limit_metrics import limit_summary
-from drake_suture.needle import grasp_transform
+from drake_suture.kinematics import grasp, psm
+from drake_suture.metrics import limit_summary
+from drake_suture.kinematics.needle import grasp_transform
 from drake_suture.run import run_scenario
 from drake_suture.diagram import MakeSutureDiagram
 from drake_suture.scenario import SutureScenario, scenario_preset

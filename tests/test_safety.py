@@ -5,11 +5,11 @@ import pytest
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 
-from drake_suture.arms import add_mtm
+from drake_suture.models.arms import add_mtm
 from drake_suture.run import run_scenario
-from drake_suture.model_writer import DVRK_EFFORT_LIMITS
+from drake_suture.models.writer import DVRK_EFFORT_LIMITS
 from drake_suture.scenario import scenario_preset
-from drake_suture.mtm import X_W_MTM
+from drake_suture.kinematics.mtm import X_W_MTM
 from drake_suture.systems.mapping import MTM_HOME, mtm_handle_pose
 from drake_suture.systems.mtm_impedance import ImpedanceGains, MtmImpedanceController, WrenchLimits
 

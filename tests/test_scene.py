@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from drake_suture import psm
+from drake_suture.kinematics import psm
 from drake_suture.scene import experiment, load_scene
 
 

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drake_suture import grasp, psm
+from drake_suture.kinematics import grasp, psm
 from drake_suture.scene import experiment
 
 _PATH = Path(__file__).resolve().parents[1] / "sims" / "scene_search.py"

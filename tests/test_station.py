@@ -5,10 +5,10 @@ import pytest
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import Simulator
 
-from drake_suture import psm
-from drake_suture.arms import add_psm
-from drake_suture.mtm import X_W_MTM
-from drake_suture.needle_model import place_free_needle
+from drake_suture.kinematics import psm
+from drake_suture.models.arms import add_psm
+from drake_suture.kinematics.mtm import X_W_MTM
+from drake_suture.models.needle import place_free_needle
 from drake_suture.scenario import needle_rest_pose, scenario_preset
 from drake_suture.station import GetPlant, MakeDvrkStation
 from drake_suture.systems.mapping import MTM_HOME, mtm_handle_pose
@@ -60,9 +60,9 @@ def test_measured_poses_match_the_kinematics(station):
     V_0 = psm.jacobian_of_frame(q_psm, scene.X_TE[:3, 3]) @ v
     V_W = s.GetOutputPort("psm.measured_cv").Eval(context)
     np.testing.assert_allclose(V_W, np.r_[R_W0 @ V_0[:3], R_W0 @ V_0[3:]], atol=1e-12)
-    # the handle's twist against the MTM's own Jacobian (drake_suture.mtm, from its DH table)
-    from drake_suture import mtm
-    from drake_suture.spatial import pose12
+    # the handle's twist against the MTM's own Jacobian (drake_suture.kinematics.mtm, from its DH table)
+    from drake_suture.kinematics import mtm
+    from drake_suture.kinematics.spatial import pose12
     v_m = np.array([0.2, -0.1, 0.3, 0.5, -0.4, 0.6, 1.0])
     plant.SetVelocities(plant.GetMyContextFromRoot(context), plant.GetModelInstanceByName("mtm"), v_m)
     J_m = np.array(mtm.jacobian_columns(mtm.chain(q_mtm.tolist(), pose12(X_W_MTM.GetAsMatrix4())))).T

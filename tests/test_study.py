@@ -23,7 +23,7 @@ from pathlib import Path
 import pytest
 
 from drake_suture import study
-from drake_suture.needle import ALPHA_MAX, ALPHA_MIN
+from drake_suture.kinematics.needle import ALPHA_MAX, ALPHA_MIN
 
 ARGS = ["study", "exp3", "--operators", "2", "--workers", "2", "--seed", "3", "--override", "reach_timeout: 2.5"]
 ENV = {**os.environ, study.INJECT_FAILURE_ENV: "1:unguided,0:guided:exit", "MPLBACKEND": "Agg"}

@@ -7,9 +7,9 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from drake_suture import grasp, psm
-from drake_suture.grasp import DescentSettings, DescentState, GraspProblem
-from drake_suture.needle import grasp_transform
+from drake_suture.kinematics import grasp, psm
+from drake_suture.kinematics.grasp import DescentSettings, DescentState, GraspProblem
+from drake_suture.kinematics.needle import grasp_transform
 from drake_suture.scene import Scene, StitchPoints
 
 #: Status codes on the ``status`` output port.
@@ -36,7 +36,7 @@ class GraspOptimizer(LeafSystem):
     """Optimizes the grasp ``z`` a few iterations per guidance tick, warm-started.
 
     Every ``period`` (5 ms) it runs up to ``iterations_per_tick`` projected-gradient
-    iterations of :mod:`drake_suture.grasp` from the ``z`` in its state, so it
+    iterations of :mod:`drake_suture.kinematics.grasp` from the ``z`` in its state, so it
     converges over a few ticks, and restarts (from the current ``z``) when the
     stitch on its ``stitch`` input changes. ``H`` depends on the stitch only; the
     tracked needle pose places the grasp in the world.
@@ -52,7 +52,7 @@ class GraspOptimizer(LeafSystem):
       status (1): code of :data:`STATUS_CODES`; iterations (1).
 
     ``limits`` are the PSM joint limits of the cost (eq. 8) and of feasibility
-    (default Table II; see :class:`~drake_suture.psm.JointLimits`).
+    (default Table II; see :class:`~drake_suture.kinematics.psm.JointLimits`).
     """
 
     def __init__(self, scene: Scene, period: float = 0.005, iterations_per_tick: int = 5,

@@ -7,8 +7,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from drake_suture.spatial import interpolate_pose
-from drake_suture.mtm import X_W_MTM
+from drake_suture.kinematics.spatial import interpolate_pose
+from drake_suture.kinematics.mtm import X_W_MTM
 from drake_suture.systems.mapping import mtm_handle_pose
 
 

@@ -59,7 +59,7 @@ from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from drake_suture._checks import finite_array
-from drake_suture.spatial import (matmul9, matrix_of_pose12, paper_from_drake, pose12, rotation_error9,
+from drake_suture.kinematics.spatial import (matmul9, matrix_of_pose12, paper_from_drake, pose12, rotation_error9,
                                   rotation_exp9, rotation_log)
 
 

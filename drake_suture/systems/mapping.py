@@ -51,10 +51,10 @@ from pydrake.common.value import Value
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
-from drake_suture import mtm
+from drake_suture.kinematics import mtm
 from drake_suture._checks import finite_array
-from drake_suture.spatial import homogeneous, matrix_of_pose12, pose12
-from drake_suture.mtm import X_W_MTM
+from drake_suture.kinematics.spatial import homogeneous, matrix_of_pose12, pose12
+from drake_suture.kinematics.mtm import X_W_MTM
 
 #: MTM operating ("home") configuration [rad]; see the module docstring.
 MTM_HOME = np.array([-0.2, 0.4, -0.03, 0.0, 0.0, 0.0, 0.0])

@@ -13,10 +13,10 @@ Conventions.
   the world frame. ``ẋ_d = ẍ_d = 0`` (Table I), so the chart's centre is constant
   between target changes.
 - Analytic Jacobian: ``ṙ = J_l(r)⁻¹ ω`` (``J_l`` the left Jacobian of SO(3),
-  :func:`drake_suture.spatial.so3_left_jacobian`), so ``ẋ = J_A q̇`` with
+  :func:`drake_suture.kinematics.spatial.so3_left_jacobian`), so ``ẋ = J_A q̇`` with
   ``J_A = T(r) J``, ``T = blockdiag(I, J_l(r)⁻¹)`` and ``J = J_m`` the geometric
   Jacobian ``[v; ω]`` of the handle. ``J̇_A q̇ = T J̇ q̇ + Ṫ J q̇``, the second term
-  from :func:`~drake_suture.spatial.so3_left_jacobian_inverse_rate`. The wrench in
+  from :func:`~drake_suture.kinematics.spatial.so3_left_jacobian_inverse_rate`. The wrench in
   these coordinates is ``w_h,A = T⁻ᵀ w_h = [f; J_l(r)ᵀ τ]`` (same power).
 
 The law (eqs. 20–21, with the joint damping B of eq. 19 compensated)::
@@ -52,7 +52,7 @@ toward a posture.
 The command is recomputed every ``period`` (5 ms, Table I) and held in discrete
 state; torques are clipped joint by joint to the actuators' effort limits read
 from the plant (the dVRK's maximum efforts,
-:data:`drake_suture.model_writer.DVRK_EFFORT_LIMITS` — the same clamp the plant
+:data:`drake_suture.models.writer.DVRK_EFFORT_LIMITS` — the same clamp the plant
 applies), with a per-joint flag and the pre-clip demand as outputs.
 ``rendered_wrench`` is the guidance wrench the operator feels,
 ``T(r)ᵀ (K_p x̃ + K_d x̃̇)`` — the impedance force of eq. 22 as a physical world
@@ -73,7 +73,7 @@ from pydrake.multibody.tree import JacobianWrtVariable, ModelInstanceIndex
 from pydrake.systems.framework import LeafSystem
 
 from drake_suture._checks import finite_array
-from drake_suture.spatial import (
+from drake_suture.kinematics.spatial import (
     _exp_coefficients, _inverse_coefficients_one, paper_from_drake, paper_jacobian_from_drake, pose12,
     rotation_error9, so3_series9,
 )
@@ -529,7 +529,7 @@ def _mat3T_vec(A: tuple, x) -> list:
 
 
 def _inverse_rate_times(r, r_dot, beta: float, gamma: float, w) -> list:
-    """``(d/dt J_l(r)⁻¹) w`` (:func:`~drake_suture.spatial.so3_left_jacobian_inverse_rate` applied to ``w``),
+    """``(d/dt J_l(r)⁻¹) w`` (:func:`~drake_suture.kinematics.spatial.so3_left_jacobian_inverse_rate` applied to ``w``),
     ``d/dt J_l⁻¹ = −½[ṙ] + γ (rᵀṙ) [r]² + β ([ṙ][r] + [r][ṙ])``, with ``[a][b] = b aᵀ − (aᵀb) I``."""
     rd = r[0] * r_dot[0] + r[1] * r_dot[1] + r[2] * r_dot[2]
     rw = r[0] * w[0] + r[1] * w[1] + r[2] * w[2]

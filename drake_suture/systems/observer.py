@@ -34,7 +34,7 @@ from pydrake.multibody.tree import JacobianWrtVariable, ModelInstanceIndex
 from pydrake.systems.framework import LeafSystem
 
 from drake_suture._checks import finite_array
-from drake_suture.spatial import paper_jacobian_from_drake
+from drake_suture.kinematics.spatial import paper_jacobian_from_drake
 from drake_suture.systems.gravity import instance_actuation_selector, instance_velocity_indices
 from drake_suture.systems.mtm_impedance import joint_damping
 

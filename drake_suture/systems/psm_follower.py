@@ -11,7 +11,7 @@ discrete state, with the roll joint unwrapped next to it (never wrapped into
 feedforward is ``q̇_d = J_s(q_d)⁻¹ V_T`` (damped least squares) from the mapped
 handle twist, clipped to the dVRK velocity limits.
 
-Joint limits (the follower's :class:`~drake_suture.psm.JointLimits`, default
+Joint limits (the follower's :class:`~drake_suture.kinematics.psm.JointLimits`, default
 Table II) are enforced by saturation: a joint whose solution leaves
 its range is commanded at the limit with zero velocity, and its ``saturated``
 flag is 1. A pose with no IK solution (tool tip at the RCM, jaw axis through the
@@ -29,10 +29,10 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
-from drake_suture import mtm, psm
+from drake_suture.kinematics import mtm, psm
 from drake_suture._checks import finite_array
-from drake_suture.spatial import compose12, inverse_pose, matmul9, matrix_of_pose12, pose12, rotate12
-from drake_suture.mtm import X_W_MTM
+from drake_suture.kinematics.spatial import compose12, inverse_pose, matmul9, matrix_of_pose12, pose12, rotate12
+from drake_suture.kinematics.mtm import X_W_MTM
 from drake_suture.systems.mapping import MappingParameters, default_mapping
 
 
@@ -87,9 +87,9 @@ class PsmFollower(LeafSystem):
         if self._damping < 0:
             raise ValueError(f"damping must be >= 0; got {self._damping}")
         if not isinstance(limits, psm.JointLimits):
-            raise ValueError(f"limits must be a drake_suture.psm.JointLimits; got {type(limits).__name__}")
+            raise ValueError(f"limits must be a drake_suture.kinematics.psm.JointLimits; got {type(limits).__name__}")
         self._period = period
-        # the constants of the 1 ms path as plain floats (see drake_suture.spatial.pose12)
+        # the constants of the 1 ms path as plain floats (see drake_suture.kinematics.spatial.pose12)
         self._X_0W12 = pose12(inverse_pose(scene.X_W_RCM.GetAsMatrix4()))
         self._X_ET12 = pose12(inverse_pose(np.asarray(scene.X_TE, dtype=float)))
         self._X_W_Mtm12 = pose12(X_W_Mtm.GetAsMatrix4())

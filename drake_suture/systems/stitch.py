@@ -7,10 +7,10 @@ import math
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from drake_suture import psm
-from drake_suture.needle import grasp_transform
+from drake_suture.kinematics import psm
+from drake_suture.kinematics.needle import grasp_transform
 from drake_suture.scene import MAX_STITCH_DURATION, Scene
-from drake_suture.spatial import (compose12, interpolate_pose, inverse_pose, matrix_of_pose12, pose12,
+from drake_suture.kinematics.spatial import (compose12, interpolate_pose, inverse_pose, matrix_of_pose12, pose12,
                                   pose_error, rotate12)
 
 # layout of the plan's discrete state: stitch start (after the alignment), alignment start, grasp, grasp
@@ -40,7 +40,7 @@ class StitchExecutor(LeafSystem):
     which the closing jaws seated up to the grasp tolerance away from its planned
     start, onto the stitch's start pose along a minimum-jerk blend of
     ``align_time`` (skipped when the start pose is already met); then, every
-    ``period``, one CLIK step (:func:`drake_suture.psm.clik_step`, error gain
+    ``period``, one CLIK step (:func:`drake_suture.kinematics.psm.clik_step`, error gain
     ``gain``, joint saturation at ``limits``, default Table II) toward the tool-tip
     pose of the stitch at ``s = (t − t_stitch) / duration``, with the stitch's twist
     as feedforward.
@@ -81,7 +81,7 @@ class StitchExecutor(LeafSystem):
                  align_time: float = 0.25, limits: psm.JointLimits = psm.PAPER, timing: str = "fixed"):
         super().__init__()
         if not isinstance(limits, psm.JointLimits):
-            raise ValueError(f"limits must be a drake_suture.psm.JointLimits; got {type(limits).__name__}")
+            raise ValueError(f"limits must be a drake_suture.kinematics.psm.JointLimits; got {type(limits).__name__}")
         if timing not in STITCH_TIMINGS:
             raise ValueError(f"stitch_timing must be one of {', '.join(map(repr, STITCH_TIMINGS))}; got {timing!r}")
         self._bounds = psm.joint_bounds(limits)

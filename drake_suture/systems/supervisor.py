@@ -55,7 +55,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, InputPortIndex, LeafSystem, ValueProducer
 
-from drake_suture.needle import project_grasp
+from drake_suture.kinematics.needle import project_grasp
 
 #: The task's phases, by index (the ``phase`` output).
 PHASES = ("reach", "align", "stitch", "settle", "done", "no_grasp")

@@ -10,7 +10,7 @@ from pydrake.multibody.tree import RigidBody
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from drake_suture._checks import integer_in, number_in, numbers, numbers_in
-from drake_suture.spatial import rotation_exp
+from drake_suture.kinematics.spatial import rotation_exp
 
 
 @dataclass

@@ -10,10 +10,10 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from drake_suture import grasp, psm
-from drake_suture.needle import ALPHA_MAX, ALPHA_MIN, N_STAR, grasp_jacobian, grasp_transform
+from drake_suture.kinematics import grasp, psm
+from drake_suture.kinematics.needle import ALPHA_MAX, ALPHA_MIN, N_STAR, grasp_jacobian, grasp_transform
 from drake_suture.scene import experiment
-from drake_suture.spatial import pose_error
+from drake_suture.kinematics.spatial import pose_error
 
 # Bounded and reproducible: a fixed example sequence (CI), no example database on disk.
 BASE = settings(deadline=None, derandomize=True, database=None, max_examples=100,

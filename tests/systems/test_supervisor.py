@@ -5,7 +5,7 @@ import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.analysis import Simulator
 
-from drake_suture.needle import grasp_transform
+from drake_suture.kinematics.needle import grasp_transform
 from drake_suture.run import run_scenario
 from drake_suture.scenario import scenario_preset
 from drake_suture.systems.supervisor import (ALIGN, DONE, NO_GRASP, PHASES, REACH, SETTLE, STITCH, STITCH_PORT,

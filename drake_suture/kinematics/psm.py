@@ -9,7 +9,7 @@ frames 1–6 follow the modified (Craig) DH table below, with
 ``T`` is frame 6 rotated by :data:`R_6T` (the dVRK control point at the jaw pivot;
 ``z_T`` along the jaws, ``x_T`` along minus the jaw hinge axis).
 
-Twists and Jacobian rows are ordered ``[v; ω]`` (see :mod:`drake_suture.spatial`).
+Twists and Jacobian rows are ordered ``[v; ω]`` (see :mod:`drake_suture.kinematics.spatial`).
 Joint 3 (insertion) is prismatic, in metres; the rest are revolute, in radians.
 """
 
@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drake_suture._checks import batch_of, finite_array
-from drake_suture.spatial import cross, inverse_pose, matrix_of_pose12, pose12, pose_error, rotation_error9
+from drake_suture.kinematics.spatial import cross, inverse_pose, matrix_of_pose12, pose12, pose_error, rotation_error9
 
 JOINT_NAMES = ("outer_yaw", "outer_pitch", "outer_insertion", "outer_roll", "wrist_pitch", "wrist_yaw")
 NUM_JOINTS = 6

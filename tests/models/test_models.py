@@ -5,14 +5,15 @@ import pytest
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 
-from drake_suture import model_writer, mtm, psm
-from drake_suture.arms import add_mtm, add_psm, models_dir
+from drake_suture.kinematics import mtm, psm
+from drake_suture.models import writer as model_writer
+from drake_suture.models.arms import add_mtm, add_psm, models_dir
 
 
 @pytest.mark.parametrize("name", sorted(model_writer.MODEL_FILES))
 def test_committed_models_are_what_the_writer_writes(name):
     assert (models_dir() / name).read_text() == model_writer.MODEL_FILES[name](), (
-        f"models/{name} is stale: run python -m drake_suture.model_writer models/")
+        f"drake_suture/models/{name} is stale: run python -m drake_suture.models.writer drake_suture/models/")
 
 
 @pytest.fixture(scope="module")

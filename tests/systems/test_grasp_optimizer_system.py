@@ -7,9 +7,9 @@ import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.analysis import Simulator
 
-from drake_suture import grasp
+from drake_suture.kinematics import grasp
 from drake_suture.cli import main
-from drake_suture.needle import grasp_transform
+from drake_suture.kinematics.needle import grasp_transform
 from drake_suture.scene import experiment
 from drake_suture.systems.grasp_optimizer import STATUS_CODES, GraspOptimizer
 

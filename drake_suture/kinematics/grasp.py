@@ -17,7 +17,7 @@ gradient returned is the exact gradient of this discrete ``H``, including the
 dependence of ``x̂`` on ``z`` that the paper's eq. 17 leaves out.
 
 Infeasible grasps: if any sample has no IK solution or a joint at or beyond a
-limit (of the problem's :class:`~drake_suture.psm.JointLimits`, default Table II), ``H = +inf`` and the gradient is NaN (documented; the
+limit (of the problem's :class:`~drake_suture.kinematics.psm.JointLimits`, default Table II), ``H = +inf`` and the gradient is NaN (documented; the
 optimizers here treat such a step as rejected and never report it as a
 minimum).
 
@@ -31,12 +31,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drake_suture import psm
+from drake_suture.kinematics import psm
 from drake_suture._checks import positive
-from drake_suture.needle import (Z_LOWER, Z_UPPER, grasp_jacobian_unchecked, grasp_transform_unchecked,
+from drake_suture.kinematics.needle import (Z_LOWER, Z_UPPER, grasp_jacobian_unchecked, grasp_transform_unchecked,
                                  check_grasp)
 from drake_suture.scene import Scene
-from drake_suture.spatial import cross, inverse_pose
+from drake_suture.kinematics.spatial import cross, inverse_pose
 
 #: Default number of stitch samples of the quadrature. On experiment 3, N = 51
 #: puts z* within 2.1e-5 of the N = 801 optimum and H within 5.8e-5 (relative);
@@ -109,7 +109,7 @@ class GraspProblem:
         if not isinstance(num_samples, (int, np.integer)) or num_samples < 3:
             raise ValueError(f"num_samples must be an integer >= 3; got {num_samples!r}")
         if not isinstance(limits, psm.JointLimits):
-            raise ValueError(f"limits must be a drake_suture.psm.JointLimits; got {type(limits).__name__}")
+            raise ValueError(f"limits must be a drake_suture.kinematics.psm.JointLimits; got {type(limits).__name__}")
         self.limits = limits
         self.scene = scene
         self.lam = positive(lam, "lam")

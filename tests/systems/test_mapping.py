@@ -7,11 +7,11 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from drake_suture import mtm
-from drake_suture.arms import add_mtm
+from drake_suture.kinematics import mtm
+from drake_suture.models.arms import add_mtm
 from drake_suture.scene import experiment
-from drake_suture.spatial import homogeneous, paper_jacobian_from_drake, pose_error, rotation_exp, rotation_log
-from drake_suture.mtm import X_W_MTM
+from drake_suture.kinematics.spatial import homogeneous, paper_jacobian_from_drake, pose_error, rotation_exp, rotation_log
+from drake_suture.kinematics.mtm import X_W_MTM
 from drake_suture.systems.mapping import (
     MTM_HOME, NOMINAL_GRIPPER_POSE, MappingParameters, MasterSlaveMapping, default_mapping, forward_map,
     forward_map_twist, inverse_map, mtm_handle_pose, mtm_handle_pose_and_jacobian, mtm_home_configuration,

@@ -8,14 +8,14 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import DiscreteContactApproximation, MultibodyPlant
 from pydrake.systems.analysis import Simulator
 
-from drake_suture.arms import add_mtm, add_psm
+from drake_suture.models.arms import add_mtm, add_psm
 from drake_suture.haptics import handle_displacement, simulate_mtm_loop
 from drake_suture.scene import experiment
-from drake_suture.spatial import (
+from drake_suture.kinematics.spatial import (
     homogeneous, rotation_exp, rotation_log, so3_left_jacobian, so3_left_jacobian_inverse,
     so3_left_jacobian_inverse_rate,
 )
-from drake_suture.mtm import X_W_MTM
+from drake_suture.kinematics.mtm import X_W_MTM
 from drake_suture.systems.human import handle_spatial_force
 from drake_suture.systems.mapping import MTM_HOME, mtm_handle_pose, mtm_handle_pose_and_jacobian
 from drake_suture.systems.mtm_impedance import ImpedanceGains, MtmImpedanceController

@@ -8,10 +8,10 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_suture import mtm, psm
-from drake_suture.arms import add_psm
+from drake_suture.kinematics import mtm, psm
+from drake_suture.models.arms import add_psm
 from drake_suture.scene import experiment
-from drake_suture.spatial import pose_error
+from drake_suture.kinematics.spatial import pose_error
 from drake_suture.station import X_W_MTM, plant_config
 from drake_suture.systems.gravity import GravityCompensation
 from drake_suture.systems.mapping import MTM_HOME, forward_map, mtm_handle_pose

@@ -5,9 +5,9 @@ import pytest
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import Simulator
 
-from drake_suture.arms import add_mtm
+from drake_suture.models.arms import add_mtm
 from drake_suture.haptics import simulate_mtm_loop
-from drake_suture.mtm import X_W_MTM
+from drake_suture.kinematics.mtm import X_W_MTM
 from drake_suture.systems.mapping import MTM_HOME, mtm_handle_pose_and_jacobian
 from drake_suture.systems.observer import ForceObserver
 

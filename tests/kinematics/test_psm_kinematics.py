@@ -6,9 +6,9 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from drake_suture import psm
-from drake_suture.arms import add_psm
-from drake_suture.spatial import paper_jacobian_from_drake, pose_error
+from drake_suture.kinematics import psm
+from drake_suture.models.arms import add_psm
+from drake_suture.kinematics.spatial import paper_jacobian_from_drake, pose_error
 
 
 def random_q(rng, n, roll_span=np.pi):

@@ -1,7 +1,7 @@
 """The curved needle as a body of the MultibodyPlant, and how the gripper takes it.
 
 The needle body (frame N at its centre of curvature, the half circle of
-:mod:`drake_suture.needle`) hangs off the PSM's gripper frame F_e by a 6-DoF
+:mod:`drake_suture.kinematics.needle`) hangs off the PSM's gripper frame F_e by a 6-DoF
 ``QuaternionFloatingJoint`` ``needle_in_jaws`` (its pose is ``X_EN``). Before the
 grasp a weld constraint holds the needle at its resting pose in the world (to an
 anchor body welded there: the needle lies in a holder), and the joint is free, so
@@ -27,7 +27,7 @@ from pydrake.multibody.tree import (
     SpatialInertia,
 )
 
-from drake_suture.needle import grasp_position, grasp_transform
+from drake_suture.kinematics.needle import grasp_position, grasp_transform
 
 #: Needle wire radius [m] and steel density [kg/m³].
 WIRE_RADIUS = 0.0005

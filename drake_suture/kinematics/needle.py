@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drake_suture._checks import batch_of, finite_array, positive
-from drake_suture.spatial import homogeneous, rot_x, rot_y
+from drake_suture.kinematics.spatial import homogeneous, rot_x, rot_y
 
 #: Bounds of the grasp manifold (eq. 12, Table I): n ∈ [0, n*], α ∈ [α⁻, α⁺].
 N_STAR = 1.0

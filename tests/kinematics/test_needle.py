@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from drake_suture import needle
-from drake_suture.needle import Stitch
-from drake_suture.spatial import pose_error
+from drake_suture.kinematics import needle
+from drake_suture.kinematics.needle import Stitch
+from drake_suture.kinematics.spatial import pose_error
 
 R = 0.011
 

@@ -2,8 +2,8 @@
 
 Per row: ``T_i = RotZ(theta_i) TransZ(d_i) TransX(a_i) RotX(alpha_i)``,
 ``theta_i = q_i + offset_i``. Joint i turns about ``z_{i-1}``. The MTM's dynamics
-(masses, inertias, damping) live in ``models/mtm.sdf`` (written by
-:mod:`drake_suture.model_writer`); the controller reads them from that plant.
+(masses, inertias, damping) live in ``drake_suture/models/mtm.sdf`` (written by
+:mod:`drake_suture.models.writer`); the controller reads them from that plant.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw
 
 from drake_suture._checks import batch_of
-from drake_suture.spatial import matrix_of_pose12
+from drake_suture.kinematics.spatial import matrix_of_pose12
 
 #: Pose of the MTM's DH frame 0 in the world: the surgeon's console, 1 m from the
 #: patient side, joint 1 axis vertical, so the handle at home is in front of the base.
@@ -45,7 +45,7 @@ _DH_ROWS = tuple((float(DH_OFFSET[i]), math.cos(float(DH_ALPHA[i])), math.sin(fl
 
 
 def chain(q, base: tuple = _IDENTITY12) -> list[tuple]:
-    """Poses of the MTM's DH frames 0–7 as 12-tuples (see :func:`drake_suture.spatial.pose12`),
+    """Poses of the MTM's DH frames 0–7 as 12-tuples (see :func:`drake_suture.kinematics.spatial.pose12`),
     in plain-float arithmetic, for seven joint angles ``q`` and the base pose ``base`` (a
     12-tuple; default the base frame itself). The single-configuration kinematics the
     simulation runs on."""

@@ -6,11 +6,11 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from drake_suture import grasp, psm
-from drake_suture.arms import add_psm
-from drake_suture.needle import Z_LOWER, Z_UPPER
+from drake_suture.kinematics import grasp, psm
+from drake_suture.models.arms import add_psm
+from drake_suture.kinematics.needle import Z_LOWER, Z_UPPER
 from drake_suture.scene import experiment
-from drake_suture.spatial import paper_jacobian_from_drake
+from drake_suture.kinematics.spatial import paper_jacobian_from_drake
 
 
 @pytest.fixture(scope="module")

@@ -1,13 +1,12 @@
 """Adding the PSM and MTM models to a MultibodyPlant.
 
-Models are referenced as ``package://drake_suture/<file>``; the package lives in
-``models/`` of the repository and is installed as the ``drake_suture.models``
-package data, so editable and non-editable installs both find it.
+Models are referenced as ``package://drake_suture/<file>``; the package is this
+folder (``drake_suture/models``: ``package.xml`` and the SDFormat files, installed as
+package data), so editable and non-editable installs both find it.
 """
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 from pydrake.math import RigidTransform
@@ -22,14 +21,9 @@ MTM_URL = f"package://{PACKAGE_NAME}/mtm.sdf"
 
 def models_dir() -> Path:
     """Folder holding ``package.xml`` and the model files."""
-    spec = importlib.util.find_spec(f"{PACKAGE_NAME}.models")
-    if spec is not None and spec.submodule_search_locations:
-        for location in spec.submodule_search_locations:
-            if (Path(location) / "package.xml").exists():
-                return Path(location)
-    source_tree = Path(__file__).resolve().parent.parent / "models"
-    if (source_tree / "package.xml").exists():
-        return source_tree
+    here = Path(__file__).resolve().parent
+    if (here / "package.xml").exists():
+        return here
     raise FileNotFoundError(
         "drake_suture's models (package.xml, psm.sdf, mtm.sdf) were not found: "
         "reinstall the package (pip install .)"
@@ -61,7 +55,7 @@ def add_psm(plant: MultibodyPlant, X_W_RCM: RigidTransform, name: str = "psm",
     SAP-family plant they are Drake's implicit joint PD, driven by
     ``plant.get_desired_state_input_port(instance)``.
 
-    ``limits`` (a :class:`drake_suture.psm.JointLimits`): the joints' position limits
+    ``limits`` (a :class:`drake_suture.kinematics.psm.JointLimits`): the joints' position limits
     are set to it (``Joint.set_position_limits``, before ``Finalize``); ``None`` keeps
     the model file's, Table II (``psm.PAPER``). One model file serves every set.
     """
@@ -73,10 +67,10 @@ def add_psm(plant: MultibodyPlant, X_W_RCM: RigidTransform, name: str = "psm",
 
 def set_psm_position_limits(plant: MultibodyPlant, instance: ModelInstanceIndex, limits) -> None:
     """Sets the PSM joints' position limits to ``limits`` (a ``psm.JointLimits``; before ``Finalize``)."""
-    from drake_suture import psm
+    from drake_suture.kinematics import psm
 
     if not isinstance(limits, psm.JointLimits):
-        raise ValueError(f"limits must be a drake_suture.psm.JointLimits; got {type(limits).__name__}")
+        raise ValueError(f"limits must be a drake_suture.kinematics.psm.JointLimits; got {type(limits).__name__}")
     if plant.is_finalized():
         raise ValueError("the PSM's joint limits must be set before plant.Finalize()")
     for i, joint_name in enumerate(psm.JOINT_NAMES):
