@@ -60,3 +60,27 @@ def test_two_contexts_interleaved_give_the_logs_of_each_alone():
             np.testing.assert_array_equal(got[name], expected[name], err_msg=name)
     # the two runs differ (the check is not of two copies of one run)
     assert np.abs(alone[0]["mtm_state"] - alone[1]["mtm_state"]).max() > 1e-3
+
+
+def test_no_system_keeps_a_context_or_a_memo_as_a_member():
+    """Every system of the diagram keeps its scratch and memos in the Context (cache entries), none
+    on itself: no pydrake Context among any system's attributes, nor a dict/list member that holds one."""
+    from pydrake.systems.framework import Context
+
+    _, suture, diagram, _ = _build()
+
+    def systems(system):
+        yield system
+        if hasattr(system, "GetSystems"):
+            for child in system.GetSystems():
+                yield from systems(child)
+
+    checked = 0
+    for system in systems(diagram):
+        for name, value in vars(system).items():
+            values = list(value.values()) if isinstance(value, dict) else (
+                list(value) if isinstance(value, (list, tuple)) else [value])
+            for v in values:
+                assert not isinstance(v, Context), f"{system.get_name()}.{name} is a Context kept as a member"
+        checked += 1
+    assert checked > 15  # the station's and the task's systems were all visited

@@ -10,6 +10,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from drake_suture.kinematics import grasp, psm
 from drake_suture.kinematics.grasp import DescentSettings, DescentState, GraspProblem
 from drake_suture.kinematics.needle import grasp_transform
+from drake_suture.systems.scratch import DeclareScratch
 from drake_suture.scene import Scene, StitchPoints
 
 #: Status codes on the ``status`` output port.
@@ -69,8 +70,8 @@ class GraspOptimizer(LeafSystem):
         self._lam = lam
         self._limits = limits
         self._iterations_per_tick = int(iterations_per_tick)
-        self._problems: dict[tuple, GraspProblem] = {}  # memo of immutable precomputations
-        self._last_problem: tuple[bytes | None, GraspProblem | None] = (None, None)  # (stitch bytes, its problem)
+        # per-Context memo of the problems' immutable precomputations, keyed by the stitch
+        self._memo = DeclareScratch(self, lambda: {"last": (None, None), "problems": {}}, "grasp problems")
 
         start = grasp.descent_start(self._problem(_stitch_vector(scene.stitch)),
                                     scene.z0 if z0 is None else z0, settings)
@@ -96,20 +97,23 @@ class GraspOptimizer(LeafSystem):
                                      prerequisites_of_calc=state_only)
 
     # --- helpers ----------------------------------------------------------------------
-    def _problem(self, stitch: np.ndarray) -> GraspProblem:
+    def _problem(self, stitch: np.ndarray, context=None) -> GraspProblem:
+        """The :class:`GraspProblem` of ``stitch`` (memoized in ``context``'s scratch)."""
+        memo = self._memo(context)
         raw = np.asarray(stitch, dtype=float).tobytes()
-        if raw == self._last_problem[0]:  # the same stitch as the last call (every call of a run)
-            return self._last_problem[1]
+        if raw == memo["last"][0]:  # the same stitch as the last call (every call of a run)
+            return memo["last"][1]
+        problems = memo["problems"]
         key = tuple(np.round(stitch, 12))
-        if key not in self._problems:
+        if key not in problems:
             scene = Scene(**{**self._scene.__dict__,
                              "stitch": StitchPoints(list(stitch[:3]), list(stitch[3:6]), list(stitch[6:9])),
                              "needle_radius": None})
-            if len(self._problems) > 16:
-                self._problems.clear()
-            self._problems[key] = GraspProblem(scene, self._num_samples, self._lam, self._limits)
-        self._last_problem = (raw, self._problems[key])
-        return self._problems[key]
+            if len(problems) > 16:
+                problems.clear()
+            problems[key] = GraspProblem(scene, self._num_samples, self._lam, self._limits)
+        memo["last"] = (raw, problems[key])
+        return problems[key]
 
     def _x(self, context) -> np.ndarray:
         return context.get_discrete_state(self._state_index).get_value()
@@ -141,9 +145,9 @@ class GraspOptimizer(LeafSystem):
             if np.all(np.isfinite(new)) and not np.allclose(new, stitch, rtol=0, atol=1e-12):
                 stitch = new
                 x[_STITCH] = new
-                restart = grasp.descent_start(self._problem(new), x[_Z], self._settings)
+                restart = grasp.descent_start(self._problem(new, context), x[_Z], self._settings)
                 self._write(x, restart)
-        problem = self._problem(stitch)
+        problem = self._problem(stitch, context)
         state = self._read(x)
         for _ in range(self._iterations_per_tick):
             if state.status != grasp.RUNNING:
@@ -155,7 +159,7 @@ class GraspOptimizer(LeafSystem):
     def _calc_grasp_pose(self, context, output):
         X_WN = self._needle_pose.Eval(context).GetAsMatrix4()
         z = self._x(context)[_Z]
-        radius = self._problem(self._x(context)[_STITCH]).radius
+        radius = self._problem(self._x(context)[_STITCH], context).radius
         X = X_WN @ grasp_transform(z, radius) if np.all(np.isfinite(X_WN)) else X_WN
         output.set_value(RigidTransform(X) if np.all(np.isfinite(X)) else RigidTransform())
 

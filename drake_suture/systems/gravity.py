@@ -7,6 +7,8 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from drake_suture.systems.scratch import DeclarePlantScratch
+
 
 def instance_velocity_indices(plant: MultibodyPlant, instance: ModelInstanceIndex) -> np.ndarray:
     """Indices into the plant's velocity vector of ``instance``'s velocities, in its order."""
@@ -39,8 +41,8 @@ class GravityCompensation(LeafSystem):
     ``get_state_output_port(instance)``); output ``actuation`` feeds
     ``get_actuation_input_port(instance)``.
 
-    The plant context kept here is scratch memory for the computation only; the
-    system has no state.
+    The plant Context it evaluates is per-Context scratch (:mod:`drake_suture.systems.scratch`);
+    the system has no state.
     """
 
     def __init__(self, plant: MultibodyPlant, instance: ModelInstanceIndex, damping=None):
@@ -54,7 +56,7 @@ class GravityCompensation(LeafSystem):
             np.asarray(damping, dtype=float), (self._nv,)).copy()
         if np.any(~np.isfinite(self._damping)) or np.any(self._damping < 0):
             raise ValueError(f"damping must be finite and >= 0; got {damping}")
-        self._scratch = plant.CreateDefaultContext()
+        self._scratch = DeclarePlantScratch(self, plant)
         self._v_idx = instance_velocity_indices(plant, instance)
         self._state = self.DeclareVectorInputPort("state", self._nq + self._nv)
         self.DeclareVectorOutputPort("actuation", BasicVector(self._S.shape[0]), self._calc_actuation)
@@ -62,6 +64,7 @@ class GravityCompensation(LeafSystem):
     def _calc_actuation(self, context, output):
         x = self._state.Eval(context)
         q, v = x[: self._nq], x[self._nq:]
-        self._plant.SetPositions(self._scratch, self._instance, q)
-        tau_g = self._plant.CalcGravityGeneralizedForces(self._scratch)[self._v_idx]
+        scratch = self._scratch(context)
+        self._plant.SetPositions(scratch, self._instance, q)
+        tau_g = self._plant.CalcGravityGeneralizedForces(scratch)[self._v_idx]
         output.SetFromVector(self._S @ (-tau_g - self._damping * v))

@@ -59,6 +59,7 @@ from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from drake_suture._checks import finite_array
+from drake_suture.systems.scratch import DeclarePlantScratch
 from drake_suture.kinematics.spatial import (matmul9, matrix_of_pose12, paper_from_drake, pose12, rotation_error9,
                                   rotation_exp9, rotation_log)
 
@@ -230,14 +231,13 @@ class HumanOperator(LeafSystem):
         self._frame = plant.GetFrameByName(handle_frame, mtm_instance)
         self._nq = plant.num_positions(mtm_instance)
         self._nv = plant.num_velocities(mtm_instance)
-        self._scratch = plant.CreateDefaultContext()
+        self._scratch = DeclarePlantScratch(self, plant)  # per-Context (the fallback without the pose ports)
         self._X_goal = target_pose.GetAsMatrix4()
         # the 1 ms path in plain floats: gains per axis, the handle's body and offset
         self._gains6 = tuple(tuple(np.repeat(g, 3).tolist()) for g in (self._K, self._Ki, self._D))
         # the applied force's body and point, set once (its wrench is replaced at each evaluation)
         self._force = handle_spatial_force(plant, self._frame, np.zeros(6))
         self._pushes = disturbance is not None and bool(disturbance.shove or disturbance.oscillation)
-        self._reach_key, self._reach_memo = None, None  # memo of the reach's dp, φ (derived data, not state)
 
         self._state_in = self.DeclareVectorInputPort("mtm_state", self._nq + self._nv)
         # Optional: the handle's pose and twist as the station measures them (``mtm.measured_cp``,
@@ -246,6 +246,10 @@ class HumanOperator(LeafSystem):
         self._twist_in = self.DeclareVectorInputPort("handle_velocity", 6)
         self._start = self.DeclareAbstractState(Value(start_pose if start_pose is not None else RigidTransform()))
         self._z = self.DeclareDiscreteState(6)
+        # the reach's dp, φ and start pose (12-tuple): derived from the start pose in the state
+        self._reach_cache = self.DeclareCacheEntry(
+            "reach", ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._calc_reach),
+            prerequisites_of_calc={self.abstract_state_ticket(self._start)})
         # the pose error and twists, computed once per (time, MTM state, start) for both the
         # persistence update and the wrench output
         self._errors_cache = self.DeclareCacheEntry(
@@ -267,14 +271,17 @@ class HumanOperator(LeafSystem):
     def compliance(self) -> float:
         return self._c
 
-    def _handle_pose_and_twist(self, x):
-        self._plant.SetPositionsAndVelocities(self._scratch, self._instance, x)
-        X = self._frame.CalcPoseInWorld(self._scratch).GetAsMatrix4()
-        V = paper_from_drake(self._frame.CalcSpatialVelocityInWorld(self._scratch).get_coeffs())
+    def _handle_pose_and_twist(self, context):
+        if self._pose_in.HasValue(context):
+            return self._pose_in.Eval(context).GetAsMatrix4(), np.asarray(self._twist_in.Eval(context))
+        scratch = self._scratch(context)
+        self._plant.SetPositionsAndVelocities(scratch, self._instance, self._state_in.Eval(context))
+        X = self._frame.CalcPoseInWorld(scratch).GetAsMatrix4()
+        V = paper_from_drake(self._frame.CalcSpatialVelocityInWorld(scratch).get_coeffs())
         return X, V
 
     def _capture_start(self, context, state):
-        X, _ = self._handle_pose_and_twist(self._state_in.Eval(context))
+        X, _ = self._handle_pose_and_twist(context)
         state.get_mutable_abstract_state(int(self._start)).set_value(RigidTransform(X))
 
     def _start_pose(self, context) -> np.ndarray:
@@ -282,23 +289,21 @@ class HumanOperator(LeafSystem):
 
     def reference(self, t: float, X_start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Hand reference pose (4×4) and twist ``[v; ω]`` at time t for a reach from X_start."""
-        X_ref, V_ref = self._reference(t, X_start)
+        X_ref, V_ref = self._reference(t, self._reach(X_start))
         return matrix_of_pose12(X_ref), np.array(V_ref)
 
     def _reach(self, X_start: np.ndarray) -> tuple[tuple, tuple, tuple]:
-        """``dp = p_goal − p_start``, ``φ = log(R_goal R_startᵀ)`` and X_start (12-tuple)
-        of the reach (memoized on the start pose, fixed during a run)."""
-        key = X_start.tobytes()
-        if key != self._reach_key:
-            dp = self._X_goal[:3, 3] - X_start[:3, 3]
-            phi = rotation_log(self._X_goal[:3, :3] @ X_start[:3, :3].T)
-            self._reach_memo = (tuple(dp.tolist()), tuple(phi.tolist()), pose12(X_start))
-            self._reach_key = key
-        return self._reach_memo
+        """``dp = p_goal − p_start``, ``φ = log(R_goal R_startᵀ)`` and X_start (12-tuple) of the reach."""
+        dp = self._X_goal[:3, 3] - X_start[:3, 3]
+        phi = rotation_log(self._X_goal[:3, :3] @ X_start[:3, :3].T)
+        return tuple(dp.tolist()), tuple(phi.tolist()), pose12(X_start)
 
-    def _reference(self, t: float, X_start: np.ndarray) -> tuple[tuple, tuple]:
-        """:meth:`reference` in plain floats (the pose as a 12-tuple)."""
-        dp, phi, X0 = self._reach(X_start)
+    def _calc_reach(self, context, value):
+        value.set_value(self._reach(self._start_pose(context)))
+
+    def _reference(self, t: float, reach: tuple) -> tuple[tuple, tuple]:
+        """:meth:`reference` in plain floats (the pose as a 12-tuple), for a reach of :meth:`_reach`."""
+        dp, phi, X0 = reach
         s, ds = _minimum_jerk_one((t - self._t0) / self._T)
         s_dot = ds / self._T if self._t0 <= t <= self._t0 + self._T else 0.0
         R_ref = matmul9(rotation_exp9((s * phi[0], s * phi[1], s * phi[2])), X0)
@@ -317,11 +322,8 @@ class HumanOperator(LeafSystem):
         return self._errors_cache.Eval(context)
 
     def _calc_errors(self, context, value):
-        if self._pose_in.HasValue(context):
-            X, V = self._pose_in.Eval(context).GetAsMatrix4(), np.asarray(self._twist_in.Eval(context))
-        else:
-            X, V = self._handle_pose_and_twist(self._state_in.Eval(context))
-        X_ref, V_ref = self._reference(context.get_time(), self._start_pose(context))
+        X, V = self._handle_pose_and_twist(context)
+        X_ref, V_ref = self._reference(context.get_time(), self._reach_cache.Eval(context))
         X = pose12(X)
         e = [X_ref[9] - X[9], X_ref[10] - X[10], X_ref[11] - X[11]] + list(rotation_error9(X_ref, X))
         value.set_value((e, V.tolist(), V_ref))

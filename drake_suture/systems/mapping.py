@@ -53,8 +53,11 @@ from pydrake.systems.framework import LeafSystem
 
 from drake_suture.kinematics import mtm
 from drake_suture._checks import finite_array
-from drake_suture.kinematics.spatial import homogeneous, matrix_of_pose12, pose12
+from drake_suture.kinematics.spatial import homogeneous, matmul9, matrix_of_pose12, pose12, rotate12
 from drake_suture.kinematics.mtm import X_W_MTM
+
+_ZERO_TWIST = (0.0,) * 6
+_IDENTITY12 = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
 
 #: MTM operating ("home") configuration [rad]; see the module docstring.
 MTM_HOME = np.array([-0.2, 0.4, -0.03, 0.0, 0.0, 0.0, 0.0])
@@ -141,6 +144,24 @@ class MappingParameters:
         object.__setattr__(self, "R_c", R_c)
         object.__setattr__(self, "x_c", x_c)
         object.__setattr__(self, "scale", scale)
+        # the single-pose path's constants in plain floats: R_cᵀ row by row, x_c
+        object.__setattr__(self, "_Rc_T9", tuple(R_c.T.ravel().tolist()))
+        object.__setattr__(self, "_x_c3", tuple(x_c.tolist()))
+
+    def forward_one(self, X_WM: tuple, V_WM) -> tuple[tuple, tuple]:
+        """The forward map of one handle pose ``X_WM`` (a 12-tuple, see
+        :func:`drake_suture.kinematics.spatial.pose12`) and twist ``V_WM`` (``[v; ω]``, world) to
+        the gripper's (F_e) pose (12-tuple) and twist (6 floats), in plain floats: the one
+        implementation of the map, which :func:`forward_map`, :func:`forward_map_twist` and the
+        PSM follower's 1 ms path all use."""
+        vx, vy, vz, wx, wy, wz = V_WM
+        Rt, scale = self._Rc_T9, self.scale
+        cx, cy, cz = self._x_c3
+        px, py, pz = rotate12(Rt, (X_WM[9] - cx, X_WM[10] - cy, X_WM[11] - cz))
+        X_WE = matmul9(Rt, X_WM) + (scale * px, scale * py, scale * pz)
+        vx, vy, vz = rotate12(Rt, (vx, vy, vz))
+        wx, wy, wz = rotate12(Rt, (wx, wy, wz))
+        return X_WE, (scale * vx, scale * vy, scale * vz, wx, wy, wz)
 
 
 def _default_offsets(scale: float) -> tuple[np.ndarray, np.ndarray]:
@@ -195,10 +216,9 @@ def forward_map(X_WM, params: MappingParameters | None = None):
     """
     P = params if params is not None else default_mapping()
     X = _pose_batch(X_WM, "X_WM")
-    Rt = P.R_c.T
-    R = np.einsum("ij,...jk->...ik", Rt, X[..., :3, :3])
-    p = P.scale * np.einsum("ij,...j->...i", Rt, X[..., :3, 3] - P.x_c)
-    return _as_kind(homogeneous(R, p), X_WM)
+    flat = X.reshape(-1, 4, 4)
+    out = np.array([matrix_of_pose12(P.forward_one(pose12(x), _ZERO_TWIST)[0]) for x in flat])
+    return _as_kind(out.reshape(X.shape), X_WM)
 
 
 def forward_map_twist(V_m, params: MappingParameters | None = None) -> np.ndarray:
@@ -207,9 +227,8 @@ def forward_map_twist(V_m, params: MappingParameters | None = None) -> np.ndarra
     V = finite_array(V_m, "V_m")
     if V.shape[-1] != 6:
         raise ValueError(f"V_m must be (..., 6) twists [v; w]; got shape {V.shape}")
-    v = P.scale * np.einsum("ji,...j->...i", P.R_c, V[..., :3])
-    w = np.einsum("ji,...j->...i", P.R_c, V[..., 3:])
-    return np.concatenate([v, w], axis=-1)
+    flat = V.reshape(-1, 6)
+    return np.array([P.forward_one(_IDENTITY12, tuple(v.tolist()))[1] for v in flat]).reshape(V.shape)
 
 
 class MasterSlaveMapping(LeafSystem):

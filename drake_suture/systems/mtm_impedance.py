@@ -78,6 +78,7 @@ from drake_suture.kinematics.spatial import (
     rotation_error9, so3_series9,
 )
 from drake_suture.systems.gravity import instance_actuation_selector, instance_velocity_indices
+from drake_suture.systems.scratch import DeclarePlantScratch
 from drake_suture.systems.mapping import MTM_HOME
 
 #: Table I of the paper.
@@ -260,7 +261,7 @@ class MtmImpedanceController(LeafSystem):
         self._q_posture = finite_array(q_posture, "q_posture")
         if self._q_posture.shape != (self._nq,):
             raise ValueError(f"q_posture must have shape ({self._nq},); got {self._q_posture.shape}")
-        self._scratch = plant.CreateDefaultContext()
+        self._scratch = DeclarePlantScratch(self, plant)  # per-Context plant Context
         # the plant's velocities are the MTM's alone (its own control plant): no selection needed
         self._mtm_only = bool(np.array_equal(self._v_idx, np.arange(plant.num_velocities())))
         self._origin = np.zeros(3)
@@ -316,6 +317,7 @@ class MtmImpedanceController(LeafSystem):
         discrete_state.set_value(self._rate_state, np.zeros(self._S.shape[0]))
 
     def _update(self, context, discrete_state):
+        ctx = self._scratch(context)
         x = np.asarray(self._state_in.Eval(context), dtype=float)
         X_d = self._pose_in.Eval(context).GetAsMatrix4()
         w_h = np.asarray(self._wrench_in.Eval(context), dtype=float)
@@ -332,7 +334,7 @@ class MtmImpedanceController(LeafSystem):
             discrete_state.set_value(self._rate_state, np.zeros(self._S.shape[0]))
             return
         if not np.all(np.isfinite(X_d)):  # no valid target: no spring force
-            X_d = self.kinematics(q, v)[0]
+            X_d = self.kinematics(q, v, plant_context=ctx)[0]
             fault = True
         if not np.all(np.isfinite(w_h)):
             w_h = np.zeros(6)
@@ -342,23 +344,23 @@ class MtmImpedanceController(LeafSystem):
         offset = None
         if self._hold_compensation:
             # The velocity offset the previous holds left on purpose (see "Hold compensation").
-            M = self.kinematics(q, v, forces=False)[3]
+            M = self.kinematics(q, v, forces=False, plant_context=ctx)[3]
             offset = -(T * T / 12.0) * np.linalg.solve(M, self._S.T @ rate_prev)
         qdd = None
         if self._horizon > 0 or self._hold_compensation:
-            qdd = self.compute(q, v, X_d, w_h, return_acceleration=True, w_prev=w_prev, velocity_offset=offset)
+            qdd = self.compute(q, v, X_d, w_h, return_acceleration=True, w_prev=w_prev, velocity_offset=offset, plant_context=ctx)
         q_s, v_s = q, v
         if self._horizon > 0:
             h = self._horizon
             q, v = q + h * v + 0.5 * h * h * qdd, v + h * qdd
-        demand, w_r, _ = self.compute(q, v, X_d, w_h, clip=False, w_prev=w_prev, velocity_offset=offset)
+        demand, w_r, _ = self.compute(q, v, X_d, w_h, clip=False, w_prev=w_prev, velocity_offset=offset, plant_context=ctx)
         rate = np.zeros_like(demand)
         if self._hold_compensation:
             # The law's torque along the hold (the state predicted over it, as for the horizon): its rate.
             ends = []
             for s in (self._horizon - 0.5 * T, self._horizon + 0.5 * T):
                 ends.append(self.compute(q_s + s * v_s + 0.5 * s * s * qdd, v_s + s * qdd, X_d, w_h, clip=False,
-                                         w_prev=w_prev, velocity_offset=offset)[0])
+                                         w_prev=w_prev, velocity_offset=offset, plant_context=ctx)[0])
             rate = (ends[1] - ends[0]) / T
             fom = -(T / 12.0) * (rate - rate_prev)
             demand = demand + fom
@@ -369,10 +371,10 @@ class MtmImpedanceController(LeafSystem):
                 # (its acceleration mid-hold) plus the velocity change the compensation above intends.
                 s = 0.5 * T
                 a_mid = self.compute(q_s + s * v_s + 0.5 * s * s * qdd, v_s + s * qdd, X_d, w_h,
-                                     return_acceleration=True, w_prev=w_prev, velocity_offset=offset)
+                                     return_acceleration=True, w_prev=w_prev, velocity_offset=offset, plant_context=ctx)
                 Mh = M + self._h * np.diag(self._B)
                 target = v_s + T * a_mid + T * np.linalg.solve(Mh, self._S.T @ fom)
-                v_end = self._discrete_hold(q_s, v_s, demand, w_h, n_steps)
+                v_end = self._discrete_hold(q_s, v_s, demand, w_h, n_steps, plant_context=ctx)
                 demand = demand + self._S @ (Mh @ (target - v_end)) / T
         if not (np.all(np.isfinite(demand)) and np.all(np.isfinite(w_r)) and np.all(np.isfinite(rate))):
             demand, w_r, rate, fault = np.zeros_like(demand), np.zeros(6), np.zeros_like(demand), True
@@ -384,13 +386,14 @@ class MtmImpedanceController(LeafSystem):
         discrete_state.set_value(self._sat_state, sat.astype(float))
         discrete_state.set_value(self._fault_state, [1.0 if fault else 0.0])
 
-    def _discrete_hold(self, q, v, u, w_h, n_steps: int) -> np.ndarray:
+    def _discrete_hold(self, q, v, u, w_h, n_steps: int, plant_context=None) -> np.ndarray:
         """The MTM's velocity after ``n_steps`` steps of the discrete plant under the held actuation ``u``.
 
         The step of Drake's discrete plant for this arm: joint damping implicit, the rest explicit,
         ``(M + h B) v⁺ = M v + h (Sᵀu − C v + τ_g + Jᵀ w_h)``, ``q⁺ = q + h v⁺``.
         """
-        plant, ctx, idx = self._plant, self._scratch, self._v_idx
+        plant, idx = self._plant, self._v_idx
+        ctx = plant.CreateDefaultContext() if plant_context is None else plant_context
         h, Bd = self._h, np.diag(self._B)
         tau = self._S.T @ u
         for _ in range(n_steps):
@@ -404,13 +407,15 @@ class MtmImpedanceController(LeafSystem):
             q = q + h * v
         return v
 
-    def kinematics(self, q, v, forces: bool = True):
+    def kinematics(self, q, v, forces: bool = True, plant_context=None):
         """Handle pose X (4×4), J (6×7 ``[v; ω]``), J̇q̇ (6) and M, Cq̇, τ_g (MTM block) at (q, v).
 
         With ``forces=False``, Cq̇ and τ_g are not computed (None): the commanded
-        acceleration does not need them.
+        acceleration does not need them. ``plant_context``: the plant Context to evaluate in (the
+        system's per-Context scratch in a simulation); None, a fresh one.
         """
-        plant, ctx = self._plant, self._scratch
+        plant = self._plant
+        ctx = plant.CreateDefaultContext() if plant_context is None else plant_context
         plant.SetPositionsAndVelocities(ctx, self._instance, np.concatenate([q, v]))
         M = plant.CalcMassMatrix(ctx)
         Cv = plant.CalcBiasTerm(ctx) if forces else None
@@ -428,7 +433,7 @@ class MtmImpedanceController(LeafSystem):
         return X, J, Jdv, M, Cv, tau_g
 
     def compute(self, q, v, X_d, w_h, return_acceleration: bool = False, clip: bool = True, w_prev=None,
-                velocity_offset=None):
+                velocity_offset=None, plant_context=None):
         """The control law at one sample (no delay compensation).
 
         Args:
@@ -441,12 +446,13 @@ class MtmImpedanceController(LeafSystem):
           velocity_offset: a joint-velocity offset (7,) the impedance's velocity feedback does not
             see (the hold compensation's deliberate offset): ``x̃̇`` and the null-space damping use
             ``v − velocity_offset``; the dynamics (``C q̇``, ``B q̇``, ``J̇ q̇``) the true ``v``.
+          plant_context: as for :meth:`kinematics`.
         Returns:
           (actuation u (7,), rendered wrench (6,), saturated mask (7,)), actuation order.
         """
         g = self._gains
         q, v, w_h = np.asarray(q, float), np.asarray(v, float), np.asarray(w_h, float)
-        X, J, Jdv, M, Cv, tau_g = self.kinematics(q, v, forces=not return_acceleration)
+        X, J, Jdv, M, Cv, tau_g = self.kinematics(q, v, forces=not return_acceleration, plant_context=plant_context)
         # The SO(3) parts in plain floats (3×3 matrices row by row).
         X12, Xd12 = pose12(X), pose12(X_d)
         r = rotation_error9(X12, Xd12)  # chart coordinate of the handle orientation: log(R R_dᵀ)

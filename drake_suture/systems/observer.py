@@ -36,6 +36,7 @@ from pydrake.systems.framework import LeafSystem
 from drake_suture._checks import finite_array
 from drake_suture.kinematics.spatial import paper_jacobian_from_drake
 from drake_suture.systems.gravity import instance_actuation_selector, instance_velocity_indices
+from drake_suture.systems.scratch import DeclarePlantScratch
 from drake_suture.systems.mtm_impedance import joint_damping
 
 
@@ -80,7 +81,7 @@ class ForceObserver(LeafSystem):
         self._B = joint_damping(plant, mtm_instance)
         self._gain = gain
         self._period = period
-        self._scratch = plant.CreateDefaultContext()
+        self._scratch = DeclarePlantScratch(self, plant)  # per-Context plant Context
 
         self._state_in = self.DeclareVectorInputPort("mtm_state", self._nq + self._nv)
         self._torque_in = self.DeclareVectorInputPort("mtm_torque", self._S.shape[0])
@@ -96,24 +97,26 @@ class ForceObserver(LeafSystem):
     def gain(self) -> float:
         return self._gain
 
-    def _set_state(self, q, v):
-        self._plant.SetPositions(self._scratch, self._instance, q)
-        self._plant.SetVelocities(self._scratch, self._instance, v)
+    def _mass(self, ctx, q):
+        self._plant.SetPositions(ctx, self._instance, q)
+        return self._plant.CalcMassMatrix(ctx)[np.ix_(self._v_idx, self._v_idx)]
 
-    def _mass(self, q):
-        self._plant.SetPositions(self._scratch, self._instance, q)
-        return self._plant.CalcMassMatrix(self._scratch)[np.ix_(self._v_idx, self._v_idx)]
+    def momentum_terms(self, q, v, plant_context=None):
+        """(p, τ_g, ∂T/∂q, J) at (q, v): momentum, gravity, kinetic-energy gradient, handle Jacobian.
 
-    def momentum_terms(self, q, v):
-        """(p, τ_g, ∂T/∂q, J) at (q, v): momentum, gravity, kinetic-energy gradient, handle Jacobian."""
-        plant, ctx, idx = self._plant, self._scratch, self._v_idx
+        ``plant_context``: a plant Context to evaluate in (the system's per-Context scratch in a
+        simulation); None, a fresh one.
+        """
+        plant, idx = self._plant, self._v_idx
+        ctx = plant.CreateDefaultContext() if plant_context is None else plant_context
         speed = float(np.max(np.abs(v)))
         if speed > 0:
             eps = 1e-6 / max(speed, 1.0)
-            Mdot_v = (self._mass(q + eps * v) - self._mass(q - eps * v)) @ v / (2 * eps)
+            Mdot_v = (self._mass(ctx, q + eps * v) - self._mass(ctx, q - eps * v)) @ v / (2 * eps)
         else:
             Mdot_v = np.zeros(self._nv)
-        self._set_state(q, v)
+        plant.SetPositions(ctx, self._instance, q)
+        plant.SetVelocities(ctx, self._instance, v)
         M = plant.CalcMassMatrix(ctx)[np.ix_(idx, idx)]
         Cv = plant.CalcBiasTerm(ctx)[idx]
         tau_g = plant.CalcGravityGeneralizedForces(ctx)[idx]
@@ -127,7 +130,7 @@ class ForceObserver(LeafSystem):
 
     def _initialize(self, context, discrete_state):
         q, v = self._split(context)
-        p, _, _, _ = self.momentum_terms(q, v)
+        p, _, _, _ = self.momentum_terms(q, v, self._scratch(context))
         discrete_state.set_value(self._integral, p)
         discrete_state.set_value(self._residual, np.zeros(self._nv))
         discrete_state.set_value(self._wrench, np.zeros(6))
@@ -136,7 +139,7 @@ class ForceObserver(LeafSystem):
         q, v = self._split(context)
         u = self._S.T @ self._torque_in.Eval(context)  # actuation → generalized forces
         I = context.get_discrete_state(self._integral).get_value()
-        p, tau_g, dT_dq, J = self.momentum_terms(q, v)
+        p, tau_g, dT_dq, J = self.momentum_terms(q, v, self._scratch(context))
         r = self._gain * (p - I)
         I_next = I + self._period * (u + tau_g + dT_dq - self._B * v + r)
         w_hat, *_ = np.linalg.lstsq(J.T, r, rcond=None)

@@ -2,7 +2,7 @@
 
 Every ``period`` (1 ms, Table I) the follower reads the MTM state, computes the
 handle pose and twist (NumPy kinematics of :mod:`drake_suture.systems.mapping`),
-maps them to the gripper frame F_e with :func:`~drake_suture.systems.mapping.forward_map`,
+maps them to the gripper frame F_e with the forward map (:meth:`~drake_suture.systems.mapping.MappingParameters.forward_one`),
 converts to the dVRK tool-tip pose in the RCM frame (``X_0T = X_W0⁻¹ X_WE X_TE⁻¹``,
 as :meth:`drake_suture.scene.Scene.tool_tip_pose_in_rcm`), and solves the PSM's
 closed-form IK on the branch nearest its previous (unsaturated) solution, kept in
@@ -31,7 +31,7 @@ from pydrake.systems.framework import LeafSystem
 
 from drake_suture.kinematics import mtm, psm
 from drake_suture._checks import finite_array
-from drake_suture.kinematics.spatial import compose12, inverse_pose, matmul9, matrix_of_pose12, pose12, rotate12
+from drake_suture.kinematics.spatial import compose12, inverse_pose, matrix_of_pose12, pose12, rotate12
 from drake_suture.kinematics.mtm import X_W_MTM
 from drake_suture.systems.mapping import MappingParameters, default_mapping
 
@@ -93,8 +93,6 @@ class PsmFollower(LeafSystem):
         self._X_0W12 = pose12(inverse_pose(scene.X_W_RCM.GetAsMatrix4()))
         self._X_ET12 = pose12(inverse_pose(np.asarray(scene.X_TE, dtype=float)))
         self._X_W_Mtm12 = pose12(X_W_Mtm.GetAsMatrix4())
-        self._Rc_T9 = tuple(self._mapping.R_c.T.ravel().tolist())  # R_cᵀ row by row
-        self._x_c = tuple(self._mapping.x_c.tolist())
         self._damping_matrix = self._damping**2 * np.eye(6)
         # per joint: lower and upper limit, velocity limit, command speed cap, command velocity change per period
         self._joint_bounds = tuple(zip(limits.lower.tolist(), limits.upper.tolist(),
@@ -154,14 +152,7 @@ class PsmFollower(LeafSystem):
     def _forward_map(self, X_WM: tuple, V_WM) -> tuple[tuple, list]:
         """The forward map of the handle pose ``X_WM`` (12-tuple) and twist ``V_WM`` ([v; ω],
         world) to the tool-tip pose X_0T (12-tuple) and twist (RCM frame)."""
-        vx, vy, vz, wx, wy, wz = V_WM
-        Rt, scale = self._Rc_T9, self._mapping.scale
-        cx, cy, cz = self._x_c
-        px, py, pz = rotate12(Rt, (X_WM[9] - cx, X_WM[10] - cy, X_WM[11] - cz))
-        X_WE = matmul9(Rt, X_WM) + (scale * px, scale * py, scale * pz)
-        vx, vy, vz = rotate12(Rt, (vx, vy, vz))
-        vx, vy, vz = scale * vx, scale * vy, scale * vz
-        wx, wy, wz = rotate12(Rt, (wx, wy, wz))
+        X_WE, (vx, vy, vz, wx, wy, wz) = self._mapping.forward_one(X_WM, V_WM)
         X_WT = compose12(X_WE, self._X_ET12)
         rx, ry, rz = X_WT[9] - X_WE[9], X_WT[10] - X_WE[10], X_WT[11] - X_WE[11]
         v_T = (vx + (wy * rz - wz * ry), vy + (wz * rx - wx * rz), vz + (wx * ry - wy * rx))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import math
 
 import numpy as np
@@ -29,6 +31,15 @@ PLANNED_SPEED_FRACTION = 0.95
 #: Samples of the stitch parameter on which a ``velocity_limited`` stitch's joint path is planned.
 PLAN_SAMPLES = 2001
 
+
+
+
+@functools.lru_cache(maxsize=16)
+def _grasp_offsets(n: float, alpha: float, radius: float, X_ET12: tuple) -> tuple[tuple, tuple]:
+    """``X_NG(z)`` and ``X_NT = X_NG X_ET`` as 12-tuples: a pure function of its arguments, memoized
+    by value (z is fixed during a stitch; nothing here is state)."""
+    X_NG = grasp_transform(np.array([n, alpha]), radius)
+    return pose12(X_NG), pose12(X_NG @ matrix_of_pose12(X_ET12))
 
 class StitchExecutor(LeafSystem):
     """Drives the PSM's gripper frame F_e along the stitch ``X_WN(s) X_NG(z)`` by CLIK.
@@ -107,7 +118,7 @@ class StitchExecutor(LeafSystem):
         self._R_0N0 = tuple((self._X_0W[:3, :3] @ self._stitch.R_WN0).ravel().tolist())
         self._p_0C = tuple((self._X_0W[:3, :3] @ self._stitch.c + self._X_0W[:3, 3]).tolist())
         self._damping_matrix = psm.DLS_DAMPING**2 * np.eye(6)  # damping² I, as psm.clik_step
-        self._memo_key, self._memo = None, None  # memo of X_NG(z) (derived data, not state)
+        self._X_ET12 = pose12(self._X_ET)
         # Discrete state, one group per output that copies it (state output ports: no Python call to read them).
         self._command = self.DeclareDiscreteState(12)  # [q_cmd; q̇_cmd]
         self._saturated = self.DeclareDiscreteState(6)
@@ -267,13 +278,8 @@ class StitchExecutor(LeafSystem):
         return min(max((context.get_time() - t0) / duration, 0.0), 1.0)
 
     def _grasp_offsets(self, z) -> tuple[tuple, tuple]:
-        """``X_NG(z)`` and ``X_NT = X_NG X_ET`` as 12-tuples (memoized: z is fixed during a stitch)."""
-        key = (float(z[0]), float(z[1]))
-        if self._memo_key != key:
-            X_NG = grasp_transform(np.array(key), self._stitch.radius)
-            self._memo = (pose12(X_NG), pose12(X_NG @ self._X_ET))
-            self._memo_key = key
-        return self._memo
+        """``X_NG(z)`` and ``X_NT = X_NG X_ET`` as 12-tuples."""
+        return _grasp_offsets(float(z[0]), float(z[1]), self._stitch.radius, self._X_ET12)
 
     def _tool_tip_pose(self, s: float, z) -> np.ndarray:
         """Tool-tip pose (4×4, RCM frame) at stitch parameter s."""

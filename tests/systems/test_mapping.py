@@ -167,3 +167,27 @@ def test_default_mapping_puts_the_experiment1_needle_region_in_the_mtm_workspace
             margin = np.minimum(q - mtm.LOWER_LIMITS, mtm.UPPER_LIMITS - q) / span
             assert margin.min() > 0.2, (n, alpha, q)
             assert np.linalg.svd(mtm_handle_pose_and_jacobian(q)[1], compute_uv=False).min() > 0.95 * sigma_home
+
+
+def test_batched_forward_map_is_the_single_pose_map_and_inverts_eq18_exactly():
+    """forward_map / forward_map_twist over a batch equal MappingParameters.forward_one pose by pose
+    (the follower's 1 ms path), and forward_one undoes inverse_map (eq. 18) to 1e-12."""
+    from drake_suture.kinematics.spatial import matrix_of_pose12, pose12, rotation_exp
+
+    rng = np.random.default_rng(7)
+    params = MappingParameters(scale=0.4)
+    X = np.array([np.block([[rotation_exp(rng.normal(size=3)), rng.normal(size=(3, 1)) * 0.1],
+                            [np.zeros((1, 3)), np.ones((1, 1))]]) for _ in range(5)])
+    V = rng.normal(size=(5, 6))
+    batch, twists = forward_map(X, params), forward_map_twist(V, params)
+    for k in range(5):
+        X_WE, V_WE = params.forward_one(pose12(X[k]), tuple(V[k]))
+        np.testing.assert_array_equal(batch[k], matrix_of_pose12(X_WE))
+        np.testing.assert_allclose(V_WE, twists[k], rtol=0, atol=0)
+        # independent truth: eq. 18 inverted by hand
+        np.testing.assert_allclose(matrix_of_pose12(X_WE)[:3, :3], params.R_c.T @ X[k, :3, :3], atol=1e-15)
+        np.testing.assert_allclose(matrix_of_pose12(X_WE)[:3, 3], 0.4 * params.R_c.T @ (X[k, :3, 3] - params.x_c),
+                                   atol=1e-15)
+        np.testing.assert_allclose(V_WE, np.r_[0.4 * params.R_c.T @ V[k, :3], params.R_c.T @ V[k, 3:]], atol=1e-15)
+        back = inverse_map(matrix_of_pose12(X_WE), params)
+        np.testing.assert_allclose(back, X[k], atol=1e-12)
