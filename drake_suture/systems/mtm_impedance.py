@@ -340,20 +340,24 @@ class MtmImpedanceController(LeafSystem):
             w_h = np.zeros(6)
             fault = True
         T = self._period
+        start = None
         rate_prev = np.asarray(context.get_discrete_state(self._rate_state).get_value(), dtype=float)
         offset = None
         if self._hold_compensation:
             # The velocity offset the previous holds left on purpose (see "Hold compensation").
-            M = self.kinematics(q, v, forces=False, plant_context=ctx)[3]
+            start = self.kinematics(q, v, plant_context=ctx)  # (with forces: the discrete hold's first step too)
+            M = start[3]
             offset = -(T * T / 12.0) * np.linalg.solve(M, self._S.T @ rate_prev)
         qdd = None
         if self._horizon > 0 or self._hold_compensation:
-            qdd = self.compute(q, v, X_d, w_h, return_acceleration=True, w_prev=w_prev, velocity_offset=offset, plant_context=ctx)
+            qdd = self.compute(q, v, X_d, w_h, return_acceleration=True, w_prev=w_prev, velocity_offset=offset,
+                               plant_context=ctx, kinematics=start)
         q_s, v_s = q, v
         if self._horizon > 0:
             h = self._horizon
             q, v = q + h * v + 0.5 * h * h * qdd, v + h * qdd
-        demand, w_r, _ = self.compute(q, v, X_d, w_h, clip=False, w_prev=w_prev, velocity_offset=offset, plant_context=ctx)
+        demand, w_r, _ = self.compute(q, v, X_d, w_h, clip=False, w_prev=w_prev, velocity_offset=offset,
+                                      plant_context=ctx)
         rate = np.zeros_like(demand)
         if self._hold_compensation:
             # The law's torque along the hold (the state predicted over it, as for the horizon): its rate.
@@ -374,7 +378,7 @@ class MtmImpedanceController(LeafSystem):
                                      return_acceleration=True, w_prev=w_prev, velocity_offset=offset, plant_context=ctx)
                 Mh = M + self._h * np.diag(self._B)
                 target = v_s + T * a_mid + T * np.linalg.solve(Mh, self._S.T @ fom)
-                v_end = self._discrete_hold(q_s, v_s, demand, w_h, n_steps, plant_context=ctx)
+                v_end = self._discrete_hold(q_s, v_s, demand, w_h, n_steps, plant_context=ctx, start=start)
                 demand = demand + self._S @ (Mh @ (target - v_end)) / T
         if not (np.all(np.isfinite(demand)) and np.all(np.isfinite(w_r)) and np.all(np.isfinite(rate))):
             demand, w_r, rate, fault = np.zeros_like(demand), np.zeros(6), np.zeros_like(demand), True
@@ -386,23 +390,28 @@ class MtmImpedanceController(LeafSystem):
         discrete_state.set_value(self._sat_state, sat.astype(float))
         discrete_state.set_value(self._fault_state, [1.0 if fault else 0.0])
 
-    def _discrete_hold(self, q, v, u, w_h, n_steps: int, plant_context=None) -> np.ndarray:
+    def _discrete_hold(self, q, v, u, w_h, n_steps: int, plant_context=None, start=None) -> np.ndarray:
         """The MTM's velocity after ``n_steps`` steps of the discrete plant under the held actuation ``u``.
 
         The step of Drake's discrete plant for this arm: joint damping implicit, the rest explicit,
-        ``(M + h B) v⁺ = M v + h (Sᵀu − C v + τ_g + Jᵀ w_h)``, ``q⁺ = q + h v⁺``.
+        ``(M + h B) v⁺ = M v + h (Sᵀu − C v + τ_g + Jᵀ w_h)``, ``q⁺ = q + h v⁺``. ``start``: the
+        :meth:`kinematics` (with forces) at ``(q, v)`` when already computed (the first step's terms).
         """
         plant, idx = self._plant, self._v_idx
         ctx = plant.CreateDefaultContext() if plant_context is None else plant_context
         h, Bd = self._h, np.diag(self._B)
         tau = self._S.T @ u
-        for _ in range(n_steps):
-            plant.SetPositionsAndVelocities(ctx, self._instance, np.concatenate([q, v]))
-            M, Cv, tau_g = plant.CalcMassMatrix(ctx), plant.CalcBiasTerm(ctx), plant.CalcGravityGeneralizedForces(ctx)
-            J = paper_jacobian_from_drake(plant.CalcJacobianSpatialVelocity(
-                ctx, JacobianWrtVariable.kV, self._frame, self._origin, self._world, self._world))
-            if not self._mtm_only:
-                M, Cv, tau_g, J = M[np.ix_(idx, idx)], Cv[idx], tau_g[idx], J[:, idx]
+        for step in range(n_steps):
+            if step == 0 and start is not None:
+                _, J, _, M, Cv, tau_g = start
+            else:
+                plant.SetPositionsAndVelocities(ctx, self._instance, np.concatenate([q, v]))
+                M, Cv = plant.CalcMassMatrix(ctx), plant.CalcBiasTerm(ctx)
+                tau_g = plant.CalcGravityGeneralizedForces(ctx)
+                J = paper_jacobian_from_drake(plant.CalcJacobianSpatialVelocity(
+                    ctx, JacobianWrtVariable.kV, self._frame, self._origin, self._world, self._world))
+                if not self._mtm_only:
+                    M, Cv, tau_g, J = M[np.ix_(idx, idx)], Cv[idx], tau_g[idx], J[:, idx]
             v = np.linalg.solve(M + h * Bd, M @ v + h * (tau - Cv + tau_g + J.T @ w_h))
             q = q + h * v
         return v
@@ -433,7 +442,7 @@ class MtmImpedanceController(LeafSystem):
         return X, J, Jdv, M, Cv, tau_g
 
     def compute(self, q, v, X_d, w_h, return_acceleration: bool = False, clip: bool = True, w_prev=None,
-                velocity_offset=None, plant_context=None):
+                velocity_offset=None, plant_context=None, kinematics=None):
         """The control law at one sample (no delay compensation).
 
         Args:
@@ -447,12 +456,15 @@ class MtmImpedanceController(LeafSystem):
             see (the hold compensation's deliberate offset): ``x̃̇`` and the null-space damping use
             ``v − velocity_offset``; the dynamics (``C q̇``, ``B q̇``, ``J̇ q̇``) the true ``v``.
           plant_context: as for :meth:`kinematics`.
+          kinematics: :meth:`kinematics` at ``(q, v)`` when already computed (with forces, unless
+            ``return_acceleration``).
         Returns:
           (actuation u (7,), rendered wrench (6,), saturated mask (7,)), actuation order.
         """
         g = self._gains
         q, v, w_h = np.asarray(q, float), np.asarray(v, float), np.asarray(w_h, float)
-        X, J, Jdv, M, Cv, tau_g = self.kinematics(q, v, forces=not return_acceleration, plant_context=plant_context)
+        X, J, Jdv, M, Cv, tau_g = kinematics if kinematics is not None else self.kinematics(
+            q, v, forces=not return_acceleration, plant_context=plant_context)
         # The SO(3) parts in plain floats (3×3 matrices row by row).
         X12, Xd12 = pose12(X), pose12(X_d)
         r = rotation_error9(X12, Xd12)  # chart coordinate of the handle orientation: log(R R_dᵀ)
