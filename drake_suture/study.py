@@ -626,20 +626,24 @@ def run_study(name: str, operators: int, out, seed: int = 0, workers: int | None
                               "scenario": operator_scenario(base, p, guidance, distribution.tremor_bandwidth),
                               "inject_failure": failures.get((i, guidance))})
         computed = 0
-        if specs:
-            computed = _execute(specs, table, workers, address, progress, name)
-        table.sort()
-        stats = compute_stats(table.rows, int(operators))
-        stats = {"scenario": name, "seed": int(seed), "override": override or None,
-                 "distribution": dataclasses.asdict(distribution), **stats}
-        _atomic_write(folder / "stats.json", dumps(stats) + "\n")
-        written = []
-        if figures:
-            from drake_suture.study_plots import write_study_figures
+        try:  # the input was checked above: a ValueError from here on is a failure, not bad input (exit 1)
+            if specs:
+                computed = _execute(specs, table, workers, address, progress, name)
+            table.sort()
+            stats = compute_stats(table.rows, int(operators))
+            stats = {"scenario": name, "seed": int(seed), "override": override or None,
+                     "distribution": dataclasses.asdict(distribution), **stats}
+            _atomic_write(folder / "stats.json", dumps(stats) + "\n")
+            written = []
+            if figures:
+                from drake_suture.study_plots import write_study_figures
 
-            written = write_study_figures([r for r in table.rows if r["operator"] < operators],
-                                          base.resolved_scene(), folder, num_samples=base.num_samples, lam=base.lam,
-                                          limits=base.joint_limits(), name=name)
+                written = write_study_figures([r for r in table.rows if r["operator"] < operators],
+                                              base.resolved_scene(), folder, num_samples=base.num_samples,
+                                              lam=base.lam, limits=base.joint_limits(), name=name)
+        except ValueError as err:
+            raise RuntimeError(f"the study stopped after its input was checked: {err} (runs.csv keeps the "
+                               "finished runs; run the same command again to resume)") from err
         return StudyResult(out=folder, stats=stats, rows=table.rows, computed=computed, figures=written)
     finally:
         lock.close()

@@ -106,6 +106,29 @@ def test_a_second_identical_invocation_recomputes_nothing(reference, tmp_path, m
     assert _strict((copy / "stats.json").read_text()) == _strict((out / "stats.json").read_text())
 
 
+def test_a_failure_after_the_input_was_checked_is_exit_1_not_bad_input(reference, tmp_path, monkeypatch, capsys):
+    """A ValueError raised once the runs are under way (here by the statistics) is a failure (exit 1,
+    "failed"), not the one-line bad-input error (exit 2); the finished runs stay in runs.csv."""
+    out, _ = reference
+    copy = tmp_path / "again"
+    copy.mkdir()
+    for f in out.iterdir():
+        if f.is_file():
+            (copy / f.name).write_bytes(f.read_bytes())
+    before = (copy / "runs.csv").read_bytes()
+
+    def broken(rows, operators):
+        raise ValueError("a bug in the statistics")
+
+    monkeypatch.setattr(study, "compute_stats", broken)
+    from drake_suture.cli import main
+
+    assert main([*ARGS, "--out", str(copy)]) == 1
+    err = capsys.readouterr().err
+    assert "failed: RuntimeError" in err and "a bug in the statistics" in err and "error:" not in err, err
+    assert (copy / "runs.csv").read_bytes() == before
+
+
 def test_killed_mid_way_and_restarted_gives_the_same_table(reference, tmp_path):
     """SIGTERM after the first row, then the same command again: the table of an
     uninterrupted study (timings aside) — which also checks same seed → same table."""
