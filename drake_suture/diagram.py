@@ -190,7 +190,8 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
         X_W_handle_home = RigidTransform(mtm_handle_pose(MTM_HOME, X_W_MTM))
         human = add("human_operator", HumanOperator(
             plant, mtm_instance, operator_target(scene, op.intended_grasp, mapping_params),
-            stiffness=op.stiffness, damping=op.damping, reach_duration=op.reach_duration,
+            stiffness=op.stiffness, damping=op.damping, integral_gain=op.integral_gain,
+            reach_duration=op.reach_duration,
             compliance=op.compliance if scenario.guidance else 0.0, start_time=op.start_time,
             start_pose=X_W_handle_home, tremor_amplitude=op.tremor_amplitude, tremor_band=tuple(op.tremor_band),
             seed=op.seed,

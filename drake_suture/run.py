@@ -167,10 +167,11 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
                 aborted = {"reason": "unstable", "t": t_now, "message": (
                     f"the MTM diverged: joint {j + 1} at {v_mtm[j]:.1f} rad/s, {over[j]:.1f}x its velocity limit "
                     f"(the hand and the impedance controller oscillate on the wrist; "
-                    + ("a partly compliant operator (operator.compliance "
-                       f"{scenario.operator.compliance:g} < 1) pushing against the guidance is a known unstable case: "
-                       "use compliance 1, or --no-guidance" if scenario.guidance and scenario.operator.compliance < 1
-                       else "lower the operator's stiffness, damping or tremor") + ")")}
+                    + ("an operator that pushes against the guidance (operator.compliance "
+                       f"{scenario.operator.compliance:g} < 1) with a persistence beyond the rendered impedance's "
+                       "stability bound: lower operator.integral_gain (rotational <= ~33 N*m/(rad*s), see "
+                       "systems/human.py)" if scenario.guidance and scenario.operator.compliance < 1
+                       else "lower the operator's stiffness, damping, integral_gain or tremor") + ")")}
                 return EventStatus.ReachedTermination(supervisor, "unstable")
             if supervisor.grasp(supervisor_context) is None:
                 check = check_port.Eval(supervisor_context)  # [e_p, e_a, speed, ready, n, α] at the tick

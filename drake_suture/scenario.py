@@ -51,6 +51,10 @@ operator.stiffness                 (0, 5000] N/m,             a human hand's end
                                                               on the 1 ms plant up to these
 operator.damping                   [0, 100] N·s/m,            a hand's damping is 5–50 N·s/m; the
                                    [0, 0.5] N·m·s/rad         rotational one acts on a ~3e-4 kg·m² gimbal
+operator.integral_gain             [0, 20000] N/(m·s),        the hand's persistence; beyond the Routh
+                                   [0, 1000] N·m/(rad·s)      bound against the rendered impedance
+                                                              (systems/human.py: ~33 rotational) a
+                                                              guided reach oscillates (run: unstable)
 operator.reach_duration            [0.1, 10] s                a minimum-jerk reach of a few cm
 operator.start_time                [0, 10] s                  the reach starts within the run
 operator.compliance                [0, 1]                     a fraction
@@ -140,6 +144,9 @@ class OperatorConfig:
       intended_grasp: the grasp ``[n, α]`` the operator would choose by eye; the hand
         reaches for the MTM pose that puts the gripper there.
       stiffness, damping: hand impedance ``[translational, rotational]``.
+      integral_gain: the hand's persistence gain ``[N/(m·s), N·m/(rad·s)]`` (see
+        :class:`~drake_suture.systems.human.HumanOperator`: the rotational default sits a factor
+        4 inside the stability bound against the rendered guidance impedance).
       reach_duration: minimum-jerk reach time [s]; start_time: when it starts [s].
       compliance: 0 ignores the force cues, 1 follows them. It applies to guided
         runs: without guidance (``guidance: false``) there are no cues to yield to,
@@ -152,7 +159,7 @@ class OperatorConfig:
 
     Bounds (:meth:`validate`; why: the module docstring's table): stiffness
     (0, 5000] N/m and (0, 20] N·m/rad; damping [0, 100] N·s/m and [0, 0.5]
-    N·m·s/rad; reach_duration [0.1, 10] s; start_time [0, 10] s; compliance [0, 1];
+    N·m·s/rad; integral_gain [0, 20000] N/(m·s) and [0, 1000] N·m/(rad·s); reach_duration [0.1, 10] s; start_time [0, 10] s; compliance [0, 1];
     tremor_amplitude [0, 10] N; tremor_band (0, 100] Hz, low <= high; seed an integer >= 0; shove and oscillation times in
     [0, 60] s, forces up to 50 N, oscillation frequency (0, 100] Hz; let_go_time
     None or [0, 60] s; intended_grasp inside eq. 12's box.
@@ -161,6 +168,7 @@ class OperatorConfig:
     intended_grasp: typing.List[float] = dataclasses.field(default_factory=lambda: [0.15, 0.0])
     stiffness: typing.List[float] = dataclasses.field(default_factory=lambda: [300.0, 1.0])
     damping: typing.List[float] = dataclasses.field(default_factory=lambda: [10.0, 0.05])
+    integral_gain: typing.List[float] = dataclasses.field(default_factory=lambda: [2000.0, 8.0])
     reach_duration: float = 1.5
     start_time: float = 0.1
     compliance: float = 1.0
@@ -180,6 +188,8 @@ class OperatorConfig:
                    labels=("translational", "rotational"))
         numbers_in(self.damping, "operator.damping", 2, 0.0, [100.0, 0.5], ["N*s/m", "N*m*s/rad"],
                    labels=("translational", "rotational"))
+        numbers_in(self.integral_gain, "operator.integral_gain", 2, 0.0, [20000.0, 1000.0],
+                   ["N/(m*s)", "N*m/(rad*s)"], labels=("translational", "rotational"))
         number_in(self.reach_duration, "operator.reach_duration", 0.1, 10.0, "s")
         number_in(self.start_time, "operator.start_time", 0.0, 10.0, "s")
         number_in(self.compliance, "operator.compliance", 0.0, 1.0)

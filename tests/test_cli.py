@@ -260,11 +260,12 @@ def test_a_too_fast_stitch_is_not_reported_as_a_success():
 
 
 def test_a_diverging_hand_and_mtm_is_aborted_as_unstable_not_a_no_grasp():
-    """A partly compliant operator fighting the guidance drives the MTM wrist into a growing
-    oscillation (a known instability of the simulated hand): the run must say so."""
-    s = run_scenario(scenario_preset(3, "operator: {compliance: 0.5}\nreach_timeout: 1.5"), None, plots=False).summary
+    """An operator fighting the guidance with a rotational persistence beyond the Routh bound
+    (300 N*m/(rad*s), the old default) drives the MTM wrist into a growing oscillation: the run must say so."""
+    s = run_scenario(scenario_preset(3, "operator: {compliance: 0.5, integral_gain: [2000, 300]}\nreach_timeout: 1.5"),
+                     None, plots=False).summary
     assert s["outcome"] == "aborted" and s["outcome_reason"] == "unstable"
-    assert "joint 5" in s["outcome_detail"] and "use compliance 1, or --no-guidance" in s["outcome_detail"]
+    assert "joint 5" in s["outcome_detail"] and "lower operator.integral_gain" in s["outcome_detail"]
     assert 0.5 < s["aborted_at_s"] < 1.0
 
 

@@ -164,3 +164,16 @@ def test_operator_extremes_stay_stable_and_within_limits(disturbance):
         assert max(s["mtm_torque_demand_fraction"]) > 1.0
         first = min(span[0] for spans in s["mtm_torque_saturated"].values() for span in spans)
         assert 0.3 <= first < 0.35
+
+
+@pytest.mark.parametrize("compliance", [0.0, 0.5])
+def test_a_partly_compliant_guided_operator_stays_stable(compliance):
+    """A guided operator that yields only partly to the cues (compliance < 1) pushes its persistence
+    against the rendered impedance; with the rotational persistence gain of 300 N·m/(rad·s) this grew
+    a 3-4 Hz wrist oscillation (joint 5) and the run aborted as unstable at 0.79 s (c = 0) and 0.90 s
+    (c = 0.5), the MTM at 19 and 17 rad/s. Within the Routh bound (systems/human.py) the reach stays
+    smooth: no abort, the MTM slower than 1 rad/s, the guidance wrench within its limits."""
+    s = run(f"operator: {{compliance: {compliance}}}\nreach_timeout: 1.2").summary
+    assert s["outcome"] != "aborted", (s["outcome"], s["outcome_reason"], s["outcome_detail"])
+    assert s["mtm_max_speed_rad_s"] < 1.0, s["mtm_max_speed_rad_s"]
+    check_safe(s)

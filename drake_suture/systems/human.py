@@ -26,16 +26,25 @@ to the force cues:
 
 Hand impedance and the gimbal. The MTM's wrist is very light (about 2.2–4.2·10⁻⁴ kg·m²
 about the handle, reflected rotors included; the identified link masses of
-issue 11 leave it unchanged, the rotors dominate) while eq. (22) renders 1.5 kg·m²: the
-hand's wrench reaches the plant every 1 ms step but is cancelled by the 5 ms
-controller only at its samples, so in between it acts on the bare gimbal. A
-rotational hand damping is stable only while ``D · 5 ms`` stays well below that
-inertia; the defaults (1 N·m/rad, 0.05 N·m·s/rad) are, and the rotational
-persistence gain (300 N·m/(rad·s)) rather than the stiffness moves the heavy
-rendered orientation. The translational channel (about 0.37–0.95 kg at home) takes
-realistic hand values (300 N/m, 10 N·s/m, 2000 N/(m·s)). (An operator that
-counter-pushed the felt wrench directly would feed the rendered damping
-``K_d = 20 N·m·s/rad`` back onto the bare gimbal with a one-sample lag: unstable.)
+issue 11 leave it unchanged, the rotors dominate) while eq. (22) renders the guidance's
+rotational impedance (Table I at the 0.1 m lever arm: ``M_d = 0.015 kg·m²``,
+``K_d = 0.2 N·m·s/rad``, ``K_p = 1 N·m/rad``): the hand's wrench reaches the plant every
+1 ms step but is cancelled by the 5 ms controller only at its samples, so in between it
+acts on the bare gimbal. A rotational hand damping is stable only while ``D · 5 ms``
+stays well below that inertia; the defaults (1 N·m/rad, 0.05 N·m·s/rad) are.
+
+The persistence gain is bounded by the rendered impedance it pushes against: per axis the
+hand's PI on the rendered inertia closes the loop
+``M_d s³ + (K_d + D_h) s² + (K_p + (1 − c) K_h) s + (1 − c) K_i``, stable (Routh) only while
+``(1 − c) K_i < (K_d + D_h)(K_p + (1 − c) K_h) / M_d`` — about 33 N·m/(rad·s) for the rotation
+above at c = 0. The rotational default is 8 N·m/(rad·s) (a factor 4 inside, as the
+translational 2000 N/(m·s) is inside its bound of 8000 with 1.5 kg, 20 N·s/m, 100 N/m and the
+hand's 300 N/m, 10 N·s/m). (Until this was worked out it was 300, which drove every guided
+operator with compliance below 1 into a growing 3–4 Hz oscillation of the wrist, joint 5,
+aborted as ``unstable`` in ~0.5–0.9 s.) The translational channel (about 0.37–0.95 kg at
+home) takes realistic hand values (300 N/m, 10 N·s/m, 2000 N/(m·s)). (An operator that
+counter-pushed the felt wrench directly would feed the rendered damping back onto the bare
+gimbal with a one-sample lag: unstable.)
 
 Tremor (optional): a force ``(a/3) Σ_{i=1..3} d_i sin(2π f_i t + φ_i)`` with unit
 directions ``d_i``, frequencies ``f_i`` in the tremor band and phases ``φ_i`` drawn
@@ -174,7 +183,7 @@ class HumanOperator(LeafSystem):
     """
 
     def __init__(self, plant: MultibodyPlant, mtm_instance: ModelInstanceIndex, target_pose: RigidTransform,
-                 stiffness=(300.0, 1.0), damping=(10.0, 0.05), integral_gain=(2000.0, 300.0),
+                 stiffness=(300.0, 1.0), damping=(10.0, 0.05), integral_gain=(2000.0, 8.0),
                  reach_duration: float = 1.0, compliance: float = 0.0, give_in_rate: float = 1.0,
                  start_time: float = 0.0, start_pose: RigidTransform | None = None,
                  tremor_amplitude: float = 0.0, tremor_band=(8.0, 12.0), seed: int = 0,
