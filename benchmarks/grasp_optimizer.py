@@ -15,7 +15,7 @@ import statistics
 import time
 
 from drake_suture.kinematics import grasp
-from drake_suture.scene import experiment
+from drake_suture.scenario import LoadScenario
 
 PAPER_STEP_S = 1.0395
 
@@ -41,7 +41,7 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=300)
     args = parser.parse_args(argv)
-    scene = experiment(3)
+    scene = LoadScenario(scenario_name="exp3").scene
     problem = grasp.GraspProblem(scene)
     z = [0.05, 0.3]
     print(f"default N = {grasp.DEFAULT_NUM_SAMPLES}, lambda = {grasp.DEFAULT_LAMBDA}")

@@ -20,7 +20,7 @@ from pydrake.multibody.plant import MultibodyPlant
 
 from drake_suture.models.arms import add_mtm
 from drake_suture.haptics import simulate_mtm_loop
-from drake_suture.scene import experiment
+from drake_suture.scenario import LoadScenario
 from drake_suture.kinematics.mtm import X_W_MTM
 from drake_suture.systems.mapping import MTM_HOME, mtm_handle_pose
 from drake_suture.systems.mtm_impedance import MtmImpedanceController
@@ -56,7 +56,7 @@ def main(argv=None) -> None:
         ctrl.compute(q + 0.002 * v + 2e-6 * qdd, v + 0.002 * qdd, X_d, w)
 
     # the follower's own 1 ms update callback (IK, feedforward, limits) on a fixed MTM state
-    follower = PsmFollower(experiment(1))
+    follower = PsmFollower(LoadScenario(scenario_name="exp1").scene)
     f_context = follower.CreateDefaultContext()
     follower.GetInputPort("mtm_state").FixValue(f_context, np.concatenate([q, v]))
     f_state = follower.AllocateDiscreteVariables()

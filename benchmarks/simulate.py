@@ -24,7 +24,7 @@ import time
 from pydrake.systems.analysis import Simulator
 
 from drake_suture.run import run_scenario
-from drake_suture.scenario import scenario_preset
+from drake_suture.scenario import LoadScenario
 from drake_suture.station import MakeDvrkStation
 
 
@@ -54,7 +54,7 @@ def main(argv=None) -> None:
     if args.repeat < 1:
         parser.error("--repeat must be >= 1")
     for k in (1, 2, 3):
-        scenario = scenario_preset(k)
+        scenario = LoadScenario(scenario_name=f"exp{k}")
         runs, plant = [], []
         for _ in range(args.repeat):  # interleaved: the two see the same machine
             runs.append(run_scenario(scenario, None, plots=False).summary)
@@ -70,7 +70,7 @@ def main(argv=None) -> None:
     if args.profile:
         profiler = cProfile.Profile()
         profiler.enable()
-        run_scenario(scenario_preset(3), None, plots=False)
+        run_scenario(LoadScenario(scenario_name="exp3"), None, plots=False)
         profiler.disable()
         stats = pstats.Stats(profiler).sort_stats("cumulative")
         print("\nexp3, cumulative time by function (top 25):")

@@ -272,9 +272,9 @@ def graphviz(scenario: SutureScenario | None = None, max_depth: int = 1) -> str:
     from build to build."""
     import re
 
-    from drake_suture.scenario import scenario_preset
+    from drake_suture.scenario import LoadScenario
 
-    text = MakeSutureDiagram(scenario or scenario_preset(3)).GetGraphvizString(max_depth=max_depth)
+    text = MakeSutureDiagram(scenario or LoadScenario(scenario_name="exp3")).GetGraphvizString(max_depth=max_depth)
     ids = {}
 
     def renumber(match):

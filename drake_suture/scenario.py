@@ -525,17 +525,10 @@ def LoadScenario(*, filename=None, scenario_name: str | None = None, scenario_te
     return _with_overrides(scenario, scenario_text)
 
 
-def scenario_preset(k: int, overrides: str | None = None) -> SutureScenario:
-    """The shipped scenario of the paper's experiment ``k`` (``exp1``, ``exp2``, ``exp3``)."""
-    if k not in (1, 2, 3):
-        raise ValueError(f"experiment number must be 1, 2 or 3; got {k!r}")
-    return LoadScenario(scenario_name=f"exp{k}", scenario_text=overrides)
-
-
 def needle_rest_pose(scene: Scene) -> RigidTransform:
     """Where the needle lies before the grasp: its stitch-start pose (tip at p_i)."""
     return RigidTransform(scene.stitch_geometry().needle_pose(0.0))
 
 
 __all__ = ["SutureScenario", "OperatorConfig", "WrenchLimitsConfig", "LoadScenario", "load_scenario",
-           "scenario_names", "scenario_preset", "needle_rest_pose", "SCENARIOS_FILE"]
+           "scenario_names", "needle_rest_pose", "SCENARIOS_FILE"]

@@ -2,8 +2,8 @@
 
 A :class:`Scene` is a plain dataclass (YAML via Drake's ``yaml_load_typed``), part
 of a scenario. The three experiments of the paper (SPEC §6) are the shipped
-scenarios ``exp1``, ``exp2``, ``exp3`` (``scenarios.yaml``); :func:`experiment`
-returns their scenes.
+scenarios ``exp1``, ``exp2``, ``exp3`` (``scenarios.yaml``):
+``LoadScenario(scenario_name="exp3").scene`` is experiment 3's scene.
 
 The scene chosen for all three experiments (the paper does not give its own):
 the RCM at ``[-0.024, 0.085, -0.104]`` m — 16.5 cm from the experiment-1 stitch
@@ -164,11 +164,3 @@ def load_scene(source: str | Path) -> Scene:
     except (RuntimeError, ValueError, TypeError) as err:
         raise ValueError(f"invalid scene YAML ({source if isinstance(source, Path) else 'text'}): {err}") from err
     return scene.validate()
-
-
-def experiment(k: int) -> Scene:
-    """The scene of the paper's experiment ``k`` (1: joint limit, 2: singularity, 3: guided
-    grasp): the scene of the shipped scenario ``exp{k}``."""
-    from drake_suture.scenario import scenario_preset
-
-    return scenario_preset(k).scene

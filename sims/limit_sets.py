@@ -29,10 +29,10 @@ RUNS = [("paper", "psm_joint_limits: paper"), ("dvrk", "psm_joint_limits: dvrk")
 def _run(job):
     k, label, override, out = job
     from drake_suture.run import run_scenario
-    from drake_suture.scenario import scenario_preset
+    from drake_suture.scenario import LoadScenario
 
     out_dir = None if out is None else Path(out) / label / f"exp{k}"
-    return k, label, run_scenario(scenario_preset(k, override), out_dir, plots=out_dir is not None).summary
+    return k, label, run_scenario(LoadScenario(scenario_name=f"exp{k}", scenario_text=override), out_dir, plots=out_dir is not None).summary
 
 
 def _vec(v, digits=3):

@@ -38,7 +38,7 @@ import numpy as np
 from pydrake.math import RollPitchYaw, RotationMatrix
 
 from drake_suture.kinematics import grasp, psm
-from drake_suture.scene import experiment
+from drake_suture.scenario import LoadScenario
 from drake_suture.kinematics.spatial import rotation_exp
 
 SPAN = psm.UPPER_LIMITS - psm.LOWER_LIMITS  # the joint ranges
@@ -54,7 +54,7 @@ def speed_profile(evaluation: grasp.GraspEvaluation) -> dict:
 
 
 def _scenes(position, rpy_deg):
-    scenes = [experiment(k) for k in (1, 2, 3)]
+    scenes = [LoadScenario(scenario_name=f"exp{k}").scene for k in (1, 2, 3)]
     for s in scenes:
         s.rcm_position = [float(v) for v in position]
         s.rcm_rpy_deg = [float(v) for v in rpy_deg]
@@ -154,7 +154,7 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
     if args.samples < 0 or args.top < 1:
         parser.error("--samples must be >= 0 and --top >= 1")
-    shipped = experiment(3)
+    shipped = LoadScenario(scenario_name="exp3").scene
     print("shipped scene:", json.dumps(score_scene(shipped.rcm_position, shipped.rcm_rpy_deg,
                                                   args.exp2_margin, args.exp3_margin)))
     rng = np.random.default_rng(args.seed)

@@ -7,7 +7,7 @@ from pydrake.systems.analysis import Simulator
 
 from drake_suture.cli import main
 from drake_suture.demo import MakeArmsDemo, run_arms_demo
-from drake_suture.scene import experiment
+from drake_suture.scenario import LoadScenario
 from drake_suture.station import GetPlant
 
 
@@ -16,7 +16,7 @@ def _plant(diagram):
 
 
 def test_arms_diagram_ports_and_step():
-    diagram = MakeArmsDemo(experiment(1))
+    diagram = MakeArmsDemo(LoadScenario(scenario_name="exp1").scene)
     plant = _plant(diagram)
     assert plant.time_step() == 0.001
     assert diagram.GetInputPort("psm.servo_jp").size() == 12
@@ -25,7 +25,7 @@ def test_arms_diagram_ports_and_step():
 
 
 def test_psm_tracks_a_joint_trajectory_and_mtm_holds(tmp_path):
-    summary = run_arms_demo(experiment(1), tmp_path, duration=1.0)
+    summary = run_arms_demo(LoadScenario(scenario_name="exp1").scene, tmp_path, duration=1.0)
     # The PD reaches each 1 ms command at the next step: compare against it.
     assert summary["psm_max_tracking_error_one_step_lag_rad_after_half"] < 1e-3
     assert summary["mtm_max_drift_rad"] < 1e-6
@@ -34,7 +34,7 @@ def test_psm_tracks_a_joint_trajectory_and_mtm_holds(tmp_path):
 
 
 def test_psm_settles_on_a_step_command():
-    diagram = MakeArmsDemo(experiment(1))
+    diagram = MakeArmsDemo(LoadScenario(scenario_name="exp1").scene)
     context = diagram.CreateDefaultContext()
     plant = _plant(diagram)
     instance = plant.GetModelInstanceByName("psm")

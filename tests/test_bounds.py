@@ -16,8 +16,8 @@ from drake_suture.kinematics import psm
 from drake_suture.cli import main
 from drake_suture.haptics import run_step_response
 from drake_suture.scenario import (MAX_SIMULATED_TIME, OperatorConfig, SutureScenario, WrenchLimitsConfig,
-                                   scenario_preset)
-from drake_suture.scene import Scene, experiment
+                                   LoadScenario)
+from drake_suture.scene import Scene
 from drake_suture.systems.tracker import TrackerConfig
 
 STITCH = "stitch: {p_i: [-0.08, -0.08, -0.106], p_e: [0.14, -0.08, -0.106], c: [0.03, -0.08, -0.105]}"
@@ -125,9 +125,9 @@ EDGES = [
 @pytest.mark.parametrize("accepted, beyond, message", EDGES)
 def test_a_value_at_its_bound_is_accepted_and_one_beyond_is_named_with_the_range(accepted, beyond, message):
     if "1e300" not in accepted:  # (the issue's 1e300 cases have no accepted edge)
-        scenario_preset(3, accepted)
+        LoadScenario(scenario_name="exp3", scenario_text=accepted)
     with pytest.raises(ValueError, match="^" + re.escape(message)):  # the field first, then its range
-        scenario_preset(3, beyond)
+        LoadScenario(scenario_name="exp3", scenario_text=beyond)
 
 
 def test_the_run_total_is_capped_at_max_simulated_time():
@@ -136,20 +136,20 @@ def test_the_run_total_is_capped_at_max_simulated_time():
     with pytest.raises(ValueError, match=re.escape(
             "the run's simulated time (reach_timeout 30 s + alignment 0.25 s + scene.stitch_duration 25 s + "
             "settle_time 10 s = 65.25 s) must be at most 60 s")):
-        scenario_preset(3, long_run)
+        LoadScenario(scenario_name="exp3", scenario_text=long_run)
     # the same stitch without a reach (start grasped) fits
-    s = scenario_preset(1, f"{{settle_time: 10, scene: {{stitch_duration: 25, grasp: [0.15, 0.0], {STITCH}}}}}")
+    s = LoadScenario(scenario_name="exp1", scenario_text=f"{{settle_time: 10, scene: {{stitch_duration: 25, grasp: [0.15, 0.0], {STITCH}}}}}")
     assert s.simulated_time_bound() == pytest.approx(35.25)
     # each part alone at its maximum, the total within the cap
-    s = scenario_preset(3, f"{{reach_timeout: 30, settle_time: 4.75, {scene('stitch_duration: 25')}}}")
+    s = LoadScenario(scenario_name="exp3", scenario_text=f"{{reach_timeout: 30, settle_time: 4.75, {scene('stitch_duration: 25')}}}")
     assert s.simulated_time_bound() == pytest.approx(60.0)
 
 
 def test_defaults_and_presets_validate_within_every_bound():
     for k in (1, 2, 3):
-        s = scenario_preset(k)
+        s = LoadScenario(scenario_name=f"exp{k}")
         assert s.validate() is s and s.simulated_time_bound() <= MAX_SIMULATED_TIME
-        assert experiment(k).validate() is not None
+        assert LoadScenario(scenario_name=f"exp{k}").scene.validate() is not None
     for config in (SutureScenario(), OperatorConfig(), TrackerConfig(), WrenchLimitsConfig(), Scene()):
         assert config.validate() is config
 
@@ -225,7 +225,7 @@ def test_a_too_fast_stitch_is_accepted_runs_and_ends():
     joints far beyond their speed limits) within its bounded simulated time."""
     from drake_suture.run import run_scenario
 
-    s = scenario_preset(1, f"scene: {{stitch_duration: 0.1, grasp: [0.15, 0.0], {STITCH}}}")
+    s = LoadScenario(scenario_name="exp1", scenario_text=f"scene: {{stitch_duration: 0.1, grasp: [0.15, 0.0], {STITCH}}}")
     result = run_scenario(s, None, plots=False)
     t, x = result.logs["psm_state"]
     assert 0.1 <= t[-1] <= s.simulated_time_bound() + 1e-9
@@ -235,7 +235,7 @@ def test_a_too_fast_stitch_is_accepted_runs_and_ends():
 def test_a_reach_whose_hand_lets_go_ends_at_its_timeout():
     from drake_suture.run import run_scenario
 
-    s = scenario_preset(3, "{reach_timeout: 0.3, operator: {let_go_time: 0.0}}")
+    s = LoadScenario(scenario_name="exp3", scenario_text="{reach_timeout: 0.3, operator: {let_go_time: 0.0}}")
     t, _ = run_scenario(s, None, plots=False).logs["psm_state"]
     assert t[-1] == pytest.approx(0.3, abs=2e-3) and t[-1] <= s.simulated_time_bound()
 

@@ -18,7 +18,7 @@ import pytest
 from drake_suture import cli
 from drake_suture.outputs import OutputFolder, dumps
 from drake_suture.run import run_scenario
-from drake_suture.scenario import scenario_preset
+from drake_suture.scenario import LoadScenario
 
 EXE = str(Path(sys.executable).with_name("drake-suture"))
 FAR_STITCH = ("scene: {stitch: {p_i: [0.92, -0.08, -0.106], p_e: [1.14, -0.08, -0.106], "
@@ -185,7 +185,7 @@ def _fail_the_stitch_at(monkeypatch, t_fail: float):
 
 def test_a_fault_mid_run_is_an_aborted_verdict_with_what_and_when(tmp_path, monkeypatch):
     _fail_the_stitch_at(monkeypatch, 0.5)
-    result = run_scenario(scenario_preset(1), tmp_path / "out", plots=False)
+    result = run_scenario(LoadScenario(scenario_name="exp1"), tmp_path / "out", plots=False)
     s = result.summary
     assert s["outcome"] == "aborted" and s["outcome_reason"] == "simulation_error"
     assert 0.5 <= s["aborted_at_s"] < 0.51
@@ -234,7 +234,7 @@ def test_no_guidance_reaches_for_the_operators_own_grasp(tmp_path):
 
 
 def test_a_biased_tracker_says_why_there_was_no_grasp():
-    s = run_scenario(scenario_preset(3, "tracker: {jumps: [[0.0, 60.0, 0.008, 0.0, 0.0]]}\nreach_timeout: 2.0"),
+    s = run_scenario(LoadScenario(scenario_name="exp3", scenario_text="tracker: {jumps: [[0.0, 60.0, 0.008, 0.0, 0.0]]}\nreach_timeout: 2.0"),
                      None, plots=False).summary
     assert s["outcome"] == "no_grasp" and s["outcome_reason"] == "jaws_not_within_tolerance"
     c = s["closest_approach"]
@@ -245,7 +245,7 @@ def test_a_biased_tracker_says_why_there_was_no_grasp():
 
 
 def test_a_stale_estimate_at_the_end_of_the_reach_is_the_reason():
-    s = run_scenario(scenario_preset(3, "tracker: {dropouts: [[0.3, 60.0]]}\nreach_timeout: 1.5"),
+    s = run_scenario(LoadScenario(scenario_name="exp3", scenario_text="tracker: {dropouts: [[0.3, 60.0]]}\nreach_timeout: 1.5"),
                      None, plots=False).summary
     assert s["outcome"] == "no_grasp" and s["outcome_reason"] == "estimate_stale"
 
@@ -253,7 +253,7 @@ def test_a_stale_estimate_at_the_end_of_the_reach_is_the_reason():
 def test_a_too_fast_stitch_is_not_reported_as_a_success():
     scene = ("scene: {grasp: [0.15, 0.0], stitch_duration: 0.1, stitch: {p_i: [-0.08, -0.08, -0.106], "
              "p_e: [0.14, -0.08, -0.106], c: [0.03, -0.08, -0.105]}}")
-    s = run_scenario(scenario_preset(1, scene), None, plots=False).summary
+    s = run_scenario(LoadScenario(scenario_name="exp1", scenario_text=scene), None, plots=False).summary
     assert s["outcome"] in ("joint_limit", "path_lost") and s["max_tip_error_m"] > 0.05
     assert s["stitch_progress_final"] == 1.0
     assert {"1", "2", "3"} <= set(s["speed_limit_excursions_s"])  # the dVRK's velocity limits, exceeded
@@ -262,7 +262,7 @@ def test_a_too_fast_stitch_is_not_reported_as_a_success():
 def test_a_diverging_hand_and_mtm_is_aborted_as_unstable_not_a_no_grasp():
     """An operator fighting the guidance with a rotational persistence beyond the Routh bound
     (300 N*m/(rad*s), the old default) drives the MTM wrist into a growing oscillation: the run must say so."""
-    s = run_scenario(scenario_preset(3, "operator: {compliance: 0.5, integral_gain: [2000, 300]}\nreach_timeout: 1.5"),
+    s = run_scenario(LoadScenario(scenario_name="exp3", scenario_text="operator: {compliance: 0.5, integral_gain: [2000, 300]}\nreach_timeout: 1.5"),
                      None, plots=False).summary
     assert s["outcome"] == "aborted" and s["outcome_reason"] == "unstable"
     assert "joint 5" in s["outcome_detail"] and "lower operator.integral_gain" in s["outcome_detail"]
@@ -279,6 +279,6 @@ def test_argument_errors_are_one_line_with_exit_2():
 def test_a_joint_at_its_plant_limit_is_a_joint_limit_verdict():
     """Experiment 2 at 0.1 s drives the insertion onto its limit in the plant (margin <= 0)
     without the executor's own saturation flag: the verdict still says joint_limit."""
-    s = run_scenario(scenario_preset(2, "scene: {stitch_duration: 0.1}"), None, plots=False).summary
+    s = run_scenario(LoadScenario(scenario_name="exp2", scenario_text="scene: {stitch_duration: 0.1}"), None, plots=False).summary
     assert min(s["min_joint_margin_fraction"]) <= 0.0
     assert s["outcome"] == "joint_limit" and 3 in s["saturated_joints"]

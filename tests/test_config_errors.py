@@ -17,8 +17,8 @@ import drake_suture.diagram as diagram_module
 import drake_suture.station as station_module
 from drake_suture.config_check import check_data, check_yaml
 from drake_suture.diagram import MakeSutureDiagram
-from drake_suture.scenario import OperatorConfig, SutureScenario, WrenchLimitsConfig, load_scenario, scenario_preset
-from drake_suture.scene import Scene, StitchPoints, experiment, load_scene
+from drake_suture.scenario import OperatorConfig, SutureScenario, WrenchLimitsConfig, load_scenario, LoadScenario
+from drake_suture.scene import Scene, StitchPoints, load_scene
 from drake_suture.systems.tracker import TrackerConfig
 
 EXP1_STITCH = "{p_i: [-0.08, -0.08, -0.106], p_e: [0.14, -0.08, -0.106], c: [0.03, -0.08, -0.105]}"
@@ -70,7 +70,7 @@ def test_wrong_type_names_the_field_the_type_and_the_value(yaml, message):
 def test_wrong_type_in_overrides_names_the_field():
     with raises_exactly("invalid scenario overrides YAML: scenario field 'tracker.seed': expected an integer, "
                         "got 'seven'"):
-        scenario_preset(3, "tracker: {seed: seven}")
+        LoadScenario(scenario_name="exp3", scenario_text="tracker: {seed: seven}")
 
 
 def test_what_drake_accepts_is_accepted():
@@ -106,7 +106,7 @@ def test_partial_stitch_is_rejected_naming_the_missing_point():
     with raises_exactly("scene field 'stitch.p_e' is missing: a stitch needs p_i, p_e and c"):
         load_scene("stitch: {p_i: [-0.08, -0.08, -0.106], c: [0.03, -0.08, -0.105]}")
     # in overrides too: editing one point of a stitch is not a stitch
-    with_scene = yaml_dump_typed(dataclasses.replace(scenario_preset(1), scene=experiment(1)))
+    with_scene = yaml_dump_typed(dataclasses.replace(LoadScenario(scenario_name="exp1"), scene=LoadScenario(scenario_name="exp1").scene))
     with raises_exactly("scenario field 'scene.stitch.p_i' is missing"):
         load_scenario(with_scene, "scene: {stitch: {c: [0.03, -0.08, -0.104]}}")
 
@@ -118,16 +118,16 @@ def test_scene_in_a_scenario_must_give_its_stitch():
     with raises_exactly(message):
         load_scenario("scene: {}")
     # overrides of a scenario edit its scene: a grasp alone is fine there
-    assert scenario_preset(2, "scene: {grasp: [0.0, -0.3]}").scene.stitch == experiment(2).stitch
+    assert LoadScenario(scenario_name="exp2", scenario_text="scene: {grasp: [0.0, -0.3]}").scene.stitch == LoadScenario(scenario_name="exp2").scene.stitch
 
 
 def test_a_complete_scene_is_accepted_and_overrides_edit_an_existing_scene():
     s = load_scenario(f"name: mine\nscene: {{grasp: [0.1, 0.0], stitch: {EXP1_STITCH}}}")
     assert s.name == "mine" and s.scene.stitch.c == [0.03, -0.08, -0.105]
-    with_scene = yaml_dump_typed(dataclasses.replace(scenario_preset(2), scene=experiment(2)))
+    with_scene = yaml_dump_typed(dataclasses.replace(LoadScenario(scenario_name="exp2"), scene=LoadScenario(scenario_name="exp2").scene))
     edited = load_scenario(with_scene, "scene: {grasp: [0.05, -0.2]}")
     assert edited.scene.grasp == [0.05, -0.2]
-    assert edited.scene.stitch == experiment(2).stitch  # the scene's own stitch, not a default
+    assert edited.scene.stitch == LoadScenario(scenario_name="exp2").scene.stitch  # the scene's own stitch, not a default
 
 
 # --- out of range: negative radius, non-positive / NaN values ----------------------------
@@ -172,7 +172,7 @@ def test_a_complete_scene_is_accepted_and_overrides_edit_an_existing_scene():
 ])
 def test_out_of_range_value_names_the_field_and_the_range(overrides, message):
     with raises_exactly(message):
-        scenario_preset(3, overrides)
+        LoadScenario(scenario_name="exp3", scenario_text=overrides)
 
 
 @pytest.mark.parametrize("overrides, message", [
@@ -187,7 +187,7 @@ def test_out_of_range_value_names_the_field_and_the_range(overrides, message):
 ])
 def test_safety_settings_are_checked_when_loading(no_diagram, overrides, message):
     with raises_exactly(message):
-        scenario_preset(3, overrides)
+        LoadScenario(scenario_name="exp3", scenario_text=overrides)
     assert not no_diagram
 
 
@@ -211,11 +211,11 @@ def test_negative_radius_in_a_scene_yaml():
 ])
 def test_rate_not_a_multiple_of_the_plant_step(overrides, message):
     with raises_exactly(message):
-        scenario_preset(3, overrides)
+        LoadScenario(scenario_name="exp3", scenario_text=overrides)
 
 
 def test_rates_that_are_multiples_are_accepted():
-    s = scenario_preset(3, "{teleop_period: 0.002, guidance_period: 0.01, tracker: {period: 0.034}}")
+    s = LoadScenario(scenario_name="exp3", scenario_text="{teleop_period: 0.002, guidance_period: 0.01, tracker: {period: 0.034}}")
     assert (s.teleop_period, s.guidance_period, s.tracker.period) == (0.002, 0.01, 0.034)
 
 
@@ -242,14 +242,14 @@ def no_diagram(monkeypatch):
 ])
 def test_errors_come_from_loading_not_from_building(no_diagram, overrides):
     with pytest.raises(ValueError) as info:
-        scenario_preset(3, overrides)
+        LoadScenario(scenario_name="exp3", scenario_text=overrides)
     assert not no_diagram
     frames = {entry.name for entry in info.traceback}
     assert "_with_overrides" in frames and "MakeSutureDiagram" not in frames
 
 
 def test_a_scenario_made_in_python_is_validated_before_building(no_diagram):
-    bad = dataclasses.replace(scenario_preset(3), guidance_period=0.0025)
+    bad = dataclasses.replace(LoadScenario(scenario_name="exp3"), guidance_period=0.0025)
     with raises_exactly("guidance_period (0.0025 s) must be a whole multiple of plant_time_step"):
         MakeSutureDiagram(bad)
     assert not no_diagram
@@ -289,7 +289,7 @@ def test_duplicate_key_is_an_error_naming_the_key_and_its_line(text, key, line, 
     with raises_exactly("invalid scenario YAML: " + message):
         load_scenario(text)
     with raises_exactly("invalid scenario overrides YAML: " + message):
-        scenario_preset(3, text)
+        LoadScenario(scenario_name="exp3", scenario_text=text)
 
 
 def test_drake_alone_lets_the_last_duplicate_win():
@@ -361,7 +361,7 @@ def _scenario_with(cls, name: str, value) -> SutureScenario:
         object.__setattr__(obj, name, value)
         return obj
 
-    s = dataclasses.replace(SutureScenario(), scene=experiment(3))
+    s = dataclasses.replace(SutureScenario(), scene=LoadScenario(scenario_name="exp3").scene)
     if cls is SutureScenario:
         return setting(s)
     section = {OperatorConfig: "operator", TrackerConfig: "tracker", WrenchLimitsConfig: "wrench_limits",
@@ -415,7 +415,7 @@ def test_the_sweep_covers_every_config_class():
                                                     "WrenchLimitsConfig", "Scene", "StitchPoints"}
     assert len(SWEEP) > 300
     SutureScenario().validate()  # the base the sweep edits is valid: each error comes from the bad value
-    dataclasses.replace(SutureScenario(), scene=experiment(3)).validate()
+    dataclasses.replace(SutureScenario(), scene=LoadScenario(scenario_name="exp3").scene).validate()
 
 
 @pytest.mark.parametrize("cls, name, value", SWEEP)
@@ -491,7 +491,7 @@ def test_a_key_that_is_not_a_string_is_a_value_error(text):
     with pytest.raises(ValueError, match="string"):
         load_scenario(text)
     with pytest.raises(ValueError, match="string"):
-        scenario_preset(3, text)
+        LoadScenario(scenario_name="exp3", scenario_text=text)
 
 
 def test_a_scenario_file_that_is_not_text_or_has_a_number_for_a_name(tmp_path):

@@ -9,7 +9,7 @@ from pydrake.systems.primitives import LogVectorOutput
 from drake_suture.diagram import MakeSutureDiagram
 from drake_suture.models.needle import place_free_needle
 from drake_suture.run import _needle_handles
-from drake_suture.scenario import needle_rest_pose, scenario_preset
+from drake_suture.scenario import needle_rest_pose, LoadScenario
 from drake_suture.systems.mapping import MTM_HOME
 
 LOGGED = ("psm_state", "mtm_state", "psm_command", "grasp", "cost", "rendered_wrench", "applied_wrench",
@@ -17,7 +17,7 @@ LOGGED = ("psm_state", "mtm_state", "psm_command", "grasp", "cost", "rendered_wr
 
 
 def _build():
-    scenario = scenario_preset(3, "tracker: {dropouts: [[0.3, 0.5]]}")
+    scenario = LoadScenario(scenario_name="exp3", scenario_text="tracker: {dropouts: [[0.3, 0.5]]}")
     builder = DiagramBuilder()
     suture = builder.AddNamedSystem("suture", MakeSutureDiagram(scenario))
     loggers = {name: LogVectorOutput(suture.GetOutputPort(name), builder, publish_period=0.005) for name in LOGGED}

@@ -8,7 +8,7 @@ import pytest
 from drake_suture.kinematics import psm
 from drake_suture.run import run_scenario
 from drake_suture.diagram import MakeSutureDiagram
-from drake_suture.scenario import scenario_preset
+from drake_suture.scenario import LoadScenario
 
 SPAN = psm.UPPER_LIMITS - psm.LOWER_LIMITS
 
@@ -18,7 +18,7 @@ def runs(tmp_path_factory):
     out = {}
     for k in (1, 2, 3):
         d = tmp_path_factory.mktemp(f"exp{k}")
-        out[k] = (run_scenario(scenario_preset(k), d), d)
+        out[k] = (run_scenario(LoadScenario(scenario_name=f"exp{k}"), d), d)
     return out
 
 
@@ -113,7 +113,7 @@ def test_summaries_report_the_runs_against_the_dvrk_hardware(runs):
 
 
 def test_diagram_runs_the_papers_rates():
-    diagram = MakeSutureDiagram(scenario_preset(3))
+    diagram = MakeSutureDiagram(LoadScenario(scenario_name="exp3"))
     periods = {name: diagram.GetSubsystemByName(name).GetUniquePeriodicDiscreteUpdateAttribute().period_sec()
                for name in ("grasp_optimizer", "mtm_controller", "psm_follower", "stitch_executor")}
     assert periods == {"grasp_optimizer": 0.005, "mtm_controller": 0.005, "psm_follower": 0.001,
@@ -135,8 +135,8 @@ def test_logged_rates(runs):
 
 def test_same_seed_same_summary_other_seed_same_outcome(runs):
     base = runs[3][0].summary
-    again = run_scenario(scenario_preset(3), None).summary
-    other = run_scenario(scenario_preset(3, "tracker: {seed: 7}"), None).summary
+    again = run_scenario(LoadScenario(scenario_name="exp3"), None).summary
+    other = run_scenario(LoadScenario(scenario_name="exp3", scenario_text="tracker: {seed: 7}"), None).summary
     drop = ("wall_time_s", "real_time_factor")
     assert {k: v for k, v in again.items() if k not in drop} == {k: v for k, v in base.items() if k not in drop}
     assert other["grasp_z"] != base["grasp_z"]  # the noise differs...
@@ -200,7 +200,7 @@ def test_logging_only_signals_computed_after_the_run_match_the_systems(runs, mon
     from drake_suture.station import MakeDvrkStation
 
     result = runs[3][0]
-    scenario = scenario_preset(3)
+    scenario = LoadScenario(scenario_name="exp3")
     station = MakeDvrkStation(scenario)
     context = station.CreateDefaultContext()
     plant = station.GetSubsystemByName("plant")

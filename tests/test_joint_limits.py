@@ -15,8 +15,7 @@ from drake_suture.metrics import limit_summary
 from drake_suture.kinematics.needle import grasp_transform
 from drake_suture.run import run_scenario
 from drake_suture.diagram import MakeSutureDiagram
-from drake_suture.scenario import SutureScenario, scenario_preset
-from drake_suture.scene import experiment
+from drake_suture.scenario import LoadScenario, SutureScenario
 from drake_suture.station import X_W_MTM
 from drake_suture.systems.mapping import MTM_HOME, MappingParameters, mtm_handle_pose
 from drake_suture.systems.grasp_optimizer import GraspOptimizer
@@ -64,7 +63,7 @@ def test_excursion_and_margin_against_hand_values():
 ])
 def test_bad_choice_names_the_field_and_the_allowed_values(overrides, fragment):
     with pytest.raises(ValueError, match=re.escape(fragment)):
-        scenario_preset(1, overrides)
+        LoadScenario(scenario_name="exp1", scenario_text=overrides)
     with pytest.raises(ValueError, match=re.escape(fragment)):
         SutureScenario(**{overrides.split(":")[0]: overrides.split(": ")[1]}).validate()
 
@@ -73,7 +72,7 @@ def test_bad_choice_names_the_field_and_the_allowed_values(overrides, fragment):
 
 @pytest.mark.parametrize("name", ["paper", "dvrk"])
 def test_the_plant_joints_carry_the_chosen_limits(name):
-    diagram = MakeSutureDiagram(scenario_preset(1, f"psm_joint_limits: {name}"))
+    diagram = MakeSutureDiagram(LoadScenario(scenario_name="exp1", scenario_text=f"psm_joint_limits: {name}"))
     plant = diagram.GetSubsystemByName("station").GetSubsystemByName("plant")
     arm = plant.GetModelInstanceByName("psm")
     expected = psm.JOINT_LIMIT_SETS[name]
@@ -101,14 +100,14 @@ def test_grasp_cost_uses_the_chosen_limits():
           for e in 1e-7 * np.eye(6)]
     assert g == pytest.approx(fd, rel=1e-5)
     # the whole problem: the shipped scene's experiment-1 grasp is feasible under Table II, not on the hardware
-    scene = experiment(1)
+    scene = LoadScenario(scenario_name="exp1").scene
     assert grasp.GraspProblem(scene).evaluate(scene.z0, gradient=False).feasible
     ev = grasp.GraspProblem(scene, limits=psm.DVRK).evaluate(scene.z0, gradient=False)
     assert not ev.feasible and "joint 2" in ev.reason
 
 
 def test_grasp_optimizer_system_optimizes_under_its_limits():
-    scene = experiment(3)
+    scene = LoadScenario(scenario_name="exp3").scene
     lower, upper = psm.PAPER.lower.copy(), psm.PAPER.upper.copy()
     lower[1], upper[1] = np.deg2rad([-65.0, 65.0])  # the pitch narrowed: exp 3's optimum takes it to -61 deg
     narrow = psm.JointLimits("narrow", lower, upper)
@@ -131,7 +130,7 @@ def test_grasp_optimizer_system_optimizes_under_its_limits():
 
 
 def test_follower_saturates_at_the_chosen_limits():
-    scene = experiment(3)
+    scene = LoadScenario(scenario_name="exp3").scene
     # a mapping that puts the MTM's home on a PSM configuration with the pitch at -63 deg:
     # inside Table II's +-90 deg, beyond the hardware's +-53 deg
     q_target = np.array([0.3, np.deg2rad(-63.0), 0.12, 0.5, 0.2, -0.3])
@@ -169,7 +168,7 @@ def _run_executor(executor, z, q0, duration):
 
 
 def test_stitch_executor_saturates_at_the_chosen_limits():
-    scene = experiment(1)
+    scene = LoadScenario(scenario_name="exp1").scene
     z = np.asarray(scene.grasp)
     for limits in (psm.PAPER, psm.DVRK):
         executor = StitchExecutor(scene, limits=limits)
@@ -187,7 +186,7 @@ def test_stitch_executor_saturates_at_the_chosen_limits():
 
 @pytest.mark.parametrize("k", [1, 2])
 def test_velocity_limited_plan_peaks_at_the_dvrk_limits(k):
-    scene = experiment(k)
+    scene = LoadScenario(scenario_name=f"exp{k}").scene
     z = np.asarray(scene.grasp)
     executor = StitchExecutor(scene, timing="velocity_limited")
     q0 = executor.start_configuration(z)
@@ -212,7 +211,7 @@ def test_velocity_limited_plan_peaks_at_the_dvrk_limits(k):
 
 
 def test_velocity_limited_never_shortens_the_stitch():
-    scene = experiment(3)
+    scene = LoadScenario(scenario_name="exp3").scene
     scene.stitch_duration = 30.0  # far slower than the hardware needs
     executor = StitchExecutor(scene, timing="velocity_limited")
     q0 = executor.start_configuration([0.0, 1.0])
@@ -224,11 +223,11 @@ def test_velocity_limited_never_shortens_the_stitch():
 
 def test_velocity_limited_run_stays_within_the_hardware_speeds(tmp_path):
     # (the fixed-timing runs' figures: tests/test_experiments.py)
-    result = run_scenario(scenario_preset(1, "stitch_timing: velocity_limited"), tmp_path, plots=False)
+    result = run_scenario(LoadScenario(scenario_name="exp1", scenario_text="stitch_timing: velocity_limited"), tmp_path, plots=False)
     s = result.summary
     assert s["stitch_timing"] == "velocity_limited"
-    executor = StitchExecutor(experiment(1))
-    z = np.asarray(experiment(1).grasp)
+    executor = StitchExecutor(LoadScenario(scenario_name="exp1").scene)
+    z = np.asarray(LoadScenario(scenario_name="exp1").scene.grasp)
     assert s["stitch_duration_s"] == pytest.approx(executor.velocity_limited_duration(z, executor.start_configuration(z)))
     # the executed stitch (the plant's joint speeds) stays within the dVRK's velocity limits
     t, x = result.logs["psm_state"]
@@ -256,7 +255,7 @@ def test_dvrk_run_reports_its_set_and_stays_in_the_hardware_range(tmp_path, monk
         return save(fig, path)
 
     monkeypatch.setattr(plots, "_save", record)
-    result = run_scenario(scenario_preset(1, "psm_joint_limits: dvrk"), tmp_path)
+    result = run_scenario(LoadScenario(scenario_name="exp1", scenario_text="psm_joint_limits: dvrk"), tmp_path)
     for i in range(6):
         scale = 1.0 if psm.PRISMATIC[i] else np.rad2deg(1.0)
         assert limit_lines[i] == pytest.approx([psm.DVRK.lower[i] * scale, psm.DVRK.upper[i] * scale])

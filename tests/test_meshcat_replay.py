@@ -3,12 +3,12 @@
 from pydrake.geometry import StartMeshcat
 
 from drake_suture.run import run_scenario
-from drake_suture.scenario import scenario_preset
+from drake_suture.scenario import LoadScenario
 
 
 def test_meshcat_run_shows_the_models_and_writes_a_replay(tmp_path):
     meshcat = StartMeshcat()
-    result = run_scenario(scenario_preset(1), tmp_path, meshcat=meshcat, plots=False)
+    result = run_scenario(LoadScenario(scenario_name="exp1"), tmp_path, meshcat=meshcat, plots=False)
     assert result.summary["outcome"] == "joint_limit"  # experiment 1's point
     for model in ("psm", "mtm", "needle"):
         assert meshcat.HasPath(f"/drake/visualizer/{model}"), model

@@ -8,7 +8,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from drake_suture.models.arms import add_mtm
 from drake_suture.run import run_scenario
 from drake_suture.models.writer import DVRK_EFFORT_LIMITS
-from drake_suture.scenario import scenario_preset
+from drake_suture.scenario import LoadScenario
 from drake_suture.kinematics.mtm import X_W_MTM
 from drake_suture.systems.mapping import MTM_HOME, mtm_handle_pose
 from drake_suture.systems.mtm_impedance import ImpedanceGains, MtmImpedanceController, WrenchLimits
@@ -17,7 +17,7 @@ LIMITS = WrenchLimits()
 
 
 def run(overrides: str):
-    return run_scenario(scenario_preset(3, overrides), None, plots=False)
+    return run_scenario(LoadScenario(scenario_name="exp3", scenario_text=overrides), None, plots=False)
 
 
 def check_safe(s):

@@ -4,11 +4,12 @@ import numpy as np
 import pytest
 
 from drake_suture.kinematics import psm
-from drake_suture.scene import experiment, load_scene
+from drake_suture.scenario import LoadScenario
+from drake_suture.scene import load_scene
 
 
 def test_presets_match_the_paper():
-    e1, e2, e3 = (experiment(k) for k in (1, 2, 3))
+    e1, e2, e3 = (LoadScenario(scenario_name=f"exp{k}").scene for k in (1, 2, 3))
     assert e1.grasp == [0.15, 0.0]
     assert e3.grasp is None and e3.z0 == [0.0, 0.0]
     np.testing.assert_allclose(e1.stitch.p_i, [-0.08, -0.08, -0.106])
@@ -19,19 +20,19 @@ def test_presets_match_the_paper():
     assert e1.radius == pytest.approx(0.110004545, abs=1e-8)
 
 
-def test_experiment_rejects_unknown_number():
-    with pytest.raises(ValueError, match="1, 2 or 3"):
-        experiment(4)
+def test_an_unknown_scenario_name_lists_the_known_ones():
+    with pytest.raises(ValueError, match="unknown scenario 'exp4'.*known: exp1, exp2, exp3"):
+        LoadScenario(scenario_name="exp4")
 
 
 def test_yaml_round_trip():
-    e1 = experiment(1)
+    e1 = LoadScenario(scenario_name="exp1").scene
     again = load_scene(e1.to_yaml())
     assert again == e1
 
 
 def test_tool_tip_pose_puts_the_gripper_frame_on_the_grasp():
-    e1 = experiment(1)
+    e1 = LoadScenario(scenario_name="exp1").scene
     X_WE = e1.stitch_geometry().grasp_pose(0.0, e1.grasp)
     q = psm.inverse_kinematics(e1.tool_tip_pose_in_rcm(X_WE))
     X_W_T = e1.X_W_RCM.GetAsMatrix4() @ psm.forward_kinematics(q)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from drake_suture.kinematics import grasp, psm
-from drake_suture.scene import experiment
+from drake_suture.scenario import LoadScenario
 
 _PATH = Path(__file__).resolve().parents[1] / "sims" / "scene_search.py"
 _spec = importlib.util.spec_from_file_location("scene_search", _PATH)
@@ -16,7 +16,7 @@ _spec.loader.exec_module(scene_search)
 
 
 def test_speed_profile_matches_finite_differences_of_the_ik():
-    scene = experiment(2)
+    scene = LoadScenario(scenario_name="exp2").scene
     ev = grasp.GraspProblem(scene, num_samples=401).evaluate(scene.grasp, gradient=False)
     p = scene_search.speed_profile(ev)
     # independent: closed-form IK of the grasp pose at s_peak +- h, central difference
@@ -31,12 +31,12 @@ def test_speed_profile_matches_finite_differences_of_the_ik():
 
 
 def test_shipped_scene_score_and_rejections():
-    shipped = experiment(3)
+    shipped = LoadScenario(scenario_name="exp3").scene
     r = scene_search.score_scene(shipped.rcm_position, shipped.rcm_rpy_deg)
     assert r["ok"] and r["exp3"]["joint"] == 1 and r["exp3"]["margin"] > 0.06
     assert 3.0 < r["ratio"] < 5.0  # the bound the README reports for this scene
     # the preset's experiment-2 grasp is admissible and no faster than the searched one
-    e2 = experiment(2)
+    e2 = LoadScenario(scenario_name="exp2").scene
     p = scene_search.speed_profile(grasp.GraspProblem(e2, num_samples=401).evaluate(e2.grasp, gradient=False))
     assert p["margin"] >= 0.015 and p["peak"] <= r["exp2"]["peak"] + 1e-9
     # a PSM standing 1 m away reaches nothing

@@ -9,18 +9,18 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from drake_suture.kinematics import grasp, psm
 from drake_suture.models.arms import add_psm
 from drake_suture.kinematics.needle import Z_LOWER, Z_UPPER
-from drake_suture.scene import experiment
+from drake_suture.scenario import LoadScenario
 from drake_suture.kinematics.spatial import paper_jacobian_from_drake
 
 
 @pytest.fixture(scope="module")
 def exp1_problem():
-    return grasp.GraspProblem(experiment(1))
+    return grasp.GraspProblem(LoadScenario(scenario_name="exp1").scene)
 
 
 @pytest.fixture(scope="module")
 def exp3_result():
-    return grasp.optimize(experiment(3), np.zeros(2))
+    return grasp.optimize(LoadScenario(scenario_name="exp3").scene, np.zeros(2))
 
 
 def test_gradient_matches_central_differences(exp1_problem):
@@ -40,7 +40,7 @@ def test_gradient_matches_central_differences(exp1_problem):
 
 
 def test_cost_and_gradient_public_api():
-    H, g = grasp.cost_and_gradient([0.0, 0.0], experiment(1))
+    H, g = grasp.cost_and_gradient([0.0, 0.0], LoadScenario(scenario_name="exp1").scene)
     assert np.isfinite(H) and g.shape == (2,) and np.all(np.isfinite(g))
 
 
@@ -62,7 +62,7 @@ def test_joint_limit_term_minimum_and_barrier():
 
 def test_tov_term_matches_the_plant_jacobian(exp1_problem):
     """h_s per sample equals x̂ᵀ(J Jᵀ)⁻¹x̂ with J from the PSM MultibodyPlant at F_e."""
-    scene = experiment(1)
+    scene = LoadScenario(scenario_name="exp1").scene
     plant = MultibodyPlant(0.0)
     inst = add_psm(plant, RigidTransform())
     plant.Finalize()
@@ -113,7 +113,7 @@ def test_descent_from_zero_on_experiment_3(exp3_result):
 
 
 def test_drake_solver_and_grid_agree_with_descent(exp3_result):
-    scene = experiment(3)
+    scene = LoadScenario(scenario_name="exp3").scene
     z_drake, H_drake, solver, success = grasp.optimize_with_drake(scene, [0.0, 0.0])
     assert success, solver
     np.testing.assert_allclose(z_drake, exp3_result.z_star, atol=2e-3)
@@ -131,7 +131,7 @@ def test_drake_solver_and_grid_agree_with_descent(exp3_result):
 ])
 def test_bad_problem_parameters(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        grasp.GraspProblem(experiment(1), **kwargs)
+        grasp.GraspProblem(LoadScenario(scenario_name="exp1").scene, **kwargs)
 
 
 def test_bad_grasp_raises(exp1_problem):

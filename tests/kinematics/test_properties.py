@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from drake_suture.kinematics import grasp, psm
 from drake_suture.kinematics.needle import ALPHA_MAX, ALPHA_MIN, N_STAR, grasp_jacobian, grasp_transform
-from drake_suture.scene import experiment
+from drake_suture.scenario import LoadScenario
 from drake_suture.kinematics.spatial import pose_error
 
 # Bounded and reproducible: a fixed example sequence (CI), no example database on disk.
@@ -306,7 +306,7 @@ def test_joint_limit_gradient_matches_central_differences(frac, lam):
 
 @functools.lru_cache(maxsize=None)
 def problem(k: int) -> grasp.GraspProblem:
-    return grasp.GraspProblem(experiment(k))
+    return grasp.GraspProblem(LoadScenario(scenario_name=f"exp{k}").scene)
 
 
 def finite_difference_gradient(P: grasp.GraspProblem, z: np.ndarray, eps: float):

@@ -11,7 +11,7 @@ from drake_suture.models.arms import add_psm
 from drake_suture.kinematics.needle import grasp_transform, project_grasp
 from drake_suture.models.needle import close_gripper, needle_spatial_inertia, place_free_needle
 from drake_suture.models.needle import add_needle
-from drake_suture.scene import experiment
+from drake_suture.scenario import LoadScenario
 from drake_suture.station import plant_config
 
 
@@ -42,7 +42,7 @@ def test_needle_mass_properties():
 
 
 def test_needle_is_held_then_moves_rigidly_with_the_jaws():
-    scene = experiment(3)
+    scene = LoadScenario(scenario_name="exp3").scene
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlant(plant_config(), builder)
     psm = add_psm(plant, scene.X_W_RCM)

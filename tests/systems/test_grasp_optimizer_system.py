@@ -10,14 +10,14 @@ from pydrake.systems.analysis import Simulator
 from drake_suture.kinematics import grasp
 from drake_suture.cli import main
 from drake_suture.kinematics.needle import grasp_transform
-from drake_suture.scene import experiment
+from drake_suture.scenario import LoadScenario
 from drake_suture.systems.grasp_optimizer import STATUS_CODES, GraspOptimizer
 
 X_WN = RigidTransform(RollPitchYaw(0.1, -0.2, 0.3), [0.02, -0.05, -0.1])
 
 
 def make(scene=None, **kwargs):
-    system = GraspOptimizer(scene or experiment(3), **kwargs)
+    system = GraspOptimizer(scene or LoadScenario(scenario_name="exp3").scene, **kwargs)
     context = system.CreateDefaultContext()
     system.GetInputPort("needle_pose").FixValue(context, X_WN)
     return system, context
@@ -41,14 +41,14 @@ def test_converges_over_ticks_to_the_batch_optimum():
         costs.append(system.GetOutputPort("cost").Eval(context)[0])
     assert np.all(np.diff(costs) <= 1e-12)
     assert system.status_name(context) == grasp.CONVERGED
-    batch = grasp.optimize(experiment(3), [0.0, 0.0])
+    batch = grasp.optimize(LoadScenario(scenario_name="exp3").scene, [0.0, 0.0])
     np.testing.assert_allclose(system.GetOutputPort("grasp").Eval(context), batch.z_star, atol=1e-6)
     # not all at once: the first tick did at most two iterations
     assert costs[0] > batch.cost
     # the desired grasp pose is the tracked needle pose times X_NG(z*)
     X = system.GetOutputPort("grasp_pose_desired").Eval(context).GetAsMatrix4()
     z = system.GetOutputPort("grasp").Eval(context)
-    np.testing.assert_allclose(X, X_WN.GetAsMatrix4() @ grasp_transform(z, experiment(3).radius), atol=1e-12)
+    np.testing.assert_allclose(X, X_WN.GetAsMatrix4() @ grasp_transform(z, LoadScenario(scenario_name="exp3").scene.radius), atol=1e-12)
 
 
 def test_reconverges_when_the_stitch_changes():
@@ -56,7 +56,7 @@ def test_reconverges_when_the_stitch_changes():
     simulator = Simulator(system, context)
     simulator.AdvanceTo(0.1)
     z_first = system.GetOutputPort("grasp").Eval(context).copy()
-    moved = experiment(2)  # the same stitch 7 cm along y
+    moved = LoadScenario(scenario_name="exp2").scene  # the same stitch 7 cm along y
     system.GetInputPort("stitch").FixValue(context, np.r_[moved.stitch.p_i, moved.stitch.p_e, moved.stitch.c])
     simulator.AdvanceTo(0.2)
     z_new = system.GetOutputPort("grasp").Eval(context)
@@ -67,7 +67,7 @@ def test_reconverges_when_the_stitch_changes():
 
 
 def test_infeasible_start_is_flagged_invalid():
-    scene = experiment(1)
+    scene = LoadScenario(scenario_name="exp1").scene
     scene.z0 = [0.15, 0.0]  # runs joint 4 into its limit
     system, context = make(scene)
     Simulator(system, context).AdvanceTo(0.02)
@@ -85,7 +85,7 @@ def test_update_period_is_the_guidance_clock():
 @pytest.mark.parametrize("kwargs, match", [(dict(period=0.0), "period"), (dict(iterations_per_tick=0), "iterations")])
 def test_bad_parameters(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        GraspOptimizer(experiment(3), **kwargs)
+        GraspOptimizer(LoadScenario(scenario_name="exp3").scene, **kwargs)
 
 
 def test_cli_optimize_json(capsys):

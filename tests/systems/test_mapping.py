@@ -9,7 +9,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 
 from drake_suture.kinematics import mtm
 from drake_suture.models.arms import add_mtm
-from drake_suture.scene import experiment
+from drake_suture.scenario import LoadScenario
 from drake_suture.kinematics.spatial import homogeneous, paper_jacobian_from_drake, pose_error, rotation_exp, rotation_log
 from drake_suture.kinematics.mtm import X_W_MTM
 from drake_suture.systems.mapping import (
@@ -144,7 +144,7 @@ def test_home_configuration_is_within_limits_and_well_conditioned(mtm_plant):
 
 def test_default_mapping_puts_the_experiment1_needle_region_in_the_mtm_workspace():
     np.testing.assert_allclose(inverse_map(NOMINAL_GRIPPER_POSE), mtm_handle_pose(MTM_HOME), atol=1e-12)
-    stitch = experiment(1).stitch_geometry()
+    stitch = LoadScenario(scenario_name="exp1").scene.stitch_geometry()
     # The nominal pose is the experiment-1 grasp z = [0.15, 0] at the stitch start.
     X_exp1 = stitch.grasp_pose(0.0, np.array([0.15, 0.0]))
     assert np.abs(pose_error(X_exp1, NOMINAL_GRIPPER_POSE)).max() < 1e-3

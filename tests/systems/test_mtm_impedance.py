@@ -10,7 +10,7 @@ from pydrake.systems.analysis import Simulator
 
 from drake_suture.models.arms import add_mtm, add_psm
 from drake_suture.haptics import handle_displacement, simulate_mtm_loop
-from drake_suture.scene import experiment
+from drake_suture.scenario import LoadScenario
 from drake_suture.kinematics.spatial import (
     homogeneous, rotation_exp, rotation_log, so3_left_jacobian, so3_left_jacobian_inverse,
     so3_left_jacobian_inverse_rate,
@@ -282,7 +282,7 @@ def test_so3_helpers_against_drake_and_finite_differences(angle):
 def test_controller_on_the_full_plant_matches_the_mtm_only_plant(discrete):
     """Only the MTM's state is set in the scratch context: a plant that also holds the PSM changes nothing."""
     full = MultibodyPlant(0.001)
-    add_psm(full, experiment(1).X_W_RCM)
+    add_psm(full, LoadScenario(scenario_name="exp1").scene.X_W_RCM)
     mtm_full = add_mtm(full, X_W_MTM)
     full.Finalize()
     plant, instance = discrete

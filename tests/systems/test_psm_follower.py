@@ -10,7 +10,7 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from drake_suture.kinematics import mtm, psm
 from drake_suture.models.arms import add_psm
-from drake_suture.scene import experiment
+from drake_suture.scenario import LoadScenario
 from drake_suture.kinematics.spatial import pose_error
 from drake_suture.station import X_W_MTM, plant_config
 from drake_suture.systems.gravity import GravityCompensation
@@ -21,7 +21,7 @@ from drake_suture.systems.psm_follower import PsmFollower
 # RCM above the experiment-1 stitch, shaft across the stitch plane; the MTM's home
 # then maps onto the PSM with the roll at about +55 deg, so a 3.4 rad wrist turn
 # carries it past +180 deg.
-SCENE = experiment(1)
+SCENE = LoadScenario(scenario_name="exp1").scene
 SCENE.rcm_position = [0.03, 0.07, -0.055]
 SCENE.rcm_rpy_deg = [90.0, 24.0, 180.0]
 

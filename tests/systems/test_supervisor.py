@@ -7,7 +7,7 @@ from pydrake.systems.analysis import Simulator
 
 from drake_suture.kinematics.needle import grasp_transform
 from drake_suture.run import run_scenario
-from drake_suture.scenario import scenario_preset
+from drake_suture.scenario import LoadScenario
 from drake_suture.systems.supervisor import (ALIGN, DONE, NO_GRASP, PHASES, REACH, SETTLE, STITCH, STITCH_PORT,
                                              TELEOP_PORT, Supervisor)
 
@@ -90,7 +90,7 @@ def test_phases_follow_the_executor_and_the_time():
 
 
 def test_experiment_3_goes_through_the_phases_at_its_events():
-    result = run_scenario(scenario_preset(3), None, plots=False)
+    result = run_scenario(LoadScenario(scenario_name="exp3"), None, plots=False)
     t, phase = result.logs["phase"]
     changes = np.flatnonzero(np.diff(phase[:, 0]) != 0) + 1
     sequence = [PHASES[int(phase[0, 0])]] + [PHASES[int(phase[k, 0])] for k in changes]
