@@ -43,6 +43,7 @@ import typing
 
 import numpy as np
 import yaml
+from pydrake.common.schema import Transform
 from pydrake.common.yaml import yaml_load_data
 
 #: ``{struct path: (fields it must give, why)}`` — see the module docstring.
@@ -359,6 +360,9 @@ class _Checker:
         for name, hint in fields.items():
             if name in data:
                 self.value(data[name], hint, prefix + name)
+        if schema is Transform and isinstance(data.get("translation"), list) and len(data["translation"]) != 3:
+            raise ValueError(f"{self._what} field '{prefix}translation': expected a list of 3 numbers [m], got "
+                             f"{_show(data['translation'])}")
 
     def value(self, value, hint, path: str, shown=None) -> None:
         """Checks one value; ``shown`` is the type a failure names (the Optional around ``hint``)."""
@@ -379,6 +383,9 @@ class _Checker:
         elif _optional_inner(hint) is not None:
             if value is not None:
                 self.value(value, _optional_inner(hint), path, shown=hint)
+        elif typing.get_origin(hint) is typing.Union and np.ndarray in typing.get_args(hint) \
+                and isinstance(value, list):  # a schema vector given as a plain list (Transform.translation)
+            self._array(value, path, np.ndarray)
         elif typing.get_origin(hint) in (list, collections.abc.Sequence):
             if not isinstance(value, list):
                 self._fail(path, shown, value)

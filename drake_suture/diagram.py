@@ -81,6 +81,7 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
     ``rendered_wrench``, ``applied_wrench`` (the operator's wrench), ``needle_tip_desired``,
     ``stitch_saturated``, ``teleop_saturated``,
     ``stitch_active``, ``stitching``, ``stitch_progress``, ``tov_manipulability``, ``stitch_duration``,
+    ``alignment`` (the post-grasp alignment's plan: mode, duration, blocking joint),
     ``estimate_age``, ``estimate_rejected``, ``guiding``, ``optimizer_iterations``,
     ``optimizer_status``, ``grasp_valid``, ``human_wrench_estimate``, ``controller_input_fault``,
     ``mtm_torque`` (applied, within the effort limits), ``mtm_torque_demand`` (before the
@@ -119,7 +120,8 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
     follower = add("psm_follower", PsmFollower(scene, mapping_params, q_initial=q_reach_start,
                                                period=scenario.teleop_period, X_W_Mtm=X_W_MTM, limits=limits))
     executor = add("stitch_executor", StitchExecutor(scene, period=scenario.teleop_period, gain=scenario.clik_gain,
-                                                     limits=limits, timing=scenario.stitch_timing))
+                                                     limits=limits, timing=scenario.stitch_timing,
+                                                     max_align_time=scenario.align_time_bound()))
     # The task's phase: the supervisor detects the grasp, starts the executor, switches the command.
     supervisor = add("supervisor", Supervisor(
         scene.radius, period=scenario.guidance_period, position_tolerance=scenario.grasp_position_tolerance,
@@ -236,6 +238,7 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
         "tov_manipulability": executor.GetOutputPort("tov_manipulability"),
         "stitch_duration": executor.GetOutputPort("stitch_duration"),
         "stitch_end_time": executor.GetOutputPort("stitch_end_time"),
+        "alignment": executor.GetOutputPort("alignment"),
         "teleop_saturated": follower.GetOutputPort("saturated"),
         "estimate_age": pose_filter.GetOutputPort("estimate_age"),
         "estimate_rejected": pose_filter.GetOutputPort("rejecting"),

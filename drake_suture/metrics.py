@@ -199,7 +199,11 @@ def derived_signals(scenario, executor, logs, grasp_z, t_grasp) -> dict:
                 tov[k] = executor.tov_measure(command[k, :6], s_k, z, duration)
     for k in range(n):
         tip_desired[k] = stitch.tip_position(float(progress[k]))
-    tip = np.tile(stitch.tip_position(0.0), (n, 1))  # at rest, before the grasp
+    if scene.needle_pose is None:
+        tip = np.tile(stitch.tip_position(0.0), (n, 1))  # at rest (on the stitch's start), before the grasp
+    else:
+        X_rest = scene.needle_rest_pose()
+        tip = np.tile(X_rest.multiply(np.array([0.0, scene.radius, 0.0])), (n, 1))  # where it lies
     if grasp_z is not None:
         held = t > t_grasp + 1e-12 if not scenario.start_grasped else np.ones(n, bool)
         if held.any():
@@ -209,10 +213,33 @@ def derived_signals(scenario, executor, logs, grasp_z, t_grasp) -> dict:
     return {"stitch_progress": (t, progress[:, None]), "needle_tip_desired": (t, tip_desired),
             "needle_tip_position": (t, tip), "tov_manipulability": (t, tov[:, None])}
 
-def events(scenario, logs, aborted):
+def alignment_plan(logs) -> dict | None:
+    """The post-grasp alignment's plan from the stitch executor's logged ``alignment`` output:
+    ``{"mode", "duration_s", "joint", "reason"}`` (None before a start or without the log)."""
+    from drake_suture.kinematics.alignment import MODES
+
+    if "alignment" not in logs or not len(logs["alignment"][1]):
+        return None
+    mode, duration, joint = logs["alignment"][1][-1]
+    name = MODES[int(mode)]
+    if name == "none":
+        return None
+    joint = int(joint)
+    reasons = {"task": "along the straight task-space path",
+               "joint": "along a joint-space path" + (f" (the straight task-space path crosses joint {joint}'s limit)"
+                                                      if joint else " (the straight task-space path is not plannable)"),
+               "blocked": "the needle cannot be carried to the stitch's start: "
+                          + (f"its start pose needs joint {joint} outside its range" if joint
+                             else "no path within the joint and velocity limits")
+                          + "; the PSM held the needle where it was grasped"}
+    return {"mode": name, "duration_s": float(duration), "joint": joint, "reason": reasons[name]}
+
+
+def events(scenario, logs, aborted, unreachable: str | None = None):
     """The run's events, its grasp ``z`` and time, and the reach's closest approach, from the logs.
 
-    Returns ``(events, grasp_z, t_grasp, closest_approach)``.
+    ``unreachable``: the reachability check's detail when no grasp is feasible (the run
+    ended at t = 0). Returns ``(events, grasp_z, t_grasp, closest_approach)``.
     """
     events = []
     tg, command = logs["grasp_command"]
@@ -231,14 +258,20 @@ def events(scenario, logs, aborted):
                            "position_error_m": float(check[k, 0]), "angle_error_rad": float(check[k, 1])})
         ts, stitching = logs["stitching"]
         started = np.flatnonzero(stitching[:, 0] > 0.5)
+        plan = alignment_plan(logs)
+        if plan is not None and plan["mode"] == "blocked":
+            events.append({"t": t_grasp, "event": "align_blocked", "detail": plan["reason"]})
         if len(started):
             t0 = round(float(ts[started[0]]), 9)
             if t0 > t_grasp:
+                how = f" {plan['reason']}" if plan is not None and plan["mode"] == "joint" else ""
                 events.append({"t": t_grasp, "event": "align_start", "detail": "the needle is brought onto the "
-                               f"stitch's start pose in {t0 - t_grasp:.3f} s"})
+                               f"stitch's start pose in {t0 - t_grasp:.3f} s{how}"})
             events.append({"t": t0, "event": "stitch_start"})
             duration = float(logs["stitch_duration"][1][-1, 0])
             events.append({"t": round(t0 + duration, 9), "event": "stitch_end", "duration_s": duration})
+    elif unreachable is not None and aborted is None:
+        events.append({"t": 0.0, "event": "out_of_reach", "detail": unreachable})
     elif aborted is None:
         t_end = round(float(logs["psm_state"][0][-1]), 9)
         events.append({"t": t_end, "event": "reach_timeout",
@@ -260,6 +293,8 @@ def no_grasp_reason(scenario, logs, run: dict) -> dict:
     _, age = logs["estimate_age"]
     _, rejected = logs["estimate_rejected"]
     tf, teleop_sat = logs["teleop_saturated"]
+    if run.get("unreachable"):
+        return {"reason": "out_of_reach", "detail": f"checked before the reach: {run['unreachable']}"}
     if not len(ta):
         return {"reason": "jaws_not_within_tolerance", "detail": "the run ended before the first guidance tick"}
     t_last = ta[-1]
@@ -369,7 +404,8 @@ def summarize(scenario, logs, events, grasp_z, t_grasp, run, wall) -> dict:
                      saturated_joints=saturated_joints, saturated_spans=saturated_spans,
                      max_tip_error=max_tip_error if max_tip_error is not None else 0.0,
                      tip_error_exceeded_at=float(t[over_tol[0]]) if len(over_tol) else None,
-                     progress_final=progress_final, path_tolerance=scenario.path_tolerance)
+                     progress_final=progress_final, path_tolerance=scenario.path_tolerance,
+                     alignment_blocked=run.get("alignment_blocked"))
     closest = run.get("closest_approach")
     return {
         "scenario": scenario.name,
@@ -421,6 +457,7 @@ def summarize(scenario, logs, events, grasp_z, t_grasp, run, wall) -> dict:
         "real_time_factor": sim_time / wall if wall > 0 else None,
         "events": events,
         "scene": {"rcm_position": scene.rcm_position, "rcm_rpy_deg": scene.rcm_rpy_deg,
-                  "stitch": {"p_i": scene.stitch.p_i, "p_e": scene.stitch.p_e, "c": scene.stitch.c}},
+                  "stitch": {"p_i": scene.stitch.p_i, "p_e": scene.stitch.p_e, "c": scene.stitch.c},
+                  "needle_pose": scene.needle_pose_record()},
         "mtm_base": X_W_MTM.translation().tolist(),
     }

@@ -41,7 +41,7 @@ _DERIVED = ["stitch_progress", "needle_tip_desired", "needle_tip_position", "tov
 _SLOW = ["grasp", "cost", "optimizer_iterations", "optimizer_status", "grasp_valid", "rendered_wrench",
          "human_wrench_estimate", "mtm_state", "estimate_age", "estimate_rejected", "guiding",
          "controller_input_fault", "mtm_torque", "mtm_torque_demand", "mtm_torque_saturated",
-         "stitch_duration", "stitch_end_time", "grasp_command", "grasp_check", "phase"]
+         "stitch_duration", "stitch_end_time", "grasp_command", "grasp_check", "phase", "alignment"]
 
 
 
@@ -102,8 +102,21 @@ def _write_outputs(result: RunResult, scenario: SutureScenario, folder: Path, me
         write_figures(result.summary, result.logs, scenario, folder)
 
 
+def reach_check(scenario: SutureScenario):
+    """The reachability check before the reach (:func:`drake_suture.kinematics.grasp.reachability` on
+    the scenario's scene, cost settings and joint limits); None for a run that starts grasped."""
+    from drake_suture.kinematics.grasp import reachability
+
+    if scenario.start_grasped:
+        return None
+    return reachability(scenario.resolved_scene(), num_samples=scenario.num_samples, lam=scenario.lam,
+                        limits=scenario.joint_limits())
+
+
 def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
     scene = scenario.resolved_scene()
+    reach = reach_check(scenario)  # no feasible grasp at all: the run ends at t = 0 with no_grasp
+    unreachable = reach.detail if reach is not None and not reach.feasible else None
     builder = DiagramBuilder()
     suture = builder.AddNamedSystem("suture", MakeSutureDiagram(scenario, meshcat))
     h, g = scenario.plant_time_step, scenario.guidance_period
@@ -147,6 +160,8 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
     aborted = None
     pending = []  # the grasp the monitor stopped at, for the needle to be locked into the jaws
     t_done = [scenario.reach_timeout]  # the run's end as the supervisor last said (Supervisor.end_time)
+    if unreachable is not None:
+        t_done[0] = 0.0
 
     def monitor(root_context):
         """Stops the simulation at the grasp (to lock the needle), at the run's end (the
@@ -173,6 +188,8 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
                        "systems/human.py)" if scenario.guidance and scenario.operator.compliance < 1
                        else "lower the operator's stiffness, damping, integral_gain or tremor") + ")")}
                 return EventStatus.ReachedTermination(supervisor, "unstable")
+            if unreachable is not None:
+                return EventStatus.ReachedTermination(supervisor, "no feasible grasp")
             if supervisor.grasp(supervisor_context) is None:
                 check = check_port.Eval(supervisor_context)  # [e_p, e_a, speed, ready, n, α] at the tick
                 if check[3] > 0.5 and not needle.joint.is_locked(plant_context):
@@ -188,7 +205,7 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
     try:
         try:
             simulator.Initialize()
-            t_final = scenario.simulated_time_bound()
+            t_final = scenario.simulated_time_bound() if unreachable is None else 0.0
             while True:
                 simulator.AdvanceTo(t_final)
                 if not pending:
@@ -221,14 +238,25 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
     for name, logger in loggers.items():
         log = logger.FindLog(context)
         logs[name] = (log.sample_times().copy(), log.data().T.copy())
-    events, grasp_z, t_grasp, closest = metrics.events(scenario, logs, aborted)
+    events, grasp_z, t_grasp, closest = metrics.events(scenario, logs, aborted, unreachable)
     logs.update(metrics.derived_signals(scenario, executor, logs, grasp_z, t_grasp))
-    run = {"aborted": aborted, "closest_approach": closest, "estimate_error_m": estimate_error}
+    run = {"aborted": aborted, "closest_approach": closest, "estimate_error_m": estimate_error, "unreachable": unreachable,
+           "alignment_blocked": _alignment_blocked(executor, logs)}
     summary = metrics.summarize(scenario, logs, events, grasp_z, t_grasp, run, wall)
     summary.update(metrics.effort_summary(logs, scenario.plant_time_step))
     summary.update(metrics.limit_summary(logs, scenario))
     return RunResult(summary=summary, logs=logs, events=events,
                      error=aborted.get("exception") if aborted is not None else None)
+
+
+def _alignment_blocked(executor, logs) -> str | None:
+    """Why the alignment found no path (the executor's plan, recomputed from the logged grasp), or None."""
+    plan = metrics.alignment_plan(logs)
+    if plan is None or plan["mode"] != "blocked":
+        return None
+    _, command = logs["grasp_command"]
+    k = np.flatnonzero(command[:, 0] > 0.5)[-1]
+    return executor.plan_alignment(command[k, 2:4], command[k, 4:10]).reason
 
 
 def _first_sentence(err: BaseException) -> str:

@@ -8,7 +8,8 @@ Bounds checked at validation. Every magnitude a scenario, a scene or the
 ``step-response`` command takes has a range, chosen so that a run means
 something physically, stays numerically sound on the 1 ms plant, and ends: a
 run's simulated time — the reach (up to ``reach_timeout``; none when
-``start_grasped``), the 0.25 s alignment, ``scene.stitch_duration`` and
+``start_grasped``), the alignment (0.25 s; up to 5 s when ``scene.needle_pose``
+places the needle away from the stitch's start), ``scene.stitch_duration`` and
 ``settle_time`` — is at most :data:`MAX_SIMULATED_TIME` = 60 s. A value outside
 its range is a ``ValueError`` naming the field and the range, raised before
 anything is built. Ranges (``(`` open, ``[`` closed):
@@ -88,6 +89,9 @@ scene.grasp, scene.z0,             eq. 12's box:              the needle's wire 
 operator.intended_grasp            n in [0, 1],
                                    α in [-π/2, π/2]
 scene.gripper_depth                [0, 0.0102] m              on the jaws
+scene.needle_pose                  null, or a deterministic   where the needle lies (null: the stitch's
+                                   world pose, translation    start); a pose out of the PSM's reach is
+                                   each in [-2, 2] m          legal and ends at once in no_grasp
 step-response --force              |f| ≤ 20 N                 a firm push on the handle (the MTM's
                                                               motors saturate well below)
 step-response --torque             |τ| ≤ 2 N·m                likewise on the wrist
@@ -130,8 +134,12 @@ from drake_suture.systems.tracker import TrackerConfig
 #: ``start_grasped``), the alignment, the stitch and the settling (see the module docstring).
 MAX_SIMULATED_TIME = 60.0
 #: The post-grasp alignment [s]: the :class:`StitchExecutor`'s default ``align_time``, which
-#: :func:`MakeSutureDiagram` uses.
+#: :func:`MakeSutureDiagram` uses (its shortest; the longest is :meth:`SutureScenario.align_time_bound`).
 ALIGN_TIME = 0.25
+#: The longest alignment [s] when the needle lies away from the stitch's start (``scene.needle_pose``):
+#: carrying it across the whole joint range at 95 % of the velocity limits takes at most 4 s (joint 2's
+#: 180° at 90°/s on a minimum-jerk profile, 15/8 · π / (0.95 · π/2)), see :mod:`drake_suture.kinematics.alignment`.
+MAX_ALIGN_TIME = 5.0
 #: Forces a simulated hand adds (shove, oscillation) are at most this [N]: a hard human push.
 MAX_HAND_FORCE = 50.0
 
@@ -388,7 +396,7 @@ class SutureScenario:
             reach = "" if self.start_grasped else f"reach_timeout {self.reach_timeout:g} s + "
             stitch = (f"the velocity-limited stitch's longest {MAX_STITCH_DURATION:g} s"
                       if self.stitch_timing == "velocity_limited" else f"scene.stitch_duration {scene.stitch_duration:g} s")
-            raise ValueError(f"the run's simulated time ({reach}alignment {ALIGN_TIME:g} s + {stitch} + settle_time "
+            raise ValueError(f"the run's simulated time ({reach}alignment {self.align_time_bound():g} s + {stitch} + settle_time "
                              f"{self.settle_time:g} s = {total:g} s) must be at most {MAX_SIMULATED_TIME:g} s")
         # --- the PSM joint-limit set and the stitch timing (issue 11) ---
         self.joint_limits()  # ValueError naming psm_joint_limits and the allowed sets
@@ -405,7 +413,13 @@ class SutureScenario:
         start) and the settling."""
         reach = 0.0 if self.start_grasped else float(self.reach_timeout)
         stitch = MAX_STITCH_DURATION if self.stitch_timing == "velocity_limited" else self.resolved_scene().stitch_duration
-        return reach + ALIGN_TIME + float(stitch) + float(self.settle_time)
+        return reach + self.align_time_bound() + float(stitch) + float(self.settle_time)
+
+    def align_time_bound(self) -> float:
+        """The longest post-grasp alignment [s]: :data:`ALIGN_TIME` when the needle lies at the
+        stitch's start (``scene.needle_pose`` None: the alignment only corrects the grasp's seating),
+        else :data:`MAX_ALIGN_TIME` (the needle is carried to the stitch's start)."""
+        return ALIGN_TIME if self.resolved_scene().needle_pose is None else MAX_ALIGN_TIME
 
 
 def _multiple_of(value: float, step: float, name: str) -> None:
@@ -526,8 +540,9 @@ def LoadScenario(*, filename=None, scenario_name: str | None = None, scenario_te
 
 
 def needle_rest_pose(scene: Scene) -> RigidTransform:
-    """Where the needle lies before the grasp: its stitch-start pose (tip at p_i)."""
-    return RigidTransform(scene.stitch_geometry().needle_pose(0.0))
+    """Where the needle lies before the grasp: the scene's ``needle_pose``, by default the
+    stitch's start pose (tip at p_i) (:meth:`Scene.needle_rest_pose`)."""
+    return scene.needle_rest_pose()
 
 
 __all__ = ["SutureScenario", "OperatorConfig", "WrenchLimitsConfig", "LoadScenario", "load_scenario",

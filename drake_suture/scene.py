@@ -27,6 +27,7 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+from pydrake.common.schema import Transform
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.math import RigidTransform, RollPitchYaw
 
@@ -70,6 +71,11 @@ class Scene:
       gripper_depth: distance of the gripper frame F_e from the tool tip along the
         jaws, where the needle is held [m], in [0, jaw length].
       stitch_duration: time the stitch takes [s].
+      needle_pose: where the needle lies before the grasp, ``X_WN`` (a Drake
+        ``schema.Transform``: ``translation`` [m], ``rotation`` e.g. ``!Rpy {deg: [..]}``,
+        in the world); ``None`` (the default) is the stitch's start pose (tip at
+        ``p_i``, :meth:`needle_rest_pose`). The reach and the grasp happen there; after
+        the grasp the PSM carries the needle to the stitch's start.
 
     Bounds (:meth:`validate`; why: the table in :mod:`drake_suture.scenario`):
     ``rcm_position`` and the stitch points within 2 m of the world origin in every
@@ -79,7 +85,9 @@ class Scene:
     ``gripper_depth`` in [0, jaw length 0.0102] m; ``stitch_duration`` in
     [0.05, 30] s — at least 50 CLIK steps of 1 ms, so a too-fast stitch (0.1 s:
     the joints at 3–5× their speed limits) still runs and fails honestly, and at
-    most 30 s, which keeps a run within the scenario's 60 s of simulated time.
+    most 30 s, which keeps a run within the scenario's 60 s of simulated time;
+    ``needle_pose`` deterministic (no random rotation or translation), in the world
+    frame, its translation within 2 m of the origin in every coordinate.
     """
 
     rcm_position: list[float] = dataclasses.field(default_factory=lambda: [-0.024, 0.085, -0.104])
@@ -90,6 +98,7 @@ class Scene:
     z0: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0])
     gripper_depth: float = GRIPPER_DEPTH
     stitch_duration: float = 1.0
+    needle_pose: typing.Optional[Transform] = None
 
     def __post_init__(self):
         self.validate()
@@ -116,7 +125,24 @@ class Scene:
         check_grasp(numbers(self.z0, "z0", 2), "z0")
         number_in(self.gripper_depth, "gripper_depth", 0.0, psm.JAW_LENGTH, "m")
         number_in(self.stitch_duration, "stitch_duration", MIN_STITCH_DURATION, MAX_STITCH_DURATION, "s")
+        if self.needle_pose is not None:
+            check_needle_pose(self.needle_pose)
         return self
+
+    def needle_rest_pose(self) -> RigidTransform:
+        """Where the needle lies before the grasp: ``needle_pose``, or (None) the stitch's
+        start pose (tip at ``p_i``)."""
+        if self.needle_pose is None:
+            return RigidTransform(self.stitch_geometry().needle_pose(0.0))
+        return self.needle_pose.GetDeterministicValue()
+
+    def needle_pose_record(self) -> dict:
+        """The needle's rest pose for the summary: ``{"translation": [m], "rpy_deg": [deg],
+        "default": True when it is the stitch's start pose}``."""
+        X = self.needle_rest_pose()
+        return {"translation": X.translation().tolist(),
+                "rpy_deg": np.rad2deg(RollPitchYaw(X.rotation()).vector()).tolist(),
+                "default": self.needle_pose is None}
 
     # --- derived geometry --------------------------------------------------------------
     def stitch_geometry(self) -> Stitch:
@@ -145,6 +171,32 @@ class Scene:
 
     def to_yaml(self) -> str:
         return yaml_dump_typed(self)
+
+
+def check_needle_pose(pose, name: str = "needle_pose") -> RigidTransform:
+    """The ``RigidTransform`` of a scene's ``needle_pose`` (a ``schema.Transform``).
+
+    Raises:
+      ValueError: naming ``name``: not a ``schema.Transform``, a random (non-deterministic)
+        translation or rotation, a ``base_frame`` other than the world, a non-finite value,
+        or a translation coordinate outside [-2, 2] m.
+    """
+    if not isinstance(pose, Transform):
+        raise ValueError(f"{name} must be a pydrake.common.schema.Transform (translation, rotation) or None; "
+                         f"got {type(pose).__name__}")
+    if pose.base_frame not in (None, "", "world"):
+        raise ValueError(f"{name}.base_frame must be the world (omit it); got {pose.base_frame!r}")
+    if not pose.IsDeterministic():
+        raise ValueError(f"{name} must be deterministic (a fixed translation and rotation); got a random one")
+    try:
+        X = pose.GetDeterministicValue()
+    except (RuntimeError, ValueError) as err:
+        raise ValueError(f"{name}: {' '.join(str(err).split())}") from err
+    M = X.GetAsMatrix4()
+    if not np.all(np.isfinite(M)):
+        raise ValueError(f"{name} must be finite; got translation {X.translation().tolist()}")
+    numbers_in(X.translation(), f"{name}.translation", 3, -MAX_COORDINATE, MAX_COORDINATE, "m")
+    return X
 
 
 def load_scene(source: str | Path) -> Scene:

@@ -10,7 +10,10 @@ The documented set (:data:`OUTCOMES`), in the order they are tested:
     :data:`NO_GRASP_REASONS`, with the closest approach of the jaws to the needle.
 ``joint_limit``
     a PSM joint was held at its limit while the stitch executor commanded the
-    PSM (alignment or stitch): ``saturated_spans_s`` says which and when.
+    PSM (alignment or stitch): ``saturated_spans_s`` says which and when; or
+    (reason ``alignment_blocked``) the grasped needle could not be carried to the
+    stitch's start within the joint limits (the stitch's start pose needs a joint
+    outside its range with this grasp), so the PSM held it where it was grasped.
 ``path_lost``
     no joint at a limit, but the needle tip left the planned path by more than
     ``path_tolerance`` during the stitch.
@@ -28,7 +31,8 @@ from __future__ import annotations
 OUTCOMES = {
     "completed": "the stitch ran to its end, no joint at a limit, the tip within path_tolerance of the path",
     "path_lost": "the stitch ran to its end without saturation, but the tip left the path by more than path_tolerance",
-    "joint_limit": "a PSM joint was held at its limit while the stitch executor commanded it",
+    "joint_limit": "a PSM joint was held at its limit while the stitch executor commanded it, or (alignment_blocked) "
+                   "the needle could not be carried to the stitch's start within the joint limits",
     "no_grasp": "the gripper never closed on the needle (see reason)",
     "aborted": "a fault stopped the run before its end (see reason and t)",
 }
@@ -49,7 +53,8 @@ def _mm(x: float) -> str:
 
 
 def decide(*, aborted: dict | None, grasped: bool, no_grasp: dict | None, saturated_joints, saturated_spans,
-           max_tip_error, tip_error_exceeded_at, progress_final: float, path_tolerance: float) -> dict:
+           max_tip_error, tip_error_exceeded_at, progress_final: float, path_tolerance: float,
+           alignment_blocked: str | None = None) -> dict:
     """``{"outcome", "reason", "detail"}`` of a run from its measured signals.
 
     Args:
@@ -62,12 +67,17 @@ def decide(*, aborted: dict | None, grasped: bool, no_grasp: dict | None, satura
       tip_error_exceeded_at: first time the tip error exceeded ``path_tolerance`` [s] or None.
       progress_final: the stitch's progress at the end of the run (1: done).
       path_tolerance: [m].
+      alignment_blocked: why the grasped needle could not be carried to the stitch's start
+        (the alignment's plan found no path within the joint limits), else None.
     """
     if aborted is not None:
         return {"outcome": "aborted", "reason": aborted["reason"],
                 "detail": f"{aborted['message']} (at t = {aborted['t']:.3f} s)"}
     if not grasped:
         return {"outcome": "no_grasp", "reason": no_grasp["reason"], "detail": no_grasp["detail"]}
+    if alignment_blocked:
+        return {"outcome": "joint_limit", "reason": "alignment_blocked",
+                "detail": f"{alignment_blocked}: the needle was held where it was grasped, no stitch"}
     if progress_final < 1.0 - 1e-9:
         return {"outcome": "aborted", "reason": "stitch_incomplete",
                 "detail": f"the run ended with the stitch at {100 * progress_final:.1f} % of its plan"}

@@ -447,7 +447,102 @@ def grid_search(scene: Scene, n_points: int = 41, alpha_points: int = 41,
     return np.array([ns[k[0]], alphas[k[1]]]), float(H[k]), ns, alphas, H
 
 
+# --- reachability before the reach -------------------------------------------------------
+
+#: The coarse scan of :func:`reachability`: ``n`` × ``α`` points, uniform over eq. 12's box.
+REACHABILITY_SCAN = (11, 13)
+
+
+@dataclass
+class Reachability:
+    """Whether any grasp of the needle is feasible for the stitch (:func:`reachability`).
+
+    Attributes:
+      feasible: a feasible grasp was found (the optimizer's start, or a scan point).
+      z: that grasp (None if none).
+      evaluated: grasps evaluated; scan: the scan's ``(n points, α points)``.
+      detail: one line: what was tried and, when nothing is feasible, why (the start's reason).
+      seconds: wall time.
+    """
+
+    feasible: bool
+    z: np.ndarray | None
+    evaluated: int
+    scan: tuple
+    detail: str
+    seconds: float
+
+    def to_dict(self) -> dict:
+        return {"feasible": self.feasible, "z": None if self.z is None else self.z.tolist(),
+                "evaluated": self.evaluated, "scan": list(self.scan), "detail": self.detail, "seconds": self.seconds}
+
+
+def _needle_pose_reason(scene: Scene, z, limits: psm.JointLimits) -> str:
+    """Why grasp ``z`` of the needle where it lies (``scene.needle_pose``) is out of the PSM's reach
+    ('' when it is reachable inside the limits)."""
+    from drake_suture.kinematics.needle import grasp_transform
+
+    X_WE = scene.needle_rest_pose().GetAsMatrix4() @ grasp_transform(np.asarray(z, float), scene.radius)
+    sol = psm.inverse_kinematics_with_status(scene.tool_tip_pose_in_rcm(X_WE))
+    if not sol.reachable[0]:
+        return f"no IK for the grasp where the needle lies ({sol.reason[0]})"
+    q = sol.q[0]
+    for k in (0, -1, 1):  # the roll's 2π-equivalents
+        c = q.copy()
+        c[3] += 2.0 * np.pi * k
+        if psm.within_limits(c, limits=limits):
+            return ""
+    j = int(np.flatnonzero(~((q > limits.lower) & (q < limits.upper)))[0])
+    return f"the grasp where the needle lies needs joint {j + 1} outside its range"
+
+
+def reachability(scene: Scene, z0=None, num_samples: int = DEFAULT_NUM_SAMPLES, lam: float = DEFAULT_LAMBDA,
+                 limits: psm.JointLimits = psm.PAPER, scan: tuple = REACHABILITY_SCAN,
+                 problem: GraspProblem | None = None) -> Reachability:
+    """Is any grasp on the needle's manifold feasible for the stitch? Checked before the reach.
+
+    A grasp ``z`` is feasible when ``H(z)`` is finite (the PSM holds it along the whole
+    stitch, every sample reachable and strictly inside ``limits``) and, when the scene
+    places the needle away from the stitch's start (``scene.needle_pose``), the PSM can
+    take it where the needle lies (IK inside the limits). The optimizer's start ``z0``
+    (default ``scene.z0``) is tried first; if it is infeasible, a coarse ``scan`` =
+    ``(n points, α points)`` of eq. 12's box (default :data:`REACHABILITY_SCAN`, 143
+    grasps: a few tens of ms), first feasible point wins. Pure: no simulation.
+    """
+    start = time.perf_counter()
+    problem = problem or GraspProblem(scene, num_samples, lam, limits)
+    z0 = check_grasp(np.asarray(scene.z0 if z0 is None else z0, dtype=float), "z0")[0][0]
+    away = scene.needle_pose is not None
+
+    def why_not(z) -> str:
+        ev = problem.evaluate(z, gradient=False)
+        if not np.isfinite(ev.cost):
+            return ev.reason or "infeasible"
+        return _needle_pose_reason(scene, z, limits) if away else ""
+
+    first = why_not(z0)
+    n_points, alpha_points = (int(scan[0]), int(scan[1]))
+    if not first:
+        return Reachability(True, z0, 1, (n_points, alpha_points), f"the optimizer's start z0 = "
+                            f"[{z0[0]:.3f}, {z0[1]:.3f}] is feasible", time.perf_counter() - start)
+    count = 1
+    for n in np.linspace(Z_LOWER[0], Z_UPPER[0], n_points):
+        for a in np.linspace(Z_LOWER[1], Z_UPPER[1], alpha_points):
+            count += 1
+            z = np.array([n, a])
+            if not why_not(z):
+                return Reachability(True, z, count, (n_points, alpha_points),
+                                    f"the optimizer's start z0 is infeasible ({first}); the scan found "
+                                    f"z = [{n:.3f}, {a:.3f}]", time.perf_counter() - start)
+    detail = (f"no feasible grasp on the needle: the optimizer's start z0 = [{z0[0]:.3f}, {z0[1]:.3f}] is "
+              f"infeasible ({first}) and so is every grasp of a {n_points} x {alpha_points} scan of the grasp "
+              f"manifold (n in [{Z_LOWER[0]:g}, {Z_UPPER[0]:g}], alpha in [{Z_LOWER[1]:.4g}, {Z_UPPER[1]:.4g}] rad)"
+              f" within the {limits.name} joint limits" + (" and the needle's pose" if away else ""))
+    return Reachability(False, None, count, (n_points, alpha_points), detail, time.perf_counter() - start)
+
+
 __all__ = [
+    "reachability", "Reachability", "REACHABILITY_SCAN",
     "GraspProblem", "GraspEvaluation", "cost_and_gradient", "optimize", "OptimizationResult",
     "DescentSettings", "DescentState", "descent_start", "descent_iterate", "optimize_with_drake",
     "grid_search", "joint_limit_cost", "project", "projected_gradient_norm",

@@ -9,16 +9,18 @@ import math
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from drake_suture.kinematics import psm
+from drake_suture.kinematics import alignment, psm
 from drake_suture.kinematics.needle import grasp_transform
 from drake_suture.scene import MAX_STITCH_DURATION, Scene
 from drake_suture.kinematics.spatial import (compose12, interpolate_pose, inverse_pose, matrix_of_pose12, pose12,
-                                  pose_error, rotate12)
+                                  rotate12)
 
 # layout of the plan's discrete state: stitch start (after the alignment), alignment start, grasp, grasp
-# configuration, the stitch's duration
+# configuration, the stitch's duration; the alignment's mode (alignment.MODES), configuration at the
+# stitch's start and blocking joint (1-based, 0: none)
 _T0, _TA, _Z, _QA, _DUR = 0, 1, slice(2, 4), slice(4, 10), 10
-_PLAN_SIZE = 11
+_MODE, _QE, _JOINT = 11, slice(12, 18), 18
+_PLAN_SIZE = 19
 
 #: Stitch timings: ``fixed`` (the scene's ``stitch_duration``, the paper's) or
 #: ``velocity_limited`` (stretched so the planned joint speeds stay within the dVRK's).
@@ -49,8 +51,13 @@ class StitchExecutor(LeafSystem):
     run that starts grasped, else at the tick of the grasp — (:meth:`start` does the
     same on a context of its own, outside a diagram). It first brings the needle,
     which the closing jaws seated up to the grasp tolerance away from its planned
-    start, onto the stitch's start pose along a minimum-jerk blend of
-    ``align_time`` (skipped when the start pose is already met); then, every
+    start, onto the stitch's start pose along a minimum-jerk blend planned by
+    :func:`drake_suture.kinematics.alignment.plan_alignment` — the straight task-space
+    path, or, where that crosses a joint limit, the straight joint-space one; at least
+    ``align_time``, stretched up to ``max_align_time`` to keep the joints within 95 % of
+    their velocity limits (skipped when the start pose is already met; when no path
+    exists the PSM holds the needle where it was grasped and the stitch does not start);
+    then, every
     ``period``, one CLIK step (:func:`drake_suture.kinematics.psm.clik_step`, error gain
     ``gain``, joint saturation at ``limits``, default Table II) toward the tool-tip
     pose of the stitch at ``s = (t − t_stitch) / duration``, with the stitch's twist
@@ -85,11 +92,14 @@ class StitchExecutor(LeafSystem):
       stitch_progress (1): ``s``;
       needle_tip_desired (3): planned needle-tip position ``p_WT(s)``;
       tov_manipulability (1): ``(x̂ᵀ (J Jᵀ)⁻¹ x̂)^(-1/2)`` at ``q_cmd`` along the
-        stitch's twist direction ``x̂`` (the TOV measure; small near a singularity).
+        stitch's twist direction ``x̂`` (the TOV measure; small near a singularity);
+      alignment (3): the alignment's plan ``[mode (alignment.MODES index), duration s, blocking
+        joint (1-based, 0: none)]`` (mode 0 before a start).
     """
 
     def __init__(self, scene: Scene, period: float = 0.001, gain: float = 200.0, duration: float | None = None,
-                 align_time: float = 0.25, limits: psm.JointLimits = psm.PAPER, timing: str = "fixed"):
+                 align_time: float = 0.25, limits: psm.JointLimits = psm.PAPER, timing: str = "fixed",
+                 max_align_time: float | None = None):
         super().__init__()
         if not isinstance(limits, psm.JointLimits):
             raise ValueError(f"limits must be a drake_suture.kinematics.psm.JointLimits; got {type(limits).__name__}")
@@ -100,6 +110,11 @@ class StitchExecutor(LeafSystem):
         if not (np.isfinite(align_time) and align_time >= 0):
             raise ValueError(f"align_time must be >= 0 s; got {align_time}")
         self._align_time = float(align_time)
+        max_align_time = self._align_time if max_align_time is None else max_align_time
+        if not (np.isfinite(max_align_time) and max_align_time >= align_time):
+            raise ValueError(f"max_align_time must be >= align_time ({align_time} s); got {max_align_time}")
+        self._max_align_time = float(max_align_time)
+        self._limits = limits
         if not (np.isfinite(period) and period > 0):
             raise ValueError(f"period must be > 0 s; got {period}")
         duration = scene.stitch_duration if duration is None else duration
@@ -147,6 +162,7 @@ class StitchExecutor(LeafSystem):
                                      lambda c, o: o.SetAtIndex(0, c.get_discrete_state(self._plan).GetAtIndex(_DUR)),
                                      prerequisites_of_calc={self.xd_ticket()})
         self.DeclareVectorOutputPort("stitch_end_time", 1, self._calc_end_time, prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort("alignment", 3, self._calc_alignment, prerequisites_of_calc={self.xd_ticket()})
 
     # --- the start: from the grasp command, or by hand on a context of its own -------------------
     def start(self, context, t_start: float, z, q_now) -> float:
@@ -167,19 +183,23 @@ class StitchExecutor(LeafSystem):
         """Writes the plan of a stitch that starts at ``t_start`` into the discrete ``state``."""
         z = np.asarray(z, dtype=float)
         q_now = np.asarray(q_now, dtype=float)
-        X_plan0 = self._tool_tip_pose(0.0, z)
-        offset = np.abs(pose_error(X_plan0, psm.forward_kinematics(q_now))).max()
-        align = self._align_time if offset > 1e-9 else 0.0
+        aligned = self.plan_alignment(z, q_now)
+        align = aligned.duration
         duration = self._duration
         if self._timing == "velocity_limited":
             # (at most the scene's MAX_STITCH_DURATION: a run's simulated time stays bounded)
-            duration = min(max(duration, self.velocity_limited_duration(z, q_now)), MAX_STITCH_DURATION)
+            q_from = q_now if aligned.mode == alignment.NONE or not np.all(np.isfinite(aligned.q_end)) \
+                else aligned.q_end
+            duration = min(max(duration, self.velocity_limited_duration(z, q_from)), MAX_STITCH_DURATION)
         plan = np.empty(_PLAN_SIZE)
         plan[_DUR] = duration
         plan[_TA] = t_start
         plan[_T0] = t_start + align
         plan[_Z] = z
         plan[_QA] = q_now
+        plan[_MODE] = aligned.mode
+        plan[_QE] = aligned.q_end
+        plan[_JOINT] = aligned.joint
         state.set_value(self._plan, plan)
         state.set_value(self._command, np.concatenate([q_now, np.zeros(6)]))
         state.set_value(self._saturated, np.zeros(6))
@@ -201,7 +221,25 @@ class StitchExecutor(LeafSystem):
 
     def _calc_end_time(self, context, output):
         plan = context.get_discrete_state(self._plan)
+        if self._is_active(context) and self._blocked(context):
+            output.SetAtIndex(0, plan.GetAtIndex(_TA))  # no stitch: the run ends after its settling
+            return
         output.SetAtIndex(0, plan.GetAtIndex(_T0) + plan.GetAtIndex(_DUR) if self._is_active(context) else np.inf)
+
+    def _calc_alignment(self, context, output):
+        plan = context.get_discrete_state(self._plan)
+        output.SetFromVector([plan.GetAtIndex(_MODE), plan.GetAtIndex(_T0) - plan.GetAtIndex(_TA),
+                              plan.GetAtIndex(_JOINT)])
+
+    def _blocked(self, context) -> bool:
+        return context.get_discrete_state(self._plan).GetAtIndex(_MODE) == alignment.BLOCKED
+
+    def plan_alignment(self, z, q_now) -> "alignment.AlignmentPlan":
+        """The alignment from the grasp configuration ``q_now`` onto the stitch's start with grasp
+        ``z`` (:func:`drake_suture.kinematics.alignment.plan_alignment`, between ``align_time`` and
+        ``max_align_time``)."""
+        return alignment.plan_alignment(np.asarray(q_now, float), self._tool_tip_pose(0.0, np.asarray(z, float)),
+                                        self._limits, self._align_time, self._max_align_time)
 
     @property
     def align_time(self) -> float:
@@ -268,10 +306,11 @@ class StitchExecutor(LeafSystem):
 
     def _calc_stitching(self, context, output):
         t0 = context.get_discrete_state(self._plan).GetAtIndex(_T0)
-        output.SetAtIndex(0, float(self._is_active(context) and context.get_time() >= t0 - 1e-12))
+        output.SetAtIndex(0, float(self._is_active(context) and not self._blocked(context)
+                                   and context.get_time() >= t0 - 1e-12))
 
     def _progress(self, context) -> float:
-        if not self._is_active(context):
+        if not self._is_active(context) or self._blocked(context):
             return 0.0
         plan = context.get_discrete_state(self._plan)
         t0, duration = plan.GetAtIndex(_T0), plan.GetAtIndex(_DUR)
@@ -317,11 +356,13 @@ class StitchExecutor(LeafSystem):
             self._write_start(discrete_state, context.get_time(), command[2:4], command[4:10])
             plan = discrete_state.get_vector(int(self._plan)).get_value().tolist()
             q = discrete_state.get_vector(int(self._command)).get_value()[:6].tolist()
-        elif not self._is_active(context):
-            return
+        elif not self._is_active(context) or self._blocked(context):
+            return  # (blocked: the command holds the grasp configuration)
         else:
             plan = context.get_discrete_state(self._plan).get_value().tolist()
             q = context.get_discrete_state(self._command).get_value()[:6].tolist()
+        if plan[_MODE] == alignment.BLOCKED:
+            return
         t_next = context.get_time() + self._period
         t0 = plan[_T0]
         duration = plan[_DUR]
@@ -330,7 +371,11 @@ class StitchExecutor(LeafSystem):
         if t_next < t0 - 1e-12:  # aligning: minimum-jerk blend from the grasp pose
             tau = (t_next - plan[_TA]) / (t0 - plan[_TA])
             sigma = tau**3 * (10 - 15 * tau + 6 * tau**2)
-            X_0T = pose12(interpolate_pose(psm.forward_kinematics(plan[_QA]), matrix_of_pose12(X_0T), sigma))
+            if plan[_MODE] == alignment.JOINT:  # along the joint-space line (inside the limits' box)
+                q_a, q_e = np.asarray(plan[_QA]), np.asarray(plan[_QE])
+                X_0T = pose12(psm.forward_kinematics(q_a + sigma * (q_e - q_a)))
+            else:
+                X_0T = pose12(interpolate_pose(psm.forward_kinematics(plan[_QA]), matrix_of_pose12(X_0T), sigma))
             V = [0.0] * 6
         elif s_next >= 1.0:
             V = [0.0] * 6

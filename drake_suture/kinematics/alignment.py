@@ -1,0 +1,162 @@
+"""The post-grasp alignment's plan: carry the grasped needle to the stitch's start, no joint limit crossed.
+
+After the grasp the PSM holds the needle at the configuration ``q_a`` where it was
+grasped; the stitch starts from the tool-tip pose ``X_0T(0)`` (RCM frame) that puts
+the needle on the stitch's start with that grasp. :func:`plan_alignment` chooses the
+path between them and its duration, both timed by a minimum-jerk profile
+``σ(τ) = 10τ³ − 15τ⁴ + 6τ⁵`` (peak rate ``dσ/dτ = 15/8`` at ``τ = ½``):
+
+1. ``task``: the straight task-space blend (the tool-tip position linearly, its
+   rotation along the geodesic) — today's alignment. Its IK is checked on
+   :data:`PATH_SAMPLES` samples of ``σ``, continued from ``q_a``: every sample must
+   be reachable and strictly inside the joint limits by :data:`LIMIT_MARGIN` of each
+   range. Its duration is the shortest that keeps every joint's planned peak speed
+   ``(15/8) max_σ |dq_j/dσ| / T`` within :data:`~drake_suture.systems.stitch.PLANNED_SPEED_FRACTION`
+   (0.95) of its velocity limit (``psm.VELOCITY_LIMITS``), and never shorter than
+   ``min_duration``.
+2. ``joint``: if the task-space path crosses a limit (or a pose on it has no IK, or
+   it needs more than ``max_duration``), the straight line in joint space from
+   ``q_a`` to the IK solution ``q_s`` of the start pose. The joint limits are a box,
+   so a straight line between two configurations inside it stays inside: this path
+   crosses no limit whenever ``q_s`` is inside. Duration: ``(15/8) max_j |q_s,j −
+   q_a,j| / (0.95 v_j)``, at least ``min_duration``.
+3. ``blocked``: the start pose has no IK solution, or its solution (any 2π-equivalent
+   of the roll) lies outside the limits, or even the joint path needs more than
+   ``max_duration``: no path exists, the plan says which joint and why, and the
+   PSM holds the needle where it was grasped (the run's verdict: ``joint_limit``,
+   reason ``alignment_blocked``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from drake_suture.kinematics import psm
+from drake_suture.kinematics.spatial import interpolate_pose
+
+#: Samples of σ on which the task-space path's IK is checked.
+PATH_SAMPLES = 51
+#: A path sample closer than this fraction of a joint's range to its limit counts as crossing it.
+LIMIT_MARGIN = 1e-3
+#: Peak rate of the minimum-jerk profile, ``max dσ/dτ``.
+MIN_JERK_PEAK_RATE = 15.0 / 8.0
+#: Fraction of the velocity limits the plan's fastest joint reaches (the stitch's ``PLANNED_SPEED_FRACTION``).
+SPEED_FRACTION = 0.95
+
+#: ``AlignmentPlan.mode`` values and their codes on the stitch executor's ``alignment`` output.
+MODES = ("none", "task", "joint", "blocked")
+NONE, TASK, JOINT, BLOCKED = range(len(MODES))
+
+
+@dataclass(frozen=True)
+class AlignmentPlan:
+    """Attributes:
+      mode: one of :data:`MODES` (``none``: already at the start pose, no alignment).
+      duration: [s] (0 for ``none`` and ``blocked``).
+      q_end: (6,) the configuration at the stitch's start (NaN when blocked without IK).
+      joint: 1-based joint that blocks the task-space path (``joint``) or the whole
+        alignment (``blocked``); 0 when none does.
+      reason: one line, for the run's events and verdict.
+    """
+
+    mode: int
+    duration: float
+    q_end: np.ndarray
+    joint: int
+    reason: str
+
+
+def _unit(j: int) -> tuple[float, str]:
+    return (1.0, "m") if psm.PRISMATIC[j] else (180.0 / math.pi, "deg")
+
+
+def _outside(q, limits: psm.JointLimits, margin: float = 0.0):
+    """The 0-based index of the first joint of ``q`` (6,) not strictly inside the limits shrunk by
+    ``margin`` of each range, or None."""
+    span = limits.span
+    bad = np.flatnonzero(~((q > limits.lower + margin * span) & (q < limits.upper - margin * span)))
+    return int(bad[0]) if len(bad) else None
+
+
+def _start_configuration(X_goal, q_a, limits: psm.JointLimits):
+    """``(q_s, None)`` the IK of ``X_goal`` nearest ``q_a`` inside the limits (the roll's 2π-equivalents
+    tried), or ``(q or NaN, reason)``."""
+    sol = psm.inverse_kinematics_with_status(X_goal, q_a)
+    if not sol.reachable[0]:
+        return np.full(6, np.nan), 0, f"the stitch's start pose has no IK solution ({sol.reason[0]})"
+    q = sol.q[0].copy()
+    candidates = []
+    for k in (0, -1, 1, -2, 2):
+        c = q.copy()
+        c[3] += 2.0 * math.pi * k
+        if _outside(c, limits) is None:
+            candidates.append(c)
+    if candidates:
+        return min(candidates, key=lambda c: abs(c[3] - q_a[3])), 0, ""
+    j = _outside(q, limits)
+    k, unit = _unit(j)
+    return q, j + 1, (f"the stitch's start pose needs joint {j + 1} ({psm.JOINT_NAMES[j]}) at {q[j] * k:.1f} {unit}, "
+                      f"outside its {limits.name} range [{limits.lower[j] * k:.1f}, {limits.upper[j] * k:.1f}] {unit}")
+
+
+def joint_path_duration(q_a, q_end) -> float:
+    """The minimum-jerk duration [s] of the joint-space line ``q_a → q_end`` at 0.95 of the velocity limits."""
+    dq = np.abs(np.asarray(q_end, float) - np.asarray(q_a, float))
+    return float(MIN_JERK_PEAK_RATE * np.max(dq / (SPEED_FRACTION * psm.VELOCITY_LIMITS)))
+
+
+def task_path(X_a, X_goal, q_a, num_samples: int = PATH_SAMPLES):
+    """``(σ, q)`` the IK (continued from ``q_a``) of the task-space blend ``X_a → X_goal`` at
+    ``num_samples`` uniform ``σ ∈ [0, 1]``; rows with no IK are NaN."""
+    sigma = np.linspace(0.0, 1.0, int(num_samples))
+    X = np.array([interpolate_pose(X_a, X_goal, float(s)) for s in sigma])
+    sol = psm.inverse_kinematics_trajectory(X, q_start=np.asarray(q_a, float), validate=False)
+    return sigma, np.where(sol.reachable[:, None], sol.q, np.nan)
+
+
+def plan_alignment(q_a, X_goal, limits: psm.JointLimits, min_duration: float, max_duration: float,
+                   tolerance: float = 1e-9) -> AlignmentPlan:
+    """The alignment from the grasp configuration ``q_a`` (6,) to the tool-tip pose ``X_goal``
+    (4×4, RCM frame) within ``limits``, lasting between ``min_duration`` and ``max_duration``
+    [s] (see the module docstring). ``none`` when ``X_goal`` is within ``tolerance`` of ``q_a``'s pose."""
+    q_a = np.asarray(q_a, dtype=float)
+    X_a = psm.forward_kinematics(q_a)
+    from drake_suture.kinematics.spatial import pose_error
+
+    if np.abs(pose_error(X_goal, X_a)).max() <= tolerance:
+        return AlignmentPlan(NONE, 0.0, q_a.copy(), 0, "")
+    q_end, j_block, why = _start_configuration(X_goal, q_a, limits)
+    if why:
+        return AlignmentPlan(BLOCKED, 0.0, q_end, j_block, why)
+    sigma, q = task_path(X_a, X_goal, q_a)
+    reachable = np.all(np.isfinite(q), axis=1)
+    crossing = None
+    if reachable.all():
+        for row in q:
+            crossing = _outside(row, limits, LIMIT_MARGIN)
+            if crossing is not None:
+                break
+        if crossing is None:
+            rates = np.abs(np.diff(q, axis=0)) / np.diff(sigma)[:, None]
+            T = float(MIN_JERK_PEAK_RATE * np.max(rates.max(axis=0) / (SPEED_FRACTION * psm.VELOCITY_LIMITS)))
+            T = max(T, min_duration)
+            if T <= max_duration + 1e-12:
+                return AlignmentPlan(TASK, min(T, max_duration), q[-1].copy(), 0, "")
+            why_task = f"the straight task-space path needs {T:.2f} s > {max_duration:g} s at the velocity limits"
+        else:
+            why_task = f"the straight task-space path crosses joint {crossing + 1}'s limit"
+    else:
+        why_task = "a pose on the straight task-space path has no IK solution"
+    T = max(joint_path_duration(q_a, q_end), min_duration)
+    if T > max_duration + 1e-12:
+        return AlignmentPlan(BLOCKED, 0.0, q_end, 0,
+                             f"{why_task}, and the joint-space path needs {T:.2f} s > {max_duration:g} s")
+    return AlignmentPlan(JOINT, T, q_end, 0 if crossing is None else crossing + 1,
+                         f"along a joint-space path ({why_task})")
+
+
+__all__ = ["AlignmentPlan", "plan_alignment", "task_path", "joint_path_duration", "MODES", "NONE", "TASK",
+           "JOINT", "BLOCKED", "PATH_SAMPLES", "LIMIT_MARGIN"]
