@@ -11,7 +11,8 @@ from drake_suture.outputs import dumps
 
 EXIT_STATUS = """exit status:
   0    the run finished and its files are written, whatever its verdict (the last line
-       prints it: completed, path_lost, joint_limit, no_grasp)
+       prints it: completed, path_lost, joint_limit, no_grasp); for optimize, the
+       optimization ran (a stitch with no feasible grasp prints no_grasp (out_of_reach))
   1    the run could not be carried out (aborted by a fault: the line says what, when,
        and what to change; --debug shows the traceback)
   2    bad input (one line naming the parameter and its range); nothing was simulated
@@ -80,7 +81,7 @@ def _register_demo(sub) -> None:
 def _cmd_optimize(args) -> int:
     import numpy as np
 
-    from drake_suture.kinematics.grasp import optimize
+    from drake_suture.kinematics.grasp import optimize, reachability
 
     scenario = _scenario(args)
     scene = scenario.scene
@@ -90,12 +91,17 @@ def _cmd_optimize(args) -> int:
 
         check_grasp(z0, "--z0")
     result = optimize(scene, z0, num_samples=scenario.num_samples, lam=scenario.lam, limits=scenario.joint_limits())
+    reach = reachability(scene, z0, num_samples=scenario.num_samples, lam=scenario.lam, limits=scenario.joint_limits())
+    verdict = {} if reach.feasible else {"outcome": "no_grasp", "outcome_reason": "out_of_reach",
+                                         "outcome_detail": reach.detail}
     if args.json:
-        print(dumps({"scenario": scenario.name, **result.to_dict()}))
+        print(dumps({"scenario": scenario.name, **result.to_dict(), "reachability": reach.to_dict(), **verdict}))
     else:
         print(f"{scenario.name}: z* = [n {result.z_star[0]:.6f}, alpha {result.z_star[1]:.6f}]  "
               f"H(z*) = {result.cost:.6g}  status {result.status}  "
               f"{result.iterations} iterations  {result.seconds * 1e3:.1f} ms")
+        if verdict:  # what `drake-suture run NAME` would end with, at t = 0
+            print(f"outcome: no_grasp (out_of_reach): {reach.detail}")
     return 0
 
 

@@ -22,6 +22,40 @@ def _unit(i: int) -> tuple[float, str]:
     return (1.0, "m") if psm.PRISMATIC[i] else (np.rad2deg(1.0), "deg")
 
 
+def stitch_plane_axes(stitch) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(origin, u, v, w)`` of the stitch's own plane (the plane of ``p_i``, ``p_e``, ``c``): the
+    origin at ``p_i``, ``u`` along the chord ``p_i → p_e``, ``v`` perpendicular to it in the
+    plane toward the needle centre ``c``, ``w = u × v`` the plane's normal (world frame, unit)."""
+    p_i, p_e, c = (np.asarray(p, dtype=float) for p in (stitch.p_i, stitch.p_e, stitch.c))
+    u = (p_e - p_i) / np.linalg.norm(p_e - p_i)
+    v = (c - p_i) - ((c - p_i) @ u) * u
+    v = v / np.linalg.norm(v)
+    return p_i, u, v, np.cross(u, v)
+
+
+def in_stitch_plane(points, stitch) -> np.ndarray:
+    """World points (..., 3) in the stitch's plane coordinates ``[u, v, w]`` (:func:`stitch_plane_axes`;
+    ``w`` the distance off the plane) [m]."""
+    origin, u, v, w = stitch_plane_axes(stitch)
+    return (np.asarray(points, dtype=float) - origin) @ np.column_stack([u, v, w])
+
+
+def tip_path_data(logs: dict, scenario, num_arc: int = 201) -> dict:
+    """What ``tip_path.png`` plots, in the stitch's plane coordinates ``[u, v, w]`` [m]
+    (:func:`in_stitch_plane`): ``planned_arc`` (``num_arc``, 3) the stitch's planned tip arc
+    ``s ∈ [0, 1]``, ``desired`` and ``actual`` (the logged tip during the stitch), ``points``
+    (``p_i``, ``p_e``, ``c``)."""
+    stitch = scenario.resolved_scene().stitch_geometry()
+    _, stitching_log = logs["stitching"]
+    stitching = stitching_log[:, 0] > 0.5
+    arc = np.array([stitch.tip_position(float(s)) for s in np.linspace(0.0, 1.0, num_arc)])
+    return {"planned_arc": in_stitch_plane(arc, stitch),
+            "desired": in_stitch_plane(logs["needle_tip_desired"][1][stitching], stitch),
+            "actual": in_stitch_plane(logs["needle_tip_position"][1][stitching], stitch),
+            "points": {name: in_stitch_plane(p, stitch) for name, p in
+                       (("p_i", stitch.p_i), ("p_e", stitch.p_e), ("c", stitch.c))}}
+
+
 def write_figures(summary: dict, logs: dict, scenario, out_dir: Path) -> list[Path]:
     """Writes the figures of one run; returns their paths."""
     plt = _plt()
@@ -94,18 +128,22 @@ def write_figures(summary: dict, logs: dict, scenario, out_dir: Path) -> list[Pa
     fig.tight_layout()
     written.append(_save(fig, out_dir / "joint_velocities.png"))
 
-    # desired vs actual tip path (Fig. 9), in the stitch plane (x–z)
+    # desired vs actual tip path (Fig. 9), in the stitch's own plane (u along the chord, v toward c)
+    path = tip_path_data(logs, scenario)
     fig, ax = plt.subplots(figsize=(7, 5))
-    ax.plot(tip_d[stitching, 0], tip_d[stitching, 2], "b-", lw=2, label="desired p_d")
-    ax.plot(tip[stitching, 0], tip[stitching, 2], "r--", lw=1.5, label="actual p")
-    st = scenario.resolved_scene().stitch
-    for p, lab in ((st.p_i, "p_i"), (st.p_e, "p_e"), (st.c, "c")):
-        ax.plot(p[0], p[2], "ko", ms=4)
-        ax.annotate(lab, (p[0], p[2]), textcoords="offset points", xytext=(4, 4))
+    ax.plot(path["planned_arc"][:, 0], path["planned_arc"][:, 1], color="0.6", lw=4, alpha=0.5,
+            label="planned arc")
+    ax.plot(path["desired"][:, 0], path["desired"][:, 1], "b-", lw=2, label="desired p_d")
+    ax.plot(path["actual"][:, 0], path["actual"][:, 1], "r--", lw=1.5, label="actual p")
+    for lab, p in path["points"].items():
+        ax.plot(p[0], p[1], "ko", ms=4)
+        ax.annotate(lab, (p[0], p[1]), textcoords="offset points", xytext=(4, 4))
     ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("z [m]")
-    ax.set_title(f"{name}: needle-tip path")
+    ax.set_xlabel("u: along the chord p_i → p_e [m]")
+    ax.set_ylabel("v: in the stitch's plane, toward c [m]")
+    off = (f", actual tip off the plane ≤ {np.abs(path['actual'][:, 2]).max() * 1e3:.2f} mm"
+           if len(path["actual"]) else "")
+    ax.set_title(f"{name}: needle-tip path in the stitch's plane{off}", fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
