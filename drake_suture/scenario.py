@@ -547,3 +547,130 @@ def needle_rest_pose(scene: Scene) -> RigidTransform:
 
 __all__ = ["SutureScenario", "OperatorConfig", "WrenchLimitsConfig", "LoadScenario", "load_scenario",
            "scenario_names", "needle_rest_pose", "SCENARIOS_FILE"]
+
+
+# --- the fields' table (the README's, generated: `python -m drake_suture.scenario fields`) -----------
+
+#: Every field of a scenario (dotted, ``scene.`` for the scene's): ``(unit, what)``; "" for no unit.
+#: A test keeps it complete and the README's table equal to :func:`fields_table`.
+FIELD_UNITS = {
+    "name": ("", "the scenario's name: figures' titles, the summary's `scenario`"),
+    "scene.rcm_position": ("m", "the PSM's remote centre of motion (DH frame 0) in the world"),
+    "scene.rcm_rpy_deg": ("deg", "the RCM frame's roll-pitch-yaw in the world"),
+    "scene.stitch.p_i": ("m", "the stitch's insertion point"),
+    "scene.stitch.p_e": ("m", "the stitch's exit point"),
+    "scene.stitch.c": ("m", "the needle's centre during the stitch"),
+    "scene.needle_radius": ("m", "the needle's radius (null: \\|p_i − c\\|)"),
+    "scene.grasp": ("[1, rad]", "the grasp `[n, α]` a grasped start holds (null: optimized)"),
+    "scene.z0": ("[1, rad]", "the grasp optimizer's start `[n, α]`"),
+    "scene.gripper_depth": ("m", "where the jaws hold the needle, from the tool tip"),
+    "scene.stitch_duration": ("s", "the stitch's duration (`fixed` timing)"),
+    "scene.needle_pose": ("m, deg", "where the needle lies (`translation`, `rotation`; null: the stitch's start)"),
+    "start_grasped": ("", "start with the needle in the jaws at `scene.grasp` (no reach)"),
+    "guidance": ("", "render the force cues during the reach"),
+    "use_force_observer": ("", "the controller uses the observer's estimate of the hand's wrench"),
+    "plant_time_step": ("s", "the plant's step"),
+    "teleop_period": ("s", "teleoperation and stitch CLIK period"),
+    "guidance_period": ("s", "optimizer, guidance and supervisor period"),
+    "tracker.period": ("s", "the camera's frame period"),
+    "tracker.latency": ("s", "the camera's latency"),
+    "tracker.position_noise": ("m", "std. dev. of the position noise"),
+    "tracker.rotation_noise": ("rad", "std. dev. of the rotation noise"),
+    "tracker.seed": ("", "noise seed"),
+    "tracker.dropouts": ("s", "`[t_start, t_end]` spans without measurements"),
+    "tracker.nan_spans": ("s", "`[t_start, t_end]` spans of NaN measurements"),
+    "tracker.jumps": ("s, m", "`[t_start, t_end, dx, dy, dz]` offsets of the measurement"),
+    "tracker.wrong_frame_spans": ("s", "`[t_start, t_end]` spans reporting the wrong frame"),
+    "operator.intended_grasp": ("[1, rad]", "the grasp the operator would choose by eye"),
+    "operator.stiffness": ("N/m, N·m/rad", "the hand's impedance"),
+    "operator.damping": ("N·s/m, N·m·s/rad", "the hand's damping"),
+    "operator.reach_duration": ("s", "the minimum-jerk reach's duration"),
+    "operator.start_time": ("s", "when the reach starts"),
+    "operator.compliance": ("", "0 ignores the force cues, 1 follows them"),
+    "operator.tremor_amplitude": ("N", "seeded tremor's amplitude"),
+    "operator.seed": ("", "tremor seed"),
+    "operator.tremor_band": ("Hz", "tremor's frequency band `[low, high]`"),
+    "operator.shove": ("s, N", "`[t_start, duration, fx, fy, fz]` extra force (empty: none)"),
+    "operator.let_go_time": ("s", "the hand lets go then (null: never)"),
+    "operator.oscillation": ("s, N, Hz", "`[t_start, t_end, amplitude, frequency, ax, ay, az]`"),
+    "reach_start_offset": ("m", "the reach's start, in the intended grasp's gripper frame"),
+    "grasp_position_tolerance": ("m", "the jaws close this near the needle"),
+    "grasp_angle_tolerance": ("rad", "... this well aligned"),
+    "grasp_speed_tolerance": ("m/s", "... this slow"),
+    "reach_timeout": ("s", "the reach ends in `no_grasp` then"),
+    "path_tolerance": ("m", "the tip's allowed distance from the planned path"),
+    "settle_time": ("s", "simulated after the stitch"),
+    "clik_gain": ("1/s", "the stitch CLIK's error gain"),
+    "guidance_length_scale": ("m", "lever arm of the rotational guidance impedance"),
+    "guidance_max_estimate_age": ("s", "guidance fades out beyond this estimate age"),
+    "guidance_fade_time": ("s", "the guidance fade's duration"),
+    "wrench_limits.max_force": ("N", "rendered force bound"),
+    "wrench_limits.max_torque": ("N·m", "rendered torque bound"),
+    "wrench_limits.max_force_rate": ("N/s", "rendered force rate bound"),
+    "wrench_limits.max_torque_rate": ("N·m/s", "rendered torque rate bound"),
+    "optimizer_iterations_per_tick": ("", "descent iterations per 5 ms tick"),
+    "num_samples": ("", "stitch samples N of the grasp cost"),
+    "lam": ("", "eq. 8's λ"),
+    "psm_joint_limits": ("", "`paper` (Table II) or `dvrk` (the hardware's range)"),
+    "stitch_timing": ("", "`fixed` or `velocity_limited`"),
+}
+
+
+def config_fields(cls=None, prefix: str = "") -> list[tuple[str, typing.Any, typing.Any]]:
+    """``(dotted name, type hint, default)`` of every leaf field of a scenario (nested sections
+    walked), in declaration order."""
+    cls = SutureScenario if cls is None else cls
+    hints = typing.get_type_hints(cls)
+    out = []
+    for f in dataclasses.fields(cls):
+        hint = hints[f.name]
+        default = f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
+        if dataclasses.is_dataclass(hint) and isinstance(hint, type):
+            out += config_fields(hint, f"{prefix}{f.name}.")
+        else:
+            out.append((prefix + f.name, hint, default))
+    return out
+
+
+def _show_default(value) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_show_default(v) for v in value) + "]"
+    return str(value)
+
+
+def fields_table() -> str:
+    """The markdown table of a scenario's fields (``scene.`` the scene's): default, unit, what.
+
+    Defaults are the dataclasses' own; a shipped scenario (``scenarios.yaml``) sets some of them.
+    Raises:
+      KeyError: a field without a :data:`FIELD_UNITS` entry.
+    """
+    rows = ["| field | default | unit | what |", "|---|---|---|---|"]
+    for name, _, default in config_fields():
+        unit, what = FIELD_UNITS[name]
+        rows.append(f"| `{name}` | `{_show_default(default)}` | {unit or '—'} | {what} |")
+    return "\n".join(rows)
+
+
+def main(argv=None) -> int:
+    """``python -m drake_suture.scenario fields``: prints :func:`fields_table`."""
+    import sys
+
+    argv = sys.argv[1:] if argv is None else argv
+    if argv != ["fields"]:
+        print("usage: python -m drake_suture.scenario fields", file=sys.stderr)
+        return 2
+    print(fields_table())
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())
