@@ -1,0 +1,199 @@
+"""Issue 15: a needle lying anywhere, figures in the stitch's plane, the README's library
+example run verbatim, its fields table generated, and the reachability check before the reach."""
+
+import dataclasses
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pydrake.common.schema import Transform
+from pydrake.math import RigidTransform, RollPitchYaw
+
+from drake_suture import plots
+from drake_suture.kinematics import psm
+from drake_suture.kinematics.grasp import reachability
+from drake_suture.kinematics.needle import grasp_transform
+from drake_suture.run import run_scenario
+from drake_suture.scenario import FIELD_UNITS, LoadScenario, config_fields, fields_table
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def _block(marker: str) -> str:
+    text = README.read_text()
+    return text[text.index(f"<!-- {marker} -->") + len(f"<!-- {marker} -->"):text.index(f"<!-- /{marker} -->")]
+
+
+def _gripper_world(scene, q) -> np.ndarray:
+    """F_e in the world (4×4) at PSM configuration ``q``: the plant's own kinematics chain, X_W0 FK X_TE."""
+    return scene.X_W_RCM.GetAsMatrix4() @ psm.forward_kinematics(q) @ scene.X_TE
+
+
+def _at(logs, name, t):
+    times, data = logs[name]
+    return data[int(np.argmin(np.abs(times - t)))]
+
+
+def _check_carried_and_stitched(result, scenario):
+    """The grasp happened on the needle where it lay, the needle was carried, the stitch done."""
+    s, logs, scene = result.summary, result.logs, scenario.scene
+    X_WN = scene.needle_pose.GetDeterministicValue().GetAsMatrix4()
+    rec = s["scene"]["needle_pose"]
+    assert rec["default"] is False and np.allclose(rec["translation"], X_WN[:3, 3], atol=1e-12)
+    assert np.allclose(RollPitchYaw(np.deg2rad(rec["rpy_deg"])).ToRotationMatrix().matrix(), X_WN[:3, :3], atol=1e-9)
+    # the jaws, from the logged PSM joints, at the grasp: on the needle where it lies (within tolerance)
+    t_grasp, z = s["grasp_time_s"], np.array(s["grasp_z"])
+    assert t_grasp is not None
+    X_WE = _gripper_world(scene, _at(logs, "psm_state", t_grasp)[:6])
+    X_WE_needle = X_WN @ grasp_transform(z, scene.radius)
+    assert np.linalg.norm(X_WE[:3, 3] - X_WE_needle[:3, 3]) < scenario.grasp_position_tolerance + 1e-4
+    # ... which is far from the stitch's start (the grasp is not where the stitch begins)
+    X_start = scene.stitch_geometry().needle_pose(0.0) @ grasp_transform(z, scene.radius)
+    assert np.linalg.norm(X_WE[:3, 3] - X_start[:3, 3]) > 0.05
+    # carried: at the stitch's start the jaws hold the needle's start pose, tip at p_i
+    events = {e["event"]: e for e in s["events"]}
+    assert list(events) == ["grasp", "align_start", "stitch_start", "stitch_end"]
+    t0 = events["stitch_start"]["t"]
+    assert t0 - t_grasp >= 0.25
+    X_held = _gripper_world(scene, _at(logs, "psm_state", t0)[:6]) @ np.linalg.inv(grasp_transform(z, scene.radius))
+    tip = X_held[:3, :3] @ [0.0, scene.radius, 0.0] + X_held[:3, 3]
+    assert np.linalg.norm(tip - np.asarray(scene.stitch.p_i)) < scenario.path_tolerance
+    # the joints inside the limits the whole run, and the stitch completed
+    q = logs["psm_state"][1][:, :6]
+    limits = scenario.joint_limits()
+    assert np.all(q > limits.lower) and np.all(q < limits.upper)
+    assert s["outcome"] == "completed", s["outcome_detail"]
+
+
+def test_the_readme_library_example_runs_verbatim(tmp_path, monkeypatch):
+    """The README's block, exec'd as written: a needle 10 cm away and turned 30° about z, a stitch
+    turned 37° about z; grasped where it lies, carried, stitched; figures titled with the name; the
+    tip path in the stitch's plane has the true radius."""
+    code = re.search(r"```python\n(.*?)```", _block("library-example"), re.S).group(1)
+    titles = []
+    save = plots._save
+
+    def recording_save(fig, path):
+        titles.append((path.name, [fig._suptitle.get_text() if fig._suptitle else ""]
+                       + [ax.get_title() for ax in fig.axes]))
+        return save(fig, path)
+
+    monkeypatch.setattr(plots, "_save", recording_save)
+    monkeypatch.chdir(tmp_path)
+    namespace = {}
+    exec(compile(code, "README.md library-example", "exec"), namespace)
+    result, scenario = namespace["result"], namespace["scenario"]
+    assert (tmp_path / "out" / "my_stitch" / "summary.json").exists()
+    assert json.loads((tmp_path / "out" / "my_stitch" / "summary.json").read_text())["scenario"] == "my_stitch"
+    _check_carried_and_stitched(result, scenario)
+    # every figure names the scenario
+    assert {name for name, _ in titles} >= {"joints.png", "tip_error.png", "joint_velocities.png", "tip_path.png"}
+    for name, texts in titles:
+        assert any("my_stitch" in t for t in texts), (name, texts)
+    # tip_path.png's data: the planned arc in the figure's (u, v) has the true radius about c's (u, v)
+    path = plots.tip_path_data(result.logs, scenario)
+    radius = np.linalg.norm(np.subtract(scenario.scene.stitch.p_i, scenario.scene.stitch.c))
+    c_uv = path["points"]["c"][:2]
+    assert np.allclose(np.linalg.norm(path["planned_arc"][:, :2] - c_uv, axis=1), radius, rtol=0, atol=1e-12)
+    assert np.abs(path["planned_arc"][:, 2]).max() < 1e-12 and np.abs(path["points"]["p_e"][2]) < 1e-12
+    assert np.allclose(path["points"]["p_i"], 0.0, atol=1e-15) and path["points"]["p_e"][1] == pytest.approx(0, abs=1e-12)
+    # the world x-z plot the figure used to be would foreshorten it (the plane is turned 37° about z)
+    arc_xz = np.array([scenario.scene.stitch_geometry().tip_position(float(s)) for s in np.linspace(0, 1, 201)])
+    assert np.ptp(arc_xz[:, 0]) < 0.85 * np.ptp(path["planned_arc"][:, 0])
+    # the logged (desired) tip during the stitch lies on that arc too
+    assert np.allclose(np.linalg.norm(path["desired"][:, :2] - c_uv, axis=1), radius, atol=1e-9)
+
+
+def test_a_needle_on_the_far_side_turned_is_grasped_there_carried_and_stitched():
+    """Experiment 3's stitch with the needle lying 10 cm away on the insertion's side (8 cm in -x, 6 cm
+    in +y), turned 60° about z (the YAML route)."""
+    scenario = LoadScenario(scenario_name="exp3", scenario_text=(
+        "scene: {needle_pose: {translation: [-0.05, -0.02, -0.105], rotation: !Rpy {deg: [-179.479, 0, -150]}}}"))
+    result = run_scenario(scenario, out_dir=None, plots=False)
+    _check_carried_and_stitched(result, scenario)
+    # the needle body in the plant lay there before the grasp: the logged tip at t = 0 is its tip
+    X_WN = scenario.scene.needle_pose.GetDeterministicValue()
+    assert np.allclose(result.logs["needle_tip_position"][1][0], X_WN.multiply([0.0, scenario.scene.radius, 0.0]))
+
+
+def test_no_feasible_grasp_ends_the_run_at_once_and_optimize_says_so(tmp_path):
+    """Under the dVRK's range the shipped scene has no feasible grasp: no_grasp at t = 0, not after the timeout."""
+    scenario = LoadScenario(scenario_name="exp3", scenario_text="psm_joint_limits: dvrk")
+    check = reachability(scenario.scene, limits=scenario.joint_limits())
+    assert not check.feasible and check.evaluated == 1 + 11 * 13
+    # independent truth: the cost is infinite at every point of the scan (and the start)
+    from drake_suture.kinematics.grasp import GraspProblem
+    from drake_suture.kinematics.needle import Z_LOWER, Z_UPPER
+    problem = GraspProblem(scenario.scene, limits=scenario.joint_limits())
+    assert all(not np.isfinite(problem.cost([n, a])) for n in np.linspace(Z_LOWER[0], Z_UPPER[0], 11)
+               for a in np.linspace(Z_LOWER[1], Z_UPPER[1], 13))
+    s = run_scenario(scenario, out_dir=None, plots=False).summary
+    assert s["outcome"] == "no_grasp" and s["outcome_reason"] == "out_of_reach"
+    assert s["sim_time_s"] == 0.0 and "11 x 13 scan" in s["outcome_detail"]
+    assert s["events"][0]["event"] == "out_of_reach"
+    r = subprocess.run([sys.executable, "-m", "drake_suture.cli", "optimize", "exp3", "--override",
+                        "psm_joint_limits: dvrk"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip().splitlines()[-1] == f"outcome: no_grasp (out_of_reach): {check.detail}"
+    # the shipped limits: feasible at the start, one evaluation
+    ok = reachability(LoadScenario(scenario_name="exp3").scene)
+    assert ok.feasible and ok.evaluated == 1
+
+
+def test_a_needle_pose_out_of_reach_is_found_before_the_reach():
+    scenario = LoadScenario(scenario_name="exp3", scenario_text=(
+        "scene: {needle_pose: {translation: [1.5, 1.5, 1.5]}}"))
+    check = reachability(scenario.scene, limits=scenario.joint_limits())
+    assert not check.feasible and "needle's pose" in check.detail
+
+
+def test_the_default_needle_pose_is_the_stitch_start_and_is_recorded():
+    scene = LoadScenario(scenario_name="exp3").scene
+    assert scene.needle_pose is None
+    X = scene.needle_rest_pose().GetAsMatrix4()
+    assert np.array_equal(X, scene.stitch_geometry().needle_pose(0.0))
+    assert np.allclose(X[:3, :3] @ [0.0, scene.radius, 0.0] + X[:3, 3], scene.stitch.p_i, atol=1e-12)
+    rec = scene.needle_pose_record()
+    assert rec["default"] is True and np.allclose(rec["translation"], scene.stitch.c)
+
+
+@pytest.mark.parametrize("override, message", [
+    ("scene: {needle_pose: {translation: [0, 0, 5]}}", "scene: needle_pose.translation[2] must lie in [-2, 2] m; got 5"),
+    ("scene: {needle_pose: {translation: [0, 0]}}",
+     "scene.needle_pose.translation': expected a list of 3 numbers [m], got a list [0, 0]"),
+    ("scene: {needle_pose: {translation: [0, a, 0]}}", "scene.needle_pose.translation[1]': expected a number, got 'a'"),
+    ("scene: {needle_pose: {translation: [0, 0, 0], rotation: !Uniform {}}}",
+     "scene: needle_pose must be deterministic"),
+    ("scene: {needle_pose: {base_frame: psm, translation: [0, 0, 0]}}",
+     "scene: needle_pose.base_frame must be the world (omit it); got 'psm'"),
+    ("scene: {needle_pose: {translaton: [0, 0, 0]}}", "unknown field 'scene.needle_pose.translaton'"),
+])
+def test_a_bad_needle_pose_is_one_line_exit_2(override, message):
+    r = subprocess.run([sys.executable, "-m", "drake_suture.cli", "optimize", "exp3", "--override", override],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and r.stdout == ""
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], r.stderr
+
+
+def test_a_needle_pose_built_in_python_is_checked():
+    scene = LoadScenario(scenario_name="exp3").scene
+    with pytest.raises(ValueError, match="needle_pose must be a pydrake.common.schema.Transform"):
+        dataclasses.replace(scene, needle_pose=RigidTransform())
+    t = Transform()
+    t.translation = [0.0, 0.0, np.nan]
+    with pytest.raises(ValueError, match="needle_pose"):
+        dataclasses.replace(scene, needle_pose=t)
+
+
+def test_the_readme_fields_table_is_the_generated_one():
+    assert _block("fields").strip() == fields_table()
+    assert set(FIELD_UNITS) == {name for name, _, _ in config_fields()}
+    r = subprocess.run([sys.executable, "-m", "drake_suture.scenario", "fields"], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 0 and r.stdout.strip() == fields_table()
+    assert "| `scene.needle_pose` | `null` | m, deg |" in fields_table()
