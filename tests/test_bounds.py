@@ -175,7 +175,8 @@ def test_every_numeric_field_has_a_row_in_the_bounds_table():
             leaf = hint
             while typing.get_args(leaf) and not (dataclasses.is_dataclass(leaf) and isinstance(leaf, type)):
                 leaf = [a for a in typing.get_args(leaf) if a is not type(None)][0]
-            if leaf in (float, int) and not re.search(rf"(^|[ .,]){name}([ ,]|$)", table, re.MULTILINE):
+            struct = getattr(leaf, "__fields__", None) is not None  # a Drake struct (scene.needle_pose)
+            if (leaf in (float, int) or struct) and not re.search(rf"(^|[ .,]){name}([ ,]|$)", table, re.MULTILINE):
                 missing.append(f"{cls.__name__}.{name}")
     assert not missing, f"fields without a documented bound: {missing}"
 
