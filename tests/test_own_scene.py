@@ -197,3 +197,24 @@ def test_the_readme_fields_table_is_the_generated_one():
                        timeout=60)
     assert r.returncode == 0 and r.stdout.strip() == fields_table()
     assert "| `scene.needle_pose` | `null` | m, deg |" in fields_table()
+
+
+
+SIMS = Path(__file__).resolve().parents[1] / "sims" / "suture_sim.py"
+
+
+def test_the_custom_scene_script_runs_and_reports(tmp_path):
+    """sims/suture_sim.py: a needle placed by hand in Python, run, summary (no figures, to stay quick)."""
+    r = subprocess.run([sys.executable, str(SIMS), "--out", str(tmp_path / "own"), "--no-plots",
+                        "--needle", "0.11", "-0.02", "-0.105", "--needle-rpy-deg", "-179.5", "0", "-60"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    s = json.loads((tmp_path / "own" / "summary.json").read_text())
+    assert s["scenario"] == "own_scene" and s["outcome"] == "completed", s["outcome_detail"]
+    assert s["scene"]["needle_pose"]["translation"] == [0.11, -0.02, -0.105]
+    assert [e["event"] for e in s["events"]] == ["grasp", "align_start", "stitch_start", "stitch_end"]
+    assert r.stdout.strip().splitlines()[-1].startswith("outcome: completed: stitch at 100 %")
+    bad = subprocess.run([sys.executable, str(SIMS), "--out", str(tmp_path / "bad"), "--needle", "0", "0", "9"],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and bad.stderr.strip() == (
+        "suture_sim.py: error: needle_pose.translation[2] must lie in [-2, 2] m; got 9")
