@@ -584,6 +584,7 @@ FIELD_UNITS = {
     "operator.intended_grasp": ("[1, rad]", "the grasp the operator would choose by eye"),
     "operator.stiffness": ("N/m, N·m/rad", "the hand's impedance"),
     "operator.damping": ("N·s/m, N·m·s/rad", "the hand's damping"),
+    "operator.integral_gain": ("N/(m·s), N·m/(rad·s)", "the hand's persistence gain"),
     "operator.reach_duration": ("s", "the minimum-jerk reach's duration"),
     "operator.start_time": ("s", "when the reach starts"),
     "operator.compliance": ("", "0 ignores the force cues, 1 follows them"),
