@@ -103,6 +103,20 @@ class Scene:
     def __post_init__(self):
         self.validate()
 
+    # Drake's schema.Transform does not pickle; a scene does (the study ships scenarios to Ray
+    # workers): the needle pose travels as its YAML, which round-trips exactly.
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        if self.needle_pose is not None:
+            state["needle_pose"] = ("schema.Transform YAML", yaml_dump_typed(self.needle_pose))
+        return state
+
+    def __setstate__(self, state):
+        pose = state.get("needle_pose")
+        if isinstance(pose, tuple) and pose[0] == "schema.Transform YAML":
+            state = {**state, "needle_pose": yaml_load_typed(schema=Transform, data=pose[1])}
+        self.__dict__.update(state)
+
     # --- validation ------------------------------------------------------------------
     def validate(self) -> "Scene":
         """Raises ValueError naming the first bad field; returns self."""

@@ -180,6 +180,18 @@ def test_a_bad_needle_pose_is_one_line_exit_2(override, message):
     assert len(lines) == 1 and message in lines[0], r.stderr
 
 
+def test_a_scenario_with_a_needle_pose_pickles_for_the_study_workers():
+    import copy
+    import pickle
+
+    scenario = LoadScenario(scenario_name="exp3", scenario_text=(
+        "scene: {needle_pose: {translation: [0.11, -0.02, -0.105], rotation: !Rpy {deg: [-179.5, 0, -60.3]}}}"))
+    for other in (pickle.loads(pickle.dumps(scenario)), copy.deepcopy(scenario)):
+        X, Y = (s.scene.needle_rest_pose().GetAsMatrix4() for s in (scenario, other))
+        assert np.array_equal(X, Y) and other.validate() is other
+    assert pickle.loads(pickle.dumps(LoadScenario(scenario_name="exp3"))).scene.needle_pose is None
+
+
 def test_a_needle_pose_built_in_python_is_checked():
     scene = LoadScenario(scenario_name="exp3").scene
     with pytest.raises(ValueError, match="needle_pose must be a pydrake.common.schema.Transform"):
