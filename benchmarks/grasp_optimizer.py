@@ -4,7 +4,8 @@
 
 Prints the median and spread of: one optimization step (cost + exact gradient)
 at the default N; a full projected-gradient solve of experiment 3 from z0 = [0, 0];
-the exhaustive grid-search baseline; and the step time against N. The paper's
+the exhaustive grid-search baseline; the reachability check before the reach (a feasible
+start, and the dVRK range's no-feasible-grasp scan); and the step time against N. The paper's
 non-optimized implementation took 1.0395 s per optimization step.
 """
 
@@ -64,6 +65,12 @@ def main(argv=None) -> None:
               f"H {H_d:.6f} success {ok}")
     except RuntimeError as err:
         print(f"Drake MathematicalProgram: {err}")
+    from drake_suture.kinematics.psm import DVRK, PAPER
+
+    for label, limits in (("feasible start", PAPER), ("none feasible: dvrk, 144 grasps", DVRK)):
+        p = grasp.GraspProblem(scene, limits=limits)
+        print(_line(f"reachability check ({label})",
+                    _times(lambda: grasp.reachability(scene, limits=limits, problem=p), max(10, args.repeats // 10))))
     print("step time against N:")
     for n in (25, 50, 100, 200, 400):
         p = grasp.GraspProblem(scene, num_samples=n)
