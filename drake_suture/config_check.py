@@ -19,7 +19,8 @@ strings ``true``/``false`` for a bool), except NaN, which no field takes. Ranges
 Types understood: ``float``, ``int``, ``bool``, ``str``, ``list[X]`` /
 ``typing.List[X]`` (nested), ``dict[str, X]``, ``typing.Optional[X]``,
 ``numpy.ndarray`` (nested lists of numbers), dataclasses and Drake's serializable
-structs (``__fields__``). Other types (variants) are left to ``yaml_load_typed``.
+structs (``__fields__``; a schema vector given as a list, e.g. ``Transform.translation``,
+is checked as numbers, three of them for a ``Transform``). Other types (variants) are left to ``yaml_load_typed``.
 
 Required-if-given fields. A nested struct given in part takes its defaults for
 the rest; where a default would silently change the task, the whole struct must

@@ -264,7 +264,8 @@ def events(scenario, logs, aborted, unreachable: str | None = None):
         if len(started):
             t0 = round(float(ts[started[0]]), 9)
             if t0 > t_grasp:
-                how = f" {plan['reason']}" if plan is not None and plan["mode"] == "joint" else ""
+                carried = plan is not None and (plan["mode"] == "joint" or scenario.scene.needle_pose is not None)
+                how = f" {plan['reason']}" if carried else ""  # (the default scene's event text as it was)
                 events.append({"t": t_grasp, "event": "align_start", "detail": "the needle is brought onto the "
                                f"stitch's start pose in {t0 - t_grasp:.3f} s{how}"})
             events.append({"t": t0, "event": "stitch_start"})
