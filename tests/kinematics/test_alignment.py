@@ -8,7 +8,7 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from drake_suture.kinematics import alignment, psm
 from drake_suture.kinematics.alignment import plan_alignment, task_path
-from drake_suture.scene import experiment
+from drake_suture.scenario import LoadScenario
 from drake_suture.systems.stitch import StitchExecutor
 
 
@@ -85,7 +85,7 @@ def _run(executor, z, q0, duration):
 def test_the_executor_carries_along_the_joint_path_without_saturating():
     """Experiment 2's stitch with a grasp whose start has the roll at 172.8°, from a configuration with
     the roll at -170°: the straight task path would take the roll through -180°."""
-    scene = experiment(2)
+    scene = LoadScenario(scenario_name="exp2").scene
     z = np.array([1.0, -0.1])
     executor = StitchExecutor(scene, max_align_time=5.0)
     q_start = executor.start_configuration(z)
@@ -104,7 +104,7 @@ def test_the_executor_carries_along_the_joint_path_without_saturating():
 
 
 def test_a_blocked_alignment_holds_the_needle_and_never_stitches():
-    scene = experiment(3)
+    scene = LoadScenario(scenario_name="exp3").scene
     z = np.array([0.0, -1.5])  # its start needs the wrist yaw at 131.7°, beyond Table II's 90°
     executor = StitchExecutor(scene, max_align_time=5.0)
     assert not psm.within_limits(executor.start_configuration(z))
