@@ -22,7 +22,7 @@ import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import PortSwitch
+from pydrake.systems.primitives import PassThrough, PortSwitch
 
 from drake_suture.kinematics import psm
 from drake_suture.models.arms import add_mtm
@@ -75,7 +75,11 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
       operator: ``"simulated"`` wires the :class:`HumanOperator` to the station's
         ``mtm.handle_wrench``; ``None`` exports ``mtm.handle_wrench`` (6: the
         operator's wrench ``[f; τ]`` on the handle, world frame) as the diagram's
-        input, so that any source can drive the MTM.
+        input, so that any source can drive the MTM, with two optional inputs
+        ``guidance_enable`` (1: the guidance gate's runtime switch) and
+        ``close_request`` (1: the gripper closes only while it reads 1), and two
+        more outputs, ``mtm_handle_pose`` (RigidTransform) and ``mtm_handle_velocity``
+        (6, ``[v; ω]`` world) — what :mod:`drake_suture.teleop` connects.
 
     Exported outputs: ``psm_state``, ``mtm_state``, ``psm_command``, ``grasp``, ``cost``,
     ``rendered_wrench``, ``applied_wrench`` (the operator's wrench), ``needle_tip_desired``,
@@ -205,20 +209,27 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
         builder.Connect(human.GetOutputPort("applied_wrench"), station.GetInputPort(MTM_HANDLE_WRENCH))
         hand_wrench = human.GetOutputPort("applied_wrench")
         exports["applied_wrench"] = hand_wrench
-    else:
-        builder.ExportInput(station.GetInputPort(MTM_HANDLE_WRENCH), MTM_HANDLE_WRENCH)
-        hand_wrench = None
+    else:  # the input, passed through so that it is logged and told to the controller like the simulated hand's
+        hand = add("operator_input", PassThrough(6))
+        builder.ExportInput(hand.get_input_port(), MTM_HANDLE_WRENCH)
+        builder.Connect(hand.get_output_port(), station.GetInputPort(MTM_HANDLE_WRENCH))
+        exports["applied_wrench"] = hand.get_output_port()
+        # the outside operator's switches (optional inputs: unconnected, guidance stays on and
+        # the gripper closes by itself) and the handle as the station measures it
+        builder.ExportInput(gate.GetInputPort("enable"), "guidance_enable")
+        builder.ExportInput(supervisor.GetInputPort("close_request"), "close_request")
+        exports["mtm_handle_pose"] = handle_pose
+        exports["mtm_handle_velocity"] = handle_velocity
+        hand_wrench = hand.get_output_port()
     if scenario.use_force_observer:
         observer = add("force_observer", ForceObserver(control_plant, control_mtm, period=scenario.plant_time_step))
         builder.Connect(mtm_state, observer.GetInputPort("mtm_state"))
         builder.Connect(controller.GetOutputPort("mtm_torque"), observer.GetInputPort("mtm_torque"))
         builder.Connect(observer.GetOutputPort("human_wrench_estimate"), controller.GetInputPort("human_wrench"))
         exports["human_wrench_estimate"] = observer.GetOutputPort("human_wrench_estimate")
-    elif hand_wrench is not None:
+    else:  # the controller is told the wrench the hand (simulated or outside) applies
         builder.Connect(hand_wrench, controller.GetInputPort("human_wrench"))
         exports["human_wrench_estimate"] = hand_wrench
-    else:  # the controller is told the wrench the outside source applies
-        builder.ConnectInput(MTM_HANDLE_WRENCH, controller.GetInputPort("human_wrench"))
 
     exports.update({
         "psm_state": station.GetOutputPort(PSM_MEASURED_JS),

@@ -113,12 +113,50 @@ def reach_check(scenario: SutureScenario):
                         limits=scenario.joint_limits())
 
 
-def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
+@dataclass
+class Build:
+    """A built run: the diagram with its log sinks, its Context in the initial conditions, and
+    the handles the monitor and the summary read (:func:`build`)."""
+
+    scenario: SutureScenario
+    diagram: object
+    context: object
+    suture: object
+    plant: object
+    plant_context: object
+    mtm_instance: object
+    supervisor: object
+    supervisor_context: object
+    executor: object
+    needle: NeedleHandles
+    loggers: dict
+    visualizer: object = None
+
+
+@dataclass
+class RunState:
+    """What the monitor learns during a run: the fault that stopped it, the grasp it stopped at
+    (for the needle to be locked into the jaws), the run's end as the supervisor last said."""
+
+    aborted: dict | None = None
+    pending: list = field(default_factory=list)
+    t_done: float = 0.0
+    estimate_error: float | None = None
+    #: why no grasp is feasible at all (:func:`reach_check`): the run ends at t = 0 with no_grasp
+    unreachable: str | None = None
+
+
+def build(scenario: SutureScenario, meshcat=None, operator: str | None = "simulated", connect=None,
+          record: bool = True) -> Build:
+    """The run's diagram (``MakeSutureDiagram`` in a diagram of its own with the log sinks),
+    its Context set to the initial conditions. ``connect(builder, suture)``, when given, wires
+    what drives an ``operator=None`` diagram's inputs before the diagram is built.
+    ``record``: with a Meshcat, record the visualization for ``meshcat.html``."""
     scene = scenario.resolved_scene()
-    reach = reach_check(scenario)  # no feasible grasp at all: the run ends at t = 0 with no_grasp
-    unreachable = reach.detail if reach is not None and not reach.feasible else None
     builder = DiagramBuilder()
-    suture = builder.AddNamedSystem("suture", MakeSutureDiagram(scenario, meshcat))
+    suture = builder.AddNamedSystem("suture", MakeSutureDiagram(scenario, meshcat, operator))
+    if connect is not None:
+        connect(builder, suture)
     h, g = scenario.plant_time_step, scenario.guidance_period
     loggers = {}
     for name in _FAST:
@@ -153,25 +191,32 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
     visualizer = None
     if meshcat is not None:
         visualizer = station.GetSubsystemByName("meshcat_visualizer")
-        visualizer.StartRecording()
-    simulator = Simulator(diagram, context)
-    supervisor_context = supervisor.GetMyContextFromRoot(context)
+        if record:
+            visualizer.StartRecording()
+    return Build(scenario=scenario, diagram=diagram, context=context, suture=suture, plant=plant,
+                 plant_context=plant_context, mtm_instance=mtm_instance, supervisor=supervisor,
+                 supervisor_context=supervisor.GetMyContextFromRoot(context), executor=executor, needle=needle,
+                 loggers=loggers, visualizer=visualizer)
+
+
+def make_monitor(b: Build, state: RunState, tick=None):
+    """The simulator monitor of a run: it stops the simulation at the grasp (to lock the needle),
+    at the run's end (the supervisor's ``end_time``, read at the 5 ms ticks), or at a non-finite
+    or diverging state, recording why in ``state``. ``tick(root_context)``, when given, is called
+    at each 5 ms tick after those checks; an EventStatus it returns ends the simulation."""
+    scenario = b.scenario
+    g = scenario.guidance_period
+    plant, plant_context, mtm_instance = b.plant, b.plant_context, b.mtm_instance
+    supervisor, supervisor_context, needle = b.supervisor, b.supervisor_context, b.needle
     check_port = supervisor.GetOutputPort("grasp_check")
-    aborted = None
-    pending = []  # the grasp the monitor stopped at, for the needle to be locked into the jaws
-    t_done = [scenario.reach_timeout]  # the run's end as the supervisor last said (Supervisor.end_time)
-    if unreachable is not None:
-        t_done[0] = 0.0
+    state.t_done = scenario.reach_timeout if state.unreachable is None else 0.0
 
     def monitor(root_context):
-        """Stops the simulation at the grasp (to lock the needle), at the run's end (the
-        supervisor's ``end_time``, read at the 5 ms ticks), or at a non-finite or diverging state."""
-        nonlocal aborted
         t_now = root_context.get_time()
         k = t_now / g
         if abs(k - round(k)) < 1e-6:  # the 5 ms tick
             if not np.all(np.isfinite(plant.GetPositionsAndVelocities(plant_context))):
-                aborted = {"reason": "non_finite_state", "t": t_now, "message": (
+                state.aborted = {"reason": "non_finite_state", "t": t_now, "message": (
                     "the plant state became non-finite: the closed loop went unstable; lower the operator's "
                     "stiffness, damping or tremor, or the plant_time_step")}
                 return EventStatus.ReachedTermination(supervisor, "non-finite state")
@@ -179,7 +224,7 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
             over = v_mtm / MTM_VELOCITY_LIMITS
             if over.max() > UNSTABLE_SPEED_FACTOR:
                 j = int(np.argmax(over))
-                aborted = {"reason": "unstable", "t": t_now, "message": (
+                state.aborted = {"reason": "unstable", "t": t_now, "message": (
                     f"the MTM diverged: joint {j + 1} at {v_mtm[j]:.1f} rad/s, {over[j]:.1f}x its velocity limit "
                     f"(the hand and the impedance controller oscillate on the wrist; "
                     + ("an operator that pushes against the guidance (operator.compliance "
@@ -188,29 +233,44 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
                        "systems/human.py)" if scenario.guidance and scenario.operator.compliance < 1
                        else "lower the operator's stiffness, damping, integral_gain or tremor") + ")")}
                 return EventStatus.ReachedTermination(supervisor, "unstable")
-            if unreachable is not None:
+            if state.unreachable is not None:
                 return EventStatus.ReachedTermination(supervisor, "no feasible grasp")
             if supervisor.grasp(supervisor_context) is None:
                 check = check_port.Eval(supervisor_context)  # [e_p, e_a, speed, ready, n, α] at the tick
                 if check[3] > 0.5 and not needle.joint.is_locked(plant_context):
-                    pending.append(np.array(check[4:6]))
+                    state.pending.append(np.array(check[4:6]))
                     return EventStatus.ReachedTermination(supervisor, "grasp")
-            t_done[0] = supervisor.end_time(supervisor_context)
-        if t_now >= t_done[0] - 1e-12:
+            state.t_done = supervisor.end_time(supervisor_context)
+            if tick is not None:
+                status = tick(root_context)
+                if status is not None:
+                    return status
+        if t_now >= state.t_done - 1e-12:
             return EventStatus.ReachedTermination(supervisor, "done")
         return EventStatus.Succeeded()
 
-    simulator.set_monitor(monitor)
+    return monitor
+
+
+def advance(b: Build, simulator: Simulator, state: RunState, stop=None) -> float:
+    """Runs ``simulator`` to the run's end, locking the needle into the jaws at the grasp; a
+    fault ends the run (``state.aborted`` says what and when). ``stop()``, when given, is asked
+    after each stop of the simulation whether the run ends there (e.g. the person quit).
+    Returns the wall-clock time [s] spent."""
+    context, plant, plant_context, needle = b.context, b.plant, b.plant_context, b.needle
+    supervisor, supervisor_context = b.supervisor, b.supervisor_context
     wall = time.perf_counter()
     try:
         try:
             simulator.Initialize()
-            t_final = scenario.simulated_time_bound() if unreachable is None else 0.0
+            t_final = b.scenario.simulated_time_bound() if state.unreachable is None else 0.0
             while True:
                 simulator.AdvanceTo(t_final)
-                if not pending:
+                if stop is not None and stop():
                     break
-                close_gripper(plant, plant_context, needle, pending.pop())  # what only the outside can do
+                if not state.pending:
+                    break
+                close_gripper(plant, plant_context, needle, state.pending.pop())  # what only the outside can do
         except (KeyboardInterrupt, SystemExit) as err:
             err.sim_time = context.get_time()  # for the caller's message
             raise
@@ -219,34 +279,53 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
             numerical = any(k in str(err) for k in ("NaN", "nan", "converge", "finite", "SAP"))
             hint = ("a smaller plant_time_step or gentler operator settings (stiffness, tremor, shove) may avoid it"
                     if numerical else "this is a fault in a system: run with --debug for its traceback")
-            aborted = {"reason": "simulation_error", "t": float(context.get_time()),
-                       "message": f"the simulation failed ({type(err).__name__}: {first}); {hint}",
-                       "exception": err}
-        estimate_error = None
-        if supervisor.grasp(supervisor_context) is None and aborted is None:
-            pose_filter = suture.GetSubsystemByName("needle_pose_filter")
+            state.aborted = {"reason": "simulation_error", "t": float(context.get_time()),
+                             "message": f"the simulation failed ({type(err).__name__}: {first}); {hint}",
+                             "exception": err}
+        if supervisor.grasp(supervisor_context) is None and state.aborted is None:
+            pose_filter = b.suture.GetSubsystemByName("needle_pose_filter")
             X_est = pose_filter.GetOutputPort("needle_pose").Eval(pose_filter.GetMyContextFromRoot(context))
             X_true = plant.EvalBodyPoseInWorld(plant_context, needle.body)
-            estimate_error = float(np.linalg.norm(X_est.translation() - X_true.translation()))
+            state.estimate_error = float(np.linalg.norm(X_est.translation() - X_true.translation()))
     finally:
         wall = time.perf_counter() - wall
-    if visualizer is not None:
-        visualizer.StopRecording()
-        visualizer.PublishRecording()
+    return wall
 
+
+def summarize(b: Build, state: RunState, wall: float) -> RunResult:
+    """The run's summary (:mod:`drake_suture.metrics`) from its logs."""
+    scenario, context, aborted = b.scenario, b.context, state.aborted
     logs = {}
-    for name, logger in loggers.items():
+    for name, logger in b.loggers.items():
         log = logger.FindLog(context)
         logs[name] = (log.sample_times().copy(), log.data().T.copy())
-    events, grasp_z, t_grasp, closest = metrics.events(scenario, logs, aborted, unreachable)
-    logs.update(metrics.derived_signals(scenario, executor, logs, grasp_z, t_grasp))
-    run = {"aborted": aborted, "closest_approach": closest, "estimate_error_m": estimate_error, "unreachable": unreachable,
-           "alignment_blocked": _alignment_blocked(executor, logs)}
+    events, grasp_z, t_grasp, closest = metrics.events(scenario, logs, aborted, state.unreachable)
+    logs.update(metrics.derived_signals(scenario, b.executor, logs, grasp_z, t_grasp))
+    run = {"aborted": aborted, "closest_approach": closest, "estimate_error_m": state.estimate_error,
+           "unreachable": state.unreachable, "alignment_blocked": _alignment_blocked(b.executor, logs)}
     summary = metrics.summarize(scenario, logs, events, grasp_z, t_grasp, run, wall)
     summary.update(metrics.effort_summary(logs, scenario.plant_time_step))
     summary.update(metrics.limit_summary(logs, scenario))
     return RunResult(summary=summary, logs=logs, events=events,
                      error=aborted.get("exception") if aborted is not None else None)
+
+
+def unreachable_detail(scenario: SutureScenario) -> str | None:
+    """Why no grasp of the scenario is feasible at all (:func:`reach_check`), else None."""
+    reach = reach_check(scenario)
+    return reach.detail if reach is not None and not reach.feasible else None
+
+
+def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
+    state = RunState(unreachable=unreachable_detail(scenario))  # no feasible grasp: the run ends at t = 0
+    b = build(scenario, meshcat)
+    simulator = Simulator(b.diagram, b.context)
+    simulator.set_monitor(make_monitor(b, state))
+    wall = advance(b, simulator, state)
+    if b.visualizer is not None:
+        b.visualizer.StopRecording()
+        b.visualizer.PublishRecording()
+    return summarize(b, state, wall)
 
 
 def _alignment_blocked(executor, logs) -> str | None:

@@ -26,7 +26,9 @@ class GuidanceGate(LeafSystem):
     an arbitrary pose.
 
     Inputs: ``handle_pose_desired`` (RigidTransform), ``mtm_state`` (14), ``valid`` (1),
-    ``stitch_active`` (1), ``estimate_age`` (1, optional: unconnected means fresh).
+    ``stitch_active`` (1), ``estimate_age`` (1, optional: unconnected means fresh),
+    ``enable`` (1, optional: a runtime switch, e.g. the teleoperator's guidance key;
+    unconnected means on; off fades the guidance out like any other reason).
     Outputs: ``handle_pose_command`` (RigidTransform), ``guiding`` (1: ``σ(g)``).
     """
 
@@ -46,6 +48,7 @@ class GuidanceGate(LeafSystem):
         self._valid = self.DeclareVectorInputPort("valid", 1)
         self._stitch = self.DeclareVectorInputPort("stitch_active", 1)
         self._age = self.DeclareVectorInputPort("estimate_age", 1)
+        self._enable = self.DeclareVectorInputPort("enable", 1)
         self._gain = self.DeclareDiscreteState(BasicVector([0.0]))  # guidance fades in at the start too
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         self.DeclareAbstractOutputPort("handle_pose_command", lambda: AbstractValue.Make(RigidTransform()),
@@ -58,7 +61,8 @@ class GuidanceGate(LeafSystem):
         if self._age.HasValue(context):
             age = self._age.Eval(context)[0]
             fresh = bool(np.isfinite(age) and age <= self._max_age)
-        return (self._enabled and fresh and self._valid.Eval(context)[0] > 0.5
+        switched_on = not self._enable.HasValue(context) or self._enable.Eval(context)[0] > 0.5
+        return (self._enabled and switched_on and fresh and self._valid.Eval(context)[0] > 0.5
                 and self._stitch.Eval(context)[0] < 0.5)
 
     def _update(self, context, discrete_state):

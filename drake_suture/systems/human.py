@@ -151,6 +151,15 @@ class HandDisturbance:
         return f
 
 
+def hand_coupling(e, V, V_ref, gains6, z, active: float = 1.0) -> list:
+    """The hand's spring–damper wrench on the handle (the module docstring's ``w_h`` without
+    tremor): ``active·[K_h e + K_i z + D_h ẋ_ref] − D_h ẋ``, six floats each, ``gains6`` the
+    per-axis ``(K_h, K_i, D_h)`` and ``active`` = 1 − c. Also the coupling of the person's
+    virtual hand target in :mod:`drake_suture.teleop`."""
+    K, Ki, D = gains6
+    return [active * (K[i] * e[i] + Ki[i] * z[i] + D[i] * V_ref[i]) - D[i] * V[i] for i in range(6)]
+
+
 class HumanOperator(LeafSystem):
     """The simulated surgeon's hand on the MTM handle (see the module docstring).
 
@@ -345,9 +354,7 @@ class HumanOperator(LeafSystem):
     def _calc_wrench(self, context, output):
         e, V, V_ref = self._errors(context)
         z = context.get_discrete_state(self._z).get_value().tolist()
-        K, Ki, D = self._gains6
-        c = 1.0 - self._c
-        w = np.array([c * (K[i] * e[i] + Ki[i] * z[i] + D[i] * V_ref[i]) - D[i] * V[i] for i in range(6)])
+        w = np.array(hand_coupling(e, V, V_ref, self._gains6, z, 1.0 - self._c))
         t = context.get_time()
         if self._tremor_amp != 0:
             w[:3] += self.tremor(t)
@@ -368,4 +375,4 @@ class HumanOperator(LeafSystem):
         output.set_value(RigidTransform(X_ref))
 
 
-__all__ = ["HumanOperator", "HandDisturbance", "handle_spatial_force", "minimum_jerk"]
+__all__ = ["HumanOperator", "HandDisturbance", "hand_coupling", "handle_spatial_force", "minimum_jerk"]

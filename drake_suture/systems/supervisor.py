@@ -38,6 +38,9 @@ world), ``needle_pose`` (RigidTransform, world), ``psm_state`` (12), ``stitching
 ``stitch_progress`` (1), ``stitch_end_time`` (1) — the station's
 ``psm.measured_cp``, ``psm.measured_cv``, ``needle.measured_cp``, ``psm.measured_js``
 and the stitch executor's outputs.
+Optional input ``close_request`` (1): when connected, the gripper closes only while it
+reads 1 — the teleoperator's close key (:mod:`drake_suture.teleop`) — and the
+tolerances still apply; unconnected, the gripper closes as soon as they hold.
 
 Outputs: ``phase`` (1, the index in :data:`PHASES`), ``grasp_command`` (10: the latch
 ``[grasped, t_grasp, n, α, q]``; ``q`` NaN for a run that starts grasped: the executor
@@ -107,20 +110,22 @@ class Supervisor(LeafSystem):
         self._stitching = self.DeclareVectorInputPort("stitching", 1)
         self._progress = self.DeclareVectorInputPort("stitch_progress", 1)
         self._end = self.DeclareVectorInputPort("stitch_end_time", 1)
+        self._close = self.DeclareVectorInputPort("close_request", 1)
         self._latch = self.DeclareDiscreteState(BasicVector(latch0))
         self._check = self.DeclareCacheEntry(
             "grasp check", ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._calc_check),
             prerequisites_of_calc={self.time_ticket(), self._gripper.ticket(), self._velocity.ticket(),
                                    self._needle.ticket()})
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
-        latched = {self.xd_ticket(), self.time_ticket(), self._check.ticket()}
+        latched = {self.xd_ticket(), self.time_ticket(), self._check.ticket(), self._close.ticket()}
         self.DeclareStateOutputPort("grasp_command", self._latch)
         self.DeclareVectorOutputPort("stitch_active", 1, lambda c, o: o.SetAtIndex(0, self._grasped(c)),
                                      prerequisites_of_calc={self.xd_ticket()})
         self.DeclareAbstractOutputPort("control_mode", lambda: AbstractValue.Make(InputPortIndex(TELEOP_PORT)),
                                        self._calc_control_mode, prerequisites_of_calc=latched)
         self.DeclareVectorOutputPort("grasp_check", 6, lambda c, o: o.SetFromVector(self._check_at_tick(c)),
-                                     prerequisites_of_calc={self.xd_ticket(), self._check.ticket()})
+                                     prerequisites_of_calc={self.xd_ticket(), self._check.ticket(),
+                                                            self._close.ticket()})
         self.DeclareVectorOutputPort("phase", 1, lambda c, o: o.SetAtIndex(0, float(self.phase(c))),
                                      prerequisites_of_calc={self.all_sources_ticket()})
         self.DeclareVectorOutputPort("done", 1, lambda c, o: o.SetAtIndex(0, float(c.get_time() >= self.end_time(c) - 1e-12)),
@@ -147,7 +152,10 @@ class Supervisor(LeafSystem):
         t = context.get_time()
         if latch[_GRASPED] > 0.5 or not self._at_tick(t) or t > self._timeout + 1e-9:
             return _NAN4 + (math.nan, math.nan)
-        return self._check.Eval(context)
+        check = self._check.Eval(context)
+        if check[3] > 0.5 and self._close.HasValue(context) and self._close.Eval(context)[0] < 0.5:
+            return check[:3] + (0.0,) + check[4:]  # within tolerance, but nobody closes the jaws
+        return check
 
     def _update(self, context, state):
         latch = context.get_discrete_state(self._latch).get_value()
