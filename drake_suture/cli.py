@@ -169,8 +169,10 @@ def _registrars():
     """Each subcommand's ``register(subparsers)``; a module adds its own here."""
     from drake_suture.haptics import register as register_step_response
     from drake_suture.study import register as register_study
+    from drake_suture.teleop import register as register_teleop
 
-    return [_register_demo, _register_optimize, _register_run, register_step_response, register_study]
+    return [_register_demo, _register_optimize, _register_run, register_step_response, register_study,
+            register_teleop]
 
 
 def build_parser() -> argparse.ArgumentParser:
