@@ -219,8 +219,15 @@ class ScriptInput:
     def __init__(self, events):
         self._events = check_events(list(events))
         self._next = 0
+        self._quit = False
+
+    def request_quit(self) -> None:
+        self._quit = True
 
     def poll(self, t: float) -> list:
+        if self._quit:
+            self._quit = False
+            return [{"t": t, "quit": True}]
         out = []
         while self._next < len(self._events) and self._events[self._next]["t"] <= t + 1e-9:
             out.append(self._events[self._next])
@@ -243,9 +250,18 @@ class MeshcatInput:
         self._clicks = {code: 0 for code in KEYS}
         self._release_at = {}  # held key → release time (simulated)
         self._pad = None
+        self._quit = False
+
+    def request_quit(self) -> None:
+        """The next poll ends the session with a quit event (e.g. the page was closed), so that
+        a recording of the session ends where it did."""
+        self._quit = True
 
     def poll(self, t: float) -> list:
         out = []
+        if self._quit:
+            self._quit = False
+            return [{"t": t, "quit": True}]
         for code, label in self._buttons.items():
             n = self._meshcat.GetButtonClicks(label)
             if n > self._clicks[code]:
@@ -588,12 +604,13 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
     mapping = scene_mapping(scene, scenario.operator.intended_grasp, scenario.reach_start_offset)
     source = ScriptInput(session.events) if session.events is not None else None
     live = MeshcatInput(meshcat)  # the key map is shown in the page in either case
+    active = source if source is not None else live
     record: list = []
     holder = {}
 
     def connect(builder, suture):
         hand = builder.AddSystem(TeleopHand(
-            source if source is not None else live, mapping.R_c, mapping.scale, scenario.operator.stiffness, scenario.operator.damping,
+            active, mapping.R_c, mapping.scale, scenario.operator.stiffness, scenario.operator.damping,
             period=scenario.guidance_period, guidance=scenario.guidance, record=record))
         builder.Connect(suture.GetOutputPort("mtm_handle_pose"), hand.GetInputPort("handle_pose"))
         builder.Connect(suture.GetOutputPort("mtm_handle_velocity"), hand.GetInputPort("handle_velocity"))
@@ -631,11 +648,12 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
     ended = {"by": None, "t": None}
     ticks = [0]
     page_gone = [None]
+    closed = [None]  # when the page was found closed (simulated time)
 
     def tick(root_context):
         t = root_context.get_time()
         if hand.quit_requested(hand_context):
-            ended.update(by="quit", t=t)
+            ended.update(by="page_closed" if closed[0] is not None else "quit", t=t)
             return EventStatus.ReachedTermination(hand, "quit")
         ticks[0] += 1
         if ticks[0] % 7 == 0:  # 35 ms: the page at ~30 Hz
@@ -644,9 +662,9 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
                 if meshcat.GetNumActiveConnections() == 0:
                     now = time.perf_counter()
                     page_gone[0] = page_gone[0] or now
-                    if now - page_gone[0] > session.close_grace:
-                        ended.update(by="page_closed", t=t)
-                        return EventStatus.ReachedTermination(hand, "page closed")
+                    if now - page_gone[0] > session.close_grace and closed[0] is None:
+                        closed[0] = t
+                        active.request_quit()  # through the input path: a recording ends here too
                 else:
                     page_gone[0] = None
         return None
@@ -683,11 +701,15 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
         "handle_position_final": b.suture.GetOutputPort("mtm_handle_pose").Eval(
             b.suture.GetMyContextFromRoot(b.context)).translation().tolist(),
         "handle_position_start": p_start.tolist(),
+        "handle_displacement_key_axes_m": None,
         "limits": {"target_speed_m_s": SPEEDS["fast"][0] / mapping.scale, "target_angular_speed_rad_s": SPEEDS["fast"][1],
                    "hand_force_n": MAX_HAND_FORCE, "hand_torque_nm": MAX_HAND_TORQUE,
                    "rendered_force_n": scenario.wrench_limits.max_force,
                    "rendered_torque_nm": scenario.wrench_limits.max_torque},
     }
+    tel = s["teleop"]
+    tel["handle_displacement_key_axes_m"] = (  # the handle's motion in the keys' (world, gripper-side) axes
+        mapping.scale * mapping.R_c.T @ (np.asarray(tel["handle_position_final"]) - p_start)).tolist()
     if ended["by"] in ("quit", "page_closed"):
         s["events"] = [e for e in s["events"] if e.get("event") != "reach_timeout"]
         s["events"].append({"t": ended["t"], "event": ended["by"]})

@@ -1,0 +1,241 @@
+"""Guided teleoperation (issue 13): the real page in a real browser, scripted sessions, safety bounds.
+
+The browser test drives ``drake-suture teleop`` (a subprocess, waiting for its browser) from
+headless Chromium through Playwright, presses keys in the page and reads what the run logged;
+it skips, saying why, where no Chromium is installed (``.ci/run`` installs Debian's).
+"""
+
+import io
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drake_suture import cli
+from drake_suture.outputs import OutputFolder, dumps
+from drake_suture.scenario import LoadScenario
+from drake_suture import teleop
+from drake_suture.teleop import (LEASH, MAX_HAND_FORCE, MAX_HAND_TORQUE, SPEEDS, Session, check_events, dump_events,
+                                 gamepad_command, load_events, run_teleop)
+
+ROOT = Path(__file__).resolve().parent.parent
+GRASP_SCRIPT = ROOT / "sims" / "teleop" / "exp3_grasp.yaml"
+CHROMIUM = next((p for p in (os.environ.get("DRAKE_SUTURE_CHROMIUM"), "/usr/bin/chromium", shutil.which("chromium"),
+                             shutil.which("chromium-browser")) if p and Path(p).exists()), None)
+CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                  "--disable-component-update", "--disable-sync", "--disable-quic", "--no-first-run",
+                  "--use-gl=angle", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
+#: summary keys that depend on the wall clock or on where the events came from
+TIMING = {"wall_time_s", "real_time_factor", "build_time_s"}
+SOURCE = {"input", "kept_real_time", "min_windowed_realtime_rate", "warning", "ended_by"}
+
+
+def _session(scenario_text, events, tmp_path=None, **kw):
+    scenario = LoadScenario(scenario_name="exp3", scenario_text=scenario_text)
+    out = OutputFolder(tmp_path / "out", "--out") if tmp_path is not None else None
+    return run_teleop(scenario, out, Session(headless=True, events=events, out_stream=io.StringIO(), **kw),
+                      plots=False)
+
+
+def _strip(d, drop=TIMING | SOURCE):
+    if isinstance(d, dict):
+        return {k: _strip(v, drop) for k, v in d.items() if k not in drop}
+    if isinstance(d, list):
+        return [_strip(v, drop) for v in d]
+    return d
+
+
+# --- the event language ------------------------------------------------------------------------
+
+@pytest.mark.parametrize("events, message", [
+    ([{"t": 0.5, "press": "KeyZ"}], "unknown key 'KeyZ'"),
+    ([{"t": -1, "press": "KeyW"}], "t must be a number of seconds >= 0"),
+    ([{"t": 0.5}], "exactly one of press, release, gamepad, quit"),
+    ([{"t": 0.5, "press": "KeyW", "quit": True}], "exactly one of"),
+    ([{"t": 0.5, "gamepad": {"axes": [2.0]}}], "axes must lie in \\[-1, 1\\]"),
+    ({"t": 0.5}, "must be a YAML list"),
+])
+def test_bad_events_are_refused_naming_the_event(events, message):
+    with pytest.raises(ValueError, match=message):
+        check_events(events)
+
+
+def test_bad_input_script_is_one_line_exit_2_before_anything_runs(tmp_path, capsys):
+    script = tmp_path / "s.yaml"
+    script.write_text("- {t: 0.5, press: KeyW}\n- {t: nope, release: KeyW}\n")
+    assert cli.main(["teleop", "exp3", "--headless", "--input-script", str(script), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "event 2: t must be a number" in err
+    assert not (tmp_path / "o").exists()
+    assert cli.main(["teleop", "exp3", "--headless", "--record", str(tmp_path / "no" / "r.yaml")]) == 2
+    assert "--record" in capsys.readouterr().err
+
+
+def test_recorded_events_read_back_exactly(tmp_path):
+    events = check_events([{"t": 0.1 + 0.2, "press": "KeyW"}, {"t": 1 / 3, "release": "KeyW"},
+                           {"t": 0.4, "gamepad": {"axes": [0.5, -1.0], "buttons": [0.0, 1.0]}},
+                           {"t": 2.0, "quit": True}])
+    (tmp_path / "r.yaml").write_text(dump_events(events))
+    assert load_events(tmp_path / "r.yaml") == events
+
+
+def test_gamepad_mapping_and_deadzone():
+    cmd, trigger = gamepad_command([0.05, -1.0, 0.0, 1.0], [0, 0, 0, 0, 0, 1.0, 0, 0.8])
+    np.testing.assert_array_equal(cmd, [0.0, 1.0, -1.0, 0.0, 1.0, -0.0])
+    assert trigger == 0.8
+
+
+# --- scripted sessions ---------------------------------------------------------------------------
+
+def test_scripted_session_reaches_the_needle_grasps_and_completes_the_stitch(tmp_path):
+    """The shipped exp3 session: 4 cm along the approach, the hand relaxed so that the guidance
+    leads the jaws to z*, the close key: a grasp near the optimizer's z* and a completed stitch;
+    replaying the session's own record gives the same summary."""
+    from drake_suture.kinematics.grasp import optimize
+
+    scenario = LoadScenario(scenario_name="exp3")
+    z_star = optimize(scenario.scene, None, num_samples=scenario.num_samples, lam=scenario.lam,
+                      limits=scenario.joint_limits()).z_star
+    result = _session("reach_timeout: 30", load_events(GRASP_SCRIPT), tmp_path)
+    s = result.summary
+    assert s["outcome"] == "completed", s["outcome_detail"]
+    assert s["stitch_progress_final"] == 1.0
+    np.testing.assert_allclose(s["grasp_z"], z_star, atol=0.02)  # the guidance led the relaxed hand to z*
+    grasp = next(e for e in s["events"] if e["event"] == "grasp")
+    assert 3.8 <= grasp["t"] <= 3.8 + teleop.CLOSE_WINDOW  # closed by the key, not before ...
+    t, check = result.logs["grasp_check"]
+    tol = [scenario.grasp_position_tolerance, scenario.grasp_angle_tolerance, scenario.grasp_speed_tolerance]
+    within = (t < 3.8) & np.all(check[:, :3] < tol, axis=1)
+    assert within.sum() > 10 and not np.any(check[within, 3] > 0.5)  # ... though the jaws were ready earlier
+    assert s["teleop"]["ended_by"] == "done" and s["teleop"]["input_events"] == 8
+    files = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert files["outcome"] == "completed"
+    assert load_events(tmp_path / "out" / "inputs.yaml")[0] == {"t": 0.1, "press": "KeyF"}
+
+
+def test_empty_session_with_quit_at_4_s_runs_at_real_time():
+    s = _session(None, [{"t": 4.0, "quit": True}]).summary
+    assert s["teleop"]["ended_by"] == "quit"
+    assert s["sim_time_s"] == pytest.approx(4.005, abs=1e-9)  # the quit tick's update, seen at the next tick
+    assert abs(s["real_time_factor"] - 1.0) < 0.15, s["real_time_factor"]
+    assert any(e["event"] == "quit" for e in s["events"]) and "the session ended (quit)" in s["outcome_detail"]
+
+
+def test_held_keys_and_a_stuck_stick_stay_within_the_bounds():
+    """Every translation and rotation key held at once at the fast speed, then a gamepad with
+    both sticks stuck at full and a shoulder button held: the target's speed, the hand's wrench,
+    the guidance's rendered wrench and the handle speed stay within their limits."""
+    held = ["KeyD", "KeyW", "KeyE", "KeyI", "KeyU", "KeyJ"]
+    events = ([{"t": 0.0, "press": "KeyF"}] + [{"t": 0.05, "press": k} for k in held]
+              + [{"t": 1.0, "release": k} for k in held]
+              + [{"t": 1.0, "gamepad": {"axes": [1.0, 1.0, 1.0, 1.0], "buttons": [0, 0, 0, 0, 1, 0, 0, 0]}},
+                 {"t": 2.0, "quit": True}])
+    result = _session(None, events)
+    s, tel = result.summary, result.summary["teleop"]
+    v_fast, w_fast = SPEEDS["fast"]
+    assert v_fast * 0.99 <= tel["max_target_speed_m_s"] <= v_fast + 1e-9  # reached, and bounded
+    assert w_fast * 0.99 <= tel["max_target_angular_speed_rad_s"] <= w_fast + 1e-9
+    assert tel["max_hand_force_n"] <= MAX_HAND_FORCE + 1e-9 and tel["max_hand_torque_nm"] <= MAX_HAND_TORQUE + 1e-9
+    lim = tel["limits"]
+    assert tel["max_rendered_force_n"] <= lim["rendered_force_n"] + 1e-9
+    assert tel["max_rendered_torque_nm"] <= lim["rendered_torque_nm"] + 1e-9
+    # the handle: never faster than the fast target speed plus the guidance's own pull (exp3's
+    # start, ~0.08 m/s at 0.3 s), and where the leash says relative to the target
+    assert tel["max_handle_speed_m_s"] < 0.15
+    assert s["outcome"] != "aborted"
+    moved = np.asarray(tel["handle_displacement_key_axes_m"])
+    assert np.linalg.norm(moved) > 0.02  # the keys and the stick did move it
+
+
+# --- the real page in a real browser -------------------------------------------------------------
+
+def _start_teleop(tmp_path, *extra):
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    proc = subprocess.Popen([sys.executable, "-u", "-m", "drake_suture.cli", "teleop", "exp3", "--no-plots",
+                             "--out", str(tmp_path / "live"), "--record", str(tmp_path / "live.yaml"),
+                             "--wait-timeout", "60", *extra],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    lines = []
+    reader = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)  # (list.extend: line by line)
+    reader.start()
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and proc.poll() is None:
+        m = re.search(r"Meshcat at (http://\S+)", "".join(lines))
+        if m:
+            return proc, m.group(1), lines, reader
+        time.sleep(0.05)
+    proc.kill()
+    raise AssertionError("teleop printed no Meshcat URL:\n" + "".join(lines))
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="no Chromium found (/usr/bin/chromium): install Debian's "
+                    "`chromium` package (apt-get install -y chromium) to run the browser test")
+def test_browser_keys_in_the_page_move_the_handle_and_a_closed_page_ends_the_run(tmp_path):
+    """teleop waits for its page; in headless Chromium the fast key and then +y held (key presses
+    repeated like a browser's auto-repeat) move the MTM handle along R_c·ŷ (the guidance off,
+    so nothing else moves it); the canvas is not blank; closing the page ends the run with
+    its files written; replaying the recorded events gives the same summary."""
+    playwright = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (the test extra)")
+    proc, url, lines, reader = _start_teleop(tmp_path, "--no-guidance")
+    try:
+        with playwright.sync_playwright() as p, tempfile.TemporaryDirectory() as profile:
+            browser = p.chromium.launch_persistent_context(
+                profile, executable_path=CHROMIUM, args=CHROMIUM_FLAGS, headless=True,
+                viewport={"width": 560, "height": 360})
+            page = browser.new_page()
+            page.goto(url)
+            page.wait_for_selector("canvas", timeout=30000)
+            page.get_by_text("Open Controls").click()  # the key map and the status
+            page.wait_for_selector("text=KeyW: move +y", timeout=30000)
+            page.mouse.click(200, 300)  # focus the scene
+            page.keyboard.press("KeyF")
+            for _ in range(25):  # ~1.2 s of a held key
+                page.keyboard.press("KeyW")
+                time.sleep(0.05)
+            time.sleep(0.5)
+            shot = tmp_path / "page.png"
+            page.screenshot(path=str(shot))
+            browser.close()  # the page goes away mid-run
+        proc.wait(timeout=60)
+        reader.join(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    log = "".join(lines)
+    assert proc.returncode == 0, log
+    assert "waiting for a browser" in log and "browser connected" in log, log
+
+    from PIL import Image
+
+    pixels = np.asarray(Image.open(shot).convert("L"), dtype=float)
+    assert pixels.std() > 10.0, f"the page looks blank (pixel std {pixels.std():.1f})"
+
+    s = json.loads((tmp_path / "live" / "summary.json").read_text())
+    tel = s["teleop"]
+    assert tel["ended_by"] == "page_closed" and tel["input"] == "page"
+    events = load_events(tmp_path / "live.yaml")
+    presses = [e for e in events if e.get("press") == "KeyW"]
+    assert events[0]["press"] == "KeyF" and presses, events
+    assert events[-1].get("quit") is True and events[-1]["t"] == pytest.approx(tel["ended_at_s"] - 0.005), events
+    moved = np.asarray(tel["handle_displacement_key_axes_m"])  # in the keys' axes: +y asked
+    held = sum(e["t"] for e in events if e.get("release") == "KeyW") - sum(e["t"] for e in presses)
+    assert moved[1] > 0.5 * SPEEDS["fast"][0] * held > 0.005, (moved, held)
+    assert abs(moved[0]) < 0.3 * moved[1] and abs(moved[2]) < 0.3 * moved[1], moved
+    assert tel["max_target_speed_m_s"] <= SPEEDS["fast"][0] + 1e-9
+
+    replay = json.loads(dumps(_session("{reach_timeout: 30, guidance: false}", events).summary))
+    assert replay["teleop"]["input"] == "script" and replay["teleop"]["ended_by"] == "quit"
+    # the same session, but for how it ended: the page's close came as the recorded quit
+    s["events"] = [dict(e, event="quit") if e["event"] == "page_closed" else e for e in s["events"]]
+    s["outcome_detail"] = s["outcome_detail"].replace("(page closed)", "(quit)")
+    assert _strip(replay) == _strip(s)
