@@ -38,7 +38,7 @@ import numpy as np
 OUTPUT_NAMES = frozenset({
     "summary.json", "joints.png", "tip_error.png", "joint_velocities.png", "optimizer_guidance.png",
     "tip_path.png", "meshcat.html", "step_response.json", "step_response.png", "arms_demo.json",
-    "arms_demo.png",
+    "arms_demo.png", "inputs.yaml",
 })
 
 

@@ -70,7 +70,7 @@ MOVE_KEYS = {
     "KeyI": ("turn", 0, +1, "+x_e (approach)"), "KeyK": ("turn", 0, -1, "-x_e (approach)"),
     "KeyU": ("turn", 1, +1, "+y_e (along the needle)"), "KeyO": ("turn", 1, -1, "-y_e (along the needle)"),
     "KeyJ": ("turn", 2, +1, "+z_e"), "KeyL": ("turn", 2, -1, "-z_e"),
-    "KeyR": ("relax", 0, 0, "relax: the hand follows the handle, the guidance leads"),
+    "KeyR": ("relax", 0, 0, "relax the hand (the guidance leads)"),
 }
 #: Action keys: code → (action, label); each acts on its press.
 ACTION_KEYS = {
@@ -475,6 +475,7 @@ class Session:
 
 #: The jaws' ghost: two plates along the approach axis x_e, either side of the needle (±z_e).
 _JAW = (0.008, 0.0016, 0.0008)  # box extents [m] along x_e, y_e, z_e
+_INITIAL_STATUS = ""
 _GHOST = {"zstar": (0.1, 0.85, 0.2, 0.35), "current": (0.2, 0.45, 1.0, 0.3)}
 
 
@@ -483,7 +484,19 @@ class _View:
     current grasp, the guidance force arrow at the handle, the hand target, and the cost H,
     the phase and the achieved real-time rate (Meshcat controls). Updated at ~30 Hz."""
 
-    def __init__(self, meshcat, b, hand, radius: float):
+    @staticmethod
+    def add_controls(meshcat, guidance: bool) -> None:
+        """The numbers and the status line, below the key map in the page's controls (the
+        status is a button whose label is replaced when it changes: it stays last)."""
+        global _INITIAL_STATUS
+        _INITIAL_STATUS = f"reach | guidance {'on' if guidance else 'off'} | slow"
+        meshcat.AddSlider("H(grasp now)", 0.0, 1e3, 1e-3, 0.0)
+        meshcat.AddSlider("H(z*)", 0.0, 1e3, 1e-3, 0.0)
+        meshcat.AddSlider("guidance force [N]", 0.0, 50.0, 0.01, 0.0)
+        meshcat.AddSlider("real-time rate", 0.0, 5.0, 0.01, 1.0)
+        meshcat.AddButton(_INITIAL_STATUS)
+
+    def __init__(self, meshcat, b, hand, radius: float, mapping):
         from pydrake.geometry import Box, Rgba, Sphere
 
         self.m, self.b, self.hand, self.radius = meshcat, b, hand, radius
@@ -494,10 +507,13 @@ class _View:
                     [-_JAW[0] / 2, 0.0, side * 0.0012]))
             meshcat.SetProperty(f"/teleop/{name}", "visible", False)
         meshcat.SetObject("/teleop/target", Sphere(0.004), Rgba(1.0, 0.6, 0.1, 0.5))
-        meshcat.AddSlider("cost H (current grasp)", 0.0, 1e3, 1e-3, 0.0)
-        meshcat.AddSlider("guidance force [N]", 0.0, 50.0, 0.01, 0.0)
-        meshcat.AddSlider("real-time rate", 0.0, 5.0, 0.01, 1.0)
-        self._status = None
+        meshcat.SetObject("/teleop/target_at_jaws", Sphere(0.002), Rgba(1.0, 0.6, 0.1, 0.6))
+        self._status = (_INITIAL_STATUS,)
+        self._mapping = mapping
+        from drake_suture.kinematics.grasp import GraspProblem
+
+        sc = b.scenario
+        self._problem = GraspProblem(sc.resolved_scene(), sc.num_samples, sc.lam, sc.joint_limits())
         self._window = deque(maxlen=60)
         self.rate = None
         self.min_rate = None
@@ -540,7 +556,11 @@ class _View:
             m.SetProperty("/teleop/current", "visible", False)
         cost = float(self._eval("cost")[0])
         if math.isfinite(cost):
-            m.SetSliderValue("cost H (current grasp)", round(cost, 3))
+            m.SetSliderValue("H(z*)", round(cost, 3))
+        if reach and np.all(np.isfinite(check[4:6])):  # H of the grasp the jaws would take now
+            now_cost = self._problem.evaluate(np.clip(check[4:6], [0, -np.pi / 2], [1, np.pi / 2]),
+                                              gradient=False).cost
+            m.SetSliderValue("H(grasp now)", round(now_cost, 3) if math.isfinite(now_cost) else 1e3)
         f = np.asarray(self._eval("rendered_wrench"))[:3]
         p = self._eval("mtm_handle_pose").translation()
         tip = p + 0.005 * f  # 5 mm per N
@@ -557,15 +577,24 @@ class _View:
         from pydrake.geometry import Rgba
 
         m.SetLine("/teleop/guidance_force", pts, 3.0, Rgba(0.9, 0.1, 0.1, 1.0))
-        m.SetTransform("/teleop/target", self.hand.GetOutputPort("target_pose").Eval(self._hand_context))
+        # the same arrow and the hand target on the PSM side (eq. 18's map), where the person looks
+        R_c, x_c, k = self._mapping.R_c, self._mapping.x_c, self._mapping.scale
+        to_psm = lambda q: k * R_c.T @ (q - x_c)
+        pts_psm = np.column_stack([to_psm(pts[:, j]) for j in range(pts.shape[1])])
+        m.SetLine("/teleop/guidance_force_at_jaws", pts_psm, 3.0, Rgba(0.9, 0.1, 0.1, 1.0))
+        X_t = self.hand.GetOutputPort("target_pose").Eval(self._hand_context)
+        m.SetTransform("/teleop/target", X_t)
+        m.SetTransform("/teleop/target_at_jaws", RigidTransform(to_psm(X_t.translation())))
         behind = self.rate is not None and self.rate < 0.95
-        status = (f"phase: {PHASES[phase]} | guidance {'on' if self.hand.guidance_on(self._hand_context) else 'off'}"
-                  f" | {'fast' if self.hand.fast(self._hand_context) else 'slow'}"
-                  + (f" | BEHIND REAL TIME ({self.rate:.2f}x)" if behind else ""))
+        status = (f"{PHASES[phase]} | guidance {'on' if self.hand.guidance_on(self._hand_context) else 'off'}"
+                  f" | {'fast' if self.hand.fast(self._hand_context) else 'slow'}",)
+        if behind:
+            status += (f"BEHIND REAL TIME: {0.1 * math.floor(10 * self.rate):.1f}x",)
         if status != self._status:
-            if self._status is not None:
-                m.DeleteButton(self._status)
-            m.AddButton(status)
+            for label in self._status:
+                m.DeleteButton(label)
+            for label in status:
+                m.AddButton(label)
             self._status = status
 
 
@@ -604,6 +633,7 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
     mapping = scene_mapping(scene, scenario.operator.intended_grasp, scenario.reach_start_offset)
     source = ScriptInput(session.events) if session.events is not None else None
     live = MeshcatInput(meshcat)  # the key map is shown in the page in either case
+    _View.add_controls(meshcat, scenario.guidance)
     active = source if source is not None else live
     record: list = []
     holder = {}
@@ -629,7 +659,9 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
     b = run_module.build(scenario, meshcat, operator=None, connect=connect, record=False)
     hand = holder["hand"]
     hand_context = hand.GetMyContextFromRoot(b.context)
-    view = _View(meshcat, b, hand, scene.radius)
+    view = _View(meshcat, b, hand, scene.radius, mapping)
+    centre = np.asarray(scene.stitch.c, float)  # closer than run's view: the jaws and the needle
+    meshcat.SetCameraPose(camera_in_world=centre + [0.12, -0.2, 0.1], target_in_world=centre)
     print(f"teleop: Meshcat at {meshcat.web_url()}", file=say, flush=True)
     print("teleop: keys " + "; ".join(f"{c} {key_label(c)}" for c in KEYS), file=say, flush=True)
     if not session.headless:
