@@ -470,12 +470,12 @@ class Session:
     record: Path | None = None
     wait_timeout: float | None = None  # [s] for the browser (None: forever)
     close_grace: float = 1.0        # [s] wall time without a page before a live run ends
+    realtime_rate: float = 1.0      # the simulator's target rate (0: as fast as it goes; tests)
     out_stream: object = field(default=sys.stdout, repr=False)
 
 
 #: The jaws' ghost: two plates along the approach axis x_e, either side of the needle (±z_e).
 _JAW = (0.008, 0.0016, 0.0008)  # box extents [m] along x_e, y_e, z_e
-_INITIAL_STATUS = ""
 _GHOST = {"zstar": (0.1, 0.85, 0.2, 0.35), "current": (0.2, 0.45, 1.0, 0.3)}
 
 
@@ -485,18 +485,20 @@ class _View:
     the phase and the achieved real-time rate (Meshcat controls). Updated at ~30 Hz."""
 
     @staticmethod
-    def add_controls(meshcat, guidance: bool) -> None:
+    def add_controls(meshcat, guidance: bool) -> tuple:
         """The numbers and the status line, below the key map in the page's controls (the
-        status is a button whose label is replaced when it changes: it stays last)."""
-        global _INITIAL_STATUS
-        _INITIAL_STATUS = f"reach | guidance {'on' if guidance else 'off'} | slow"
+        status is a button whose label is replaced when it changes: it stays last).
+        Returns the status labels shown."""
+        status = (f"reach | guidance {'on' if guidance else 'off'} | slow",)
         meshcat.AddSlider("H(grasp now)", 0.0, 1e3, 1e-3, 0.0)
         meshcat.AddSlider("H(z*)", 0.0, 1e3, 1e-3, 0.0)
         meshcat.AddSlider("guidance force [N]", 0.0, 50.0, 0.01, 0.0)
         meshcat.AddSlider("real-time rate", 0.0, 5.0, 0.01, 1.0)
-        meshcat.AddButton(_INITIAL_STATUS)
+        for label in status:
+            meshcat.AddButton(label)
+        return status
 
-    def __init__(self, meshcat, b, hand, radius: float, mapping):
+    def __init__(self, meshcat, b, hand, radius: float, mapping, status: tuple):
         from pydrake.geometry import Box, Rgba, Sphere
 
         self.m, self.b, self.hand, self.radius = meshcat, b, hand, radius
@@ -508,7 +510,7 @@ class _View:
             meshcat.SetProperty(f"/teleop/{name}", "visible", False)
         meshcat.SetObject("/teleop/target", Sphere(0.004), Rgba(1.0, 0.6, 0.1, 0.5))
         meshcat.SetObject("/teleop/target_at_jaws", Sphere(0.002), Rgba(1.0, 0.6, 0.1, 0.6))
-        self._status = (_INITIAL_STATUS,)
+        self._status = status
         self._mapping = mapping
         from drake_suture.kinematics.grasp import GraspProblem
 
@@ -633,7 +635,7 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
     mapping = scene_mapping(scene, scenario.operator.intended_grasp, scenario.reach_start_offset)
     source = ScriptInput(session.events) if session.events is not None else None
     live = MeshcatInput(meshcat)  # the key map is shown in the page in either case
-    _View.add_controls(meshcat, scenario.guidance)
+    status = _View.add_controls(meshcat, scenario.guidance)
     active = source if source is not None else live
     record: list = []
     holder = {}
@@ -659,7 +661,7 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
     b = run_module.build(scenario, meshcat, operator=None, connect=connect, record=False)
     hand = holder["hand"]
     hand_context = hand.GetMyContextFromRoot(b.context)
-    view = _View(meshcat, b, hand, scene.radius, mapping)
+    view = _View(meshcat, b, hand, scene.radius, mapping, status)
     centre = np.asarray(scene.stitch.c, float)  # closer than run's view: the jaws and the needle
     meshcat.SetCameraPose(camera_in_world=centre + [0.12, -0.2, 0.1], target_in_world=centre)
     print(f"teleop: Meshcat at {meshcat.web_url()}", file=say, flush=True)
@@ -675,7 +677,7 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
 
     p_start = b.suture.GetOutputPort("mtm_handle_pose").Eval(b.suture.GetMyContextFromRoot(b.context)).translation().copy()
     simulator = Simulator(b.diagram, b.context)
-    simulator.set_target_realtime_rate(1.0)
+    simulator.set_target_realtime_rate(session.realtime_rate)
     state = run_module.RunState()
     ended = {"by": None, "t": None}
     ticks = [0]
@@ -720,8 +722,8 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
     rtf = s.get("real_time_factor")
     s["teleop"] = {
         "ended_by": ended["by"], "ended_at_s": ended["t"], "input": "script" if source is not None else "page",
-        "input_events": len(record), "target_realtime_rate": 1.0,
-        "kept_real_time": bool(rtf is not None and rtf >= 0.95),
+        "input_events": len(record), "target_realtime_rate": session.realtime_rate,
+        "kept_real_time": bool(rtf is not None and rtf >= 0.95 * session.realtime_rate),
         "min_windowed_realtime_rate": view.min_rate,
         "max_target_speed_m_s": float(np.max(np.linalg.norm(v_target[:, :3], axis=1))) if len(v_target) else 0.0,
         "max_target_angular_speed_rad_s": float(np.max(np.linalg.norm(v_target[:, 3:], axis=1))) if len(v_target) else 0.0,
@@ -747,7 +749,7 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
         s["events"].append({"t": ended["t"], "event": ended["by"]})
         s["outcome_detail"] = (f"the session ended ({ended['by'].replace('_', ' ')}) at t = {ended['t']:.3f} s; "
                                + s["outcome_detail"])
-    if not s["teleop"]["kept_real_time"]:
+    if not s["teleop"]["kept_real_time"] and session.realtime_rate > 0:
         s["teleop"]["warning"] = (f"the machine did not keep real time: {rtf:.2f}x on average (target 1x); "
                                   "the person saw the arms slower than they would move")
     if out is not None:
@@ -771,6 +773,8 @@ def _cmd_teleop(args) -> int:
     scenario = _scenario(args, *extra)
     events = load_events(args.input_script) if args.input_script else None
     record = check_record_path(args.record) if args.record else None
+    if args.wait_timeout is not None and not (math.isfinite(args.wait_timeout) and args.wait_timeout > 0):
+        raise ValueError(f"--wait-timeout must be > 0 s; got {args.wait_timeout:g}")
     if args.port is not None and not 7000 <= args.port <= 7099:
         raise ValueError(f"--port must lie in [7000, 7099] (Meshcat's range); got {args.port}")
     out = OutputFolder(args.out, "--out")  # checked before anything is simulated

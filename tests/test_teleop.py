@@ -94,6 +94,47 @@ def test_gamepad_mapping_and_deadzone():
     assert trigger == 0.8
 
 
+class _Clicks:
+    """Meshcat's two calls the page adapter makes, with click counts the test sets (a browser
+    delivers them in the browser test below; here their timing is exact)."""
+
+    def __init__(self):
+        self.clicks, self.buttons = {}, []
+
+    def AddButton(self, name, keycode):
+        self.buttons.append((name, keycode))
+
+    def GetButtonClicks(self, name):
+        return self.clicks.get(name, 0)
+
+    def GetGamepad(self):
+        from types import SimpleNamespace
+
+        return SimpleNamespace(index=None, axes=[], button_values=[])
+
+
+def test_page_clicks_become_presses_and_releases_with_the_documented_hold_times():
+    """A tap is held FIRST_HOLD; clicks repeated like a browser's auto-repeat keep the key
+    held, released REPEAT_HOLD after the last; every key of the map has its button."""
+    m = _Clicks()
+    adapter = teleop.MeshcatInput(m)
+    assert {code for _, code in m.buttons} == set(teleop.KEYS)
+    label = dict((code, name) for name, code in m.buttons)["KeyW"]
+    ticks = np.round(np.arange(0.0, 3.0, 0.005), 9)
+    events = []
+    for t in ticks:
+        if abs(t - 0.5) < 1e-9 or 1.5 - 1e-9 <= t <= 2.0 and round(t / 0.005) % 7 == 0:  # a tap, then ~30 Hz
+            m.clicks[label] = m.clicks.get(label, 0) + 1
+        events += adapter.poll(float(t))
+    first_repeat = next(t for t in ticks if 1.5 - 1e-9 <= t and round(t / 0.005) % 7 == 0)
+    last = max(t for t in ticks if t <= 2.0 and round(t / 0.005) % 7 == 0)
+    assert [e.get("press") or e.get("release") for e in events] == ["KeyW"] * 4
+    assert events[0] == {"t": 0.5, "press": "KeyW"}
+    assert events[1]["release"] == "KeyW" and events[1]["t"] == pytest.approx(0.5 + teleop.FIRST_HOLD, abs=5e-3)
+    assert events[2] == {"t": first_repeat, "press": "KeyW"}
+    assert events[3]["t"] == pytest.approx(last + teleop.REPEAT_HOLD, abs=5e-3)
+
+
 # --- scripted sessions ---------------------------------------------------------------------------
 
 def test_scripted_session_reaches_the_needle_grasps_and_completes_the_stitch(tmp_path):
@@ -125,8 +166,17 @@ def test_scripted_session_reaches_the_needle_grasps_and_completes_the_stitch(tmp
 def test_empty_session_with_quit_at_4_s_runs_at_real_time():
     s = _session(None, [{"t": 4.0, "quit": True}]).summary
     assert s["teleop"]["ended_by"] == "quit"
+    assert s["teleop"]["max_target_speed_m_s"] == 0.0  # no key: the target stays put ...
+    assert 0.05 < s["teleop"]["max_handle_speed_m_s"] < 0.1  # ... and the guidance alone moves the handle
     assert s["sim_time_s"] == pytest.approx(4.005, abs=1e-9)  # the quit tick's update, seen at the next tick
-    assert abs(s["real_time_factor"] - 1.0) < 0.15, s["real_time_factor"]
+    rtf = s["real_time_factor"]
+    assert rtf < 1.02  # never ahead of the wall clock: the pacing
+    if rtf < 0.85:  # too slow: the machine, or this code? the loop unpaced, right now, says which
+        unpaced = _session(None, [{"t": 1.0, "quit": True}], realtime_rate=0.0).summary["real_time_factor"]
+        if unpaced < 0.9:
+            pytest.skip(f"this machine runs the closed loop at only {unpaced:.2f}x real time right now "
+                        f"(loaded): real time cannot be kept (paced: {rtf:.2f}x)")
+        pytest.fail(f"paced at {rtf:.2f}x real time although the loop runs at {unpaced:.2f}x unpaced")
     assert any(e["event"] == "quit" for e in s["events"]) and "the session ended (quit)" in s["outcome_detail"]
 
 
@@ -148,9 +198,9 @@ def test_held_keys_and_a_stuck_stick_stay_within_the_bounds():
     lim = tel["limits"]
     assert tel["max_rendered_force_n"] <= lim["rendered_force_n"] + 1e-9
     assert tel["max_rendered_torque_nm"] <= lim["rendered_torque_nm"] + 1e-9
-    # the handle: never faster than the fast target speed plus the guidance's own pull (exp3's
-    # start, ~0.08 m/s at 0.3 s), and where the leash says relative to the target
-    assert tel["max_handle_speed_m_s"] < 0.15
+    # the handle: no faster than the guidance's own pull (< 0.1 m/s, the quit-at-4 s session
+    # above, where no key moves the target) plus the fast target speed
+    assert tel["max_handle_speed_m_s"] < 0.1 + v_fast
     assert s["outcome"] != "aborted"
     moved = np.asarray(tel["handle_displacement_key_axes_m"])
     assert np.linalg.norm(moved) > 0.02  # the keys and the stick did move it
@@ -225,7 +275,8 @@ def test_browser_keys_in_the_page_move_the_handle_and_a_closed_page_ends_the_run
     assert tel["ended_by"] == "page_closed" and tel["input"] == "page"
     events = load_events(tmp_path / "live.yaml")
     presses = [e for e in events if e.get("press") == "KeyW"]
-    assert events[0]["press"] == "KeyF" and presses, events
+    fast = [e["t"] for e in events if e.get("press") == "KeyF"]
+    assert len(fast) == 1 and presses and fast[0] <= presses[0]["t"], events  # (one tick may hold both)
     assert events[-1].get("quit") is True and events[-1]["t"] == pytest.approx(tel["ended_at_s"] - 0.005), events
     moved = np.asarray(tel["handle_displacement_key_axes_m"])  # in the keys' axes: +y asked
     held = sum(e["t"] for e in events if e.get("release") == "KeyW") - sum(e["t"] for e in presses)
