@@ -817,7 +817,7 @@ def register(subparsers) -> None:
         "teleop", help="guided teleoperation by a person in the browser (Meshcat), at real time",
         description="Starts Meshcat, prints its URL, waits for a browser and runs the scenario at real time "
                     "with the person's keys (or gamepad) driving a hand target coupled to the MTM handle.",
-        epilog="keys (KeyboardEvent.code; axes in the world frame of the scene):\n" + keys,
+        epilog="keys (KeyboardEvent.code; moves along the world axes of the scene, turns about the jaws' own axes):\n" + keys,
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("name", metavar="NAME", help="a scenario of the scenarios file (shipped: exp1, exp2, exp3)")
     p.add_argument("--scenario-file", metavar="FILE", help="a YAML file of named scenarios (default: the shipped one)")
