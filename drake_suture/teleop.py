@@ -512,6 +512,8 @@ class _View:
         meshcat.SetObject("/teleop/target_at_jaws", Sphere(0.002), Rgba(1.0, 0.6, 0.1, 0.6))
         self._status = status
         self._mapping = mapping
+        self._sent = {}
+        self._calls = 0
         from drake_suture.kinematics.grasp import GraspProblem
 
         sc = b.scenario
@@ -528,65 +530,91 @@ class _View:
     def _eval(self, name):
         return self._ports[name].Eval(self._suture_context)
 
+    def _changed(self, key, value) -> bool:
+        """Whether ``value`` differs from what was last sent under ``key`` (then remembered):
+        every message costs the Meshcat thread time on the two shared cores."""
+        if self._sent.get(key) == value:
+            return False
+        self._sent[key] = value
+        return True
+
+    def _slider(self, name: str, value: float, digits: int) -> None:
+        value = round(value, digits)
+        if self._changed(name, value):
+            self.m.SetSliderValue(name, value)
+
+    def _pose(self, path: str, X: np.ndarray) -> None:
+        if self._changed(path, tuple(np.round(X[:3, :4], 5).ravel())):
+            self.m.SetTransform(path, RigidTransform(X))
+
+    def _visible(self, path: str, visible: bool) -> None:
+        if self._changed(path + ":visible", visible):
+            self.m.SetProperty(path, "visible", visible)
+
     def update(self, t: float) -> None:
+        """The page at this tick: poses every call (~30 Hz), the arrows, the numbers and the
+        status every third (~10 Hz); only what changed is sent."""
+        from pydrake.geometry import Rgba
+
         from drake_suture.kinematics.needle import grasp_transform
         from drake_suture.systems.supervisor import PHASES, REACH
 
         m = self.m
+        self._calls += 1
+        slow = self._calls % 3 == 1
         now = time.perf_counter()
         self._window.append((now, t))
+        phase = int(self._eval("phase")[0])
+        reach = phase == REACH
+        X_WN = self.b.plant.EvalBodyPoseInWorld(self.b.plant_context, self.b.needle.body).GetAsMatrix4()
+        z = np.asarray(self._eval("grasp"))
+        show_z = bool(reach and np.all(np.isfinite(z)))
+        if show_z:
+            self._pose("/teleop/zstar", X_WN @ grasp_transform(np.clip(z, [0, -np.pi / 2], [1, np.pi / 2]), self.radius))
+        self._visible("/teleop/zstar", show_z)
+        check = np.asarray(self._eval("grasp_check"))
+        z_now = np.clip(check[4:6], [0, -np.pi / 2], [1, np.pi / 2]) if reach and np.all(np.isfinite(check[4:6])) else None
+        if z_now is not None:
+            self._pose("/teleop/current", X_WN @ grasp_transform(z_now, self.radius))
+            self._visible("/teleop/current", True)
+        elif not reach:
+            self._visible("/teleop/current", False)
+        R_c, x_c, k = self._mapping.R_c, self._mapping.x_c, self._mapping.scale
+        X_t = self.hand.GetOutputPort("target_pose").Eval(self._hand_context).GetAsMatrix4()
+        self._pose("/teleop/target", X_t)
+        self._pose("/teleop/target_at_jaws", np.vstack([np.c_[np.eye(3), k * R_c.T @ (X_t[:3, 3] - x_c)], [0, 0, 0, 1]]))
+        if not slow:
+            return
         if len(self._window) >= 2 and self._window[-1][0] - self._window[0][0] > 0.5:
             (w0, t0), (w1, t1) = self._window[0], self._window[-1]
             self.rate = (t1 - t0) / (w1 - w0)
             if len(self._window) == self._window.maxlen:
                 self.min_rate = self.rate if self.min_rate is None else min(self.min_rate, self.rate)
-            m.SetSliderValue("real-time rate", round(self.rate, 2))
+            self._slider("real-time rate", self.rate, 2)
             m.SetRealtimeRate(self.rate)
-        phase = int(self._eval("phase")[0])
-        X_WN = self.b.plant.EvalBodyPoseInWorld(self.b.plant_context, self.b.needle.body).GetAsMatrix4()
-        reach = phase == REACH
-        z = np.asarray(self._eval("grasp"))
-        if reach and np.all(np.isfinite(z)):
-            m.SetTransform("/teleop/zstar", RigidTransform(X_WN @ grasp_transform(np.clip(z, [0, -np.pi / 2], [1, np.pi / 2]), self.radius)))
-        m.SetProperty("/teleop/zstar", "visible", bool(reach and np.all(np.isfinite(z))))
-        check = np.asarray(self._eval("grasp_check"))
-        if reach and np.all(np.isfinite(check[4:6])):
-            m.SetTransform("/teleop/current", RigidTransform(X_WN @ grasp_transform(
-                np.clip(check[4:6], [0, -np.pi / 2], [1, np.pi / 2]), self.radius)))
-            m.SetProperty("/teleop/current", "visible", True)
-        elif not reach:
-            m.SetProperty("/teleop/current", "visible", False)
         cost = float(self._eval("cost")[0])
         if math.isfinite(cost):
-            m.SetSliderValue("H(z*)", round(cost, 3))
-        if reach and np.all(np.isfinite(check[4:6])):  # H of the grasp the jaws would take now
-            now_cost = self._problem.evaluate(np.clip(check[4:6], [0, -np.pi / 2], [1, np.pi / 2]),
-                                              gradient=False).cost
-            m.SetSliderValue("H(grasp now)", round(now_cost, 3) if math.isfinite(now_cost) else 1e3)
+            self._slider("H(z*)", cost, 3)
+        if z_now is not None:  # H of the grasp the jaws would take now
+            now_cost = self._problem.evaluate(z_now, gradient=False).cost
+            self._slider("H(grasp now)", now_cost if math.isfinite(now_cost) else 1e3, 3)
         f = np.asarray(self._eval("rendered_wrench"))[:3]
-        p = self._eval("mtm_handle_pose").translation()
-        tip = p + 0.005 * f  # 5 mm per N
         fn = float(np.linalg.norm(f))
-        m.SetSliderValue("guidance force [N]", round(fn, 2))
-        if fn > 1e-3:
-            u = f / fn
-            side = np.cross(u, [0.0, 0.0, 1.0] if abs(u[2]) < 0.9 else [1.0, 0.0, 0.0])
-            side *= 0.3 * 0.005 * fn / np.linalg.norm(side)
-            back = tip - 0.4 * 0.005 * f
-            pts = np.column_stack([p, tip, back + side, tip, back - side])
-        else:
-            pts = np.column_stack([p, p])
-        from pydrake.geometry import Rgba
-
-        m.SetLine("/teleop/guidance_force", pts, 3.0, Rgba(0.9, 0.1, 0.1, 1.0))
-        # the same arrow and the hand target on the PSM side (eq. 18's map), where the person looks
-        R_c, x_c, k = self._mapping.R_c, self._mapping.x_c, self._mapping.scale
-        to_psm = lambda q: k * R_c.T @ (q - x_c)
-        pts_psm = np.column_stack([to_psm(pts[:, j]) for j in range(pts.shape[1])])
-        m.SetLine("/teleop/guidance_force_at_jaws", pts_psm, 3.0, Rgba(0.9, 0.1, 0.1, 1.0))
-        X_t = self.hand.GetOutputPort("target_pose").Eval(self._hand_context)
-        m.SetTransform("/teleop/target", X_t)
-        m.SetTransform("/teleop/target_at_jaws", RigidTransform(to_psm(X_t.translation())))
+        self._slider("guidance force [N]", fn, 2)
+        if self._changed("force", tuple(np.round(f, 2))):
+            p = self._eval("mtm_handle_pose").translation()
+            tip = p + 0.005 * f  # 5 mm per N
+            if fn > 1e-3:
+                u = f / fn
+                side = np.cross(u, [0.0, 0.0, 1.0] if abs(u[2]) < 0.9 else [1.0, 0.0, 0.0])
+                side *= 0.3 * 0.005 * fn / np.linalg.norm(side)
+                back = tip - 0.4 * 0.005 * f
+                pts = np.column_stack([p, tip, back + side, tip, back - side])
+            else:
+                pts = np.column_stack([p, p])
+            m.SetLine("/teleop/guidance_force", pts, 3.0, Rgba(0.9, 0.1, 0.1, 1.0))
+            # the same arrow on the PSM side (eq. 18's map), where the person looks
+            m.SetLine("/teleop/guidance_force_at_jaws", k * R_c.T @ (pts - x_c[:, None]), 3.0, Rgba(0.9, 0.1, 0.1, 1.0))
         behind = self.rate is not None and self.rate < 0.95
         status = (f"{PHASES[phase]} | guidance {'on' if self.hand.guidance_on(self._hand_context) else 'off'}"
                   f" | {'fast' if self.hand.fast(self._hand_context) else 'slow'}",)
