@@ -340,6 +340,8 @@ class TeleopHand(LeafSystem):
                                        prerequisites_of_calc={self.xd_ticket()})
         self.DeclareVectorOutputPort("target_velocity", 6, lambda c, o: o.SetFromVector(self._x(c)[_V]),
                                      prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort("target_lead", 2, self._calc_lead,
+                                     prerequisites_of_calc={self.xd_ticket(), self._pose_in.ticket()})
 
     def _x(self, context) -> np.ndarray:
         return context.get_discrete_state(self._state).get_value()
@@ -445,6 +447,12 @@ class TeleopHand(LeafSystem):
         x[_X] = tuple(R) + tuple(p.tolist())
         x[_V] = np.r_[v_m, w_m]
         state.get_mutable_discrete_state(int(self._state)).SetFromVector(x)
+
+    def _calc_lead(self, context, output):
+        """How far the target leads the handle: ``[|p_target − p|, |log(R_target Rᵀ)|]``."""
+        X_t = tuple(self._x(context)[_X].tolist())
+        X = pose12(self._pose_in.Eval(context).GetAsMatrix4())
+        output.SetFromVector([math.dist(X_t[9:12], X[9:12]), float(np.linalg.norm(rotation_error9(X_t, X)))])
 
     def _calc_wrench(self, context, output):
         x = self._x(context)
@@ -683,6 +691,7 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
         holder["hand"] = hand
         holder["loggers"] = {
             "target_velocity": LogVectorOutput(hand.GetOutputPort("target_velocity"), builder, publish_period=g),
+            "target_lead": LogVectorOutput(hand.GetOutputPort("target_lead"), builder, publish_period=g),
             "handle_velocity": LogVectorOutput(suture.GetOutputPort("mtm_handle_velocity"), builder,
                                                publish_period=g)}
 
@@ -755,6 +764,8 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
         "min_windowed_realtime_rate": view.min_rate,
         "max_target_speed_m_s": float(np.max(np.linalg.norm(v_target[:, :3], axis=1))) if len(v_target) else 0.0,
         "max_target_angular_speed_rad_s": float(np.max(np.linalg.norm(v_target[:, 3:], axis=1))) if len(v_target) else 0.0,
+        "max_target_lead_m": float(np.max(logs["target_lead"][1][:, 0])) if len(v_target) else 0.0,
+        "max_target_lead_rad": float(np.max(logs["target_lead"][1][:, 1])) if len(v_target) else 0.0,
         "max_handle_speed_m_s": float(np.max(np.linalg.norm(v_handle[:, :3], axis=1))) if len(v_handle) else 0.0,
         "max_hand_force_n": float(np.max(np.linalg.norm(applied[:, :3], axis=1))) if len(applied) else 0.0,
         "max_hand_torque_nm": float(np.max(np.linalg.norm(applied[:, 3:], axis=1))) if len(applied) else 0.0,
@@ -766,6 +777,7 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
         "handle_displacement_key_axes_m": None,
         "limits": {"target_speed_m_s": SPEEDS["fast"][0] / mapping.scale, "target_angular_speed_rad_s": SPEEDS["fast"][1],
                    "hand_force_n": MAX_HAND_FORCE, "hand_torque_nm": MAX_HAND_TORQUE,
+                   "target_lead_m": LEASH[0], "target_lead_rad": LEASH[1],
                    "rendered_force_n": scenario.wrench_limits.max_force,
                    "rendered_torque_nm": scenario.wrench_limits.max_torque},
     }

@@ -195,6 +195,8 @@ def test_held_keys_and_a_stuck_stick_stay_within_the_bounds():
     assert v_fast * 0.99 <= tel["max_target_speed_m_s"] <= v_fast + 1e-9  # reached, and bounded
     assert w_fast * 0.99 <= tel["max_target_angular_speed_rad_s"] <= w_fast + 1e-9
     assert tel["max_hand_force_n"] <= MAX_HAND_FORCE + 1e-9 and tel["max_hand_torque_nm"] <= MAX_HAND_TORQUE + 1e-9
+    assert tel["max_target_lead_m"] <= LEASH[0] + 1e-12 and tel["max_target_lead_rad"] <= LEASH[1] + 1e-12
+    print("teleop bounds:", {k: v for k, v in tel.items() if k.startswith("max_")})
     lim = tel["limits"]
     assert tel["max_rendered_force_n"] <= lim["rendered_force_n"] + 1e-9
     assert tel["max_rendered_torque_nm"] <= lim["rendered_torque_nm"] + 1e-9
@@ -204,6 +206,34 @@ def test_held_keys_and_a_stuck_stick_stay_within_the_bounds():
     assert s["outcome"] != "aborted"
     moved = np.asarray(tel["handle_displacement_key_axes_m"])
     assert np.linalg.norm(moved) > 0.02  # the keys and the stick did move it
+
+
+def test_a_blocked_handle_stops_the_target_at_the_leash_and_the_wrench_at_its_caps():
+    """TeleopHand alone against a handle that cannot move (an arm at its limit, a hand pushing
+    a held MTM): a move key and a turn key held for 2 s at the fast speed take the target to the
+    leash (3 cm, 0.5 rad) and no further; a stiff coupling (1000 N/m, 1 N·m/rad) asks for
+    30 N and 0.5 N·m there, the hand's wrench stays at its 10 N / 0.3 N·m caps."""
+    from pydrake.math import RigidTransform
+    from pydrake.systems.analysis import Simulator
+
+    events = check_events([{"t": 0.0, "press": "KeyF"}, {"t": 0.0, "press": "KeyD"}, {"t": 0.0, "press": "KeyU"}])
+    hand = teleop.TeleopHand(teleop.ScriptInput(events), np.eye(3), 1.0, (1000.0, 1.0), (10.0, 0.05))
+    context = hand.CreateDefaultContext()
+    X_h = RigidTransform([0.3, 0.9, 0.0])
+    hand.GetInputPort("handle_pose").FixValue(context, X_h)
+    hand.GetInputPort("handle_velocity").FixValue(context, np.zeros(6))
+    simulator = Simulator(hand, context)
+    simulator.AdvanceTo(0.5)  # 1.5 cm, 0.375 rad: inside the leash, on its way
+    lead = hand.GetOutputPort("target_lead").Eval(context)
+    np.testing.assert_allclose(lead, [SPEEDS["fast"][0] * 0.5, SPEEDS["fast"][1] * 0.5], rtol=0.02)
+    simulator.AdvanceTo(2.0)
+    lead = hand.GetOutputPort("target_lead").Eval(context)
+    np.testing.assert_allclose(lead, LEASH, rtol=1e-9)
+    X_t = hand.GetOutputPort("target_pose").Eval(context)
+    np.testing.assert_allclose(X_t.translation() - X_h.translation(), [LEASH[0], 0, 0], atol=1e-12)  # along +x
+    w = hand.GetOutputPort("handle_wrench").Eval(context)
+    assert np.linalg.norm(w[:3]) == pytest.approx(MAX_HAND_FORCE) and np.linalg.norm(w[3:]) == pytest.approx(MAX_HAND_TORQUE)
+    np.testing.assert_allclose(w[:3] / np.linalg.norm(w[:3]), [1, 0, 0], atol=1e-9)
 
 
 # --- the real page in a real browser -------------------------------------------------------------
