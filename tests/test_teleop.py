@@ -238,6 +238,18 @@ def test_a_blocked_handle_stops_the_target_at_the_leash_and_the_wrench_at_its_ca
 
 # --- the real page in a real browser -------------------------------------------------------------
 
+#: navigator.getGamepads() for the page: one standard gamepad while window.__pad is set
+_GAMEPAD = """
+window.__pad = null;
+navigator.getGamepads = () => {
+  const p = window.__pad;
+  if (!p) return [null];
+  const buttons = Array.from({length: 17}, (_, i) => ({value: i === 7 ? p.trigger : 0, pressed: false}));
+  return [{index: 0, id: "test pad", connected: true, axes: p.axes, buttons: buttons}];
+};
+"""
+
+
 def _start_teleop(tmp_path, *extra):
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     proc = subprocess.Popen([sys.executable, "-u", "-m", "drake_suture.cli", "teleop", "exp3", "--no-plots",
@@ -261,9 +273,10 @@ def _start_teleop(tmp_path, *extra):
                     "`chromium` package (apt-get install -y chromium) to run the browser test")
 def test_browser_keys_in_the_page_move_the_handle_and_a_closed_page_ends_the_run(tmp_path):
     """teleop waits for its page; in headless Chromium the fast key and then +y held (key presses
-    repeated like a browser's auto-repeat) move the MTM handle along R_c·ŷ (the guidance off,
-    so nothing else moves it); the canvas is not blank; closing the page ends the run with
-    its files written; replaying the recorded events gives the same summary."""
+    repeated like a browser's auto-repeat) together with a gamepad stick stuck at full +y move
+    the MTM handle along R_c·ŷ (the guidance off, so nothing else moves it) no faster than the
+    fast speed; the canvas is not blank; closing the page ends the run with its files written;
+    replaying the recorded events gives the same summary."""
     playwright = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (the test extra)")
     proc, url, lines, reader = _start_teleop(tmp_path, "--no-guidance")
     try:
@@ -272,15 +285,18 @@ def test_browser_keys_in_the_page_move_the_handle_and_a_closed_page_ends_the_run
                 profile, executable_path=CHROMIUM, args=CHROMIUM_FLAGS, headless=True,
                 viewport={"width": 560, "height": 360})
             page = browser.new_page()
+            page.add_init_script(_GAMEPAD)  # a gamepad the test holds (headless Chromium has none)
             page.goto(url)
             page.wait_for_selector("canvas", timeout=30000)
             page.get_by_text("Open Controls").click()  # the key map and the status
             page.wait_for_selector("text=KeyW: move +y", timeout=30000)
             page.mouse.click(200, 300)  # focus the scene
             page.keyboard.press("KeyF")
-            for _ in range(25):  # ~1.2 s of a held key
+            page.evaluate("window.__pad = {axes: [0, -1, 0, 0], trigger: 0}")  # left stick stuck full up (+y)
+            for _ in range(25):  # ~1.2 s of a held key, along the stick
                 page.keyboard.press("KeyW")
                 time.sleep(0.05)
+            page.evaluate("window.__pad = null")  # unplugged
             time.sleep(0.5)
             shot = tmp_path / "page.png"
             page.screenshot(path=str(shot))
@@ -308,6 +324,8 @@ def test_browser_keys_in_the_page_move_the_handle_and_a_closed_page_ends_the_run
     fast = [e["t"] for e in events if e.get("press") == "KeyF"]
     assert len(fast) == 1 and presses and fast[0] <= presses[0]["t"], events  # (one tick may hold both)
     assert events[-1].get("quit") is True and events[-1]["t"] == pytest.approx(tel["ended_at_s"] - 0.005), events
+    pads = [e["gamepad"] for e in events if "gamepad" in e]
+    assert pads[0]["axes"] == [0.0, -1.0, 0.0, 0.0] and pads[-1] == {"axes": [], "buttons": []}, pads
     moved = np.asarray(tel["handle_displacement_key_axes_m"])  # in the keys' axes: +y asked
     held = sum(e["t"] for e in events if e.get("release") == "KeyW") - sum(e["t"] for e in presses)
     assert moved[1] > 0.5 * SPEEDS["fast"][0] * held > 0.005, (moved, held)
