@@ -715,7 +715,7 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
     p_start = b.suture.GetOutputPort("mtm_handle_pose").Eval(b.suture.GetMyContextFromRoot(b.context)).translation().copy()
     simulator = Simulator(b.diagram, b.context)
     simulator.set_target_realtime_rate(session.realtime_rate)
-    state = run_module.RunState()
+    state = run_module.RunState(unreachable=run_module.unreachable_detail(scenario))  # as run: ends at t = 0
     ended = {"by": None, "t": None}
     ticks = [0]
     page_gone = [None]
