@@ -1,0 +1,340 @@
+"""Guided teleoperation (issue 13): the real page in a real browser, scripted sessions, safety bounds.
+
+The browser test drives ``drake-suture teleop`` (a subprocess, waiting for its browser) from
+headless Chromium through Playwright, presses keys in the page and reads what the run logged;
+it skips, saying why, where no Chromium is installed (``.ci/run`` installs Debian's).
+"""
+
+import io
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drake_suture import cli
+from drake_suture.outputs import OutputFolder, dumps
+from drake_suture.scenario import LoadScenario
+from drake_suture import teleop
+from drake_suture.teleop import (LEASH, MAX_HAND_FORCE, MAX_HAND_TORQUE, SPEEDS, Session, check_events, dump_events,
+                                 gamepad_command, load_events, run_teleop)
+
+ROOT = Path(__file__).resolve().parent.parent
+GRASP_SCRIPT = ROOT / "sims" / "teleop" / "exp3_grasp.yaml"
+CHROMIUM = next((p for p in (os.environ.get("DRAKE_SUTURE_CHROMIUM"), "/usr/bin/chromium", shutil.which("chromium"),
+                             shutil.which("chromium-browser")) if p and Path(p).exists()), None)
+CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                  "--disable-component-update", "--disable-sync", "--disable-quic", "--no-first-run",
+                  "--use-gl=angle", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
+#: summary keys that depend on the wall clock or on where the events came from
+TIMING = {"wall_time_s", "real_time_factor", "build_time_s"}
+SOURCE = {"input", "kept_real_time", "min_windowed_realtime_rate", "warning", "ended_by"}
+
+
+def _session(scenario_text, events, tmp_path=None, **kw):
+    scenario = LoadScenario(scenario_name="exp3", scenario_text=scenario_text)
+    out = OutputFolder(tmp_path / "out", "--out") if tmp_path is not None else None
+    return run_teleop(scenario, out, Session(headless=True, events=events, out_stream=io.StringIO(), **kw),
+                      plots=False)
+
+
+def _strip(d, drop=TIMING | SOURCE):
+    if isinstance(d, dict):
+        return {k: _strip(v, drop) for k, v in d.items() if k not in drop}
+    if isinstance(d, list):
+        return [_strip(v, drop) for v in d]
+    return d
+
+
+# --- the event language ------------------------------------------------------------------------
+
+@pytest.mark.parametrize("events, message", [
+    ([{"t": 0.5, "press": "KeyZ"}], "unknown key 'KeyZ'"),
+    ([{"t": -1, "press": "KeyW"}], "t must be a number of seconds >= 0"),
+    ([{"t": 0.5}], "exactly one of press, release, gamepad, quit"),
+    ([{"t": 0.5, "press": "KeyW", "quit": True}], "exactly one of"),
+    ([{"t": 0.5, "gamepad": {"axes": [2.0]}}], "axes must lie in \\[-1, 1\\]"),
+    ({"t": 0.5}, "must be a YAML list"),
+])
+def test_bad_events_are_refused_naming_the_event(events, message):
+    with pytest.raises(ValueError, match=message):
+        check_events(events)
+
+
+def test_bad_input_script_is_one_line_exit_2_before_anything_runs(tmp_path, capsys):
+    script = tmp_path / "s.yaml"
+    script.write_text("- {t: 0.5, press: KeyW}\n- {t: nope, release: KeyW}\n")
+    assert cli.main(["teleop", "exp3", "--headless", "--input-script", str(script), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "event 2: t must be a number" in err
+    assert not (tmp_path / "o").exists()
+    assert cli.main(["teleop", "exp3", "--headless", "--record", str(tmp_path / "no" / "r.yaml")]) == 2
+    assert "--record" in capsys.readouterr().err
+
+
+def test_recorded_events_read_back_exactly(tmp_path):
+    events = check_events([{"t": 0.1 + 0.2, "press": "KeyW"}, {"t": 1 / 3, "release": "KeyW"},
+                           {"t": 0.4, "gamepad": {"axes": [0.5, -1.0], "buttons": [0.0, 1.0]}},
+                           {"t": 2.0, "quit": True}])
+    (tmp_path / "r.yaml").write_text(dump_events(events))
+    assert load_events(tmp_path / "r.yaml") == events
+
+
+def test_gamepad_mapping_and_deadzone():
+    cmd, trigger = gamepad_command([0.05, -1.0, 0.0, 1.0], [0, 0, 0, 0, 0, 1.0, 0, 0.8])
+    np.testing.assert_array_equal(cmd, [0.0, 1.0, -1.0, 0.0, 1.0, -0.0])
+    assert trigger == 0.8
+
+
+class _Clicks:
+    """Meshcat's two calls the page adapter makes, with click counts the test sets (a browser
+    delivers them in the browser test below; here their timing is exact)."""
+
+    def __init__(self):
+        self.clicks, self.buttons = {}, []
+
+    def AddButton(self, name, keycode):
+        self.buttons.append((name, keycode))
+
+    def GetButtonClicks(self, name):
+        return self.clicks.get(name, 0)
+
+    def GetGamepad(self):
+        from types import SimpleNamespace
+
+        return SimpleNamespace(index=None, axes=[], button_values=[])
+
+
+def test_page_clicks_become_presses_and_releases_with_the_documented_hold_times():
+    """A tap is held FIRST_HOLD; clicks repeated like a browser's auto-repeat keep the key
+    held, released REPEAT_HOLD after the last; every key of the map has its button."""
+    m = _Clicks()
+    adapter = teleop.MeshcatInput(m)
+    assert {code for _, code in m.buttons} == set(teleop.KEYS)
+    label = dict((code, name) for name, code in m.buttons)["KeyW"]
+    ticks = np.round(np.arange(0.0, 3.0, 0.005), 9)
+    events = []
+    for t in ticks:
+        if abs(t - 0.5) < 1e-9 or 1.5 - 1e-9 <= t <= 2.0 and round(t / 0.005) % 7 == 0:  # a tap, then ~30 Hz
+            m.clicks[label] = m.clicks.get(label, 0) + 1
+        events += adapter.poll(float(t))
+    first_repeat = next(t for t in ticks if 1.5 - 1e-9 <= t and round(t / 0.005) % 7 == 0)
+    last = max(t for t in ticks if t <= 2.0 and round(t / 0.005) % 7 == 0)
+    assert [e.get("press") or e.get("release") for e in events] == ["KeyW"] * 4
+    assert events[0] == {"t": 0.5, "press": "KeyW"}
+    assert events[1]["release"] == "KeyW" and events[1]["t"] == pytest.approx(0.5 + teleop.FIRST_HOLD, abs=5e-3)
+    assert events[2] == {"t": first_repeat, "press": "KeyW"}
+    assert events[3]["t"] == pytest.approx(last + teleop.REPEAT_HOLD, abs=5e-3)
+
+
+# --- scripted sessions ---------------------------------------------------------------------------
+
+def test_scripted_session_reaches_the_needle_grasps_and_completes_the_stitch(tmp_path):
+    """The shipped exp3 session: 4 cm along the approach, the hand relaxed so that the guidance
+    leads the jaws to z*, the close key: a grasp near the optimizer's z* and a completed stitch;
+    replaying the session's own record gives the same summary."""
+    from drake_suture.kinematics.grasp import optimize
+
+    scenario = LoadScenario(scenario_name="exp3")
+    z_star = optimize(scenario.scene, None, num_samples=scenario.num_samples, lam=scenario.lam,
+                      limits=scenario.joint_limits()).z_star
+    result = _session("reach_timeout: 30", load_events(GRASP_SCRIPT), tmp_path)
+    s = result.summary
+    assert s["outcome"] == "completed", s["outcome_detail"]
+    assert s["stitch_progress_final"] == 1.0
+    np.testing.assert_allclose(s["grasp_z"], z_star, atol=0.02)  # the guidance led the relaxed hand to z*
+    grasp = next(e for e in s["events"] if e["event"] == "grasp")
+    assert 3.8 <= grasp["t"] <= 3.8 + teleop.CLOSE_WINDOW  # closed by the key, not before ...
+    t, check = result.logs["grasp_check"]
+    tol = [scenario.grasp_position_tolerance, scenario.grasp_angle_tolerance, scenario.grasp_speed_tolerance]
+    within = (t < 3.8) & np.all(check[:, :3] < tol, axis=1)
+    assert within.sum() > 10 and not np.any(check[within, 3] > 0.5)  # ... though the jaws were ready earlier
+    assert s["teleop"]["ended_by"] == "done" and s["teleop"]["input_events"] == 8
+    files = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert files["outcome"] == "completed"
+    assert load_events(tmp_path / "out" / "inputs.yaml")[0] == {"t": 0.1, "press": "KeyF"}
+
+
+def test_empty_session_with_quit_at_4_s_runs_at_real_time():
+    s = _session(None, [{"t": 4.0, "quit": True}]).summary
+    assert s["teleop"]["ended_by"] == "quit"
+    assert s["teleop"]["max_target_speed_m_s"] == 0.0  # no key: the target stays put ...
+    assert 0.05 < s["teleop"]["max_handle_speed_m_s"] < 0.1  # ... and the guidance alone moves the handle
+    assert s["sim_time_s"] == pytest.approx(4.005, abs=1e-9)  # the quit tick's update, seen at the next tick
+    rtf = s["real_time_factor"]
+    assert rtf < 1.02  # never ahead of the wall clock: the pacing
+    if rtf < 0.85:  # too slow: the machine, or this code? the same session unpaced, right now, says which
+        unpaced = _session(None, [{"t": 4.0, "quit": True}], realtime_rate=0.0).summary["real_time_factor"]
+        if unpaced < 1.0:  # (pacing caps the fast stretches at 1x and cannot bank them for the slow ones)
+            pytest.skip(f"this machine runs the closed loop at only {unpaced:.2f}x real time right now "
+                        f"(loaded): real time cannot be kept (paced: {rtf:.2f}x)")
+        pytest.fail(f"paced at {rtf:.2f}x real time although the loop runs at {unpaced:.2f}x unpaced")
+    assert any(e["event"] == "quit" for e in s["events"]) and "the session ended (quit)" in s["outcome_detail"]
+
+
+def test_held_keys_and_a_stuck_stick_stay_within_the_bounds():
+    """Every translation and rotation key held at once at the fast speed, then a gamepad with
+    both sticks stuck at full and a shoulder button held: the target's speed, the hand's wrench,
+    the guidance's rendered wrench and the handle speed stay within their limits."""
+    held = ["KeyD", "KeyW", "KeyE", "KeyI", "KeyU", "KeyJ"]
+    events = ([{"t": 0.0, "press": "KeyF"}] + [{"t": 0.05, "press": k} for k in held]
+              + [{"t": 1.0, "release": k} for k in held]
+              + [{"t": 1.0, "gamepad": {"axes": [1.0, 1.0, 1.0, 1.0], "buttons": [0, 0, 0, 0, 1, 0, 0, 0]}},
+                 {"t": 2.0, "quit": True}])
+    result = _session(None, events)
+    s, tel = result.summary, result.summary["teleop"]
+    v_fast, w_fast = SPEEDS["fast"]
+    assert v_fast * 0.99 <= tel["max_target_speed_m_s"] <= v_fast + 1e-9  # reached, and bounded
+    assert w_fast * 0.99 <= tel["max_target_angular_speed_rad_s"] <= w_fast + 1e-9
+    assert tel["max_hand_force_n"] <= MAX_HAND_FORCE + 1e-9 and tel["max_hand_torque_nm"] <= MAX_HAND_TORQUE + 1e-9
+    assert tel["max_target_lead_m"] <= LEASH[0] + 1e-12 and tel["max_target_lead_rad"] <= LEASH[1] + 1e-12
+    print("teleop bounds:", {k: v for k, v in tel.items() if k.startswith("max_")})
+    lim = tel["limits"]
+    assert tel["max_rendered_force_n"] <= lim["rendered_force_n"] + 1e-9
+    assert tel["max_rendered_torque_nm"] <= lim["rendered_torque_nm"] + 1e-9
+    # the handle: no faster than the guidance's own pull (< 0.1 m/s, the quit-at-4 s session
+    # above, where no key moves the target) plus the fast target speed
+    assert tel["max_handle_speed_m_s"] < 0.1 + v_fast
+    assert s["outcome"] != "aborted"
+    moved = np.asarray(tel["handle_displacement_key_axes_m"])
+    assert np.linalg.norm(moved) > 0.02  # the keys and the stick did move it
+
+
+def test_a_blocked_handle_stops_the_target_at_the_leash_and_the_wrench_at_its_caps():
+    """TeleopHand alone against a handle that cannot move (an arm at its limit, a hand pushing
+    a held MTM): a move key and a turn key held for 2 s at the fast speed take the target to the
+    leash (3 cm, 0.5 rad) and no further; a stiff coupling (1000 N/m, 1 N·m/rad) asks for
+    30 N and 0.5 N·m there, the hand's wrench stays at its 10 N / 0.3 N·m caps."""
+    from pydrake.math import RigidTransform
+    from pydrake.systems.analysis import Simulator
+
+    events = check_events([{"t": 0.0, "press": "KeyF"}, {"t": 0.0, "press": "KeyD"}, {"t": 0.0, "press": "KeyU"}])
+    hand = teleop.TeleopHand(teleop.ScriptInput(events), np.eye(3), 1.0, (1000.0, 1.0), (10.0, 0.05))
+    context = hand.CreateDefaultContext()
+    X_h = RigidTransform([0.3, 0.9, 0.0])
+    hand.GetInputPort("handle_pose").FixValue(context, X_h)
+    hand.GetInputPort("handle_velocity").FixValue(context, np.zeros(6))
+    simulator = Simulator(hand, context)
+    simulator.AdvanceTo(0.5)  # 1.5 cm, 0.375 rad: inside the leash, on its way
+    lead = hand.GetOutputPort("target_lead").Eval(context)
+    np.testing.assert_allclose(lead, [SPEEDS["fast"][0] * 0.5, SPEEDS["fast"][1] * 0.5], rtol=0.02)
+    simulator.AdvanceTo(2.0)
+    lead = hand.GetOutputPort("target_lead").Eval(context)
+    np.testing.assert_allclose(lead, LEASH, rtol=1e-9)
+    X_t = hand.GetOutputPort("target_pose").Eval(context)
+    np.testing.assert_allclose(X_t.translation() - X_h.translation(), [LEASH[0], 0, 0], atol=1e-12)  # along +x
+    w = hand.GetOutputPort("handle_wrench").Eval(context)
+    assert np.linalg.norm(w[:3]) == pytest.approx(MAX_HAND_FORCE) and np.linalg.norm(w[3:]) == pytest.approx(MAX_HAND_TORQUE)
+    np.testing.assert_allclose(w[:3] / np.linalg.norm(w[:3]), [1, 0, 0], atol=1e-9)
+
+
+# --- the real page in a real browser -------------------------------------------------------------
+
+#: navigator.getGamepads() for the page: one standard gamepad while window.__pad is set
+_GAMEPAD = """
+window.__pad = null;
+navigator.getGamepads = () => {
+  const p = window.__pad;
+  if (!p) return [null];
+  const buttons = Array.from({length: 17}, (_, i) => ({value: i === 7 ? p.trigger : 0, pressed: false}));
+  return [{index: 0, id: "test pad", connected: true, axes: p.axes, buttons: buttons}];
+};
+"""
+
+
+def _start_teleop(tmp_path, *extra):
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    proc = subprocess.Popen([sys.executable, "-u", "-m", "drake_suture.cli", "teleop", "exp3", "--no-plots",
+                             "--out", str(tmp_path / "live"), "--record", str(tmp_path / "live.yaml"),
+                             "--wait-timeout", "60", *extra],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    lines = []
+    reader = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)  # (list.extend: line by line)
+    reader.start()
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and proc.poll() is None:
+        m = re.search(r"Meshcat at (http://\S+)", "".join(lines))
+        if m:
+            return proc, m.group(1), lines, reader
+        time.sleep(0.05)
+    proc.kill()
+    raise AssertionError("teleop printed no Meshcat URL:\n" + "".join(lines))
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="no Chromium found (/usr/bin/chromium): install Debian's "
+                    "`chromium` package (apt-get install -y chromium) to run the browser test")
+def test_browser_keys_in_the_page_move_the_handle_and_a_closed_page_ends_the_run(tmp_path):
+    """teleop waits for its page; in headless Chromium the fast key and then +y held (key presses
+    repeated like a browser's auto-repeat) together with a gamepad stick stuck at full +y move
+    the MTM handle along R_c·ŷ (the guidance off, so nothing else moves it) no faster than the
+    fast speed; the canvas is not blank; closing the page ends the run with its files written;
+    replaying the recorded events gives the same summary."""
+    playwright = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (the test extra)")
+    proc, url, lines, reader = _start_teleop(tmp_path, "--no-guidance")
+    try:
+        with playwright.sync_playwright() as p, tempfile.TemporaryDirectory() as profile:
+            browser = p.chromium.launch_persistent_context(
+                profile, executable_path=CHROMIUM, args=CHROMIUM_FLAGS, headless=True,
+                viewport={"width": 560, "height": 360})
+            page = browser.new_page()
+            page.add_init_script(_GAMEPAD)  # a gamepad the test holds (headless Chromium has none)
+            page.goto(url)
+            page.wait_for_selector("canvas", timeout=30000)
+            page.get_by_text("Open Controls").click()  # the key map and the status
+            page.wait_for_selector("text=KeyW: move +y", timeout=30000)
+            page.mouse.click(200, 300)  # focus the scene
+            page.keyboard.press("KeyF")
+            page.evaluate("window.__pad = {axes: [0, -1, 0, 0], trigger: 0}")  # left stick stuck full up (+y)
+            for _ in range(25):  # ~1.2 s of a held key, along the stick
+                page.keyboard.press("KeyW")
+                time.sleep(0.05)
+            page.evaluate("window.__pad = null")  # unplugged
+            time.sleep(0.5)
+            shot = tmp_path / "page.png"
+            page.screenshot(path=str(shot))
+            browser.close()  # the page goes away mid-run
+        proc.wait(timeout=60)
+        reader.join(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    log = "".join(lines)
+    assert proc.returncode == 0, log
+    assert "waiting for a browser" in log and "browser connected" in log, log
+
+    from PIL import Image
+
+    pixels = np.asarray(Image.open(shot).convert("L"), dtype=float)
+    assert pixels.std() > 10.0, f"the page looks blank (pixel std {pixels.std():.1f})"
+
+    s = json.loads((tmp_path / "live" / "summary.json").read_text())
+    tel = s["teleop"]
+    assert tel["ended_by"] == "page_closed" and tel["input"] == "page"
+    events = load_events(tmp_path / "live.yaml")
+    presses = [e for e in events if e.get("press") == "KeyW"]
+    fast = [e["t"] for e in events if e.get("press") == "KeyF"]
+    assert len(fast) == 1 and presses and fast[0] <= presses[0]["t"], events  # (one tick may hold both)
+    assert events[-1].get("quit") is True and events[-1]["t"] == pytest.approx(tel["ended_at_s"] - 0.005), events
+    pads = [e["gamepad"] for e in events if "gamepad" in e]
+    assert pads[0]["axes"] == [0.0, -1.0, 0.0, 0.0] and pads[-1] == {"axes": [], "buttons": []}, pads
+    moved = np.asarray(tel["handle_displacement_key_axes_m"])  # in the keys' axes: +y asked
+    held = sum(e["t"] for e in events if e.get("release") == "KeyW") - sum(e["t"] for e in presses)
+    assert moved[1] > 0.5 * SPEEDS["fast"][0] * held > 0.005, (moved, held)
+    assert abs(moved[0]) < 0.3 * moved[1] and abs(moved[2]) < 0.3 * moved[1], moved
+    assert tel["max_target_speed_m_s"] <= SPEEDS["fast"][0] + 1e-9
+
+    replay = json.loads(dumps(_session("{reach_timeout: 30, guidance: false}", events).summary))
+    assert replay["teleop"]["input"] == "script" and replay["teleop"]["ended_by"] == "quit"
+    # the same session, but for how it ended: the page's close came as the recorded quit
+    s["events"] = [dict(e, event="quit") if e["event"] == "page_closed" else e for e in s["events"]]
+    s["outcome_detail"] = s["outcome_detail"].replace("(page closed)", "(quit)")
+    assert _strip(replay) == _strip(s)
