@@ -269,7 +269,8 @@ def _start_teleop(tmp_path, *extra):
     raise AssertionError("teleop printed no Meshcat URL:\n" + "".join(lines))
 
 
-@pytest.mark.skipif(CHROMIUM is None, reason="no Chromium found (/usr/bin/chromium): install Debian's "
+@pytest.mark.skipif(CHROMIUM is None and not os.environ.get("DRAKE_SUTURE_REQUIRE_BROWSER"),
+                    reason="no Chromium found (/usr/bin/chromium): install Debian's "
                     "`chromium` package (apt-get install -y chromium) to run the browser test")
 def test_browser_keys_in_the_page_move_the_handle_and_a_closed_page_ends_the_run(tmp_path):
     """teleop waits for its page; in headless Chromium the fast key and then +y held (key presses
@@ -277,6 +278,9 @@ def test_browser_keys_in_the_page_move_the_handle_and_a_closed_page_ends_the_run
     the MTM handle along R_c·ŷ (the guidance off, so nothing else moves it) no faster than the
     fast speed; the canvas is not blank; closing the page ends the run with its files written;
     replaying the recorded events gives the same summary."""
+    if os.environ.get("DRAKE_SUTURE_REQUIRE_BROWSER"):  # (CI: the browser test must run)
+        assert CHROMIUM is not None, "DRAKE_SUTURE_REQUIRE_BROWSER is set but no Chromium was found"
+        import playwright.sync_api as _  # noqa: F401  (fails, not skips, without the test extra)
     playwright = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (the test extra)")
     proc, url, lines, reader = _start_teleop(tmp_path, "--no-guidance")
     try:
