@@ -90,8 +90,11 @@ def _cmd_optimize(args) -> int:
         from drake_suture.kinematics.needle import check_grasp
 
         check_grasp(z0, "--z0")
-    result = optimize(scene, z0, num_samples=scenario.num_samples, lam=scenario.lam, limits=scenario.joint_limits())
     reach = reachability(scene, z0, num_samples=scenario.num_samples, lam=scenario.lam, limits=scenario.joint_limits())
+    start = z0
+    if z0 is None and reach.feasible and not np.array_equal(reach.z, scene.z0):
+        start = np.asarray(reach.z, dtype=float)  # scene.z0 infeasible: from the scan's grasp, as run does
+    result = optimize(scene, start, num_samples=scenario.num_samples, lam=scenario.lam, limits=scenario.joint_limits())
     verdict = {} if reach.feasible else {"outcome": "no_grasp", "outcome_reason": "out_of_reach",
                                          "outcome_detail": reach.detail}
     if args.json:
@@ -102,6 +105,8 @@ def _cmd_optimize(args) -> int:
               f"{result.iterations} iterations  {result.seconds * 1e3:.1f} ms")
         if verdict:  # what `drake-suture run NAME` would end with, at t = 0
             print(f"outcome: no_grasp (out_of_reach): {reach.detail}")
+        elif start is not z0:
+            print(f"start: {reach.detail}")
     return 0
 
 

@@ -361,9 +361,54 @@ class _Checker:
         for name, hint in fields.items():
             if name in data:
                 self.value(data[name], hint, prefix + name)
-        if schema is Transform and isinstance(data.get("translation"), list) and len(data["translation"]) != 3:
-            raise ValueError(f"{self._what} field '{prefix}translation': expected a list of 3 numbers [m], got "
-                             f"{_show(data['translation'])}")
+        if schema is Transform:
+            self._transform(data, prefix)
+
+    def _transform(self, data, prefix: str) -> None:
+        """A ``schema.Transform``'s translation (3 finite numbers) and rotation (``!Rpy {deg: [r, p, y]}``,
+        ``!AngleAxis {angle_deg, axis}`` with a non-zero axis, or ``!Identity {}``), before Drake reads it."""
+        def number(x):
+            """``x`` as a float (YAML may give ``1e-300`` as text), or None if it is no finite number."""
+            if type(x) is str:
+                try:
+                    x = float(x)
+                except ValueError:
+                    return None
+            return float(x) if type(x) in (int, float) and math.isfinite(x) else None
+
+        def numbers(value, n, where, unit):
+            values = [number(x) for x in value] if isinstance(value, list) else []
+            if len(values) != n or None in values:
+                raise ValueError(f"{self._what} field '{prefix}{where}': expected a list of {n} finite numbers "
+                                 f"[{unit}], got {_show(value)}")
+            return values
+
+        if "translation" in data:
+            numbers(data["translation"], 3, "translation", "m")
+        if "rotation" not in data:
+            return
+        rot = data["rotation"]
+        forms = "!Rpy {deg: [roll, pitch, yaw]}, !AngleAxis {angle_deg: a, axis: [x, y, z]} or !Identity {}"
+        tag = rot.get("_tag") if isinstance(rot, collections.abc.Mapping) else None
+        if tag not in ("!Rpy", "!AngleAxis", "!Identity"):
+            raise ValueError(f"{self._what} field '{prefix}rotation': expected {forms} (a fixed rotation), got "
+                             f"{_show(rot) if tag is None else tag}")
+        keys = {"!Rpy": {"deg"}, "!AngleAxis": {"angle_deg", "axis"}, "!Identity": set()}[tag]
+        extra = set(rot) - keys - {"_tag"}
+        if extra:
+            raise ValueError(f"{self._what} field '{prefix}rotation': {tag} takes {', '.join(sorted(keys)) or 'no fields'}; "
+                             f"got {', '.join(sorted(map(str, extra)))}")
+        if tag == "!Rpy":
+            numbers(rot.get("deg"), 3, "rotation.deg", "deg")
+        elif tag == "!AngleAxis":
+            angle = rot.get("angle_deg")
+            if number(angle) is None:
+                raise ValueError(f"{self._what} field '{prefix}rotation.angle_deg': expected a finite number [deg], "
+                                 f"got {_show(angle)}")
+            axis = numbers(rot.get("axis"), 3, "rotation.axis", "a direction")
+            if math.sqrt(sum(x * x for x in axis)) < 1e-9:
+                raise ValueError(f"{self._what} field '{prefix}rotation.axis': expected a non-zero direction, got "
+                                 f"{_show(axis)}")
 
     def value(self, value, hint, path: str, shown=None) -> None:
         """Checks one value; ``shown`` is the type a failure names (the Optional around ``hint``)."""

@@ -406,7 +406,8 @@ def summarize(scenario, logs, events, grasp_z, t_grasp, run, wall) -> dict:
                      max_tip_error=max_tip_error if max_tip_error is not None else 0.0,
                      tip_error_exceeded_at=float(t[over_tol[0]]) if len(over_tol) else None,
                      progress_final=progress_final, path_tolerance=scenario.path_tolerance,
-                     alignment_blocked=run.get("alignment_blocked"))
+                     alignment_blocked=run.get("alignment_blocked"),
+                     stitch_start=float(t[np.argmax(stitching)]) if stitching.any() else None)
     closest = run.get("closest_approach")
     return {
         "scenario": scenario.name,

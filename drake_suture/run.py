@@ -316,8 +316,30 @@ def unreachable_detail(scenario: SutureScenario) -> str | None:
     return reach.detail if reach is not None and not reach.feasible else None
 
 
+def prepare(scenario: SutureScenario) -> tuple:
+    """The reachability check before a run: ``(scenario to simulate, its RunState, start)``.
+
+    No feasible grasp at all: the state's ``unreachable`` says why (the run ends at t = 0).
+    A feasible grasp but an infeasible optimizer start ``z0`` (the descent could not move
+    from it): the optimizer starts from the scan's grasp instead (``scene.z0`` replaced in
+    the returned scenario) and ``start`` says so (the summary's ``optimizer.start``)."""
+    import dataclasses
+
+    reach = reach_check(scenario)
+    if reach is None:
+        return scenario, RunState(), None
+    if not reach.feasible:
+        return scenario, RunState(unreachable=reach.detail), None
+    scene = scenario.resolved_scene()
+    z = [float(x) for x in reach.z]
+    if np.array_equal(z, np.asarray(scene.z0, dtype=float)):
+        return scenario, RunState(), None
+    seeded = dataclasses.replace(scenario, scene=dataclasses.replace(scenario.scene, z0=z))
+    return seeded, RunState(), reach.detail + " (the optimizer starts there)"
+
+
 def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
-    state = RunState(unreachable=unreachable_detail(scenario))  # no feasible grasp: the run ends at t = 0
+    scenario, state, start = prepare(scenario)  # no feasible grasp: the run ends at t = 0
     b = build(scenario, meshcat)
     simulator = Simulator(b.diagram, b.context)
     simulator.set_monitor(make_monitor(b, state))
@@ -325,7 +347,9 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
     if b.visualizer is not None:
         b.visualizer.StopRecording()
         b.visualizer.PublishRecording()
-    return summarize(b, state, wall)
+    result = summarize(b, state, wall)
+    result.summary["optimizer"]["start"] = start
+    return result
 
 
 def _alignment_blocked(executor, logs) -> str | None:

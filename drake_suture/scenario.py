@@ -373,6 +373,9 @@ class SutureScenario:
         numbers_in(self.reach_start_offset, "reach_start_offset", 3, -0.1, 0.1, "m")
         if self.start_grasped and scene.grasp is None:
             raise ValueError("start_grasped needs scene.grasp (the grasp the stitch runs with)")
+        if self.start_grasped and scene.needle_pose is not None:
+            raise ValueError("scene.needle_pose must be null when the run starts grasped (scene.grasp set): the "
+                             "needle starts in the jaws at the stitch's start; set scene.grasp: null for a reach to it")
         self.operator.validate()
         integer_in(self.optimizer_iterations_per_tick, "optimizer_iterations_per_tick", 1, 100)
         integer_in(self.num_samples, "num_samples", 3, 1001)

@@ -664,6 +664,7 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
     from drake_suture.diagram import scene_mapping
 
     scenario.validate()
+    scenario, state, start = run_module.prepare(scenario)  # as run: the reachability check, the optimizer's start
     say = session.out_stream
     if meshcat is None:
         meshcat = Meshcat()
@@ -715,7 +716,6 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
     p_start = b.suture.GetOutputPort("mtm_handle_pose").Eval(b.suture.GetMyContextFromRoot(b.context)).translation().copy()
     simulator = Simulator(b.diagram, b.context)
     simulator.set_target_realtime_rate(session.realtime_rate)
-    state = run_module.RunState(unreachable=run_module.unreachable_detail(scenario))  # as run: ends at t = 0
     ended = {"by": None, "t": None}
     ticks = [0]
     page_gone = [None]
@@ -749,6 +749,7 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
     if ended["by"] is None:
         ended.update(by="aborted" if state.aborted else "done", t=float(b.context.get_time()))
     result = run_module.summarize(b, state, wall)
+    result.summary["optimizer"]["start"] = start
     s = result.summary
     logs = {name: (lg.FindLog(b.context).sample_times().copy(), lg.FindLog(b.context).data().T.copy())
             for name, lg in holder["loggers"].items()}

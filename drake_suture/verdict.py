@@ -54,7 +54,7 @@ def _mm(x: float) -> str:
 
 def decide(*, aborted: dict | None, grasped: bool, no_grasp: dict | None, saturated_joints, saturated_spans,
            max_tip_error, tip_error_exceeded_at, progress_final: float, path_tolerance: float,
-           alignment_blocked: str | None = None) -> dict:
+           alignment_blocked: str | None = None, stitch_start: float | None = None) -> dict:
     """``{"outcome", "reason", "detail"}`` of a run from its measured signals.
 
     Args:
@@ -67,6 +67,7 @@ def decide(*, aborted: dict | None, grasped: bool, no_grasp: dict | None, satura
       tip_error_exceeded_at: first time the tip error exceeded ``path_tolerance`` [s] or None.
       progress_final: the stitch's progress at the end of the run (1: done).
       path_tolerance: [m].
+      stitch_start: when the stitch proper began [s] (after the carry), to say where a joint was held.
       alignment_blocked: why the grasped needle could not be carried to the stitch's start
         (the alignment's plan found no path within the joint limits), else None.
     """
@@ -84,8 +85,16 @@ def decide(*, aborted: dict | None, grasped: bool, no_grasp: dict | None, satura
     if saturated_joints:
         spans = "; ".join(f"joint {j}: {', '.join(f'{a:.3f}–{b:.3f} s' for a, b in saturated_spans[str(j)])}"
                           for j in saturated_joints)
+        starts = [a for j in saturated_joints for a, _ in saturated_spans[str(j)]]
+        ends = [b for j in saturated_joints for _, b in saturated_spans[str(j)]]
+        if stitch_start is None or min(starts) >= stitch_start - 1e-9:
+            where = "during the stitch"
+        elif max(ends) < stitch_start - 1e-9:
+            where = "while carrying the needle to the stitch's start"
+        else:
+            where = "while carrying the needle to the stitch's start and during the stitch"
         return {"outcome": "joint_limit", "reason": None,
-                "detail": f"held at a joint limit during the stitch ({spans}); max tip error {_mm(max_tip_error)}"}
+                "detail": f"held at a joint limit {where} ({spans}); max tip error {_mm(max_tip_error)}"}
     if max_tip_error > path_tolerance:
         return {"outcome": "path_lost", "reason": None,
                 "detail": f"max tip error {_mm(max_tip_error)} > path_tolerance {_mm(path_tolerance)} "

@@ -164,13 +164,25 @@ def test_the_default_needle_pose_is_the_stitch_start_and_is_recorded():
 @pytest.mark.parametrize("override, message", [
     ("scene: {needle_pose: {translation: [0, 0, 5]}}", "scene: needle_pose.translation[2] must lie in [-2, 2] m; got 5"),
     ("scene: {needle_pose: {translation: [0, 0]}}",
-     "scene.needle_pose.translation': expected a list of 3 numbers [m], got a list [0, 0]"),
+     "scene.needle_pose.translation': expected a list of 3 finite numbers [m], got a list [0, 0]"),
     ("scene: {needle_pose: {translation: [0, a, 0]}}", "scene.needle_pose.translation[1]': expected a number, got 'a'"),
     ("scene: {needle_pose: {translation: [0, 0, 0], rotation: !Uniform {}}}",
-     "scene: needle_pose must be deterministic"),
+     "scene.needle_pose.rotation': expected !Rpy {deg: [roll, pitch, yaw]}, !AngleAxis"),
     ("scene: {needle_pose: {base_frame: psm, translation: [0, 0, 0]}}",
      "scene: needle_pose.base_frame must be the world (omit it); got 'psm'"),
     ("scene: {needle_pose: {translaton: [0, 0, 0]}}", "unknown field 'scene.needle_pose.translaton'"),
+    ("scene: {needle_pose: {translation: 5}}",
+     "scene.needle_pose.translation': expected a list of 3 finite numbers [m], got 5"),
+    ("scene: {needle_pose: {rotation: !Rpy {deg: [0, 0]}}}",
+     "scene.needle_pose.rotation.deg': expected a list of 3 finite numbers [deg]"),
+    ("scene: {needle_pose: {rotation: !Rpy {deg: [.nan, 0, 0]}}}",
+     "scene.needle_pose.rotation.deg': expected a list of 3 finite numbers [deg]"),
+    ("scene: {needle_pose: {rotation: !AngleAxis {angle_deg: 30, axis: [0, 0, 0]}}}",
+     "scene.needle_pose.rotation.axis': expected a non-zero direction"),
+    ("scene: {needle_pose: {rotation: !AngleAxis {angle_deg: 30, axis: [0, 0, 1e-300]}}}",
+     "scene.needle_pose.rotation.axis': expected a non-zero direction"),
+    ("scene: {needle_pose: {rotation: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]}}",
+     "scene.needle_pose.rotation': expected !Rpy {deg: [roll, pitch, yaw]}"),
 ])
 def test_a_bad_needle_pose_is_one_line_exit_2(override, message):
     r = subprocess.run([sys.executable, "-m", "drake_suture.cli", "optimize", "exp3", "--override", override],
@@ -230,3 +242,67 @@ def test_the_custom_scene_script_runs_and_reports(tmp_path):
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and bad.stderr.strip() == (
         "suture_sim.py: error: needle_pose.translation[2] must lie in [-2, 2] m; got 9")
+
+
+def test_a_joint_held_while_carrying_the_needle_is_named_so_not_the_stitch():
+    from drake_suture.verdict import decide
+
+    common = dict(aborted=None, grasped=True, no_grasp=None, saturated_joints=[6], max_tip_error=0.001,
+                  tip_error_exceeded_at=None, progress_final=1.0, path_tolerance=0.002)
+    carry = decide(saturated_spans={"6": [[0.996, 1.009]]}, stitch_start=2.023, **common)
+    assert carry["outcome"] == "joint_limit" and "while carrying the needle to the stitch's start (joint 6" in carry["detail"]
+    stitch = decide(saturated_spans={"6": [[2.1, 2.2]]}, stitch_start=2.023, **common)
+    assert "during the stitch (joint 6" in stitch["detail"]
+    both = decide(saturated_spans={"6": [[1.0, 2.2]]}, stitch_start=2.023, **common)
+    assert "while carrying the needle to the stitch's start and during the stitch" in both["detail"]
+
+
+def test_a_needle_pose_with_a_grasped_start_is_refused():
+    with pytest.raises(ValueError, match="scene.needle_pose must be null when the run starts grasped"):
+        LoadScenario(scenario_name="exp1", scenario_text="scene: {needle_pose: {translation: [0.5, 0.5, 0.5]}}")
+
+
+def test_the_optimizer_only_takes_grasps_the_psm_can_take_where_the_needle_lies():
+    """With a needle_pose, H is +inf where the grasp at the needle's pose needs a joint outside its
+    range (checked against the IK of that pose), finite elsewhere; z* is such a grasp."""
+    from drake_suture.kinematics import grasp, psm
+    from drake_suture.kinematics.needle import grasp_transform
+
+    s = LoadScenario(scenario_name="exp3", scenario_text="scene: {needle_pose: {translation: [0.049, -0.12, -0.113], "
+                     "rotation: !Rpy {deg: [-152.7, 8.9, 30.6]}}}")
+    scene = s.resolved_scene()
+    problem = grasp.GraspProblem(scene, s.num_samples, s.lam, s.joint_limits())
+
+    def takeable(z):
+        X_WE = scene.needle_rest_pose().GetAsMatrix4() @ grasp_transform(np.asarray(z, float), scene.radius)
+        sol = psm.inverse_kinematics_with_status(scene.tool_tip_pose_in_rcm(X_WE))
+        q = sol.q[0]
+        return sol.reachable[0] and any(psm.within_limits(q + [0, 0, 0, 2 * np.pi * k, 0, 0]) for k in (-1, 0, 1))
+
+    z0 = [0.0, 0.0]
+    assert not takeable(z0) and not np.isfinite(problem.evaluate(z0).cost)
+    assert "where the needle lies" in problem.evaluate(z0).reason
+    reach = grasp.reachability(scene, num_samples=s.num_samples, lam=s.lam, limits=s.joint_limits())
+    assert reach.feasible and takeable(reach.z)
+    result = grasp.optimize(scene, reach.z, num_samples=s.num_samples, lam=s.lam, limits=s.joint_limits())
+    assert np.isfinite(result.cost) and takeable(result.z_star)
+
+
+def test_an_infeasible_start_with_a_feasible_scan_grasp_seeds_the_optimizer(capsys):
+    """A reversed stitch: z0 = [0, 0] crosses joint 6's limit, the scan finds a feasible grasp; optimize
+    (and a run) start the descent there instead of stopping at infeasible_start."""
+    from drake_suture.cli import main
+
+    reverse = "scene: {stitch: {p_e: [-0.08, -0.08, -0.106], p_i: [0.14, -0.08, -0.106], c: [0.03, -0.08, -0.105]}}"
+    assert main(["optimize", "exp3", "--override", reverse]) == 0
+    out = capsys.readouterr().out
+    assert "status converged" in out and "H(z*) = inf" not in out and "start: the optimizer's start z0 is infeasible" in out
+    from drake_suture.run import prepare
+
+    seeded, state, start = prepare(LoadScenario(scenario_name="exp3", scenario_text=reverse))
+    assert state.unreachable is None and "the optimizer starts there" in start
+    assert seeded.scene.z0 != [0.0, 0.0] and np.isfinite(
+        __import__("drake_suture.kinematics.grasp", fromlist=["x"]).GraspProblem(seeded.resolved_scene()).evaluate(
+            seeded.scene.z0).cost)
+    untouched, _, none = prepare(LoadScenario(scenario_name="exp3"))  # a feasible z0 is kept
+    assert none is None and untouched.scene.z0 == [0.0, 0.0]

@@ -163,6 +163,7 @@ def test_scripted_session_reaches_the_needle_grasps_and_completes_the_stitch(tmp
     assert load_events(tmp_path / "out" / "inputs.yaml")[0] == {"t": 0.1, "press": "KeyF"}
 
 
+@pytest.mark.realtime
 def test_empty_session_with_quit_at_4_s_runs_at_real_time():
     s = _session(None, [{"t": 4.0, "quit": True}]).summary
     assert s["teleop"]["ended_by"] == "quit"
@@ -269,6 +270,7 @@ def _start_teleop(tmp_path, *extra):
     raise AssertionError("teleop printed no Meshcat URL:\n" + "".join(lines))
 
 
+@pytest.mark.realtime
 @pytest.mark.skipif(CHROMIUM is None and not os.environ.get("DRAKE_SUTURE_REQUIRE_BROWSER"),
                     reason="no Chromium found (/usr/bin/chromium): install Debian's "
                     "`chromium` package (apt-get install -y chromium) to run the browser test")

@@ -97,6 +97,12 @@ class GraspEvaluation:
 class GraspProblem:
     """The discretized cost ``H(z)`` of one scene, precomputed for fast evaluation.
 
+    ``H`` depends on the stitch and the grasp only. Its feasible set also asks, when the scene
+    places the needle away from the stitch's start (``scene.needle_pose``), that the PSM can take
+    the grasp where the needle lies (IK strictly inside the limits): elsewhere ``H = +inf`` with
+    that reason, so the optimizer's z* — and the guidance toward it — is a grasp the reach can
+    close on. Without ``needle_pose`` the needle lies at the stitch's start (the first sample).
+
     Args:
       scene: the scene (stitch, RCM pose, gripper frame).
       num_samples: stitch samples N (>= 3).
@@ -154,6 +160,10 @@ class GraspProblem:
         q = sol.q
         nan2 = np.full(2, np.nan)
         empty = np.full(n, np.nan)
+        if self.scene.needle_pose is not None:  # the grasp must also be one the PSM can take where the needle lies
+            why = _needle_pose_reason(self.scene, z, self.limits)
+            if why:
+                return GraspEvaluation(z, np.inf, nan2, False, why, self.s, q, empty, empty)
         if not np.all(sol.reachable):
             k = int(np.argmin(sol.reachable))
             return GraspEvaluation(z, np.inf, nan2, False, f"no IK at s={self.s[k]:.3f}: {sol.reason[k]}",
@@ -514,11 +524,9 @@ def reachability(scene: Scene, z0=None, num_samples: int = DEFAULT_NUM_SAMPLES, 
     z0 = check_grasp(np.asarray(scene.z0 if z0 is None else z0, dtype=float), "z0")[0][0]
     away = scene.needle_pose is not None
 
-    def why_not(z) -> str:
+    def why_not(z) -> str:  # (evaluate includes the grasp where the needle lies, for a scene that places it)
         ev = problem.evaluate(z, gradient=False)
-        if not np.isfinite(ev.cost):
-            return ev.reason or "infeasible"
-        return _needle_pose_reason(scene, z, limits) if away else ""
+        return "" if np.isfinite(ev.cost) else (ev.reason or "infeasible")
 
     first = why_not(z0)
     n_points, alpha_points = (int(scan[0]), int(scan[1]))
@@ -534,7 +542,7 @@ def reachability(scene: Scene, z0=None, num_samples: int = DEFAULT_NUM_SAMPLES, 
                 return Reachability(True, z, count, (n_points, alpha_points),
                                     f"the optimizer's start z0 is infeasible ({first}); the scan found "
                                     f"z = [{n:.3f}, {a:.3f}]", time.perf_counter() - start)
-    detail = (f"no feasible grasp on the needle: the optimizer's start z0 = [{z0[0]:.3f}, {z0[1]:.3f}] is "
+    detail = (f"no feasible grasp found on the needle: the optimizer's start z0 = [{z0[0]:.3f}, {z0[1]:.3f}] is "
               f"infeasible ({first}) and so is every grasp of a {n_points} x {alpha_points} scan of the grasp "
               f"manifold (n in [{Z_LOWER[0]:g}, {Z_UPPER[0]:g}], alpha in [{Z_LOWER[1]:.4g}, {Z_UPPER[1]:.4g}] rad)"
               f" within the {limits.name} joint limits" + (" and the needle's pose" if away else ""))
