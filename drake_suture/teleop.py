@@ -23,7 +23,9 @@ while a key is held, after an initial delay of about 0.5 s, then about 30 per se
 the live adapter (:class:`MeshcatInput`) turns clicks into these events: the first click
 of a key is a press, and the key is released when no click came for
 :data:`FIRST_HOLD` (0.55 s, longer than the browser's initial repeat delay) after the
-first click, or :data:`REPEAT_HOLD` (0.12 s, four repeat intervals) after a repeat. A tap
+first click, or :data:`REPEAT_HOLD` (0.12 s, four repeat intervals) after a repeat, both in wall
+time (the browser's clock: a session slower than real time still sees each tap as the person made it;
+two taps of one key closer than 0.55 s count as one). A tap
 is therefore a bounded nudge of 0.55 s at the current speed (5.5 mm slow, 16.5 mm fast);
 a held key moves the target steadily and stops within 0.12 s of its release. The events
 the hand applied are what ``--record`` saves (with the tick times at which they were
@@ -132,6 +134,8 @@ def check_events(events, name: str = "--input-script") -> list:
         if not isinstance(ev, dict) or "t" not in ev:
             raise ValueError(f"{where} must be a mapping with a time t [s]; got {ev!r}")
         try:
+            if isinstance(ev["t"], bool):
+                raise TypeError
             t = float(ev["t"])
         except (TypeError, ValueError):
             raise ValueError(f"{where}: t must be a number of seconds >= 0; got {ev['t']!r}") from None
@@ -143,7 +147,7 @@ def check_events(events, name: str = "--input-script") -> list:
             raise ValueError(f"{where} must have t and exactly one of press, release, gamepad, quit; got {ev!r}")
         kind = kinds[0]
         if kind in ("press", "release"):
-            if ev[kind] not in KEYS:
+            if not isinstance(ev[kind], str) or ev[kind] not in KEYS:
                 raise ValueError(f"{where}: unknown key {ev[kind]!r} (KeyboardEvent.code); the keys are "
                                  + ", ".join(KEYS))
             out.append({"t": t, kind: ev[kind]})
@@ -155,8 +159,14 @@ def check_events(events, name: str = "--input-script") -> list:
             pad = ev["gamepad"]
             if not isinstance(pad, dict) or set(pad) - {"axes", "buttons"}:
                 raise ValueError(f"{where}: gamepad must be {{axes: [...], buttons: [...]}}; got {pad!r}")
-            axes = [float(a) for a in pad.get("axes", [])]
-            buttons = [float(b) for b in pad.get("buttons", [])]
+            try:
+                axes, buttons = pad.get("axes", []), pad.get("buttons", [])
+                if not (isinstance(axes, list) and isinstance(buttons, list)) or any(
+                        isinstance(x, bool) for x in axes + buttons):
+                    raise TypeError
+                axes, buttons = [float(a) for a in axes], [float(b) for b in buttons]
+            except (TypeError, ValueError):
+                raise ValueError(f"{where}: gamepad axes and buttons must be lists of numbers; got {pad!r}") from None
             if not all(math.isfinite(a) and -1 <= a <= 1 for a in axes) or not all(
                     math.isfinite(b) and 0 <= b <= 1 for b in buttons):
                 raise ValueError(f"{where}: gamepad axes must lie in [-1, 1] and buttons in [0, 1]; got {pad!r}")
@@ -240,15 +250,18 @@ class MeshcatInput:
     and the gamepad. Clicks become press/release events with the hold times of the module
     docstring; the gamepad's changes become gamepad events."""
 
-    def __init__(self, meshcat):
+    def __init__(self, meshcat, clock=None):
         self._meshcat = meshcat
+        # The hold times run on the wall clock: the browser repeats a held key in wall time, and a
+        # session may run slower than real time (a tap then still lasts FIRST_HOLD of the person's time).
+        self._clock = clock if clock is not None else time.monotonic
         self._buttons = {}
         for code, spec in KEYS.items():
             label = f"{code}: {key_label(code)}"
             meshcat.AddButton(label, code)
             self._buttons[code] = label
         self._clicks = {code: 0 for code in KEYS}
-        self._release_at = {}  # held key → release time (simulated)
+        self._release_at = {}  # held key → release time (the clock's)
         self._pad = None
         self._quit = False
 
@@ -262,17 +275,18 @@ class MeshcatInput:
         if self._quit:
             self._quit = False
             return [{"t": t, "quit": True}]
+        now = self._clock()
         for code, label in self._buttons.items():
             n = self._meshcat.GetButtonClicks(label)
             if n > self._clicks[code]:
                 self._clicks[code] = n
                 if code in self._release_at:
-                    self._release_at[code] = t + REPEAT_HOLD
+                    self._release_at[code] = now + REPEAT_HOLD
                 else:
-                    self._release_at[code] = t + FIRST_HOLD
+                    self._release_at[code] = now + FIRST_HOLD
                     out.append({"t": t, "press": code})
         for code, t_release in list(self._release_at.items()):
-            if t >= t_release - 1e-9:
+            if now >= t_release - 1e-9:
                 del self._release_at[code]
                 out.append({"t": t, "release": code})
         pad = self._meshcat.GetGamepad()
@@ -664,7 +678,7 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
     from drake_suture.diagram import scene_mapping
 
     scenario.validate()
-    scenario, state, start = run_module.prepare(scenario)  # as run: the reachability check, the optimizer's start
+    scenario, state, optimizer_start = run_module.prepare(scenario)  # as run: the reachability check, z0
     say = session.out_stream
     if meshcat is None:
         meshcat = Meshcat()
@@ -749,7 +763,7 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
     if ended["by"] is None:
         ended.update(by="aborted" if state.aborted else "done", t=float(b.context.get_time()))
     result = run_module.summarize(b, state, wall)
-    result.summary["optimizer"]["start"] = start
+    result.summary["optimizer"]["start"] = optimizer_start
     s = result.summary
     logs = {name: (lg.FindLog(b.context).sample_times().copy(), lg.FindLog(b.context).data().T.copy())
             for name, lg in holder["loggers"].items()}
@@ -814,6 +828,9 @@ def _cmd_teleop(args) -> int:
     scenario = _scenario(args, *extra)
     events = load_events(args.input_script) if args.input_script else None
     record = check_record_path(args.record) if args.record else None
+    if record is not None and Path(args.out).resolve() in record.resolve().parents:
+        raise ValueError(f"--record {args.record} is inside --out {args.out}, which the session's files replace "
+                         "as a whole: put the recording elsewhere (inputs.yaml in --out holds the events anyway)")
     if args.wait_timeout is not None and not (math.isfinite(args.wait_timeout) and args.wait_timeout > 0):
         raise ValueError(f"--wait-timeout must be > 0 s; got {args.wait_timeout:g}")
     if args.port is not None and not 7000 <= args.port <= 7099:

@@ -63,6 +63,10 @@ def _strip(d, drop=TIMING | SOURCE):
     ([{"t": 0.5, "press": "KeyW", "quit": True}], "exactly one of"),
     ([{"t": 0.5, "gamepad": {"axes": [2.0]}}], "axes must lie in \\[-1, 1\\]"),
     ({"t": 0.5}, "must be a YAML list"),
+    ([{"t": 0.5, "gamepad": {"axes": 3}}], "gamepad axes and buttons must be lists of numbers"),
+    ([{"t": 0.5, "gamepad": {"axes": [0.1, "x"]}}], "gamepad axes and buttons must be lists of numbers"),
+    ([{"t": 0.5, "press": ["KeyW"]}], "unknown key \\['KeyW'\\]"),
+    ([{"t": True, "quit": True}], "t must be a number of seconds >= 0; got True"),
 ])
 def test_bad_events_are_refused_naming_the_event(events, message):
     with pytest.raises(ValueError, match=message):
@@ -78,6 +82,10 @@ def test_bad_input_script_is_one_line_exit_2_before_anything_runs(tmp_path, caps
     assert not (tmp_path / "o").exists()
     assert cli.main(["teleop", "exp3", "--headless", "--record", str(tmp_path / "no" / "r.yaml")]) == 2
     assert "--record" in capsys.readouterr().err
+    (tmp_path / "o").mkdir()  # a recording inside --out would be lost when the folder is replaced: refused
+    assert cli.main(["teleop", "exp3", "--headless", "--out", str(tmp_path / "o"),
+                     "--record", str(tmp_path / "o" / "r.yaml")]) == 2
+    assert "is inside --out" in capsys.readouterr().err
 
 
 def test_recorded_events_read_back_exactly(tmp_path):
@@ -117,7 +125,8 @@ def test_page_clicks_become_presses_and_releases_with_the_documented_hold_times(
     """A tap is held FIRST_HOLD; clicks repeated like a browser's auto-repeat keep the key
     held, released REPEAT_HOLD after the last; every key of the map has its button."""
     m = _Clicks()
-    adapter = teleop.MeshcatInput(m)
+    now = [0.0]
+    adapter = teleop.MeshcatInput(m, clock=lambda: now[0])  # (wall time = simulated time here)
     assert {code for _, code in m.buttons} == set(teleop.KEYS)
     label = dict((code, name) for name, code in m.buttons)["KeyW"]
     ticks = np.round(np.arange(0.0, 3.0, 0.005), 9)
@@ -125,6 +134,7 @@ def test_page_clicks_become_presses_and_releases_with_the_documented_hold_times(
     for t in ticks:
         if abs(t - 0.5) < 1e-9 or 1.5 - 1e-9 <= t <= 2.0 and round(t / 0.005) % 7 == 0:  # a tap, then ~30 Hz
             m.clicks[label] = m.clicks.get(label, 0) + 1
+        now[0] = float(t)
         events += adapter.poll(float(t))
     first_repeat = next(t for t in ticks if 1.5 - 1e-9 <= t and round(t / 0.005) % 7 == 0)
     last = max(t for t in ticks if t <= 2.0 and round(t / 0.005) % 7 == 0)
@@ -133,6 +143,22 @@ def test_page_clicks_become_presses_and_releases_with_the_documented_hold_times(
     assert events[1]["release"] == "KeyW" and events[1]["t"] == pytest.approx(0.5 + teleop.FIRST_HOLD, abs=5e-3)
     assert events[2] == {"t": first_repeat, "press": "KeyW"}
     assert events[3]["t"] == pytest.approx(last + teleop.REPEAT_HOLD, abs=5e-3)
+
+
+def test_two_taps_of_a_key_are_two_presses_when_the_session_runs_slower_than_real_time():
+    """At 0.25x real time two taps of G 1 s apart (wall) are 0.25 s apart in simulated time: the hold
+    times run on the wall clock, so they are two presses (two toggles), not one."""
+    m = _Clicks()
+    wall = [0.0]
+    adapter = teleop.MeshcatInput(m, clock=lambda: wall[0])
+    label = dict((code, name) for name, code in m.buttons)["KeyG"]
+    presses = []
+    for k in range(400):  # 2 s of simulated time at 5 ms ticks, 8 s of wall time
+        t, wall[0] = k * 0.005, k * 0.005 / 0.25
+        if k in (40, 90):  # wall 0.8 s and 1.8 s
+            m.clicks[label] = m.clicks.get(label, 0) + 1
+        presses += [e for e in adapter.poll(t) if e.get("press") == "KeyG"]
+    assert [e["t"] for e in presses] == [pytest.approx(0.2), pytest.approx(0.45)]
 
 
 # --- scripted sessions ---------------------------------------------------------------------------
@@ -304,8 +330,12 @@ def test_browser_keys_in_the_page_move_the_handle_and_a_closed_page_ends_the_run
                 time.sleep(0.05)
             page.evaluate("window.__pad = null")  # unplugged
             time.sleep(0.5)
-            shot = tmp_path / "page.png"
-            page.screenshot(path=str(shot))
+            shot = tmp_path / "scene.png"
+            canvases = page.locator("canvas")  # the scene's WebGL canvas is the largest (Meshcat's stats one is 80x48)
+            boxes = [(canvases.nth(i).bounding_box() or {"width": 0, "height": 0}) for i in range(canvases.count())]
+            k = max(range(len(boxes)), key=lambda i: boxes[i]["width"] * boxes[i]["height"])
+            assert boxes[k]["width"] >= 300 and boxes[k]["height"] >= 200, boxes
+            canvases.nth(k).screenshot(path=str(shot))
             browser.close()  # the page goes away mid-run
         proc.wait(timeout=60)
         reader.join(timeout=10)
@@ -320,7 +350,7 @@ def test_browser_keys_in_the_page_move_the_handle_and_a_closed_page_ends_the_run
     from PIL import Image
 
     pixels = np.asarray(Image.open(shot).convert("L"), dtype=float)
-    assert pixels.std() > 10.0, f"the page looks blank (pixel std {pixels.std():.1f})"
+    assert pixels.std() > 10.0, f"the scene's canvas looks blank (pixel std {pixels.std():.1f})"
 
     s = json.loads((tmp_path / "live" / "summary.json").read_text())
     tel = s["teleop"]
