@@ -74,7 +74,8 @@ def write_study_figures(rows: list[dict], scene, folder, num_samples: int | None
         ax.set_xlim(-0.4, 1.4)
         ax.set_title(f"{_LABELS[metric]}\n({len(both)} pairs)", fontsize=9)
         ax.tick_params(labelsize=8)
-    fig.suptitle("paired runs: each line one operator without and with guidance", fontsize=10)
+    fig.suptitle((f"{name}: " if name else "") + "paired runs: each line one operator without and with guidance",
+                 fontsize=10)
     fig.tight_layout()
     written.append(_save(fig, folder, FIGURES[0]))
 
@@ -135,7 +136,7 @@ def write_study_figures(rows: list[dict], scene, folder, num_samples: int | None
     ax.set_ylabel("success rate (outcome completed)")
     ax.set_ylim(-0.05, 1.05)
     ax.set_xlim(0, 1)
-    ax.set_title("success rate against compliance (95 % Wilson intervals)", fontsize=10)
+    ax.set_title((f"{name}: " if name else "") + "success rate against compliance (95 % Wilson intervals)", fontsize=10)
     ax.legend(fontsize=8)
     fig.tight_layout()
     written.append(_save(fig, folder, FIGURES[2]))
