@@ -68,6 +68,10 @@ def write_figures(summary: dict, logs: dict, scenario, out_dir: Path) -> list[Pa
     stitching = stitching_log[:, 0] > 0.5
     name = summary["scenario"]
     limits = scenario.joint_limits()
+    note = None
+    if not summary.get("sim_time_s"):  # (e.g. no feasible grasp: the run ended at t = 0)
+        note = (f"nothing was simulated: {summary['outcome']}"
+                + (f" ({summary['outcome_reason']})" if summary.get("outcome_reason") else "") + " at t = 0 s")
 
     # joint values with limits and saturated spans (Figs. 6a / 8a)
     fig, axes = plt.subplots(2, 3, figsize=(13, 6.5), sharex=True)
@@ -91,7 +95,7 @@ def write_figures(summary: dict, logs: dict, scenario, out_dir: Path) -> list[Pa
     fig.suptitle(f"{name}: PSM joint values, {limits.name} limits (red), the dVRK's range "
                  "(grey dotted) and saturated spans (yellow)")
     fig.tight_layout()
-    written.append(_save(fig, out_dir / "joints.png"))
+    written.append(_save(fig, out_dir / "joints.png", note))
 
     # tip tracking error (Figs. 6b / 8b)
     _, tip = logs["needle_tip_position"]
@@ -108,7 +112,7 @@ def write_figures(summary: dict, logs: dict, scenario, out_dir: Path) -> list[Pa
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    written.append(_save(fig, out_dir / "tip_error.png"))
+    written.append(_save(fig, out_dir / "tip_error.png", note))
 
     # joint velocities (Figs. 6c / 8c), with the TOV manipulability
     _, tov = logs["tov_manipulability"]
@@ -126,7 +130,7 @@ def write_figures(summary: dict, logs: dict, scenario, out_dir: Path) -> list[Pa
     ax2.set_xlabel("time [s]")
     ax2.grid(alpha=0.3)
     fig.tight_layout()
-    written.append(_save(fig, out_dir / "joint_velocities.png"))
+    written.append(_save(fig, out_dir / "joint_velocities.png", note))
 
     # desired vs actual tip path (Fig. 9), in the stitch's own plane (u along the chord, v toward c)
     path = tip_path_data(logs, scenario)
@@ -147,7 +151,7 @@ def write_figures(summary: dict, logs: dict, scenario, out_dir: Path) -> list[Pa
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    written.append(_save(fig, out_dir / "tip_path.png"))
+    written.append(_save(fig, out_dir / "tip_path.png", note))
 
     # optimizer and guidance force (Figs. 7a–c)
     opt = summary["optimizer"]
@@ -177,11 +181,17 @@ def write_figures(summary: dict, logs: dict, scenario, out_dir: Path) -> list[Pa
             ax.grid(alpha=0.3)
         fig.suptitle(f"{name}: grasp optimization and haptic guidance")
         fig.tight_layout()
-        written.append(_save(fig, out_dir / "optimizer_guidance.png"))
+        written.append(_save(fig, out_dir / "optimizer_guidance.png", note))
     return written
 
 
-def _save(fig, path: Path) -> Path:
+def _save(fig, path: Path, note: str | None = None) -> Path:
+    """Saves ``fig``; ``note`` (a run that simulated nothing) is written across every axes, so that
+    an empty figure says why it is empty."""
+    if note:
+        for ax in fig.axes:
+            ax.text(0.5, 0.5, note, transform=ax.transAxes, ha="center", va="center", fontsize=8, color="0.35",
+                    wrap=True)
     fig.savefig(path, dpi=110)
     import matplotlib.pyplot as plt
 

@@ -306,3 +306,27 @@ def test_an_infeasible_start_with_a_feasible_scan_grasp_seeds_the_optimizer(caps
             seeded.scene.z0).cost)
     untouched, _, none = prepare(LoadScenario(scenario_name="exp3"))  # a feasible z0 is kept
     assert none is None and untouched.scene.z0 == [0.0, 0.0]
+
+
+def test_the_figures_of_a_run_that_simulated_nothing_say_why(tmp_path, monkeypatch):
+    """An unreachable stitch ends at t = 0: every figure is still written (the documented set), each
+    axes carrying the verdict, not an unexplained blank."""
+    from drake_suture import plots
+    from drake_suture.run import run_scenario
+
+    notes = {}
+    save = plots._save
+
+    def keep(fig, path, note=None):
+        notes[path.name] = (note, len(fig.axes))
+        return save(fig, path, note)
+
+    monkeypatch.setattr(plots, "_save", keep)
+    r = run_scenario(LoadScenario(scenario_name="exp3", scenario_text="psm_joint_limits: dvrk"), tmp_path / "o")
+    assert r.summary["sim_time_s"] == 0.0 and r.summary["outcome_reason"] == "out_of_reach"
+    assert set(notes) >= {"joints.png", "tip_error.png", "joint_velocities.png", "tip_path.png"}
+    assert all(n == "nothing was simulated: no_grasp (out_of_reach) at t = 0 s" for n, _ in notes.values()), notes
+    normal = {}
+    monkeypatch.setattr(plots, "_save", lambda fig, path, note=None: normal.setdefault(path.name, note) or save(fig, path))
+    run_scenario(LoadScenario(scenario_name="exp1"), tmp_path / "e1")
+    assert normal and all(n is None for n in normal.values())
