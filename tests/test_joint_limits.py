@@ -248,11 +248,11 @@ def test_dvrk_run_reports_its_set_and_stays_in_the_hardware_range(tmp_path, monk
     limit_lines = {}
     save = plots._save
 
-    def record(fig, path):  # the joints figure's red (limit) lines, per joint
+    def record(fig, path, note=None):  # the joints figure's red (limit) lines, per joint
         if path.name == "joints.png":
             for i, ax in enumerate(fig.axes):
                 limit_lines[i] = sorted(line.get_ydata()[0] for line in ax.get_lines() if line.get_color() == "r")
-        return save(fig, path)
+        return save(fig, path, note)
 
     monkeypatch.setattr(plots, "_save", record)
     result = run_scenario(LoadScenario(scenario_name="exp1", scenario_text="psm_joint_limits: dvrk"), tmp_path)

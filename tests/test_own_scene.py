@@ -77,10 +77,11 @@ def test_the_readme_library_example_runs_verbatim(tmp_path, monkeypatch):
     titles = []
     save = plots._save
 
-    def recording_save(fig, path):
+    def recording_save(fig, path, note=None):
         titles.append((path.name, [fig._suptitle.get_text() if fig._suptitle else ""]
                        + [ax.get_title() for ax in fig.axes]))
-        return save(fig, path)
+        assert note is None  # (a run that simulated something: no "nothing was simulated" note)
+        return save(fig, path, note)
 
     monkeypatch.setattr(plots, "_save", recording_save)
     monkeypatch.chdir(tmp_path)
