@@ -129,8 +129,7 @@ def _cmd_run(args) -> int:
         extra.append(f"tracker: {{seed: {int(args.seed)}}}")
     scenario = _scenario(args, *extra)
     out = OutputFolder(args.out, "--out")  # checked before anything is simulated
-    try:
-
+    with out:  # (any failure: the folder keeps its previous contents)
         meshcat = None
         if args.meshcat:
             from pydrake.geometry import StartMeshcat
@@ -138,13 +137,6 @@ def _cmd_run(args) -> int:
             meshcat = StartMeshcat()
             print(f"meshcat: {meshcat.web_url()}")
         result = run_scenario(scenario, out, meshcat=meshcat, plots=not args.no_plots)
-    except KeyboardInterrupt as err:
-        err.out_dir = out.target
-        out.discard()
-        raise
-    except BaseException:
-        out.discard()
-        raise
     s = result.summary
     if result.error is not None and getattr(args, "debug", False):
         traceback.print_exception(result.error)

@@ -177,7 +177,11 @@ class OutputFolder:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
+        """On any exception the staging folder goes and the target keeps its previous contents; an
+        interrupt (SIGINT/SIGTERM) is told which folder was kept (``out_dir``, for the CLI's message)."""
         if exc_type is not None:
+            if isinstance(exc, KeyboardInterrupt):
+                exc.out_dir = self.target
             self.discard()
 
 

@@ -310,12 +310,6 @@ def summarize(b: Build, state: RunState, wall: float) -> RunResult:
                      error=aborted.get("exception") if aborted is not None else None)
 
 
-def unreachable_detail(scenario: SutureScenario) -> str | None:
-    """Why no grasp of the scenario is feasible at all (:func:`reach_check`), else None."""
-    reach = reach_check(scenario)
-    return reach.detail if reach is not None and not reach.feasible else None
-
-
 def prepare(scenario: SutureScenario) -> tuple:
     """The reachability check before a run: ``(scenario to simulate, its RunState, start)``.
 

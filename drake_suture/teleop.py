@@ -836,7 +836,7 @@ def _cmd_teleop(args) -> int:
     if args.port is not None and not 7000 <= args.port <= 7099:
         raise ValueError(f"--port must lie in [7000, 7099] (Meshcat's range); got {args.port}")
     out = OutputFolder(args.out, "--out")  # checked before anything is simulated
-    try:
+    with out:  # (any failure: the folder keeps its previous contents)
         from pydrake.geometry import Meshcat, MeshcatParams
 
         params = MeshcatParams()
@@ -846,13 +846,6 @@ def _cmd_teleop(args) -> int:
         meshcat = Meshcat(params)
         session = Session(headless=args.headless, events=events, record=record, wait_timeout=args.wait_timeout)
         result = run_teleop(scenario, out, session, meshcat=meshcat, plots=not args.no_plots)
-    except KeyboardInterrupt as err:
-        err.out_dir = out.target
-        out.discard()
-        raise
-    except BaseException:
-        out.discard()
-        raise
     s = result.summary
     print(dumps({key: s[key] for key in ("scenario", "outcome", "outcome_reason", "grasp_z", "stitch_progress_final",
                                          "sim_time_s", "wall_time_s", "real_time_factor")} | {

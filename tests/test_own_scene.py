@@ -302,9 +302,10 @@ def test_an_infeasible_start_with_a_feasible_scan_grasp_seeds_the_optimizer(caps
 
     seeded, state, start = prepare(LoadScenario(scenario_name="exp3", scenario_text=reverse))
     assert state.unreachable is None and "the optimizer starts there" in start
-    assert seeded.scene.z0 != [0.0, 0.0] and np.isfinite(
-        __import__("drake_suture.kinematics.grasp", fromlist=["x"]).GraspProblem(seeded.resolved_scene()).evaluate(
-            seeded.scene.z0).cost)
+    from drake_suture.kinematics.grasp import GraspProblem
+
+    assert seeded.scene.z0 != [0.0, 0.0]
+    assert np.isfinite(GraspProblem(seeded.resolved_scene()).evaluate(seeded.scene.z0).cost)
     untouched, _, none = prepare(LoadScenario(scenario_name="exp3"))  # a feasible z0 is kept
     assert none is None and untouched.scene.z0 == [0.0, 0.0]
 
@@ -327,7 +328,6 @@ def test_the_figures_of_a_run_that_simulated_nothing_say_why(tmp_path, monkeypat
     assert r.summary["sim_time_s"] == 0.0 and r.summary["outcome_reason"] == "out_of_reach"
     assert set(notes) >= {"joints.png", "tip_error.png", "joint_velocities.png", "tip_path.png"}
     assert all(n == "nothing was simulated: no_grasp (out_of_reach) at t = 0 s" for n, _ in notes.values()), notes
-    normal = {}
-    monkeypatch.setattr(plots, "_save", lambda fig, path, note=None: normal.setdefault(path.name, note) or save(fig, path))
-    run_scenario(LoadScenario(scenario_name="exp1"), tmp_path / "e1")
-    assert normal and all(n is None for n in normal.values())
+    notes.clear()
+    run_scenario(LoadScenario(scenario_name="exp1"), tmp_path / "e1")  # a run that simulated something
+    assert notes and all(n is None for n, _ in notes.values()), notes

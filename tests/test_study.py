@@ -49,6 +49,15 @@ def _without_timings(path: Path) -> list[dict]:
     return [{k: v for k, v in r.items() if k not in study.TIMING_COLUMNS} for r in _rows(path)]
 
 
+def _copy_study(out: Path, copy: Path) -> Path:
+    """A copy of a finished study's files (its folder's files, not its subfolders)."""
+    copy.mkdir()
+    for f in out.iterdir():
+        if f.is_file():
+            (copy / f.name).write_bytes(f.read_bytes())
+    return copy
+
+
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
     out = tmp_path_factory.mktemp("study") / "ref"
@@ -92,11 +101,7 @@ def test_a_run_that_raises_or_kills_its_worker_is_a_row_with_its_error(reference
 
 def test_a_second_identical_invocation_recomputes_nothing(reference, tmp_path, monkeypatch):
     out, _ = reference
-    copy = tmp_path / "again"
-    copy.mkdir()
-    for f in out.iterdir():
-        if f.is_file():
-            (copy / f.name).write_bytes(f.read_bytes())
+    copy = _copy_study(out, tmp_path / "again")
     before = (copy / "runs.csv").read_bytes()
     monkeypatch.setattr(study, "_execute", lambda *a, **k: pytest.fail("Ray was started for nothing"))
     from drake_suture.cli import main
@@ -110,11 +115,7 @@ def test_a_failure_after_the_input_was_checked_is_exit_1_not_bad_input(reference
     """A ValueError raised once the runs are under way (here by the statistics) is a failure (exit 1,
     "failed"), not the one-line bad-input error (exit 2); the finished runs stay in runs.csv."""
     out, _ = reference
-    copy = tmp_path / "again"
-    copy.mkdir()
-    for f in out.iterdir():
-        if f.is_file():
-            (copy / f.name).write_bytes(f.read_bytes())
+    copy = _copy_study(out, tmp_path / "again")
     before = (copy / "runs.csv").read_bytes()
 
     def broken(rows, operators):
