@@ -39,8 +39,8 @@ Ports (``[v; ω]`` / ``[f; τ]`` order where 6-vectors are spatial, world frame)
 ``query_object``       out     SceneGraph's query object
 =====================  ======  ====================================================
 
-Subsystems: ``plant``, ``scene_graph``, ``psm_gravity``, ``handle_wrench``, the three
-``*_pose`` selectors, ``psm_gripper_velocity``, ``mtm_handle_velocity``, and ``meshcat_visualizer`` when a Meshcat is given.
+Subsystems: ``plant``, ``scene_graph``, ``psm_gravity``, ``handle_wrench``, ``sensors`` (the
+``measured_cp`` / ``measured_cv`` outputs) and ``meshcat_visualizer`` when a Meshcat is given.
 """
 
 from __future__ import annotations
@@ -52,7 +52,7 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import (AddMultibodyPlant, ExternallyAppliedSpatialForce, MultibodyPlant,
                                      MultibodyPlantConfig)
 from pydrake.systems.controllers import InverseDynamics
-from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem, ValueProducer
 
 from drake_suture.models.arms import add_mtm, add_psm
 from drake_suture.kinematics.mtm import X_W_MTM
@@ -74,47 +74,48 @@ def plant_config(time_step: float = 0.001) -> MultibodyPlantConfig:
     return MultibodyPlantConfig(time_step=time_step, discrete_contact_approximation="lagged")
 
 
-class FramePose(LeafSystem):
-    """Outputs ``pose`` (RigidTransform): a frame's pose in the world, from the plant's body poses."""
+class StationSensors(LeafSystem):
+    """The station's Cartesian measurements: named frames' poses and twists, from the plant's state.
 
-    def __init__(self, frame):
+    One input, ``plant_state`` (the plant's whole ``[q; v]``), and for each ``(name, frame)`` of
+    ``poses`` an output ``name`` (RigidTransform, the frame in the world) and for each of
+    ``velocities`` an output ``name`` (6, ``[v; ω]`` world: the spatial velocity of the frame's
+    origin). The state is set once per change into a per-Context plant Context (a cache entry on
+    the input), whose kinematics every output then reads: the frame poses and velocities are
+    the plant's own ``CalcPoseInWorld`` / ``CalcSpatialVelocityInWorld``, and only the outputs
+    someone evaluates are computed (the handle's at 1 kHz, the gripper's and needle's at the
+    supervisor's 5 ms ticks) — without copying every body's pose out of the plant.
+    """
+
+    def __init__(self, plant: MultibodyPlant, poses: dict, velocities: dict):
         super().__init__()
-        self._body = int(frame.body().index())
-        self._X_BF = frame.GetFixedPoseInBodyFrame()
-        self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
-        self.DeclareAbstractOutputPort("pose", lambda: AbstractValue.Make(RigidTransform()), self._calc,
-                                       prerequisites_of_calc={self._poses.ticket()})
+        self._plant = plant
+        self._state = self.DeclareVectorInputPort("plant_state", plant.num_multibody_states())
+        # (a plant Context per system Context, written when the state changes: cf. systems/scratch.py)
+        self._synced = self.DeclareCacheEntry(
+            "plant context at the state",
+            ValueProducer(allocate=lambda: AbstractValue.Make(plant.CreateDefaultContext()), calc=self._sync),
+            prerequisites_of_calc={self._state.ticket()})
+        ticket = {self._synced.ticket()}
+        for name, frame in poses.items():
+            self.DeclareAbstractOutputPort(name, lambda: AbstractValue.Make(RigidTransform()),
+                                           self._pose_calc(frame), prerequisites_of_calc=ticket)
+        for name, frame in velocities.items():
+            self.DeclareVectorOutputPort(name, 6, self._velocity_calc(frame), prerequisites_of_calc=ticket)
 
-    def _calc(self, context, output):
-        output.set_value(self._poses.Eval(context)[self._body] @ self._X_BF)
+    def _sync(self, context, value):
+        self._plant.SetPositionsAndVelocities(value.get_mutable_value(), self._state.Eval(context))
 
+    def _pose_calc(self, frame):
+        def calc(context, output):
+            output.set_value(frame.CalcPoseInWorld(self._synced.Eval(context)))
+        return calc
 
-class FrameVelocity(LeafSystem):
-    """Outputs ``velocity`` (6, ``[v; ω]`` world): the spatial velocity of a frame's origin,
-    from the plant's body poses and spatial velocities (``v_F = v_B + ω × R_WB p_BF``)."""
-
-    def __init__(self, frame):
-        super().__init__()
-        self._body = int(frame.body().index())
-        self._p_BF = frame.GetFixedPoseInBodyFrame().translation().copy()
-        self._p_BF_floats = tuple(self._p_BF.tolist())
-        self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
-        from pydrake.multibody.math import SpatialVelocity
-
-        self._velocities = self.DeclareAbstractInputPort("body_spatial_velocities",
-                                                         AbstractValue.Make([SpatialVelocity()]))
-        self.DeclareVectorOutputPort("velocity", 6, self._calc,
-                                     prerequisites_of_calc={self._poses.ticket(), self._velocities.ticket()})
-
-    def _calc(self, context, output):
-        R = self._poses.Eval(context)[self._body].rotation().matrix()
-        V = self._velocities.Eval(context)[self._body].get_coeffs()  # [ω; v] (Drake's order)
-        px, py, pz = self._p_BF_floats
-        rx = R[0, 0] * px + R[0, 1] * py + R[0, 2] * pz
-        ry = R[1, 0] * px + R[1, 1] * py + R[1, 2] * pz
-        rz = R[2, 0] * px + R[2, 1] * py + R[2, 2] * pz
-        wx, wy, wz, vx, vy, vz = V.tolist()
-        output.SetFromVector([vx + wy * rz - wz * ry, vy + wz * rx - wx * rz, vz + wx * ry - wy * rx, wx, wy, wz])
+    def _velocity_calc(self, frame):
+        def calc(context, output):
+            V = frame.CalcSpatialVelocityInWorld(self._synced.Eval(context)).get_coeffs()  # [ω; v]
+            output.SetFromVector([V[3], V[4], V[5], V[0], V[1], V[2]])
+        return calc
 
 
 class HandleWrench(LeafSystem):
@@ -173,34 +174,26 @@ def MakeDvrkStation(scenario, meshcat=None) -> Diagram:
 
     wrench = builder.AddNamedSystem("handle_wrench", HandleWrench(plant.GetFrameByName("handle", mtm)))
     builder.Connect(wrench.get_output_port(), plant.get_applied_spatial_force_input_port())
-    poses = {}
-    for name, frame in (("psm_gripper_pose", plant.GetFrameByName("gripper", psm)),
-                        ("mtm_handle_pose", plant.GetFrameByName("handle", mtm)),
-                        ("needle_pose", plant.GetBodyByName("needle").body_frame())):
-        poses[name] = builder.AddNamedSystem(name, FramePose(frame))
-        builder.Connect(plant.get_body_poses_output_port(), poses[name].get_input_port())
-
+    sensors = builder.AddNamedSystem("sensors", StationSensors(
+        plant,
+        poses={PSM_MEASURED_CP: plant.GetFrameByName("gripper", psm), MTM_MEASURED_CP: plant.GetFrameByName("handle", mtm),
+               NEEDLE_MEASURED_CP: plant.GetBodyByName("needle").body_frame()},
+        velocities={PSM_MEASURED_CV: plant.GetFrameByName("gripper", psm),
+                    MTM_MEASURED_CV: plant.GetFrameByName("handle", mtm)}))
+    builder.Connect(plant.get_state_output_port(), sensors.get_input_port())
     builder.ExportInput(plant.get_desired_state_input_port(psm), PSM_SERVO_JP)
     builder.ExportInput(plant.get_actuation_input_port(mtm), MTM_SERVO_JF)
     builder.ExportInput(wrench.get_input_port(), MTM_HANDLE_WRENCH)
     builder.ExportOutput(plant.get_state_output_port(psm), PSM_MEASURED_JS)
     builder.ExportOutput(plant.get_net_actuation_output_port(psm), PSM_MEASURED_JF)
-    gripper_velocity = builder.AddNamedSystem("psm_gripper_velocity", FrameVelocity(plant.GetFrameByName("gripper", psm)))
-    builder.Connect(plant.get_body_poses_output_port(), gripper_velocity.GetInputPort("body_poses"))
-    builder.Connect(plant.get_body_spatial_velocities_output_port(),
-                    gripper_velocity.GetInputPort("body_spatial_velocities"))
-    builder.ExportOutput(poses["psm_gripper_pose"].get_output_port(), PSM_MEASURED_CP)
-    builder.ExportOutput(gripper_velocity.get_output_port(), PSM_MEASURED_CV)
+    builder.ExportOutput(sensors.GetOutputPort(PSM_MEASURED_CP), PSM_MEASURED_CP)
+    builder.ExportOutput(sensors.GetOutputPort(PSM_MEASURED_CV), PSM_MEASURED_CV)
     builder.ExportOutput(gravity.get_output_port_generalized_force(), PSM_FEEDFORWARD_JF)
     builder.ExportOutput(plant.get_state_output_port(mtm), MTM_MEASURED_JS)
     builder.ExportOutput(plant.get_net_actuation_output_port(mtm), MTM_MEASURED_JF)
-    builder.ExportOutput(poses["mtm_handle_pose"].get_output_port(), MTM_MEASURED_CP)
-    handle_velocity = builder.AddNamedSystem("mtm_handle_velocity", FrameVelocity(plant.GetFrameByName("handle", mtm)))
-    builder.Connect(plant.get_body_poses_output_port(), handle_velocity.GetInputPort("body_poses"))
-    builder.Connect(plant.get_body_spatial_velocities_output_port(),
-                    handle_velocity.GetInputPort("body_spatial_velocities"))
-    builder.ExportOutput(handle_velocity.get_output_port(), MTM_MEASURED_CV)
-    builder.ExportOutput(poses["needle_pose"].get_output_port(), NEEDLE_MEASURED_CP)
+    builder.ExportOutput(sensors.GetOutputPort(MTM_MEASURED_CP), MTM_MEASURED_CP)
+    builder.ExportOutput(sensors.GetOutputPort(MTM_MEASURED_CV), MTM_MEASURED_CV)
+    builder.ExportOutput(sensors.GetOutputPort(NEEDLE_MEASURED_CP), NEEDLE_MEASURED_CP)
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
     builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
     if meshcat is not None:
@@ -222,6 +215,6 @@ def GetPlant(station: Diagram) -> MultibodyPlant:
         return station.GetSubsystemByName("station").GetSubsystemByName("plant")
 
 
-__all__ = ["MakeDvrkStation", "GetPlant", "plant_config", "FramePose", "HandleWrench", "X_W_MTM",
+__all__ = ["MakeDvrkStation", "GetPlant", "plant_config", "StationSensors", "HandleWrench", "X_W_MTM",
            "PSM_SERVO_JP", "PSM_MEASURED_JS", "PSM_MEASURED_JF", "PSM_MEASURED_CP", "PSM_MEASURED_CV", "PSM_FEEDFORWARD_JF", "MTM_SERVO_JF",
            "MTM_MEASURED_JS", "MTM_MEASURED_JF", "MTM_MEASURED_CP", "MTM_MEASURED_CV", "MTM_HANDLE_WRENCH", "NEEDLE_MEASURED_CP"]

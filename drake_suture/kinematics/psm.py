@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drake_suture._checks import batch_of, finite_array
-from drake_suture.kinematics.spatial import cross, inverse_pose, matrix_of_pose12, pose12, pose_error, rotation_error9
+from drake_suture.kinematics.spatial import cross, inverse_pose, matrix_of_pose12, pose12, pose_error, rotation_error9, solve
 
 JOINT_NAMES = ("outer_yaw", "outer_pitch", "outer_insertion", "outer_roll", "wrist_pitch", "wrist_yaw")
 NUM_JOINTS = 6
@@ -767,7 +767,7 @@ def clik_step_one(q: list, X_desired: tuple, V_desired: list, dt: float, gain: f
     ex, ey, ez = rotation_error9(X_desired, tip)
     e = (X_desired[9] - tip[9], X_desired[10] - tip[10], X_desired[11] - tip[11], ex, ey, ez)
     task = [v + gain * ei for v, ei in zip(V_desired, e)]
-    qdot = (J.T @ np.linalg.solve(J @ J.T + damping_matrix, task)).tolist()
+    qdot = (J.T @ solve(J @ J.T + damping_matrix, task)).tolist()
     q_next = [qi + dt * qd for qi, qd in zip(q, qdot)]
     sat = [False] * NUM_JOINTS
     if saturate:

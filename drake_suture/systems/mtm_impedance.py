@@ -75,7 +75,7 @@ from pydrake.systems.framework import LeafSystem
 from drake_suture._checks import finite_array
 from drake_suture.kinematics.spatial import (
     _exp_coefficients, _inverse_coefficients_one, paper_from_drake, paper_jacobian_from_drake, pose12,
-    rotation_error9, so3_series9,
+    rotation_error9, so3_series9, solve,
 )
 from drake_suture.systems.gravity import instance_actuation_selector, instance_velocity_indices
 from drake_suture.systems.scratch import DeclarePlantScratch
@@ -347,7 +347,7 @@ class MtmImpedanceController(LeafSystem):
             # The velocity offset the previous holds left on purpose (see "Hold compensation").
             start = self.kinematics(q, v, plant_context=ctx)  # (with forces: the discrete hold's first step too)
             M = start[3]
-            offset = -(T * T / 12.0) * np.linalg.solve(M, self._S.T @ rate_prev)
+            offset = -(T * T / 12.0) * solve(M, self._S.T @ rate_prev)
         qdd = None
         if self._horizon > 0 or self._hold_compensation:
             qdd = self.compute(q, v, X_d, w_h, return_acceleration=True, w_prev=w_prev, velocity_offset=offset,
@@ -377,7 +377,7 @@ class MtmImpedanceController(LeafSystem):
                 a_mid = self.compute(q_s + s * v_s + 0.5 * s * s * qdd, v_s + s * qdd, X_d, w_h,
                                      return_acceleration=True, w_prev=w_prev, velocity_offset=offset, plant_context=ctx)
                 Mh = M + self._h * np.diag(self._B)
-                target = v_s + T * a_mid + T * np.linalg.solve(Mh, self._S.T @ fom)
+                target = v_s + T * a_mid + T * solve(Mh, self._S.T @ fom)
                 v_end = self._discrete_hold(q_s, v_s, demand, w_h, n_steps, plant_context=ctx, start=start)
                 demand = demand + self._S @ (Mh @ (target - v_end)) / T
         if not (np.all(np.isfinite(demand)) and np.all(np.isfinite(w_r)) and np.all(np.isfinite(rate))):
@@ -412,7 +412,7 @@ class MtmImpedanceController(LeafSystem):
                     ctx, JacobianWrtVariable.kV, self._frame, self._origin, self._world, self._world))
                 if not self._mtm_only:
                     M, Cv, tau_g, J = M[np.ix_(idx, idx)], Cv[idx], tau_g[idx], J[:, idx]
-            v = np.linalg.solve(M + h * Bd, M @ v + h * (tau - Cv + tau_g + J.T @ w_h))
+            v = solve(M + h * Bd, M @ v + h * (tau - Cv + tau_g + J.T @ w_h))
             q = q + h * v
         return v
 
@@ -500,13 +500,13 @@ class MtmImpedanceController(LeafSystem):
         a_task = np.array([(imp + wa) / md - jd for imp, wa, md, jd in zip(impedance, w_A, M_d, Jdv_A)])
         # q̈ = J_A# a_task + N a_null with J_A# = M⁻¹J_Aᵀ Λ⁻¹ (Λ⁻¹ = J_A M⁻¹ J_Aᵀ) and N = I − J_A# J_A,
         # evaluated as a_null + M⁻¹J_Aᵀ Λ (a_task − J_A a_null).
-        Minv_JT = np.linalg.solve(M, J_A.T)
+        Minv_JT = solve(M, J_A.T)
         Lambda_inv = J_A @ Minv_JT
         # Tiny Tikhonov term: exact away from singularities, finite at one.
         scale = (Lambda_inv[0, 0] + Lambda_inv[1, 1] + Lambda_inv[2, 2] + Lambda_inv[3, 3] + Lambda_inv[4, 4]
                  + Lambda_inv[5, 5]) / 6.0
         a_null = g.null_space_stiffness * (self._q_posture - q) - g.null_space_damping * v_fb
-        qdd = a_null + Minv_JT @ np.linalg.solve(Lambda_inv + 1e-12 * scale * self._eye6, a_task - J_A @ a_null)
+        qdd = a_null + Minv_JT @ solve(Lambda_inv + 1e-12 * scale * self._eye6, a_task - J_A @ a_null)
         if return_acceleration:
             return qdd
         # (M + h B) q̈: the simulated discrete plant applies the joint damping implicitly (at v + h q̈).

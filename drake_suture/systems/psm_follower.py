@@ -31,7 +31,7 @@ from pydrake.systems.framework import LeafSystem
 
 from drake_suture.kinematics import mtm, psm
 from drake_suture._checks import finite_array
-from drake_suture.kinematics.spatial import compose12, inverse_pose, matrix_of_pose12, pose12, rotate12
+from drake_suture.kinematics.spatial import compose12, inverse_pose, matrix_of_pose12, pose12, rotate12, solve
 from drake_suture.kinematics.mtm import X_W_MTM
 from drake_suture.systems.mapping import MappingParameters, default_mapping
 
@@ -178,7 +178,7 @@ class PsmFollower(LeafSystem):
             return
         # velocity feedforward q̇ = J⁺ V (damped least squares), J at q (the IK's verifying frames)
         J = psm.jacobian_at(frames, frames[6][9:])
-        qdot = (J.T @ np.linalg.solve(J @ J.T + self._damping_matrix, V_0T)).tolist()
+        qdot = (J.T @ solve(J @ J.T + self._damping_matrix, V_0T)).tolist()
         # The dVRK's joint velocity limits, with bounded acceleration: the command
         # velocity is the IK's feedforward plus a correction of the remaining error
         # (time constant COMMAND_TIME_CONSTANT), clipped to v_max and changed by at
