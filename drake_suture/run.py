@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
-from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
 from drake_suture import metrics
 from drake_suture.diagram import MakeSutureDiagram
@@ -129,7 +129,7 @@ class Build:
     supervisor_context: object
     executor: object
     needle: NeedleHandles
-    loggers: dict
+    loggers: dict  #: signal name -> (its VectorLogSink, its rows in that log)
     visualizer: object = None
 
 
@@ -158,11 +158,18 @@ def build(scenario: SutureScenario, meshcat=None, operator: str | None = "simula
     if connect is not None:
         connect(builder, suture)
     h, g = scenario.plant_time_step, scenario.guidance_period
-    loggers = {}
-    for name in _FAST:
-        loggers[name] = LogVectorOutput(suture.GetOutputPort(name), builder, publish_period=h)
-    for name in _SLOW:
-        loggers[name] = LogVectorOutput(suture.GetOutputPort(name), builder, publish_period=g)
+    loggers = {}  # name -> (the sink logging it, its rows there)
+    for names, period in ((_FAST, h), (_SLOW, g)):
+        # one sink per rate, its signals stacked (a publish event and a log per rate, not per signal)
+        ports = [suture.GetOutputPort(name) for name in names]
+        stack = builder.AddSystem(Multiplexer([port.size() for port in ports]))
+        for k, port in enumerate(ports):
+            builder.Connect(port, stack.get_input_port(k))
+        sink = LogVectorOutput(stack.get_output_port(), builder, publish_period=period)
+        start = 0
+        for name, port in zip(names, ports):
+            loggers[name] = (sink, slice(start, start + port.size()))
+            start += port.size()
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
 
@@ -296,9 +303,13 @@ def summarize(b: Build, state: RunState, wall: float) -> RunResult:
     """The run's summary (:mod:`drake_suture.metrics`) from its logs."""
     scenario, context, aborted = b.scenario, b.context, state.aborted
     logs = {}
-    for name, logger in b.loggers.items():
-        log = logger.FindLog(context)
-        logs[name] = (log.sample_times().copy(), log.data().T.copy())
+    found = {}
+    for name, (sink, rows) in b.loggers.items():
+        if sink not in found:
+            log = sink.FindLog(context)
+            found[sink] = (log.sample_times().copy(), log.data().T.copy())
+        times, data = found[sink]
+        logs[name] = (times.copy(), data[:, rows].copy())
     events, grasp_z, t_grasp, closest = metrics.events(scenario, logs, aborted, state.unreachable)
     logs.update(metrics.derived_signals(scenario, b.executor, logs, grasp_z, t_grasp))
     run = {"aborted": aborted, "closest_approach": closest, "estimate_error_m": state.estimate_error,

@@ -45,6 +45,8 @@ Subsystems: ``plant``, ``scene_graph``, ``psm_gravity``, ``handle_wrench``, ``se
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
@@ -137,7 +139,7 @@ class HandleWrench(LeafSystem):
 
     def _calc(self, context, output):
         w = self._wrench.Eval(context)
-        if not np.all(np.isfinite(w)):
+        if not all(map(math.isfinite, w.tolist())):
             raise ValueError(f"mtm.handle_wrench is not finite: {np.asarray(w).tolist()}")
         self._force.F_Bq_W = SpatialForce(w[3:], w[:3])
         output.set_value([self._force])  # (copied into the output value)

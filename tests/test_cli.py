@@ -107,8 +107,8 @@ def test_an_interrupted_run_leaves_the_previous_contents_untouched(tmp_path, sig
         time.sleep(0.05)
     time.sleep(1.0)  # in the simulation
     p.send_signal(sig)
-    _, err = p.communicate(timeout=60)
-    assert p.returncode == code, err
+    outs, err = p.communicate(timeout=60)
+    assert p.returncode == code, (err, outs[-600:])
     assert "interrupted" in err and "keeps its previous contents" in err
     assert {f.name for f in out.iterdir()} == set(old)
     assert all((out / name).read_text() == text for name, text in old.items())
