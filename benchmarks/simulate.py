@@ -8,7 +8,9 @@ station alone (``MakeDvrkStation``: the plant with the PSM's PD and C++ gravity
 feedforward, constant inputs, the same 1 ms step) measured interleaved with them —
 this machine's speed varies ~1.5x by the hour, so the ratio closed loop / plant
 alone, measured in one run, is the figure that means something (issue 12's target:
->= 1/6). With ``--profile``, the functions that dominate experiment 3.
+>= 1/6). It is printed as the median of the runs' ratios and as the ratio of the best
+runs of each (the least disturbed by other load; as ``timeit`` reports its best). With
+``--profile``, the functions that dominate experiment 3.
 """
 
 from __future__ import annotations
@@ -58,15 +60,18 @@ def main(argv=None) -> None:
         runs, plant = [], []
         for _ in range(args.repeat):  # interleaved: the two see the same machine
             runs.append(run_scenario(scenario, None, plots=False).summary)
-            plant.append(plant_alone_factor(scenario))
+            # the plant alone over the same simulated time, so that both meet the machine's swings alike
+            plant.append(plant_alone_factor(scenario, max(runs[-1]["sim_time_s"], 1.0)))
         wall = np.array([s["wall_time_s"] for s in runs])
         rtf = np.array([s["real_time_factor"] for s in runs])
         plant = np.array(plant)
         ratio = rtf / plant
+        # best of each (the run least disturbed by the machine's other load, as timeit takes its best)
+        best = rtf.max() / plant.max()
         print(f"exp{k}: sim {runs[0]['sim_time_s']:.3f} s  wall median {np.median(wall):.3f} s  "
               f"closed loop {np.median(rtf):.2f}x (min {rtf.min():.2f}x, max {rtf.max():.2f}x)  "
-              f"plant alone {np.median(plant):.1f}x  ratio {np.median(ratio):.3f} (1/{1 / np.median(ratio):.1f}; "
-              f"{args.repeat} runs)")
+              f"plant alone {np.median(plant):.1f}x (max {plant.max():.1f}x)  ratio median {np.median(ratio):.3f} "
+              f"(1/{1 / np.median(ratio):.1f}), of the best runs {best:.3f} (1/{1 / best:.1f}); {args.repeat} runs")
     if args.profile:
         profiler = cProfile.Profile()
         profiler.enable()

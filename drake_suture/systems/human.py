@@ -310,20 +310,29 @@ class HumanOperator(LeafSystem):
         X_ref, V_ref = self._reference(t, self._reach(X_start))
         return matrix_of_pose12(X_ref), np.array(V_ref)
 
-    def _reach(self, X_start: np.ndarray) -> tuple[tuple, tuple, tuple]:
-        """``dp = p_goal − p_start``, ``φ = log(R_goal R_startᵀ)`` and X_start (12-tuple) of the reach."""
+    def _reach(self, X_start: np.ndarray) -> tuple:
+        """``dp = p_goal − p_start``, ``φ = log(R_goal R_startᵀ)`` and X_start (12-tuple) of the reach,
+        and the reference once the reach is over (it holds there: computed once, not at every step)."""
         dp = self._X_goal[:3, 3] - X_start[:3, 3]
         phi = rotation_log(self._X_goal[:3, :3] @ X_start[:3, :3].T)
-        return tuple(dp.tolist()), tuple(phi.tolist()), pose12(X_start)
+        reach = (tuple(dp.tolist()), tuple(phi.tolist()), pose12(X_start))
+        return reach + (self._reference_at(1.0, 0.0, reach),)
 
     def _calc_reach(self, context, value):
         value.set_value(self._reach(self._start_pose(context)))
 
     def _reference(self, t: float, reach: tuple) -> tuple[tuple, tuple]:
         """:meth:`reference` in plain floats (the pose as a 12-tuple), for a reach of :meth:`_reach`."""
-        dp, phi, X0 = reach
         s, ds = _minimum_jerk_one((t - self._t0) / self._T)
         s_dot = ds / self._T if self._t0 <= t <= self._t0 + self._T else 0.0
+        if s == 1.0 and s_dot == 0.0:
+            return reach[3]  # (= _reference_at(1.0, 0.0, reach))
+        return self._reference_at(s, s_dot, reach)
+
+    @staticmethod
+    def _reference_at(s: float, s_dot: float, reach: tuple) -> tuple[tuple, tuple]:
+        """The reference at the reach's progress ``s`` and rate ``ṡ``."""
+        dp, phi, X0 = reach[:3]
         R_ref = matmul9(rotation_exp9((s * phi[0], s * phi[1], s * phi[2])), X0)
         X_ref = R_ref + (X0[9] + s * dp[0], X0[10] + s * dp[1], X0[11] + s * dp[2])
         return X_ref, tuple(s_dot * x for x in dp + phi)
