@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -15,6 +17,14 @@ def finite_array(value, name: str, shape_hint: str | None = None) -> np.ndarray:
         hint = f" ({shape_hint})" if shape_hint else ""
         raise ValueError(f"{name} must contain only finite numbers{hint}; got {arr!r}")
     return arr
+
+
+def finite_floats(values: list, name: str) -> list:
+    """:func:`finite_array` for a list of plain floats on a 1 kHz path: the same check and message
+    without NumPy's per-call cost. Returns ``values``."""
+    if not all(map(math.isfinite, values)):
+        raise ValueError(f"{name} must contain only finite numbers; got {np.asarray(values)!r}")
+    return values
 
 
 def batch_of(value, name: str, row_shape: tuple[int, ...]) -> tuple[np.ndarray, bool]:

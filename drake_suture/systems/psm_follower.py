@@ -30,7 +30,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
 from drake_suture.kinematics import mtm, psm
-from drake_suture._checks import finite_array
+from drake_suture._checks import finite_array, finite_floats
 from drake_suture.kinematics.spatial import compose12, inverse_pose, matrix_of_pose12, pose12, rotate12, solve
 from drake_suture.kinematics.mtm import X_W_MTM
 from drake_suture.systems.mapping import MappingParameters, default_mapping
@@ -163,9 +163,9 @@ class PsmFollower(LeafSystem):
             return
         q_prev = context.get_discrete_state(self._q_ik).get_value().tolist()
         if self._pose_in.HasValue(context):
-            X_WM = self._pose_in.Eval(context).GetAsMatrix4()
-            V_WM = finite_array(self._twist_in.Eval(context), "handle_velocity").tolist()
-            X_0T, V_0T = self._forward_map(pose12(finite_array(X_WM, "handle_pose")), V_WM)
+            X_WM = pose12(self._pose_in.Eval(context).GetAsMatrix4())
+            V_WM = finite_floats(self._twist_in.Eval(context).tolist(), "handle_velocity")
+            X_0T, V_0T = self._forward_map(finite_floats(X_WM, "handle_pose"), V_WM)
         else:
             x = finite_array(self._mtm_in.Eval(context), "mtm_state").tolist()
             X_0T, V_0T = self._target(x[:7], x[7:])
