@@ -266,6 +266,7 @@ def advance(b: Build, simulator: Simulator, state: RunState, stop=None) -> float
     Returns the wall-clock time [s] spent."""
     context, plant, plant_context, needle = b.context, b.plant, b.plant_context, b.needle
     supervisor, supervisor_context = b.supervisor, b.supervisor_context
+    signals = _SignalWatch()
     wall = time.perf_counter()
     try:
         try:
@@ -278,10 +279,16 @@ def advance(b: Build, simulator: Simulator, state: RunState, stop=None) -> float
                 if not state.pending:
                     break
                 close_gripper(plant, plant_context, needle, state.pending.pop())  # what only the outside can do
+            if signals.raised is not None:  # an interrupt some callback swallowed: the run still ends as interrupted
+                raise signals.interrupt()
         except (KeyboardInterrupt, SystemExit) as err:
             err.sim_time = context.get_time()  # for the caller's message
             raise
         except Exception as err:  # a fault stops the run: the verdict says what and when
+            if signals.raised is not None:  # an interrupt that came out as some other error is still one
+                interrupt = signals.interrupt()
+                interrupt.sim_time = context.get_time()
+                raise interrupt from err
             first = _first_sentence(err)
             numerical = any(k in str(err) for k in ("NaN", "nan", "converge", "finite", "SAP"))
             hint = ("a smaller plant_time_step or gentler operator settings (stiffness, tremor, shove) may avoid it"
@@ -296,7 +303,54 @@ def advance(b: Build, simulator: Simulator, state: RunState, stop=None) -> float
             state.estimate_error = float(np.linalg.norm(X_est.translation() - X_true.translation()))
     finally:
         wall = time.perf_counter() - wall
+        signals.close()
     return wall
+
+
+class _SignalWatch:
+    """Watches the SIGINT and SIGTERM handlers while a simulation runs (they act as before).
+
+    A signal's handler raises (KeyboardInterrupt; the CLI's Terminated) in whatever Python code
+    runs next, which may be a system's callback inside Drake, where it can come back out as some
+    other exception (e.g. when it interrupts a conversion) or be lost. ``raised`` keeps what the
+    handler raised, so that :func:`advance` neither turns an interrupt into a fault verdict nor
+    lets the run finish as if none had come (either would write files over the user's previous
+    ones). A handler that does not raise is left to its owner. Main thread only (elsewhere
+    signals are not delivered)."""
+
+    def __init__(self):
+        import signal
+        import threading
+
+        self.raised = None  # the exception the first interrupting handler raised
+        self._previous = {}
+        if threading.current_thread() is not threading.main_thread():
+            return
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            previous = signal.getsignal(signum)
+            if callable(previous):  # (SIG_DFL / SIG_IGN: nothing raises in Python, nothing to watch)
+                self._previous[signum] = previous
+                signal.signal(signum, self._note)
+
+    def _note(self, signum, frame):
+        try:
+            self._previous[signum](signum, frame)
+        except BaseException as raised:  # noted, then raised as the handler meant
+            if self.raised is None:
+                self.raised = raised
+            raise
+
+    def interrupt(self) -> BaseException:
+        """The noted interrupt, to be raised again."""
+        return self.raised.with_traceback(None)
+
+    def close(self) -> None:
+        import signal
+
+        for signum, previous in self._previous.items():
+            if signal.getsignal(signum) == self._note:
+                signal.signal(signum, previous)
+        self._previous = {}
 
 
 def summarize(b: Build, state: RunState, wall: float) -> RunResult:
