@@ -144,6 +144,10 @@ class RunState:
     estimate_error: float | None = None
     #: why no grasp is feasible at all (:func:`reach_check`): the run ends at t = 0 with no_grasp
     unreachable: str | None = None
+    #: an interrupt (SIGINT/SIGTERM) that came during the simulation and its simulated time
+    #: (:class:`_SignalWatch`): the monitor stops the simulation at once, the run ends as interrupted
+    interrupt: BaseException | None = None
+    interrupt_time: float | None = None
 
 
 def build(scenario: SutureScenario, meshcat=None, operator: str | None = "simulated", connect=None,
@@ -219,6 +223,8 @@ def make_monitor(b: Build, state: RunState, tick=None):
     state.t_done = scenario.reach_timeout if state.unreachable is None else 0.0
 
     def monitor(root_context):
+        if state.interrupt is not None:  # (one a callback swallowed: stop here, advance() raises it)
+            return EventStatus.ReachedTermination(supervisor, "interrupted")
         t_now = root_context.get_time()
         k = t_now / g
         if abs(k - round(k)) < 1e-6:  # the 5 ms tick
@@ -266,7 +272,7 @@ def advance(b: Build, simulator: Simulator, state: RunState, stop=None) -> float
     Returns the wall-clock time [s] spent."""
     context, plant, plant_context, needle = b.context, b.plant, b.plant_context, b.needle
     supervisor, supervisor_context = b.supervisor, b.supervisor_context
-    signals = _SignalWatch()
+    signals = _SignalWatch(state, context)
     wall = time.perf_counter()
     try:
         try:
@@ -279,16 +285,14 @@ def advance(b: Build, simulator: Simulator, state: RunState, stop=None) -> float
                 if not state.pending:
                     break
                 close_gripper(plant, plant_context, needle, state.pending.pop())  # what only the outside can do
-            if signals.raised is not None:  # an interrupt some callback swallowed: the run still ends as interrupted
+            if state.interrupt is not None:  # an interrupt some callback swallowed: the run still ends as interrupted
                 raise signals.interrupt()
         except (KeyboardInterrupt, SystemExit) as err:
-            err.sim_time = context.get_time()  # for the caller's message
-            raise
+            err.sim_time = context.get_time() if state.interrupt_time is None else state.interrupt_time
+            raise  # (the time is for the caller's message)
         except Exception as err:  # a fault stops the run: the verdict says what and when
-            if signals.raised is not None:  # an interrupt that came out as some other error is still one
-                interrupt = signals.interrupt()
-                interrupt.sim_time = context.get_time()
-                raise interrupt from err
+            if state.interrupt is not None:  # an interrupt that came out as some other error is still one
+                raise signals.interrupt() from err
             first = _first_sentence(err)
             numerical = any(k in str(err) for k in ("NaN", "nan", "converge", "finite", "SAP"))
             hint = ("a smaller plant_time_step or gentler operator settings (stiffness, tremor, shove) may avoid it"
@@ -312,17 +316,18 @@ class _SignalWatch:
 
     A signal's handler raises (KeyboardInterrupt; the CLI's Terminated) in whatever Python code
     runs next, which may be a system's callback inside Drake, where it can come back out as some
-    other exception (e.g. when it interrupts a conversion) or be lost. ``raised`` keeps what the
-    handler raised, so that :func:`advance` neither turns an interrupt into a fault verdict nor
-    lets the run finish as if none had come (either would write files over the user's previous
-    ones). A handler that does not raise is left to its owner. Main thread only (elsewhere
-    signals are not delivered)."""
+    other exception (e.g. when it interrupts a conversion) or be lost. What the handler raised
+    and when are kept in the run's ``state`` (``interrupt``, ``interrupt_time``), so that the
+    monitor stops the simulation at once and :func:`advance` neither turns the interrupt into a
+    fault verdict nor lets the run finish as if none had come (either would write files over the
+    user's previous ones). A handler that does not raise is left to its owner. Main thread only
+    (elsewhere signals are not delivered)."""
 
-    def __init__(self):
+    def __init__(self, state: RunState, context):
         import signal
         import threading
 
-        self.raised = None  # the exception the first interrupting handler raised
+        self._state, self._context = state, context
         self._previous = {}
         if threading.current_thread() is not threading.main_thread():
             return
@@ -336,13 +341,16 @@ class _SignalWatch:
         try:
             self._previous[signum](signum, frame)
         except BaseException as raised:  # noted, then raised as the handler meant
-            if self.raised is None:
-                self.raised = raised
+            if self._state.interrupt is None:
+                self._state.interrupt = raised
+                self._state.interrupt_time = float(self._context.get_time())
             raise
 
     def interrupt(self) -> BaseException:
-        """The noted interrupt, to be raised again."""
-        return self.raised.with_traceback(None)
+        """The noted interrupt, to be raised again (``sim_time``: when it came)."""
+        raised = self._state.interrupt.with_traceback(None)
+        raised.sim_time = self._state.interrupt_time
+        return raised
 
     def close(self) -> None:
         import signal

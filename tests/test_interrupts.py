@@ -22,10 +22,12 @@ def _interrupt_in_supervisor(monkeypatch, at: float, then):
     """At the first supervisor tick at or after ``at`` s, a SIGINT to this process arrives while
     the callback runs; ``then(err)`` is what the callback does with the KeyboardInterrupt."""
     original = Supervisor._update
-    fired = []
+    fired = []  # the tick the signal came at, then every later tick the supervisor saw
 
     def update(self, context, state):
-        if context.get_time() >= at and not fired:
+        if fired:
+            fired.append(context.get_time())
+        elif context.get_time() >= at:
             fired.append(context.get_time())
             try:
                 os.kill(os.getpid(), signal.SIGINT)
@@ -60,9 +62,11 @@ def test_an_interrupt_that_a_callback_turns_into_another_error_still_interrupts(
 def test_an_interrupt_that_a_callback_swallows_still_ends_the_run_as_interrupted(monkeypatch, tmp_path):
     fired = _interrupt_in_supervisor(monkeypatch, 0.05, lambda err: None)
     _old(tmp_path / "out")
-    with pytest.raises(KeyboardInterrupt):
+    with pytest.raises(KeyboardInterrupt) as info:
         run_scenario(LoadScenario(scenario_name="exp1"), tmp_path / "out", plots=False)
-    assert fired
+    # at once (the next step), not after the rest of the run; the time is the signal's
+    assert fired and max(fired) <= fired[0] + 0.005 + 1e-9
+    assert info.value.sim_time == pytest.approx(fired[0], abs=1e-9)
     assert (tmp_path / "out" / "summary.json").read_text() == '{"scenario": "old"}'
 
 
