@@ -184,7 +184,8 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
     controller = add("mtm_controller", MtmImpedanceController(control_plant, control_mtm, gains=gains,
                                                               period=scenario.guidance_period,
                                                               limits=scenario.wrench_limits.build(),
-                                                              plant_time_step=scenario.plant_time_step))
+                                                              plant_time_step=scenario.plant_time_step,
+                                                              hold_compensation=scenario.hold_compensation))
     builder.Connect(mtm_state, controller.GetInputPort("mtm_state"))
     builder.Connect(gate.GetOutputPort("handle_pose_command"), controller.GetInputPort("handle_pose_desired"))
     builder.Connect(controller.GetOutputPort("mtm_torque"), station.GetInputPort(MTM_SERVO_JF))

@@ -279,6 +279,11 @@ class SutureScenario:
       guidance: render the force cues during the reach (False: the comparison run).
       use_force_observer: the impedance controller uses the observer's estimate of
         the human wrench instead of the true (simulated) one.
+      hold_compensation: the impedance controller compensates its 5 ms hold (issue 11:
+        eq. 22 met within ~2.3 % in rotation instead of ~5.8 %; see
+        :class:`~drake_suture.systems.mtm_impedance.MtmImpedanceController`); off, the
+        closed loop runs ~13 % faster (five law evaluations and five model-plant steps
+        fewer per update) at that cost in haptic fidelity.
       plant_time_step, teleop_period, guidance_period [s]: the paper's 1 ms / 5 ms.
       tracker: the camera model.
       operator: the simulated surgeon.
@@ -321,6 +326,7 @@ class SutureScenario:
     start_grasped: bool = False
     guidance: bool = True
     use_force_observer: bool = False
+    hold_compensation: bool = True
     plant_time_step: float = 0.001
     teleop_period: float = 0.001
     guidance_period: float = 0.005
@@ -572,6 +578,8 @@ FIELD_UNITS = {
     "start_grasped": ("", "start with the needle in the jaws at `scene.grasp` (no reach)"),
     "guidance": ("", "render the force cues during the reach"),
     "use_force_observer": ("", "the controller uses the observer's estimate of the hand's wrench"),
+    "hold_compensation": ("", "the controller compensates its 5 ms hold (eq. 22 to ~2.3 % in rotation; "
+                              "off: ~5.8 %, a ~13 % faster loop)"),
     "plant_time_step": ("s", "the plant's step"),
     "teleop_period": ("s", "teleoperation and stitch CLIK period"),
     "guidance_period": ("s", "optimizer, guidance and supervisor period"),

@@ -36,6 +36,7 @@ def raises_exactly(fragment: str):
     ("plant_time_step: [0.001]", "scenario field 'plant_time_step': expected a number, got a list [0.001]"),
     ("guidance: maybe", "scenario field 'guidance': expected true or false, got 'maybe'"),
     ("guidance: 1", "scenario field 'guidance': expected true or false, got 1"),
+    ("hold_compensation: sometimes", "scenario field 'hold_compensation': expected true or false, got 'sometimes'"),
     ("start_grasped: null", "scenario field 'start_grasped': expected true or false, got null"),
     ("name: 2.5", "scenario field 'name': expected a string, got 2.5"),
     ("num_samples: many", "scenario field 'num_samples': expected an integer, got 'many'"),

@@ -65,3 +65,23 @@ def test_cli_runs_a_scenario_of_a_users_file(tmp_path, capsys):
     assert main(["run", "slow", "--scenario-file", str(tmp_path / "none.yaml"), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert "scenario file" in err and "none.yaml': cannot read it" in err
+
+
+def test_hold_compensation_switch_reaches_the_controller_and_nothing_else():
+    """``hold_compensation: false`` changes what the MTM renders, and only that: in experiment 1
+    (the needle grasped from the start, the stitch driving the PSM) every PSM-side figure is
+    bit-identical and the MTM-side ones differ."""
+    import dataclasses
+
+    from drake_suture.run import run_scenario
+
+    timing = {"wall_time_s", "real_time_factor"}
+    on = run_scenario(LoadScenario(scenario_name="exp1"), None, plots=False).summary
+    off = run_scenario(dataclasses.replace(LoadScenario(scenario_name="exp1"), hold_compensation=False), None,
+                       plots=False).summary
+    changed = {k for k in on if k not in timing and on[k] != off[k]}
+    assert changed and changed <= {"peak_guidance_force_n", "peak_guidance_torque_nm",
+                                   "peak_guidance_force_rate_n_per_s", "mtm_max_speed_rad_s",
+                                   "mtm_torque_demand_fraction", "mtm_torque_saturated"}
+    assert off["outcome"] == on["outcome"] and off["max_tip_error_m"] == on["max_tip_error_m"]
+    assert off["mtm_max_speed_rad_s"] != on["mtm_max_speed_rad_s"]
