@@ -141,9 +141,6 @@ def effort_summary(logs: dict, h: float) -> dict:
     }
 
 
-__all__ = ["MTM_SIGNALS", "PSM_SIGNALS", "effort_summary", "psm_effort_demand", "psm_pd_gains", "spans"]
-
-
 def limit_summary(logs: dict, scenario) -> dict:
     """The hardware-limit keys of a run's summary (see the module docstring)."""
     _, x_psm = logs["psm_state"]
@@ -160,9 +157,6 @@ def limit_summary(logs: dict, scenario) -> dict:
         "hardware_limit_excursion": excursion.tolist(),
         "stitch_speed_fraction_of_limit": (peak_speed / psm.VELOCITY_LIMITS).tolist() if stitching.any() else None,
     }
-
-
-__all__ = ["limit_summary"]
 
 
 def derived_signals(scenario, executor, logs, grasp_z, t_grasp) -> dict:
@@ -358,8 +352,7 @@ def summarize(scenario, logs, events, grasp_z, t_grasp, run, wall) -> dict:
     sat = np.where(at_limit, 1.0, sat)
     saturated_any = (sat[commanding] > 0.5).any(axis=0) if commanding.any() else np.zeros(6, bool)
     peak_speed = np.abs(v[in_stitch]).max(axis=0) if in_stitch.any() else np.zeros(6)
-    margin = (np.minimum(limits.upper - q[in_stitch], q[in_stitch] - limits.lower) / span).min(axis=0) \
-        if in_stitch.any() else np.full(6, np.nan)
+    margin = limits.margin_fraction(q[in_stitch]).min(axis=0) if in_stitch.any() else np.full(6, np.nan)
     tg, zlog = logs["grasp"]
     _, cost = logs["cost"]
     _, iters = logs["optimizer_iterations"]
@@ -463,3 +456,7 @@ def summarize(scenario, logs, events, grasp_z, t_grasp, run, wall) -> dict:
                   "needle_pose": scene.needle_pose_record()},
         "mtm_base": X_W_MTM.translation().tolist(),
     }
+
+
+__all__ = ["MTM_SIGNALS", "PSM_SIGNALS", "alignment_plan", "derived_signals", "effort_summary", "events",
+           "limit_summary", "no_grasp_reason", "psm_effort_demand", "psm_pd_gains", "spans", "summarize"]

@@ -10,6 +10,8 @@ every curve in the plots comes from a Drake log sink of the simulated run.
 
 from __future__ import annotations
 
+import signal
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -324,9 +326,6 @@ class _SignalWatch:
     (elsewhere signals are not delivered)."""
 
     def __init__(self, state: RunState, context):
-        import signal
-        import threading
-
         self._state, self._context = state, context
         self._previous = {}
         if threading.current_thread() is not threading.main_thread():
@@ -353,8 +352,6 @@ class _SignalWatch:
         return raised
 
     def close(self) -> None:
-        import signal
-
         for signum, previous in self._previous.items():
             if signal.getsignal(signum) == self._note:
                 signal.signal(signum, previous)

@@ -102,10 +102,16 @@ def _start_configuration(X_goal, q_a, limits: psm.JointLimits):
                       f"outside its {limits.name} range [{limits.lower[j] * k:.1f}, {limits.upper[j] * k:.1f}] {unit}")
 
 
+def speed_limited_duration(peak_rates, profile_peak: float = 1.0) -> float:
+    """The shortest duration [s] of a path whose joints move at most ``peak_rates`` (6, per unit of
+    its progress σ) that keeps every joint within :data:`SPEED_FRACTION` of ``psm.VELOCITY_LIMITS``,
+    for a time profile whose peak ``dσ/dτ`` is ``profile_peak`` (1: uniform)."""
+    return float(profile_peak * np.max(peak_rates / (SPEED_FRACTION * psm.VELOCITY_LIMITS)))
+
+
 def joint_path_duration(q_a, q_end) -> float:
     """The minimum-jerk duration [s] of the joint-space line ``q_a → q_end`` at 0.95 of the velocity limits."""
-    dq = np.abs(np.asarray(q_end, float) - np.asarray(q_a, float))
-    return float(MIN_JERK_PEAK_RATE * np.max(dq / (SPEED_FRACTION * psm.VELOCITY_LIMITS)))
+    return speed_limited_duration(np.abs(np.asarray(q_end, float) - np.asarray(q_a, float)), MIN_JERK_PEAK_RATE)
 
 
 def task_path(X_a, X_goal, q_a, num_samples: int = PATH_SAMPLES):
@@ -141,7 +147,7 @@ def plan_alignment(q_a, X_goal, limits: psm.JointLimits, min_duration: float, ma
                 break
         if crossing is None:
             rates = np.abs(np.diff(q, axis=0)) / np.diff(sigma)[:, None]
-            T = float(MIN_JERK_PEAK_RATE * np.max(rates.max(axis=0) / (SPEED_FRACTION * psm.VELOCITY_LIMITS)))
+            T = speed_limited_duration(rates.max(axis=0), MIN_JERK_PEAK_RATE)
             T = max(T, min_duration)
             if T <= max_duration + 1e-12:
                 return AlignmentPlan(TASK, min(T, max_duration), q[-1].copy(), 0, "")

@@ -141,6 +141,7 @@ class GraspProblem:
         self.p_TE = X_TE[:3, 3]
         # where the needle lies when the scene places it away from the stitch's start (else None)
         self._X_W_needle = None if scene.needle_pose is None else scene.needle_rest_pose().GetAsMatrix4()
+        self._X_0W, self._X_ET = X_0W, inverse_pose(X_TE)  # (Scene.tool_tip_pose_in_rcm's, once per problem)
         self._R_ET6 = self.R_TE.T @ psm.R_6T.T  # R_E6 = R_ET R_T6
         self._p_E_to_T = self.R_TE.T @ self.p_TE  # R_ET p_TE: p_E - p_T in E
 
@@ -163,7 +164,7 @@ class GraspProblem:
         nan2 = np.full(2, np.nan)
         empty = np.full(n, np.nan)
         if self._X_W_needle is not None:  # the grasp must also be one the PSM can take where the needle lies
-            why = _needle_pose_reason(self.scene, X_NG, self.limits, self._X_W_needle)
+            why = _needle_pose_reason(self._X_0W @ (self._X_W_needle @ X_NG) @ self._X_ET, self.limits)
             if why:
                 return GraspEvaluation(z, np.inf, nan2, False, why, self.s, q, empty, empty)
         if not np.all(sol.reachable):
@@ -489,11 +490,10 @@ class Reachability:
                 "evaluated": self.evaluated, "scan": list(self.scan), "detail": self.detail, "seconds": self.seconds}
 
 
-def _needle_pose_reason(scene: Scene, X_NG: np.ndarray, limits: psm.JointLimits, X_W_needle: np.ndarray) -> str:
-    """Why the grasp ``X_NG`` of the needle where it lies (``X_W_needle``, from ``scene.needle_pose``)
-    is out of the PSM's reach ('' when it is reachable inside the limits)."""
-    X_WE = X_W_needle @ X_NG
-    sol = psm.inverse_kinematics_with_status(scene.tool_tip_pose_in_rcm(X_WE))
+def _needle_pose_reason(X_0T: np.ndarray, limits: psm.JointLimits) -> str:
+    """Why the tool-tip pose ``X_0T`` (RCM frame) of a grasp of the needle where it lies (from
+    ``scene.needle_pose``) is out of the PSM's reach ('' when it is reachable inside the limits)."""
+    sol = psm.inverse_kinematics_with_status(X_0T)
     if not sol.reachable[0]:
         return f"no IK for the grasp where the needle lies ({sol.reason[0]})"
     q = sol.q[0]

@@ -199,6 +199,18 @@ def interpolate_pose(X_a: np.ndarray, X_b: np.ndarray, sigma: float) -> np.ndarr
     return homogeneous(R, X_a[:3, 3] + sigma * (X_b[:3, 3] - X_a[:3, 3]))
 
 
+def _batched_terms(r: np.ndarray) -> tuple:
+    """What the batched ``c0 I + a [r] + b [r]²`` forms share, for rotation vectors r (..., 3):
+    ``[r]``, the small-angle mask, θ², θ made safe to divide by (1 where small), and
+    ``b = (1 − cos θ)/θ²`` (its series where small), each shaped (..., 1, 1) but ``[r]``."""
+    theta = np.linalg.norm(r, axis=-1)[..., None, None]
+    small = theta < _SMALL_ANGLE
+    t2 = theta**2
+    safe = np.where(small, 1.0, theta)
+    b = np.where(small, 0.5 - t2 / 24.0 + t2**2 / 720.0 - t2**3 / 40320.0, 2.0 * np.sin(safe / 2.0) ** 2 / safe**2)
+    return skew(r), small, t2, safe, b
+
+
 def _is_one(r) -> bool:
     return isinstance(r, np.ndarray) and r.shape == (3,) and r.dtype == float
 
@@ -210,14 +222,8 @@ def rotation_exp(r) -> np.ndarray:
         a, b, _ = _exp_coefficients(math.sqrt(r @ r))
         K = _skew3(r)
         return np.eye(3) + a * K + b * (K @ K)
-    theta = np.linalg.norm(r, axis=-1)[..., None, None]
-    K = skew(r)
-    small = theta < _SMALL_ANGLE
-    t2 = theta**2
-    safe = np.where(small, 1.0, theta)
+    K, small, t2, safe, b = _batched_terms(r)
     a = np.where(small, 1.0 - t2 / 6.0 + t2**2 / 120.0 - t2**3 / 5040.0, np.sin(safe) / safe)
-    b = 2.0 * np.sin(theta / 2.0) ** 2 / np.where(small, 1.0, t2)
-    b = np.where(small, 0.5 - t2 / 24.0 + t2**2 / 720.0 - t2**3 / 40320.0, b)
     return np.eye(3) + a * K + b * (K @ K)
 
 
@@ -228,12 +234,7 @@ def so3_left_jacobian(r) -> np.ndarray:
         _, b, c = _exp_coefficients(math.sqrt(r @ r))
         K = _skew3(r)
         return np.eye(3) + b * K + c * (K @ K)
-    theta = np.linalg.norm(r, axis=-1)[..., None, None]
-    K = skew(r)
-    small = theta < _SMALL_ANGLE
-    t2 = theta**2
-    safe = np.where(small, 1.0, theta)
-    b = np.where(small, 0.5 - t2 / 24.0 + t2**2 / 720.0 - t2**3 / 40320.0, 2.0 * np.sin(safe / 2.0) ** 2 / safe**2)
+    K, small, t2, safe, b = _batched_terms(r)
     c = np.where(small, 1.0 / 6.0 - t2 / 120.0 + t2**2 / 5040.0 - t2**3 / 362880.0, (safe - np.sin(safe)) / safe**3)
     return np.eye(3) + b * K + c * (K @ K)
 

@@ -29,7 +29,7 @@ STITCH_TIMINGS = ("fixed", "velocity_limited")
 #: ``velocity_limited`` stitch's plan reaches: the 5 % left is the CLIK's and the joint
 #: PD's room to run ahead of the plan (the teleoperation follower's command cap,
 #: ``COMMAND_SPEED_LIMITS``, is the same 95 %).
-PLANNED_SPEED_FRACTION = 0.95
+PLANNED_SPEED_FRACTION = alignment.SPEED_FRACTION
 #: Samples of the stitch parameter on which a ``velocity_limited`` stitch's joint path is planned.
 PLAN_SAMPLES = 2001
 
@@ -294,7 +294,7 @@ class StitchExecutor(LeafSystem):
         rates = np.abs(dq_ds[~np.any(np.isnan(dq_ds), axis=1)])
         if len(rates) == 0 or not np.all(np.isfinite(rates)):  # unplannable, or through a singularity
             return self._duration
-        return float(np.max(rates.max(axis=0) / (PLANNED_SPEED_FRACTION * psm.VELOCITY_LIMITS)))
+        return alignment.speed_limited_duration(rates.max(axis=0))
 
     def start_configuration(self, z) -> np.ndarray:
         """The PSM configuration holding grasp ``z`` at the stitch start (closed-form IK)."""
@@ -356,13 +356,13 @@ class StitchExecutor(LeafSystem):
             self._write_start(discrete_state, context.get_time(), command[2:4], command[4:10])
             plan = discrete_state.get_vector(int(self._plan)).get_value().tolist()
             q = discrete_state.get_vector(int(self._command)).get_value()[:6].tolist()
-        elif not self._is_active(context) or self._blocked(context):
-            return  # (blocked: the command holds the grasp configuration)
+        elif not self._is_active(context):
+            return
         else:
             plan = context.get_discrete_state(self._plan).get_value().tolist()
             q = context.get_discrete_state(self._command).get_value()[:6].tolist()
         if plan[_MODE] == alignment.BLOCKED:
-            return
+            return  # (the command holds the grasp configuration)
         t_next = context.get_time() + self._period
         t0 = plan[_T0]
         duration = plan[_DUR]

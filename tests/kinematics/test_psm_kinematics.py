@@ -22,13 +22,12 @@ def psm_plant():
     plant = MultibodyPlant(0.0)
     instance = add_psm(plant, RigidTransform([0.1, -0.2, 0.3]))
     plant.Finalize()
-    return plant, instance, plant.CreateDefaultContext()
+    return (plant, instance, plant.CreateDefaultContext(), plant.GetFrameByName("rcm", instance),
+            plant.GetFrameByName("tool_tip", instance))
 
 
 def test_forward_kinematics_matches_plant(psm_plant):
-    plant, instance, context = psm_plant
-    rcm = plant.GetFrameByName("rcm", instance)
-    tip = plant.GetFrameByName("tool_tip", instance)
+    plant, instance, context, rcm, tip = psm_plant
     q = random_q(np.random.default_rng(0), 150)
     X_np = psm.forward_kinematics(q)
     for k in range(len(q)):
@@ -41,9 +40,7 @@ def test_forward_kinematics_matches_plant(psm_plant):
 
 
 def test_jacobian_matches_plant_and_finite_differences(psm_plant):
-    plant, instance, context = psm_plant
-    rcm = plant.GetFrameByName("rcm", instance)
-    tip = plant.GetFrameByName("tool_tip", instance)
+    plant, instance, context, rcm, tip = psm_plant
     q = random_q(np.random.default_rng(1), 40)
     J = psm.jacobian(q)
     v0 = plant.GetJointByName("outer_yaw", instance).velocity_start()

@@ -19,14 +19,6 @@ from drake_suture.systems.mtm_impedance import MtmImpedanceController
 X0 = mtm_handle_pose(MTM_HOME)
 
 
-@pytest.fixture(scope="module")
-def mtm():
-    plant = MultibodyPlant(0.001)
-    instance = add_mtm(plant, X_W_MTM)
-    plant.Finalize()
-    return plant, instance
-
-
 @pytest.mark.parametrize("kwargs, message", [
     ({"compliance": 1.5}, r"compliance must lie in \[0, 1\]"),
     ({"compliance": -0.1}, r"compliance must lie in \[0, 1\]"),
@@ -42,8 +34,8 @@ def mtm():
     ({"give_in_rate": 0.0}, r"give_in_rate must be > 0"),
     ({"target_pose": np.eye(4)}, r"target_pose must be a pydrake RigidTransform"),
 ])
-def test_bad_parameters_raise_naming_them(mtm, kwargs, message):
-    plant, instance = mtm
+def test_bad_parameters_raise_naming_them(mtm_plant, kwargs, message):
+    plant, instance = mtm_plant
     args = {"target_pose": RigidTransform(X0)} | kwargs
     with pytest.raises(ValueError, match=message):
         HumanOperator(plant, instance, **args)
@@ -60,8 +52,8 @@ def test_minimum_jerk_profile():
     assert minimum_jerk(0.5)[0] == pytest.approx(0.5)
 
 
-def test_reference_reach_and_wrench_at_a_fixed_state(mtm):
-    plant, instance = mtm
+def test_reference_reach_and_wrench_at_a_fixed_state(mtm_plant):
+    plant, instance = mtm_plant
     goal = homogeneous(rotation_exp([0.0, 0.0, 0.3]) @ X0[:3, :3], X0[:3, 3] + [0.02, -0.01, 0.03])
     hand = HumanOperator(plant, instance, RigidTransform(goal), reach_duration=0.5, start_time=0.1)
     # Reference: starts at the start pose, ends at the goal, twist = d/dt of the pose.
@@ -166,8 +158,8 @@ def test_intermediate_compliance_settles_in_between():
     np.testing.assert_allclose(X[:3, 3], expected, atol=0.2e-3)
 
 
-def test_tremor_is_seeded_deterministic_and_bounded(mtm):
-    plant, instance = mtm
+def test_tremor_is_seeded_deterministic_and_bounded(mtm_plant):
+    plant, instance = mtm_plant
     def make(seed):
         return HumanOperator(plant, instance, RigidTransform(X0), tremor_amplitude=0.5, seed=seed)
 

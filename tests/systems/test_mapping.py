@@ -4,14 +4,11 @@ import numpy as np
 import pytest
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 
 from drake_suture.kinematics import mtm
-from drake_suture.models.arms import add_mtm
 from drake_suture.scenario import LoadScenario
 from drake_suture.kinematics.spatial import homogeneous, paper_jacobian_from_drake, pose_error, rotation_exp, rotation_log
-from drake_suture.kinematics.mtm import X_W_MTM
 from drake_suture.systems.mapping import (
     MTM_HOME, NOMINAL_GRIPPER_POSE, MappingParameters, MasterSlaveMapping, default_mapping, forward_map,
     forward_map_twist, inverse_map, mtm_handle_pose, mtm_handle_pose_and_jacobian, mtm_home_configuration,
@@ -26,14 +23,6 @@ def _random_rotation(rng):
 def _random_poses(rng, n):
     R = np.array([_random_rotation(rng) for _ in range(n)])
     return homogeneous(R, rng.uniform(-1.0, 1.0, (n, 3)))
-
-
-@pytest.fixture(scope="module")
-def mtm_plant():
-    plant = MultibodyPlant(0.001)
-    instance = add_mtm(plant, X_W_MTM)
-    plant.Finalize()
-    return plant, instance
 
 
 def test_forward_map_is_the_exact_inverse_of_eq18():

@@ -22,11 +22,24 @@ from drake_suture.systems.mtm_impedance import ImpedanceGains, MtmImpedanceContr
 from drake_suture.systems.observer import ForceObserver
 
 
-def _mtm_plant(time_step):
+def _mtm_plant(time_step, lagged: bool = False):
     plant = MultibodyPlant(time_step)
+    if lagged:
+        plant.set_discrete_contact_approximation(DiscreteContactApproximation.kLagged)  # the simulated plant's
     instance = add_mtm(plant, X_W_MTM)
     plant.Finalize()
     return plant, instance
+
+
+def _driven(plant, instance, q, v, u, w_h):
+    """A Context of ``plant`` at ``(q, v)`` with the MTM actuated by ``u`` and the hand's wrench ``w_h``."""
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, instance, q)
+    plant.SetVelocities(ctx, instance, v)
+    plant.get_actuation_input_port(instance).FixValue(ctx, u)
+    force = handle_spatial_force(plant, plant.GetFrameByName("handle", instance), w_h)
+    plant.get_applied_spatial_force_input_port().FixValue(ctx, AbstractValue.Make([force]))
+    return ctx
 
 
 @pytest.fixture(scope="module")
@@ -94,12 +107,7 @@ def test_one_sample_renders_eq22_on_the_plant_dynamics(discrete, continuous):
         u, w_rendered, sat = ctrl.compute(q, v, X_d, w_h)
         assert not np.any(sat)
         # The plant's own forward dynamics (masses, rotor inertias, joint damping, gravity).
-        ctx = cplant.CreateDefaultContext()
-        cplant.SetPositions(ctx, cinstance, q)
-        cplant.SetVelocities(ctx, cinstance, v)
-        cplant.get_actuation_input_port(cinstance).FixValue(ctx, u)
-        force = handle_spatial_force(cplant, cplant.GetFrameByName("handle", cinstance), w_h)
-        cplant.get_applied_spatial_force_input_port().FixValue(ctx, AbstractValue.Make([force]))
+        ctx = _driven(cplant, cinstance, q, v, u, w_h)
         qdd[damping] = cplant.EvalTimeDerivatives(ctx).get_vector().CopyToVector()[7:]
     R_d = X_d[:3, :3]
     h = 1e-4
@@ -130,10 +138,7 @@ def test_one_sample_renders_eq22_on_the_plant_dynamics(discrete, continuous):
 def test_one_discrete_plant_step_realizes_the_commanded_acceleration(discrete):
     """Drake's discrete plant applies the joint damping implicitly: with (M + h B) in the law, one 1 ms
     step gives (v⁺ − v)/h = q̈_cmd to 1e-4 of it; with M alone (h = 0) the wrist falls short by h B / M."""
-    plant = MultibodyPlant(0.001)
-    plant.set_discrete_contact_approximation(DiscreteContactApproximation.kLagged)  # the simulated plant's
-    instance = add_mtm(plant, X_W_MTM)
-    plant.Finalize()
+    plant, instance = _mtm_plant(0.001, lagged=True)
     rng = np.random.default_rng(5)
     q = MTM_HOME + rng.uniform(-0.2, 0.2, 7)
     v = rng.uniform(-0.5, 0.5, 7)
@@ -145,12 +150,7 @@ def test_one_discrete_plant_step_realizes_the_commanded_acceleration(discrete):
         qdd = ctrl.compute(q, v, X_d, w_h, return_acceleration=True)
         u, _, sat = ctrl.compute(q, v, X_d, w_h)
         assert not np.any(sat)
-        ctx = plant.CreateDefaultContext()
-        plant.SetPositions(ctx, instance, q)
-        plant.SetVelocities(ctx, instance, v)
-        plant.get_actuation_input_port(instance).FixValue(ctx, u)
-        force = handle_spatial_force(plant, plant.GetFrameByName("handle", instance), w_h)
-        plant.get_applied_spatial_force_input_port().FixValue(ctx, AbstractValue.Make([force]))
+        ctx = _driven(plant, instance, q, v, u, w_h)
         Simulator(plant, ctx).AdvanceTo(0.001)  # one plant step
         realized[h] = ((plant.GetVelocities(ctx, instance) - v) / 0.001, qdd)
     a, qdd = realized[0.001]
@@ -163,22 +163,14 @@ def test_one_discrete_plant_step_realizes_the_commanded_acceleration(discrete):
 def test_the_hold_model_is_the_discrete_plant(discrete):
     """The hold compensation predicts the velocity after the 5 ms hold with the plant's own step (implicit
     damping, the rest explicit): against Drake's discrete plant over 5 steps under a held torque, to 1e-9."""
-    plant = MultibodyPlant(0.001)
-    plant.set_discrete_contact_approximation(DiscreteContactApproximation.kLagged)  # the simulated plant's
-    instance = add_mtm(plant, X_W_MTM)
-    plant.Finalize()
+    plant, instance = _mtm_plant(0.001, lagged=True)
     rng = np.random.default_rng(7)
     q = MTM_HOME + rng.uniform(-0.2, 0.2, 7)
     v = rng.uniform(-0.5, 0.5, 7)
     w_h = np.r_[1.0, -2.0, 0.5, 0.01, -0.02, 0.005]
     ctrl = MtmImpedanceController(plant, instance)
     u, _, _ = ctrl.compute(q, v, mtm_handle_pose(q), w_h)
-    ctx = plant.CreateDefaultContext()
-    plant.SetPositions(ctx, instance, q)
-    plant.SetVelocities(ctx, instance, v)
-    plant.get_actuation_input_port(instance).FixValue(ctx, u)
-    force = handle_spatial_force(plant, plant.GetFrameByName("handle", instance), w_h)
-    plant.get_applied_spatial_force_input_port().FixValue(ctx, AbstractValue.Make([force]))
+    ctx = _driven(plant, instance, q, v, u, w_h)
     simulator = Simulator(plant, ctx)
     for k in range(1, 6):  # five plant steps (stepping to k ms avoids a rounding-skipped step)
         simulator.AdvanceTo(k * 0.001 - 1e-7)

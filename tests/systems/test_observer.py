@@ -2,26 +2,15 @@
 
 import numpy as np
 import pytest
-from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import Simulator
 
-from drake_suture.models.arms import add_mtm
 from drake_suture.haptics import simulate_mtm_loop
-from drake_suture.kinematics.mtm import X_W_MTM
 from drake_suture.systems.mapping import MTM_HOME, mtm_handle_pose_and_jacobian
 from drake_suture.systems.observer import ForceObserver
 
 
-@pytest.fixture(scope="module")
-def mtm():
-    plant = MultibodyPlant(0.001)
-    instance = add_mtm(plant, X_W_MTM)
-    plant.Finalize()
-    return plant, instance
-
-
-def test_ports_and_gain_validation(mtm):
-    plant, instance = mtm
+def test_ports_and_gain_validation(mtm_plant):
+    plant, instance = mtm_plant
     obs = ForceObserver(plant, instance)
     assert obs.GetInputPort("mtm_state").size() == 14
     assert obs.GetInputPort("mtm_torque").size() == 7
@@ -33,9 +22,9 @@ def test_ports_and_gain_validation(mtm):
         ForceObserver(plant, instance, period=-1.0)
 
 
-def test_kinetic_energy_gradient_matches_finite_differences(mtm):
+def test_kinetic_energy_gradient_matches_finite_differences(mtm_plant):
     """∂T/∂q = Ṁq̇ − Cq̇ (the observer's model term) against the gradient of ½ q̇ᵀ M(q) q̇."""
-    plant, instance = mtm
+    plant, instance = mtm_plant
     obs = ForceObserver(plant, instance)
     ctx = plant.CreateDefaultContext()
     rng = np.random.default_rng(3)
@@ -52,9 +41,9 @@ def test_kinetic_energy_gradient_matches_finite_differences(mtm):
     np.testing.assert_allclose(dT_dq, grad, atol=1e-8)
 
 
-def test_residual_is_the_discrete_first_order_filter_of_the_external_torque(mtm):
+def test_residual_is_the_discrete_first_order_filter_of_the_external_torque(mtm_plant):
     """Arm at rest, torques that hold it against gravity and a wrench: r_k = τ_ext (1 − (1 − K h)^k)."""
-    plant, instance = mtm
+    plant, instance = mtm_plant
     K, h = 200.0, 0.001
     obs = ForceObserver(plant, instance, gain=K, period=h)
     context = obs.CreateDefaultContext()
