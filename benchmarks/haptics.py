@@ -18,7 +18,7 @@ import time
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 
-from drake_suture.models.arms import add_mtm
+from drake_suture.station.arms import add_mtm
 from drake_suture.haptics import simulate_mtm_loop
 from drake_suture.scenario import LoadScenario
 from drake_suture.kinematics.mtm import X_W_MTM

@@ -7,7 +7,7 @@ import signal
 import sys
 import traceback
 
-from drake_suture.outputs import dumps
+from drake_suture.results.files import dumps
 
 EXIT_STATUS = """exit status:
   0    the run finished and its files are written, whatever its verdict (the last line
@@ -59,7 +59,7 @@ def _add_scenario_arguments(parser, overrides: bool = True, default: str | None 
 
 def _cmd_demo(args) -> int:
     from drake_suture.demo import run_arms_demo
-    from drake_suture.outputs import OutputFolder
+    from drake_suture.results.files import OutputFolder
 
     scenario = _scenario(args)
     out = OutputFolder(args.out, "--out")
@@ -119,7 +119,7 @@ def _register_optimize(sub) -> None:
 
 
 def _cmd_run(args) -> int:
-    from drake_suture.outputs import OutputFolder
+    from drake_suture.results.files import OutputFolder
     from drake_suture.run import run_scenario
 
     extra = []

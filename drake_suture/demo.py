@@ -18,8 +18,8 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Tr
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_suture.kinematics import psm
-from drake_suture.outputs import OutputFolder, dumps
-from drake_suture.scene import Scene
+from drake_suture.results.files import OutputFolder, dumps
+from drake_suture.scenario.scene import Scene
 from drake_suture.station import (MTM_HANDLE_WRENCH, MTM_MEASURED_JS, MTM_SERVO_JF, PSM_MEASURED_JS, PSM_SERVO_JP,
                                   GetPlant, MakeDvrkStation)
 
@@ -38,7 +38,7 @@ def MakeArmsDemo(scene: Scene, time_step: float = 0.001):
     from pydrake.systems.controllers import InverseDynamics
     from pydrake.systems.primitives import Adder, MatrixGain
 
-    from drake_suture.models.arms import add_mtm
+    from drake_suture.station.arms import add_mtm
     from drake_suture.kinematics.mtm import NUM_JOINTS, X_W_MTM
     from drake_suture.scenario import SutureScenario
 

@@ -25,11 +25,11 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import PassThrough, PortSwitch
 
 from drake_suture.kinematics import psm
-from drake_suture.models.arms import add_mtm
+from drake_suture.station.arms import add_mtm
 from drake_suture.kinematics.mtm import X_W_MTM
 from drake_suture.kinematics.needle import grasp_transform
 from drake_suture.scenario import SutureScenario, needle_rest_pose
-from drake_suture.scene import Scene
+from drake_suture.scenario.scene import Scene
 from drake_suture.station import (MTM_HANDLE_WRENCH, MTM_MEASURED_CP, MTM_MEASURED_CV, MTM_MEASURED_JS, MTM_SERVO_JF, NEEDLE_MEASURED_CP, PSM_FEEDFORWARD_JF,
                                   PSM_MEASURED_CP, PSM_MEASURED_CV, PSM_MEASURED_JF, PSM_MEASURED_JS, PSM_SERVO_JP,
                                   MakeDvrkStation)
@@ -183,7 +183,7 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
                            K_d=[20.0] * 3 + [20.0 * L2] * 3)
     controller = add("mtm_controller", MtmImpedanceController(control_plant, control_mtm, gains=gains,
                                                               period=scenario.guidance_period,
-                                                              limits=scenario.wrench_limits.build(),
+                                                              limits=scenario.wrench_limits,
                                                               plant_time_step=scenario.plant_time_step,
                                                               hold_compensation=scenario.hold_compensation))
     builder.Connect(mtm_state, controller.GetInputPort("mtm_state"))

@@ -76,8 +76,8 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource, LogVectorOutput
 
 from drake_suture._checks import finite_array, magnitude, number_in
-from drake_suture.outputs import OutputFolder, dumps
-from drake_suture.models.arms import add_mtm
+from drake_suture.results.files import OutputFolder, dumps
+from drake_suture.station.arms import add_mtm
 from drake_suture.kinematics.spatial import rotation_log
 from drake_suture.station import X_W_MTM, plant_config
 from drake_suture.systems.human import handle_spatial_force

@@ -21,11 +21,11 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
-from drake_suture import metrics
+from drake_suture.results import metrics
 from drake_suture.diagram import MakeSutureDiagram
 from drake_suture.kinematics.mtm import VELOCITY_LIMITS as MTM_VELOCITY_LIMITS
-from drake_suture.models.needle import NeedleHandles, close_gripper, place_free_needle
-from drake_suture.outputs import OutputFolder, dumps
+from drake_suture.station.needle import NeedleHandles, close_gripper, place_free_needle
+from drake_suture.results.files import OutputFolder, dumps
 from drake_suture.scenario import SutureScenario, needle_rest_pose
 from drake_suture.systems.mapping import MTM_HOME
 
@@ -38,7 +38,7 @@ UNSTABLE_SPEED_FACTOR = 10.0
 _FAST = ["psm_state", "psm_command", "stitch_saturated", "teleop_saturated", "stitch_active", "stitching",
          "applied_wrench", "psm_net_actuation", "psm_feedforward"]
 #: Signals for logging only, computed after the run from the logged ones with the systems'
-#: own formulas (:func:`drake_suture.metrics.derived_signals`), not in the 1 kHz loop.
+#: own formulas (:func:`drake_suture.results.metrics.derived_signals`), not in the 1 kHz loop.
 _DERIVED = ["stitch_progress", "needle_tip_desired", "needle_tip_position", "tov_manipulability"]
 _SLOW = ["grasp", "cost", "optimizer_iterations", "optimizer_status", "grasp_valid", "rendered_wrench",
          "human_wrench_estimate", "mtm_state", "estimate_age", "estimate_rejected", "guiding",
@@ -67,7 +67,7 @@ def _needle_handles(plant, radius: float) -> NeedleHandles:
 def run_scenario(scenario: SutureScenario, out_dir=None, meshcat=None, plots: bool = True) -> RunResult:
     """Simulates ``scenario``; writes ``summary.json`` and the figures into ``out_dir``.
 
-    ``out_dir`` (a path or an :class:`~drake_suture.outputs.OutputFolder`) is checked
+    ``out_dir`` (a path or an :class:`~drake_suture.results.files.OutputFolder`) is checked
     before anything is simulated, and filled atomically: the files are written into a
     staging folder beside it and moved into place together at the end, so an
     interrupted or failed run leaves its previous contents untouched.
@@ -99,7 +99,7 @@ def _write_outputs(result: RunResult, scenario: SutureScenario, folder: Path, me
     if meshcat is not None:
         (folder / "meshcat.html").write_text(meshcat.StaticHtml())
     if plots:
-        from drake_suture.plots import write_figures
+        from drake_suture.results.plots import write_figures
 
         write_figures(result.summary, result.logs, scenario, folder)
 
@@ -359,7 +359,7 @@ class _SignalWatch:
 
 
 def summarize(b: Build, state: RunState, wall: float) -> RunResult:
-    """The run's summary (:mod:`drake_suture.metrics`) from its logs."""
+    """The run's summary (:mod:`drake_suture.results.metrics`) from its logs."""
     scenario, context, aborted = b.scenario, b.context, state.aborted
     logs = {}
     found = {}

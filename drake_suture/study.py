@@ -58,7 +58,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_suture.outputs import dumps
+from drake_suture.results.files import dumps
 
 INJECT_FAILURE_ENV = "DRAKE_SUTURE_STUDY_INJECT_FAILURE"
 

@@ -669,7 +669,7 @@ def check_record_path(path) -> Path:
 def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True):
     """Runs a teleoperation session of ``scenario`` (see the module docstring) and writes
     ``summary.json``, the figures and ``inputs.yaml`` (the applied events) into ``out`` (an
-    :class:`~drake_suture.outputs.OutputFolder`), and the events into ``session.record``.
+    :class:`~drake_suture.results.files.OutputFolder`), and the events into ``session.record``.
     Returns the :class:`~drake_suture.run.RunResult`; its summary has a ``teleop`` section."""
     from pydrake.geometry import Meshcat
     from pydrake.systems.analysis import Simulator
@@ -818,7 +818,7 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
 
 def _cmd_teleop(args) -> int:
     from drake_suture.cli import _scenario
-    from drake_suture.outputs import OutputFolder, dumps
+    from drake_suture.results.files import OutputFolder, dumps
 
     extra = [f"reach_timeout: {float(args.reach_timeout)!r}"]
     if not (math.isfinite(args.reach_timeout) and 0 < args.reach_timeout <= 30):

@@ -34,7 +34,7 @@ def own_scene(argv=None) -> int:
 
     from pydrake.common.schema import Transform
 
-    from drake_suture.outputs import OutputFolder, dumps
+    from drake_suture.results.files import OutputFolder, dumps
     from drake_suture.run import run_scenario
     from drake_suture.scenario import LoadScenario
 

@@ -11,14 +11,14 @@ import pytest
 
 import drake_suture.haptics as haptics
 import drake_suture.diagram as diagram_module
-import drake_suture.scenario as scenario_module
+import drake_suture.scenario.config as scenario_module
 from drake_suture.kinematics import psm
 from drake_suture.cli import main
 from drake_suture.haptics import run_step_response
-from drake_suture.scenario import (MAX_SIMULATED_TIME, OperatorConfig, SutureScenario, WrenchLimitsConfig,
+from drake_suture.scenario import (MAX_SIMULATED_TIME, OperatorConfig, SutureScenario, WrenchLimits,
                                    LoadScenario)
-from drake_suture.scene import Scene
-from drake_suture.systems.tracker import TrackerConfig
+from drake_suture.scenario.scene import Scene
+from drake_suture.scenario.config import TrackerConfig
 
 STITCH = "stitch: {p_i: [-0.08, -0.08, -0.106], p_e: [0.14, -0.08, -0.106], c: [0.03, -0.08, -0.105]}"
 
@@ -150,7 +150,7 @@ def test_defaults_and_presets_validate_within_every_bound():
         s = LoadScenario(scenario_name=f"exp{k}")
         assert s.validate() is s and s.simulated_time_bound() <= MAX_SIMULATED_TIME
         assert LoadScenario(scenario_name=f"exp{k}").scene.validate() is not None
-    for config in (SutureScenario(), OperatorConfig(), TrackerConfig(), WrenchLimitsConfig(), Scene()):
+    for config in (SutureScenario(), OperatorConfig(), TrackerConfig(), WrenchLimits(), Scene()):
         assert config.validate() is config
 
 

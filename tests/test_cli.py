@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from drake_suture import cli
-from drake_suture.outputs import OutputFolder, dumps
+from drake_suture.results.files import OutputFolder, dumps
 from drake_suture.run import run_scenario
 from drake_suture.scenario import LoadScenario
 
@@ -78,14 +78,22 @@ def test_optimize_json_is_strict_for_an_infeasible_start():
 ])
 @pytest.mark.parametrize("command", [["run", "exp3"], ["step-response", "--force", "1", "0", "0"],
                                      ["demo"]])
-def test_bad_out_is_refused_before_anything_is_simulated(tmp_path, make_out, message, command):
-    start = time.perf_counter()
+def test_bad_out_is_refused_before_anything_is_simulated(tmp_path, make_out, message, command, monkeypatch):
     r = drake_suture(*command, "--out", make_out(tmp_path))
-    assert time.perf_counter() - start < 5.0  # nothing simulated (import + check; the bound is 2 s)
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0] and "--out" in lines[0], r.stderr
     assert not list(tmp_path.glob(".*partial*"))
+    # The same command in this process, with every simulator the commands use refused: the check on
+    # --out comes before anything is built or simulated.
+    from drake_suture import demo, haptics, run
+
+    def no_simulator(*args, **kwargs):
+        raise AssertionError("a Simulator was built before --out was checked")
+
+    for module in (run, haptics, demo):
+        monkeypatch.setattr(module, "Simulator", no_simulator)
+    assert cli.main([*command, "--out", make_out(tmp_path)]) == 2
 
 
 def _old_run(folder: Path) -> dict:

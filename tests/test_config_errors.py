@@ -15,11 +15,11 @@ from pydrake.systems.analysis import SimulatorConfig
 
 import drake_suture.diagram as diagram_module
 import drake_suture.station as station_module
-from drake_suture.config_check import check_data, check_yaml
+from drake_suture.scenario.fields import check_data, check_yaml
 from drake_suture.diagram import MakeSutureDiagram
-from drake_suture.scenario import OperatorConfig, SutureScenario, WrenchLimitsConfig, load_scenario, LoadScenario
-from drake_suture.scene import Scene, StitchPoints, load_scene
-from drake_suture.systems.tracker import TrackerConfig
+from drake_suture.scenario import OperatorConfig, SutureScenario, WrenchLimits, load_scenario, LoadScenario
+from drake_suture.scenario.scene import Scene, StitchPoints, load_scene
+from drake_suture.scenario.config import TrackerConfig
 
 EXP1_STITCH = "{p_i: [-0.08, -0.08, -0.106], p_e: [0.14, -0.08, -0.106], c: [0.03, -0.08, -0.105]}"
 
@@ -365,7 +365,7 @@ def _scenario_with(cls, name: str, value) -> SutureScenario:
     s = dataclasses.replace(SutureScenario(), scene=LoadScenario(scenario_name="exp3").scene)
     if cls is SutureScenario:
         return setting(s)
-    section = {OperatorConfig: "operator", TrackerConfig: "tracker", WrenchLimitsConfig: "wrench_limits",
+    section = {OperatorConfig: "operator", TrackerConfig: "tracker", WrenchLimits: "wrench_limits",
                Scene: "scene"}.get(cls)
     if section is not None:
         return dataclasses.replace(s, **{section: setting(getattr(s, section))})
@@ -413,7 +413,7 @@ SWEEP = [pytest.param(cls, f.name, value, id=f"{cls.__name__}.{f.name}={_show_id
 
 def test_the_sweep_covers_every_config_class():
     assert {c.__name__ for c in CONFIG_CLASSES} == {"SutureScenario", "OperatorConfig", "TrackerConfig",
-                                                    "WrenchLimitsConfig", "Scene", "StitchPoints"}
+                                                    "WrenchLimits", "Scene", "StitchPoints"}
     assert len(SWEEP) > 300
     SutureScenario().validate()  # the base the sweep edits is valid: each error comes from the bad value
     dataclasses.replace(SutureScenario(), scene=LoadScenario(scenario_name="exp3").scene).validate()
@@ -431,8 +431,8 @@ def test_wrong_type_in_python_is_a_value_error_naming_the_field(cls, name, value
 @pytest.mark.parametrize("make, name", [
     (lambda v: OperatorConfig(stiffness=v).validate(), "operator.stiffness"),
     (lambda v: TrackerConfig(period=v).validate(), "tracker.period"),
-    (lambda v: WrenchLimitsConfig(max_force=v).validate(), "wrench_limits.max_force"),
-    (lambda v: WrenchLimitsConfig(max_torque=v).build(), "wrench_limits.max_torque"),
+    (lambda v: WrenchLimits(max_force=v).validate(), "wrench_limits.max_force"),
+    (lambda v: WrenchLimits(max_torque=v).validate(), "wrench_limits.max_torque"),
     (lambda v: Scene(stitch_duration=v), "stitch_duration"),  # Scene.__post_init__ validates
     (lambda v: Scene(stitch=v), "stitch"),
 ])
@@ -445,7 +445,7 @@ def test_each_config_class_validates_on_its_own(make, name, value):
 @pytest.mark.parametrize("kwargs, message", [
     (dict(operator=None), "operator must be an OperatorConfig; got None"),
     (dict(tracker=None), "tracker must be a TrackerConfig; got None"),
-    (dict(wrench_limits={"max_force": 4.0}), "wrench_limits must be a WrenchLimitsConfig; got {'max_force': 4.0} (dict)"),
+    (dict(wrench_limits={"max_force": 4.0}), "wrench_limits must be a WrenchLimits; got {'max_force': 4.0} (dict)"),
     (dict(scene="exp1"), "scene must be a Scene; got 'exp1' (str)"),
     (dict(plant_time_step="0.001"), "plant_time_step must be a number; got '0.001' (str)"),
     (dict(guidance=1), "guidance must be True or False; got 1"),

@@ -7,7 +7,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from drake_suture.diagram import MakeSutureDiagram
-from drake_suture.models.needle import place_free_needle
+from drake_suture.station.needle import place_free_needle
 from drake_suture.run import _needle_handles
 from drake_suture.scenario import needle_rest_pose, LoadScenario
 from drake_suture.systems.mapping import MTM_HOME

@@ -148,8 +148,8 @@ def test_same_seed_same_summary_other_seed_same_outcome(runs):
 def test_psm_effort_demand_is_what_the_plant_applies(runs):
     """The PD demand recomputed from the logs (metrics.effort_summary) clamped to the limits equals the plant's own
     net actuation of the step, to rounding, in every experiment."""
-    from drake_suture.metrics import psm_effort_demand
-    from drake_suture.models.writer import DVRK_EFFORT_LIMITS
+    from drake_suture.results.metrics import psm_effort_demand
+    from drake_suture.kinematics.psm import DVRK_EFFORT_LIMITS
 
     limit = np.array(DVRK_EFFORT_LIMITS["psm"])
     for k in (1, 2, 3):
@@ -162,7 +162,7 @@ def test_psm_effort_demand_is_what_the_plant_applies(runs):
 
 
 def test_effort_metrics_reject_bad_input():
-    from drake_suture.metrics import effort_summary, psm_effort_demand
+    from drake_suture.results.metrics import effort_summary, psm_effort_demand
 
     t = np.arange(4) * 0.001
     x, cmd, ff = np.zeros((4, 12)), np.zeros((4, 12)), np.zeros((4, 6))
@@ -194,9 +194,9 @@ def test_logging_only_signals_computed_after_the_run_match_the_systems(runs, mon
     """needle_tip_position (against the plant itself: the station with the logged PSM state and the
     needle locked at the grasp), and the executor's own progress / planned tip / TOV ports logged at
     1 kHz against derived_signals on the same logs."""
-    import drake_suture.metrics as metrics_module
+    import drake_suture.results.metrics as metrics_module
     import drake_suture.run as run_module
-    from drake_suture.models.needle import close_gripper
+    from drake_suture.station.needle import close_gripper
     from drake_suture.station import MakeDvrkStation
 
     result = runs[3][0]

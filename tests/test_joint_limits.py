@@ -11,7 +11,7 @@ from pydrake.systems.primitives import LogVectorOutput
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_suture.kinematics import grasp, psm
-from drake_suture.metrics import limit_summary
+from drake_suture.results.metrics import limit_summary
 from drake_suture.kinematics.needle import grasp_transform
 from drake_suture.run import run_scenario
 from drake_suture.diagram import MakeSutureDiagram
@@ -243,7 +243,7 @@ def test_velocity_limited_run_stays_within_the_hardware_speeds(tmp_path):
 # --- the summary ----------------------------------------------------------------------
 
 def test_dvrk_run_reports_its_set_and_stays_in_the_hardware_range(tmp_path, monkeypatch):
-    import drake_suture.plots as plots
+    import drake_suture.results.plots as plots
 
     limit_lines = {}
     save = plots._save

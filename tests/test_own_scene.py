@@ -13,7 +13,7 @@ import pytest
 from pydrake.common.schema import Transform
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from drake_suture import plots
+from drake_suture.results import plots
 from drake_suture.kinematics import psm
 from drake_suture.kinematics.grasp import reachability
 from drake_suture.kinematics.needle import grasp_transform
@@ -246,7 +246,7 @@ def test_the_custom_scene_script_runs_and_reports(tmp_path):
 
 
 def test_a_joint_held_while_carrying_the_needle_is_named_so_not_the_stitch():
-    from drake_suture.verdict import decide
+    from drake_suture.results.verdict import decide
 
     common = dict(aborted=None, grasped=True, no_grasp=None, saturated_joints=[6], max_tip_error=0.001,
                   tip_error_exceeded_at=None, progress_final=1.0, path_tolerance=0.002)
@@ -313,7 +313,7 @@ def test_an_infeasible_start_with_a_feasible_scan_grasp_seeds_the_optimizer(caps
 def test_the_figures_of_a_run_that_simulated_nothing_say_why(tmp_path, monkeypatch):
     """An unreachable stitch ends at t = 0: every figure is still written (the documented set), each
     axes carrying the verdict, not an unexplained blank."""
-    from drake_suture import plots
+    from drake_suture.results import plots
     from drake_suture.run import run_scenario
 
     notes = {}

@@ -5,9 +5,9 @@ import pytest
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 
-from drake_suture.models.arms import add_mtm
+from drake_suture.station.arms import add_mtm
 from drake_suture.run import run_scenario
-from drake_suture.models.writer import DVRK_EFFORT_LIMITS
+from drake_suture.kinematics.psm import DVRK_EFFORT_LIMITS
 from drake_suture.scenario import LoadScenario
 from drake_suture.kinematics.mtm import X_W_MTM
 from drake_suture.systems.mapping import MTM_HOME, mtm_handle_pose
@@ -87,8 +87,8 @@ def test_non_finite_inputs_never_reach_the_torques(controller, what):
 
 
 def test_bad_limits_raise():
-    with pytest.raises(ValueError, match="max_force"):
-        WrenchLimits(max_force=-1.0)
+    with pytest.raises(ValueError, match="wrench_limits.max_force"):
+        WrenchLimits(max_force=-1.0).validate()
 
 
 # --- 2. tracker faults ----------------------------------------------------------------------

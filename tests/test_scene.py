@@ -5,7 +5,7 @@ import pytest
 
 from drake_suture.kinematics import psm
 from drake_suture.scenario import LoadScenario
-from drake_suture.scene import load_scene
+from drake_suture.scenario.scene import load_scene
 
 
 def test_presets_match_the_paper():

@@ -6,9 +6,9 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import Simulator
 
 from drake_suture.kinematics import psm
-from drake_suture.models.arms import add_psm
+from drake_suture.station.arms import add_psm
 from drake_suture.kinematics.mtm import X_W_MTM
-from drake_suture.models.needle import place_free_needle
+from drake_suture.station.needle import place_free_needle
 from drake_suture.scenario import needle_rest_pose, LoadScenario
 from drake_suture.station import GetPlant, MakeDvrkStation
 from drake_suture.systems.mapping import MTM_HOME, mtm_handle_pose

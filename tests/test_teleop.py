@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from drake_suture import cli
-from drake_suture.outputs import OutputFolder, dumps
+from drake_suture.results.files import OutputFolder, dumps
 from drake_suture.scenario import LoadScenario
 from drake_suture import teleop
 from drake_suture.teleop import (LEASH, MAX_HAND_FORCE, MAX_HAND_TORQUE, SPEEDS, Session, check_events, dump_events,

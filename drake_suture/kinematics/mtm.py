@@ -2,7 +2,7 @@
 
 Per row: ``T_i = RotZ(theta_i) TransZ(d_i) TransX(a_i) RotX(alpha_i)``,
 ``theta_i = q_i + offset_i``. Joint i turns about ``z_{i-1}``. The MTM's dynamics
-(masses, inertias, damping) live in ``drake_suture/models/mtm.sdf`` (written by
+(masses, inertias, damping) live in ``models/mtm.sdf`` (written by
 :mod:`drake_suture.models.writer`); the controller reads them from that plant.
 """
 

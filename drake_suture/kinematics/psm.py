@@ -45,6 +45,25 @@ LOWER_LIMITS = np.array([np.deg2rad(-60), np.deg2rad(-90), 0.05, np.deg2rad(-180
 UPPER_LIMITS = np.array([np.deg2rad(60), np.deg2rad(90), 0.25, np.deg2rad(180), np.deg2rad(90), np.deg2rad(90)])
 #: dVRK joint-trajectory velocity limits (rad/s; joint 3 m/s).
 VELOCITY_LIMITS = np.array([np.deg2rad(90), np.deg2rad(90), 0.2, np.deg2rad(1080), np.deg2rad(1080), np.deg2rad(1080)])
+#: The dVRK's maximum joint efforts [N·m; N for the PSM's insertion], the one table
+#: both models' ``<effort>`` limits are written from (sources: the docstring of ``models/writer.py``, the models' generator).
+#: Drake (>= 1.51) clamps each actuator's total effort — the PSM's implicit PD plus its
+#: feedforward, the MTM's commanded torque — to these.
+DVRK_EFFORT_LIMITS = {
+    "psm": (3.32, 3.32, 9.88, 0.33, 0.25, 0.20),
+    "mtm": (1.86, 3.22, 1.96, 0.309, 0.097, 0.097, 0.0229),
+}
+
+#: The PSM joints' PD gains ``(K_p, K_d)`` (plausible values: roughly 25 Hz closed-loop joint
+#: bandwidth, near critical damping), written into the model's ``<drake:controller_gains>``.
+PD_GAINS = ((2000.0, 25.0), (2000.0, 25.0), (20000.0, 200.0), (20.0, 0.27), (20.0, 0.27), (20.0, 0.27))
+
+#: Default offset of the paper's gripper frame F_e along the jaws from the tool tip
+#: (jaw pivot): the middle of the 10.2 mm jaws, where the needle is held [m].
+GRIPPER_DEPTH = JAW_LENGTH / 2
+#: Rotation of F_e in the tool-tip frame T: x_E = z_T (approach, along the jaws),
+#: y_E = x_T (the needle tangent lies along the jaw hinge), z_E = y_T.
+R_TE = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
 #: The dVRK PSM's hardware joint range (rad; joint 3 in m), from sawIntuitiveResearchKit:
 #: ``share/kinematic/PSM.json`` (yaw ±1.588, pitch ±0.925025, insertion 0–0.24 m) and
 #: ``share/arm/LARGE_NEEDLE_DRIVER_400006.json`` (roll ±4.53786, wrist pitch/yaw ±1.39626).

@@ -11,7 +11,7 @@ from drake_suture.kinematics import grasp, psm
 from drake_suture.kinematics.grasp import DescentSettings, DescentState, GraspProblem
 from drake_suture.kinematics.needle import grasp_transform
 from drake_suture.systems.scratch import DeclareScratch
-from drake_suture.scene import Scene, StitchPoints
+from drake_suture.scenario.scene import Scene, StitchPoints
 
 #: Status codes on the ``status`` output port.
 STATUS_CODES = {

@@ -52,7 +52,7 @@ toward a posture.
 The command is recomputed every ``period`` (5 ms, Table I) and held in discrete
 state; torques are clipped joint by joint to the actuators' effort limits read
 from the plant (the dVRK's maximum efforts,
-:data:`drake_suture.models.writer.DVRK_EFFORT_LIMITS` — the same clamp the plant
+:data:`drake_suture.kinematics.psm.DVRK_EFFORT_LIMITS` — the same clamp the plant
 applies), with a per-joint flag and the pre-clip demand as outputs.
 ``rendered_wrench`` is the guidance wrench the operator feels,
 ``T(r)ᵀ (K_p x̃ + K_d x̃̇)`` — the impedance force of eq. 22 as a physical world
@@ -80,6 +80,7 @@ from drake_suture.kinematics.spatial import (
 from drake_suture.systems.gravity import instance_actuation_selector, instance_velocity_indices
 from drake_suture.systems.scratch import DeclarePlantScratch
 from drake_suture.systems.mapping import MTM_HOME
+from drake_suture.scenario.config import WrenchLimits
 
 #: Table I of the paper.
 TABLE_I_INERTIA = 1.5
@@ -125,44 +126,6 @@ class ImpedanceGains:
             if x < 0:
                 raise ValueError(f"{name} must be >= 0; got {x}")
             object.__setattr__(self, name, x)
-
-
-@dataclass(frozen=True)
-class WrenchLimits:
-    """Bounds on the guidance wrench the controller renders (a fail-safe, issue 6).
-
-    The impedance wrench ``K_p x̃ + K_d x̃̇`` (as a world wrench) is clamped to
-    ``max_force`` [N] and ``max_torque`` [N·m] in magnitude, and its change per
-    update to ``max_force_rate`` [N/s] and ``max_torque_rate`` [N·m/s]. Defaults:
-    4 N and 0.3 N·m (a few newtons: a cue, not a push), 40 N/s and 3 N·m/s.
-    """
-
-    max_force: float = 4.0
-    max_torque: float = 0.3
-    max_force_rate: float = 40.0
-    max_torque_rate: float = 3.0
-
-    def __post_init__(self):
-        for name in ("max_force", "max_torque", "max_force_rate", "max_torque_rate"):
-            x = float(finite_array(getattr(self, name), name))
-            if not x > 0:
-                raise ValueError(f"{name} must be > 0; got {x}")
-            object.__setattr__(self, name, x)
-
-    def apply(self, w: list, w_prev: list, dt: float) -> list:
-        """``w`` [f; τ] (six floats) clamped in magnitude and in its change from ``w_prev`` over ``dt``."""
-        out = []
-        for k, cap, rate in ((0, self.max_force, self.max_force_rate), (3, self.max_torque, self.max_torque_rate)):
-            part, prev = w[k:k + 3], w_prev[k:k + 3]
-            norm = math.sqrt(part[0] * part[0] + part[1] * part[1] + part[2] * part[2])
-            if norm > cap:
-                part = [x * (cap / norm) for x in part]
-            step = [x - y for x, y in zip(part, prev)]
-            step_norm = math.sqrt(step[0] * step[0] + step[1] * step[1] + step[2] * step[2])
-            if step_norm > rate * dt:
-                part = [y + d * (rate * dt / step_norm) for y, d in zip(prev, step)]
-            out += part
-        return out
 
 
 class MtmImpedanceController(LeafSystem):
@@ -577,4 +540,4 @@ def actuator_effort_limits(plant: MultibodyPlant, instance: ModelInstanceIndex) 
     return np.array([plant.get_joint_actuator(a).effort_limit() for a in plant.GetJointActuatorIndices(instance)])
 
 
-__all__ = ["ImpedanceGains", "WrenchLimits", "MtmImpedanceController", "joint_damping", "actuator_effort_limits"]
+__all__ = ["ImpedanceGains", "MtmImpedanceController", "joint_damping", "actuator_effort_limits"]

@@ -4,7 +4,7 @@ Every ``period`` (1 ms, Table I) the follower reads the MTM state, computes the
 handle pose and twist (NumPy kinematics of :mod:`drake_suture.systems.mapping`),
 maps them to the gripper frame F_e with the forward map (:meth:`~drake_suture.systems.mapping.MappingParameters.forward_one`),
 converts to the dVRK tool-tip pose in the RCM frame (``X_0T = X_W0⁻¹ X_WE X_TE⁻¹``,
-as :meth:`drake_suture.scene.Scene.tool_tip_pose_in_rcm`), and solves the PSM's
+as :meth:`drake_suture.scenario.scene.Scene.tool_tip_pose_in_rcm`), and solves the PSM's
 closed-form IK on the branch nearest its previous (unsaturated) solution, kept in
 discrete state, with the roll joint unwrapped next to it (never wrapped into
 [−π, π], so the ±180° roll limit is met where it really is). The velocity
@@ -51,7 +51,7 @@ class PsmFollower(LeafSystem):
     """Teleoperation of the PSM by the MTM (see the module docstring).
 
     Args:
-      scene: the :class:`~drake_suture.scene.Scene` (its ``X_W_RCM`` and ``X_TE`` are read once).
+      scene: the :class:`~drake_suture.scenario.scene.Scene` (its ``X_W_RCM`` and ``X_TE`` are read once).
       mapping: :class:`MappingParameters` (default :func:`default_mapping`).
       q_initial: PSM configuration the first IK continues from (default zeros).
       period: update period [s] (default 0.001).
@@ -71,7 +71,7 @@ class PsmFollower(LeafSystem):
         super().__init__()
         self.set_name("psm_follower")
         if not (hasattr(scene, "X_W_RCM") and hasattr(scene, "X_TE")):
-            raise ValueError(f"scene must be a drake_suture.scene.Scene; got {type(scene).__name__}")
+            raise ValueError(f"scene must be a drake_suture.scenario.scene.Scene; got {type(scene).__name__}")
         self._mapping = mapping if mapping is not None else default_mapping()
         if not isinstance(self._mapping, MappingParameters):
             raise ValueError(f"mapping must be a MappingParameters; got {type(mapping).__name__}")

@@ -11,7 +11,8 @@ from pydrake.systems.framework import LeafSystem
 
 from drake_suture.kinematics import alignment, psm
 from drake_suture.kinematics.needle import grasp_transform
-from drake_suture.scene import MAX_STITCH_DURATION, Scene
+from drake_suture.scenario.config import STITCH_TIMINGS
+from drake_suture.scenario.scene import MAX_STITCH_DURATION, Scene
 from drake_suture.kinematics.spatial import (compose12, interpolate_pose, inverse_pose, matrix_of_pose12, pose12,
                                   rotate12)
 
@@ -24,7 +25,6 @@ _PLAN_SIZE = 19
 
 #: Stitch timings: ``fixed`` (the scene's ``stitch_duration``, the paper's) or
 #: ``velocity_limited`` (stretched so the planned joint speeds stay within the dVRK's).
-STITCH_TIMINGS = ("fixed", "velocity_limited")
 #: Fraction of the dVRK velocity limits (``psm.VELOCITY_LIMITS``) the fastest joint of a
 #: ``velocity_limited`` stitch's plan reaches: the 5 % left is the CLIK's and the joint
 #: PD's room to run ahead of the plan (the teleoperation follower's command cap,
@@ -403,4 +403,4 @@ class StitchExecutor(LeafSystem):
         output.SetAtIndex(0, self.tov_measure(q, self._progress(context), plan[_Z], plan[_DUR]))
 
 
-__all__ = ["StitchExecutor", "STITCH_TIMINGS", "PLANNED_SPEED_FRACTION"]
+__all__ = ["StitchExecutor", "PLANNED_SPEED_FRACTION"]

@@ -9,74 +9,8 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.tree import RigidBody
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from drake_suture._checks import integer_in, number_in, numbers, numbers_in
+from drake_suture.scenario.config import TrackerConfig
 from drake_suture.kinematics.spatial import rotation_exp
-
-
-@dataclass
-class TrackerConfig:
-    """Camera model of the needle tracker.
-
-    Attributes:
-      period: camera frame period [s] (default 33 ms ≈ 30 Hz; a multiple of the plant step).
-      latency: delay from capture to output [s], a multiple of ``period`` (>= 0).
-      position_noise: standard deviation of the position error per axis [m].
-      rotation_noise: standard deviation of the rotation error per axis [rad].
-      seed: the noise generator's seed.
-      dropouts: spans ``[t_start, t_end]`` [s] with no new measurement.
-      nan_spans: spans whose measurements are NaN (a tracker that outputs garbage).
-      jumps: ``[t_start, t_end, dx, dy, dz]``: measurements offset by (dx, dy, dz) [m]
-        in the world during the span (a sudden mis-detection).
-      wrong_frame_spans: spans whose measurements are of the wrong frame — the needle
-        tip's (11 cm from the centre, turned 90° about x_N) instead of the centre's.
-
-    Bounds (:meth:`validate`; why: the table in :mod:`drake_suture.scenario`):
-    period (0, 0.2] s (a camera of at least 5 Hz); latency [0, 1] s, a multiple of
-    the period; position_noise [0, 0.01] m; rotation_noise [0, 0.5] rad; seed an
-    integer >= 0; every span's times in [0, 60] s (a run's longest), t_start <= t_end;
-    a jump's offsets in [-1, 1] m.
-    """
-
-    period: float = 0.033
-    latency: float = 0.0
-    position_noise: float = 0.0
-    rotation_noise: float = 0.0
-    seed: int = 0
-    dropouts: list[list[float]] = field(default_factory=list)
-    nan_spans: list[list[float]] = field(default_factory=list)
-    jumps: list[list[float]] = field(default_factory=list)
-    wrong_frame_spans: list[list[float]] = field(default_factory=list)
-
-    def validate(self) -> "TrackerConfig":
-        """Raises ValueError naming the first bad field (``tracker.<field>``); returns self."""
-        from drake_suture.config_check import check_instance
-
-        check_instance(self, "tracker.")
-        period = number_in(self.period, "tracker.period", 0.0, 0.2, "s", low_open=True)
-        latency = number_in(self.latency, "tracker.latency", 0.0, 1.0, "s")
-        k = latency / period
-        if abs(k - round(k)) > 1e-9:
-            raise ValueError(f"tracker.latency ({latency}) must be a multiple of tracker.period ({period})")
-        number_in(self.position_noise, "tracker.position_noise", 0.0, 0.01, "m")
-        number_in(self.rotation_noise, "tracker.rotation_noise", 0.0, 0.5, "rad")
-        for name in ("dropouts", "nan_spans", "wrong_frame_spans", "jumps"):
-            size, what = (5, "[t_start, t_end, dx, dy, dz]") if name == "jumps" else (2, "[t_start, t_end]")
-            for i, span in enumerate(getattr(self, name)):
-                where = f"tracker.{name}[{i}]"
-                try:
-                    values = numbers(span, where, size)
-                except ValueError as err:
-                    raise ValueError(f"tracker.{name} must be {what} lists; {err}") from err
-                t0 = number_in(values[0], f"{where} t_start", 0.0, MAX_SPAN_TIME, "s")
-                number_in(values[1], f"{where} t_end (t_start <= t_end)", t0, MAX_SPAN_TIME, "s")
-                if name == "jumps":
-                    numbers_in(values[2:], f"{where} offset", 3, -1.0, 1.0, "m", labels=("dx", "dy", "dz"))
-        integer_in(self.seed, "tracker.seed", 0)  # numpy's generator takes no negative seed
-        return self
-
-
-#: The latest time a tracker fault span may name [s]: the longest run (drake_suture.scenario.MAX_SIMULATED_TIME).
-MAX_SPAN_TIME = 60.0
 
 
 class NeedleTracker(LeafSystem):

@@ -7,7 +7,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 
 from drake_suture.kinematics import psm
-from drake_suture.models.arms import add_psm
+from drake_suture.station.arms import add_psm
 from drake_suture.kinematics.spatial import paper_jacobian_from_drake, pose_error
 
 

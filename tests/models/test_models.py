@@ -7,13 +7,13 @@ from pydrake.multibody.plant import MultibodyPlant
 
 from drake_suture.kinematics import mtm, psm
 from drake_suture.models import writer as model_writer
-from drake_suture.models.arms import add_mtm, add_psm, models_dir
+from drake_suture.station.arms import add_mtm, add_psm, models_dir
 
 
 @pytest.mark.parametrize("name", sorted(model_writer.MODEL_FILES))
 def test_committed_models_are_what_the_writer_writes(name):
     assert (models_dir() / name).read_text() == model_writer.MODEL_FILES[name](), (
-        f"drake_suture/models/{name} is stale: run python -m drake_suture.models.writer drake_suture/models/")
+        f"models/{name} is stale: run python -m drake_suture.models.writer models/")
 
 
 @pytest.fixture(scope="module")

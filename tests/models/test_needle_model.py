@@ -7,10 +7,10 @@ from pydrake.multibody.plant import AddMultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_suture.models.arms import add_psm
+from drake_suture.station.arms import add_psm
 from drake_suture.kinematics.needle import grasp_transform, project_grasp
-from drake_suture.models.needle import close_gripper, needle_spatial_inertia, place_free_needle
-from drake_suture.models.needle import add_needle
+from drake_suture.station.needle import close_gripper, needle_spatial_inertia, place_free_needle
+from drake_suture.station.needle import add_needle
 from drake_suture.scenario import LoadScenario
 from drake_suture.station import plant_config
 

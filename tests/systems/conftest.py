@@ -4,7 +4,7 @@ import pytest
 from pydrake.multibody.plant import MultibodyPlant
 
 from drake_suture.kinematics.mtm import X_W_MTM
-from drake_suture.models.arms import add_mtm
+from drake_suture.station.arms import add_mtm
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, LogVectorOutput
 
-from drake_suture.models.arms import add_mtm
+from drake_suture.station.arms import add_mtm
 from drake_suture.kinematics.spatial import homogeneous, rotation_exp, rotation_log
 from drake_suture.station import X_W_MTM, plant_config
 from drake_suture.systems.human import HumanOperator, handle_spatial_force, minimum_jerk

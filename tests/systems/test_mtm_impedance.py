@@ -8,7 +8,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import DiscreteContactApproximation, MultibodyPlant
 from pydrake.systems.analysis import Simulator
 
-from drake_suture.models.arms import add_mtm, add_psm
+from drake_suture.station.arms import add_mtm, add_psm
 from drake_suture.haptics import handle_displacement, simulate_mtm_loop
 from drake_suture.scenario import LoadScenario
 from drake_suture.kinematics.spatial import (

@@ -9,7 +9,7 @@ from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_suture.kinematics import mtm, psm
-from drake_suture.models.arms import add_psm
+from drake_suture.station.arms import add_psm
 from drake_suture.scenario import LoadScenario
 from drake_suture.kinematics.spatial import pose_error
 from drake_suture.station import X_W_MTM, plant_config

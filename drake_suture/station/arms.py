@@ -1,8 +1,9 @@
 """Adding the PSM and MTM models to a MultibodyPlant.
 
-Models are referenced as ``package://drake_suture/<file>``; the package is this
-folder (``drake_suture/models``: ``package.xml`` and the SDFormat files, installed as
-package data), so editable and non-editable installs both find it.
+Models are referenced as ``package://drake_suture/<file>``; the package is the
+repository's top-level ``models/`` folder (``package.xml``, the SDFormat files and their
+generator), installed inside the wheel as ``drake_suture.models``, so editable and
+non-editable installs both find it.
 """
 
 from __future__ import annotations
@@ -21,7 +22,9 @@ MTM_URL = f"package://{PACKAGE_NAME}/mtm.sdf"
 
 def models_dir() -> Path:
     """Folder holding ``package.xml`` and the model files."""
-    here = Path(__file__).resolve().parent
+    from importlib import resources
+
+    here = Path(str(resources.files("drake_suture.models")))
     if (here / "package.xml").exists():
         return here
     raise FileNotFoundError(

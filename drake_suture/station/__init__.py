@@ -9,7 +9,7 @@ exports the hardware interface under the names of the dVRK's CRTK clients
 behind the same ports.
 
 Inside: the PSM is position controlled by the plant's implicit joint PD (the gains
-in ``drake_suture/models/psm.sdf``) with gravity feedforward from Drake's C++ ``InverseDynamics``
+in ``models/psm.sdf``) with gravity feedforward from Drake's C++ ``InverseDynamics``
 in gravity-compensation mode on a PSM-only control plant (the needle's weight, a few
 grams, is not in it: the dVRK's controller does not know it either); the MTM is
 torque actuated; the operator's hand acts on the MTM handle as an externally applied
@@ -56,9 +56,9 @@ from pydrake.multibody.plant import (AddMultibodyPlant, ExternallyAppliedSpatial
 from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem, ValueProducer
 
-from drake_suture.models.arms import add_mtm, add_psm
+from drake_suture.station.arms import add_mtm, add_psm
 from drake_suture.kinematics.mtm import X_W_MTM
-from drake_suture.models.needle import add_needle
+from drake_suture.station.needle import add_needle
 from drake_suture.systems.gravity import instance_actuation_selector
 
 #: The station's CRTK port names.
@@ -168,7 +168,7 @@ def MakeDvrkStation(scenario, meshcat=None) -> Diagram:
     add_psm(control_plant, scene.X_W_RCM, limits=scenario.joint_limits())
     control_plant.Finalize()
     if not np.array_equal(instance_actuation_selector(plant, psm), np.eye(plant.num_velocities(psm))):
-        raise ValueError("the PSM model's actuators must follow its joint order")  # (true of drake_suture/models/psm.sdf)
+        raise ValueError("the PSM model's actuators must follow its joint order")  # (true of models/psm.sdf)
     gravity = builder.AddNamedSystem("psm_gravity", InverseDynamics(
         control_plant, InverseDynamics.InverseDynamicsMode.kGravityCompensation))
     builder.Connect(plant.get_state_output_port(psm), gravity.get_input_port_estimated_state())

@@ -102,9 +102,9 @@ step-response --observer-gain      (0, 2/time_step) 1/s       the discrete obser
 =================================  =========================  ==========================================
 
 Types. ``validate()`` (here, :meth:`Scene.validate`, :meth:`TrackerConfig.validate`,
-:meth:`OperatorConfig.validate`, :meth:`WrenchLimitsConfig.validate`) first checks
+:meth:`OperatorConfig.validate`, :meth:`WrenchLimits.validate`) first checks
 every field's Python type against the dataclass's hints
-(:func:`~drake_suture.config_check.check_instance`): ``None`` for a section, a
+(:func:`~drake_suture.scenario.fields.check_instance`): ``None`` for a section, a
 string or a bool for a number, a mapping for a list are a ``ValueError`` naming
 the field, never an ``AttributeError`` or ``TypeError`` from inside.
 
@@ -112,6 +112,7 @@ This module is YAML-typed: no ``from __future__ import annotations`` here.
 """
 
 import dataclasses
+import math
 import typing
 from importlib import resources
 
@@ -121,14 +122,10 @@ from pydrake.math import RigidTransform
 
 from drake_suture.kinematics import psm
 from drake_suture._checks import integer_in, magnitude, number_in, numbers, numbers_in
-from drake_suture.config_check import check_instance
+from drake_suture.scenario.fields import check_instance
 from drake_suture.kinematics.grasp import DEFAULT_LAMBDA, DEFAULT_NUM_SAMPLES
 from drake_suture.kinematics.needle import check_grasp
-from drake_suture.scene import MAX_STITCH_DURATION, Scene
-from drake_suture.systems.human import HandDisturbance
-from drake_suture.systems.mtm_impedance import WrenchLimits
-from drake_suture.systems.stitch import STITCH_TIMINGS
-from drake_suture.systems.tracker import TrackerConfig
+from drake_suture.scenario.scene import MAX_STITCH_DURATION, Scene
 
 #: A run's simulated time is at most this [s]: the reach (``reach_timeout``; none when
 #: ``start_grasped``), the alignment, the stitch and the settling (see the module docstring).
@@ -142,6 +139,10 @@ ALIGN_TIME = 0.25
 MAX_ALIGN_TIME = 5.0
 #: Forces a simulated hand adds (shove, oscillation) are at most this [N]: a hard human push.
 MAX_HAND_FORCE = 50.0
+#: The latest time a tracker fault span may name [s]: the longest run.
+MAX_SPAN_TIME = MAX_SIMULATED_TIME
+#: How the stitch's duration is chosen (``stitch_timing``).
+STITCH_TIMINGS = ("fixed", "velocity_limited")
 
 
 @dataclasses.dataclass
@@ -225,16 +226,75 @@ class OperatorConfig:
             if not (np.all(np.abs(direction) <= 1e3) and magnitude(direction) >= 1e-6):
                 raise ValueError("operator.oscillation direction (ax, ay, az) must be nonzero with entries in "
                                  f"[-1000, 1000]; got {direction.tolist()}")
-        try:
-            HandDisturbance(shove=tuple(self.shove), let_go_time=self.let_go_time, oscillation=tuple(self.oscillation))
-        except ValueError as err:
-            raise ValueError(f"operator.{err}") from err
         return self
 
 
 @dataclasses.dataclass
-class WrenchLimitsConfig:
-    """Bounds on the rendered guidance wrench (see :class:`~drake_suture.systems.mtm_impedance.WrenchLimits`).
+class TrackerConfig:
+    """Camera model of the needle tracker.
+
+    Attributes:
+      period: camera frame period [s] (default 33 ms ≈ 30 Hz; a multiple of the plant step).
+      latency: delay from capture to output [s], a multiple of ``period`` (>= 0).
+      position_noise: standard deviation of the position error per axis [m].
+      rotation_noise: standard deviation of the rotation error per axis [rad].
+      seed: the noise generator's seed.
+      dropouts: spans ``[t_start, t_end]`` [s] with no new measurement.
+      nan_spans: spans whose measurements are NaN (a tracker that outputs garbage).
+      jumps: ``[t_start, t_end, dx, dy, dz]``: measurements offset by (dx, dy, dz) [m]
+        in the world during the span (a sudden mis-detection).
+      wrong_frame_spans: spans whose measurements are of the wrong frame — the needle
+        tip's (11 cm from the centre, turned 90° about x_N) instead of the centre's.
+
+    Bounds (:meth:`validate`; why: the table in :mod:`drake_suture.scenario`):
+    period (0, 0.2] s (a camera of at least 5 Hz); latency [0, 1] s, a multiple of
+    the period; position_noise [0, 0.01] m; rotation_noise [0, 0.5] rad; seed an
+    integer >= 0; every span's times in [0, 60] s (a run's longest), t_start <= t_end;
+    a jump's offsets in [-1, 1] m.
+    """
+
+    period: float = 0.033
+    latency: float = 0.0
+    position_noise: float = 0.0
+    rotation_noise: float = 0.0
+    seed: int = 0
+    dropouts: list[list[float]] = dataclasses.field(default_factory=list)
+    nan_spans: list[list[float]] = dataclasses.field(default_factory=list)
+    jumps: list[list[float]] = dataclasses.field(default_factory=list)
+    wrong_frame_spans: list[list[float]] = dataclasses.field(default_factory=list)
+
+    def validate(self) -> "TrackerConfig":
+        """Raises ValueError naming the first bad field (``tracker.<field>``); returns self."""
+        check_instance(self, "tracker.")
+        period = number_in(self.period, "tracker.period", 0.0, 0.2, "s", low_open=True)
+        latency = number_in(self.latency, "tracker.latency", 0.0, 1.0, "s")
+        k = latency / period
+        if abs(k - round(k)) > 1e-9:
+            raise ValueError(f"tracker.latency ({latency}) must be a multiple of tracker.period ({period})")
+        number_in(self.position_noise, "tracker.position_noise", 0.0, 0.01, "m")
+        number_in(self.rotation_noise, "tracker.rotation_noise", 0.0, 0.5, "rad")
+        for name in ("dropouts", "nan_spans", "wrong_frame_spans", "jumps"):
+            size, what = (5, "[t_start, t_end, dx, dy, dz]") if name == "jumps" else (2, "[t_start, t_end]")
+            for i, span in enumerate(getattr(self, name)):
+                where = f"tracker.{name}[{i}]"
+                try:
+                    values = numbers(span, where, size)
+                except ValueError as err:
+                    raise ValueError(f"tracker.{name} must be {what} lists; {err}") from err
+                t0 = number_in(values[0], f"{where} t_start", 0.0, MAX_SPAN_TIME, "s")
+                number_in(values[1], f"{where} t_end (t_start <= t_end)", t0, MAX_SPAN_TIME, "s")
+                if name == "jumps":
+                    numbers_in(values[2:], f"{where} offset", 3, -1.0, 1.0, "m", labels=("dx", "dy", "dz"))
+        integer_in(self.seed, "tracker.seed", 0)  # numpy's generator takes no negative seed
+        return self
+
+
+
+@dataclasses.dataclass
+class WrenchLimits:
+    """Bounds on the guidance wrench the controller renders, a fail-safe: the impedance wrench
+    ``K_p x̃ + K_d x̃̇`` (a world wrench) is clamped to ``max_force`` and ``max_torque`` in
+    magnitude, and its change per update to ``max_force_rate`` and ``max_torque_rate``.
 
     Attributes (and their own bounds, :meth:`validate`):
       max_force [N], (0, 20]: the MTM renders a few newtons (a cue, not a push).
@@ -248,7 +308,7 @@ class WrenchLimitsConfig:
     max_force_rate: float = 40.0
     max_torque_rate: float = 3.0
 
-    def validate(self) -> "WrenchLimitsConfig":
+    def validate(self) -> "WrenchLimits":
         """Raises ValueError naming the first bad field (``wrench_limits.<field>``); returns self."""
         check_instance(self, "wrench_limits.")
         for name, high, unit in (("max_force", 20.0, "N"), ("max_torque", 1.0, "N*m"),
@@ -256,13 +316,20 @@ class WrenchLimitsConfig:
             number_in(getattr(self, name), f"wrench_limits.{name}", 0.0, high, unit, low_open=True)
         return self
 
-    def build(self) -> WrenchLimits:
-        """The controller's :class:`WrenchLimits` (which checks the values; errors name the field)."""
-        self.validate()
-        try:
-            return WrenchLimits(self.max_force, self.max_torque, self.max_force_rate, self.max_torque_rate)
-        except ValueError as err:
-            raise ValueError(f"wrench_limits.{err}") from err
+    def apply(self, w: list, w_prev: list, dt: float) -> list:
+        """``w`` [f; τ] (six floats) clamped in magnitude and in its change from ``w_prev`` over ``dt``."""
+        out = []
+        for k, cap, rate in ((0, self.max_force, self.max_force_rate), (3, self.max_torque, self.max_torque_rate)):
+            part, prev = w[k:k + 3], w_prev[k:k + 3]
+            norm = math.sqrt(part[0] * part[0] + part[1] * part[1] + part[2] * part[2])
+            if norm > cap:
+                part = [x * (cap / norm) for x in part]
+            step = [x - y for x, y in zip(part, prev)]
+            step_norm = math.sqrt(step[0] * step[0] + step[1] * step[1] + step[2] * step[2])
+            if step_norm > rate * dt:
+                part = [y + d * (rate * dt / step_norm) for y, d in zip(prev, step)]
+            out += part
+        return out
 
 
 @dataclasses.dataclass
@@ -296,7 +363,7 @@ class SutureScenario:
         the needle manifold and this slow.
       reach_timeout [s]: the reach is abandoned (and the run says so) after this.
       path_tolerance [m]: the stitch is ``completed`` only if the needle tip stays
-        this close to the planned path (else ``path_lost``; see :mod:`drake_suture.verdict`).
+        this close to the planned path (else ``path_lost``; see :mod:`drake_suture.results.verdict`).
       settle_time [s]: simulated after the stitch ends.
       clik_gain [1/s]: CLIK error gain of the stitch execution.
       guidance_length_scale [m]: the rotational impedance is Table I's applied at
@@ -343,7 +410,7 @@ class SutureScenario:
     guidance_length_scale: float = 0.1
     guidance_max_estimate_age: float = 0.25
     guidance_fade_time: float = 0.3
-    wrench_limits: WrenchLimitsConfig = dataclasses.field(default_factory=WrenchLimitsConfig)
+    wrench_limits: WrenchLimits = dataclasses.field(default_factory=WrenchLimits)
     optimizer_iterations_per_tick: int = 1
     num_samples: int = DEFAULT_NUM_SAMPLES
     lam: float = DEFAULT_LAMBDA
@@ -441,7 +508,7 @@ def load_scenario(text: str, overrides: str | None = None) -> SutureScenario:
     """A scenario from YAML text (one scenario's fields), with an optional second YAML
     string of overrides (which edit it: ``scene: {stitch_duration: 2}`` changes one field).
 
-    Both texts are checked field by field (:mod:`drake_suture.config_check`) before
+    Both texts are checked field by field (:mod:`drake_suture.scenario.fields`) before
     Drake reads them, and the result is validated: nothing is built or simulated
     from a bad scenario.
 
@@ -450,7 +517,7 @@ def load_scenario(text: str, overrides: str | None = None) -> SutureScenario:
         missing (a ``stitch`` needs ``p_i``, ``p_e`` and ``c``; a ``scene`` needs its
         ``stitch``) or out of range.
     """
-    from drake_suture.config_check import REQUIRED_IN_SCENARIO, check_yaml
+    from drake_suture.scenario.fields import REQUIRED_IN_SCENARIO, check_yaml
 
     try:
         check_yaml(text, SutureScenario, "scenario", REQUIRED_IN_SCENARIO)
@@ -461,7 +528,7 @@ def load_scenario(text: str, overrides: str | None = None) -> SutureScenario:
 
 
 def _with_overrides(scenario: SutureScenario, overrides: str | None) -> SutureScenario:
-    from drake_suture.config_check import REQUIRED_IN_SCENARIO_OVERRIDES, check_yaml
+    from drake_suture.scenario.fields import REQUIRED_IN_SCENARIO_OVERRIDES, check_yaml
 
     if overrides:
         try:
@@ -478,7 +545,7 @@ SCENARIOS_FILE = "scenarios.yaml"
 
 def scenario_names(filename=None) -> list[str]:
     """The scenarios a scenarios file names (its top-level keys not starting with ``_``)."""
-    from drake_suture.config_check import parse_yaml
+    from drake_suture.scenario.fields import parse_yaml
 
     text, where = _scenarios_text(filename)
     return _names(parse_yaml(text, f"scenarios file {where}"), where)
@@ -523,7 +590,7 @@ def LoadScenario(*, filename=None, scenario_name: str | None = None, scenario_te
       ValueError: an unknown name (the message lists the file's), an unreadable file,
         or a bad field (named, with its range).
     """
-    from drake_suture.config_check import REQUIRED_IN_SCENARIO, check_data, parse_yaml
+    from drake_suture.scenario.fields import REQUIRED_IN_SCENARIO, check_data, parse_yaml
 
     text, where = _scenarios_text(filename)
     data = parse_yaml(text, f"scenarios file {where}")
@@ -554,7 +621,7 @@ def needle_rest_pose(scene: Scene) -> RigidTransform:
     return scene.needle_rest_pose()
 
 
-__all__ = ["SutureScenario", "OperatorConfig", "WrenchLimitsConfig", "LoadScenario", "load_scenario",
+__all__ = ["SutureScenario", "OperatorConfig", "WrenchLimits", "LoadScenario", "load_scenario",
            "scenario_names", "needle_rest_pose", "SCENARIOS_FILE"]
 
 

@@ -1,6 +1,6 @@
-"""Writes ``drake_suture/models/psm.sdf`` and ``drake_suture/models/mtm.sdf`` from the DH tables.
+"""Writes ``models/psm.sdf`` and ``models/mtm.sdf`` from the DH tables.
 
-The SDFormat files are committed; ``python -m drake_suture.models.writer drake_suture/models/``
+The SDFormat files are committed; ``python -m drake_suture.models.writer models/``
 regenerates them, and a test checks the committed files are what this writes, so
 the MultibodyPlant models and the NumPy kinematics share one DH table.
 
@@ -38,6 +38,7 @@ import numpy as np
 from pydrake.math import RollPitchYaw, RotationMatrix
 
 from drake_suture.kinematics import mtm, psm
+from drake_suture.kinematics.psm import DVRK_EFFORT_LIMITS, GRIPPER_DEPTH, R_TE
 from drake_suture.kinematics.spatial import rot_x, rot_z
 
 @dataclass
@@ -170,43 +171,25 @@ def _model(name: str, comment: str, parts: list[str]) -> str:
 
 GREY, DARK, METAL, GOLD = "0.6 0.6 0.65 1", "0.2 0.2 0.25 1", "0.75 0.75 0.8 1", "0.85 0.7 0.2 1"
 
-#: The dVRK's maximum joint efforts [N·m; N for the PSM's insertion], the one table
-#: both models' ``<effort>`` limits are written from (sources in the module docstring).
-#: Drake (>= 1.51) clamps each actuator's total effort — the PSM's implicit PD plus its
-#: feedforward, the MTM's commanded torque — to these.
-DVRK_EFFORT_LIMITS = {
-    "psm": (3.32, 3.32, 9.88, 0.33, 0.25, 0.20),
-    "mtm": (1.86, 3.22, 1.96, 0.309, 0.097, 0.097, 0.0229),
-}
-
-#: Reflected rotor inertias and PD gains of the PSM (plausible values).
-#: Gains give roughly 25 Hz closed-loop joint bandwidth, near critical damping.
+#: Reflected rotor inertias of the PSM (plausible values) and its PD gains (``psm.PD_GAINS``).
 PSM_JOINTS = [
     JointSpec("outer_yaw", "revolute", 0, 0, effort=0, velocity=psm.VELOCITY_LIMITS[0], damping=0.05,
-              rotor_inertia=5e-6, gear_ratio=60.0, pd=(2000.0, 25.0)),
+              rotor_inertia=5e-6, gear_ratio=60.0, pd=psm.PD_GAINS[0]),
     JointSpec("outer_pitch", "revolute", 0, 0, effort=0, velocity=psm.VELOCITY_LIMITS[1], damping=0.05,
-              rotor_inertia=5e-6, gear_ratio=60.0, pd=(2000.0, 25.0)),
+              rotor_inertia=5e-6, gear_ratio=60.0, pd=psm.PD_GAINS[1]),
     JointSpec("outer_insertion", "prismatic", 0, 0, effort=0, velocity=psm.VELOCITY_LIMITS[2], damping=0.5,
-              rotor_inertia=1e-6, gear_ratio=500.0, pd=(20000.0, 200.0)),
+              rotor_inertia=1e-6, gear_ratio=500.0, pd=psm.PD_GAINS[2]),
     JointSpec("outer_roll", "revolute", 0, 0, effort=0, velocity=psm.VELOCITY_LIMITS[3], damping=1e-4,
-              rotor_inertia=1e-6, gear_ratio=30.0, pd=(20.0, 0.27)),
+              rotor_inertia=1e-6, gear_ratio=30.0, pd=psm.PD_GAINS[3]),
     JointSpec("wrist_pitch", "revolute", 0, 0, effort=0, velocity=psm.VELOCITY_LIMITS[4], damping=1e-4,
-              rotor_inertia=1e-6, gear_ratio=30.0, pd=(20.0, 0.27)),
+              rotor_inertia=1e-6, gear_ratio=30.0, pd=psm.PD_GAINS[4]),
     JointSpec("wrist_yaw", "revolute", 0, 0, effort=0, velocity=psm.VELOCITY_LIMITS[5], damping=1e-4,
-              rotor_inertia=1e-6, gear_ratio=30.0, pd=(20.0, 0.27)),
+              rotor_inertia=1e-6, gear_ratio=30.0, pd=psm.PD_GAINS[5]),
 ]
 for _spec, _effort in zip(PSM_JOINTS, DVRK_EFFORT_LIMITS["psm"]):
     _spec.effort = float(_effort)
 for _spec, _lo, _hi in zip(PSM_JOINTS, psm.LOWER_LIMITS, psm.UPPER_LIMITS):
     _spec.lower, _spec.upper = float(_lo), float(_hi)
-
-#: Default offset of the paper's gripper frame F_e along the jaws from the tool tip
-#: (jaw pivot): the middle of the 10.2 mm jaws, where the needle is held [m].
-GRIPPER_DEPTH = psm.JAW_LENGTH / 2
-#: Rotation of F_e in the tool-tip frame T: x_E = z_T (approach, along the jaws),
-#: y_E = x_T (the needle tangent lies along the jaw hinge), z_E = y_T.
-R_TE = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
-
 
 def _psm_bodies() -> list[Body]:
     shaft_len = psm.DH_D[3]
@@ -349,7 +332,7 @@ MODEL_FILES = {"psm.sdf": psm_sdf, "mtm.sdf": mtm_sdf}
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("out_dir", type=Path, help="folder to write the .sdf files into (drake_suture/models/)")
+    parser.add_argument("out_dir", type=Path, help="folder to write the .sdf files into (models/ in the repository)")
     args = parser.parse_args(argv)
     if not args.out_dir.is_dir():
         parser.error(f"out_dir {str(args.out_dir)!r} is not a folder")

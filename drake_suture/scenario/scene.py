@@ -33,8 +33,8 @@ from pydrake.math import RigidTransform, RollPitchYaw
 
 from drake_suture.kinematics import psm
 from drake_suture._checks import number_in, numbers, numbers_in
-from drake_suture.config_check import check_instance
-from drake_suture.models.writer import GRIPPER_DEPTH, R_TE
+from drake_suture.scenario.fields import check_instance
+from drake_suture.kinematics.psm import GRIPPER_DEPTH, R_TE
 from drake_suture.kinematics.needle import Stitch, check_grasp
 from drake_suture.kinematics.spatial import homogeneous, inverse_pose
 
@@ -219,9 +219,9 @@ def load_scene(source: str | Path) -> Scene:
     Raises:
       ValueError: a field of the wrong type, unknown, missing (a ``stitch`` needs all of
         ``p_i``, ``p_e`` and ``c``) or out of range; the message names it (the type
-        checks: :mod:`drake_suture.config_check`).
+        checks: :mod:`drake_suture.scenario.fields`).
     """
-    from drake_suture.config_check import REQUIRED_IN_SCENE, check_yaml
+    from drake_suture.scenario.fields import REQUIRED_IN_SCENE, check_yaml
 
     text = Path(source).read_text() if isinstance(source, Path) or str(source).endswith((".yaml", ".yml")) else source
     try:

@@ -12,7 +12,7 @@ keeps them) and the scenario.
 Efforts (:func:`effort_summary`).
 
 Both arms' effort limits are the dVRK's maximum joint efforts
-(:data:`drake_suture.models.writer.DVRK_EFFORT_LIMITS`, the table the models are
+(:data:`drake_suture.kinematics.psm.DVRK_EFFORT_LIMITS`, the table the models are
 written from); the plant clamps every actuator to them.
 
 - MTM: the impedance controller logs the torque its law asked for before the clip
@@ -48,11 +48,11 @@ from __future__ import annotations
 import numpy as np
 
 from drake_suture.kinematics import psm
+from drake_suture.kinematics.psm import DVRK_EFFORT_LIMITS
 from drake_suture.kinematics.mtm import LOWER_LIMITS as MTM_LOWER, UPPER_LIMITS as MTM_UPPER, X_W_MTM
 from drake_suture.kinematics.needle import grasp_transform
-from drake_suture.models.writer import DVRK_EFFORT_LIMITS, PSM_JOINTS
 from drake_suture.systems.grasp_optimizer import STATUS_NAMES
-from drake_suture.verdict import decide
+from drake_suture.results.verdict import decide
 
 #: A PSM joint within this distance of its limit [rad, m] counts as at the limit.
 PLANT_LIMIT_CONTACT = 1e-6
@@ -65,7 +65,7 @@ PSM_SIGNALS = ("psm_state", "psm_command", "psm_feedforward")
 
 def psm_pd_gains() -> tuple[np.ndarray, np.ndarray]:
     """The PSM's joint PD gains ``(K_p, K_d)`` (6,) of the model table."""
-    return (np.array([j.pd[0] for j in PSM_JOINTS]), np.array([j.pd[1] for j in PSM_JOINTS]))
+    return (np.array([g[0] for g in psm.PD_GAINS]), np.array([g[1] for g in psm.PD_GAINS]))
 
 
 def psm_effort_demand(t, x, command, feedforward, h: float) -> tuple[np.ndarray, np.ndarray]:
@@ -282,7 +282,7 @@ def events(scenario, logs, aborted, unreachable: str | None = None):
     return events, grasp_z, t_grasp, closest
 
 def no_grasp_reason(scenario, logs, run: dict) -> dict:
-    """Why the gripper never closed (see :data:`drake_suture.verdict.NO_GRASP_REASONS`), from the logs."""
+    """Why the gripper never closed (see :data:`drake_suture.results.verdict.NO_GRASP_REASONS`), from the logs."""
     ta, valid = logs["grasp_valid"]
     _, guiding = logs["guiding"]
     _, age = logs["estimate_age"]
