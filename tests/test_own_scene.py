@@ -1,5 +1,5 @@
-"""Issue 15: a needle lying anywhere, figures in the stitch's plane, the README's library
-example run verbatim, its fields table generated, and the reachability check before the reach."""
+"""A needle lying anywhere, figures in the stitch's plane, docs/scenarios.md's library example run
+verbatim, its fields table generated, and the reachability check before the reach."""
 
 import dataclasses
 import json
@@ -20,11 +20,11 @@ from drake_suture.kinematics.needle import grasp_transform
 from drake_suture.run import run_scenario
 from drake_suture.scenario import FIELD_UNITS, LoadScenario, config_fields, fields_table
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+SCENARIOS_DOC = Path(__file__).resolve().parents[1] / "docs" / "scenarios.md"
 
 
 def _block(marker: str) -> str:
-    text = README.read_text()
+    text = SCENARIOS_DOC.read_text()
     return text[text.index(f"<!-- {marker} -->") + len(f"<!-- {marker} -->"):text.index(f"<!-- /{marker} -->")]
 
 
@@ -69,8 +69,8 @@ def _check_carried_and_stitched(result, scenario):
     assert s["outcome"] == "completed", s["outcome_detail"]
 
 
-def test_the_readme_library_example_runs_verbatim(tmp_path, monkeypatch):
-    """The README's block, exec'd as written: a needle 10 cm away and turned 30° about z, a stitch
+def test_the_docs_library_example_runs_verbatim(tmp_path, monkeypatch):
+    """docs/scenarios.md's block, exec'd as written: a needle 10 cm away and turned 30° about z, a stitch
     turned 37° about z; grasped where it lies, carried, stitched; figures titled with the name; the
     tip path in the stitch's plane has the true radius."""
     code = re.search(r"```python\n(.*?)```", _block("library-example"), re.S).group(1)
@@ -86,7 +86,7 @@ def test_the_readme_library_example_runs_verbatim(tmp_path, monkeypatch):
     monkeypatch.setattr(plots, "_save", recording_save)
     monkeypatch.chdir(tmp_path)
     namespace = {}
-    exec(compile(code, "README.md library-example", "exec"), namespace)
+    exec(compile(code, "docs/scenarios.md library-example", "exec"), namespace)
     result, scenario = namespace["result"], namespace["scenario"]
     assert (tmp_path / "out" / "my_stitch" / "summary.json").exists()
     assert json.loads((tmp_path / "out" / "my_stitch" / "summary.json").read_text())["scenario"] == "my_stitch"
@@ -215,7 +215,7 @@ def test_a_needle_pose_built_in_python_is_checked():
         dataclasses.replace(scene, needle_pose=t)
 
 
-def test_the_readme_fields_table_is_the_generated_one():
+def test_the_docs_fields_table_is_the_generated_one():
     assert _block("fields").strip() == fields_table()
     assert set(FIELD_UNITS) == {name for name, _, _ in config_fields()}
     r = subprocess.run([sys.executable, "-m", "drake_suture.scenario", "fields"], capture_output=True, text=True,
