@@ -558,10 +558,10 @@ __all__ = ["SutureScenario", "OperatorConfig", "WrenchLimitsConfig", "LoadScenar
            "scenario_names", "needle_rest_pose", "SCENARIOS_FILE"]
 
 
-# --- the fields' table (the README's, generated: `python -m drake_suture.scenario fields`) -----------
+# --- the fields' table (docs/scenarios.md's, generated: `python -m drake_suture.scenario fields`) -----------
 
 #: Every field of a scenario (dotted, ``scene.`` for the scene's): ``(unit, what)``; "" for no unit.
-#: A test keeps it complete and the README's table equal to :func:`fields_table`.
+#: A test keeps it complete and docs/scenarios.md's table equal to :func:`fields_table`.
 FIELD_UNITS = {
     "name": ("", "the scenario's name: figures' titles, the summary's `scenario`"),
     "scene.rcm_position": ("m", "the PSM's remote centre of motion (DH frame 0) in the world"),

@@ -1,5 +1,5 @@
 # The shipped scenarios, by name: `drake-suture run NAME`, LoadScenario(scenario_name=NAME).
-# Every field not given takes its default (the tables in the README list them).
+# Every field not given takes its default (docs/scenarios.md's fields table lists them).
 # Keys starting with "_" hold shared parts (YAML anchors) and are not scenarios.
 
 _stitch_exp1: &stitch_exp1

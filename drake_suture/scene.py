@@ -12,7 +12,7 @@ centre and 5.4 cm short of it along x — with its frame at roll-pitch-yaw
 ``[62.6, 47.5, 196.8]`` deg, so that the un-deflected shaft points across the
 stitch planes and the needle's half turn about y_W falls mostly on the roll
 joint (joint 4). It was found by a search over RCM poses scored on the three
-experiments (see the README): with it the experiment-1 grasp ``z = [0.15, 0]``
+experiments (see docs/experiments.md): with it the experiment-1 grasp ``z = [0.15, 0]``
 drives joint 4 past +180° at the end of the stitch, the optimum of experiment 3
 keeps every joint at least 6.5 % of its range from a limit, and experiment 2's
 stitch (7 cm closer along y, i.e. along the shaft) passes near the outer

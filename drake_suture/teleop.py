@@ -85,7 +85,7 @@ KEYS = {**MOVE_KEYS, **ACTION_KEYS}
 
 
 def key_label(code: str) -> str:
-    """What a key does, for the page, the help and the README."""
+    """What a key does, for the page, the help and docs/teleop.md."""
     spec = KEYS[code]
     if code in ACTION_KEYS:
         return spec[1]

@@ -4,7 +4,7 @@
 
 Runs experiments 1–3 under ``psm_joint_limits: paper`` (Table II) and ``dvrk`` (the
 hardware's range), and under ``stitch_timing: velocity_limited`` (Table II), as
-``drake-suture run expK --override ...`` does, and prints the README's markdown
+``drake-suture run expK --override ...`` does, and prints docs/experiments.md's markdown
 tables from the runs' summaries: outcome, grasp, the optimizer's z*, the minimum
 joint margins (fractions of the set's ranges), saturated joints, the tip error, the
 excursion beyond the dVRK's range, the stitch's peak speeds against the dVRK's

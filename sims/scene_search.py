@@ -22,7 +22,7 @@ PSM's zero-pose shaft pointing at the needle centre within 35°, about a random 
 about one in twenty passes experiment 3's start. Speeds are ``|dq/ds|`` over 401
 samples; the stitch is timed linearly, so the ratio is that of the joint speeds.
 
-Findings (README, "The scene"): about 60 000 scenes drawn this way, another 30 000
+Findings (docs/experiments.md, "The exp. 2 / exp. 3 speed ratio"): about 60 000 scenes drawn this way, another 30 000
 uniformly over joint configurations, and hill climbs from the best, never exceeded
 ~3.7x with the constraints above; the shipped scene scores 3.5x here (3.8x in the full
 simulation, where the PD-tracked joints overshoot at the peak).

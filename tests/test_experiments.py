@@ -46,7 +46,7 @@ def test_experiment_2_passes_a_singularity_without_saturating(runs):
     # the pass near the singularity drives joint 1 beyond the dVRK's velocity limit: flagged, at the peak
     assert any(a < s2["peak_speed_time_s"] < b for a, b in s2["speed_limit_excursions_s"]["1"])
     ratio = max(s2["peak_joint_speed_normalized"]) / max(s3["peak_joint_speed_normalized"])
-    # the paper reports ~10x; this scene gives ~3.8x (see the README: the q1 limit of
+    # the paper reports ~10x; this scene gives ~3.8x (see docs/experiments.md: the q1 limit of
     # +-60 deg bounds how close a stitch can pass the q2 = 90 deg singularity)
     assert ratio > 3.0
     # the speed peak sits at the TOV-manipulability minimum (the singularity)

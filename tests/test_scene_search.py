@@ -34,7 +34,7 @@ def test_shipped_scene_score_and_rejections():
     shipped = LoadScenario(scenario_name="exp3").scene
     r = scene_search.score_scene(shipped.rcm_position, shipped.rcm_rpy_deg)
     assert r["ok"] and r["exp3"]["joint"] == 1 and r["exp3"]["margin"] > 0.06
-    assert 3.0 < r["ratio"] < 5.0  # the bound the README reports for this scene
+    assert 3.0 < r["ratio"] < 5.0  # the bound docs/experiments.md reports for this scene
     # the preset's experiment-2 grasp is admissible and no faster than the searched one
     e2 = LoadScenario(scenario_name="exp2").scene
     p = scene_search.speed_profile(grasp.GraspProblem(e2, num_samples=401).evaluate(e2.grasp, gradient=False))
