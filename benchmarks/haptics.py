@@ -1,4 +1,4 @@
-"""Benchmark of the haptic teleoperation systems (issue 4): per-update cost and real-time factors.
+"""Benchmark of the haptic teleoperation systems: per-update cost and real-time factors.
 
     python benchmarks/haptics.py [--repeats 500] [--duration 2]
 

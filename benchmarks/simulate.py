@@ -7,8 +7,7 @@ over ``--repeat`` runs (default 3), and next to it the real-time factor of the
 station alone (``MakeDvrkStation``: the plant with the PSM's PD and C++ gravity
 feedforward, constant inputs, the same 1 ms step) measured interleaved with them —
 this machine's speed varies ~1.5x by the hour, so the ratio closed loop / plant
-alone, measured in one run, is the figure that means something (issue 12's target:
->= 1/6). It is printed as the median of the runs' ratios and as the ratio of the best
+alone, measured in one run, is the figure that means something. It is printed as the median of the runs' ratios and as the ratio of the best
 runs of each (the least disturbed by other load; as ``timeit`` reports its best). With
 ``--profile``, the functions that dominate experiment 3.
 """

@@ -35,7 +35,7 @@ from drake_suture.station import (MTM_HANDLE_WRENCH, MTM_MEASURED_CP, MTM_MEASUR
                                   MakeDvrkStation)
 from drake_suture.systems.grasp_optimizer import GraspOptimizer
 from drake_suture.systems.guidance_gate import GuidanceGate
-from drake_suture.systems.human import HandDisturbance, HumanOperator
+from drake_suture.systems.human import HumanOperator
 from drake_suture.systems.mapping import (MTM_HOME, MappingParameters, MasterSlaveMapping, default_mapping,
                                          inverse_map, mtm_handle_pose)
 from drake_suture.systems.mtm_impedance import ImpedanceGains, MtmImpedanceController
@@ -196,14 +196,8 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
         op = scenario.operator
         X_W_handle_home = RigidTransform(mtm_handle_pose(MTM_HOME, X_W_MTM))
         human = add("human_operator", HumanOperator(
-            plant, mtm_instance, operator_target(scene, op.intended_grasp, mapping_params),
-            stiffness=op.stiffness, damping=op.damping, integral_gain=op.integral_gain,
-            reach_duration=op.reach_duration,
-            compliance=op.compliance if scenario.guidance else 0.0, start_time=op.start_time,
-            start_pose=X_W_handle_home, tremor_amplitude=op.tremor_amplitude, tremor_band=tuple(op.tremor_band),
-            seed=op.seed,
-            disturbance=HandDisturbance(shove=tuple(op.shove), let_go_time=op.let_go_time,
-                                        oscillation=tuple(op.oscillation))))
+            plant, mtm_instance, operator_target(scene, op.intended_grasp, mapping_params), op,
+            compliance=op.compliance if scenario.guidance else 0.0, start_pose=X_W_handle_home))
         builder.Connect(mtm_state, human.GetInputPort("mtm_state"))
         builder.Connect(handle_pose, human.GetInputPort("handle_pose"))
         builder.Connect(handle_velocity, human.GetInputPort("handle_velocity"))

@@ -372,7 +372,7 @@ def summarize(b: Build, state: RunState, wall: float) -> RunResult:
     events, grasp_z, t_grasp, closest = metrics.events(scenario, logs, aborted, state.unreachable)
     logs.update(metrics.derived_signals(scenario, b.executor, logs, grasp_z, t_grasp))
     run = {"aborted": aborted, "closest_approach": closest, "estimate_error_m": state.estimate_error,
-           "unreachable": state.unreachable, "alignment_blocked": _alignment_blocked(b.executor, logs)}
+           "unreachable": state.unreachable, "alignment_blocked": metrics.alignment_blocked(b.executor, logs)}
     summary = metrics.summarize(scenario, logs, events, grasp_z, t_grasp, run, wall)
     summary.update(metrics.effort_summary(logs, scenario.plant_time_step))
     summary.update(metrics.limit_summary(logs, scenario))
@@ -414,16 +414,6 @@ def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
     result = summarize(b, state, wall)
     result.summary["optimizer"]["start"] = start
     return result
-
-
-def _alignment_blocked(executor, logs) -> str | None:
-    """Why the alignment found no path (the executor's plan, recomputed from the logged grasp), or None."""
-    plan = metrics.alignment_plan(logs)
-    if plan is None or plan["mode"] != "blocked":
-        return None
-    _, command = logs["grasp_command"]
-    k = np.flatnonzero(command[:, 0] > 0.5)[-1]
-    return executor.plan_alignment(command[k, 2:4], command[k, 4:10]).reason
 
 
 def _first_sentence(err: BaseException) -> str:

@@ -54,6 +54,6 @@ exp3:
     seed: 1
   # The rendered guidance torque is capped at 0.12 N*m (the default 0.3 asks the MTM's
   # wrist pitch and roll motors for 1.06x and 1.05x their maximum efforts, 0.097 and
-  # 0.0229 N*m; 0.12 keeps them at 0.92x and 0.92x, issue 11).
+  # 0.0229 N*m; 0.12 keeps them at 0.92x and 0.92x).
   wrench_limits:
     max_torque: 0.12

@@ -13,7 +13,7 @@ controller. Where they come from:
   with the large needle driver's ``tool/LARGE_NEEDLE_DRIVER_400006.json`` and
   ``share/kinematic/MTMR.json``: the per-joint maximum effort ``ftmax`` the dVRK
   software allows, the sawRobotIO1394 current limit over the torque constant; the
-  figures as read from that configuration by the check of issue 11).
+  figures as read from that configuration).
 - MTM distal link masses (links 4–7) and the MTM's viscous joint damping: identified
   on a real MTM by the dVRK dynamics identification package (Wang, Gondokaryono,
   Munawar, Fischer, "A convex optimization-based dynamic model identification

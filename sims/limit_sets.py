@@ -1,4 +1,4 @@
-"""What each experiment shows under each PSM joint-limit set and stitch timing (issue 11).
+"""What each experiment shows under each PSM joint-limit set and stitch timing.
 
     python sims/limit_sets.py [--out DIR] [--jobs N]
 

@@ -2,11 +2,11 @@
 
     python sims/scene_search.py [--samples N] [--seed S] [--top K]
 
-Issue 5 asks that experiment 2's peak joint speed (normalized per joint by its range)
-be >= 5x experiment 3's (the paper shows ~10x). The paper does not give its scene, so
+The paper shows experiment 2's peak joint speed (normalized per joint by its range) about
+10x experiment 3's (Fig. 8c against 6c). The paper does not give its scene, so
 the ratio depends on where the PSM stands. This script scores the shipped scene and
 then random scenes on the experiments' kinematics (closed-form IK along the stitch,
-no simulation), under the constraints the issue puts on them:
+no simulation), under the constraints that keep each experiment's point:
 
 - experiment 1 (``z = [0.15, 0]``) runs into a joint limit;
 - experiment 3: the stitch at ``z0 = [0, 0]`` is feasible, and at the optimizer's

@@ -1,4 +1,4 @@
-"""Magnitude bounds at validation (issue 10): every magnitude has a documented range, a
+"""Magnitude bounds at validation: every magnitude has a documented range, a
 value at its bound is accepted, one beyond it is a ValueError naming the field and the
 range, and a run's simulated time is bounded (``MAX_SIMULATED_TIME``)."""
 
@@ -60,7 +60,7 @@ EDGES = [
      "operator.stiffness[0] (translational) must lie in (0, 5000] N/m"),
     ("operator: {stiffness: [300, 20]}", "operator: {stiffness: [300, 21]}",
      "operator.stiffness[1] (rotational) must lie in (0, 20] N*m/rad"),
-    ("operator: {stiffness: [1e300, 1]}", "operator: {stiffness: [1e300, 1.0]}",  # the issue's: was accepted
+    ("operator: {stiffness: [1e300, 1]}", "operator: {stiffness: [1e300, 1.0]}",  # far beyond any hand
      "operator.stiffness[0] (translational) must lie in (0, 5000] N/m; got 1e+300"),
     ("operator: {damping: [100, 0.5]}", "operator: {damping: [101, 0.05]}",
      "operator.damping[0] (translational) must lie in [0, 100] N*s/m"),
@@ -124,7 +124,7 @@ EDGES = [
 
 @pytest.mark.parametrize("accepted, beyond, message", EDGES)
 def test_a_value_at_its_bound_is_accepted_and_one_beyond_is_named_with_the_range(accepted, beyond, message):
-    if "1e300" not in accepted:  # (the issue's 1e300 cases have no accepted edge)
+    if "1e300" not in accepted:  # (the 1e300 cases have no accepted edge)
         LoadScenario(scenario_name="exp3", scenario_text=accepted)
     with pytest.raises(ValueError, match="^" + re.escape(message)):  # the field first, then its range
         LoadScenario(scenario_name="exp3", scenario_text=beyond)
@@ -181,7 +181,7 @@ def test_every_numeric_field_has_a_row_in_the_bounds_table():
     assert not missing, f"fields without a documented bound: {missing}"
 
 
-# --- the issue's failures: each a one-line error, exit 2, nothing simulated -----------------
+# --- bad input on the command line: each a one-line error, exit 2, nothing simulated -------
 
 @pytest.fixture
 def nothing_built(monkeypatch):
@@ -222,7 +222,7 @@ def test_out_of_range_input_is_one_line_and_exit_2(argv, message, tmp_path, caps
 # --- at the bounds, runs are real and end --------------------------------------------------
 
 def test_a_too_fast_stitch_is_accepted_runs_and_ends():
-    """The issue's ``stitch_duration: 0.1`` is a legitimate failing experiment: it runs (the
+    """A ``stitch_duration: 0.1`` is a legitimate failing experiment: it runs (the
     joints far beyond their speed limits) within its bounded simulated time."""
     from drake_suture.run import run_scenario
 

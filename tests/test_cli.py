@@ -1,4 +1,4 @@
-"""The command line as a user meets it: the real entry point in a subprocess (issue 10).
+"""The command line as a user meets it: the real entry point in a subprocess.
 
 Verdicts and exit codes, strict JSON, output folders checked first and replaced
 atomically, interrupted runs, contained faults.
@@ -269,7 +269,7 @@ def test_a_too_fast_stitch_is_not_reported_as_a_success():
 
 def test_a_diverging_hand_and_mtm_is_aborted_as_unstable_not_a_no_grasp():
     """An operator fighting the guidance with a rotational persistence beyond the Routh bound
-    (300 N*m/(rad*s), the old default) drives the MTM wrist into a growing oscillation: the run must say so."""
+    (300 N*m/(rad*s), 37x the default) drives the MTM wrist into a growing oscillation: the run must say so."""
     s = run_scenario(LoadScenario(scenario_name="exp3", scenario_text="operator: {compliance: 0.5, integral_gain: [2000, 300]}\nreach_timeout: 1.5"),
                      None, plots=False).summary
     assert s["outcome"] == "aborted" and s["outcome_reason"] == "unstable"

@@ -1,4 +1,4 @@
-"""Bad configuration (issue 6): every bad scenario / scene YAML fails with a ValueError
+"""Bad configuration: every bad scenario / scene YAML fails with a ValueError
 naming the field, before any diagram is built or simulated."""
 
 import collections.abc

@@ -1,5 +1,5 @@
 """State lives in the Context: two Contexts of one diagram, simulated interleaved, give the logs
-each gives alone (issue 12)."""
+each gives alone."""
 
 import numpy as np
 from pydrake.systems.analysis import Simulator

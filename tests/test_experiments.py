@@ -1,4 +1,4 @@
-"""The paper's three experiments, end to end on the full diagram (SPEC §6, issue 5)."""
+"""The paper's three experiments, end to end on the full diagram (SPEC §6)."""
 
 import json
 
@@ -35,8 +35,8 @@ def test_experiment_2_passes_a_singularity_without_saturating(runs):
     s2, s3 = runs[2][0].summary, runs[3][0].summary
     assert s2["saturated_joints"] == [] and s2["stitch_progress_final"] == 1.0
     # The speed peak asks the PSM's outer yaw for ~50x the dVRK's 3.32 N·m: the PD saturates there (the
-    # plant clamps it to the hardware's effort, issue 11) and the tip falls behind by ~15 mm (5 mm before
-    # the hardware limits), then recovers: more than the default 2 mm path tolerance.
+    # plant clamps it to the hardware's effort) and the tip falls behind by ~15 mm (~5 mm without
+    # the effort limits), then recovers: more than the default 2 mm path tolerance.
     spans = s2["psm_effort_saturated"]["1"]
     t_peak = s2["peak_speed_time_s"]
     near = sum(max(0.0, min(b, t_peak + 0.1) - max(a, t_peak - 0.1)) for a, b in spans)
@@ -92,7 +92,7 @@ def test_experiment_3_guided_grasp_and_clean_stitch(runs):
 
 def test_summaries_report_the_runs_against_the_dvrk_hardware(runs):
     """Table II runs with the paper's 1 s stitch: the pitch beyond the hardware's +-53 deg,
-    the outer yaw beyond its velocity limit (issue 11's figures)."""
+    the outer yaw beyond its velocity limit."""
     for k in (1, 2, 3):
         result = runs[k][0]
         s = result.summary
@@ -107,7 +107,8 @@ def test_summaries_report_the_runs_against_the_dvrk_hardware(runs):
         assert excursion[:1] + excursion[2:] == [0.0] * 5
         fraction = s["stitch_speed_fraction_of_limit"]
         assert fraction == pytest.approx((np.asarray(s["peak_joint_speed"]) / psm.VELOCITY_LIMITS).tolist())
-    # experiment 3's stitch asks the outer yaw for 3.89 rad/s, 2.5x the dVRK's 1.57 rad/s (the issue's figure;
+    # experiment 3's stitch asks the outer yaw for 3.89 rad/s, 2.5x the dVRK's 1.57 rad/s (the
+    # closed-form IK's figure;
     # within 1 % under the hardware's effort limits, where the PD overshoots a little at the stitch's start)
     assert runs[3][0].summary["stitch_speed_fraction_of_limit"][0] == pytest.approx(3.89 / (np.pi / 2), rel=0.01)
 

@@ -1,5 +1,5 @@
 """PSM joint-limit sets (paper Table II / dVRK hardware) and the stitch against the dVRK's
-velocity limits (issue 11): the plant, the grasp cost, the saturations, the summary."""
+velocity limits: the plant, the grasp cost, the saturations, the summary."""
 
 import re
 

@@ -102,7 +102,7 @@ def test_the_docs_library_example_runs_verbatim(tmp_path, monkeypatch):
     assert np.allclose(np.linalg.norm(path["planned_arc"][:, :2] - c_uv, axis=1), radius, rtol=0, atol=1e-12)
     assert np.abs(path["planned_arc"][:, 2]).max() < 1e-12 and np.abs(path["points"]["p_e"][2]) < 1e-12
     assert np.allclose(path["points"]["p_i"], 0.0, atol=1e-15) and path["points"]["p_e"][1] == pytest.approx(0, abs=1e-12)
-    # the world x-z plot the figure used to be would foreshorten it (the plane is turned 37° about z)
+    # a plot in the world's x-z plane would foreshorten it (the plane is turned 37° about z)
     arc_xz = np.array([scenario.scene.stitch_geometry().tip_position(float(s)) for s in np.linspace(0, 1, 201)])
     assert np.ptp(arc_xz[:, 0]) < 0.85 * np.ptp(path["planned_arc"][:, 0])
     # the logged (desired) tip during the stitch lies on that arc too

@@ -1,4 +1,4 @@
-"""Fail-safe behaviour of the guidance under injected faults (issue 6)."""
+"""Fail-safe behaviour of the guidance under injected faults."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""sims/scene_search.py: the scene score it reports (issue 5's speed ratio) is what the kinematics give."""
+"""sims/scene_search.py: the scene score it reports (the exp. 2 / exp. 3 speed ratio) is what the kinematics give."""
 
 import importlib.util
 from pathlib import Path

@@ -207,6 +207,17 @@ def derived_signals(scenario, executor, logs, grasp_z, t_grasp) -> dict:
     return {"stitch_progress": (t, progress[:, None]), "needle_tip_desired": (t, tip_desired),
             "needle_tip_position": (t, tip), "tov_manipulability": (t, tov[:, None])}
 
+def alignment_blocked(executor, logs) -> str | None:
+    """Why the alignment found no path (the stitch executor's plan, recomputed from the logged
+    grasp command), or None."""
+    plan = alignment_plan(logs)
+    if plan is None or plan["mode"] != "blocked":
+        return None
+    _, command = logs["grasp_command"]
+    k = np.flatnonzero(command[:, 0] > 0.5)[-1]
+    return executor.plan_alignment(command[k, 2:4], command[k, 4:10]).reason
+
+
 def alignment_plan(logs) -> dict | None:
     """The post-grasp alignment's plan from the stitch executor's logged ``alignment`` output:
     ``{"mode", "duration_s", "joint", "reason"}`` (None before a start or without the log)."""

@@ -346,8 +346,8 @@ class SutureScenario:
       guidance: render the force cues during the reach (False: the comparison run).
       use_force_observer: the impedance controller uses the observer's estimate of
         the human wrench instead of the true (simulated) one.
-      hold_compensation: the impedance controller compensates its 5 ms hold (issue 11:
-        eq. 22 met within ~2.3 % in rotation instead of ~5.8 %; see
+      hold_compensation: the impedance controller compensates its 5 ms hold
+        (eq. 22 met within ~2.3 % in rotation instead of ~5.8 %; see
         :class:`~drake_suture.systems.mtm_impedance.MtmImpedanceController`); off, the
         closed loop runs ~13 % faster (five law evaluations and five model-plant steps
         fewer per update) at that cost in haptic fidelity.
@@ -428,8 +428,14 @@ class SutureScenario:
         """Raises ValueError naming the first bad field; returns self.
 
         Types first (every field, nested sections too), then the ranges of the module
-        docstring's table, then the bound on the run's simulated time.
+        docstring's table, then the bound on the run's simulated time. A scenario is checked
+        once for its contents: validating it again costs a comparison of its ``repr`` (the
+        factories and :func:`~drake_suture.run.run_scenario` all validate what they are given),
+        and a scenario changed since is checked again.
         """
+        contents = repr(self)
+        if self.__dict__.get("_validated") == contents:
+            return self
         check_instance(self)
         if not self.name.strip():
             raise ValueError("name must be a non-empty string")
@@ -474,11 +480,12 @@ class SutureScenario:
                       if self.stitch_timing == "velocity_limited" else f"scene.stitch_duration {scene.stitch_duration:g} s")
             raise ValueError(f"the run's simulated time ({reach}alignment {self.align_time_bound():g} s + {stitch} + settle_time "
                              f"{self.settle_time:g} s = {total:g} s) must be at most {MAX_SIMULATED_TIME:g} s")
-        # --- the PSM joint-limit set and the stitch timing (issue 11) ---
+        # --- the PSM joint-limit set and the stitch timing ---
         self.joint_limits()  # ValueError naming psm_joint_limits and the allowed sets
         if self.stitch_timing not in STITCH_TIMINGS:
             raise ValueError(f"stitch_timing must be one of {', '.join(map(repr, STITCH_TIMINGS))}; "
                              f"got {self.stitch_timing!r}")
+        self.__dict__["_validated"] = contents
         return self
 
     def simulated_time_bound(self) -> float:

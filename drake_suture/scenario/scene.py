@@ -106,7 +106,7 @@ class Scene:
     # Drake's schema.Transform does not pickle; a scene does (the study ships scenarios to Ray
     # workers): the needle pose travels as its YAML, which round-trips exactly.
     def __getstate__(self):
-        state = dict(self.__dict__)
+        state = {k: v for k, v in self.__dict__.items() if not k.startswith("_")}  # (not the memos)
         if self.needle_pose is not None:
             state["needle_pose"] = ("schema.Transform YAML", yaml_dump_typed(self.needle_pose))
         return state
@@ -119,7 +119,11 @@ class Scene:
 
     # --- validation ------------------------------------------------------------------
     def validate(self) -> "Scene":
-        """Raises ValueError naming the first bad field; returns self."""
+        """Raises ValueError naming the first bad field; returns self. Checked once for its
+        contents (again only once changed; see :meth:`SutureScenario.validate`)."""
+        contents = repr(self)
+        if self.__dict__.get("_validated") == contents:
+            return self
         check_instance(self)
         numbers_in(self.rcm_position, "rcm_position", 3, -MAX_COORDINATE, MAX_COORDINATE, "m")
         numbers_in(self.rcm_rpy_deg, "rcm_rpy_deg", 3, -360.0, 360.0, "deg")
@@ -141,6 +145,7 @@ class Scene:
         number_in(self.stitch_duration, "stitch_duration", MIN_STITCH_DURATION, MAX_STITCH_DURATION, "s")
         if self.needle_pose is not None:
             check_needle_pose(self.needle_pose)
+        self.__dict__["_validated"] = contents
         return self
 
     def needle_rest_pose(self) -> RigidTransform:
@@ -160,8 +165,14 @@ class Scene:
 
     # --- derived geometry --------------------------------------------------------------
     def stitch_geometry(self) -> Stitch:
-        """The :class:`~drake_suture.kinematics.needle.Stitch` of this scene."""
-        return Stitch.from_points(self.stitch.p_i, self.stitch.p_e, self.stitch.c)
+        """The :class:`~drake_suture.kinematics.needle.Stitch` of this scene (built once for the
+        stitch's points, and again only when they change)."""
+        points = (tuple(self.stitch.p_i), tuple(self.stitch.p_e), tuple(self.stitch.c))
+        cached = self.__dict__.get("_stitch")
+        if cached is None or cached[0] != points:
+            cached = (points, Stitch.from_points(self.stitch.p_i, self.stitch.p_e, self.stitch.c))
+            self.__dict__["_stitch"] = cached
+        return cached[1]
 
     @property
     def radius(self) -> float:

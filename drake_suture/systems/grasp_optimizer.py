@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
@@ -106,9 +108,9 @@ class GraspOptimizer(LeafSystem):
         problems = memo["problems"]
         key = tuple(np.round(stitch, 12))
         if key not in problems:
-            scene = Scene(**{**self._scene.__dict__,
-                             "stitch": StitchPoints(list(stitch[:3]), list(stitch[3:6]), list(stitch[6:9])),
-                             "needle_radius": None})
+            scene = dataclasses.replace(
+                self._scene, stitch=StitchPoints(list(stitch[:3]), list(stitch[3:6]), list(stitch[6:9])),
+                needle_radius=None)
             if len(problems) > 16:
                 problems.clear()
             problems[key] = GraspProblem(scene, self._num_samples, self._lam, self._limits)

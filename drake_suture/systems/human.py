@@ -25,8 +25,8 @@ to the force cues:
   moving monotonically from the operator's target (c → 0) to the guidance (c → 1).
 
 Hand impedance and the gimbal. The MTM's wrist is very light (about 2.2–4.2·10⁻⁴ kg·m²
-about the handle, reflected rotors included; the identified link masses of
-issue 11 leave it unchanged, the rotors dominate) while eq. (22) renders the guidance's
+about the handle, reflected rotors included; the identified link masses
+leave it unchanged, the rotors dominate) while eq. (22) renders the guidance's
 rotational impedance (Table I at the 0.1 m lever arm: ``M_d = 0.015 kg·m²``,
 ``K_d = 0.2 N·m·s/rad``, ``K_p = 1 N·m/rad``): the hand's wrench reaches the plant every
 1 ms step but is cancelled by the 5 ms controller only at its samples, so in between it
@@ -39,9 +39,9 @@ hand's PI on the rendered inertia closes the loop
 ``(1 − c) K_i < (K_d + D_h)(K_p + (1 − c) K_h) / M_d`` — about 33 N·m/(rad·s) for the rotation
 above at c = 0. The rotational default is 8 N·m/(rad·s) (a factor 4 inside, as the
 translational 2000 N/(m·s) is inside its bound of 8000 with 1.5 kg, 20 N·s/m, 100 N/m and the
-hand's 300 N/m, 10 N·s/m). (Until this was worked out it was 300, which drove every guided
-operator with compliance below 1 into a growing 3–4 Hz oscillation of the wrist, joint 5,
-aborted as ``unstable`` in ~0.5–0.9 s.) The translational channel (about 0.37–0.95 kg at
+hand's 300 N/m, 10 N·s/m). (At 300, beyond the bound, every guided operator with compliance below 1
+falls into a growing 3–4 Hz oscillation of the wrist, joint 5, aborted as ``unstable`` in
+~0.5–0.9 s.) The translational channel (about 0.37–0.95 kg at
 home) takes realistic hand values (300 N/m, 10 N·s/m, 2000 N/(m·s)). (An operator that
 counter-pushed the felt wrench directly would feed the rendered damping back onto the bare
 gimbal with a one-sample lag: unstable.)
@@ -57,6 +57,7 @@ The wrench reaches the plant through ``get_applied_spatial_force_input_port()``
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,6 +69,7 @@ from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from drake_suture._checks import finite_array
+from drake_suture.scenario.config import OperatorConfig
 from drake_suture.systems.scratch import DeclarePlantScratch
 from drake_suture.kinematics.spatial import (matmul9, matrix_of_pose12, paper_from_drake, pose12, rotation_error9,
                                   rotation_exp9, rotation_log)
@@ -97,27 +99,10 @@ def handle_spatial_force(plant: MultibodyPlant, frame, wrench) -> ExternallyAppl
     return F
 
 
-def _pair(value, name: str, what: str, strictly_positive: bool) -> np.ndarray:
-    arr = finite_array(value, name)
-    if arr.shape != (2,):
-        raise ValueError(f"{name} must be a pair ({what}); got shape {arr.shape}")
-    bad = arr <= 0 if strictly_positive else arr < 0
-    if np.any(bad):
-        bound = "> 0" if strictly_positive else ">= 0"
-        raise ValueError(f"{name} must be {bound} ({what}); got {arr.tolist()}")
-    return arr.astype(float)
-
-
-def _positive(value, name: str, unit: str) -> float:
-    x = float(finite_array(value, name))
-    if not x > 0:
-        raise ValueError(f"{name} must be > 0 {unit}; got {x:g}")
-    return x
-
-
 @dataclass(frozen=True)
 class HandDisturbance:
-    """Operator extremes (issue 6), added to the hand's wrench.
+    """Operator extremes added to the hand's wrench (the fields of a validated
+    :class:`~drake_suture.scenario.OperatorConfig`: shove, let_go_time, oscillation).
 
     Attributes:
       shove: ``(t_start, duration, fx, fy, fz)`` — a constant extra force [N] (world).
@@ -129,17 +114,6 @@ class HandDisturbance:
     shove: tuple = ()
     let_go_time: float | None = None
     oscillation: tuple = ()
-
-    def __post_init__(self):
-        if self.shove and (len(self.shove) != 5 or not np.all(np.isfinite(self.shove)) or self.shove[1] < 0):
-            raise ValueError(f"shove must be (t_start, duration >= 0, fx, fy, fz); got {self.shove}")
-        if self.oscillation:
-            o = self.oscillation
-            if len(o) != 7 or not np.all(np.isfinite(o)) or o[0] > o[1] or o[3] <= 0 or np.linalg.norm(o[4:]) == 0:
-                raise ValueError("oscillation must be (t_start, t_end, amplitude, frequency > 0, ax, ay, az) "
-                                 f"with t_start <= t_end and a nonzero direction; got {o}")
-        if self.let_go_time is not None and not np.isfinite(self.let_go_time):
-            raise ValueError(f"let_go_time must be finite or None; got {self.let_go_time}")
 
     def force(self, t: float) -> np.ndarray:
         f = np.zeros(3)
@@ -167,18 +141,14 @@ class HumanOperator(LeafSystem):
       plant: finalized MultibodyPlant holding the MTM.
       mtm_instance: the MTM's model instance.
       target_pose: the operator's own intended handle pose (world RigidTransform).
-      stiffness: hand stiffness K_h (translational N/m, rotational N·m/rad), both > 0.
-      damping: hand damping D_h (translational N·s/m, rotational N·m·s/rad), both >= 0.
-      integral_gain: persistence gain K_i (translational N/(m·s), rotational N·m/(rad·s)), >= 0.
-      reach_duration: duration T of the minimum-jerk reach [s], > 0.
-      compliance: c in [0, 1]: 0 ignores the force cues, 1 follows them.
-      give_in_rate: λ [1/s] > 0, how fast the persistence leaks at intermediate compliance.
-      start_time: when the reach starts [s], >= 0.
+      operator: the hand, a validated :class:`~drake_suture.scenario.OperatorConfig` (its
+        bounds are declared and checked there): impedance K_h, D_h, persistence K_i, the
+        minimum-jerk reach's duration and start, compliance c in [0, 1] (0 ignores the force
+        cues, 1 follows them), the seeded tremor, and the disturbances (shove, let go, oscillation).
+      compliance: overrides ``operator.compliance`` (a run without guidance: 0, no cues to yield to).
       start_pose: the reach's start pose (world RigidTransform); default: the handle's
         pose at initialization (kept in the Context's abstract state).
-      tremor_amplitude: bound a of the tremor force [N], >= 0 (0: no tremor).
-      tremor_band: (low, high) tremor frequencies [Hz], 0 < low <= high.
-      seed: seed of the tremor's frequencies, phases and directions (int >= 0).
+      give_in_rate: λ [1/s] > 0, how fast the persistence leaks at intermediate compliance.
       period: update period of the persistence state [s], > 0 (the plant's 1 ms).
       handle_frame: the MTM frame the hand holds.
 
@@ -192,15 +162,10 @@ class HumanOperator(LeafSystem):
     """
 
     def __init__(self, plant: MultibodyPlant, mtm_instance: ModelInstanceIndex, target_pose: RigidTransform,
-                 stiffness=(300.0, 1.0), damping=(10.0, 0.05), integral_gain=(2000.0, 8.0),
-                 reach_duration: float = 1.0, compliance: float = 0.0, give_in_rate: float = 1.0,
-                 start_time: float = 0.0, start_pose: RigidTransform | None = None,
-                 tremor_amplitude: float = 0.0, tremor_band=(8.0, 12.0), seed: int = 0,
-                 period: float = 0.001, handle_frame: str = "handle", disturbance: "HandDisturbance | None" = None):
+                 operator: OperatorConfig, *, compliance: float | None = None,
+                 start_pose: RigidTransform | None = None, give_in_rate: float = 1.0, period: float = 0.001,
+                 handle_frame: str = "handle"):
         super().__init__()
-        if disturbance is not None and not isinstance(disturbance, HandDisturbance):
-            raise ValueError(f"disturbance must be a HandDisturbance or None; got {type(disturbance).__name__}")
-        self._disturbance = disturbance
         self.set_name("human_operator")
         if not plant.is_finalized():
             raise ValueError("plant must be finalized before building the HumanOperator")
@@ -208,26 +173,23 @@ class HumanOperator(LeafSystem):
             raise ValueError(f"target_pose must be a pydrake RigidTransform; got {type(target_pose).__name__}")
         if start_pose is not None and not isinstance(start_pose, RigidTransform):
             raise ValueError(f"start_pose must be a pydrake RigidTransform or None; got {type(start_pose).__name__}")
-        self._K = _pair(stiffness, "stiffness", "translational N/m, rotational N*m/rad", True)
-        self._D = _pair(damping, "damping", "translational N*s/m, rotational N*m*s/rad", False)
-        self._Ki = _pair(integral_gain, "integral_gain", "translational N/(m*s), rotational N*m/(rad*s)", False)
-        self._T = _positive(reach_duration, "reach_duration", "s")
-        self._c = float(finite_array(compliance, "compliance"))
-        if not 0.0 <= self._c <= 1.0:
-            raise ValueError(f"compliance must lie in [0, 1] (0 ignores the cues, 1 follows them); got {self._c:g}")
-        lam = _positive(give_in_rate, "give_in_rate", "1/s")
-        self._t0 = float(finite_array(start_time, "start_time"))
-        if self._t0 < 0:
-            raise ValueError(f"start_time must be >= 0 s; got {self._t0:g}")
-        self._h = _positive(period, "period", "s")
-        amplitude = float(finite_array(tremor_amplitude, "tremor_amplitude"))
-        if amplitude < 0:
-            raise ValueError(f"tremor_amplitude must be >= 0 N; got {amplitude:g}")
-        band = finite_array(tremor_band, "tremor_band")
-        if band.shape != (2,) or not 0 < band[0] <= band[1]:
-            raise ValueError(f"tremor_band must be (low, high) in Hz with 0 < low <= high; got {tremor_band!r}")
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise ValueError(f"seed must be an integer >= 0; got {seed!r}")
+        if not isinstance(operator, OperatorConfig):
+            raise ValueError(f"operator must be a validated OperatorConfig; got {type(operator).__name__}")
+        op = operator
+        disturbance = HandDisturbance(shove=tuple(op.shove), let_go_time=op.let_go_time,
+                                      oscillation=tuple(op.oscillation))
+        self._disturbance = disturbance
+        self._K, self._D, self._Ki = (np.asarray(g, dtype=float) for g in (op.stiffness, op.damping, op.integral_gain))
+        self._T = float(op.reach_duration)
+        self._c = float(op.compliance if compliance is None else compliance)
+        lam, self._h = float(give_in_rate), float(period)
+        for name, value, unit in (("give_in_rate", lam, "1/s"), ("period", self._h, "s")):
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be > 0 {unit}; got {value:g}")
+        self._t0 = float(op.start_time)
+        amplitude = float(op.tremor_amplitude)
+        band = np.asarray(op.tremor_band, dtype=float)
+        seed = op.seed
         rng = np.random.default_rng(int(seed))
         self._tremor_amp = amplitude
         self._tremor_freq = rng.uniform(band[0], band[1], size=3)

@@ -41,8 +41,8 @@ wrist (``M`` ≈ 4·10⁻⁴ kg·m² with the rotors, ``B`` up to 4.8·10⁻³ N
 wrist joints then fall short of the counter-rotation that keeps the handle's
 orientation while the arm translates, which the explicit ``B q̇`` term does not
 cancel; with Table I's rotational impedance a 0.02 N·m step moves the handle only
-0.2 mrad, so the shortfall read as 28 % of the rotation on a 1.8 N + 0.02 N·m step
-before ``h B`` was added (2.9 % with it, the identified damping of the model
+0.2 mrad, so the shortfall reads 28 % of the rotation on a 1.8 N + 0.02 N·m step
+with ``M`` alone (2.9 % with ``M + h B``, the identified damping of the model
 writer; 1.2 % with the hold compensation of :class:`MtmImpedanceController`). The
 controller's model plant is continuous, so ``h`` is passed explicitly by whoever builds it.
 The null-space term damps the 7th DoF's self-motion (rate ``D_n``; without it the
@@ -159,7 +159,7 @@ class MtmImpedanceController(LeafSystem):
     without it the deviation from eq. (22) is 0.9 % in translation and 55 % in rotation; with it
     0.25 % and 2.9 %.
 
-    Hold compensation (``hold_compensation``, default on; issue 11). A torque held over the hold
+    Hold compensation (``hold_compensation``, default on). A torque held over the hold
     cannot follow the law's torque as it changes within the hold, ``τ*(t_k + s) ≈ τ*_mid + τ̇* (s − T/2)``
     — on the light wrist (``M⁻¹`` ≈ 2400 kg⁻¹m⁻²) mostly its damping ``B q̇`` and the counter-rotation
     that keeps the handle's orientation while the arm translates. Matching the hold's mean acceleration
@@ -179,7 +179,7 @@ class MtmImpedanceController(LeafSystem):
        ``(M + h B)/T`` times the difference (skipped on a continuous plant, ``h = 0``).
 
     Measured on the step-response tool at 5 ms (3 N with 0.02–0.05 N·m, 32 random and 36
-    axis-aligned direction pairs, steps the motors can render): worst rotation 5.76 % before,
+    axis-aligned direction pairs, steps the motors can render): worst rotation 5.76 % without them,
     2.32 % with both (4.90 % with 1. alone), translation 0.26 % -> 0.13 %; see
     :mod:`drake_suture.haptics`. Off, the controller is the single-sample law above.
 

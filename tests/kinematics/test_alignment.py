@@ -1,4 +1,4 @@
-"""The post-grasp alignment's plan (issue 15): task-space path, joint-space fallback, blocked."""
+"""The post-grasp alignment's plan: task-space path, joint-space fallback, blocked."""
 
 import numpy as np
 import pytest

@@ -1,7 +1,7 @@
 """Property tests (hypothesis) of the public math: PSM FK/IK round trips and Jacobian,
 the grasp transform and its Jacobian, the joint-limit term and the grasp cost H(z) —
 over generated inputs including values at and near the joint limits, rolls beyond ±π,
-tool tips near the RCM and grasps on the corners of the eq. 12 box (issue 6)."""
+tool tips near the RCM and grasps on the corners of the eq. 12 box."""
 
 import functools
 

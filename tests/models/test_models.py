@@ -16,6 +16,32 @@ def test_committed_models_are_what_the_writer_writes(name):
         f"models/{name} is stale: run python -m drake_suture.models.writer models/")
 
 
+def test_the_installed_package_ships_the_models_and_loads_them():
+    """The model files live in the repository's top-level ``models/`` and are installed inside
+    the package as ``drake_suture.models`` (CI installs the wheel, not the source tree): the
+    installed copy is the one the station loads, and it is the repository's."""
+    import subprocess
+    import sys
+    from importlib import resources
+    from pathlib import Path
+
+    import drake_suture.models
+
+    shipped = Path(str(resources.files("drake_suture.models")))
+    assert models_dir() == shipped == Path(drake_suture.models.__file__).resolve().parent
+    assert {"package.xml", "psm.sdf", "mtm.sdf", "writer.py"} <= {p.name for p in shipped.iterdir()}
+    repo_models = Path(__file__).resolve().parents[2] / "models"
+    for name in ("package.xml", "psm.sdf", "mtm.sdf"):
+        assert (shipped / name).read_bytes() == (repo_models / name).read_bytes(), name
+    # a fresh interpreter outside the source tree builds both arms from the installed files
+    code = ("from pydrake.math import RigidTransform; from pydrake.multibody.plant import MultibodyPlant;"
+            "from drake_suture.station.arms import add_mtm, add_psm; p = MultibodyPlant(0.0);"
+            "add_psm(p, RigidTransform()); add_mtm(p, RigidTransform()); p.Finalize();"
+            "print(p.num_positions(), p.num_actuators())")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd="/", timeout=120)
+    assert r.returncode == 0 and r.stdout.split() == ["13", "13"], r.stderr
+
+
 @pytest.fixture(scope="module")
 def arms():
     plant = MultibodyPlant(0.0)
@@ -81,7 +107,7 @@ def test_mtm_dynamics_are_real(arms):
     assert all(0.02 <= mass <= 1.0 for mass in masses)
 
 
-#: The dVRK's maximum joint efforts (sawIntuitiveResearchKit's arm configuration, issue 11).
+#: The dVRK's maximum joint efforts (sawIntuitiveResearchKit's arm configuration).
 DVRK_PSM_EFFORT = [3.32, 3.32, 9.88, 0.33, 0.25, 0.20]
 DVRK_MTM_EFFORT = [1.86, 3.22, 1.96, 0.309, 0.097, 0.097, 0.0229]
 

@@ -12,6 +12,7 @@ from pydrake.systems.primitives import ConstantValueSource, LogVectorOutput
 from drake_suture.station.arms import add_mtm
 from drake_suture.kinematics.spatial import homogeneous, rotation_exp, rotation_log
 from drake_suture.station import X_W_MTM, plant_config
+from drake_suture.scenario import OperatorConfig
 from drake_suture.systems.human import HumanOperator, handle_spatial_force, minimum_jerk
 from drake_suture.systems.mapping import MTM_HOME, mtm_handle_pose, mtm_handle_pose_and_jacobian
 from drake_suture.systems.mtm_impedance import MtmImpedanceController
@@ -19,26 +20,38 @@ from drake_suture.systems.mtm_impedance import MtmImpedanceController
 X0 = mtm_handle_pose(MTM_HOME)
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    ({"compliance": 1.5}, r"compliance must lie in \[0, 1\]"),
-    ({"compliance": -0.1}, r"compliance must lie in \[0, 1\]"),
-    ({"stiffness": (300.0, 0.0)}, r"stiffness must be > 0"),
-    ({"stiffness": 300.0}, r"stiffness must be a pair"),
-    ({"damping": (-1.0, 0.1)}, r"damping must be >= 0"),
-    ({"integral_gain": (1.0, np.nan)}, r"integral_gain must contain only finite"),
-    ({"reach_duration": 0.0}, r"reach_duration must be > 0"),
-    ({"start_time": -1.0}, r"start_time must be >= 0"),
-    ({"tremor_amplitude": -1.0}, r"tremor_amplitude must be >= 0"),
-    ({"tremor_band": (12.0, 8.0)}, r"tremor_band must be \(low, high\)"),
-    ({"seed": -3}, r"seed must be an integer >= 0"),
-    ({"give_in_rate": 0.0}, r"give_in_rate must be > 0"),
-    ({"target_pose": np.eye(4)}, r"target_pose must be a pydrake RigidTransform"),
+def hand_config(**fields) -> OperatorConfig:
+    """A validated OperatorConfig: a hand with the given fields, holding still from t = 0 by
+    default (no compliance, a 1 s reach starting at once)."""
+    return OperatorConfig(**({"reach_duration": 1.0, "compliance": 0.0, "start_time": 0.0} | fields)).validate()
+
+
+@pytest.mark.parametrize("fields, message", [
+    ({"compliance": 1.5}, r"operator.compliance must lie in \[0, 1\]"),
+    ({"compliance": -0.1}, r"operator.compliance must lie in \[0, 1\]"),
+    ({"stiffness": [300.0, 0.0]}, r"operator.stiffness.*rotational.* must lie in \(0, 20\]"),
+    ({"stiffness": 300.0}, r"operator.stiffness must be"),
+    ({"damping": [-1.0, 0.1]}, r"operator.damping.*translational.* must lie in \[0, 100\]"),
+    ({"integral_gain": [1.0, np.nan]}, r"operator.integral_gain"),
+    ({"reach_duration": 0.0}, r"operator.reach_duration must lie in \[0.1, 10\]"),
+    ({"start_time": -1.0}, r"operator.start_time must lie in \[0, 10\]"),
+    ({"tremor_amplitude": -1.0}, r"operator.tremor_amplitude must lie in \[0, 10\]"),
+    ({"tremor_band": [12.0, 8.0]}, r"operator.tremor_band must be \[low, high\] with low <= high"),
+    ({"seed": -3}, r"operator.seed must be an integer >= 0"),
 ])
-def test_bad_parameters_raise_naming_them(mtm_plant, kwargs, message):
-    plant, instance = mtm_plant
-    args = {"target_pose": RigidTransform(X0)} | kwargs
+def test_bad_hand_parameters_raise_naming_them(fields, message):
     with pytest.raises(ValueError, match=message):
-        HumanOperator(plant, instance, **args)
+        hand_config(**fields)
+
+
+def test_bad_system_arguments_raise_naming_them(mtm_plant):
+    plant, instance = mtm_plant
+    with pytest.raises(ValueError, match=r"target_pose must be a pydrake RigidTransform"):
+        HumanOperator(plant, instance, np.eye(4), hand_config())
+    with pytest.raises(ValueError, match=r"operator must be a validated OperatorConfig"):
+        HumanOperator(plant, instance, RigidTransform(X0), {"stiffness": [300.0, 1.0]})
+    with pytest.raises(ValueError, match=r"give_in_rate must be > 0"):
+        HumanOperator(plant, instance, RigidTransform(X0), hand_config(), give_in_rate=0.0)
 
 
 def test_minimum_jerk_profile():
@@ -55,7 +68,7 @@ def test_minimum_jerk_profile():
 def test_reference_reach_and_wrench_at_a_fixed_state(mtm_plant):
     plant, instance = mtm_plant
     goal = homogeneous(rotation_exp([0.0, 0.0, 0.3]) @ X0[:3, :3], X0[:3, 3] + [0.02, -0.01, 0.03])
-    hand = HumanOperator(plant, instance, RigidTransform(goal), reach_duration=0.5, start_time=0.1)
+    hand = HumanOperator(plant, instance, RigidTransform(goal), hand_config(reach_duration=0.5, start_time=0.1))
     # Reference: starts at the start pose, ends at the goal, twist = d/dt of the pose.
     X_ref, V_ref = hand.reference(0.1, X0)
     np.testing.assert_allclose(X_ref, X0, atol=1e-15)
@@ -106,8 +119,8 @@ def _closed_loop(compliance, X_operator, X_guidance, duration=3.0):
     mtm = add_mtm(plant, X_W_MTM)
     plant.Finalize()
     ctrl = builder.AddSystem(MtmImpedanceController(plant, mtm))
-    hand = builder.AddSystem(HumanOperator(plant, mtm, RigidTransform(X_operator), compliance=compliance,
-                                           reach_duration=0.8))
+    hand = builder.AddSystem(HumanOperator(plant, mtm, RigidTransform(X_operator),
+                                           hand_config(compliance=compliance, reach_duration=0.8)))
     builder.Connect(plant.get_state_output_port(mtm), ctrl.GetInputPort("mtm_state"))
     builder.Connect(plant.get_state_output_port(mtm), hand.GetInputPort("mtm_state"))
     builder.Connect(ctrl.GetOutputPort("mtm_torque"), plant.get_actuation_input_port(mtm))
@@ -161,7 +174,7 @@ def test_intermediate_compliance_settles_in_between():
 def test_tremor_is_seeded_deterministic_and_bounded(mtm_plant):
     plant, instance = mtm_plant
     def make(seed):
-        return HumanOperator(plant, instance, RigidTransform(X0), tremor_amplitude=0.5, seed=seed)
+        return HumanOperator(plant, instance, RigidTransform(X0), hand_config(tremor_amplitude=0.5, seed=seed))
 
     a, b, c = make(1), make(1), make(2)
     t = np.linspace(0.0, 2.0, 2001)
@@ -172,4 +185,4 @@ def test_tremor_is_seeded_deterministic_and_bounded(mtm_plant):
     spectrum = np.abs(np.fft.rfft(fa[:-1, 0]))
     freqs = np.fft.rfftfreq(2000, d=0.001)
     assert 8.0 <= freqs[np.argmax(spectrum)] <= 12.0
-    assert np.all(HumanOperator(plant, instance, RigidTransform(X0)).tremor(0.37) == 0.0)
+    assert np.all(HumanOperator(plant, instance, RigidTransform(X0), hand_config()).tremor(0.37) == 0.0)
