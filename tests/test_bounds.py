@@ -4,6 +4,7 @@ range, and a run's simulated time is bounded (``MAX_SIMULATED_TIME``)."""
 
 import dataclasses
 import re
+from pathlib import Path
 import typing
 
 import numpy as np
@@ -165,20 +166,57 @@ def _config_classes() -> list:
     return found
 
 
-def test_every_numeric_field_has_a_row_in_the_bounds_table():
-    """The table in the scenario module's docstring names every magnitude a config takes."""
-    doc = scenario_module.__doc__
-    table = doc[doc.index("field                              range"):doc.index("Types. ")]
+def test_every_numeric_field_declares_its_bound_and_the_docs_show_them():
+    """Every magnitude a config takes declares its range and why in its dataclass field, once; the
+    docs' bounds table is the one generated from those declarations."""
     missing = []
     for cls in _config_classes():
+        fields = {f.name: f for f in dataclasses.fields(cls)}
         for name, hint in typing.get_type_hints(cls).items():
             leaf = hint
             while typing.get_args(leaf) and not (dataclasses.is_dataclass(leaf) and isinstance(leaf, type)):
                 leaf = [a for a in typing.get_args(leaf) if a is not type(None)][0]
             struct = getattr(leaf, "__fields__", None) is not None  # a Drake struct (scene.needle_pose)
-            if (leaf in (float, int) or struct) and not re.search(rf"(^|[ .,]){name}([ ,]|$)", table, re.MULTILINE):
+            bound = fields[name].metadata.get("bound")
+            if (leaf in (float, int) or struct) and (bound is None or not (bound.checked or bound.text) or not bound.why):
                 missing.append(f"{cls.__name__}.{name}")
-    assert not missing, f"fields without a documented bound: {missing}"
+    assert not missing, f"fields without a declared bound: {missing}"
+    docs = (Path(__file__).resolve().parents[1] / "docs" / "scenarios.md").read_text()
+    block = docs[docs.index("<!-- bounds -->") + len("<!-- bounds -->"):docs.index("<!-- /bounds -->")]
+    assert block.strip() == scenario_module.bounds_table(), "run `python -m drake_suture.scenario bounds`"
+    assert "| `operator.stiffness` | translational (0, 5000] N/m, rotational (0, 20] N·m/rad |" in block
+
+
+def test_a_declared_bound_is_the_one_checked():
+    """The range a field declares is the range validation holds it to (a value just inside each
+    end accepted, one just beyond refused naming the field)."""
+    checked = 0
+    for name, f, _ in scenario_module.leaf_fields(SutureScenario):
+        bound = f.metadata.get("bound")
+        if bound is None or not bound.checked or bound.size is not None or bound.integer:
+            continue
+        section, _, leaf = name.rpartition(".")
+        lows = [bound.low] if not bound.low_open else []
+        for value, ok in [(bound.high, not bound.high_open), (bound.high * 1.001 + 1e-9, False)] + [
+                (bound.low - abs(bound.low) * 0.001 - 1e-9, False)] + [(v, True) for v in lows]:
+            s = dataclasses.replace(LoadScenario(scenario_name="exp3"))
+            target = s
+            for part in section.split(".") if section else []:
+                target = getattr(target, part)
+            setattr(target, leaf, float(value))
+            shown = name if not section.startswith("scene") else name.removeprefix("scene.")
+            own = re.compile(rf"(^|: ){re.escape(shown)} must (lie|be a number) in ")
+            if ok:
+                try:
+                    s.validate()
+                except ValueError as err:  # (a check across fields may object; this field's bound may not)
+                    assert not own.search(str(err)), (name, value, err)
+            else:
+                with pytest.raises(ValueError) as err:
+                    s.validate()
+                assert own.search(str(err.value)), (name, value, err.value)
+        checked += 1
+    assert checked >= 25
 
 
 # --- bad input on the command line: each a one-line error, exit 2, nothing simulated -------

@@ -12,86 +12,14 @@ run's simulated time — the reach (up to ``reach_timeout``; none when
 places the needle away from the stitch's start), ``scene.stitch_duration`` and
 ``settle_time`` — is at most :data:`MAX_SIMULATED_TIME` = 60 s. A value outside
 its range is a ``ValueError`` naming the field and the range, raised before
-anything is built. Ranges (``(`` open, ``[`` closed):
+anything is built. Each field declares its range and why in its dataclass field
+(:mod:`drake_suture.scenario.bounds`); ``python -m drake_suture.scenario bounds`` prints them
+all (the table in docs/scenarios.md). The ``step-response`` command's own ranges
+(``(`` open, ``[`` closed):
 
 =================================  =========================  ==========================================
-field                              range                      why
+option                             range                      why
 =================================  =========================  ==========================================
-reach_timeout                      (0, 30] s                  a reach of a few cm takes 1–5 s
-settle_time                        [0, 10] s                  the arm settles in well under a second
-path_tolerance                     (0, 0.1] m                 the verdict's tip-error bound (default 2 mm);
-                                                              beyond 10 cm nothing is "on the path"
-scene.stitch_duration              [0.05, 30] s               ≥ 50 CLIK steps of 1 ms; 0.1 s is a legal
-                                                              too-fast stitch (joints at 3–5× their
-                                                              limits, the tip off the path) that fails
-                                                              honestly; a real throw takes 2–10 s
-run total (see above)              ≤ 60 s                     :data:`MAX_SIMULATED_TIME`
-plant_time_step                    [0.0001, 0.002] s          the paper's 1 ms; below 0.1 ms a 60 s run
-                                                              takes hours; above 2 ms untested (the hand
-                                                              acts on a ~3e-4 kg·m² gimbal each step)
-teleop_period                      (0, 0.01] s                the paper's 1 kHz; under 100 Hz is not
-                                                              teleoperation (a multiple of the step)
-guidance_period                    (0, 0.02] s                the paper's 200 Hz; under 50 Hz a haptic
-                                                              loop buzzes (a multiple of the step)
-clik_gain                          (0, 2/teleop_period) 1/s   the discrete CLIK's stability
-grasp_position_tolerance           (0, 0.01] m                within the 10.2 mm jaws
-grasp_angle_tolerance              (0, π/2] rad               beyond a right angle is no grasp
-grasp_speed_tolerance              (0, 1] m/s                 the jaws close on a nearly still gripper
-guidance_length_scale              [0.01, 1] m                a hand's lever arm on the MTM handle; under
-                                                              1 cm the rendered wrist inertia 1.5 ℓ²
-                                                              falls below the gimbal's own and the
-                                                              wrist spins up (58 rad/s at 1 mm)
-guidance_max_estimate_age          (0, 60] s                  no longer than a run
-guidance_fade_time                 [0, 10] s                  a fade of seconds at most
-optimizer_iterations_per_tick      integer in [1, 100]        wall time per 5 ms tick
-num_samples                        integer in [3, 1001]       N = 51 is within 6e-5 of N = 801 (grasp.py)
-lam                                (0, 1000]                  eq. 8's λ (default 24)
-reach_start_offset                 each in [-0.1, 0.1] m      within 10 cm of the intended grasp
-operator.stiffness                 (0, 5000] N/m,             a human hand's endpoint stiffness
-                                   (0, 20] N·m/rad            (0.2–4 kN/m; wrist 1–20 N·m/rad); stable
-                                                              on the 1 ms plant up to these
-operator.damping                   [0, 100] N·s/m,            a hand's damping is 5–50 N·s/m; the
-                                   [0, 0.5] N·m·s/rad         rotational one acts on a ~3e-4 kg·m² gimbal
-operator.integral_gain             [0, 20000] N/(m·s),        the hand's persistence; beyond the Routh
-                                   [0, 1000] N·m/(rad·s)      bound against the rendered impedance
-                                                              (systems/human.py: ~33 rotational) a
-                                                              guided reach oscillates (run: unstable)
-operator.reach_duration            [0.1, 10] s                a minimum-jerk reach of a few cm
-operator.start_time                [0, 10] s                  the reach starts within the run
-operator.compliance                [0, 1]                     a fraction
-operator.tremor_amplitude          [0, 10] N                  physiological tremor is 0.01–0.5 N
-operator.tremor_band               (0, 100] Hz, low ≤ high    physiological tremor is 8–12 Hz; ≥ 10
-                                                              samples a period on the 1 ms plant
-operator.shove                     t_start, duration in       within the run; a hard human push on the
-                                   [0, 60] s, |f| ≤ 50 N      handle
-operator.let_go_time               null or [0, 60] s          within the run
-operator.oscillation               t_start ≤ t_end in         within the run; amplitude a hard push;
-                                   [0, 60] s, amplitude       ≥ 10 samples a period on the 1 ms plant;
-                                   [0, 50] N, frequency       a nonzero direction
-                                   (0, 100] Hz
-wrench_limits.max_force            (0, 20] N                  the MTM renders a few newtons (a cue)
-wrench_limits.max_torque           (0, 1] N·m                 the MTM wrist motors' ~1 N·m
-wrench_limits.max_force_rate       (0, 2000] N/s              a step to 20 N in 10 ms
-wrench_limits.max_torque_rate      (0, 100] N·m/s             a step to 1 N·m in 10 ms
-tracker.period                     (0, 0.2] s                 a camera of at least 5 Hz
-tracker.latency                    [0, 1] s                   a multiple of the period
-tracker.position_noise             [0, 0.01] m                beyond 1 cm the estimate is useless
-tracker.rotation_noise             [0, 0.5] rad               beyond ~30° likewise
-tracker.seed, operator.seed        integer ≥ 0                NumPy's generator takes no negative seed
-tracker.dropouts, nan_spans,       t_start ≤ t_end in         within the run
-wrong_frame_spans, jumps           [0, 60] s
-tracker.jumps offsets              each in [-1, 1] m          a mis-detection within the scene
-scene.rcm_position, stitch p_i,    each in [-2, 2] m          the operating table (a stitch out of the
-p_e, c                                                        PSM's reach still runs, and fails)
-scene.rcm_rpy_deg                  each in [-360, 360] deg    angles
-scene.needle_radius, |p_i − c|     [0.001, 0.5] m             a needle, not a point or a hoop
-scene.grasp, scene.z0,             eq. 12's box:              the needle's wire from tail to tip
-operator.intended_grasp            n in [0, 1],
-                                   α in [-π/2, π/2]
-scene.gripper_depth                [0, 0.0102] m              on the jaws
-scene.needle_pose                  null, or a deterministic   where the needle lies (null: the stitch's
-                                   world pose, translation    start); a pose out of the PSM's reach is
-                                   each in [-2, 2] m          legal and ends at once in no_grasp
 step-response --force              |f| ≤ 20 N                 a firm push on the handle (the MTM's
                                                               motors saturate well below)
 step-response --torque             |τ| ≤ 2 N·m                likewise on the wrist
@@ -122,6 +50,7 @@ from pydrake.math import RigidTransform
 
 from drake_suture.kinematics import psm
 from drake_suture._checks import integer_in, magnitude, number_in, numbers, numbers_in
+from drake_suture.scenario.bounds import Bound, check_bounds, entry, leaf_fields
 from drake_suture.scenario.fields import check_instance
 from drake_suture.kinematics.grasp import DEFAULT_LAMBDA, DEFAULT_NUM_SAMPLES
 from drake_suture.kinematics.needle import check_grasp
@@ -166,47 +95,62 @@ class OperatorConfig:
       let_go_time: the hand lets go of the handle then [s] (None: never);
       oscillation: ``[t_start, t_end, amplitude N, frequency Hz, ax, ay, az]``.
 
-    Bounds (:meth:`validate`; why: the module docstring's table): stiffness
-    (0, 5000] N/m and (0, 20] N·m/rad; damping [0, 100] N·s/m and [0, 0.5]
-    N·m·s/rad; integral_gain [0, 20000] N/(m·s) and [0, 1000] N·m/(rad·s); reach_duration [0.1, 10] s; start_time [0, 10] s; compliance [0, 1];
-    tremor_amplitude [0, 10] N; tremor_band (0, 100] Hz, low <= high; seed an integer >= 0; shove and oscillation times in
-    [0, 60] s, forces up to 50 N, oscillation frequency (0, 100] Hz; let_go_time
-    None or [0, 60] s; intended_grasp inside eq. 12's box.
+    Ranges: each field declares its own (``python -m drake_suture.scenario bounds``).
     """
 
-    intended_grasp: typing.List[float] = dataclasses.field(default_factory=lambda: [0.15, 0.0])
-    stiffness: typing.List[float] = dataclasses.field(default_factory=lambda: [300.0, 1.0])
-    damping: typing.List[float] = dataclasses.field(default_factory=lambda: [10.0, 0.05])
-    integral_gain: typing.List[float] = dataclasses.field(default_factory=lambda: [2000.0, 8.0])
-    reach_duration: float = 1.5
-    start_time: float = 0.1
-    compliance: float = 1.0
-    tremor_amplitude: float = 0.0
-    seed: int = 0
-    tremor_band: typing.List[float] = dataclasses.field(default_factory=lambda: [8.0, 12.0])
-    shove: typing.List[float] = dataclasses.field(default_factory=list)
-    let_go_time: typing.Optional[float] = None
-    oscillation: typing.List[float] = dataclasses.field(default_factory=list)
+    intended_grasp: typing.List[float] = entry(
+        default_factory=lambda: [0.15, 0.0], unit="[1, rad]", what="the grasp the operator would choose by eye",
+        bound=Bound(text="eq. 12's box: n in [0, 1], α in [-π/2, π/2]", why="the needle's wire from tail to tip"))
+    stiffness: typing.List[float] = entry(
+        default_factory=lambda: [300.0, 1.0], unit="N/m, N·m/rad", what="the hand's impedance",
+        bound=Bound(0.0, [5000.0, 20.0], ["N/m", "N*m/rad"], low_open=True, size=2,
+                    labels=("translational", "rotational"),
+                    why="a human hand's endpoint stiffness (0.2–4 kN/m; wrist 1–20 N·m/rad); stable on the "
+                        "1 ms plant up to these"))
+    damping: typing.List[float] = entry(
+        default_factory=lambda: [10.0, 0.05], unit="N·s/m, N·m·s/rad", what="the hand's damping",
+        bound=Bound(0.0, [100.0, 0.5], ["N*s/m", "N*m*s/rad"], size=2, labels=("translational", "rotational"),
+                    why="a hand's damping is 5–50 N·s/m; the rotational one acts on a ~3e-4 kg·m² gimbal"))
+    integral_gain: typing.List[float] = entry(
+        default_factory=lambda: [2000.0, 8.0], unit="N/(m·s), N·m/(rad·s)", what="the hand's persistence gain",
+        bound=Bound(0.0, [20000.0, 1000.0], ["N/(m*s)", "N*m/(rad*s)"], size=2,
+                    labels=("translational", "rotational"),
+                    why="the hand's persistence; beyond the Routh bound against the rendered impedance "
+                        "(systems/human.py: ~33 rotational) a guided reach oscillates (run: unstable)"))
+    reach_duration: float = entry(1.5, unit="s", what="the minimum-jerk reach's duration",
+                                  bound=Bound(0.1, 10.0, "s", why="a minimum-jerk reach of a few cm"))
+    start_time: float = entry(0.1, unit="s", what="when the reach starts",
+                              bound=Bound(0.0, 10.0, "s", why="the reach starts within the run"))
+    compliance: float = entry(1.0, what="0 ignores the force cues, 1 follows them",
+                              bound=Bound(0.0, 1.0, why="a fraction"))
+    tremor_amplitude: float = entry(0.0, unit="N", what="seeded tremor's amplitude",
+                                    bound=Bound(0.0, 10.0, "N", why="physiological tremor is 0.01–0.5 N"))
+    seed: int = entry(0, what="tremor seed",
+                      bound=Bound(0, integer=True, why="NumPy's generator takes no negative seed"))
+    tremor_band: typing.List[float] = entry(
+        default_factory=lambda: [8.0, 12.0], unit="Hz", what="tremor's frequency band `[low, high]`",
+        bound=Bound(0.0, 100.0, "Hz", low_open=True, size=2, text="each in (0, 100] Hz, low ≤ high",
+                    why="physiological tremor is 8–12 Hz; ≥ 10 samples a period on the 1 ms plant"))
+    shove: typing.List[float] = entry(
+        default_factory=list, unit="s, N", what="`[t_start, duration, fx, fy, fz]` extra force (empty: none)",
+        bound=Bound(text="t_start, duration in [0, 60] s, |f| ≤ 50 N", why="within the run; a hard human push "
+                                                                          "on the handle"))
+    let_go_time: typing.Optional[float] = entry(None, unit="s", what="the hand lets go then (null: never)",
+                                                bound=Bound(text="null or [0, 60] s", why="within the run"))
+    oscillation: typing.List[float] = entry(
+        default_factory=list, unit="s, N, Hz", what="`[t_start, t_end, amplitude, frequency, ax, ay, az]`",
+        bound=Bound(text="t_start ≤ t_end in [0, 60] s, amplitude [0, 50] N, frequency (0, 100] Hz",
+                    why="within the run; amplitude a hard push; ≥ 10 samples a period on the 1 ms plant; a "
+                        "nonzero direction"))
 
     def validate(self) -> "OperatorConfig":
         """Raises ValueError naming the first bad field (``operator.<field>``); returns self."""
         check_instance(self, "operator.")
         check_grasp(numbers(self.intended_grasp, "operator.intended_grasp", 2), "operator.intended_grasp")
-        # The hand's impedance: stiffness positive definite (diagonal > 0), damping positive semidefinite.
-        numbers_in(self.stiffness, "operator.stiffness", 2, 0.0, [5000.0, 20.0], ["N/m", "N*m/rad"], low_open=True,
-                   labels=("translational", "rotational"))
-        numbers_in(self.damping, "operator.damping", 2, 0.0, [100.0, 0.5], ["N*s/m", "N*m*s/rad"],
-                   labels=("translational", "rotational"))
-        numbers_in(self.integral_gain, "operator.integral_gain", 2, 0.0, [20000.0, 1000.0],
-                   ["N/(m*s)", "N*m/(rad*s)"], labels=("translational", "rotational"))
-        number_in(self.reach_duration, "operator.reach_duration", 0.1, 10.0, "s")
-        number_in(self.start_time, "operator.start_time", 0.0, 10.0, "s")
-        number_in(self.compliance, "operator.compliance", 0.0, 1.0)
-        number_in(self.tremor_amplitude, "operator.tremor_amplitude", 0.0, 10.0, "N")
-        band = numbers_in(self.tremor_band, "operator.tremor_band", 2, 0.0, 100.0, "Hz", low_open=True)
+        check_bounds(self, "operator.")
+        band = self.tremor_band
         if band[0] > band[1]:
             raise ValueError(f"operator.tremor_band must be [low, high] with low <= high; got {list(self.tremor_band)!r}")
-        integer_in(self.seed, "operator.seed", 0)
         T, F = MAX_SIMULATED_TIME, MAX_HAND_FORCE
         if len(self.shove):
             shove = numbers(self.shove, "operator.shove (t_start, duration, fx, fy, fz)", 5)
@@ -246,33 +190,44 @@ class TrackerConfig:
       wrong_frame_spans: spans whose measurements are of the wrong frame — the needle
         tip's (11 cm from the centre, turned 90° about x_N) instead of the centre's.
 
-    Bounds (:meth:`validate`; why: the table in :mod:`drake_suture.scenario`):
-    period (0, 0.2] s (a camera of at least 5 Hz); latency [0, 1] s, a multiple of
-    the period; position_noise [0, 0.01] m; rotation_noise [0, 0.5] rad; seed an
-    integer >= 0; every span's times in [0, 60] s (a run's longest), t_start <= t_end;
-    a jump's offsets in [-1, 1] m.
+    Ranges: each field declares its own (``python -m drake_suture.scenario bounds``).
     """
 
-    period: float = 0.033
-    latency: float = 0.0
-    position_noise: float = 0.0
-    rotation_noise: float = 0.0
-    seed: int = 0
-    dropouts: list[list[float]] = dataclasses.field(default_factory=list)
-    nan_spans: list[list[float]] = dataclasses.field(default_factory=list)
-    jumps: list[list[float]] = dataclasses.field(default_factory=list)
-    wrong_frame_spans: list[list[float]] = dataclasses.field(default_factory=list)
+    period: float = entry(0.033, unit="s", what="the camera's frame period",
+                          bound=Bound(0.0, 0.2, "s", low_open=True, text="(0, 0.2] s, a multiple of plant_time_step",
+                                      why="a camera of at least 5 Hz"))
+    latency: float = entry(0.0, unit="s", what="the camera's latency",
+                           bound=Bound(0.0, 1.0, "s", text="[0, 1] s, a multiple of the period",
+                                       why="a multiple of the period"))
+    position_noise: float = entry(0.0, unit="m", what="std. dev. of the position noise",
+                                  bound=Bound(0.0, 0.01, "m", why="beyond 1 cm the estimate is useless"))
+    rotation_noise: float = entry(0.0, unit="rad", what="std. dev. of the rotation noise",
+                                  bound=Bound(0.0, 0.5, "rad", why="beyond ~30° likewise"))
+    seed: int = entry(0, what="noise seed", bound=Bound(0, integer=True, why="NumPy's generator takes no negative "
+                                                                              "seed"))
+    dropouts: list[list[float]] = entry(default_factory=list, unit="s", what="`[t_start, t_end]` spans without "
+                                        "measurements", bound=Bound(text="t_start ≤ t_end in [0, 60] s",
+                                                                    why="within the run"))
+    nan_spans: list[list[float]] = entry(default_factory=list, unit="s", what="`[t_start, t_end]` spans of NaN "
+                                         "measurements", bound=Bound(text="t_start ≤ t_end in [0, 60] s",
+                                                                     why="within the run"))
+    jumps: list[list[float]] = entry(default_factory=list, unit="s, m", what="`[t_start, t_end, dx, dy, dz]` "
+                                     "offsets of the measurement",
+                                     bound=Bound(text="t_start ≤ t_end in [0, 60] s, offsets each in [-1, 1] m",
+                                                 why="within the run; a mis-detection within the scene"))
+    wrong_frame_spans: list[list[float]] = entry(default_factory=list, unit="s", what="`[t_start, t_end]` spans "
+                                                 "reporting the wrong frame",
+                                                 bound=Bound(text="t_start ≤ t_end in [0, 60] s",
+                                                             why="within the run"))
 
     def validate(self) -> "TrackerConfig":
         """Raises ValueError naming the first bad field (``tracker.<field>``); returns self."""
         check_instance(self, "tracker.")
-        period = number_in(self.period, "tracker.period", 0.0, 0.2, "s", low_open=True)
-        latency = number_in(self.latency, "tracker.latency", 0.0, 1.0, "s")
-        k = latency / period
+        check_bounds(self, "tracker.")
+        k = self.latency / self.period
         if abs(k - round(k)) > 1e-9:
-            raise ValueError(f"tracker.latency ({latency}) must be a multiple of tracker.period ({period})")
-        number_in(self.position_noise, "tracker.position_noise", 0.0, 0.01, "m")
-        number_in(self.rotation_noise, "tracker.rotation_noise", 0.0, 0.5, "rad")
+            raise ValueError(f"tracker.latency ({float(self.latency)}) must be a multiple of tracker.period "
+                             f"({float(self.period)})")
         for name in ("dropouts", "nan_spans", "wrong_frame_spans", "jumps"):
             size, what = (5, "[t_start, t_end, dx, dy, dz]") if name == "jumps" else (2, "[t_start, t_end]")
             for i, span in enumerate(getattr(self, name)):
@@ -285,7 +240,6 @@ class TrackerConfig:
                 number_in(values[1], f"{where} t_end (t_start <= t_end)", t0, MAX_SPAN_TIME, "s")
                 if name == "jumps":
                     numbers_in(values[2:], f"{where} offset", 3, -1.0, 1.0, "m", labels=("dx", "dy", "dz"))
-        integer_in(self.seed, "tracker.seed", 0)  # numpy's generator takes no negative seed
         return self
 
 
@@ -296,24 +250,22 @@ class WrenchLimits:
     ``K_p x̃ + K_d x̃̇`` (a world wrench) is clamped to ``max_force`` and ``max_torque`` in
     magnitude, and its change per update to ``max_force_rate`` and ``max_torque_rate``.
 
-    Attributes (and their own bounds, :meth:`validate`):
-      max_force [N], (0, 20]: the MTM renders a few newtons (a cue, not a push).
-      max_torque [N·m], (0, 1]: the MTM's wrist motors give about 1 N·m.
-      max_force_rate [N/s], (0, 2000]: a step to 20 N in 10 ms.
-      max_torque_rate [N·m/s], (0, 100]: a step to 1 N·m in 10 ms.
+    Ranges: each field declares its own (``python -m drake_suture.scenario bounds``).
     """
 
-    max_force: float = 4.0
-    max_torque: float = 0.3
-    max_force_rate: float = 40.0
-    max_torque_rate: float = 3.0
+    max_force: float = entry(4.0, unit="N", what="rendered force bound",
+                             bound=Bound(0.0, 20.0, "N", low_open=True, why="the MTM renders a few newtons (a cue)"))
+    max_torque: float = entry(0.3, unit="N·m", what="rendered torque bound",
+                              bound=Bound(0.0, 1.0, "N*m", low_open=True, why="the MTM wrist motors' ~1 N·m"))
+    max_force_rate: float = entry(40.0, unit="N/s", what="rendered force rate bound",
+                                  bound=Bound(0.0, 2000.0, "N/s", low_open=True, why="a step to 20 N in 10 ms"))
+    max_torque_rate: float = entry(3.0, unit="N·m/s", what="rendered torque rate bound",
+                                   bound=Bound(0.0, 100.0, "N*m/s", low_open=True, why="a step to 1 N·m in 10 ms"))
 
     def validate(self) -> "WrenchLimits":
         """Raises ValueError naming the first bad field (``wrench_limits.<field>``); returns self."""
         check_instance(self, "wrench_limits.")
-        for name, high, unit in (("max_force", 20.0, "N"), ("max_torque", 1.0, "N*m"),
-                                 ("max_force_rate", 2000.0, "N/s"), ("max_torque_rate", 100.0, "N*m/s")):
-            number_in(getattr(self, name), f"wrench_limits.{name}", 0.0, high, unit, low_open=True)
+        check_bounds(self, "wrench_limits.")
         return self
 
     def apply(self, w: list, w_prev: list, dt: float) -> list:
@@ -388,34 +340,63 @@ class SutureScenario:
     :meth:`validate` also bounds the run's simulated time by :data:`MAX_SIMULATED_TIME`.
     """
 
-    name: str = "custom"
+    name: str = entry("custom", what="the scenario's name: figures' titles, the summary's `scenario`")
     scene: Scene = dataclasses.field(default_factory=Scene)
-    start_grasped: bool = False
-    guidance: bool = True
-    use_force_observer: bool = False
-    hold_compensation: bool = True
-    plant_time_step: float = 0.001
-    teleop_period: float = 0.001
-    guidance_period: float = 0.005
+    start_grasped: bool = entry(False, what="start with the needle in the jaws at `scene.grasp` (no reach)")
+    guidance: bool = entry(True, what="render the force cues during the reach")
+    use_force_observer: bool = entry(False, what="the controller uses the observer's estimate of the hand's wrench")
+    hold_compensation: bool = entry(True, what="the controller compensates its 5 ms hold (eq. 22 to ~2.3 % in "
+                                               "rotation; off: ~5.8 %, a ~13 % faster loop)")
+    plant_time_step: float = entry(0.001, unit="s", what="the plant's step", bound=Bound(
+        1e-4, 0.002, "s", why="the paper's 1 ms; below 0.1 ms a 60 s run takes hours; above 2 ms untested (the "
+                              "hand acts on a ~3e-4 kg·m² gimbal each step)"))
+    teleop_period: float = entry(0.001, unit="s", what="teleoperation and stitch CLIK period", bound=Bound(
+        0.0, 0.01, "s", low_open=True, text="(0, 0.01] s, a multiple of plant_time_step",
+        why="the paper's 1 kHz; under 100 Hz is not teleoperation"))
+    guidance_period: float = entry(0.005, unit="s", what="optimizer, guidance and supervisor period", bound=Bound(
+        0.0, 0.02, "s", low_open=True, text="(0, 0.02] s, a multiple of plant_time_step",
+        why="the paper's 200 Hz; under 50 Hz a haptic loop buzzes"))
     tracker: TrackerConfig = dataclasses.field(default_factory=TrackerConfig)
     operator: OperatorConfig = dataclasses.field(default_factory=OperatorConfig)
-    reach_start_offset: typing.List[float] = dataclasses.field(default_factory=lambda: [-0.04, 0.0, 0.0])
-    grasp_position_tolerance: float = 0.002
-    grasp_angle_tolerance: float = 0.15
-    grasp_speed_tolerance: float = 0.01
-    reach_timeout: float = 6.0
-    path_tolerance: float = 0.002
-    settle_time: float = 0.2
-    clik_gain: float = 200.0
-    guidance_length_scale: float = 0.1
-    guidance_max_estimate_age: float = 0.25
-    guidance_fade_time: float = 0.3
+    reach_start_offset: typing.List[float] = entry(
+        default_factory=lambda: [-0.04, 0.0, 0.0], unit="m",
+        what="the reach's start, in the intended grasp's gripper frame",
+        bound=Bound(-0.1, 0.1, "m", size=3, why="within 10 cm of the intended grasp"))
+    grasp_position_tolerance: float = entry(0.002, unit="m", what="the jaws close this near the needle",
+                                            bound=Bound(0.0, 0.01, "m", low_open=True, why="within the 10.2 mm jaws"))
+    grasp_angle_tolerance: float = entry(0.15, unit="rad", what="... this well aligned",
+                                         bound=Bound(0.0, math.pi / 2, "rad", low_open=True,
+                                                     text="(0, π/2] rad", why="beyond a right angle is no grasp"))
+    grasp_speed_tolerance: float = entry(0.01, unit="m/s", what="... this slow",
+                                         bound=Bound(0.0, 1.0, "m/s", low_open=True,
+                                                     why="the jaws close on a nearly still gripper"))
+    reach_timeout: float = entry(6.0, unit="s", what="the reach ends in `no_grasp` then",
+                                 bound=Bound(0.0, 30.0, "s", low_open=True, why="a reach of a few cm takes 1–5 s"))
+    path_tolerance: float = entry(0.002, unit="m", what="the tip's allowed distance from the planned path",
+                                  bound=Bound(0.0, 0.1, "m", low_open=True, why="the verdict's tip-error bound "
+                                              "(default 2 mm); beyond 10 cm nothing is \"on the path\""))
+    settle_time: float = entry(0.2, unit="s", what="simulated after the stitch",
+                               bound=Bound(0.0, 10.0, "s", why="the arm settles in well under a second"))
+    clik_gain: float = entry(200.0, unit="1/s", what="the stitch CLIK's error gain",
+                             bound=Bound(text="(0, 2/teleop_period) 1/s", why="the discrete CLIK's stability"))
+    guidance_length_scale: float = entry(0.1, unit="m", what="lever arm of the rotational guidance impedance",
+                                         bound=Bound(0.01, 1.0, "m", why="a hand's lever arm on the MTM handle; "
+                                                     "under 1 cm the rendered wrist inertia 1.5 ℓ² falls below the "
+                                                     "gimbal's own and the wrist spins up (58 rad/s at 1 mm)"))
+    guidance_max_estimate_age: float = entry(0.25, unit="s", what="guidance fades out beyond this estimate age",
+                                             bound=Bound(0.0, MAX_SIMULATED_TIME, "s", low_open=True,
+                                                         why="no longer than a run"))
+    guidance_fade_time: float = entry(0.3, unit="s", what="the guidance fade's duration",
+                                      bound=Bound(0.0, 10.0, "s", why="a fade of seconds at most"))
     wrench_limits: WrenchLimits = dataclasses.field(default_factory=WrenchLimits)
-    optimizer_iterations_per_tick: int = 1
-    num_samples: int = DEFAULT_NUM_SAMPLES
-    lam: float = DEFAULT_LAMBDA
-    psm_joint_limits: str = "paper"
-    stitch_timing: str = "fixed"
+    optimizer_iterations_per_tick: int = entry(1, what="descent iterations per 5 ms tick",
+                                               bound=Bound(1, 100, integer=True, why="wall time per 5 ms tick"))
+    num_samples: int = entry(DEFAULT_NUM_SAMPLES, what="stitch samples N of the grasp cost",
+                             bound=Bound(3, 1001, integer=True, why="N = 51 is within 6e-5 of N = 801 (grasp.py)"))
+    lam: float = entry(DEFAULT_LAMBDA, what="eq. 8's λ",
+                       bound=Bound(0.0, 1000.0, low_open=True, why="eq. 8's λ (default 24)"))
+    psm_joint_limits: str = entry("paper", what="`paper` (Table II) or `dvrk` (the hardware's range)")
+    stitch_timing: str = entry("fixed", what="`fixed` or `velocity_limited`")
 
     def resolved_scene(self) -> Scene:
         return self.scene
@@ -443,36 +424,22 @@ class SutureScenario:
             scene = self.resolved_scene().validate()
         except ValueError as err:
             raise ValueError(f"scene: {err}") from err
-        h = number_in(self.plant_time_step, "plant_time_step", 1e-4, 0.002, "s")
-        for name, high in (("teleop_period", 0.01), ("guidance_period", 0.02)):
-            p = number_in(getattr(self, name), name, 0.0, high, "s", low_open=True)
-            _multiple_of(p, h, name)
+        check_bounds(self)
+        h = self.plant_time_step
+        for name in ("teleop_period", "guidance_period"):
+            _multiple_of(float(getattr(self, name)), float(h), name)
         self.tracker.validate()
-        _multiple_of(self.tracker.period, h, "tracker.period")
-        numbers_in(self.reach_start_offset, "reach_start_offset", 3, -0.1, 0.1, "m")
+        _multiple_of(float(self.tracker.period), float(h), "tracker.period")
         if self.start_grasped and scene.grasp is None:
             raise ValueError("start_grasped needs scene.grasp (the grasp the stitch runs with)")
         if self.start_grasped and scene.needle_pose is not None:
             raise ValueError("scene.needle_pose must be null when the run starts grasped (scene.grasp set): the "
                              "needle starts in the jaws at the stitch's start; set scene.grasp: null for a reach to it")
         self.operator.validate()
-        integer_in(self.optimizer_iterations_per_tick, "optimizer_iterations_per_tick", 1, 100)
-        integer_in(self.num_samples, "num_samples", 3, 1001)
-        number_in(self.lam, "lam", 0.0, 1000.0, low_open=True)
-        number_in(self.grasp_position_tolerance, "grasp_position_tolerance", 0.0, 0.01, "m", low_open=True)
-        number_in(self.grasp_angle_tolerance, "grasp_angle_tolerance", 0.0, np.pi / 2, "rad", low_open=True)
-        number_in(self.grasp_speed_tolerance, "grasp_speed_tolerance", 0.0, 1.0, "m/s", low_open=True)
-        number_in(self.reach_timeout, "reach_timeout", 0.0, 30.0, "s", low_open=True)
-        number_in(self.settle_time, "settle_time", 0.0, 10.0, "s")
-        number_in(self.path_tolerance, "path_tolerance", 0.0, 0.1, "m", low_open=True)
         # the discrete CLIK is stable for clik_gain * teleop_period < 2
         number_in(self.clik_gain, "clik_gain", 0.0, 2.0 / self.teleop_period,
                   "1/s (clik_gain * teleop_period < 2 for a stable CLIK)", low_open=True, high_open=True)
-        number_in(self.guidance_length_scale, "guidance_length_scale", 0.01, 1.0, "m")
-        self.wrench_limits.validate()  # checked here too: nothing is built from a bad scenario
-        number_in(self.guidance_max_estimate_age, "guidance_max_estimate_age", 0.0, MAX_SIMULATED_TIME, "s",
-                  low_open=True)
-        number_in(self.guidance_fade_time, "guidance_fade_time", 0.0, 10.0, "s")
+        self.wrench_limits.validate()
         total = self.simulated_time_bound()
         if total > MAX_SIMULATED_TIME + 1e-9:
             reach = "" if self.start_grasped else f"reach_timeout {self.reach_timeout:g} s + "
@@ -632,90 +599,21 @@ __all__ = ["SutureScenario", "OperatorConfig", "WrenchLimits", "LoadScenario", "
            "scenario_names", "needle_rest_pose", "SCENARIOS_FILE"]
 
 
-# --- the fields' table (docs/scenarios.md's, generated: `python -m drake_suture.scenario fields`) -----------
-
-#: Every field of a scenario (dotted, ``scene.`` for the scene's): ``(unit, what)``; "" for no unit.
-#: A test keeps it complete and docs/scenarios.md's table equal to :func:`fields_table`.
-FIELD_UNITS = {
-    "name": ("", "the scenario's name: figures' titles, the summary's `scenario`"),
-    "scene.rcm_position": ("m", "the PSM's remote centre of motion (DH frame 0) in the world"),
-    "scene.rcm_rpy_deg": ("deg", "the RCM frame's roll-pitch-yaw in the world"),
-    "scene.stitch.p_i": ("m", "the stitch's insertion point"),
-    "scene.stitch.p_e": ("m", "the stitch's exit point"),
-    "scene.stitch.c": ("m", "the needle's centre during the stitch"),
-    "scene.needle_radius": ("m", "the needle's radius (null: \\|p_i − c\\|)"),
-    "scene.grasp": ("[1, rad]", "the grasp `[n, α]` a grasped start holds (null: optimized)"),
-    "scene.z0": ("[1, rad]", "the grasp optimizer's start `[n, α]`"),
-    "scene.gripper_depth": ("m", "where the jaws hold the needle, from the tool tip"),
-    "scene.stitch_duration": ("s", "the stitch's duration (`fixed` timing)"),
-    "scene.needle_pose": ("m, deg", "where the needle lies (`translation`, `rotation`; null: the stitch's start)"),
-    "start_grasped": ("", "start with the needle in the jaws at `scene.grasp` (no reach)"),
-    "guidance": ("", "render the force cues during the reach"),
-    "use_force_observer": ("", "the controller uses the observer's estimate of the hand's wrench"),
-    "hold_compensation": ("", "the controller compensates its 5 ms hold (eq. 22 to ~2.3 % in rotation; "
-                              "off: ~5.8 %, a ~13 % faster loop)"),
-    "plant_time_step": ("s", "the plant's step"),
-    "teleop_period": ("s", "teleoperation and stitch CLIK period"),
-    "guidance_period": ("s", "optimizer, guidance and supervisor period"),
-    "tracker.period": ("s", "the camera's frame period"),
-    "tracker.latency": ("s", "the camera's latency"),
-    "tracker.position_noise": ("m", "std. dev. of the position noise"),
-    "tracker.rotation_noise": ("rad", "std. dev. of the rotation noise"),
-    "tracker.seed": ("", "noise seed"),
-    "tracker.dropouts": ("s", "`[t_start, t_end]` spans without measurements"),
-    "tracker.nan_spans": ("s", "`[t_start, t_end]` spans of NaN measurements"),
-    "tracker.jumps": ("s, m", "`[t_start, t_end, dx, dy, dz]` offsets of the measurement"),
-    "tracker.wrong_frame_spans": ("s", "`[t_start, t_end]` spans reporting the wrong frame"),
-    "operator.intended_grasp": ("[1, rad]", "the grasp the operator would choose by eye"),
-    "operator.stiffness": ("N/m, N·m/rad", "the hand's impedance"),
-    "operator.damping": ("N·s/m, N·m·s/rad", "the hand's damping"),
-    "operator.integral_gain": ("N/(m·s), N·m/(rad·s)", "the hand's persistence gain"),
-    "operator.reach_duration": ("s", "the minimum-jerk reach's duration"),
-    "operator.start_time": ("s", "when the reach starts"),
-    "operator.compliance": ("", "0 ignores the force cues, 1 follows them"),
-    "operator.tremor_amplitude": ("N", "seeded tremor's amplitude"),
-    "operator.seed": ("", "tremor seed"),
-    "operator.tremor_band": ("Hz", "tremor's frequency band `[low, high]`"),
-    "operator.shove": ("s, N", "`[t_start, duration, fx, fy, fz]` extra force (empty: none)"),
-    "operator.let_go_time": ("s", "the hand lets go then (null: never)"),
-    "operator.oscillation": ("s, N, Hz", "`[t_start, t_end, amplitude, frequency, ax, ay, az]`"),
-    "reach_start_offset": ("m", "the reach's start, in the intended grasp's gripper frame"),
-    "grasp_position_tolerance": ("m", "the jaws close this near the needle"),
-    "grasp_angle_tolerance": ("rad", "... this well aligned"),
-    "grasp_speed_tolerance": ("m/s", "... this slow"),
-    "reach_timeout": ("s", "the reach ends in `no_grasp` then"),
-    "path_tolerance": ("m", "the tip's allowed distance from the planned path"),
-    "settle_time": ("s", "simulated after the stitch"),
-    "clik_gain": ("1/s", "the stitch CLIK's error gain"),
-    "guidance_length_scale": ("m", "lever arm of the rotational guidance impedance"),
-    "guidance_max_estimate_age": ("s", "guidance fades out beyond this estimate age"),
-    "guidance_fade_time": ("s", "the guidance fade's duration"),
-    "wrench_limits.max_force": ("N", "rendered force bound"),
-    "wrench_limits.max_torque": ("N·m", "rendered torque bound"),
-    "wrench_limits.max_force_rate": ("N/s", "rendered force rate bound"),
-    "wrench_limits.max_torque_rate": ("N·m/s", "rendered torque rate bound"),
-    "optimizer_iterations_per_tick": ("", "descent iterations per 5 ms tick"),
-    "num_samples": ("", "stitch samples N of the grasp cost"),
-    "lam": ("", "eq. 8's λ"),
-    "psm_joint_limits": ("", "`paper` (Table II) or `dvrk` (the hardware's range)"),
-    "stitch_timing": ("", "`fixed` or `velocity_limited`"),
-}
-
+# --- the fields' tables (the docs', generated: `python -m drake_suture.scenario fields|bounds`) ---
 
 def config_fields(cls=None, prefix: str = "") -> list[tuple[str, typing.Any, typing.Any]]:
     """``(dotted name, type hint, default)`` of every leaf field of a scenario (nested sections
     walked), in declaration order."""
-    cls = SutureScenario if cls is None else cls
-    hints = typing.get_type_hints(cls)
     out = []
-    for f in dataclasses.fields(cls):
-        hint = hints[f.name]
+    for name, f, hint in leaf_fields(SutureScenario if cls is None else cls, prefix):
         default = f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
-        if dataclasses.is_dataclass(hint) and isinstance(hint, type):
-            out += config_fields(hint, f"{prefix}{f.name}.")
-        else:
-            out.append((prefix + f.name, hint, default))
+        out.append((name, hint, default))
     return out
+
+
+#: Every field of a scenario (dotted, ``scene.`` for the scene's): ``(unit, what)``, as its
+#: dataclass field declares them (``""``: no unit).
+FIELD_UNITS = {name: (f.metadata.get("unit", ""), f.metadata.get("what")) for name, f, _ in leaf_fields(SutureScenario)}
 
 
 def _show_default(value) -> str:
@@ -740,19 +638,33 @@ def fields_table() -> str:
     rows = ["| field | default | unit | what |", "|---|---|---|---|"]
     for name, _, default in config_fields():
         unit, what = FIELD_UNITS[name]
+        if what is None:
+            raise KeyError(f"the field {name} declares no description (drake_suture.scenario.bounds.entry)")
         rows.append(f"| `{name}` | `{_show_default(default)}` | {unit or '—'} | {what} |")
     return "\n".join(rows)
 
 
+def bounds_table() -> str:
+    """The markdown table of every field's range and why, as the fields declare them."""
+    rows = ["| field | range | why |", "|---|---|---|"]
+    for name, f, _ in leaf_fields(SutureScenario):
+        bound = f.metadata.get("bound")
+        if bound is not None:
+            rows.append(f"| `{name}` | {bound.describe()} | {bound.why} |")
+    return "\n".join(rows)
+
+
 def main(argv=None) -> int:
-    """``python -m drake_suture.scenario fields``: prints :func:`fields_table`."""
+    """``python -m drake_suture.scenario fields|bounds``: prints :func:`fields_table` or
+    :func:`bounds_table`."""
     import sys
 
     argv = sys.argv[1:] if argv is None else argv
-    if argv != ["fields"]:
-        print("usage: python -m drake_suture.scenario fields", file=sys.stderr)
+    tables = {"fields": fields_table, "bounds": bounds_table}
+    if len(argv) != 1 or argv[0] not in tables:
+        print("usage: python -m drake_suture.scenario fields|bounds", file=sys.stderr)
         return 2
-    print(fields_table())
+    print(tables[argv[0]]())
     return 0
 
 

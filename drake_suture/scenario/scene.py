@@ -33,6 +33,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 
 from drake_suture.kinematics import psm
 from drake_suture._checks import number_in, numbers, numbers_in
+from drake_suture.scenario.bounds import Bound, check_bounds, entry
 from drake_suture.scenario.fields import check_instance
 from drake_suture.kinematics.psm import GRIPPER_DEPTH, R_TE
 from drake_suture.kinematics.needle import Stitch, check_grasp
@@ -43,16 +44,23 @@ from drake_suture.kinematics.spatial import homogeneous, inverse_pose
 MAX_COORDINATE = 2.0
 MIN_RADIUS, MAX_RADIUS = 0.001, 0.5
 MIN_STITCH_DURATION, MAX_STITCH_DURATION = 0.05, 30.0
+#: A point of the scene lies on the operating table.
+_ON_THE_TABLE = Bound(-MAX_COORDINATE, MAX_COORDINATE, "m", size=3,
+                      why="the operating table (a stitch out of the PSM's reach still runs, and fails)")
+#: A grasp lies on the needle's wire (eq. 12's box), checked by ``check_grasp``.
+_GRASP_BOX = Bound(text="eq. 12's box: n in [0, 1], α in [-π/2, π/2]", why="the needle's wire from tail to tip")
 
 
 @dataclasses.dataclass
 class StitchPoints:
     """Insertion point, exit point and needle centre of a stitch, world frame [m]."""
 
-    p_i: list[float] = dataclasses.field(default_factory=lambda: [-0.08, -0.08, -0.106])
-    p_e: list[float] = dataclasses.field(default_factory=lambda: [0.14, -0.08, -0.106])
-    c: list[float] = dataclasses.field(default_factory=lambda: [0.03, -0.08, -0.105])
-
+    p_i: list[float] = entry(default_factory=lambda: [-0.08, -0.08, -0.106], unit="m",
+                             what="the stitch's insertion point", bound=_ON_THE_TABLE)
+    p_e: list[float] = entry(default_factory=lambda: [0.14, -0.08, -0.106], unit="m",
+                             what="the stitch's exit point", bound=_ON_THE_TABLE)
+    c: list[float] = entry(default_factory=lambda: [0.03, -0.08, -0.105], unit="m",
+                           what="the needle's centre during the stitch", bound=_ON_THE_TABLE)
 
 @dataclasses.dataclass
 class Scene:
@@ -77,28 +85,35 @@ class Scene:
         ``p_i``, :meth:`needle_rest_pose`). The reach and the grasp happen there; after
         the grasp the PSM carries the needle to the stitch's start.
 
-    Bounds (:meth:`validate`; why: the table in :mod:`drake_suture.scenario`):
-    ``rcm_position`` and the stitch points within 2 m of the world origin in every
-    coordinate (the operating table; a stitch out of the PSM's reach is still a
-    legal, failing experiment); ``rcm_rpy_deg`` in [-360, 360];
-    the needle radius (``|p_i − c|``, or ``needle_radius``) in [0.001, 0.5] m;
-    ``gripper_depth`` in [0, jaw length 0.0102] m; ``stitch_duration`` in
-    [0.05, 30] s — at least 50 CLIK steps of 1 ms, so a too-fast stitch (0.1 s:
-    the joints at 3–5× their speed limits) still runs and fails honestly, and at
-    most 30 s, which keeps a run within the scenario's 60 s of simulated time;
-    ``needle_pose`` deterministic (no random rotation or translation), in the world
-    frame, its translation within 2 m of the origin in every coordinate.
+    Ranges: each field declares its own (``python -m drake_suture.scenario bounds``).
     """
 
-    rcm_position: list[float] = dataclasses.field(default_factory=lambda: [-0.024, 0.085, -0.104])
-    rcm_rpy_deg: list[float] = dataclasses.field(default_factory=lambda: [62.6, 47.5, 196.8])
+    rcm_position: list[float] = entry(
+        default_factory=lambda: [-0.024, 0.085, -0.104], unit="m",
+        what="the PSM's remote centre of motion (DH frame 0) in the world", bound=_ON_THE_TABLE)
+    rcm_rpy_deg: list[float] = entry(default_factory=lambda: [62.6, 47.5, 196.8], unit="deg",
+                                     what="the RCM frame's roll-pitch-yaw in the world",
+                                     bound=Bound(-360.0, 360.0, "deg", size=3, why="angles"))
     stitch: StitchPoints = dataclasses.field(default_factory=StitchPoints)
-    needle_radius: typing.Optional[float] = None
-    grasp: typing.Optional[list[float]] = None
-    z0: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0])
-    gripper_depth: float = GRIPPER_DEPTH
-    stitch_duration: float = 1.0
-    needle_pose: typing.Optional[Transform] = None
+    needle_radius: typing.Optional[float] = entry(
+        None, unit="m", what="the needle's radius (null: \\|p_i − c\\|)",
+        bound=Bound(text="null, or (0, 0.5] m within 0.5 mm of |p_i − c|, itself in [0.001, 0.5] m",
+                    why="a needle, not a point or a hoop"))
+    grasp: typing.Optional[list[float]] = entry(None, unit="[1, rad]",
+                                                what="the grasp `[n, α]` a grasped start holds (null: optimized)",
+                                                bound=_GRASP_BOX)
+    z0: list[float] = entry(default_factory=lambda: [0.0, 0.0], unit="[1, rad]",
+                            what="the grasp optimizer's start `[n, α]`", bound=_GRASP_BOX)
+    gripper_depth: float = entry(GRIPPER_DEPTH, unit="m", what="where the jaws hold the needle, from the tool tip",
+                                 bound=Bound(0.0, psm.JAW_LENGTH, "m", why="on the jaws"))
+    stitch_duration: float = entry(1.0, unit="s", what="the stitch's duration (`fixed` timing)", bound=Bound(
+        MIN_STITCH_DURATION, MAX_STITCH_DURATION, "s",
+        why="≥ 50 CLIK steps of 1 ms; 0.1 s is a legal too-fast stitch (joints at 3–5× their limits, the tip off "
+            "the path) that fails honestly; a real throw takes 2–10 s"))
+    needle_pose: typing.Optional[Transform] = entry(
+        None, unit="m, deg", what="where the needle lies (`translation`, `rotation`; null: the stitch's start)",
+        bound=Bound(text="null, or a deterministic world pose, translation each in [-2, 2] m",
+                    why="where the needle lies; a pose out of the PSM's reach is legal and ends at once in no_grasp"))
 
     def __post_init__(self):
         self.validate()
@@ -125,10 +140,8 @@ class Scene:
         if self.__dict__.get("_validated") == contents:
             return self
         check_instance(self)
-        numbers_in(self.rcm_position, "rcm_position", 3, -MAX_COORDINATE, MAX_COORDINATE, "m")
-        numbers_in(self.rcm_rpy_deg, "rcm_rpy_deg", 3, -360.0, 360.0, "deg")
-        for field in ("p_i", "p_e", "c"):
-            numbers_in(getattr(self.stitch, field), f"stitch.{field}", 3, -MAX_COORDINATE, MAX_COORDINATE, "m")
+        check_bounds(self)
+        check_bounds(self.stitch, "stitch.")
         stitch = self.stitch_geometry()  # raises on coincident / collinear points
         number_in(stitch.radius, "the stitch's needle radius |p_i - c|", MIN_RADIUS, MAX_RADIUS, "m")
         if self.needle_radius is not None:
@@ -141,8 +154,6 @@ class Scene:
         if self.grasp is not None:
             check_grasp(numbers(self.grasp, "grasp", 2), "grasp")
         check_grasp(numbers(self.z0, "z0", 2), "z0")
-        number_in(self.gripper_depth, "gripper_depth", 0.0, psm.JAW_LENGTH, "m")
-        number_in(self.stitch_duration, "stitch_duration", MIN_STITCH_DURATION, MAX_STITCH_DURATION, "s")
         if self.needle_pose is not None:
             check_needle_pose(self.needle_pose)
         self.__dict__["_validated"] = contents
