@@ -162,14 +162,162 @@ def _register_run(sub) -> None:
     run.set_defaults(func=_cmd_run)
 
 
-def _registrars():
-    """Each subcommand's ``register(subparsers)``; a module adds its own here."""
-    from drake_suture.haptics import register as register_step_response
-    from drake_suture.study import register as register_study
-    from drake_suture.teleop import register as register_teleop
+def _cmd_step_response(args) -> int:
+    from drake_suture.haptics import run_step_response
+    from drake_suture.outputs import OutputFolder
 
-    return [_register_demo, _register_optimize, _register_run, register_step_response, register_study,
-            register_teleop]
+    out = OutputFolder(args.out, "--out")
+    with out:  # (an error before the commit removes the staging folder)
+        summary = run_step_response(args.force, args.torque, out, duration=args.duration,
+                                    use_observer=args.observer, observer_gain=args.observer_gain,
+                                    time_step=args.time_step)
+    print(dumps(summary))
+    print(f"wrote {out.target / 'step_response.json'} and step_response.png")
+    return 0
+
+
+def _register_step_response(sub) -> None:
+    p = sub.add_parser(
+        "step-response",
+        help="MTM + impedance controller under a step human wrench; compares with eq. (22); writes JSON + PNG")
+    p.add_argument("--force", nargs=3, type=float, required=True, metavar=("FX", "FY", "FZ"),
+                   help="step force the hand applies to the handle, world frame [N]; |f| <= 20")
+    p.add_argument("--torque", nargs=3, type=float, default=None, metavar=("TX", "TY", "TZ"),
+                   help="step torque [N*m], |tau| <= 2 (default 0 0 0)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--duration", type=float, default=2.0, help="simulated time [s], in [1, 20] (default 2)")
+    p.add_argument("--observer", action="store_true", help="run the controller on the force observer's estimate")
+    p.add_argument("--observer-gain", type=float, default=200.0,
+                   help="observer gain K_o [1/s], in (0, 2/time-step) (default 200)")
+    p.add_argument("--time-step", type=float, default=0.001,
+                   help="MTM plant step [s], in [0.0001, 0.002] (default 0.001)")
+    p.set_defaults(func=_cmd_step_response)
+
+
+def _cmd_study(args) -> int:
+    from drake_suture.study import run_study
+
+    result = run_study(args.name, args.operators, args.out, seed=args.seed, workers=args.workers,
+                       address=args.address, override=args.override, scenario_file=args.scenario_file,
+                       progress=not args.no_progress,
+                       retry_errors=args.retry_errors, figures=not args.no_figures, distribution=args.distribution)
+    s = result.stats
+    lines = [f"{result.computed} runs computed, {s['runs']} in the table ({s['errors']} errors): {result.out / 'runs.csv'}"]
+    for arm in ("guided", "unguided"):
+        r = s["success"][arm]
+        ci = r["ci95"]
+        lines.append(f"success {arm}: {r['successes']}/{r['runs']}" +
+                     (f" = {r['rate']:.1%} (95 % CI {ci[0]:.1%}-{ci[1]:.1%})" if ci else ""))
+    for metric, m in s["metrics"].items():
+        if m["pairs"]:
+            p = m["p_value"]
+            lines.append(f"{metric}: median guided {m['median_guided']:.4g}, unguided {m['median_unguided']:.4g} "
+                         f"({m['pairs']} pairs; Wilcoxon p = {p:.3g})" if p is not None else
+                         f"{metric}: {m['pairs']} pairs; {m['note']}")
+    print("\n".join(lines))
+    print(f"wrote stats.json" + (" and the figures" if result.figures else "") + f" in {result.out}/")
+    return 0
+
+
+def _register_study(sub) -> None:
+    p = sub.add_parser(
+        "study", help="a simulated user study: N sampled operators, each guided and unguided, on Ray",
+        description="Samples N operators (see drake_suture.study.OperatorDistribution), runs each with and "
+                    "without guidance (same seed) as Ray tasks, and writes runs.csv, stats.json and figures. "
+                    "Resumable: the same command again computes only the missing runs.")
+    _add_scenario_arguments(p, overrides=False)
+    p.add_argument("--operators", type=int, required=True, metavar="N", help="how many operators (>= 1)")
+    p.add_argument("--seed", type=int, default=0, help="the study's seed (default 0)")
+    p.add_argument("--workers", type=int, default=None, metavar="K",
+                   help="local Ray worker processes (default: all cores)")
+    p.add_argument("--address", default=None, metavar="ADDR",
+                   help="an existing Ray cluster's HOST:PORT (from `ray start --head`), or ray://HOST:PORT")
+    p.add_argument("--out", required=True, metavar="DIR", help="the study folder")
+    p.add_argument("--override", help="YAML overrides of the base scenario, e.g. 'reach_timeout: 4.0'")
+    p.add_argument("--distribution", metavar="YAML",
+                   help="YAML overrides of the operator distribution's ranges, e.g. 'grasp_n: [0, 0.3]' "
+                        "(see drake_suture.study.OperatorDistribution)")
+    p.add_argument("--retry-errors", action="store_true", help="run again the runs recorded as errors")
+    p.add_argument("--no-figures", action="store_true", help="write runs.csv and stats.json only")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_study)
+
+
+def _cmd_teleop(args) -> int:
+    import math
+    from pathlib import Path
+
+    from drake_suture.outputs import OutputFolder
+    from drake_suture.teleop import Session, check_record_path, load_events, run_teleop
+
+    extra = [f"reach_timeout: {float(args.reach_timeout)!r}"]
+    if not (math.isfinite(args.reach_timeout) and 0 < args.reach_timeout <= 30):
+        raise ValueError(f"--reach-timeout must lie in (0, 30] s; got {args.reach_timeout:g}")
+    if args.no_guidance:
+        extra.append("guidance: false")
+    scenario = _scenario(args, *extra)
+    events = load_events(args.input_script) if args.input_script else None
+    record = check_record_path(args.record) if args.record else None
+    if record is not None and Path(args.out).resolve() in record.resolve().parents:
+        raise ValueError(f"--record {args.record} is inside --out {args.out}, which the session's files replace "
+                         "as a whole: put the recording elsewhere (inputs.yaml in --out holds the events anyway)")
+    if args.wait_timeout is not None and not (math.isfinite(args.wait_timeout) and args.wait_timeout > 0):
+        raise ValueError(f"--wait-timeout must be > 0 s; got {args.wait_timeout:g}")
+    if args.port is not None and not 7000 <= args.port <= 7099:
+        raise ValueError(f"--port must lie in [7000, 7099] (Meshcat's range); got {args.port}")
+    out = OutputFolder(args.out, "--out")  # checked before anything is simulated
+    with out:  # (any failure: the folder keeps its previous contents)
+        from pydrake.geometry import Meshcat, MeshcatParams
+
+        params = MeshcatParams()
+        params.host = "localhost"
+        if args.port is not None:
+            params.port = args.port
+        meshcat = Meshcat(params)
+        session = Session(headless=args.headless, events=events, record=record, wait_timeout=args.wait_timeout)
+        result = run_teleop(scenario, out, session, meshcat=meshcat, plots=not args.no_plots)
+    s = result.summary
+    print(dumps({key: s[key] for key in ("scenario", "outcome", "outcome_reason", "grasp_z", "stitch_progress_final",
+                                         "sim_time_s", "wall_time_s", "real_time_factor")} | {
+        "ended_by": s["teleop"]["ended_by"], "input_events": s["teleop"]["input_events"]}))
+    if "warning" in s["teleop"]:
+        print(f"teleop: warning: {s['teleop']['warning']}", file=sys.stderr)
+    print(f"wrote {out.target / 'summary.json'}, inputs.yaml" + ("" if args.no_plots else " and the figures")
+          + f" in {out.target}/" + (f"; the session's events in {record}" if record else ""))
+    print(f"outcome: {s['outcome']}" + (f" ({s['outcome_reason']})" if s["outcome_reason"] else "")
+          + f": {s['outcome_detail']}")
+    return 1 if s["outcome"] == "aborted" and s["outcome_reason"] != "stitch_incomplete" else 0
+
+
+def _register_teleop(sub) -> None:
+    from drake_suture.teleop import KEYS, key_label
+
+    keys = "\n".join(f"  {c:8s} {key_label(c)}" for c in KEYS)
+    p = sub.add_parser(
+        "teleop", help="guided teleoperation by a person in the browser (Meshcat), at real time",
+        description="Starts Meshcat, prints its URL, waits for a browser and runs the scenario at real time "
+                    "with the person's keys (or gamepad) driving a hand target coupled to the MTM handle.",
+        epilog="keys (KeyboardEvent.code; moves along the world axes of the scene, turns about the jaws' own axes):\n" + keys,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    _add_scenario_arguments(p, overrides=False)
+    p.add_argument("--override", metavar="YAML", help="YAML overrides of the scenario")
+    p.add_argument("--out", default="out_teleop", help="output folder (default: out_teleop)")
+    p.add_argument("--record", metavar="FILE", help="save the session's input events (YAML) to FILE")
+    p.add_argument("--input-script", metavar="FILE",
+                   help="replay input events from FILE (YAML list: - {t: 0.5, press: KeyW}); the page's keys are ignored")
+    p.add_argument("--headless", action="store_true", help="do not wait for a browser (tests, replays)")
+    p.add_argument("--reach-timeout", type=float, default=30.0,
+                   help="the reach's time limit [s], in (0, 30] (default 30: a person takes longer than the script)")
+    p.add_argument("--no-guidance", action="store_true", help="start with the guidance off (G toggles it)")
+    p.add_argument("--port", type=int, help="Meshcat's port, in [7000, 7099] (default: the first free one)")
+    p.add_argument("--wait-timeout", type=float, default=None, help="give up waiting for a browser after this [s]")
+    p.add_argument("--no-plots", action="store_true", help="write summary.json only (no figures)")
+    p.set_defaults(func=_cmd_teleop)
+
+
+#: Every subcommand's parser, in the order --help lists them.
+_REGISTRARS = (_register_demo, _register_optimize, _register_run, _register_step_response, _register_study,
+               _register_teleop)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -177,7 +325,7 @@ def build_parser() -> argparse.ArgumentParser:
                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--debug", action="store_true", help="show the traceback of a failure")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    for register in _registrars():
+    for register in _REGISTRARS:
         register(sub)
     for command in sub.choices.values():
         command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,

@@ -336,35 +336,5 @@ def _plot(t, delta, analytic, w, summary, path: Path) -> None:
     plt.close(fig)
 
 
-def _cmd_step_response(args) -> int:
-    out = OutputFolder(args.out, "--out")
-    with out:  # (an error before the commit removes the staging folder)
-        summary = run_step_response(args.force, args.torque, out, duration=args.duration,
-                                    use_observer=args.observer, observer_gain=args.observer_gain,
-                                    time_step=args.time_step)
-    print(dumps(summary))
-    print(f"wrote {out.target / 'step_response.json'} and step_response.png")
-    return 0
-
-
-def register(subparsers) -> None:
-    """Adds the ``step-response`` subcommand."""
-    p = subparsers.add_parser(
-        "step-response",
-        help="MTM + impedance controller under a step human wrench; compares with eq. (22); writes JSON + PNG")
-    p.add_argument("--force", nargs=3, type=float, required=True, metavar=("FX", "FY", "FZ"),
-                   help="step force the hand applies to the handle, world frame [N]; |f| <= 20")
-    p.add_argument("--torque", nargs=3, type=float, default=None, metavar=("TX", "TY", "TZ"),
-                   help="step torque [N*m], |tau| <= 2 (default 0 0 0)")
-    p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--duration", type=float, default=2.0, help="simulated time [s], in [1, 20] (default 2)")
-    p.add_argument("--observer", action="store_true", help="run the controller on the force observer's estimate")
-    p.add_argument("--observer-gain", type=float, default=200.0,
-                   help="observer gain K_o [1/s], in (0, 2/time-step) (default 200)")
-    p.add_argument("--time-step", type=float, default=0.001,
-                   help="MTM plant step [s], in [0.0001, 0.002] (default 0.001)")
-    p.set_defaults(func=_cmd_step_response)
-
-
-__all__ = ["analytic_step_response", "handle_displacement", "register", "run_step_response",
+__all__ = ["analytic_step_response", "handle_displacement", "run_step_response",
            "second_order_step", "simulate_mtm_loop"]

@@ -83,7 +83,7 @@ def run_scenario(scenario: SutureScenario, out_dir=None, meshcat=None, plots: bo
         try:
             result = _simulate(scenario, meshcat)
             if out is not None:
-                _write_outputs(result, scenario, out.path, meshcat, plots)
+                write_outputs(result, scenario, out.path, meshcat, plots)
                 out.commit()
         except ValueError as err:  # the input was validated: this is a failure of the run, not bad input
             raise RuntimeError(f"{type(err).__name__}: {err}") from err
@@ -94,7 +94,9 @@ def run_scenario(scenario: SutureScenario, out_dir=None, meshcat=None, plots: bo
     return result
 
 
-def _write_outputs(result: RunResult, scenario: SutureScenario, folder: Path, meshcat, plots: bool) -> None:
+def write_outputs(result: RunResult, scenario: SutureScenario, folder: Path, meshcat, plots: bool) -> None:
+    """Writes a run's files into ``folder``: ``summary.json``, with ``meshcat`` its replay
+    ``meshcat.html``, with ``plots`` the figures (:func:`drake_suture.plots.write_figures`)."""
     (folder / "summary.json").write_text(dumps(result.summary))
     if meshcat is not None:
         (folder / "meshcat.html").write_text(meshcat.StaticHtml())

@@ -23,6 +23,7 @@ from pathlib import Path
 import pytest
 
 from drake_suture import study
+from drake_suture.study import runner
 from drake_suture.kinematics.needle import ALPHA_MAX, ALPHA_MIN
 
 ARGS = ["study", "exp3", "--operators", "2", "--workers", "2", "--seed", "3", "--override", "reach_timeout: 2.5"]
@@ -103,7 +104,7 @@ def test_a_second_identical_invocation_recomputes_nothing(reference, tmp_path, m
     out, _ = reference
     copy = _copy_study(out, tmp_path / "again")
     before = (copy / "runs.csv").read_bytes()
-    monkeypatch.setattr(study, "_execute", lambda *a, **k: pytest.fail("Ray was started for nothing"))
+    monkeypatch.setattr(runner, "_execute", lambda *a, **k: pytest.fail("Ray was started for nothing"))
     from drake_suture.cli import main
 
     assert main([*ARGS, "--out", str(copy)]) == 0
@@ -121,7 +122,7 @@ def test_a_failure_after_the_input_was_checked_is_exit_1_not_bad_input(reference
     def broken(rows, operators):
         raise ValueError("a bug in the statistics")
 
-    monkeypatch.setattr(study, "compute_stats", broken)
+    monkeypatch.setattr(runner, "compute_stats", broken)
     from drake_suture.cli import main
 
     assert main([*ARGS, "--out", str(copy)]) == 1

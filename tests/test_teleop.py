@@ -23,9 +23,10 @@ import pytest
 from drake_suture import cli
 from drake_suture.outputs import OutputFolder, dumps
 from drake_suture.scenario import LoadScenario
-from drake_suture import teleop
-from drake_suture.teleop import (LEASH, MAX_HAND_FORCE, MAX_HAND_TORQUE, SPEEDS, Session, check_events, dump_events,
-                                 gamepad_command, load_events, run_teleop)
+from drake_suture.systems.teleop_hand import (CLOSE_WINDOW, KEYS, LEASH, MAX_HAND_FORCE, MAX_HAND_TORQUE, SPEEDS,
+                                              TeleopHand, gamepad_command)
+from drake_suture.teleop import Session, check_events, dump_events, load_events, run_teleop
+from drake_suture.teleop.events import FIRST_HOLD, REPEAT_HOLD, MeshcatInput, ScriptInput
 
 ROOT = Path(__file__).resolve().parent.parent
 GRASP_SCRIPT = ROOT / "sims" / "teleop" / "exp3_grasp.yaml"
@@ -126,8 +127,8 @@ def test_page_clicks_become_presses_and_releases_with_the_documented_hold_times(
     held, released REPEAT_HOLD after the last; every key of the map has its button."""
     m = _Clicks()
     now = [0.0]
-    adapter = teleop.MeshcatInput(m, clock=lambda: now[0])  # (wall time = simulated time here)
-    assert {code for _, code in m.buttons} == set(teleop.KEYS)
+    adapter = MeshcatInput(m, clock=lambda: now[0])  # (wall time = simulated time here)
+    assert {code for _, code in m.buttons} == set(KEYS)
     label = dict((code, name) for name, code in m.buttons)["KeyW"]
     ticks = np.round(np.arange(0.0, 3.0, 0.005), 9)
     events = []
@@ -140,9 +141,9 @@ def test_page_clicks_become_presses_and_releases_with_the_documented_hold_times(
     last = max(t for t in ticks if t <= 2.0 and round(t / 0.005) % 7 == 0)
     assert [e.get("press") or e.get("release") for e in events] == ["KeyW"] * 4
     assert events[0] == {"t": 0.5, "press": "KeyW"}
-    assert events[1]["release"] == "KeyW" and events[1]["t"] == pytest.approx(0.5 + teleop.FIRST_HOLD, abs=5e-3)
+    assert events[1]["release"] == "KeyW" and events[1]["t"] == pytest.approx(0.5 + FIRST_HOLD, abs=5e-3)
     assert events[2] == {"t": first_repeat, "press": "KeyW"}
-    assert events[3]["t"] == pytest.approx(last + teleop.REPEAT_HOLD, abs=5e-3)
+    assert events[3]["t"] == pytest.approx(last + REPEAT_HOLD, abs=5e-3)
 
 
 def test_two_taps_of_a_key_are_two_presses_when_the_session_runs_slower_than_real_time():
@@ -150,7 +151,7 @@ def test_two_taps_of_a_key_are_two_presses_when_the_session_runs_slower_than_rea
     times run on the wall clock, so they are two presses (two toggles), not one."""
     m = _Clicks()
     wall = [0.0]
-    adapter = teleop.MeshcatInput(m, clock=lambda: wall[0])
+    adapter = MeshcatInput(m, clock=lambda: wall[0])
     label = dict((code, name) for name, code in m.buttons)["KeyG"]
     presses = []
     for k in range(400):  # 2 s of simulated time at 5 ms ticks, 8 s of wall time
@@ -178,7 +179,7 @@ def test_scripted_session_reaches_the_needle_grasps_and_completes_the_stitch(tmp
     assert s["stitch_progress_final"] == 1.0
     np.testing.assert_allclose(s["grasp_z"], z_star, atol=0.02)  # the guidance led the relaxed hand to z*
     grasp = next(e for e in s["events"] if e["event"] == "grasp")
-    assert 3.8 <= grasp["t"] <= 3.8 + teleop.CLOSE_WINDOW  # closed by the key, not before ...
+    assert 3.8 <= grasp["t"] <= 3.8 + CLOSE_WINDOW  # closed by the key, not before ...
     t, check = result.logs["grasp_check"]
     tol = [scenario.grasp_position_tolerance, scenario.grasp_angle_tolerance, scenario.grasp_speed_tolerance]
     within = (t < 3.8) & np.all(check[:, :3] < tol, axis=1)
@@ -248,7 +249,7 @@ def test_a_blocked_handle_stops_the_target_at_the_leash_and_the_wrench_at_its_ca
     from pydrake.systems.analysis import Simulator
 
     events = check_events([{"t": 0.0, "press": "KeyF"}, {"t": 0.0, "press": "KeyD"}, {"t": 0.0, "press": "KeyU"}])
-    hand = teleop.TeleopHand(teleop.ScriptInput(events), np.eye(3), 1.0, (1000.0, 1.0), (10.0, 0.05))
+    hand = TeleopHand(ScriptInput(events), np.eye(3), 1.0, (1000.0, 1.0), (10.0, 0.05))
     context = hand.CreateDefaultContext()
     X_h = RigidTransform([0.3, 0.9, 0.0])
     hand.GetInputPort("handle_pose").FixValue(context, X_h)

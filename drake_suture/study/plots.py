@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_suture.study import METRICS, wilson_interval
+from drake_suture.study.stats import METRICS, wilson_interval
 
 FIGURES = ("study_paired.png", "study_grasps.png", "study_compliance.png")
 
