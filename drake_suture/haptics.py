@@ -15,35 +15,35 @@ Bounds the tests hold it to (default gains, home configuration): with the true
 wrench, deviation < 5 % of the analytic peak and final offset within 2 % of
 ``K_p⁻¹ w_h``; with the observer's estimate (force steps), deviation < 10 %.
 
-What limits the match (re-measured for issue 11, 1 ms plant, 5 ms controller).
+What limits the match (measured on the 1 ms plant with the 5 ms controller).
 
 - Implicit joint damping. Drake's discrete plant applies the joint damping ``B``
   implicitly (at the step's end velocity), so a torque meant to give ``q̈`` gives
   ``(M + h B)⁻¹ M q̈``. The rotational channel renders 1.5 kg·m² on a gimbal of about
   4·10⁻⁴ kg·m² (the reflected rotors), so whatever the arm's translation does to the
   wrist must be cancelled almost exactly; the few-tenths-of-a-percent shortfall of
-  the wrist's counter-rotation read as 28 % of the rotation on a 1.8 N + 0.02 N·m
-  step. The law now uses ``(M + h B)`` with the simulated plant's ``h`` (passed to
-  the controller; here the plant's own step): 2.9 % on that step (1.2 % with the hold
-  compensation below); the same loop with ``h = 0`` in the law, 19 % (20 % with the hold
-  compensation, whose discrete-step term is then off; the identified MTM damping of
-  :mod:`drake_suture.models.writer`).
-- The 5 ms hold (the controller's hold compensation, issue 11). A torque held for 5 ms cannot
+  the wrist's counter-rotation reads as 28 % of the rotation on a 1.8 N + 0.02 N·m
+  step when the law uses ``M`` alone. The law therefore uses ``(M + h B)`` with the
+  simulated plant's ``h`` (passed to the controller; here the plant's own step): 2.9 % on
+  that step (1.2 % with the hold compensation below); the same loop with ``h = 0`` in the
+  law, 19 % (20 % with the hold compensation, whose discrete-step term is then off; the
+  identified MTM damping of :mod:`drake_suture.models.writer`).
+- The 5 ms hold (the controller's hold compensation). A torque held for 5 ms cannot
   follow the law's torque as it changes within the hold (on the light wrist mostly its damping
   ``B q̇`` and the counter-rotation that keeps the handle's orientation while the arm translates):
   with the hold's mean acceleration right, each hold ends ``(T³/12) M⁻¹ τ̇*`` ahead in position
   (measured −321 nrad on the first hold of a 3 N step against the continuous closed loop,
   predicted −316 nrad), and the heavy rendered rotation does not pull it back, so it adds up with
   the force next to the torque. Averaging the law over the hold does not touch it (the mean
-  was already right). The controller now carries the velocity offset that cancels it (hidden from
+  is right already). The controller carries the velocity offset that cancels it (hidden from
   its velocity feedback) and sets the hold's mean acceleration with the plant's own discrete
   step (see :class:`~drake_suture.systems.mtm_impedance.MtmImpedanceController`). Measured, 3 N
   with 0.02 / 0.03 / 0.05 N·m over 32 random and 36 axis-aligned direction pairs (two seeds;
-  only steps the motors can render): worst rotation 5.76 / 3.94 / 2.49 % before, 2.32 / 1.57 /
-  0.98 % now (worst: force along ±y, the arm's shoulder yaw); translation 0.26 % before,
-  0.13 % now; pure torque steps 0.13 %, pure force 0.13 %; the issue's 1.8 N + 0.02 N·m step
-  1.2 % (2.9 % before). Without the compensation the worst step reads 5.8 %, with a 1 ms
-  controller 0.7 %, on a 0.1 ms plant 0.4 %. What remains is an absolute error of about
+  only steps the motors can render): worst rotation 2.32 / 1.57 / 0.98 % with the compensation,
+  5.76 / 3.94 / 2.49 % without (worst: force along ±y, the arm's shoulder yaw); translation
+  0.13 % with it, 0.26 % without; pure torque steps 0.13 %, pure force 0.13 %; the
+  1.8 N + 0.02 N·m step 1.2 % with it, 2.9 % without. Without the compensation the worst step
+  reads 5.8 %, with a 1 ms controller 0.7 %, on a 0.1 ms plant 0.4 %. What remains is an absolute error of about
   1.5 µrad per newton of force; the ratio divides it by the torque's own peak, so a 3 N
   push with less than about 0.01 N·m reads over 5 % (3 N + 0.01 N·m: 4.6 %; 3 N + 0.005 N·m:
   9.1 %; 1 N + 0.005 N·m: 3.0 %).
@@ -57,8 +57,8 @@ What limits the match (re-measured for issue 11, 1 ms plant, 5 ms controller).
   maxima, 3 N not at all.
 - With the observer's estimate, the hand's torque acts on the bare gimbal until the
   estimate catches up (about 5 ms at K_o = 200 /s): the rotation overshoots eq. (22)
-  by 116–206× its analytic peak on 0.02–0.05 N·m steps (re-measured with the hold
-  compensation: 115–205× without it, 112–206× before the ``h B`` term), while translation
+  by 116–206× its analytic peak on 0.02–0.05 N·m steps (with the hold compensation;
+  115–205× without it, 112–206× with neither it nor the ``h B`` term), while translation
   stays within 8 % (7.4 %); the estimate itself
   converges (its torque part to 0.1 % after 0.1 s, ``tests/test_observer.py``).
 """
@@ -85,7 +85,7 @@ from drake_suture.systems.mapping import MTM_HOME, mtm_handle_pose
 from drake_suture.systems.mtm_impedance import ImpedanceGains, MtmImpedanceController
 from drake_suture.systems.observer import ForceObserver
 
-#: The deviation is measured over this initial window [s] (the issue's "first second").
+#: The deviation is measured over this initial window [s] (the response's first second).
 DEVIATION_WINDOW = 1.0
 #: Bounds of the step (why: the table in :mod:`drake_suture.scenario`): a firm push of a hand on the
 #: handle [N] and on the wrist [N*m] (the MTM's motors saturate well below), the simulated time [s]

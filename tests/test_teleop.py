@@ -1,4 +1,4 @@
-"""Guided teleoperation (issue 13): the real page in a real browser, scripted sessions, safety bounds.
+"""Guided teleoperation: the real page in a real browser, scripted sessions, safety bounds.
 
 The browser test drives ``drake-suture teleop`` (a subprocess, waiting for its browser) from
 headless Chromium through Playwright, presses keys in the page and reads what the run logged;
