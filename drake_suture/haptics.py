@@ -15,20 +15,19 @@ Bounds the tests hold it to (default gains, home configuration): with the true
 wrench, deviation < 5 % of the analytic peak and final offset within 2 % of
 ``K_p⁻¹ w_h``; with the observer's estimate (force steps), deviation < 10 %.
 
-What limits the match (1 ms plant, 5 ms controller; ``drake-suture step-response`` and
-``tests/test_step_response.py`` measure it).
+What limits the match (measured on the 1 ms plant with the 5 ms controller).
 
 - Implicit joint damping. Drake's discrete plant applies the joint damping ``B``
   implicitly (at the step's end velocity), so a torque meant to give ``q̈`` gives
   ``(M + h B)⁻¹ M q̈``. The rotational channel renders 1.5 kg·m² on a gimbal of about
   4·10⁻⁴ kg·m² (the reflected rotors), so whatever the arm's translation does to the
   wrist must be cancelled almost exactly; the few-tenths-of-a-percent shortfall of
-  the wrist's counter-rotation read as 28 % of the rotation on a 1.8 N + 0.02 N·m
-  step. The law now uses ``(M + h B)`` with the simulated plant's ``h`` (passed to
-  the controller; here the plant's own step): 2.9 % on that step (1.2 % with the hold
-  compensation below); the same loop with ``h = 0`` in the law, 19 % (20 % with the hold
-  compensation, whose discrete-step term is then off; the identified MTM damping of
-  :mod:`drake_suture.models.writer`).
+  the wrist's counter-rotation reads as 28 % of the rotation on a 1.8 N + 0.02 N·m
+  step when the law uses ``M`` alone. The law therefore uses ``(M + h B)`` with the
+  simulated plant's ``h`` (passed to the controller; here the plant's own step): 2.9 % on
+  that step (1.2 % with the hold compensation below); the same loop with ``h = 0`` in the
+  law, 19 % (20 % with the hold compensation, whose discrete-step term is then off; the
+  identified MTM damping of :mod:`drake_suture.models.writer`).
 - The 5 ms hold (the controller's hold compensation). A torque held for 5 ms cannot
   follow the law's torque as it changes within the hold (on the light wrist mostly its damping
   ``B q̇`` and the counter-rotation that keeps the handle's orientation while the arm translates):
@@ -36,15 +35,15 @@ What limits the match (1 ms plant, 5 ms controller; ``drake-suture step-response
   (measured −321 nrad on the first hold of a 3 N step against the continuous closed loop,
   predicted −316 nrad), and the heavy rendered rotation does not pull it back, so it adds up with
   the force next to the torque. Averaging the law over the hold does not touch it (the mean
-  was already right). The controller now carries the velocity offset that cancels it (hidden from
+  is right already). The controller carries the velocity offset that cancels it (hidden from
   its velocity feedback) and sets the hold's mean acceleration with the plant's own discrete
   step (see :class:`~drake_suture.systems.mtm_impedance.MtmImpedanceController`). Measured, 3 N
   with 0.02 / 0.03 / 0.05 N·m over 32 random and 36 axis-aligned direction pairs (two seeds;
-  only steps the motors can render): worst rotation 2.32 / 1.57 / 0.98 % with it, 5.76 / 3.94 /
-  2.49 % without (worst: force along ±y, the arm's shoulder yaw); translation 0.13 % with it,
-  0.26 % without; pure torque steps 0.13 %, pure force 0.13 %; a 1.8 N + 0.02 N·m step
-  1.2 % (2.9 % without). Without the compensation the worst step reads 5.8 %, with a 1 ms
-  controller 0.7 %, on a 0.1 ms plant 0.4 %. What remains is an absolute error of about
+  only steps the motors can render): worst rotation 2.32 / 1.57 / 0.98 % with the compensation,
+  5.76 / 3.94 / 2.49 % without (worst: force along ±y, the arm's shoulder yaw); translation
+  0.13 % with it, 0.26 % without; pure torque steps 0.13 %, pure force 0.13 %; the
+  1.8 N + 0.02 N·m step 1.2 % with it, 2.9 % without. Without the compensation the worst step
+  reads 5.8 %, with a 1 ms controller 0.7 %, on a 0.1 ms plant 0.4 %. What remains is an absolute error of about
   1.5 µrad per newton of force; the ratio divides it by the torque's own peak, so a 3 N
   push with less than about 0.01 N·m reads over 5 % (3 N + 0.01 N·m: 4.6 %; 3 N + 0.005 N·m:
   9.1 %; 1 N + 0.005 N·m: 3.0 %).
@@ -58,8 +57,8 @@ What limits the match (1 ms plant, 5 ms controller; ``drake-suture step-response
   maxima, 3 N not at all.
 - With the observer's estimate, the hand's torque acts on the bare gimbal until the
   estimate catches up (about 5 ms at K_o = 200 /s): the rotation overshoots eq. (22)
-  by 116–206× its analytic peak on 0.02–0.05 N·m steps (with the hold
-  compensation; 115–205× without it, 112–206× with the law's ``M`` alone, not ``M + h B``), while translation
+  by 116–206× its analytic peak on 0.02–0.05 N·m steps (with the hold compensation;
+  115–205× without it, 112–206× with neither it nor the ``h B`` term), while translation
   stays within 8 % (7.4 %); the estimate itself
   converges (its torque part to 0.1 % after 0.1 s, ``tests/test_observer.py``).
 """
@@ -86,7 +85,7 @@ from drake_suture.systems.mapping import MTM_HOME, mtm_handle_pose
 from drake_suture.systems.mtm_impedance import ImpedanceGains, MtmImpedanceController
 from drake_suture.systems.observer import ForceObserver
 
-#: The deviation is measured over this initial window [s] (the step response's first second).
+#: The deviation is measured over this initial window [s] (the response's first second).
 DEVIATION_WINDOW = 1.0
 #: Bounds of the step (why: the table in :mod:`drake_suture.scenario`): a firm push of a hand on the
 #: handle [N] and on the wrist [N*m] (the MTM's motors saturate well below), the simulated time [s]
@@ -337,35 +336,5 @@ def _plot(t, delta, analytic, w, summary, path: Path) -> None:
     plt.close(fig)
 
 
-def _cmd_step_response(args) -> int:
-    out = OutputFolder(args.out, "--out")
-    with out:  # (an error before the commit removes the staging folder)
-        summary = run_step_response(args.force, args.torque, out, duration=args.duration,
-                                    use_observer=args.observer, observer_gain=args.observer_gain,
-                                    time_step=args.time_step)
-    print(dumps(summary))
-    print(f"wrote {out.target / 'step_response.json'} and step_response.png")
-    return 0
-
-
-def register(subparsers) -> None:
-    """Adds the ``step-response`` subcommand."""
-    p = subparsers.add_parser(
-        "step-response",
-        help="MTM + impedance controller under a step human wrench; compares with eq. (22); writes JSON + PNG")
-    p.add_argument("--force", nargs=3, type=float, required=True, metavar=("FX", "FY", "FZ"),
-                   help="step force the hand applies to the handle, world frame [N]; |f| <= 20")
-    p.add_argument("--torque", nargs=3, type=float, default=None, metavar=("TX", "TY", "TZ"),
-                   help="step torque [N*m], |tau| <= 2 (default 0 0 0)")
-    p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--duration", type=float, default=2.0, help="simulated time [s], in [1, 20] (default 2)")
-    p.add_argument("--observer", action="store_true", help="run the controller on the force observer's estimate")
-    p.add_argument("--observer-gain", type=float, default=200.0,
-                   help="observer gain K_o [1/s], in (0, 2/time-step) (default 200)")
-    p.add_argument("--time-step", type=float, default=0.001,
-                   help="MTM plant step [s], in [0.0001, 0.002] (default 0.001)")
-    p.set_defaults(func=_cmd_step_response)
-
-
-__all__ = ["analytic_step_response", "handle_displacement", "register", "run_step_response",
+__all__ = ["analytic_step_response", "handle_displacement", "run_step_response",
            "second_order_step", "simulate_mtm_loop"]
