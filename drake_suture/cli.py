@@ -215,7 +215,7 @@ def _cmd_study(args) -> int:
                          f"({m['pairs']} pairs; Wilcoxon p = {p:.3g})" if p is not None else
                          f"{metric}: {m['pairs']} pairs; {m['note']}")
     print("\n".join(lines))
-    print(f"wrote stats.json" + (" and the figures" if result.figures else "") + f" in {result.out}/")
+    print("wrote stats.json" + (" and the figures" if result.figures else "") + f" in {result.out}/")
     return 0
 
 

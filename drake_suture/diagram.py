@@ -27,17 +27,14 @@ from pydrake.systems.primitives import PassThrough, PortSwitch
 from drake_suture.kinematics import psm
 from drake_suture.station.arms import add_mtm
 from drake_suture.kinematics.mtm import X_W_MTM
-from drake_suture.kinematics.needle import grasp_transform
 from drake_suture.scenario import SutureScenario, needle_rest_pose
-from drake_suture.scenario.scene import Scene
 from drake_suture.station import (MTM_HANDLE_WRENCH, MTM_MEASURED_CP, MTM_MEASURED_CV, MTM_MEASURED_JS, MTM_SERVO_JF, NEEDLE_MEASURED_CP, PSM_FEEDFORWARD_JF,
                                   PSM_MEASURED_CP, PSM_MEASURED_CV, PSM_MEASURED_JF, PSM_MEASURED_JS, PSM_SERVO_JP,
                                   MakeDvrkStation)
 from drake_suture.systems.grasp_optimizer import GraspOptimizer
 from drake_suture.systems.guidance_gate import GuidanceGate
 from drake_suture.systems.human import HumanOperator
-from drake_suture.systems.mapping import (MTM_HOME, MappingParameters, MasterSlaveMapping, default_mapping,
-                                         inverse_map, mtm_handle_pose)
+from drake_suture.systems.mapping import MTM_HOME, MasterSlaveMapping, mtm_handle_pose, operator_target, scene_mapping
 from drake_suture.systems.mtm_impedance import ImpedanceGains, MtmImpedanceController
 from drake_suture.systems.observer import ForceObserver
 from drake_suture.systems.pose_filter import NeedlePoseFilter
@@ -48,22 +45,6 @@ from drake_suture.systems.tracker import NeedleTracker
 
 #: ``operator`` choices of :func:`MakeSutureDiagram`.
 OPERATORS = ("simulated", None)
-
-
-def scene_mapping(scene: Scene, intended_grasp, reach_start_offset) -> MappingParameters:
-    """Eq. 18's ``R_c``, ``x_c`` calibrated so that the MTM home handle pose maps to the
-    reach's start: the intended grasp's F_e moved by ``reach_start_offset`` (in F_e)."""
-    X_WE = needle_rest_pose(scene).GetAsMatrix4() @ grasp_transform(intended_grasp, scene.radius)
-    p_start = X_WE[:3, 3] + X_WE[:3, :3] @ np.asarray(reach_start_offset, dtype=float)
-    X_m = mtm_handle_pose(MTM_HOME, X_W_MTM)
-    R_c = X_m[:3, :3] @ X_WE[:3, :3].T
-    return MappingParameters(R_c=R_c, x_c=X_m[:3, 3] - R_c @ p_start)
-
-
-def operator_target(scene: Scene, intended_grasp, mapping=None) -> RigidTransform:
-    """The MTM handle pose that puts the gripper at the operator's intended grasp."""
-    X_WE = needle_rest_pose(scene).GetAsMatrix4() @ grasp_transform(intended_grasp, scene.radius)
-    return RigidTransform(inverse_map(X_WE, mapping or default_mapping()))
 
 
 def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | None = "simulated") -> Diagram:
@@ -105,7 +86,6 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
 
     station = add("station", MakeDvrkStation(scenario, meshcat))
     plant = station.GetSubsystemByName("plant")
-    psm_instance = plant.GetModelInstanceByName("psm")
     mtm_instance = plant.GetModelInstanceByName("mtm")
     needle_body = plant.GetBodyByName("needle")
     mtm_state = station.GetOutputPort(MTM_MEASURED_JS)
@@ -118,6 +98,7 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
 
     # PSM: teleoperation (follower) or the stitch (executor), routed to psm.servo_jp.
     mapping_params = scene_mapping(scene, scenario.operator.intended_grasp, scenario.reach_start_offset)
+    X_W_handle_target = operator_target(scene, scenario.operator.intended_grasp, mapping_params)
     probe_follower = PsmFollower(scene, mapping_params, X_W_Mtm=X_W_MTM)
     X_0T_home, _ = probe_follower.tool_tip_target(MTM_HOME, np.zeros(7))
     q_reach_start = limits.clip(psm.inverse_kinematics(X_0T_home))
@@ -196,7 +177,7 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
         op = scenario.operator
         X_W_handle_home = RigidTransform(mtm_handle_pose(MTM_HOME, X_W_MTM))
         human = add("human_operator", HumanOperator(
-            plant, mtm_instance, operator_target(scene, op.intended_grasp, mapping_params), op,
+            plant, mtm_instance, X_W_handle_target, op,
             compliance=op.compliance if scenario.guidance else 0.0, start_pose=X_W_handle_home))
         builder.Connect(mtm_state, human.GetInputPort("mtm_state"))
         builder.Connect(handle_pose, human.GetInputPort("handle_pose"))
@@ -259,6 +240,7 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
         "grasp_command": supervisor.GetOutputPort("grasp_command"),
         "grasp_check": supervisor.GetOutputPort("grasp_check"),
         "done": supervisor.GetOutputPort("done"),
+        "needle_pose_estimate": pose_filter.GetOutputPort("needle_pose"),
         "query_object": station.GetOutputPort("query_object"),
     })
     for name, port in exports.items():
@@ -272,7 +254,7 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
     return diagram
 
 
-__all__ = ["MakeSutureDiagram", "OPERATORS", "graphviz", "operator_target", "scene_mapping"]
+__all__ = ["MakeSutureDiagram", "OPERATORS", "graphviz"]
 
 
 def graphviz(scenario: SutureScenario | None = None, max_depth: int = 1) -> str:

@@ -129,8 +129,7 @@ class Build:
     plant: object
     plant_context: object
     mtm_instance: object
-    supervisor: object
-    supervisor_context: object
+    suture_context: object  #: the task diagram's Context: its exported ports are what the monitor reads
     executor: object
     needle: NeedleHandles
     loggers: dict  #: signal name -> (its VectorLogSink, its rows in that log)
@@ -140,11 +139,10 @@ class Build:
 @dataclass
 class RunState:
     """What the monitor learns during a run: the fault that stopped it, the grasp it stopped at
-    (for the needle to be locked into the jaws), the run's end as the supervisor last said."""
+    (for the needle to be locked into the jaws), an interrupt."""
 
     aborted: dict | None = None
     pending: list = field(default_factory=list)
-    t_done: float = 0.0
     estimate_error: float | None = None
     #: why no grasp is feasible at all (:func:`reach_check`): the run ends at t = 0 with no_grasp
     unreachable: str | None = None
@@ -192,7 +190,6 @@ def build(scenario: SutureScenario, meshcat=None, operator: str | None = "simula
     needle = _needle_handles(plant, radius)
 
     plant.SetPositions(plant_context, mtm_instance, MTM_HOME)
-    supervisor = suture.GetSubsystemByName("supervisor")
     if scenario.start_grasped:
         grasp_z = np.asarray(scene.grasp, dtype=float)
         q0 = executor.start_configuration(grasp_z)
@@ -209,26 +206,26 @@ def build(scenario: SutureScenario, meshcat=None, operator: str | None = "simula
         if record:
             visualizer.StartRecording()
     return Build(scenario=scenario, diagram=diagram, context=context, suture=suture, plant=plant,
-                 plant_context=plant_context, mtm_instance=mtm_instance, supervisor=supervisor,
-                 supervisor_context=supervisor.GetMyContextFromRoot(context), executor=executor, needle=needle,
+                 plant_context=plant_context, mtm_instance=mtm_instance,
+                 suture_context=suture.GetMyContextFromRoot(context), executor=executor, needle=needle,
                  loggers=loggers, visualizer=visualizer)
 
 
 def make_monitor(b: Build, state: RunState, tick=None):
     """The simulator monitor of a run: it stops the simulation at the grasp (to lock the needle),
-    at the run's end (the supervisor's ``end_time``, read at the 5 ms ticks), or at a non-finite
+    at the run's end (the supervisor's ``done`` output), or at a non-finite
     or diverging state, recording why in ``state``. ``tick(root_context)``, when given, is called
     at each 5 ms tick after those checks; an EventStatus it returns ends the simulation."""
     scenario = b.scenario
     g = scenario.guidance_period
     plant, plant_context, mtm_instance = b.plant, b.plant_context, b.mtm_instance
-    supervisor, supervisor_context, needle = b.supervisor, b.supervisor_context, b.needle
-    check_port = supervisor.GetOutputPort("grasp_check")
-    state.t_done = scenario.reach_timeout if state.unreachable is None else 0.0
+    suture, suture_context, needle = b.suture, b.suture_context, b.needle
+    # the supervisor's outputs, as the task diagram exports them
+    grasp_port, check_port, done_port = (suture.GetOutputPort(name) for name in ("grasp_command", "grasp_check", "done"))
 
     def monitor(root_context):
         if state.interrupt is not None:  # (one a callback swallowed: stop here, advance() raises it)
-            return EventStatus.ReachedTermination(supervisor, "interrupted")
+            return EventStatus.ReachedTermination(suture, "interrupted")
         t_now = root_context.get_time()
         k = t_now / g
         if abs(k - round(k)) < 1e-6:  # the 5 ms tick
@@ -236,7 +233,7 @@ def make_monitor(b: Build, state: RunState, tick=None):
                 state.aborted = {"reason": "non_finite_state", "t": t_now, "message": (
                     "the plant state became non-finite: the closed loop went unstable; lower the operator's "
                     "stiffness, damping or tremor, or the plant_time_step")}
-                return EventStatus.ReachedTermination(supervisor, "non-finite state")
+                return EventStatus.ReachedTermination(suture, "non-finite state")
             v_mtm = np.abs(plant.GetVelocities(plant_context, mtm_instance))
             over = v_mtm / MTM_VELOCITY_LIMITS
             if over.max() > UNSTABLE_SPEED_FACTOR:
@@ -249,21 +246,20 @@ def make_monitor(b: Build, state: RunState, tick=None):
                        "stability bound: lower operator.integral_gain (rotational <= ~33 N*m/(rad*s), see "
                        "systems/human.py)" if scenario.guidance and scenario.operator.compliance < 1
                        else "lower the operator's stiffness, damping, integral_gain or tremor") + ")")}
-                return EventStatus.ReachedTermination(supervisor, "unstable")
+                return EventStatus.ReachedTermination(suture, "unstable")
             if state.unreachable is not None:
-                return EventStatus.ReachedTermination(supervisor, "no feasible grasp")
-            if supervisor.grasp(supervisor_context) is None:
-                check = check_port.Eval(supervisor_context)  # [e_p, e_a, speed, ready, n, α] at the tick
+                return EventStatus.ReachedTermination(suture, "no feasible grasp")
+            if grasp_port.Eval(suture_context)[0] < 0.5:  # not grasped yet
+                check = check_port.Eval(suture_context)  # [e_p, e_a, speed, ready, n, α] at the tick
                 if check[3] > 0.5 and not needle.joint.is_locked(plant_context):
                     state.pending.append(np.array(check[4:6]))
-                    return EventStatus.ReachedTermination(supervisor, "grasp")
-            state.t_done = supervisor.end_time(supervisor_context)
+                    return EventStatus.ReachedTermination(suture, "grasp")
             if tick is not None:
                 status = tick(root_context)
                 if status is not None:
                     return status
-        if t_now >= state.t_done - 1e-12:
-            return EventStatus.ReachedTermination(supervisor, "done")
+        if done_port.Eval(suture_context)[0] > 0.5:  # the supervisor's end of the run
+            return EventStatus.ReachedTermination(suture, "done")
         return EventStatus.Succeeded()
 
     return monitor
@@ -275,7 +271,6 @@ def advance(b: Build, simulator: Simulator, state: RunState, stop=None) -> float
     after each stop of the simulation whether the run ends there (e.g. the person quit).
     Returns the wall-clock time [s] spent."""
     context, plant, plant_context, needle = b.context, b.plant, b.plant_context, b.needle
-    supervisor, supervisor_context = b.supervisor, b.supervisor_context
     signals = _SignalWatch(state, context)
     wall = time.perf_counter()
     try:
@@ -304,9 +299,8 @@ def advance(b: Build, simulator: Simulator, state: RunState, stop=None) -> float
             state.aborted = {"reason": "simulation_error", "t": float(context.get_time()),
                              "message": f"the simulation failed ({type(err).__name__}: {first}); {hint}",
                              "exception": err}
-        if supervisor.grasp(supervisor_context) is None and state.aborted is None:
-            pose_filter = b.suture.GetSubsystemByName("needle_pose_filter")
-            X_est = pose_filter.GetOutputPort("needle_pose").Eval(pose_filter.GetMyContextFromRoot(context))
+        if b.suture.GetOutputPort("grasp_command").Eval(b.suture_context)[0] < 0.5 and state.aborted is None:
+            X_est = b.suture.GetOutputPort("needle_pose_estimate").Eval(b.suture_context)
             X_true = plant.EvalBodyPoseInWorld(plant_context, needle.body)
             state.estimate_error = float(np.linalg.norm(X_est.translation() - X_true.translation()))
     finally:

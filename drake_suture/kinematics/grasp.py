@@ -113,7 +113,7 @@ class GraspProblem:
       limits: the PSM joint limits of eq. 8 and of feasibility (default Table II).
     """
 
-    def __init__(self, scene: "Scene", num_samples: int = DEFAULT_NUM_SAMPLES, lam: float = DEFAULT_LAMBDA,
+    def __init__(self, scene, num_samples: int = DEFAULT_NUM_SAMPLES, lam: float = DEFAULT_LAMBDA,
                  limits: psm.JointLimits = psm.PAPER):
         if not isinstance(num_samples, (int, np.integer)) or num_samples < 3:
             raise ValueError(f"num_samples must be an integer >= 3; got {num_samples!r}")
@@ -246,7 +246,7 @@ class GraspProblem:
         return ev.cost, ev.gradient
 
 
-def cost_and_gradient(z, scene: "Scene", num_samples: int = DEFAULT_NUM_SAMPLES,
+def cost_and_gradient(z, scene, num_samples: int = DEFAULT_NUM_SAMPLES,
                       lam: float = DEFAULT_LAMBDA) -> tuple[float, np.ndarray]:
     """``(H(z), ∇_z H)`` for ``scene`` (``+inf`` and NaN if the grasp is infeasible)."""
     return GraspProblem(scene, num_samples, lam).cost_and_gradient(z)
@@ -377,7 +377,7 @@ class OptimizationResult:
         }
 
 
-def optimize(scene: "Scene", z0=None, settings: DescentSettings = DescentSettings(),
+def optimize(scene, z0=None, settings: DescentSettings = DescentSettings(),
              num_samples: int = DEFAULT_NUM_SAMPLES, lam: float = DEFAULT_LAMBDA,
              problem: GraspProblem | None = None, limits: psm.JointLimits = psm.PAPER) -> OptimizationResult:
     """Projected gradient descent of ``H`` from ``z0`` (default ``scene.z0``), with the
@@ -401,7 +401,7 @@ def optimize(scene: "Scene", z0=None, settings: DescentSettings = DescentSetting
 
 # --- cross-checks --------------------------------------------------------------------------
 
-def optimize_with_drake(scene: "Scene", z0=None, solver: str = "auto", num_samples: int = DEFAULT_NUM_SAMPLES,
+def optimize_with_drake(scene, z0=None, solver: str = "auto", num_samples: int = DEFAULT_NUM_SAMPLES,
                         lam: float = DEFAULT_LAMBDA):
     """Minimizes the same ``H`` with Drake's ``MathematicalProgram`` (SNOPT, else IPOPT).
 
@@ -446,7 +446,7 @@ def optimize_with_drake(scene: "Scene", z0=None, solver: str = "auto", num_sampl
     return z, problem.cost(project(z)), chosen.solver_id().name(), result.is_success()
 
 
-def grid_search(scene: "Scene", n_points: int = 41, alpha_points: int = 41,
+def grid_search(scene, n_points: int = 41, alpha_points: int = 41,
                 num_samples: int = DEFAULT_NUM_SAMPLES, lam: float = DEFAULT_LAMBDA):
     """Exhaustive evaluation of ``H`` on a uniform grid of the box (the offline baseline).
 
@@ -509,7 +509,7 @@ def _needle_pose_reason(X_0T: np.ndarray, limits: psm.JointLimits) -> str:
     return f"the grasp where the needle lies needs joint {j + 1} outside its range"
 
 
-def reachability(scene: "Scene", z0=None, num_samples: int = DEFAULT_NUM_SAMPLES, lam: float = DEFAULT_LAMBDA,
+def reachability(scene, z0=None, num_samples: int = DEFAULT_NUM_SAMPLES, lam: float = DEFAULT_LAMBDA,
                  limits: psm.JointLimits = psm.PAPER, scan: tuple = REACHABILITY_SCAN,
                  problem: GraspProblem | None = None) -> Reachability:
     """Is any grasp on the needle's manifold feasible for the stitch? Checked before the reach.

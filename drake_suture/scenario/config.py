@@ -49,7 +49,7 @@ from pydrake.common.yaml import yaml_load_typed
 from pydrake.math import RigidTransform
 
 from drake_suture.kinematics import psm
-from drake_suture._checks import integer_in, magnitude, number_in, numbers, numbers_in
+from drake_suture._checks import magnitude, number_in, numbers, numbers_in
 from drake_suture.scenario.bounds import Bound, check_bounds, entry, leaf_fields
 from drake_suture.scenario.fields import check_instance
 from drake_suture.kinematics.grasp import DEFAULT_LAMBDA, DEFAULT_NUM_SAMPLES
@@ -309,7 +309,7 @@ class SutureScenario:
       reach_start_offset: where the reach starts, in the gripper frame F_e of the
         operator's intended grasp [m] (default 4 cm back along the approach axis x_E).
         The master–slave map is calibrated so that the MTM's home pose puts the
-        gripper there (see :func:`drake_suture.diagram.scene_mapping`).
+        gripper there (see :func:`drake_suture.systems.mapping.scene_mapping`).
       grasp_position_tolerance [m], grasp_angle_tolerance [rad],
       grasp_speed_tolerance [m/s]: the gripper closes when the jaws are this close to
         the needle manifold and this slow.

@@ -23,7 +23,6 @@ outer yaw's speed peaks.
 
 import dataclasses
 import typing
-from importlib import resources
 from pathlib import Path
 
 import numpy as np

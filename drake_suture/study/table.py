@@ -64,10 +64,9 @@ def error_fields(err: BaseException | str, wall: float | None) -> dict:
 
 
 def _cell(value) -> str:
-    if value is None:
-        return ""
-    if isinstance(value, bool):
-        return "true" if value else "false"
+    """A runs.csv cell: empty for a missing or non-finite value, ``true``/``false``, a float's repr."""
+    if value is None or isinstance(value, bool):
+        return "" if value is None else str(value).lower()
     if isinstance(value, float):
         return repr(value) if math.isfinite(value) else ""
     return str(value)

@@ -55,6 +55,7 @@ from drake_suture.kinematics import mtm
 from drake_suture._checks import finite_array
 from drake_suture.kinematics.spatial import homogeneous, matmul9, matrix_of_pose12, pose12, rotate12
 from drake_suture.kinematics.mtm import X_W_MTM
+from drake_suture.kinematics.needle import grasp_transform
 
 _ZERO_TWIST = (0.0,) * 6
 _IDENTITY12 = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
@@ -265,8 +266,29 @@ class MasterSlaveMapping(LeafSystem):
         output.set_value(forward_map(self._handle.Eval(context), self._params))
 
 
+
+def _intended_gripper_pose(scene, intended_grasp) -> np.ndarray:
+    """The gripper frame F_e's world pose at the grasp ``intended_grasp`` of the needle where it
+    lies (``scene``: a :class:`~drake_suture.scenario.Scene`)."""
+    return scene.needle_rest_pose().GetAsMatrix4() @ grasp_transform(intended_grasp, scene.radius)
+
+
+def scene_mapping(scene, intended_grasp, reach_start_offset) -> MappingParameters:
+    """Eq. 18's ``R_c``, ``x_c`` calibrated so that the MTM home handle pose maps to the
+    reach's start: the intended grasp's F_e moved by ``reach_start_offset`` (in F_e)."""
+    X_WE = _intended_gripper_pose(scene, intended_grasp)
+    p_start = X_WE[:3, 3] + X_WE[:3, :3] @ np.asarray(reach_start_offset, dtype=float)
+    X_m = mtm_handle_pose(MTM_HOME, X_W_MTM)
+    R_c = X_m[:3, :3] @ X_WE[:3, :3].T
+    return MappingParameters(R_c=R_c, x_c=X_m[:3, 3] - R_c @ p_start)
+
+
+def operator_target(scene, intended_grasp, mapping: MappingParameters | None = None) -> RigidTransform:
+    """The MTM handle pose that puts the gripper at the operator's intended grasp."""
+    return RigidTransform(inverse_map(_intended_gripper_pose(scene, intended_grasp), mapping or default_mapping()))
+
 __all__ = [
     "MTM_HOME", "NOMINAL_GRIPPER_POSE", "MappingParameters", "MasterSlaveMapping", "default_mapping",
-    "forward_map", "forward_map_twist", "inverse_map",
+    "forward_map", "forward_map_twist", "inverse_map", "operator_target", "scene_mapping",
     "mtm_handle_pose", "mtm_handle_pose_and_jacobian", "mtm_home_configuration",
 ]

@@ -1,7 +1,6 @@
 """The vision needle tracker: true needle pose in, a camera-rate estimate out."""
 
 
-from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue

@@ -52,7 +52,7 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
     from pydrake.systems.analysis import Simulator
 
     from drake_suture import run as run_module
-    from drake_suture.diagram import scene_mapping
+    from drake_suture.systems.mapping import scene_mapping
 
     scenario.validate()
     scenario, state, optimizer_start = run_module.prepare(scenario)  # as run: the reachability check, z0
