@@ -16,7 +16,9 @@ Joint 3 (insertion) is prismatic, in metres; the rest are revolute, in radians.
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -366,64 +368,111 @@ class IkSolution:
     origins: np.ndarray | None = None
 
 
-def _wrap(angle: np.ndarray) -> np.ndarray:
-    return (angle + np.pi) % (2.0 * np.pi) - np.pi
+def _wrap(angle):
+    """``angle`` wrapped into [−π, π) (floats or arrays)."""
+    return (angle + math.pi) % _TWO_PI - math.pi
+
+
+_A6 = float(DH_A[5])
+_OFFSET5, _OFFSET6 = float(DH_OFFSET[4]), float(DH_OFFSET[5])
+_INSERTION_TO_WRIST = float(INSERTION_TO_WRIST)
+_TWO_PI = 2.0 * math.pi
+
+class _Math(NamedTuple):
+    """The elementary functions :func:`_ik_closed_form` is written in; ``select(c, a, b)`` is
+    ``a`` where ``c`` holds, else ``b``."""
+
+    sqrt: object
+    hypot: object
+    atan2: object
+    cos: object
+    sin: object
+    select: object
+
+
+#: On plain floats (the single-pose path) and on arrays (the batches).
+_FLOAT_MATH = _Math(math.sqrt, math.hypot, math.atan2, math.cos, math.sin, lambda c, a, b: a if c else b)
+_ARRAY_MATH = _Math(np.sqrt, np.hypot, np.arctan2, np.cos, np.sin, np.where)
+
+
+def _ik_closed_form(p, R06, x5, q1_ref, f):
+    """The closed-form IK for one choice of the wrist common-normal direction ``x5``, written
+    once for one pose (plain floats, ``f = _FLOAT_MATH``) and for a batch (each component an
+    (N,) array, ``f = _ARRAY_MATH``).
+
+    ``p``: the tool-tip position (3 components); ``R06``: the rotation ``R_06`` row by row
+    (9 components); ``x5``: the wrist common normal (3 components); ``q1_ref``: q1 where the
+    shaft lies on the outer-yaw axis (within :data:`POLE_TOLERANCE`), where the pose does not
+    determine it.
+
+    Returns ``(q, parts)``: the six joint values and ``(w, u, x3, y3, c4, s4)`` — the wrist-pitch
+    point, the shaft direction ``z_3``, the axes ``x_3`` and ``y_3`` (RCM frame, 3 components
+    each) and the cosine and sine of q4, from which :func:`_ik_branch` builds the joint axes.
+    """
+    sqrt, hypot, atan2, cos, sin, select = f
+    wx, wy, wz = p[0] - _A6 * x5[0], p[1] - _A6 * x5[1], p[2] - _A6 * x5[2]  # wrist-pitch point
+    length = sqrt(wx * wx + wy * wy + wz * wz)
+    ux, uy, uz = wx / length, wy / length, wz / length  # shaft direction z_3 = (s1 c2, -s2, -c1 c2)
+    h = hypot(ux, uz)
+    q1 = select(h < POLE_TOLERANCE, q1_ref, atan2(ux, -uz))
+    q2 = atan2(-uy, h)
+    c1, s1, c2, s2 = cos(q1), sin(q1), cos(q2), sin(q2)
+    # rows of R_30 = R_03ᵀ: x_3 = (-s1 s2, -c2, c1 s2), y_3 = (-c1, 0, -s1), z_3 = u
+    ax, ay, az = -s1 * s2, -c2, c1 * s2
+    bx, bz = -c1, -s1
+    m00, _, m02, m10, _, m12, m20, _, m22 = R06  # the middle column is not needed
+    # the entries of R_36 = R_30 R_06 and x5 in frame 3 that the closed form needs
+    r36_00 = ax * m00 + ay * m10 + az * m20
+    r36_10 = bx * m00 + bz * m20
+    r36_20 = ux * m00 + uy * m10 + uz * m20
+    r36_02 = ax * m02 + ay * m12 + az * m22
+    r36_12 = bx * m02 + bz * m22
+    r36_22 = ux * m02 + uy * m12 + uz * m22
+    x5_0 = ax * x5[0] + ay * x5[1] + az * x5[2]
+    x5_1 = bx * x5[0] + bz * x5[2]
+    x5_2 = ux * x5[0] + uy * x5[1] + uz * x5[2]
+    # R_36 = Rz(q4) Rx(-π/2) Rz(θ5) Rx(-π/2) Rz(θ6): its third column is
+    # (-s5 c4, -s5 s4, -c5) and x5 in frame 3 is (c5 c4, c5 s4, -s5).
+    theta5 = atan2(-x5_2, -r36_22)
+    c5, s5 = cos(theta5), sin(theta5)
+    q4 = atan2(-s5 * r36_12 + c5 * x5_1, -s5 * r36_02 + c5 * x5_0)
+    c4, s4 = cos(q4), sin(q4)
+    # Rz(θ6) = (R_35 Rx(-π/2))ᵀ R_36; the first two columns of R_35 Rx(-π/2) are
+    # (c4 c5, s4 c5, -s5) and (s4, -c4, 0).
+    cos6 = c4 * c5 * r36_00 + s4 * c5 * r36_10 - s5 * r36_20
+    sin6 = s4 * r36_00 - c4 * r36_10
+    q = (q1, q2, length - _INSERTION_TO_WRIST, q4, _wrap(theta5 - _OFFSET5), _wrap(atan2(sin6, cos6) - _OFFSET6))
+    return q, ((wx, wy, wz), (ux, uy, uz), (ax, ay, az), (bx, 0.0, bz), c4, s4)
 
 
 def _ik_branch(p: np.ndarray, R_06: np.ndarray, x5: np.ndarray, joint_axes: bool = False, q1_ref=0.0):
-    """Closed-form IK for one choice of the wrist common-normal direction ``x5``.
-
-    ``q1_ref`` (scalar or (N,)) is q1 where the shaft lies on the outer-yaw axis
-    (within :data:`POLE_TOLERANCE`), where the pose does not determine it.
+    """:func:`_ik_closed_form` of a batch: ``p`` and ``x5`` (N, 3), ``R_06`` (N, 3, 3), ``q1_ref``
+    scalar or (N,); returns q (N, 6).
 
     With ``joint_axes`` also returns the joint axes ``z_i`` and the origins of the
     revolute joints' frames (each (N, 6, 3), RCM frame) at the solution: the
     geometric Jacobian's ingredients, without a separate forward-kinematics pass.
     """
-    p_w = p - DH_A[5] * x5  # wrist-pitch point
-    length = np.sqrt(np.einsum("ni,ni->n", p_w, p_w))
-    u = p_w / length[:, None]  # shaft direction z_3 = (s1 c2, -s2, -c1 c2)
-    q = np.empty((len(p), NUM_JOINTS))
-    h = np.hypot(u[:, 0], u[:, 2])
-    q[:, 0] = q1 = np.where(h < POLE_TOLERANCE, q1_ref, np.arctan2(u[:, 0], -u[:, 2]))
-    q[:, 1] = q2 = np.arctan2(-u[:, 1], h)
-    q[:, 2] = length - INSERTION_TO_WRIST
-    c1, s1, c2, s2 = np.cos(q1), np.sin(q1), np.cos(q2), np.sin(q2)
-    # Rows of R_30 = R_03ᵀ: x_3 = (-s1 s2, -c2, c1 s2), y_3 = (-c1, 0, -s1), z_3 = u.
-    R_30 = np.empty((len(p), 3, 3))
-    R_30[:, 0, 0], R_30[:, 0, 1], R_30[:, 0, 2] = -s1 * s2, -c2, c1 * s2
-    R_30[:, 1, 0], R_30[:, 1, 1], R_30[:, 1, 2] = -c1, 0.0, -s1
-    R_30[:, 2] = u
-    R_36 = R_30 @ R_06
-    x5_3 = np.einsum("nij,nj->ni", R_30, x5)
-    # R_36 = Rz(q4) Rx(-π/2) Rz(θ5) Rx(-π/2) Rz(θ6): its third column is
-    # (-s5 c4, -s5 s4, -c5) and x5 in frame 3 is (c5 c4, c5 s4, -s5).
-    theta5 = np.arctan2(-x5_3[:, 2], -R_36[:, 2, 2])
-    c5, s5 = np.cos(theta5), np.sin(theta5)
-    q[:, 3] = q4 = np.arctan2(-s5 * R_36[:, 1, 2] + c5 * x5_3[:, 1], -s5 * R_36[:, 0, 2] + c5 * x5_3[:, 0])
-    c4, s4 = np.cos(q4), np.sin(q4)
-    # Rz(θ6) = (R_35 Rx(-π/2))ᵀ R_36; the first two columns of R_35 Rx(-π/2) are
-    # (c4 c5, s4 c5, -s5) and (s4, -c4, 0).
-    col = R_36[:, :, 0]
-    cos6 = c4 * c5 * col[:, 0] + s4 * c5 * col[:, 1] - s5 * col[:, 2]
-    sin6 = s4 * col[:, 0] - c4 * col[:, 1]
-    q[:, 4] = _wrap(theta5 - DH_OFFSET[4])
-    q[:, 5] = _wrap(np.arctan2(sin6, cos6) - DH_OFFSET[5])
+    n = len(p)
+    q_parts, (w, u, x3, y3, c4, s4) = _ik_closed_form(p.T, R_06.reshape(n, 9).T, x5.T, q1_ref, _ARRAY_MATH)
+    q = np.empty((n, NUM_JOINTS))
+    for i, qi in enumerate(q_parts):
+        q[:, i] = qi
     if not joint_axes:
         return q
     # z_1 = (0, -1, 0); z_2 = y_3; z_3 = z_4 = u; z_5 = y_4 = -s4 x_3 + c4 y_3; z_6 from R_06.
     # Origins: o_1 = o_2 = RCM, o_4 = o_5 = wrist point, o_6 = tool tip (o_3: prismatic, unused).
-    axes = np.empty((len(p), 6, 3))
+    axes = np.empty((n, 6, 3))
     axes[:, 0] = (0.0, -1.0, 0.0)
-    axes[:, 1] = R_30[:, 1]
-    axes[:, 2] = u
-    axes[:, 3] = u
-    axes[:, 4] = -s4[:, None] * R_30[:, 0] + c4[:, None] * R_30[:, 1]
+    for k in range(3):
+        axes[:, 1, k] = y3[k]
+        axes[:, 2, k] = axes[:, 3, k] = u[k]
+        axes[:, 4, k] = -s4 * x3[k] + c4 * y3[k]
     axes[:, 5] = R_06[:, :, 2]
-    origins = np.zeros((len(p), 6, 3))
-    origins[:, 2] = (q[:, 2] + DH_OFFSET[2])[:, None] * u
-    origins[:, 3] = p_w
-    origins[:, 4] = p_w
+    origins = np.zeros((n, 6, 3))
+    for k in range(3):
+        origins[:, 2, k] = (q[:, 2] + DH_OFFSET[2]) * u[k]
+        origins[:, 3, k] = origins[:, 4, k] = w[k]
     origins[:, 5] = p
     return q, axes, origins
 
@@ -514,53 +563,6 @@ def _pose_batch(X) -> tuple[np.ndarray, bool]:
     return Xb, single
 
 
-_A6 = float(DH_A[5])
-_OFFSET5, _OFFSET6 = float(DH_OFFSET[4]), float(DH_OFFSET[5])
-_INSERTION_TO_WRIST = float(INSERTION_TO_WRIST)
-_TWO_PI = 2.0 * math.pi
-
-
-def _wrap_one(angle: float) -> float:
-    return (angle + math.pi) % _TWO_PI - math.pi
-
-
-def _ik_branch_one(p: tuple, R06: tuple, x5: tuple, q1_ref: float = 0.0) -> list[float]:
-    """:func:`_ik_branch` for one pose in plain-float arithmetic (a fast path; same formulas).
-
-    ``p`` is the tool-tip position, ``R06`` the rotation ``R_06`` row by row (9 floats),
-    ``x5`` the wrist common normal, ``q1_ref`` q1 at the gimbal pole.
-    """
-    wx, wy, wz = p[0] - _A6 * x5[0], p[1] - _A6 * x5[1], p[2] - _A6 * x5[2]  # wrist-pitch point
-    length = math.sqrt(wx * wx + wy * wy + wz * wz)
-    ux, uy, uz = wx / length, wy / length, wz / length
-    h = math.hypot(ux, uz)
-    q1 = q1_ref if h < POLE_TOLERANCE else math.atan2(ux, -uz)
-    q2 = math.atan2(-uy, h)
-    c1, s1, c2, s2 = math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2)
-    # rows of R_30: x_3 = (-s1 s2, -c2, c1 s2), y_3 = (-c1, 0, -s1), z_3 = u
-    ax, ay, az = -s1 * s2, -c2, c1 * s2
-    bx, bz = -c1, -s1
-    m00, _, m02, m10, _, m12, m20, _, m22 = R06  # the middle column is not needed
-    # the entries of R_36 = R_30 R_06 and x5 in frame 3 that the closed form needs
-    r36_00 = ax * m00 + ay * m10 + az * m20
-    r36_10 = bx * m00 + bz * m20
-    r36_20 = ux * m00 + uy * m10 + uz * m20
-    r36_02 = ax * m02 + ay * m12 + az * m22
-    r36_12 = bx * m02 + bz * m22
-    r36_22 = ux * m02 + uy * m12 + uz * m22
-    x5_0 = ax * x5[0] + ay * x5[1] + az * x5[2]
-    x5_1 = bx * x5[0] + bz * x5[2]
-    x5_2 = ux * x5[0] + uy * x5[1] + uz * x5[2]
-    theta5 = math.atan2(-x5_2, -r36_22)
-    c5, s5 = math.cos(theta5), math.sin(theta5)
-    q4 = math.atan2(-s5 * r36_12 + c5 * x5_1, -s5 * r36_02 + c5 * x5_0)
-    c4, s4 = math.cos(q4), math.sin(q4)
-    cos6 = c4 * c5 * r36_00 + s4 * c5 * r36_10 - s5 * r36_20
-    sin6 = s4 * r36_00 - c4 * r36_10
-    return [q1, q2, length - _INSERTION_TO_WRIST, q4, _wrap_one(theta5 - _OFFSET5),
-            _wrap_one(math.atan2(sin6, cos6) - _OFFSET6)]
-
-
 def _distance_one(q: list, q_ref) -> float:
     """:func:`_distance` of one pair of configurations (plain floats)."""
     total = 0.0
@@ -600,14 +602,14 @@ def ik_pose(X: tuple, q_ref) -> tuple[list, list | None, str]:
     ux, uy, uz = wx / w_norm, wy / w_norm, wz / w_norm
     best, best_d = None, math.inf
     for x5 in ((ux, uy, uz), (-ux, -uy, -uz)):
-        q = _ik_branch_one(p, R06, x5, q_ref[0])
+        q = list(_ik_closed_form(p, R06, x5, q_ref[0], _FLOAT_MATH)[0])
         q[3] += _TWO_PI * round((q_ref[3] - q[3]) / _TWO_PI)
         d = _distance_one(q, q_ref)
         if d < best_d:
             best, best_d = q, d
     frames = chain_one(best)
     tip = frames[6]
-    if max(abs(a - b) for a, b in zip(tip, X)) > 1e-8:
+    if max(map(abs, map(operator.sub, tip, X))) > 1e-8:
         return best, None, _NOT_EXACT
     return best, frames, ""
 
