@@ -50,10 +50,15 @@ from drake_suture.systems.tracker import NeedleTracker
 OPERATORS = ("simulated", None)
 
 
+def intended_gripper_pose(scene: Scene, intended_grasp) -> np.ndarray:
+    """World pose (4×4) of F_e at the grasp ``intended_grasp`` of the needle where it rests."""
+    return needle_rest_pose(scene).GetAsMatrix4() @ grasp_transform(intended_grasp, scene.radius)
+
+
 def scene_mapping(scene: Scene, intended_grasp, reach_start_offset) -> MappingParameters:
     """Eq. 18's ``R_c``, ``x_c`` calibrated so that the MTM home handle pose maps to the
     reach's start: the intended grasp's F_e moved by ``reach_start_offset`` (in F_e)."""
-    X_WE = needle_rest_pose(scene).GetAsMatrix4() @ grasp_transform(intended_grasp, scene.radius)
+    X_WE = intended_gripper_pose(scene, intended_grasp)
     p_start = X_WE[:3, 3] + X_WE[:3, :3] @ np.asarray(reach_start_offset, dtype=float)
     X_m = mtm_handle_pose(MTM_HOME, X_W_MTM)
     R_c = X_m[:3, :3] @ X_WE[:3, :3].T
@@ -62,7 +67,7 @@ def scene_mapping(scene: Scene, intended_grasp, reach_start_offset) -> MappingPa
 
 def operator_target(scene: Scene, intended_grasp, mapping=None) -> RigidTransform:
     """The MTM handle pose that puts the gripper at the operator's intended grasp."""
-    X_WE = needle_rest_pose(scene).GetAsMatrix4() @ grasp_transform(intended_grasp, scene.radius)
+    X_WE = intended_gripper_pose(scene, intended_grasp)
     return RigidTransform(inverse_map(X_WE, mapping or default_mapping()))
 
 

@@ -24,7 +24,7 @@ minimum).
 λ (not given in the paper) defaults to :data:`DEFAULT_LAMBDA`; see its note.
 
 A ``scene`` here is a :class:`drake_suture.scenario.Scene` (the math reads its geometry:
-``stitch_geometry()``, ``radius``, ``X_W_RCM``, ``X_TE``, ``needle_pose``, ``needle_rest_pose()``,
+``stitch_geometry()``, ``radius``, ``tool()``, ``needle_pose``, ``needle_rest_pose()``,
 ``z0``); this module sits below the scenario and does not import it.
 """
 
@@ -39,7 +39,7 @@ from drake_suture.kinematics import psm
 from drake_suture._checks import positive
 from drake_suture.kinematics.needle import (Z_LOWER, Z_UPPER, grasp_jacobian_unchecked, grasp_transform_unchecked,
                                  check_grasp)
-from drake_suture.kinematics.spatial import cross, inverse_pose
+from drake_suture.kinematics.spatial import cross
 
 #: Default number of stitch samples of the quadrature. On experiment 3, N = 51
 #: puts z* within 2.1e-5 of the N = 801 optimum and H within 5.8e-5 (relative);
@@ -129,24 +129,18 @@ class GraspProblem:
         w = np.full(self.num_samples, 1.0 / (self.num_samples - 1))
         w[[0, -1]] *= 0.5
         self.weights = w
-        X_0W = inverse_pose(scene.X_W_RCM.GetAsMatrix4())
-        R_0W = X_0W[:3, :3]
+        self._tool = tool = scene.tool()
+        R_0W = tool.X_0W[:3, :3]
         self.R_0N = R_0W @ stitch.needle_rotation(self.s)  # (N, 3, 3)
-        self.p_0C = R_0W @ stitch.c + X_0W[:3, 3]
+        self.p_0C = tool.point_in_rcm(stitch.c)
         self.omega_0 = R_0W @ (stitch.sweep * stitch.R_WN0[:, 0])  # needle angular velocity per ds
         self._Rbar_0N = np.zeros((self.num_samples, 6, 6))  # blockdiag(R_0N, R_0N)
         self._Rbar_0N[:, :3, :3] = self.R_0N
         self._Rbar_0N[:, 3:, 3:] = self.R_0N
         self._V_template = np.zeros((self.num_samples, 6))
         self._V_template[:, 3:] = self.omega_0
-        X_TE = scene.X_TE
-        self.R_TE = X_TE[:3, :3]
-        self.p_TE = X_TE[:3, 3]
         # where the needle lies when the scene places it away from the stitch's start (else None)
         self._X_W_needle = None if scene.needle_pose is None else scene.needle_rest_pose().GetAsMatrix4()
-        self._X_0W, self._X_ET = X_0W, inverse_pose(X_TE)  # (Scene.tool_tip_pose_in_rcm's, once per problem)
-        self._R_ET6 = self.R_TE.T @ psm.R_6T.T  # R_E6 = R_ET R_T6
-        self._p_E_to_T = self.R_TE.T @ self.p_TE  # R_ET p_TE: p_E - p_T in E
 
     # --- the cost ----------------------------------------------------------------------
     def evaluate(self, z, gradient: bool = True) -> GraspEvaluation:
@@ -155,19 +149,20 @@ class GraspProblem:
         if z.shape != (2,) or not (np.all(np.isfinite(z)) and np.all(z >= Z_LOWER) and np.all(z <= Z_UPPER)):
             z = check_grasp(z)[0][0]  # raises the detailed error (or returns a valid single grasp)
         n = self.num_samples
+        tool = self._tool
         X_NG = grasp_transform_unchecked(z, self.radius)
         # F_e on the needle: R_0E = R_0N R_NG; the tool tip T = E · X_TE⁻¹ and frame 6
         # (R_06 = R_0T R_6Tᵀ) follow by constant rotations/offsets for this z.
-        R_G6 = X_NG[:3, :3] @ self._R_ET6
+        R_G6 = X_NG[:3, :3] @ tool.R_E6
         p_0E = self.p_0C + self.R_0N @ X_NG[:3, 3]
         R_06 = self.R_0N @ R_G6
-        p_0T = p_0E - self.R_0N @ (X_NG[:3, :3] @ self._p_E_to_T)
+        p_0T = p_0E - self.R_0N @ (X_NG[:3, :3] @ tool.p_TE_E)
         sol = psm.ik_path(p_0T, R_06, None, joint_axes=True)
         q = sol.q
         nan2 = np.full(2, np.nan)
         empty = np.full(n, np.nan)
         if self._X_W_needle is not None:  # the grasp must also be one the PSM can take where the needle lies
-            why = _needle_pose_reason(self._X_0W @ (self._X_W_needle @ X_NG) @ self._X_ET, self.limits)
+            why = _needle_pose_reason(tool.tool_tip_pose(self._X_W_needle @ X_NG), self.limits)
             if why:
                 return GraspEvaluation(z, np.inf, nan2, False, why, self.s, q, empty, empty)
         if not np.all(sol.reachable):

@@ -23,7 +23,8 @@ from typing import NamedTuple
 import numpy as np
 
 from drake_suture._checks import batch_of, finite_array
-from drake_suture.kinematics.spatial import cross, inverse_pose, matrix_of_pose12, pose12, pose_error, rotation_error9, solve
+from drake_suture.kinematics.spatial import (compose12, cross, homogeneous, inverse_pose, matrix_of_pose12, pose12, pose_error,
+                                             rotation_error9, solve)
 
 JOINT_NAMES = ("outer_yaw", "outer_pitch", "outer_insertion", "outer_roll", "wrist_pitch", "wrist_yaw")
 NUM_JOINTS = 6
@@ -342,6 +343,69 @@ def within_limits(q, margin: float = 0.0, limits: JointLimits = PAPER) -> np.nda
     span = limits.span
     ok = np.all((qb > limits.lower + margin * span) & (qb < limits.upper - margin * span), axis=-1)
     return ok[0] if single else ok
+
+
+class ToolGeometry:
+    """The chain from the world to the paper's gripper frame F_e through the PSM,
+    ``X_WE = X_W0 · X_0T(q) · X_TE``: the RCM frame 0 in the world, the tool tip T from the
+    forward kinematics, F_e on the jaws — its two constant ends and their inverses, as 4×4
+    arrays and as the 12-tuples of the plain-float paths (:func:`drake_suture.kinematics.spatial.pose12`).
+
+    Attributes:
+      X_W0, X_0W: the RCM frame's pose in the world and its inverse (4×4).
+      X_TE, X_ET: F_e's pose in the tool-tip frame and its inverse (4×4).
+      X_0W12, X_ET12: ``X_0W`` and ``X_ET`` as 12-tuples.
+      p_TE: F_e's origin in the tool-tip frame (3 floats).
+      p_TE_E: the same offset expressed in F_e, ``R_ET p_TE`` (3,).
+      R_E6: the rotation of DH frame 6 in F_e, ``R_ET R_T6`` (3×3).
+    """
+
+    def __init__(self, X_W0, X_TE):
+        """``X_W0``: a pydrake ``RigidTransform`` or a 4×4 array; ``X_TE``: a 4×4 array."""
+        self.X_W0 = np.asarray(X_W0.GetAsMatrix4() if hasattr(X_W0, "GetAsMatrix4") else X_W0, dtype=float)
+        self.X_TE = np.asarray(X_TE, dtype=float)
+        self.X_0W = inverse_pose(self.X_W0)
+        self.X_ET = inverse_pose(self.X_TE)
+        self.X_0W12 = pose12(self.X_0W)
+        self.X_ET12 = pose12(self.X_ET)
+        R_TE, p_TE = self.X_TE[:3, :3], self.X_TE[:3, 3]
+        self.p_TE = tuple(p_TE.tolist())
+        self.p_TE_E = R_TE.T @ p_TE
+        self.R_E6 = R_TE.T @ _R_T6
+
+    @classmethod
+    def at_depth(cls, X_W0, gripper_depth: float) -> "ToolGeometry":
+        """The tool with F_e ``gripper_depth`` along the jaws from the tool tip (rotated by :data:`R_TE`)."""
+        return cls(X_W0, homogeneous(R_TE, [0.0, 0.0, gripper_depth]))
+
+    def gripper_pose(self, q) -> np.ndarray:
+        """World pose(s) ``X_WE`` (4×4 or (N, 4, 4)) of F_e at the PSM configuration(s) ``q``."""
+        return self.X_W0 @ forward_kinematics(q) @ self.X_TE
+
+    def tool_tip_pose(self, X_WE) -> np.ndarray:
+        """Tool-tip pose(s) ``X_0T = X_0W (X_WE X_ET)`` (RCM frame) that put F_e at the world
+        pose(s) ``X_WE`` (..., 4, 4)."""
+        return _tool_tip_chain(np.matmul, self.X_0W, np.asarray(X_WE, dtype=float), self.X_ET)[1]
+
+    def tool_tip_poses12(self, X_WE12: tuple) -> tuple[tuple, tuple]:
+        """The tool tip that puts F_e at the world pose ``X_WE12`` in the world (``X_WT = X_WE X_ET``)
+        and in the RCM frame (``X_0T``, as :meth:`tool_tip_pose`), as 12-tuples."""
+        return _tool_tip_chain(compose12, self.X_0W12, X_WE12, self.X_ET12)
+
+    def point_in_rcm(self, p_W) -> np.ndarray:
+        """World point(s) ``p_W`` (3,) in the RCM frame."""
+        return self.X_0W[:3, :3] @ p_W + self.X_0W[:3, 3]
+
+    def gripper_jacobian_at(self, frames: list) -> np.ndarray:
+        """Geometric Jacobian (rows ``[v; ω]``, RCM frame) of F_e's origin, from the frames of :func:`chain_one`."""
+        return jacobian_at(frames, point_on_tool(frames[6], self.p_TE))
+
+
+def _tool_tip_chain(compose, X_0W, X_WE, X_ET):
+    """``(X_WT, X_0T)``: the tool tip in the world, ``X_WE X_ET``, and in the RCM frame, ``X_0W X_WT``,
+    with ``compose`` the product of the poses' form (arrays or 12-tuples)."""
+    X_WT = compose(X_WE, X_ET)
+    return X_WT, compose(X_0W, X_WT)
 
 
 class InverseKinematicsError(ValueError):
@@ -845,7 +909,7 @@ __all__ = [
     "JointLimits", "PAPER", "DVRK", "JOINT_LIMIT_SETS", "joint_limit_set", "DVRK_LOWER_LIMITS", "DVRK_UPPER_LIMITS",
     "forward_kinematics", "jacobian", "jacobian_of_frame", "link_frames", "within_limits",
     "inverse_kinematics", "inverse_kinematics_with_status", "inverse_kinematics_trajectory",
-    "InverseKinematicsError", "IkSolution", "clik_step", "clik_track", "ClikResult", "inverse_pose",
+    "InverseKinematicsError", "IkSolution", "ToolGeometry", "GRIPPER_DEPTH", "R_TE", "clik_step", "clik_track", "ClikResult", "inverse_pose",
     # the single-pose fast paths the systems run on (the batched functions above are cross-tested with them)
     "chain_one", "jacobian_at", "point_on_tool", "ik_pose", "clik_step_one", "joint_bounds",
 ]

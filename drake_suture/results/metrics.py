@@ -202,7 +202,7 @@ def derived_signals(scenario, executor, logs, grasp_z, t_grasp) -> dict:
         held = t > t_grasp + 1e-12 if not scenario.start_grasped else np.ones(n, bool)
         if held.any():
             X_EN = np.linalg.inv(grasp_transform(np.asarray(grasp_z, dtype=float), scene.radius))
-            X = scene.X_W_RCM.GetAsMatrix4() @ psm.forward_kinematics(x[held, :6]) @ scene.X_TE @ X_EN
+            X = scene.tool().gripper_pose(x[held, :6]) @ X_EN
             tip[held] = X[:, :3, :3] @ np.array([0.0, scene.radius, 0.0]) + X[:, :3, 3]
     return {"stitch_progress": (t, progress[:, None]), "needle_tip_desired": (t, tip_desired),
             "needle_tip_position": (t, tip), "tov_manipulability": (t, tov[:, None])}

@@ -34,9 +34,8 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from drake_suture.kinematics import psm
 from drake_suture._checks import number_in, numbers, numbers_in
 from drake_suture.scenario.fields import check_instance
-from drake_suture.kinematics.psm import GRIPPER_DEPTH, R_TE
+from drake_suture.kinematics.psm import GRIPPER_DEPTH
 from drake_suture.kinematics.needle import Stitch, check_grasp
-from drake_suture.kinematics.spatial import homogeneous, inverse_pose
 
 
 #: Bounds of a scene's fields (see :class:`Scene`): coordinates [m], needle radius [m], stitch duration [s].
@@ -176,12 +175,15 @@ class Scene:
     @property
     def X_TE(self) -> np.ndarray:
         """Pose (4×4) of the gripper frame F_e in the dVRK tool-tip frame T."""
-        return homogeneous(R_TE, [0.0, 0.0, self.gripper_depth])
+        return self.tool().X_TE
+
+    def tool(self) -> psm.ToolGeometry:
+        """The chain world → RCM → tool tip → F_e of this scene (its RCM pose and ``gripper_depth``)."""
+        return psm.ToolGeometry.at_depth(self.X_W_RCM, self.gripper_depth)
 
     def tool_tip_pose_in_rcm(self, X_WE: np.ndarray) -> np.ndarray:
         """Tool-tip poses ``X_0T`` (RCM frame) that put F_e at world poses ``X_WE`` (..., 4, 4)."""
-        X_0W = inverse_pose(self.X_W_RCM.GetAsMatrix4())
-        return X_0W @ np.asarray(X_WE) @ inverse_pose(self.X_TE)
+        return self.tool().tool_tip_pose(X_WE)
 
     def to_yaml(self) -> str:
         return yaml_dump_typed(self)

@@ -31,7 +31,7 @@ from pydrake.systems.framework import LeafSystem
 
 from drake_suture.kinematics import mtm, psm
 from drake_suture._checks import finite_array, finite_floats
-from drake_suture.kinematics.spatial import compose12, inverse_pose, matrix_of_pose12, pose12, rotate12, solve
+from drake_suture.kinematics.spatial import matrix_of_pose12, pose12, rotate12, solve
 from drake_suture.kinematics.mtm import X_W_MTM
 from drake_suture.systems.mapping import MappingParameters, default_mapping
 
@@ -90,8 +90,7 @@ class PsmFollower(LeafSystem):
             raise ValueError(f"limits must be a drake_suture.kinematics.psm.JointLimits; got {type(limits).__name__}")
         self._period = period
         # the constants of the 1 ms path as plain floats (see drake_suture.kinematics.spatial.pose12)
-        self._X_0W12 = pose12(inverse_pose(scene.X_W_RCM.GetAsMatrix4()))
-        self._X_ET12 = pose12(inverse_pose(np.asarray(scene.X_TE, dtype=float)))
+        self._tool = scene.tool()
         self._X_W_Mtm12 = pose12(X_W_Mtm.GetAsMatrix4())
         self._damping_matrix = self._damping**2 * np.eye(6)
         # per joint: lower and upper limit, velocity limit, command speed cap, command velocity change per period
@@ -153,10 +152,11 @@ class PsmFollower(LeafSystem):
         """The forward map of the handle pose ``X_WM`` (12-tuple) and twist ``V_WM`` ([v; ω],
         world) to the tool-tip pose X_0T (12-tuple) and twist (RCM frame)."""
         X_WE, (vx, vy, vz, wx, wy, wz) = self._mapping.forward_one(X_WM, V_WM)
-        X_WT = compose12(X_WE, self._X_ET12)
+        X_WT, X_0T = self._tool.tool_tip_poses12(X_WE)
         rx, ry, rz = X_WT[9] - X_WE[9], X_WT[10] - X_WE[10], X_WT[11] - X_WE[11]
         v_T = (vx + (wy * rz - wz * ry), vy + (wz * rx - wx * rz), vz + (wx * ry - wy * rx))
-        return compose12(self._X_0W12, X_WT), list(rotate12(self._X_0W12, v_T) + rotate12(self._X_0W12, (wx, wy, wz)))
+        X_0W = self._tool.X_0W12
+        return X_0T, list(rotate12(X_0W, v_T) + rotate12(X_0W, (wx, wy, wz)))
 
     def _update(self, context, discrete_state):
         if self._hold_in.HasValue(context) and self._hold_in.Eval(context)[0] > 0.5:

@@ -13,7 +13,7 @@ from drake_suture.kinematics import alignment, psm
 from drake_suture.kinematics.needle import grasp_transform
 from drake_suture.scenario.config import STITCH_TIMINGS
 from drake_suture.scenario.scene import MAX_STITCH_DURATION, Scene
-from drake_suture.kinematics.spatial import (compose12, interpolate_pose, inverse_pose, matrix_of_pose12, pose12,
+from drake_suture.kinematics.spatial import (compose12, interpolate_pose, matrix_of_pose12, pose12,
                                   rotate12)
 
 # layout of the plan's discrete state: stitch start (after the alignment), alignment start, grasp, grasp
@@ -127,13 +127,10 @@ class StitchExecutor(LeafSystem):
         self._period = period
         self._gain = gain
         self._duration = duration
-        self._X_0W = inverse_pose(scene.X_W_RCM.GetAsMatrix4())
-        self._X_ET = inverse_pose(scene.X_TE)
-        self._p_TE = tuple(scene.X_TE[:3, 3].tolist())
-        self._R_0N0 = tuple((self._X_0W[:3, :3] @ self._stitch.R_WN0).ravel().tolist())
-        self._p_0C = tuple((self._X_0W[:3, :3] @ self._stitch.c + self._X_0W[:3, 3]).tolist())
+        self._tool = tool = scene.tool()
+        self._R_0N0 = tuple((tool.X_0W[:3, :3] @ self._stitch.R_WN0).ravel().tolist())
+        self._p_0C = tuple(tool.point_in_rcm(self._stitch.c).tolist())
         self._damping_matrix = psm.DLS_DAMPING**2 * np.eye(6)  # damping² I, as psm.clik_step
-        self._X_ET12 = pose12(self._X_ET)
         # Discrete state, one group per output that copies it (state output ports: no Python call to read them).
         self._command = self.DeclareDiscreteState(12)  # [q_cmd; q̇_cmd]
         self._saturated = self.DeclareDiscreteState(6)
@@ -318,7 +315,7 @@ class StitchExecutor(LeafSystem):
 
     def _grasp_offsets(self, z) -> tuple[tuple, tuple]:
         """``X_NG(z)`` and ``X_NT = X_NG X_ET`` as 12-tuples."""
-        return _grasp_offsets(float(z[0]), float(z[1]), self._stitch.radius, self._X_ET12)
+        return _grasp_offsets(float(z[0]), float(z[1]), self._stitch.radius, self._tool.X_ET12)
 
     def _tool_tip_pose(self, s: float, z) -> np.ndarray:
         """Tool-tip pose (4×4, RCM frame) at stitch parameter s."""
@@ -389,7 +386,7 @@ class StitchExecutor(LeafSystem):
         stitch's twist direction ``x̂`` at ``s`` (grasp ``z``, a stitch of ``duration``)."""
         xhat = self._target(float(s), z, float(duration))[2]
         frames = psm.chain_one([float(x) for x in q_cmd])
-        J = psm.jacobian_at(frames, psm.point_on_tool(frames[6], self._p_TE))
+        J = self._tool.gripper_jacobian_at(frames)
         y = np.linalg.solve(J, xhat)
         return float(y @ y) ** -0.5
 
