@@ -220,28 +220,31 @@ def _is_one(r) -> bool:
     return isinstance(r, np.ndarray) and r.shape == (3,) and r.dtype == float
 
 
-def rotation_exp(r) -> np.ndarray:
-    """Rotation matrices ``exp([r]×)`` (Rodrigues) of rotation vectors r, shape (..., 3)."""
+def _identity_plus_skew_terms(r, first: int, batched) -> np.ndarray:
+    """``I + k_i [r]× + k_(i+1) [r]×²`` with ``i = first`` and ``(k_0, k_1, k_2) = (sin θ/θ,
+    (1 − cos θ)/θ², (θ − sin θ)/θ³)`` (θ = |r|): from :func:`_exp_coefficients` for one r, and
+    for a batch ``batched(small, t2, safe, b)`` gives the two coefficient arrays (see :func:`_batched_terms`)."""
     r = np.asarray(r, dtype=float)
     if _is_one(r):
-        a, b, _ = _exp_coefficients(math.sqrt(r @ r))
+        k = _exp_coefficients(math.sqrt(r @ r))
+        x, y = k[first], k[first + 1]
         K = _skew3(r)
-        return np.eye(3) + a * K + b * (K @ K)
-    K, small, t2, safe, b = _batched_terms(r)
-    a = np.where(small, 1.0 - t2 / 6.0 + t2**2 / 120.0 - t2**3 / 5040.0, np.sin(safe) / safe)
-    return np.eye(3) + a * K + b * (K @ K)
+    else:
+        K, small, t2, safe, b = _batched_terms(r)
+        x, y = batched(small, t2, safe, b)
+    return np.eye(3) + x * K + y * (K @ K)
+
+
+def rotation_exp(r) -> np.ndarray:
+    """Rotation matrices ``exp([r]×)`` (Rodrigues) of rotation vectors r, shape (..., 3)."""
+    return _identity_plus_skew_terms(r, 0, lambda small, t2, safe, b: (
+        np.where(small, 1.0 - t2 / 6.0 + t2**2 / 120.0 - t2**3 / 5040.0, np.sin(safe) / safe), b))
 
 
 def so3_left_jacobian(r) -> np.ndarray:
     """Left Jacobian ``J_l(r) = I + (1 − cos θ)/θ² [r] + (θ − sin θ)/θ³ [r]²`` (θ = |r|)."""
-    r = np.asarray(r, dtype=float)
-    if _is_one(r):
-        _, b, c = _exp_coefficients(math.sqrt(r @ r))
-        K = _skew3(r)
-        return np.eye(3) + b * K + c * (K @ K)
-    K, small, t2, safe, b = _batched_terms(r)
-    c = np.where(small, 1.0 / 6.0 - t2 / 120.0 + t2**2 / 5040.0 - t2**3 / 362880.0, (safe - np.sin(safe)) / safe**3)
-    return np.eye(3) + b * K + c * (K @ K)
+    return _identity_plus_skew_terms(r, 1, lambda small, t2, safe, b: (
+        b, np.where(small, 1.0 / 6.0 - t2 / 120.0 + t2**2 / 5040.0 - t2**3 / 362880.0, (safe - np.sin(safe)) / safe**3)))
 
 
 def _inverse_left_jacobian_coefficients(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

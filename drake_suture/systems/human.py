@@ -67,7 +67,7 @@ from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlan
 from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from drake_suture._checks import finite_array
+from drake_suture._checks import finite_array, optional_instance, require_finalized
 from drake_suture.systems.scratch import DeclarePlantScratch
 from drake_suture.kinematics.spatial import (matmul9, matrix_of_pose12, paper_from_drake, pose12, rotation_error9,
                                   rotation_exp9, rotation_log)
@@ -198,12 +198,9 @@ class HumanOperator(LeafSystem):
                  tremor_amplitude: float = 0.0, tremor_band=(8.0, 12.0), seed: int = 0,
                  period: float = 0.001, handle_frame: str = "handle", disturbance: "HandDisturbance | None" = None):
         super().__init__()
-        if disturbance is not None and not isinstance(disturbance, HandDisturbance):
-            raise ValueError(f"disturbance must be a HandDisturbance or None; got {type(disturbance).__name__}")
-        self._disturbance = disturbance
+        self._disturbance = optional_instance(disturbance, HandDisturbance, "disturbance")
         self.set_name("human_operator")
-        if not plant.is_finalized():
-            raise ValueError("plant must be finalized before building the HumanOperator")
+        require_finalized(plant, "HumanOperator")
         if not isinstance(target_pose, RigidTransform):
             raise ValueError(f"target_pose must be a pydrake RigidTransform; got {type(target_pose).__name__}")
         if start_pose is not None and not isinstance(start_pose, RigidTransform):

@@ -72,7 +72,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable, ModelInstanceIndex
 from pydrake.systems.framework import LeafSystem
 
-from drake_suture._checks import finite_array
+from drake_suture._checks import finite_array, optional_instance, positive_period, require_finalized
 from drake_suture.kinematics.spatial import (
     _exp_coefficients, _inverse_coefficients_one, paper_from_drake, paper_jacobian_from_drake, pose12,
     rotation_error9, so3_series9, solve,
@@ -197,27 +197,17 @@ class MtmImpedanceController(LeafSystem):
                  prediction_horizon: float | None = None, limits: "WrenchLimits | None" = None,
                  plant_time_step: float | None = None, hold_compensation: bool = True):
         super().__init__()
-        if limits is not None and not isinstance(limits, WrenchLimits):
-            raise ValueError(f"limits must be a WrenchLimits or None; got {type(limits).__name__}")
-        self._limits = limits
+        self._limits = optional_instance(limits, WrenchLimits, "limits")
         self.set_name("mtm_impedance")
-        if not plant.is_finalized():
-            raise ValueError("plant must be finalized before building the MtmImpedanceController")
+        require_finalized(plant, "MtmImpedanceController")
         self._gains = gains if gains is not None else ImpedanceGains()
         if not isinstance(self._gains, ImpedanceGains):
             raise ValueError(f"gains must be an ImpedanceGains; got {type(gains).__name__}")
-        period = float(finite_array(period, "period"))
-        if not period > 0:
-            raise ValueError(f"period must be > 0 s; got {period}")
+        period = positive_period(period)
         self._plant = plant
         self._instance = mtm_instance
-        self._nq = plant.num_positions(mtm_instance)
-        self._nv = plant.num_velocities(mtm_instance)
-        self._S = instance_actuation_selector(plant, mtm_instance)
-        self._v_idx = instance_velocity_indices(plant, mtm_instance)
-        self._frame = plant.GetFrameByName(handle_frame, mtm_instance)
+        self._nq, self._nv, self._S, self._v_idx, self._frame, self._B = arm_model(plant, mtm_instance, handle_frame)
         self._world = plant.world_frame()
-        self._B = joint_damping(plant, mtm_instance)
         self._effort_u = actuator_effort_limits(plant, mtm_instance)  # actuation order
         if q_posture is None:
             q_posture = MTM_HOME
@@ -523,6 +513,15 @@ def _inverse_rate_times(r, r_dot, beta: float, gamma: float, w) -> list:
         # [r]² w = r (rᵀw) − |r|² w;  ([ṙ][r] + [r][ṙ]) w = r (ṙᵀw) + ṙ (rᵀw) − 2 (rᵀṙ) w
         out.append(-0.5 * cross + k * (r[i] * rw - rr * w[i]) + beta * (r[i] * dw + r_dot[i] * rw - 2.0 * rd * w[i]))
     return out
+
+
+def arm_model(plant: MultibodyPlant, instance: ModelInstanceIndex, handle_frame: str) -> tuple:
+    """What the MTM's controllers read of the arm ``instance`` once: ``(nq, nv, S, v_idx, frame, B)`` —
+    its position and velocity counts, its actuation selector, its velocity indices in the plant,
+    the frame ``handle_frame`` and its joint damping (see :func:`joint_damping`)."""
+    return (plant.num_positions(instance), plant.num_velocities(instance), instance_actuation_selector(plant, instance),
+            instance_velocity_indices(plant, instance), plant.GetFrameByName(handle_frame, instance),
+            joint_damping(plant, instance))
 
 
 def joint_damping(plant: MultibodyPlant, instance: ModelInstanceIndex) -> np.ndarray:

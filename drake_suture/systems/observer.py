@@ -33,11 +33,10 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable, ModelInstanceIndex
 from pydrake.systems.framework import LeafSystem
 
-from drake_suture._checks import finite_array
+from drake_suture._checks import finite_array, positive_period, require_finalized
 from drake_suture.kinematics.spatial import paper_jacobian_from_drake
-from drake_suture.systems.gravity import instance_actuation_selector, instance_velocity_indices
 from drake_suture.systems.scratch import DeclarePlantScratch
-from drake_suture.systems.mtm_impedance import joint_damping
+from drake_suture.systems.mtm_impedance import arm_model
 
 
 class ForceObserver(LeafSystem):
@@ -61,11 +60,8 @@ class ForceObserver(LeafSystem):
                  period: float = 0.001, handle_frame: str = "handle"):
         super().__init__()
         self.set_name("force_observer")
-        if not plant.is_finalized():
-            raise ValueError("plant must be finalized before building the ForceObserver")
-        period = float(finite_array(period, "period"))
-        if not period > 0:
-            raise ValueError(f"period must be > 0 s; got {period}")
+        require_finalized(plant, "ForceObserver")
+        period = positive_period(period)
         gain = float(finite_array(gain, "gain"))
         if not 0 < gain * period < 2:
             raise ValueError(
@@ -73,12 +69,7 @@ class ForceObserver(LeafSystem):
                 f"period={period:g} s, so gain must lie in (0, {2 / period:g})")
         self._plant = plant
         self._instance = mtm_instance
-        self._nq = plant.num_positions(mtm_instance)
-        self._nv = plant.num_velocities(mtm_instance)
-        self._S = instance_actuation_selector(plant, mtm_instance)
-        self._v_idx = instance_velocity_indices(plant, mtm_instance)
-        self._frame = plant.GetFrameByName(handle_frame, mtm_instance)
-        self._B = joint_damping(plant, mtm_instance)
+        self._nq, self._nv, self._S, self._v_idx, self._frame, self._B = arm_model(plant, mtm_instance, handle_frame)
         self._gain = gain
         self._period = period
         self._scratch = DeclarePlantScratch(self, plant)  # per-Context plant Context

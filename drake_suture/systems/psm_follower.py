@@ -30,7 +30,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
 from drake_suture.kinematics import mtm, psm
-from drake_suture._checks import finite_array, finite_floats
+from drake_suture._checks import finite_array, finite_floats, positive_period
 from drake_suture.kinematics.spatial import matrix_of_pose12, pose12, rotate12, solve
 from drake_suture.kinematics.mtm import X_W_MTM
 from drake_suture.systems.mapping import MappingParameters, default_mapping
@@ -75,9 +75,7 @@ class PsmFollower(LeafSystem):
         self._mapping = mapping if mapping is not None else default_mapping()
         if not isinstance(self._mapping, MappingParameters):
             raise ValueError(f"mapping must be a MappingParameters; got {type(mapping).__name__}")
-        period = float(finite_array(period, "period"))
-        if not period > 0:
-            raise ValueError(f"period must be > 0 s; got {period}")
+        period = positive_period(period)
         if not isinstance(X_W_Mtm, RigidTransform):
             raise ValueError(f"X_W_Mtm must be a pydrake RigidTransform; got {type(X_W_Mtm).__name__}")
         q0 = np.zeros(psm.NUM_JOINTS) if q_initial is None else finite_array(q_initial, "q_initial")
