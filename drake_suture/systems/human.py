@@ -68,7 +68,7 @@ from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlan
 from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from drake_suture._checks import finite_array
+from drake_suture._checks import finite_array, require_finalized
 from drake_suture.scenario.config import OperatorConfig
 from drake_suture.systems.scratch import DeclarePlantScratch
 from drake_suture.kinematics.spatial import (matmul9, matrix_of_pose12, paper_from_drake, pose12, rotation_error9,
@@ -167,8 +167,7 @@ class HumanOperator(LeafSystem):
                  handle_frame: str = "handle"):
         super().__init__()
         self.set_name("human_operator")
-        if not plant.is_finalized():
-            raise ValueError("plant must be finalized before building the HumanOperator")
+        require_finalized(plant, "HumanOperator")
         if not isinstance(target_pose, RigidTransform):
             raise ValueError(f"target_pose must be a pydrake RigidTransform; got {type(target_pose).__name__}")
         if start_pose is not None and not isinstance(start_pose, RigidTransform):
