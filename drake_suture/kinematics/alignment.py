@@ -35,14 +35,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from drake_suture.kinematics import psm
+from drake_suture.kinematics.profiles import MIN_JERK_PEAK_RATE
 from drake_suture.kinematics.spatial import interpolate_pose
 
 #: Samples of σ on which the task-space path's IK is checked.
 PATH_SAMPLES = 51
 #: A path sample closer than this fraction of a joint's range to its limit counts as crossing it.
 LIMIT_MARGIN = 1e-3
-#: Peak rate of the minimum-jerk profile, ``max dσ/dτ``.
-MIN_JERK_PEAK_RATE = 15.0 / 8.0
 #: Fraction of the velocity limits the plan's fastest joint reaches (the stitch's ``PLANNED_SPEED_FRACTION``).
 SPEED_FRACTION = 0.95
 

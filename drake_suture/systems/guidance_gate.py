@@ -45,10 +45,8 @@ class GuidanceGate(LeafSystem):
         self._step = 1.0 if fade_time == 0 else period / fade_time
         self._target = self.DeclareAbstractInputPort("handle_pose_desired", AbstractValue.Make(RigidTransform()))
         self._mtm = self.DeclareVectorInputPort("mtm_state", 14)
-        self._valid = self.DeclareVectorInputPort("valid", 1)
-        self._stitch = self.DeclareVectorInputPort("stitch_active", 1)
-        self._age = self.DeclareVectorInputPort("estimate_age", 1)
-        self._enable = self.DeclareVectorInputPort("enable", 1)
+        self._valid, self._stitch, self._age, self._enable = (
+            self.DeclareVectorInputPort(name, 1) for name in ("valid", "stitch_active", "estimate_age", "enable"))
         self._gain = self.DeclareDiscreteState(BasicVector([0.0]))  # guidance fades in at the start too
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         self.DeclareAbstractOutputPort("handle_pose_command", lambda: AbstractValue.Make(RigidTransform()),

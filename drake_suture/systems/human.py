@@ -70,21 +70,10 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from drake_suture._checks import finite_array, require_finalized
 from drake_suture.scenario.config import OperatorConfig
+from drake_suture.kinematics.profiles import minimum_jerk
 from drake_suture.systems.scratch import DeclarePlantScratch
 from drake_suture.kinematics.spatial import (matmul9, matrix_of_pose12, paper_from_drake, pose12, rotation_error9,
                                   rotation_exp9, rotation_log)
-
-
-def minimum_jerk(tau) -> tuple[np.ndarray, np.ndarray]:
-    """Minimum-jerk profile ``s(τ)`` and ``ds/dτ`` for τ clipped to [0, 1]."""
-    t = np.clip(np.asarray(tau, dtype=float), 0.0, 1.0)
-    return 10 * t**3 - 15 * t**4 + 6 * t**5, 30 * t**2 - 60 * t**3 + 30 * t**4
-
-
-def _minimum_jerk_one(tau: float) -> tuple[float, float]:
-    """:func:`minimum_jerk` of one plain float."""
-    t = min(max(tau, 0.0), 1.0)
-    return 10 * t**3 - 15 * t**4 + 6 * t**5, 30 * t**2 - 60 * t**3 + 30 * t**4
 
 
 def handle_spatial_force(plant: MultibodyPlant, frame, wrench) -> ExternallyAppliedSpatialForce:
@@ -284,7 +273,7 @@ class HumanOperator(LeafSystem):
 
     def _reference(self, t: float, reach: tuple) -> tuple[tuple, tuple]:
         """:meth:`reference` in plain floats (the pose as a 12-tuple), for a reach of :meth:`_reach`."""
-        s, ds = _minimum_jerk_one((t - self._t0) / self._T)
+        s, ds = minimum_jerk((t - self._t0) / self._T)
         s_dot = ds / self._T if self._t0 <= t <= self._t0 + self._T else 0.0
         if s == 1.0 and s_dot == 0.0:
             return reach[3]  # (= _reference_at(1.0, 0.0, reach))
@@ -345,4 +334,4 @@ class HumanOperator(LeafSystem):
         output.set_value(RigidTransform(X_ref))
 
 
-__all__ = ["HumanOperator", "HandDisturbance", "hand_coupling", "handle_spatial_force", "minimum_jerk"]
+__all__ = ["HumanOperator", "HandDisturbance", "hand_coupling", "handle_spatial_force"]

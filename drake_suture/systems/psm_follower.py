@@ -109,9 +109,9 @@ class PsmFollower(LeafSystem):
                                                                   np.zeros(6)]))
         self._sat = self.DeclareDiscreteState(6)
         self._unreachable = self.DeclareDiscreteState(1)
-        self.DeclareStateOutputPort("psm_desired_state", self._desired)
-        self.DeclareStateOutputPort("saturated", self._sat)
-        self.DeclareStateOutputPort("ik_unreachable", self._unreachable)
+        for name, state in (("psm_desired_state", self._desired), ("saturated", self._sat),
+                            ("ik_unreachable", self._unreachable)):
+            self.DeclareStateOutputPort(name, state)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._update)
 

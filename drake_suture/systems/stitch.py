@@ -11,6 +11,7 @@ from pydrake.systems.framework import LeafSystem
 
 from drake_suture.kinematics import alignment, psm
 from drake_suture.kinematics.needle import grasp_transform
+from drake_suture.kinematics.profiles import minimum_jerk
 from drake_suture.scenario.config import STITCH_TIMINGS
 from drake_suture.scenario.scene import MAX_STITCH_DURATION, Scene
 from drake_suture.kinematics.spatial import (compose12, interpolate_pose, matrix_of_pose12, pose12,
@@ -367,7 +368,7 @@ class StitchExecutor(LeafSystem):
         X_0T, V, xhat = self._target(s_next, plan[_Z], duration)
         if t_next < t0 - 1e-12:  # aligning: minimum-jerk blend from the grasp pose
             tau = (t_next - plan[_TA]) / (t0 - plan[_TA])
-            sigma = tau**3 * (10 - 15 * tau + 6 * tau**2)
+            sigma = minimum_jerk(float(tau))[0]
             if plan[_MODE] == alignment.JOINT:  # along the joint-space line (inside the limits' box)
                 q_a, q_e = np.asarray(plan[_QA]), np.asarray(plan[_QE])
                 X_0T = pose12(psm.forward_kinematics(q_a + sigma * (q_e - q_a)))

@@ -107,10 +107,9 @@ class Supervisor(LeafSystem):
         self._velocity = self.DeclareVectorInputPort("gripper_velocity", 6)
         self._needle = self.DeclareAbstractInputPort("needle_pose", AbstractValue.Make(RigidTransform()))
         self._psm_state = self.DeclareVectorInputPort("psm_state", 12)
-        self._stitching = self.DeclareVectorInputPort("stitching", 1)
-        self._progress = self.DeclareVectorInputPort("stitch_progress", 1)
-        self._end = self.DeclareVectorInputPort("stitch_end_time", 1)
-        self._close = self.DeclareVectorInputPort("close_request", 1)
+        self._stitching, self._progress, self._end, self._close = (
+            self.DeclareVectorInputPort(name, 1)
+            for name in ("stitching", "stitch_progress", "stitch_end_time", "close_request"))
         self._latch = self.DeclareDiscreteState(BasicVector(latch0))
         self._check = self.DeclareCacheEntry(
             "grasp check", ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._calc_check),

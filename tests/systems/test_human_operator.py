@@ -13,7 +13,8 @@ from drake_suture.station.arms import add_mtm
 from drake_suture.kinematics.spatial import homogeneous, rotation_exp, rotation_log
 from drake_suture.station import X_W_MTM, plant_config
 from drake_suture.scenario import OperatorConfig
-from drake_suture.systems.human import HumanOperator, handle_spatial_force, minimum_jerk
+from drake_suture.kinematics.profiles import minimum_jerk
+from drake_suture.systems.human import HumanOperator, handle_spatial_force
 from drake_suture.systems.mapping import MTM_HOME, mtm_handle_pose, mtm_handle_pose_and_jacobian
 from drake_suture.systems.mtm_impedance import MtmImpedanceController
 
