@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
@@ -398,10 +398,19 @@ def prepare(scenario: SutureScenario) -> tuple:
     return seeded, RunState(), reach.detail + " (the optimizer starts there)"
 
 
+def make_simulator(b: Build, target_realtime_rate: float = 0.0) -> Simulator:
+    """The run's Simulator, configured by Drake's ``SimulatorConfig`` (``target_realtime_rate``:
+    0 runs as fast as it can, 1 paces it at real time, as teleoperation does)."""
+    simulator = Simulator(b.diagram, b.context)
+    ApplySimulatorConfig(SimulatorConfig(target_realtime_rate=float(target_realtime_rate),
+                                         publish_every_time_step=False), simulator)
+    return simulator
+
+
 def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
     scenario, state, start = prepare(scenario)  # no feasible grasp: the run ends at t = 0
     b = build(scenario, meshcat)
-    simulator = Simulator(b.diagram, b.context)
+    simulator = make_simulator(b)
     simulator.set_monitor(make_monitor(b, state))
     wall = advance(b, simulator, state)
     if b.visualizer is not None:

@@ -49,7 +49,6 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
     :class:`~drake_suture.results.files.OutputFolder`), and the events into ``session.record``.
     Returns the :class:`~drake_suture.run.RunResult`; its summary has a ``teleop`` section."""
     from pydrake.geometry import Meshcat
-    from pydrake.systems.analysis import Simulator
 
     from drake_suture import run as run_module
     from drake_suture.systems.mapping import scene_mapping
@@ -105,8 +104,7 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
         print("teleop: browser connected; running at real time", file=say, flush=True)
 
     p_start = b.suture.GetOutputPort("mtm_handle_pose").Eval(b.suture.GetMyContextFromRoot(b.context)).translation().copy()
-    simulator = Simulator(b.diagram, b.context)
-    simulator.set_target_realtime_rate(session.realtime_rate)
+    simulator = run_module.make_simulator(b, session.realtime_rate)
     ended = {"by": None, "t": None}
     ticks = [0]
     page_gone = [None]
