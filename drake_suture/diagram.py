@@ -18,6 +18,8 @@ The diagram (named systems; rates in brackets)::
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
@@ -28,9 +30,9 @@ from drake_suture.kinematics import psm
 from drake_suture.station.arms import add_mtm
 from drake_suture.kinematics.mtm import X_W_MTM
 from drake_suture.scenario import SutureScenario, needle_rest_pose
-from drake_suture.station import (MTM_HANDLE_WRENCH, MTM_MEASURED_CP, MTM_MEASURED_CV, MTM_MEASURED_JS, MTM_SERVO_JF, NEEDLE_MEASURED_CP, PSM_FEEDFORWARD_JF,
+from drake_suture.station import (BuildDvrkStation, StationHandles, MTM_HANDLE_WRENCH, MTM_MEASURED_CP, MTM_MEASURED_CV, MTM_MEASURED_JS, MTM_SERVO_JF, NEEDLE_MEASURED_CP, PSM_FEEDFORWARD_JF,
                                   PSM_MEASURED_CP, PSM_MEASURED_CV, PSM_MEASURED_JF, PSM_MEASURED_JS, PSM_SERVO_JP,
-                                  MakeDvrkStation)
+                                  )
 from drake_suture.systems.grasp_optimizer import GraspOptimizer
 from drake_suture.systems.guidance_gate import GuidanceGate
 from drake_suture.systems.human import HumanOperator
@@ -45,6 +47,17 @@ from drake_suture.systems.tracker import NeedleTracker
 
 #: ``operator`` choices of :func:`MakeSutureDiagram`.
 OPERATORS = ("simulated", None)
+
+
+@dataclass(frozen=True)
+class SutureHandles:
+    """A built task diagram and the parts of it a run reaches into (the station's handles, the
+    stitch executor's and the follower's formulas) without looking them up by name."""
+
+    diagram: Diagram
+    station: StationHandles
+    executor: StitchExecutor
+    follower: PsmFollower
 
 
 def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | None = "simulated") -> Diagram:
@@ -74,6 +87,13 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
     included, after its effort-limit clamp), ``psm_feedforward`` (the PSM's gravity
     feedforward), ``query_object``. Subsystem ``station`` holds the plant.
     """
+    return BuildSutureDiagram(scenario, meshcat, operator).diagram
+
+
+def BuildSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | None = "simulated") -> SutureHandles:
+    """:func:`MakeSutureDiagram`'s diagram with its :class:`SutureHandles`."""
+    if not isinstance(scenario, SutureScenario):
+        raise TypeError(f"scenario must be a drake_suture.scenario.SutureScenario; got {type(scenario).__name__}")
     if operator not in OPERATORS:
         raise ValueError(f"operator must be one of {OPERATORS}; got {operator!r}")
     scenario.validate()
@@ -84,10 +104,9 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
     def add(name, system):
         return builder.AddNamedSystem(name, system)
 
-    station = add("station", MakeDvrkStation(scenario, meshcat))
-    plant = station.GetSubsystemByName("plant")
-    mtm_instance = plant.GetModelInstanceByName("mtm")
-    needle_body = plant.GetBodyByName("needle")
+    hardware = BuildDvrkStation(scenario, meshcat)
+    station = add("station", hardware.diagram)
+    plant, mtm_instance, needle_body = hardware.plant, hardware.mtm, hardware.needle.body
     mtm_state = station.GetOutputPort(MTM_MEASURED_JS)
 
     # The controllers' model of the MTM: the same model file in a plant of its own (7 DoF:
@@ -251,10 +270,10 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
         meshcat.SetCameraPose(camera_in_world=centre + [0.35, -0.4, 0.3], target_in_world=centre)
     diagram = builder.Build()
     diagram.set_name("drake_suture")
-    return diagram
+    return SutureHandles(diagram=diagram, station=hardware, executor=executor, follower=follower)
 
 
-__all__ = ["MakeSutureDiagram", "OPERATORS", "graphviz"]
+__all__ = ["MakeSutureDiagram", "BuildSutureDiagram", "SutureHandles", "OPERATORS", "graphviz"]
 
 
 def graphviz(scenario: SutureScenario | None = None, max_depth: int = 1) -> str:

@@ -22,7 +22,7 @@ from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
 from drake_suture.results import metrics
-from drake_suture.diagram import MakeSutureDiagram
+from drake_suture.diagram import BuildSutureDiagram
 from drake_suture.kinematics.mtm import VELOCITY_LIMITS as MTM_VELOCITY_LIMITS
 from drake_suture.station.needle import NeedleHandles, close_gripper, place_free_needle
 from drake_suture.results.files import OutputFolder, dumps
@@ -54,14 +54,6 @@ class RunResult:
     events: list = field(default_factory=list)
     #: the exception that aborted the run (``outcome: aborted``), else None
     error: BaseException | None = field(default=None, repr=False)
-
-
-def _needle_handles(plant, radius: float) -> NeedleHandles:
-    instance = plant.GetModelInstanceByName("needle")
-    (constraint,) = plant.GetConstraintIds()
-    return NeedleHandles(instance=instance, body=plant.GetBodyByName("needle", instance),
-                         joint=plant.GetJointByName("needle_in_jaws", instance), hold_constraint=constraint,
-                         radius=radius)
 
 
 def run_scenario(scenario: SutureScenario, out_dir=None, meshcat=None, plots: bool = True) -> RunResult:
@@ -160,7 +152,8 @@ def build(scenario: SutureScenario, meshcat=None, operator: str | None = "simula
     ``record``: with a Meshcat, record the visualization for ``meshcat.html``."""
     scene = scenario.resolved_scene()
     builder = DiagramBuilder()
-    suture = builder.AddNamedSystem("suture", MakeSutureDiagram(scenario, meshcat, operator))
+    handles = BuildSutureDiagram(scenario, meshcat, operator)
+    suture = builder.AddNamedSystem("suture", handles.diagram)
     if connect is not None:
         connect(builder, suture)
     h, g = scenario.plant_time_step, scenario.guidance_period
@@ -179,15 +172,10 @@ def build(scenario: SutureScenario, meshcat=None, operator: str | None = "simula
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
 
-    station = suture.GetSubsystemByName("station")
-    plant = station.GetSubsystemByName("plant")
+    plant, psm_instance, mtm_instance = handles.station.plant, handles.station.psm, handles.station.mtm
     plant_context = plant.GetMyContextFromRoot(context)
-    psm_instance = plant.GetModelInstanceByName("psm")
-    mtm_instance = plant.GetModelInstanceByName("mtm")
-    executor = suture.GetSubsystemByName("stitch_executor")
-    follower = suture.GetSubsystemByName("psm_follower")
-    radius = scene.radius  # (a property that rebuilds the stitch geometry: read once)
-    needle = _needle_handles(plant, radius)
+    executor, follower = handles.executor, handles.follower
+    needle = handles.station.needle
 
     plant.SetPositions(plant_context, mtm_instance, MTM_HOME)
     if scenario.start_grasped:
@@ -200,11 +188,9 @@ def build(scenario: SutureScenario, meshcat=None, operator: str | None = "simula
         plant.SetPositions(plant_context, psm_instance, q0)
         place_free_needle(plant_context, needle, needle_rest_pose(scene))
 
-    visualizer = None
-    if meshcat is not None:
-        visualizer = station.GetSubsystemByName("meshcat_visualizer")
-        if record:
-            visualizer.StartRecording()
+    visualizer = handles.station.visualizer
+    if visualizer is not None and record:
+        visualizer.StartRecording()
     return Build(scenario=scenario, diagram=diagram, context=context, suture=suture, plant=plant,
                  plant_context=plant_context, mtm_instance=mtm_instance,
                  suture_context=suture.GetMyContextFromRoot(context), executor=executor, needle=needle,

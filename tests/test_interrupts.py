@@ -79,3 +79,19 @@ def test_a_fault_without_an_interrupt_is_still_a_verdict(monkeypatch):
     s = run_scenario(LoadScenario(scenario_name="exp1"), None, plots=False).summary
     assert s["outcome"] == "aborted" and s["outcome_reason"] == "simulation_error"
     assert s["aborted_at_s"] == pytest.approx(0.05, abs=1e-9) and "a fault in a system" in s["outcome_detail"]
+
+
+def test_a_fault_at_the_first_step_is_an_aborted_verdict_not_a_crash(monkeypatch, tmp_path):
+    """A system that fails at t = 0 leaves the 5 ms logs empty: the summary still says what failed."""
+    from drake_suture.run import run_scenario
+    from drake_suture.scenario import LoadScenario, WrenchLimits
+
+    def broken(self, *args, **kwargs):
+        raise RuntimeError("the clamp failed")
+
+    monkeypatch.setattr(WrenchLimits, "apply", broken)
+    result = run_scenario(LoadScenario(scenario_name="exp3"), tmp_path / "out", plots=False)
+    s = result.summary
+    assert s["outcome"] == "aborted" and s["aborted_at_s"] == 0.0, s["outcome_detail"]
+    assert "the clamp failed" in s["outcome_detail"]
+    assert s["optimizer"]["H"] == [] and (tmp_path / "out" / "summary.json").exists()

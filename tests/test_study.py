@@ -171,15 +171,25 @@ def _closed_port() -> int:
     (["study", "exp3", "--operators", "2", "--distribution", "grasp_n: [0, 2]"], "distribution.grasp_n must be"),
     (["study", "exp3", "--operators", "2", "--distribution", "grasp: 1"], "unknown field 'grasp'"),
 ])
-def test_bad_input_is_one_line_exit_2_nothing_started(args, words, tmp_path):
+def test_bad_input_is_one_line_exit_2_nothing_started(args, words, tmp_path, monkeypatch):
     args = [a.replace("PORT", f"127.0.0.1:{_closed_port()}") for a in args]
-    t = time.monotonic()
     result = _cli([*args, "--out", str(tmp_path / "s")])
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and words in lines[0], result.stderr
     assert not (tmp_path / "s").exists()
-    assert time.monotonic() - t < 15
+    # The same command in this process with Ray refused: the input is checked before Ray starts.
+    import types
+
+    from drake_suture import cli
+
+    def no_ray(*a, **k):
+        raise AssertionError("Ray was started before the input was checked")
+
+    monkeypatch.setitem(sys.modules, "ray", types.SimpleNamespace(init=no_ray, is_initialized=lambda: False,
+                                                                  remote=no_ray, get=no_ray, wait=no_ray))
+    assert cli.main([*args, "--out", str(tmp_path / "s")]) == 2
+    assert not (tmp_path / "s").exists()
 
 
 def test_a_folder_of_another_study_is_refused(reference, tmp_path):

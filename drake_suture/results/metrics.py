@@ -373,7 +373,7 @@ def summarize(scenario, logs, events, grasp_z, t_grasp, run, wall) -> dict:
     reach = tg < (t_grasp if t_grasp is not None else np.inf)
     # the optimizer's iterate history: one entry per accepted iteration count
     it = iters[:, 0].astype(int)
-    first = np.r_[True, np.diff(it) != 0]
+    first = np.r_[True, np.diff(it) != 0] if len(it) else np.zeros(0, dtype=bool)
     sim_time = float(t[-1]) if len(t) else 0.0
     k_speed = int(np.argmax(np.max(np.abs(v) / span, axis=1) * in_stitch)) if in_stitch.any() else 0
     tov_stitch = tov[in_stitch, 0] if in_stitch.any() else np.array([np.nan])
@@ -455,7 +455,7 @@ def summarize(scenario, logs, events, grasp_z, t_grasp, run, wall) -> dict:
         "all_commands_finite": bool(np.all(np.isfinite(torque)) and np.all(np.isfinite(logs["psm_command"][1]))),
         "peak_psm_speed_over_limit_teleop": (np.abs(v[~commanding]) / psm.VELOCITY_LIMITS).max(axis=0).tolist()
         if (~commanding).any() else [0.0] * 6,
-        "mtm_max_speed_rad_s": float(np.abs(mtm_x[:, 7:]).max()),
+        "mtm_max_speed_rad_s": float(np.abs(mtm_x[:, 7:]).max()) if len(mtm_x) else None,
         "mtm_within_limits": bool(np.all(mtm_x[:, :7] >= MTM_LOWER - 1e-3) and np.all(mtm_x[:, :7] <= MTM_UPPER + 1e-3)),
         "psm_within_limits": bool(np.all(q >= limits.lower - 1e-3) and np.all(q <= limits.upper + 1e-3)),
         "sim_time_s": sim_time,

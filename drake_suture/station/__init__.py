@@ -46,6 +46,7 @@ Subsystems: ``plant``, ``scene_graph``, ``psm_gravity``, ``handle_wrench``, ``se
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -53,12 +54,13 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import (AddMultibodyPlant, ExternallyAppliedSpatialForce, MultibodyPlant,
                                      MultibodyPlantConfig)
+from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem, ValueProducer
 
 from drake_suture.station.arms import add_mtm, add_psm
 from drake_suture.kinematics.mtm import X_W_MTM
-from drake_suture.station.needle import add_needle
+from drake_suture.station.needle import NeedleHandles, add_needle
 from drake_suture.systems.gravity import instance_actuation_selector
 
 #: The station's CRTK port names.
@@ -145,22 +147,43 @@ class HandleWrench(LeafSystem):
         output.set_value([self._force])  # (copied into the output value)
 
 
+@dataclass(frozen=True)
+class StationHandles:
+    """A built station and the parts of it a caller reaches into (the plant's Context, the
+    visualizer's recording) without looking them up by name."""
+
+    diagram: Diagram
+    plant: MultibodyPlant
+    psm: ModelInstanceIndex
+    mtm: ModelInstanceIndex
+    needle: NeedleHandles
+    visualizer: object = None  #: the MeshcatVisualizer, when a Meshcat was given
+
+
 def MakeDvrkStation(scenario, meshcat=None) -> Diagram:
     """The simulated dVRK (PSM, MTM, needle) with CRTK-named ports (see the module docstring).
 
     Args:
-      scenario: a :class:`~drake_suture.scenario.SutureScenario` (its scene places the
-        PSM and the needle; ``plant_time_step`` sets the plant's step).
+      scenario: a :class:`~drake_suture.scenario.SutureScenario` (validated here; its scene
+        places the PSM and the needle; ``plant_time_step`` sets the plant's step).
       meshcat: an optional Meshcat; a ``MeshcatVisualizer`` is added for it.
     """
-    from drake_suture.scenario import needle_rest_pose
+    return BuildDvrkStation(scenario, meshcat).diagram
 
+
+def BuildDvrkStation(scenario, meshcat=None) -> StationHandles:
+    """:func:`MakeDvrkStation`'s station with its :class:`StationHandles`."""
+    from drake_suture.scenario import SutureScenario, needle_rest_pose
+
+    if not isinstance(scenario, SutureScenario):
+        raise TypeError(f"scenario must be a drake_suture.scenario.SutureScenario; got {type(scenario).__name__}")
+    scenario.validate()
     scene = scenario.resolved_scene()
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(plant_config(scenario.plant_time_step), builder)
     psm = add_psm(plant, scene.X_W_RCM, limits=scenario.joint_limits())
     mtm = add_mtm(plant, X_W_MTM)
-    add_needle(plant, psm, scene.radius, needle_rest_pose(scene))
+    needle = add_needle(plant, psm, scene.radius, needle_rest_pose(scene))
     plant.Finalize()
 
     # PSM gravity feedforward in C++ on a PSM-only control plant (the same model file).
@@ -198,6 +221,7 @@ def MakeDvrkStation(scenario, meshcat=None) -> Diagram:
     builder.ExportOutput(sensors.GetOutputPort(NEEDLE_MEASURED_CP), NEEDLE_MEASURED_CP)
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
     builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
+    visualizer = None
     if meshcat is not None:
         from pydrake.geometry import MeshcatVisualizer
 
@@ -206,7 +230,8 @@ def MakeDvrkStation(scenario, meshcat=None) -> Diagram:
     diagram = builder.Build()
     diagram.set_name("dvrk_station")
     diagram._psm_control_plant = control_plant  # InverseDynamics holds a reference: keep the plant alive
-    return diagram
+    return StationHandles(diagram=diagram, plant=plant, psm=psm, mtm=mtm,
+                          needle=needle, visualizer=visualizer)
 
 
 def GetPlant(station: Diagram) -> MultibodyPlant:
@@ -217,6 +242,6 @@ def GetPlant(station: Diagram) -> MultibodyPlant:
         return station.GetSubsystemByName("station").GetSubsystemByName("plant")
 
 
-__all__ = ["MakeDvrkStation", "GetPlant", "plant_config", "StationSensors", "HandleWrench", "X_W_MTM",
+__all__ = ["MakeDvrkStation", "BuildDvrkStation", "StationHandles", "GetPlant", "plant_config", "StationSensors", "HandleWrench", "X_W_MTM",
            "PSM_SERVO_JP", "PSM_MEASURED_JS", "PSM_MEASURED_JF", "PSM_MEASURED_CP", "PSM_MEASURED_CV", "PSM_FEEDFORWARD_JF", "MTM_SERVO_JF",
            "MTM_MEASURED_JS", "MTM_MEASURED_JF", "MTM_MEASURED_CP", "MTM_MEASURED_CV", "MTM_HANDLE_WRENCH", "NEEDLE_MEASURED_CP"]
