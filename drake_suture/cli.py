@@ -290,7 +290,7 @@ def _cmd_teleop(args) -> int:
 
 
 def _register_teleop(sub) -> None:
-    from drake_suture.teleop import KEYS, key_label
+    from drake_suture.systems.teleop_keys import KEYS, key_label
 
     keys = "\n".join(f"  {c:8s} {key_label(c)}" for c in KEYS)
     p = sub.add_parser(

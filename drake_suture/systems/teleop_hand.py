@@ -39,35 +39,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from drake_suture.kinematics.spatial import matmul9, matrix_of_pose12, pose12, rotation_error9, rotation_exp9
 from drake_suture.systems.human import hand_coupling
-
-#: Movement keys: code → (kind, axis, sign, label): "move" along the world axes of the scene,
-#: "turn" about the jaws' own axes (F_e: x_e the approach, y_e the needle's tangent at a grasp).
-MOVE_KEYS = {
-    "KeyD": ("move", 0, +1, "+x"), "KeyA": ("move", 0, -1, "-x"),
-    "KeyW": ("move", 1, +1, "+y"), "KeyS": ("move", 1, -1, "-y"),
-    "KeyE": ("move", 2, +1, "+z (up)"), "KeyQ": ("move", 2, -1, "-z (down)"),
-    "KeyI": ("turn", 0, +1, "+x_e (approach)"), "KeyK": ("turn", 0, -1, "-x_e (approach)"),
-    "KeyU": ("turn", 1, +1, "+y_e (along the needle)"), "KeyO": ("turn", 1, -1, "-y_e (along the needle)"),
-    "KeyJ": ("turn", 2, +1, "+z_e"), "KeyL": ("turn", 2, -1, "-z_e"),
-    "KeyR": ("relax", 0, 0, "relax the hand (the guidance leads)"),
-}
-#: Action keys: code → (action, label); each acts on its press.
-ACTION_KEYS = {
-    "KeyF": ("fast", "speed slow/fast"),
-    "KeyG": ("guidance", "guidance on/off"),
-    "Space": ("close", "close the gripper"),
-    "Escape": ("quit", "quit (files written)"),
-}
-KEYS = {**MOVE_KEYS, **ACTION_KEYS}
-
-
-def key_label(code: str) -> str:
-    """What a key does, for the page, the help and the README."""
-    spec = KEYS[code]
-    if code in ACTION_KEYS:
-        return spec[1]
-    return {"move": "move ", "turn": "turn about ", "relax": ""}[spec[0]] + spec[3]
-
+from drake_suture.systems.teleop_keys import ACTION_KEYS, KEYS, MOVE_KEYS, key_label
 
 #: Target speeds (slow, fast): translation [m/s] and rotation [rad/s], gripper side.
 SPEEDS = {"slow": (0.01, 0.25), "fast": (0.03, 0.75)}
