@@ -6,9 +6,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from drake_suture.diagram import MakeSutureDiagram
+from drake_suture.diagram import BuildSutureDiagram
 from drake_suture.station.needle import place_free_needle
-from drake_suture.run import _needle_handles
 from drake_suture.scenario import needle_rest_pose, LoadScenario
 from drake_suture.systems.mapping import MTM_HOME
 
@@ -19,20 +18,20 @@ LOGGED = ("psm_state", "mtm_state", "psm_command", "grasp", "cost", "rendered_wr
 def _build():
     scenario = LoadScenario(scenario_name="exp3", scenario_text="tracker: {dropouts: [[0.3, 0.5]]}")
     builder = DiagramBuilder()
-    suture = builder.AddNamedSystem("suture", MakeSutureDiagram(scenario))
+    handles = BuildSutureDiagram(scenario)
+    suture = builder.AddNamedSystem("suture", handles.diagram)
     loggers = {name: LogVectorOutput(suture.GetOutputPort(name), builder, publish_period=0.005) for name in LOGGED}
-    return scenario, suture, builder.Build(), loggers
+    return scenario, handles, builder.Build(), loggers
 
 
-def _context(scenario, suture, diagram, mtm_offset):
+def _context(scenario, handles, diagram, mtm_offset):
     context = diagram.CreateDefaultContext()
-    plant = suture.GetSubsystemByName("station").GetSubsystemByName("plant")
-    pc = plant.GetMyContextFromRoot(context)
-    plant.SetPositions(pc, plant.GetModelInstanceByName("mtm"), MTM_HOME + mtm_offset)
-    follower = suture.GetSubsystemByName("psm_follower")
+    station, follower = handles.station, handles.follower
+    pc = station.plant.GetMyContextFromRoot(context)
+    station.plant.SetPositions(pc, station.mtm, MTM_HOME + mtm_offset)
     q0 = follower.GetOutputPort("psm_desired_state").Eval(follower.GetMyContextFromRoot(context))[:6]
-    plant.SetPositions(pc, plant.GetModelInstanceByName("psm"), q0)
-    place_free_needle(pc, _needle_handles(plant, scenario.scene.radius), needle_rest_pose(scenario.scene))
+    station.plant.SetPositions(pc, station.psm, q0)
+    place_free_needle(pc, station.needle, needle_rest_pose(scenario.scene))
     return context
 
 

@@ -198,20 +198,20 @@ def test_logging_only_signals_computed_after_the_run_match_the_systems(runs, mon
     import drake_suture.results.metrics as metrics_module
     import drake_suture.run as run_module
     from drake_suture.station.needle import close_gripper
-    from drake_suture.station import MakeDvrkStation
+    from drake_suture.station import BuildDvrkStation
 
     result = runs[3][0]
     scenario = LoadScenario(scenario_name="exp3")
-    station = MakeDvrkStation(scenario)
-    context = station.CreateDefaultContext()
-    plant = station.GetSubsystemByName("plant")
+    station = BuildDvrkStation(scenario)
+    context = station.diagram.CreateDefaultContext()
+    plant = station.plant
     pc = plant.GetMyContextFromRoot(context)
-    close_gripper(plant, pc, run_module._needle_handles(plant, scenario.scene.radius), result.summary["grasp_z"])
+    close_gripper(plant, pc, station.needle, result.summary["grasp_z"])
     t, x = result.logs["psm_state"]
     _, tip = result.logs["needle_tip_position"]
     for k in np.linspace(np.searchsorted(t, result.summary["grasp_time_s"]) + 1, len(t) - 1, 7).astype(int):
         plant.SetPositions(pc, plant.GetModelInstanceByName("psm"), x[k, :6])
-        X_WN = station.GetOutputPort("needle.measured_cp").Eval(context)
+        X_WN = station.diagram.GetOutputPort("needle.measured_cp").Eval(context)
         np.testing.assert_allclose(tip[k], X_WN.multiply([0.0, scenario.scene.radius, 0.0]), atol=1e-12)
 
     extra = ["stitch_progress", "needle_tip_desired", "tov_manipulability"]

@@ -10,14 +10,16 @@ from drake_suture.station.arms import add_psm
 from drake_suture.kinematics.mtm import X_W_MTM
 from drake_suture.station.needle import place_free_needle
 from drake_suture.scenario import needle_rest_pose, LoadScenario
-from drake_suture.station import GetPlant, MakeDvrkStation
+from drake_suture.station import BuildDvrkStation, GetPlant
 from drake_suture.systems.mapping import MTM_HOME, mtm_handle_pose
 
 
 @pytest.fixture(scope="module")
 def station():
     scenario = LoadScenario(scenario_name="exp3")
-    return scenario, MakeDvrkStation(scenario)
+    handles = BuildDvrkStation(scenario)
+    handles.diagram.handles = handles  # (for the tests that place the needle)
+    return scenario, handles.diagram
 
 
 def test_crtk_ports_and_sizes(station):
@@ -69,8 +71,7 @@ def test_measured_poses_match_the_kinematics(station):
     np.testing.assert_allclose(s.GetOutputPort("mtm.measured_cv").Eval(context), J_m @ v_m, atol=1e-12)
     plant = GetPlant(s)
     pc = plant.GetMyContextFromRoot(context)
-    from drake_suture.run import _needle_handles
-    place_free_needle(pc, _needle_handles(plant, scene.radius), needle_rest_pose(scene))
+    place_free_needle(pc, s.handles.needle, needle_rest_pose(scene))
     np.testing.assert_allclose(s.GetOutputPort("needle.measured_cp").Eval(context).GetAsMatrix4(),
                                needle_rest_pose(scene).GetAsMatrix4(), atol=1e-12)
 
