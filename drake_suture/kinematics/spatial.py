@@ -14,18 +14,26 @@ import math
 import numpy as np
 
 _SWAP = np.r_[3:6, 0:3]
-#: LAPACK's ``dgesv`` (scipy), imported by the first :func:`solve`: ``scipy.linalg`` costs
-#: ~0.2 s to import, which a command that never solves (``--help``, bad input) need not pay.
+#: LAPACK's ``dgesv`` (scipy), imported by :func:`load_solver` or the first :func:`solve`:
+#: ``scipy.linalg`` costs ~0.2 s to import, which a command that never solves (``--help``, bad
+#: input) need not pay, and which a simulation must not pay inside its loop (the systems that
+#: solve in it call :func:`load_solver` when they are built).
 _dgesv = None
+
+
+def load_solver() -> None:
+    """Imports the LAPACK solve :func:`solve` uses (once; later calls cost nothing)."""
+    global _dgesv
+    if _dgesv is None:
+        from scipy.linalg.lapack import dgesv as _dgesv
 
 
 def solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``np.linalg.solve(a, b)`` for one small float system (``a`` n×n, ``b`` (n,) or (n, k)):
     the same LAPACK ``gesv`` without NumPy's per-call wrapper (1.5 µs instead of 5 µs, which
     counts in the 1 kHz loop). Raises ``np.linalg.LinAlgError`` on an exactly singular ``a``."""
-    global _dgesv
     if _dgesv is None:
-        from scipy.linalg.lapack import dgesv as _dgesv
+        load_solver()
     _, _, x, info = _dgesv(a, b)
     if info != 0:
         raise np.linalg.LinAlgError("Singular matrix" if info > 0 else f"gesv: illegal argument {-info}")

@@ -73,7 +73,7 @@ from pydrake.multibody.tree import JacobianWrtVariable, ModelInstanceIndex
 from pydrake.systems.framework import LeafSystem
 
 from drake_suture._checks import finite_array, optional_instance, positive_period, require_finalized
-from drake_suture.kinematics.spatial import (
+from drake_suture.kinematics.spatial import (load_solver, 
     _exp_coefficients, _inverse_coefficients_one, paper_from_drake, paper_jacobian_from_drake, pose12,
     rotation_error9, so3_series9, solve,
 )
@@ -197,6 +197,7 @@ class MtmImpedanceController(LeafSystem):
                  prediction_horizon: float | None = None, limits: "WrenchLimits | None" = None,
                  plant_time_step: float | None = None, hold_compensation: bool = True):
         super().__init__()
+        load_solver()  # (the LAPACK solve of the loop, imported now rather than in it)
         self._limits = optional_instance(limits, WrenchLimits, "limits")
         self.set_name("mtm_impedance")
         require_finalized(plant, "MtmImpedanceController")

@@ -31,7 +31,7 @@ from pydrake.systems.framework import LeafSystem
 
 from drake_suture.kinematics import mtm, psm
 from drake_suture._checks import finite_array, finite_floats, positive_period
-from drake_suture.kinematics.spatial import matrix_of_pose12, pose12, rotate12, solve
+from drake_suture.kinematics.spatial import load_solver, matrix_of_pose12, pose12, rotate12, solve
 from drake_suture.kinematics.mtm import X_W_MTM
 from drake_suture.systems.mapping import MappingParameters, default_mapping
 
@@ -69,6 +69,7 @@ class PsmFollower(LeafSystem):
                  X_W_Mtm: RigidTransform = X_W_MTM, damping: float = psm.DLS_DAMPING,
                  limits: psm.JointLimits = psm.PAPER):
         super().__init__()
+        load_solver()  # (the LAPACK solve of the loop, imported now rather than in it)
         self.set_name("psm_follower")
         if not (hasattr(scene, "X_W_RCM") and hasattr(scene, "X_TE")):
             raise ValueError(f"scene must be a drake_suture.scenario.scene.Scene; got {type(scene).__name__}")

@@ -14,7 +14,7 @@ from drake_suture.kinematics.needle import grasp_transform
 from drake_suture.kinematics.profiles import minimum_jerk
 from drake_suture.scenario.config import STITCH_TIMINGS
 from drake_suture.scenario.scene import MAX_STITCH_DURATION, Scene
-from drake_suture.kinematics.spatial import (compose12, interpolate_pose, matrix_of_pose12, pose12,
+from drake_suture.kinematics.spatial import (load_solver, compose12, interpolate_pose, matrix_of_pose12, pose12,
                                   rotate12)
 
 # layout of the plan's discrete state: stitch start (after the alignment), alignment start, grasp, grasp
@@ -102,6 +102,7 @@ class StitchExecutor(LeafSystem):
                  align_time: float = 0.25, limits: psm.JointLimits = psm.PAPER, timing: str = "fixed",
                  max_align_time: float | None = None):
         super().__init__()
+        load_solver()  # (the LAPACK solve of the loop, imported now rather than in it)
         if not isinstance(limits, psm.JointLimits):
             raise ValueError(f"limits must be a drake_suture.kinematics.psm.JointLimits; got {type(limits).__name__}")
         if timing not in STITCH_TIMINGS:
