@@ -21,10 +21,16 @@ MTM_URL = f"package://{PACKAGE_NAME}/mtm.sdf"
 
 
 def models_dir() -> Path:
-    """Folder holding ``package.xml`` and the model files."""
+    """Folder holding ``package.xml`` and the model files: the installed ``drake_suture.models``,
+    or, for the package's source tree imported in place (``python -m drake_suture.cli`` in the
+    repository's root, which puts the source ahead of the installed copy), the repository's
+    top-level ``models/``."""
     from importlib import resources
 
-    here = Path(str(resources.files("drake_suture.models")))
+    try:
+        here = Path(str(resources.files("drake_suture.models")))
+    except ModuleNotFoundError:
+        here = Path(__file__).resolve().parents[2] / "models"
     if (here / "package.xml").exists():
         return here
     raise FileNotFoundError(

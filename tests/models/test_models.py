@@ -42,6 +42,25 @@ def test_the_installed_package_ships_the_models_and_loads_them():
     assert r.returncode == 0 and r.stdout.split() == ["13", "13"], r.stderr
 
 
+def test_the_source_tree_run_in_place_finds_the_models():
+    """``python -m drake_suture.cli`` in the repository's root imports the package's source ahead
+    of the installed copy; the station then loads the repository's top-level models/."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    code = ("import drake_suture, pathlib; from drake_suture.station.arms import models_dir;"
+            "from pydrake.math import RigidTransform; from pydrake.multibody.plant import MultibodyPlant;"
+            "from drake_suture.station.arms import add_psm; p = MultibodyPlant(0.0); add_psm(p, RigidTransform());"
+            "print(pathlib.Path(drake_suture.__file__).resolve().parent); print(models_dir())")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root, timeout=120)
+    assert r.returncode == 0, r.stderr
+    package, models = r.stdout.split()
+    assert Path(package) == root / "drake_suture"  # (the source tree, as the cwd puts it first)
+    assert Path(models) == root / "models"
+
+
 @pytest.fixture(scope="module")
 def arms():
     plant = MultibodyPlant(0.0)
