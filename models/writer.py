@@ -1,6 +1,6 @@
 """Writes ``models/psm.sdf`` and ``models/mtm.sdf`` from the DH tables.
 
-The SDFormat files are committed; ``python -m drake_suture.models.writer models/``
+The SDFormat files are committed; ``python models/writer.py models/``
 regenerates them, and a test checks the committed files are what this writes, so
 the MultibodyPlant models and the NumPy kinematics share one DH table.
 

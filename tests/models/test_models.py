@@ -13,7 +13,7 @@ from drake_suture.station.arms import add_mtm, add_psm, models_dir
 @pytest.mark.parametrize("name", sorted(model_writer.MODEL_FILES))
 def test_committed_models_are_what_the_writer_writes(name):
     assert (models_dir() / name).read_text() == model_writer.MODEL_FILES[name](), (
-        f"models/{name} is stale: run python -m drake_suture.models.writer models/")
+        f"models/{name} is stale: run python models/writer.py models/")
 
 
 def test_the_installed_package_ships_the_models_and_loads_them():
