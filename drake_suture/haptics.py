@@ -60,7 +60,7 @@ What limits the match (measured on the 1 ms plant with the 5 ms controller).
   by 116–206× its analytic peak on 0.02–0.05 N·m steps (with the hold compensation;
   115–205× without it, 112–206× with neither it nor the ``h B`` term), while translation
   stays within 8 % (7.4 %); the estimate itself
-  converges (its torque part to 0.1 % after 0.1 s, ``tests/test_observer.py``).
+  converges (its torque part to 0.1 % after 0.1 s, ``tests/systems/test_observer.py``).
 """
 
 from __future__ import annotations

@@ -88,7 +88,7 @@ def run_scenario(scenario: SutureScenario, out_dir=None, meshcat=None, plots: bo
 
 def write_outputs(result: RunResult, scenario: SutureScenario, folder: Path, meshcat, plots: bool) -> None:
     """Writes a run's files into ``folder``: ``summary.json``, with ``meshcat`` its replay
-    ``meshcat.html``, with ``plots`` the figures (:func:`drake_suture.plots.write_figures`)."""
+    ``meshcat.html``, with ``plots`` the figures (:func:`drake_suture.results.plots.write_figures`)."""
     (folder / "summary.json").write_text(dumps(result.summary))
     if meshcat is not None:
         (folder / "meshcat.html").write_text(meshcat.StaticHtml())
@@ -199,7 +199,8 @@ def build(scenario: SutureScenario, meshcat=None, operator: str | None = "simula
 
 def make_monitor(b: Build, state: RunState, tick=None):
     """The simulator monitor of a run: it stops the simulation at the grasp (to lock the needle),
-    at the run's end (the supervisor's ``done`` output), or at a non-finite
+    at the run's end (the supervisor's ``done`` output, read at every step: the run ends at the first
+    step at or after the stitch's end plus ``settle_time``), or at a non-finite
     or diverging state, recording why in ``state``. ``tick(root_context)``, when given, is called
     at each 5 ms tick after those checks; an EventStatus it returns ends the simulation."""
     scenario = b.scenario

@@ -298,3 +298,25 @@ def test_step_response_at_its_force_and_torque_bounds_runs_and_saturates(tmp_pat
 def test_the_mtm_loop_simulation_checks_its_arguments_before_building(kwargs, message, nothing_built):
     with pytest.raises(ValueError, match="^" + re.escape(message)):
         haptics.simulate_mtm_loop(**kwargs)
+
+
+def test_a_scenario_changed_after_validation_is_checked_again():
+    """validate() checks a scenario once for its contents; any change since — a nested field, an
+    array written in place, a needle pose replaced — is checked again, whatever NumPy prints."""
+    from pydrake.common.schema import Transform
+
+    s = LoadScenario(scenario_name="exp3")
+    s.operator.stiffness = np.array([5000.0, 1.0])
+    s.validate()
+    with np.printoptions(precision=2):
+        s.operator.stiffness[0] = 5000.004  # (prints as 5000.0 at this precision)
+        with pytest.raises(ValueError, match=r"operator.stiffness\[0\]"):
+            s.validate()
+    s = LoadScenario(scenario_name="exp3")
+    pose = Transform()
+    pose.translation = [2.0, 0.0, -0.1]
+    s.scene.needle_pose = pose
+    s.validate()
+    pose.translation = [2.000000001, 0.0, -0.1]
+    with pytest.raises(ValueError, match=r"needle_pose.translation\[0\] must lie in \[-2, 2\] m"):
+        s.validate()

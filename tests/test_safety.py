@@ -89,6 +89,17 @@ def test_non_finite_inputs_never_reach_the_torques(controller, what):
 def test_bad_limits_raise():
     with pytest.raises(ValueError, match="wrench_limits.max_force"):
         WrenchLimits(max_force=-1.0).validate()
+    # the controller refuses them too: a non-positive bound would turn the clamp into a push
+    from drake_suture.station.arms import add_mtm
+    from drake_suture.station import X_W_MTM
+    from pydrake.multibody.plant import MultibodyPlant
+
+    plant = MultibodyPlant(0.0)
+    mtm = add_mtm(plant, X_W_MTM)
+    plant.Finalize()
+    for bad in (WrenchLimits(max_force=-1.0), WrenchLimits(max_torque="4")):
+        with pytest.raises(ValueError, match="wrench_limits.max_(force|torque)"):
+            MtmImpedanceController(plant, mtm, limits=bad)
 
 
 # --- 2. tracker faults ----------------------------------------------------------------------

@@ -7,7 +7,7 @@ path between them and its duration, both timed by a minimum-jerk profile
 ``σ(τ) = 10τ³ − 15τ⁴ + 6τ⁵`` (peak rate ``dσ/dτ = 15/8`` at ``τ = ½``):
 
 1. ``task``: the straight task-space blend (the tool-tip position linearly, its
-   rotation along the geodesic) — today's alignment. Its IK is checked on
+   rotation along the geodesic) — the alignment when the needle lies at the stitch's start. Its IK is checked on
    :data:`PATH_SAMPLES` samples of ``σ``, continued from ``q_a``: every sample must
    be reachable and strictly inside the joint limits by :data:`LIMIT_MARGIN` of each
    range. Its duration is the shortest that keeps every joint's planned peak speed

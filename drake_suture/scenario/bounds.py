@@ -11,6 +11,8 @@ tables (``text=``) and is checked by its class's ``validate()``.
 import dataclasses
 import typing
 
+import numpy as np
+
 from drake_suture._checks import integer_in, number_in, numbers_in
 
 
@@ -87,6 +89,26 @@ def check_bounds(obj, prefix: str = "") -> None:
                       high_open=bound.high_open)
 
 
+def contents(value):
+    """A hashable, exact image of a config's contents, for "has it changed since it was
+    validated?": dataclasses field by field, lists and arrays entry by entry as Python numbers
+    (exact, whatever NumPy's print options), Drake structs (``schema.Transform``) as their YAML."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return (type(value).__name__,) + tuple((f.name, contents(getattr(value, f.name)))
+                                               for f in dataclasses.fields(value))
+    if isinstance(value, np.ndarray):
+        return ("ndarray", value.dtype.str, value.shape, tuple(np.ravel(value).tolist()))
+    if isinstance(value, (list, tuple)):
+        return (type(value).__name__,) + tuple(contents(v) for v in value)
+    if isinstance(value, dict):
+        return ("dict",) + tuple((repr(k), contents(v)) for k, v in value.items())
+    if getattr(type(value), "__fields__", None) is not None:  # a Drake serializable struct
+        from pydrake.common.yaml import yaml_dump_typed
+
+        return (type(value).__name__, yaml_dump_typed(value))
+    return (type(value).__name__, value)
+
+
 def leaf_fields(cls, prefix: str = "") -> list:
     """``(dotted name, dataclasses.Field, type hint)`` of every leaf field of ``cls`` (nested
     config dataclasses walked), in declaration order."""
@@ -101,4 +123,4 @@ def leaf_fields(cls, prefix: str = "") -> list:
     return out
 
 
-__all__ = ["Bound", "entry", "check_bounds", "leaf_fields"]
+__all__ = ["Bound", "entry", "check_bounds", "contents", "leaf_fields"]

@@ -50,7 +50,7 @@ from pydrake.math import RigidTransform
 
 from drake_suture.kinematics import psm
 from drake_suture._checks import magnitude, number_in, numbers, numbers_in
-from drake_suture.scenario.bounds import Bound, check_bounds, entry, leaf_fields
+from drake_suture.scenario.bounds import Bound, check_bounds, contents, entry, leaf_fields
 from drake_suture.scenario.fields import check_instance
 from drake_suture.kinematics.grasp import DEFAULT_LAMBDA, DEFAULT_NUM_SAMPLES
 from drake_suture.kinematics.needle import check_grasp
@@ -336,7 +336,7 @@ class SutureScenario:
         speeds stay within the dVRK's velocity limits; see
         :class:`~drake_suture.systems.stitch.StitchExecutor`).
 
-    Every field has a range (the module docstring's table gives each one and why);
+    Every field declares its range and why (``python -m drake_suture.scenario bounds``);
     :meth:`validate` also bounds the run's simulated time by :data:`MAX_SIMULATED_TIME`.
     """
 
@@ -408,14 +408,15 @@ class SutureScenario:
     def validate(self) -> "SutureScenario":
         """Raises ValueError naming the first bad field; returns self.
 
-        Types first (every field, nested sections too), then the ranges of the module
-        docstring's table, then the bound on the run's simulated time. A scenario is checked
-        once for its contents: validating it again costs a comparison of its ``repr`` (the
-        factories and :func:`~drake_suture.run.run_scenario` all validate what they are given),
-        and a scenario changed since is checked again.
+        Types first (every field, nested sections too), then the ranges the fields declare,
+        then the bound on the run's simulated time. A scenario is checked
+        once for its contents: validating it again costs a comparison of an exact image of them
+        (:func:`~drake_suture.scenario.bounds.contents`; the factories and
+        :func:`~drake_suture.run.run_scenario` all validate what they are given), and a scenario
+        changed since, in any field, nested or in place, is checked again.
         """
-        contents = repr(self)
-        if self.__dict__.get("_validated") == contents:
+        validated = contents(self)
+        if self.__dict__.get("_validated") == validated:
             return self
         check_instance(self)
         if not self.name.strip():
@@ -452,7 +453,7 @@ class SutureScenario:
         if self.stitch_timing not in STITCH_TIMINGS:
             raise ValueError(f"stitch_timing must be one of {', '.join(map(repr, STITCH_TIMINGS))}; "
                              f"got {self.stitch_timing!r}")
-        self.__dict__["_validated"] = contents
+        self.__dict__["_validated"] = validated
         return self
 
     def simulated_time_bound(self) -> float:

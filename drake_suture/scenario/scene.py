@@ -32,7 +32,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 
 from drake_suture.kinematics import psm
 from drake_suture._checks import number_in, numbers, numbers_in
-from drake_suture.scenario.bounds import Bound, check_bounds, entry
+from drake_suture.scenario.bounds import Bound, check_bounds, contents, entry
 from drake_suture.scenario.fields import check_instance
 from drake_suture.kinematics.psm import GRIPPER_DEPTH
 from drake_suture.kinematics.needle import Stitch, check_grasp
@@ -134,8 +134,8 @@ class Scene:
     def validate(self) -> "Scene":
         """Raises ValueError naming the first bad field; returns self. Checked once for its
         contents (again only once changed; see :meth:`SutureScenario.validate`)."""
-        contents = repr(self)
-        if self.__dict__.get("_validated") == contents:
+        validated = contents(self)
+        if self.__dict__.get("_validated") == validated:
             return self
         check_instance(self)
         check_bounds(self)
@@ -154,7 +154,7 @@ class Scene:
         check_grasp(numbers(self.z0, "z0", 2), "z0")
         if self.needle_pose is not None:
             check_needle_pose(self.needle_pose)
-        self.__dict__["_validated"] = contents
+        self.__dict__["_validated"] = validated
         return self
 
     def needle_rest_pose(self) -> RigidTransform:
@@ -179,7 +179,10 @@ class Scene:
         points = (tuple(self.stitch.p_i), tuple(self.stitch.p_e), tuple(self.stitch.c))
         cached = self.__dict__.get("_stitch")
         if cached is None or cached[0] != points:
-            cached = (points, Stitch.from_points(self.stitch.p_i, self.stitch.p_e, self.stitch.c))
+            stitch = Stitch.from_points(*points)  # (its arrays its own, not the fields')
+            for array in (stitch.p_i, stitch.p_e, stitch.c, stitch.R_WN0):
+                array.setflags(write=False)  # (shared by every caller: read-only)
+            cached = (points, stitch)
             self.__dict__["_stitch"] = cached
         return cached[1]
 

@@ -68,7 +68,7 @@ from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlan
 from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from drake_suture._checks import finite_array, require_finalized
+from drake_suture._checks import finite_array, number_in, require_finalized
 from drake_suture.scenario.config import OperatorConfig
 from drake_suture.kinematics.profiles import minimum_jerk
 from drake_suture.systems.scratch import DeclarePlantScratch
@@ -89,7 +89,7 @@ def handle_spatial_force(plant: MultibodyPlant, frame, wrench) -> ExternallyAppl
 
 
 @dataclass(frozen=True)
-class HandDisturbance:
+class _HandDisturbance:
     """Operator extremes added to the hand's wrench (the fields of a validated
     :class:`~drake_suture.scenario.OperatorConfig`: shove, let_go_time, oscillation).
 
@@ -130,8 +130,8 @@ class HumanOperator(LeafSystem):
       plant: finalized MultibodyPlant holding the MTM.
       mtm_instance: the MTM's model instance.
       target_pose: the operator's own intended handle pose (world RigidTransform).
-      operator: the hand, a validated :class:`~drake_suture.scenario.OperatorConfig` (its
-        bounds are declared and checked there): impedance K_h, D_h, persistence K_i, the
+      operator: the hand, an :class:`~drake_suture.scenario.OperatorConfig` (its bounds are
+        declared there; validated here): impedance K_h, D_h, persistence K_i, the
         minimum-jerk reach's duration and start, compliance c in [0, 1] (0 ignores the force
         cues, 1 follows them), the seeded tremor, and the disturbances (shove, let go, oscillation).
       compliance: overrides ``operator.compliance`` (a run without guidance: 0, no cues to yield to).
@@ -162,10 +162,12 @@ class HumanOperator(LeafSystem):
         if start_pose is not None and not isinstance(start_pose, RigidTransform):
             raise ValueError(f"start_pose must be a pydrake RigidTransform or None; got {type(start_pose).__name__}")
         if not isinstance(operator, OperatorConfig):
-            raise ValueError(f"operator must be a validated OperatorConfig; got {type(operator).__name__}")
-        op = operator
-        disturbance = HandDisturbance(shove=tuple(op.shove), let_go_time=op.let_go_time,
-                                      oscillation=tuple(op.oscillation))
+            raise ValueError(f"operator must be an OperatorConfig; got {type(operator).__name__}")
+        op = operator.validate()
+        if compliance is not None:
+            number_in(compliance, "compliance", 0.0, 1.0)
+        disturbance = _HandDisturbance(shove=tuple(op.shove), let_go_time=op.let_go_time,
+                                       oscillation=tuple(op.oscillation))
         self._disturbance = disturbance
         self._K, self._D, self._Ki = (np.asarray(g, dtype=float) for g in (op.stiffness, op.damping, op.integral_gain))
         self._T = float(op.reach_duration)
@@ -334,4 +336,4 @@ class HumanOperator(LeafSystem):
         output.set_value(RigidTransform(X_ref))
 
 
-__all__ = ["HumanOperator", "HandDisturbance", "hand_coupling", "handle_spatial_force"]
+__all__ = ["HumanOperator", "hand_coupling", "handle_spatial_force"]

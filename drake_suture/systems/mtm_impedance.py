@@ -199,6 +199,8 @@ class MtmImpedanceController(LeafSystem):
         super().__init__()
         load_solver()  # (the LAPACK solve of the loop, imported now rather than in it)
         self._limits = optional_instance(limits, WrenchLimits, "limits")
+        if self._limits is not None:
+            self._limits.validate()  # (a non-positive bound would turn the clamp into a push)
         self.set_name("mtm_impedance")
         require_finalized(plant, "MtmImpedanceController")
         self._gains = gains if gains is not None else ImpedanceGains()

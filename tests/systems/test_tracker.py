@@ -94,3 +94,12 @@ def test_dropout_holds_the_last_estimate_and_reports_its_age():
 def test_bad_config(kwargs, match):
     with pytest.raises(ValueError, match=match):
         TrackerConfig(**kwargs).validate()
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(period=0.0), "tracker.period"),
+    (dict(latency=0.05), "multiple of tracker.period"),
+])
+def test_the_tracker_checks_the_config_it_is_given(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        make(TrackerConfig(**kwargs))
