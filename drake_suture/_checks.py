@@ -54,27 +54,6 @@ def positive(value, name: str) -> float:
     return x
 
 
-def positive_period(value, name: str = "period") -> float:
-    """A finite, strictly positive period [s]."""
-    period = float(finite_array(value, name))
-    if not period > 0:
-        raise ValueError(f"{name} must be > 0 s; got {period}")
-    return period
-
-
-def optional_instance(value, cls: type, name: str):
-    """``value`` when it is None or a ``cls``; ValueError naming ``name`` otherwise."""
-    if value is not None and not isinstance(value, cls):
-        raise ValueError(f"{name} must be a {cls.__name__} or None; got {type(value).__name__}")
-    return value
-
-
-def require_finalized(plant, system: str) -> None:
-    """ValueError unless the MultibodyPlant ``plant`` is finalized (``system``: what is being built on it)."""
-    if not plant.is_finalized():
-        raise ValueError(f"plant must be finalized before building the {system}")
-
-
 # --- config validation: a real number in a documented range ----------------------------
 
 def is_number(value) -> bool:

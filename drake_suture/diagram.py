@@ -36,7 +36,7 @@ from drake_suture.station import (BuildDvrkStation, StationHandles, MTM_HANDLE_W
 from drake_suture.systems.grasp_optimizer import GraspOptimizer
 from drake_suture.systems.guidance_gate import GuidanceGate
 from drake_suture.systems.human import HumanOperator
-from drake_suture.systems.mapping import MTM_HOME, MasterSlaveMapping, mtm_handle_pose, operator_target, scene_mapping
+from drake_suture.systems.mapping import MTM_HOME, MasterSlaveMapping, calibrate, mtm_handle_pose
 from drake_suture.systems.mtm_impedance import ImpedanceGains, MtmImpedanceController
 from drake_suture.systems.observer import ForceObserver
 from drake_suture.systems.pose_filter import NeedlePoseFilter
@@ -116,8 +116,7 @@ def BuildSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | N
     control_plant.Finalize()
 
     # PSM: teleoperation (follower) or the stitch (executor), routed to psm.servo_jp.
-    mapping_params = scene_mapping(scene, scenario.operator.intended_grasp, scenario.reach_start_offset)
-    X_W_handle_target = operator_target(scene, scenario.operator.intended_grasp, mapping_params)
+    mapping_params, X_W_handle_target = calibrate(scene, scenario.operator.intended_grasp, scenario.reach_start_offset)
     probe_follower = PsmFollower(scene, mapping_params, X_W_Mtm=X_W_MTM)
     X_0T_home, _ = probe_follower.tool_tip_target(MTM_HOME, np.zeros(7))
     q_reach_start = limits.clip(psm.inverse_kinematics(X_0T_home))

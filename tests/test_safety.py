@@ -89,17 +89,11 @@ def test_non_finite_inputs_never_reach_the_torques(controller, what):
 def test_bad_limits_raise():
     with pytest.raises(ValueError, match="wrench_limits.max_force"):
         WrenchLimits(max_force=-1.0).validate()
-    # the controller refuses them too: a non-positive bound would turn the clamp into a push
-    from drake_suture.station.arms import add_mtm
-    from drake_suture.station import X_W_MTM
-    from pydrake.multibody.plant import MultibodyPlant
-
-    plant = MultibodyPlant(0.0)
-    mtm = add_mtm(plant, X_W_MTM)
-    plant.Finalize()
-    for bad in (WrenchLimits(max_force=-1.0), WrenchLimits(max_torque="4")):
-        with pytest.raises(ValueError, match="wrench_limits.max_(force|torque)"):
-            MtmImpedanceController(plant, mtm, limits=bad)
+    # limits never validated render nothing rather than a push the bound did not allow
+    for bad in (WrenchLimits(max_force=-1.0), WrenchLimits(max_force=float("nan")), WrenchLimits(max_force="4"),
+                WrenchLimits(max_force_rate=0.0)):
+        assert bad.apply([1.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0] * 6, 0.005)[:3] == [0.0, 0.0, 0.0]
+    assert LIMITS.apply([1.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0] * 6, 0.005)[:3] == pytest.approx([0.2, 0.0, 0.0])
 
 
 # --- 2. tracker faults ----------------------------------------------------------------------

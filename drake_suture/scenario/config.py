@@ -269,9 +269,15 @@ class WrenchLimits:
         return self
 
     def apply(self, w: list, w_prev: list, dt: float) -> list:
-        """``w`` [f; τ] (six floats) clamped in magnitude and in its change from ``w_prev`` over ``dt``."""
+        """``w`` [f; τ] (six floats) clamped in magnitude and in its change from ``w_prev`` over ``dt``.
+        A bound that is not a positive finite number (limits never validated) renders nothing: a
+        fail-safe, never a push the bound did not allow."""
         out = []
         for k, cap, rate in ((0, self.max_force, self.max_force_rate), (3, self.max_torque, self.max_torque_rate)):
+            if not (type(cap) in (float, int) and type(rate) in (float, int) and 0 < cap < math.inf
+                    and 0 < rate < math.inf):
+                out += [0.0, 0.0, 0.0]
+                continue
             part, prev = w[k:k + 3], w_prev[k:k + 3]
             norm = math.sqrt(part[0] * part[0] + part[1] * part[1] + part[2] * part[2])
             if norm > cap:

@@ -68,7 +68,8 @@ from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlan
 from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from drake_suture._checks import finite_array, number_in, require_finalized
+from drake_suture._checks import finite_array, number_in
+from drake_suture.systems.arguments import require_finalized
 from drake_suture.scenario.config import OperatorConfig
 from drake_suture.kinematics.profiles import minimum_jerk
 from drake_suture.systems.scratch import DeclarePlantScratch
@@ -130,8 +131,9 @@ class HumanOperator(LeafSystem):
       plant: finalized MultibodyPlant holding the MTM.
       mtm_instance: the MTM's model instance.
       target_pose: the operator's own intended handle pose (world RigidTransform).
-      operator: the hand, an :class:`~drake_suture.scenario.OperatorConfig` (its bounds are
-        declared there; validated here): impedance K_h, D_h, persistence K_i, the
+      operator: the hand, a validated :class:`~drake_suture.scenario.OperatorConfig` (its bounds
+        are declared there; :func:`~drake_suture.diagram.MakeSutureDiagram` validates the scenario
+        it is part of): impedance K_h, D_h, persistence K_i, the
         minimum-jerk reach's duration and start, compliance c in [0, 1] (0 ignores the force
         cues, 1 follows them), the seeded tremor, and the disturbances (shove, let go, oscillation).
       compliance: overrides ``operator.compliance`` (a run without guidance: 0, no cues to yield to).
@@ -163,7 +165,7 @@ class HumanOperator(LeafSystem):
             raise ValueError(f"start_pose must be a pydrake RigidTransform or None; got {type(start_pose).__name__}")
         if not isinstance(operator, OperatorConfig):
             raise ValueError(f"operator must be an OperatorConfig; got {type(operator).__name__}")
-        op = operator.validate()
+        op = operator
         if compliance is not None:
             number_in(compliance, "compliance", 0.0, 1.0)
         disturbance = _HandDisturbance(shove=tuple(op.shove), let_go_time=op.let_go_time,

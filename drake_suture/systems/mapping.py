@@ -267,28 +267,25 @@ class MasterSlaveMapping(LeafSystem):
 
 
 
-def _intended_gripper_pose(scene, intended_grasp) -> np.ndarray:
-    """The gripper frame F_e's world pose at the grasp ``intended_grasp`` of the needle where it
-    lies (``scene``: a :class:`~drake_suture.scenario.Scene`)."""
-    return scene.needle_rest_pose().GetAsMatrix4() @ grasp_transform(intended_grasp, scene.radius)
-
-
-def scene_mapping(scene, intended_grasp, reach_start_offset) -> MappingParameters:
-    """Eq. 18's ``R_c``, ``x_c`` calibrated so that the MTM home handle pose maps to the
-    reach's start: the intended grasp's F_e moved by ``reach_start_offset`` (in F_e)."""
-    X_WE = _intended_gripper_pose(scene, intended_grasp)
+def calibrate(scene, intended_grasp, reach_start_offset) -> tuple[MappingParameters, RigidTransform]:
+    """Eq. 18's ``R_c``, ``x_c`` calibrated so that the MTM home handle pose maps to the reach's
+    start (the intended grasp's F_e moved by ``reach_start_offset``, in F_e), and the handle pose
+    that puts the gripper at the intended grasp under that map (the operator's target)."""
+    X_WE = scene.needle_rest_pose().GetAsMatrix4() @ grasp_transform(intended_grasp, scene.radius)
     p_start = X_WE[:3, 3] + X_WE[:3, :3] @ np.asarray(reach_start_offset, dtype=float)
     X_m = mtm_handle_pose(MTM_HOME, X_W_MTM)
     R_c = X_m[:3, :3] @ X_WE[:3, :3].T
-    return MappingParameters(R_c=R_c, x_c=X_m[:3, 3] - R_c @ p_start)
+    mapping = MappingParameters(R_c=R_c, x_c=X_m[:3, 3] - R_c @ p_start)
+    return mapping, RigidTransform(inverse_map(X_WE, mapping))
 
 
-def operator_target(scene, intended_grasp, mapping: MappingParameters | None = None) -> RigidTransform:
-    """The MTM handle pose that puts the gripper at the operator's intended grasp."""
-    return RigidTransform(inverse_map(_intended_gripper_pose(scene, intended_grasp), mapping or default_mapping()))
+def scene_mapping(scene, intended_grasp, reach_start_offset) -> MappingParameters:
+    """The calibrated map alone (:func:`calibrate`)."""
+    return calibrate(scene, intended_grasp, reach_start_offset)[0]
+
 
 __all__ = [
     "MTM_HOME", "NOMINAL_GRIPPER_POSE", "MappingParameters", "MasterSlaveMapping", "default_mapping",
-    "forward_map", "forward_map_twist", "inverse_map", "operator_target", "scene_mapping",
+    "forward_map", "forward_map_twist", "inverse_map", "calibrate", "scene_mapping",
     "mtm_handle_pose", "mtm_handle_pose_and_jacobian", "mtm_home_configuration",
 ]

@@ -72,7 +72,8 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable, ModelInstanceIndex
 from pydrake.systems.framework import LeafSystem
 
-from drake_suture._checks import finite_array, optional_instance, positive_period, require_finalized
+from drake_suture._checks import finite_array
+from drake_suture.systems.arguments import optional_instance, positive_period, require_finalized
 from drake_suture.kinematics.spatial import (load_solver, 
     _exp_coefficients, _inverse_coefficients_one, paper_from_drake, paper_jacobian_from_drake, pose12,
     rotation_error9, so3_series9, solve,
@@ -199,8 +200,6 @@ class MtmImpedanceController(LeafSystem):
         super().__init__()
         load_solver()  # (the LAPACK solve of the loop, imported now rather than in it)
         self._limits = optional_instance(limits, WrenchLimits, "limits")
-        if self._limits is not None:
-            self._limits.validate()  # (a non-positive bound would turn the clamp into a push)
         self.set_name("mtm_impedance")
         require_finalized(plant, "MtmImpedanceController")
         self._gains = gains if gains is not None else ImpedanceGains()

@@ -33,7 +33,8 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable, ModelInstanceIndex
 from pydrake.systems.framework import LeafSystem
 
-from drake_suture._checks import finite_array, positive_period, require_finalized
+from drake_suture._checks import finite_array
+from drake_suture.systems.arguments import positive_period, require_finalized
 from drake_suture.kinematics.spatial import paper_jacobian_from_drake
 from drake_suture.systems.scratch import DeclarePlantScratch
 from drake_suture.systems.mtm_impedance import arm_model

@@ -30,7 +30,8 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
 from drake_suture.kinematics import mtm, psm
-from drake_suture._checks import finite_array, finite_floats, positive_period
+from drake_suture._checks import finite_array, finite_floats
+from drake_suture.systems.arguments import positive_period
 from drake_suture.kinematics.spatial import load_solver, matrix_of_pose12, pose12, rotate12, solve
 from drake_suture.kinematics.mtm import X_W_MTM
 from drake_suture.systems.mapping import MappingParameters, default_mapping

@@ -27,7 +27,7 @@ class NeedleTracker(LeafSystem):
                  X_WN_initial: RigidTransform = RigidTransform(), radius: float = 0.11):
         super().__init__()
         self._X_N_wrong = RigidTransform(RotationMatrix.MakeXRotation(np.pi / 2), [0.0, radius, 0.0])
-        self._config = config.validate()
+        self._config = config  # (validated: its bounds are declared there, the scenario checks them)
         self._body_index = int(needle_body.index())
         self._delay = int(round(config.latency / config.period))
         self._body_poses = self.DeclareAbstractInputPort(

@@ -51,11 +51,7 @@ def test_bad_system_arguments_raise_naming_them(mtm_plant):
         HumanOperator(plant, instance, np.eye(4), hand_config())
     with pytest.raises(ValueError, match=r"operator must be an OperatorConfig"):
         HumanOperator(plant, instance, RigidTransform(X0), {"stiffness": [300.0, 1.0]})
-    # the system checks the config it is given, and its compliance override
-    with pytest.raises(ValueError, match=r"operator.compliance must lie in \[0, 1\]"):
-        HumanOperator(plant, instance, RigidTransform(X0), OperatorConfig(compliance=1.5))
-    with pytest.raises(ValueError, match=r"operator.reach_duration must lie in \[0.1, 10\]"):
-        HumanOperator(plant, instance, RigidTransform(X0), OperatorConfig(reach_duration=0.0))
+    # its own compliance override is checked here (the config's bounds, with the scenario)
     for bad in (5.0, float("nan")):
         with pytest.raises(ValueError, match=r"compliance must be a number in \[0, 1\]|compliance must lie in"):
             HumanOperator(plant, instance, RigidTransform(X0), hand_config(), compliance=bad)

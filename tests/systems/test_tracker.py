@@ -95,11 +95,3 @@ def test_bad_config(kwargs, match):
     with pytest.raises(ValueError, match=match):
         TrackerConfig(**kwargs).validate()
 
-
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(period=0.0), "tracker.period"),
-    (dict(latency=0.05), "multiple of tracker.period"),
-])
-def test_the_tracker_checks_the_config_it_is_given(kwargs, match):
-    with pytest.raises(ValueError, match=match):
-        make(TrackerConfig(**kwargs))
