@@ -136,7 +136,7 @@ def _cmd_run(args) -> int:
 
             meshcat = StartMeshcat()
             print(f"meshcat: {meshcat.web_url()}")
-        result = run_scenario(scenario, out, meshcat=meshcat, plots=not args.no_plots)
+        result = run_scenario(scenario, out, meshcat=meshcat, plots=not args.no_plots, dataset=args.dataset)
     s = result.summary
     if result.error is not None and getattr(args, "debug", False):
         traceback.print_exception(result.error)
@@ -144,7 +144,8 @@ def _cmd_run(args) -> int:
         "scenario", "outcome", "outcome_reason", "grasp_z", "saturated_joints", "stitch_progress_final",
         "max_tip_error_m", "peak_guidance_force_n", "min_tov_manipulability", "sim_time_s", "wall_time_s",
         "real_time_factor")}))
-    print(f"wrote {out.target / 'summary.json'}" + ("" if args.no_plots else " and the figures") + f" in {out.target}/")
+    print(f"wrote {out.target / 'summary.json'}" + ("" if args.no_plots else " and the figures") + f" in {out.target}/"
+          + (f"; the logs in {args.dataset}" if args.dataset else ""))
     print(f"outcome: {s['outcome']}" + (f" ({s['outcome_reason']})" if s["outcome_reason"] else "")
           + f": {s['outcome_detail']}")
     return 1 if s["outcome"] == "aborted" else 0
@@ -159,6 +160,9 @@ def _register_run(sub) -> None:
     run.add_argument("--no-guidance", action="store_true", help="the reach without force cues (comparison run)")
     run.add_argument("--seed", type=int, help="tracker noise seed")
     run.add_argument("--no-plots", action="store_true", help="write summary.json only (no figures)")
+    run.add_argument("--dataset", metavar="FILE.mcap",
+                     help="also write every logged signal as ROS 2 messages under CRTK topic names to FILE.mcap "
+                          "(needs the dataset extra; see docs/learning.md)")
     run.set_defaults(func=_cmd_run)
 
 
@@ -200,7 +204,8 @@ def _cmd_study(args) -> int:
     result = run_study(args.name, args.operators, args.out, seed=args.seed, workers=args.workers,
                        address=args.address, override=args.override, scenario_file=args.scenario_file,
                        progress=not args.no_progress,
-                       retry_errors=args.retry_errors, figures=not args.no_figures, distribution=args.distribution)
+                       retry_errors=args.retry_errors, figures=not args.no_figures, distribution=args.distribution,
+                       dataset=args.dataset)
     s = result.stats
     lines = [f"{result.computed} runs computed, {s['runs']} in the table ({s['errors']} errors): {result.out / 'runs.csv'}"]
     for arm in ("guided", "unguided"):
@@ -240,6 +245,9 @@ def _register_study(sub) -> None:
     p.add_argument("--retry-errors", action="store_true", help="run again the runs recorded as errors")
     p.add_argument("--no-figures", action="store_true", help="write runs.csv and stats.json only")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--dataset", metavar="DIR",
+                   help="write each computed run's logs as DIR/operator<i>_<guided|unguided>.mcap (ROS 2 messages "
+                        "under CRTK topic names; needs the dataset extra)")
     p.set_defaults(func=_cmd_study)
 
 
@@ -265,6 +273,11 @@ def _cmd_teleop(args) -> int:
         raise ValueError(f"--wait-timeout must be > 0 s; got {args.wait_timeout:g}")
     if args.port is not None and not 7000 <= args.port <= 7099:
         raise ValueError(f"--port must lie in [7000, 7099] (Meshcat's range); got {args.port}")
+    dataset = None
+    if args.dataset:
+        from drake_suture.results.dataset import check_path
+
+        dataset = check_path(args.dataset)
     out = OutputFolder(args.out, "--out")  # checked before anything is simulated
     with out:  # (any failure: the folder keeps its previous contents)
         from pydrake.geometry import Meshcat, MeshcatParams
@@ -275,7 +288,7 @@ def _cmd_teleop(args) -> int:
             params.port = args.port
         meshcat = Meshcat(params)
         session = Session(headless=args.headless, events=events, record=record, wait_timeout=args.wait_timeout)
-        result = run_teleop(scenario, out, session, meshcat=meshcat, plots=not args.no_plots)
+        result = run_teleop(scenario, out, session, meshcat=meshcat, plots=not args.no_plots, dataset=dataset)
     s = result.summary
     print(dumps({key: s[key] for key in ("scenario", "outcome", "outcome_reason", "grasp_z", "stitch_progress_final",
                                          "sim_time_s", "wall_time_s", "real_time_factor")} | {
@@ -312,12 +325,34 @@ def _register_teleop(sub) -> None:
     p.add_argument("--port", type=int, help="Meshcat's port, in [7000, 7099] (default: the first free one)")
     p.add_argument("--wait-timeout", type=float, default=None, help="give up waiting for a browser after this [s]")
     p.add_argument("--no-plots", action="store_true", help="write summary.json only (no figures)")
+    p.add_argument("--dataset", metavar="FILE.mcap",
+                   help="also write the session's logged signals as ROS 2 messages to FILE.mcap (needs the dataset extra)")
     p.set_defaults(func=_cmd_teleop)
 
 
+def _cmd_replay(args) -> int:
+    from drake_suture.results.dataset import replay
+    from drake_suture.results.files import OutputFolder
+
+    out = OutputFolder(args.out, "--out")
+    with out:  # (an error before the commit removes the staging folder)
+        written = replay(args.file, out)
+    print(f"wrote summary.json and {len(written)} figures from {args.file} in {out.target}/")
+    return 0
+
+
+def _register_replay(sub) -> None:
+    p = sub.add_parser("replay", help="redraw a run's figures from its --dataset file (MCAP)",
+                       description="Reads a file written by --dataset (the mcap reader, its ROS 2 decoder) and "
+                                   "writes the figures drake-suture run draws, and the run's summary.json, into --out.")
+    p.add_argument("file", metavar="FILE.mcap", help="a dataset written by run, teleop or study --dataset")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.set_defaults(func=_cmd_replay)
+
+
 #: Every subcommand's parser, in the order --help lists them.
-_REGISTRARS = (_register_demo, _register_optimize, _register_run, _register_step_response, _register_study,
-               _register_teleop)
+_REGISTRARS = (_register_demo, _register_optimize, _register_replay, _register_run, _register_step_response,
+               _register_study, _register_teleop)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -85,7 +85,8 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
     ``mtm_torque`` (applied, within the effort limits), ``mtm_torque_demand`` (before the
     clip), ``mtm_torque_saturated``, ``psm_net_actuation`` (the plant's applied PSM efforts, PD
     included, after its effort-limit clamp), ``psm_feedforward`` (the PSM's gravity
-    feedforward), ``query_object``. Subsystem ``station`` holds the plant.
+    feedforward), ``needle_pose`` (the needle's true pose, RigidTransform), ``needle_pose_estimate``
+    (the filtered tracker estimate the guidance uses, RigidTransform), ``query_object``. Subsystem ``station`` holds the plant.
     """
     return BuildSutureDiagram(scenario, meshcat, operator).diagram
 
@@ -260,6 +261,7 @@ def BuildSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | N
         "grasp_check": supervisor.GetOutputPort("grasp_check"),
         "done": supervisor.GetOutputPort("done"),
         "needle_pose_estimate": pose_filter.GetOutputPort("needle_pose"),
+        "needle_pose": station.GetOutputPort(NEEDLE_MEASURED_CP),
         "query_object": station.GetOutputPort("query_object"),
     })
     for name, port in exports.items():

@@ -44,6 +44,9 @@ _SLOW = ["grasp", "cost", "optimizer_iterations", "optimizer_status", "grasp_val
          "human_wrench_estimate", "mtm_state", "estimate_age", "estimate_rejected", "guiding",
          "controller_input_fault", "mtm_torque", "mtm_torque_demand", "mtm_torque_saturated",
          "stitch_duration", "stitch_end_time", "grasp_command", "grasp_check", "phase", "alignment"]
+#: Logged for a dataset only (``build(..., poses=True)``): the needle's true and estimated
+#: poses, ``[x, y, z, qw, qx, qy, qz]`` (:class:`~drake_suture.systems.pose_vector.PoseVector`), at 5 ms.
+_POSES = ["needle_pose", "needle_pose_estimate"]
 
 
 
@@ -56,7 +59,8 @@ class RunResult:
     error: BaseException | None = field(default=None, repr=False)
 
 
-def run_scenario(scenario: SutureScenario, out_dir=None, meshcat=None, plots: bool = True) -> RunResult:
+def run_scenario(scenario: SutureScenario, out_dir=None, meshcat=None, plots: bool = True,
+                 dataset=None) -> RunResult:
     """Simulates ``scenario``; writes ``summary.json`` and the figures into ``out_dir``.
 
     ``out_dir`` (a path or an :class:`~drake_suture.results.files.OutputFolder`) is checked
@@ -67,13 +71,24 @@ def run_scenario(scenario: SutureScenario, out_dir=None, meshcat=None, plots: bo
     A fault during the simulation (a Drake error, a non-finite state, an exception
     in a system) does not raise: the run ends there with ``outcome: aborted`` (its
     reason and time in the summary) and the files of what was simulated are written.
+    ``dataset``: a ``.mcap`` path to write the run's logs to as ROS 2 messages
+    (:mod:`drake_suture.results.dataset`; the needle's poses are logged too).
+
     Bad input raises ValueError before anything is built.
     """
     scenario.validate()
+    if dataset is not None:
+        from drake_suture.results.dataset import check_path
+
+        dataset = check_path(dataset)
     out = out_dir if isinstance(out_dir, OutputFolder) or out_dir is None else OutputFolder(out_dir)
     try:
         try:
-            result = _simulate(scenario, meshcat)
+            result = _simulate(scenario, meshcat, poses=dataset is not None)
+            if dataset is not None:
+                from drake_suture.results.dataset import write_dataset
+
+                write_dataset(dataset, result.logs, result.summary, scenario)
             if out is not None:
                 write_outputs(result, scenario, out.path, meshcat, plots)
                 out.commit()
@@ -145,11 +160,12 @@ class RunState:
 
 
 def build(scenario: SutureScenario, meshcat=None, operator: str | None = "simulated", connect=None,
-          record: bool = True) -> Build:
+          record: bool = True, poses: bool = False) -> Build:
     """The run's diagram (``MakeSutureDiagram`` in a diagram of its own with the log sinks),
     its Context set to the initial conditions. ``connect(builder, suture)``, when given, wires
     what drives an ``operator=None`` diagram's inputs before the diagram is built.
-    ``record``: with a Meshcat, record the visualization for ``meshcat.html``."""
+    ``record``: with a Meshcat, record the visualization for ``meshcat.html``. ``poses``: log the
+    needle's true and estimated poses too (:data:`_POSES`, for a dataset)."""
     scene = scenario.resolved_scene()
     builder = DiagramBuilder()
     handles = BuildSutureDiagram(scenario, meshcat, operator)
@@ -158,9 +174,21 @@ def build(scenario: SutureScenario, meshcat=None, operator: str | None = "simula
         connect(builder, suture)
     h, g = scenario.plant_time_step, scenario.guidance_period
     loggers = {}  # name -> (the sink logging it, its rows there)
-    for names, period in ((_FAST, h), (_SLOW, g)):
+    groups = [(_FAST, h), (_SLOW, g)]
+    if poses:
+        from drake_suture.systems.pose_vector import PoseVector
+
+        groups.append((_POSES, g))
+    for names, period in groups:
         # one sink per rate, its signals stacked (a publish event and a log per rate, not per signal)
         ports = [suture.GetOutputPort(name) for name in names]
+        if names is _POSES:
+            vectors = []
+            for port in ports:
+                pose = builder.AddNamedSystem(f"{port.get_name()}_vector", PoseVector())
+                builder.Connect(port, pose.get_input_port())
+                vectors.append(pose.get_output_port())
+            ports = vectors
         stack = builder.AddSystem(Multiplexer([port.size() for port in ports]))
         for k, port in enumerate(ports):
             builder.Connect(port, stack.get_input_port(k))
@@ -393,9 +421,9 @@ def make_simulator(b: Build, target_realtime_rate: float = 0.0) -> Simulator:
     return simulator
 
 
-def _simulate(scenario: SutureScenario, meshcat=None) -> RunResult:
+def _simulate(scenario: SutureScenario, meshcat=None, poses: bool = False) -> RunResult:
     scenario, state, start = prepare(scenario)  # no feasible grasp: the run ends at t = 0
-    b = build(scenario, meshcat)
+    b = build(scenario, meshcat, poses=poses)
     simulator = make_simulator(b)
     simulator.set_monitor(make_monitor(b, state))
     wall = advance(b, simulator, state)

@@ -48,7 +48,7 @@ def run_one(spec: dict) -> dict:
             os._exit(3)
         if spec.get("inject_failure"):
             raise RuntimeError(f"injected failure in the worker (test hook {INJECT_FAILURE_ENV})")
-        summary = run_scenario(spec["scenario"], None, plots=False).summary
+        summary = run_scenario(spec["scenario"], None, plots=False, dataset=spec.get("dataset")).summary
         return result_fields(summary)
     except Exception as err:  # the run's error is its result; the study goes on
         return error_fields(err, time.perf_counter() - t)
@@ -110,7 +110,7 @@ def _injected_failures() -> set:
 def run_study(name: str, operators: int, out, seed: int = 0, workers: int | None = None,
               address: str | None = None, override: str | None = None, scenario_file=None, progress: bool = True,
               retry_errors: bool = False, figures: bool = True,
-              distribution: OperatorDistribution | str | None = None) -> StudyResult:
+              distribution: OperatorDistribution | str | None = None, dataset=None) -> StudyResult:
     """Runs (or resumes) a study; see :mod:`drake_suture.study` and the module docstring.
 
     Args:
@@ -127,6 +127,8 @@ def run_study(name: str, operators: int, out, seed: int = 0, workers: int | None
       figures: write the figures.
       distribution: the operators' :class:`OperatorDistribution` (default: the documented
         one), or YAML overrides of its fields (``'grasp_n: [0, 0.3]'``).
+      dataset: a folder to write each computed run's logs into as an MCAP file,
+        ``operator<i>_<guided|unguided>.mcap`` (:mod:`drake_suture.results.dataset`).
     Raises:
       ValueError: bad input, before anything is started or written.
     """
@@ -142,6 +144,12 @@ def run_study(name: str, operators: int, out, seed: int = 0, workers: int | None
     else:
         distribution.validate()
     base = resolve_scenario(name, override, scenario_file)
+    if dataset is not None:
+        from drake_suture.results.dataset import check_path
+
+        dataset = check_path(Path(dataset) / "operator000_guided.mcap", "--dataset").parent.absolute()
+        if dataset.exists() and not dataset.is_dir():
+            raise ValueError(f"--dataset {str(dataset)!r} is a file; a study writes a folder of .mcap files")
     failures = _injected_failures()
     if address:
         check_address(address)
@@ -180,7 +188,9 @@ def run_study(name: str, operators: int, out, seed: int = 0, workers: int | None
                     continue
                 specs.append({"operator": i, "guidance": guidance, "params": p,
                               "scenario": operator_scenario(base, p, guidance, distribution.tremor_bandwidth),
-                              "inject_failure": failures.get((i, guidance))})
+                              "inject_failure": failures.get((i, guidance)),
+                              "dataset": None if dataset is None else str(
+                                  dataset / f"operator{i:03d}_{'guided' if guidance else 'unguided'}.mcap")})
         computed = 0
         try:  # the input was checked above: a ValueError from here on is a failure, not bad input (exit 1)
             if specs:
@@ -247,7 +257,7 @@ def _execute(specs: list[dict], table: RunTable, workers, address, progress: boo
                file=sys.stderr, mininterval=0.5)
     try:
         for spec in specs:
-            pending[task.remote({"scenario": spec["scenario"], "inject_failure": spec["inject_failure"]})] = spec
+            pending[task.remote({key: spec[key] for key in ("scenario", "inject_failure", "dataset")})] = spec
         while pending:
             if received:
                 _deliver(received[0], handlers)

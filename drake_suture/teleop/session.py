@@ -43,10 +43,12 @@ def _write_text_atomic(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True):
+def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True, dataset=None):
     """Runs a teleoperation session of ``scenario`` (see the module docstring) and writes
     ``summary.json``, the figures and ``inputs.yaml`` (the applied events) into ``out`` (an
-    :class:`~drake_suture.results.files.OutputFolder`), and the events into ``session.record``.
+    :class:`~drake_suture.results.files.OutputFolder`), and the events into ``session.record``;
+    with ``dataset`` (a ``.mcap`` path) the session's logs, the hand's included, as ROS 2
+    messages (:mod:`drake_suture.results.dataset`).
     Returns the :class:`~drake_suture.run.RunResult`; its summary has a ``teleop`` section."""
     from pydrake.geometry import Meshcat
 
@@ -86,7 +88,7 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
             "handle_velocity": LogVectorOutput(suture.GetOutputPort("mtm_handle_velocity"), builder,
                                                publish_period=g)}
 
-    b = run_module.build(scenario, meshcat, operator=None, connect=connect, record=False)
+    b = run_module.build(scenario, meshcat, operator=None, connect=connect, record=False, poses=dataset is not None)
     hand = holder["hand"]
     hand_context = hand.GetMyContextFromRoot(b.context)
     view = PageView(meshcat, b, hand, scene.radius, mapping, status)
@@ -183,6 +185,10 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
     if not s["teleop"]["kept_real_time"] and session.realtime_rate > 0:
         s["teleop"]["warning"] = (f"the machine did not keep real time: {rtf:.2f}x on average (target 1x); "
                                   "the person saw the arms slower than they would move")
+    if dataset is not None:
+        from drake_suture.results.dataset import write_dataset
+
+        write_dataset(dataset, {**result.logs, **logs}, s, scenario)
     if out is not None:
         folder = out.path
         run_module.write_outputs(result, scenario, folder, None, plots)
