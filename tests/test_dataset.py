@@ -93,3 +93,18 @@ def test_without_the_extra_the_option_says_how_to_install(monkeypatch, tmp_path)
     monkeypatch.setitem(sys.modules, "mcap_ros2", None)  # as if not installed
     with pytest.raises(ValueError, match=r"pip install 'drake_suture\[dataset\]'"):
         check_path(tmp_path / "a.mcap")
+
+
+def test_a_teleop_session_writes_its_logs_and_the_hands(tmp_path):
+    import io
+
+    from drake_suture.teleop import Session, run_teleop
+
+    scenario = LoadScenario(scenario_name="exp3", scenario_text="reach_timeout: 0.3")
+    session = Session(headless=True, events=[], out_stream=io.StringIO(), realtime_rate=0.0)
+    result = run_teleop(scenario, None, session, plots=False, dataset=tmp_path / "teleop.mcap")
+    data = read_dataset(tmp_path / "teleop.mcap")
+    assert {"target_velocity", "target_lead", "handle_velocity"} <= set(data.logs)
+    for name, (t, x) in result.logs.items():
+        np.testing.assert_allclose(data.logs[name][1], np.asarray(x).reshape(len(t), -1), rtol=0, atol=1e-12)
+    assert data.summary["teleop"]["ended_by"] == result.summary["teleop"]["ended_by"]
