@@ -37,13 +37,12 @@ What limits the match (measured on the 1 ms plant with the 5 ms controller).
   the force next to the torque. Averaging the law over the hold does not touch it (the mean
   is right already). The controller carries the velocity offset that cancels it (hidden from
   its velocity feedback) and sets the hold's mean acceleration with the plant's own discrete
-  step (see :class:`~drake_suture.systems.mtm_impedance.MtmImpedanceController`). Measured, 3 N
-  with 0.02 / 0.03 / 0.05 N·m over 32 random and 36 axis-aligned direction pairs (two seeds;
-  only steps the motors can render): worst rotation 2.32 / 1.57 / 0.98 % with the compensation,
+  step (see :class:`~drake_suture.systems.mtm_impedance.MtmImpedanceController`). Measured by
+  ``python benchmarks/step_sweep.py`` (3 N with 0.02 / 0.03 / 0.05 N·m over 36 axis-aligned and
+  32 random direction pairs, two seeds; only steps the motors can render): worst rotation 2.32 / 1.57 / 0.98 % with the compensation,
   5.76 / 3.94 / 2.49 % without (worst: force along ±y, the arm's shoulder yaw); translation
   0.13 % with it, 0.26 % without; pure torque steps 0.13 %, pure force 0.13 %; the
-  1.8 N + 0.02 N·m step 1.2 % with it, 2.9 % without. Without the compensation the worst step
-  reads 5.8 %, with a 1 ms controller 0.7 %, on a 0.1 ms plant 0.4 %. What remains is an absolute error of about
+  1.8 N + 0.02 N·m step 1.2 % with it, 2.9 % without. What remains is an absolute error of about
   1.5 µrad per newton of force; the ratio divides it by the torque's own peak, so a 3 N
   push with less than about 0.01 N·m reads over 5 % (3 N + 0.01 N·m: 4.6 %; 3 N + 0.005 N·m:
   9.1 %; 1 N + 0.005 N·m: 3.0 %).

@@ -179,9 +179,9 @@ class MtmImpedanceController(LeafSystem):
        ``q̇ + T q̈*(mid-hold)`` plus the offset change of 1., and the command corrected by
        ``(M + h B)/T`` times the difference (skipped on a continuous plant, ``h = 0``).
 
-    Measured on the step-response tool at 5 ms (3 N with 0.02–0.05 N·m, 32 random and 36
-    axis-aligned direction pairs, steps the motors can render): worst rotation 5.76 % without them,
-    2.32 % with both (4.90 % with 1. alone), translation 0.26 % -> 0.13 %; see
+    Measured by ``python benchmarks/step_sweep.py`` at 5 ms (3 N with 0.02–0.05 N·m, 36
+    axis-aligned and 32 random direction pairs, steps the motors can render): worst rotation 5.76 % without them,
+    2.32 % with both, translation 0.26 % -> 0.13 %; see
     :mod:`drake_suture.haptics`. Off, the controller is the single-sample law above.
 
     Ports:
