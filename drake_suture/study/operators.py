@@ -29,6 +29,29 @@ def resolve_scenario(name: str, override: str | None = None, scenario_file=None)
     return LoadScenario(filename=scenario_file, scenario_name=name, scenario_text=override or None)
 
 
+#: Each range of :class:`OperatorDistribution` and the parameter of an operator it draws
+#: (:meth:`OperatorDistribution.sample`), in the order they are drawn.
+PARAMETER_OF = {
+    "grasp_n": "intended_n", "grasp_alpha": "intended_alpha", "compliance": "compliance",
+    "stiffness_translational": "stiffness_trans", "stiffness_rotational": "stiffness_rot",
+    "damping_translational": "damping_trans", "damping_rotational": "damping_rot",
+    "tremor_amplitude": "tremor_amplitude_n", "tremor_frequency": "tremor_frequency_hz",
+    "reaction_delay": "reaction_delay_s", "tracker_position_noise": "tracker_position_noise_m",
+    "tracker_rotation_noise": "tracker_rotation_noise_rad", "tracker_latency_frames": "tracker_latency_frames",
+}
+
+
+def _number(value):
+    """A YAML value of ``--distribution``: a number YAML reads as text (``1.0e9``) as its float;
+    anything else as it is (:meth:`OperatorDistribution.validate` names what is not a number)."""
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
+
+
 @dataclass(frozen=True)
 class OperatorDistribution:
     """How a study samples its simulated operators: independent draws, uniform on each range.
@@ -104,15 +127,15 @@ class OperatorDistribution:
         return self
 
     def with_overrides(self, text: str | None) -> "OperatorDistribution":
-        """This distribution with the fields of a YAML mapping replaced (e.g. ``'grasp_n: [0, 0.3]'``); validated."""
+        """This distribution with the fields of a YAML mapping replaced (e.g. ``'grasp_n: [0, 0.3]'``); validated.
+
+        The YAML is read as a scenario's ``--override`` is (:func:`~drake_suture.scenario.fields.parse_yaml`):
+        a duplicate key is refused, and a number YAML reads as text (``1.0e9``) is a number."""
         if not text:
             return self.validate()
-        import yaml
+        from drake_suture.scenario.fields import parse_yaml
 
-        try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as err:
-            raise ValueError(f"--distribution is not YAML: {' '.join(str(err).split())}") from err
+        data = parse_yaml(text, "--distribution")
         if not isinstance(data, dict):
             raise ValueError(f"--distribution must be a YAML mapping of fields; got {text!r}")
         names = [f.name for f in dataclasses.fields(self)]
@@ -120,8 +143,24 @@ class OperatorDistribution:
         for key, value in data.items():
             if key not in names:
                 raise ValueError(f"--distribution: unknown field {key!r}; known: {', '.join(names)}")
-            changes[key] = tuple(value) if isinstance(value, list) else value
+            changes[key] = tuple(_number(v) for v in value) if isinstance(value, list) else _number(value)
         return dataclasses.replace(self, **changes).validate()
+
+    def check_scenario(self, base) -> "OperatorDistribution":
+        """Raises ValueError naming the first range whose low or high end puts a field of an
+        operator's scenario (``base`` with one operator's parameters, guided) out of the range the
+        scenario declares; returns self. Each range is checked alone, the other parameters at an
+        operator of the documented distribution. A study checks this before it writes anything."""
+        params = OperatorDistribution().sample(0, 0)  # the others at a documented operator's values
+        for name, key in PARAMETER_OF.items():
+            value = getattr(self, name)
+            for end, v in (("low", value[0]), ("high", value[1])):
+                try:
+                    operator_scenario(base, {**params, key: v}, True, self.tremor_bandwidth)
+                except ValueError as err:
+                    raise ValueError(f"--distribution {name} [{value[0]:g}, {value[1]:g}]: its {end} end gives "
+                                     f"an invalid scenario: {err}") from None
+        return self
 
     def sample(self, seed: int, index: int) -> dict:
         """Operator ``index`` of the study seeded ``seed``: its parameters (plain numbers)
@@ -132,23 +171,14 @@ class OperatorDistribution:
             return float(rng.uniform(bounds[0], bounds[1]))
 
         run_seed = int(rng.integers(0, 2**31 - 1))
-        lat_lo, lat_hi = (int(v) for v in self.tracker_latency_frames)
-        return {
-            "seed": run_seed,
-            "intended_n": u(self.grasp_n),
-            "intended_alpha": u(self.grasp_alpha),
-            "compliance": u(self.compliance),
-            "stiffness_trans": u(self.stiffness_translational),
-            "stiffness_rot": u(self.stiffness_rotational),
-            "damping_trans": u(self.damping_translational),
-            "damping_rot": u(self.damping_rotational),
-            "tremor_amplitude_n": u(self.tremor_amplitude),
-            "tremor_frequency_hz": u(self.tremor_frequency),
-            "reaction_delay_s": u(self.reaction_delay),
-            "tracker_position_noise_m": u(self.tracker_position_noise),
-            "tracker_rotation_noise_rad": u(self.tracker_rotation_noise),
-            "tracker_latency_frames": int(rng.integers(lat_lo, lat_hi + 1)),
-        }
+        out = {"seed": run_seed}
+        for name, key in PARAMETER_OF.items():
+            if name == "tracker_latency_frames":
+                lat_lo, lat_hi = (int(v) for v in self.tracker_latency_frames)
+                out[key] = int(rng.integers(lat_lo, lat_hi + 1))
+            else:
+                out[key] = u(getattr(self, name))
+        return out
 
 
 def operator_scenario(base, params: dict, guidance: bool, tremor_bandwidth: float = 1.0):
@@ -173,4 +203,4 @@ def operator_scenario(base, params: dict, guidance: bool, tremor_bandwidth: floa
     return s.validate()
 
 
-__all__ = ["OperatorDistribution", "operator_scenario", "resolve_scenario"]
+__all__ = ["PARAMETER_OF", "OperatorDistribution", "operator_scenario", "resolve_scenario"]
