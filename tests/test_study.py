@@ -170,6 +170,17 @@ def _closed_port() -> int:
     (["study", "exp3", "--operators", "2", "--address", "PORT"], "cannot reach a Ray cluster"),
     (["study", "exp3", "--operators", "2", "--distribution", "grasp_n: [0, 2]"], "distribution.grasp_n must be"),
     (["study", "exp3", "--operators", "2", "--distribution", "grasp: 1"], "unknown field 'grasp'"),
+    # each range is checked against what an operator's scenario accepts, at both ends
+    (["study", "exp3", "--operators", "2", "--distribution", "tracker_latency_frames: [0, 100]"],
+     "--distribution tracker_latency_frames [0, 100]: its high end gives an invalid scenario: tracker.latency"),
+    (["study", "exp3", "--operators", "2", "--distribution", "reaction_delay: [20, 30]"],
+     "--distribution reaction_delay [20, 30]: its low end gives an invalid scenario: operator.start_time"),
+    # a number YAML reads as text is a number, as in --override
+    (["study", "exp3", "--operators", "2", "--distribution", "stiffness_translational: [200, 1.0e9]"],
+     "--distribution stiffness_translational [200, 1e+09]: its high end gives an invalid scenario: "
+     "operator.stiffness"),
+    (["study", "exp3", "--operators", "2", "--distribution", "{grasp_n: [0, 0.4], grasp_n: [0.6, 1.0]}"],
+     "--distribution: duplicate key 'grasp_n'"),
 ])
 def test_bad_input_is_one_line_exit_2_nothing_started(args, words, tmp_path, monkeypatch):
     args = [a.replace("PORT", f"127.0.0.1:{_closed_port()}") for a in args]
@@ -190,6 +201,124 @@ def test_bad_input_is_one_line_exit_2_nothing_started(args, words, tmp_path, mon
                                                                   remote=no_ray, get=no_ray, wait=no_ray))
     assert cli.main([*args, "--out", str(tmp_path / "s")]) == 2
     assert not (tmp_path / "s").exists()
+
+
+def test_a_distribution_number_yaml_reads_as_text_is_a_number():
+    d = study.OperatorDistribution().with_overrides("stiffness_translational: [2.0e2, 4.0e2]")
+    assert d.stiffness_translational == (200.0, 400.0)
+    with pytest.raises(ValueError, match="distribution.grasp_n must be"):
+        study.OperatorDistribution().with_overrides("grasp_n: [0, abc]")
+
+
+class _Server:
+    """A loopback TCP server that is not Ray: ``http`` answers HTTP/1 (a web server), ``silent``
+    accepts connections and never answers (a black hole)."""
+
+    def __init__(self, kind: str):
+        import threading
+
+        self.sock = socket.socket()
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.listen(8)
+        self.port = self.sock.getsockname()[1]
+        self.kind, self.conns = kind, []
+        threading.Thread(target=self._serve, daemon=True).start()
+
+    def _serve(self):
+        while True:
+            try:
+                conn, _ = self.sock.accept()
+            except OSError:
+                return
+            self.conns.append(conn)
+            if self.kind == "http":
+                try:
+                    conn.recv(1024)
+                    conn.sendall(b"HTTP/1.0 400 Bad request\r\nContent-Length: 0\r\n\r\n")
+                except OSError:
+                    pass
+
+    def close(self):
+        for c in self.conns:
+            c.close()
+        self.sock.close()
+
+
+@pytest.mark.parametrize("kind, words", [("http", "does not speak Ray's protocol"), ("silent", "no answer within")])
+def test_an_address_that_is_not_ray_is_refused_in_bounded_time_nothing_written(kind, words, tmp_path):
+    server = _Server(kind)
+    try:
+        result = _cli(["study", "exp3", "--operators", "1", "--address", f"127.0.0.1:{server.port}",
+                       "--out", str(tmp_path / "s")])  # (_cli bounds it: a hang fails the test)
+    finally:
+        server.close()
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"drake-suture: error: --address 127.0.0.1:{server.port}") \
+        and words in lines[0], result.stderr
+    assert not (tmp_path / "s").exists()
+
+
+def _processes_with(marker: str) -> list[int]:
+    """The live (not zombie) processes whose environment holds ``marker``: Ray's processes inherit
+    the driver's environment, whatever their command line becomes (``ray::IDLE``)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            if marker.encode() in (entry / "environ").read_bytes() and \
+                    (entry / "stat").read_text().rsplit(")", 1)[1].split()[0] != "Z":
+                found.append(int(entry.name))
+        except OSError:  # gone, or not ours
+            continue
+    return found
+
+
+@pytest.mark.parametrize("existing", [False, True])
+def test_sigterm_while_ray_starts_is_143_no_ray_left_and_the_folder_as_before(existing, tmp_path):
+    """SIGTERM sent while ``ray.init`` runs (the documented hook sends it right after Ray's start
+    began): exit 143, the interrupted line, no Ray process left, ``--out`` as it was."""
+    out = tmp_path / "s"
+    if existing:
+        out.mkdir()
+        (out / "notes.txt").write_text("mine\n")
+    marker = f"DRAKE_SUTURE_TEST_MARKER={os.getpid()}-{existing}"
+    name, value = marker.split("=")
+    env = {**os.environ, name: value, runner.SIGNAL_AT_START_ENV: "SIGTERM", "MPLBACKEND": "Agg"}
+    result = _cli(["study", "exp3", "--operators", "1", "--workers", "1", "--no-figures", "--out", str(out)], env=env)
+    assert result.returncode == 143, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert lines == [f"drake-suture: interrupted (SIGTERM); nothing written: {out} keeps its previous contents"], \
+        result.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"] if existing else not out.exists()
+    deadline = time.monotonic() + 30  # ray.shutdown has stopped them; the kernel may lag in reaping
+    while _processes_with(marker) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert _processes_with(marker) == []
+
+
+def test_a_huge_study_starts_its_runs_at_once(tmp_path):
+    """A billion operators: the runs start without drawing them all first (drawn as submitted);
+    SIGTERM once the first run is in the table stops it as any study (143, resumable)."""
+    out = tmp_path / "huge"
+    proc = subprocess.Popen([sys.executable, "-m", "drake_suture.cli", "study", "exp3", "--operators", "1000000000",
+                             "--workers", "1", "--no-figures", "--no-progress", "--override", "reach_timeout: 1.0",
+                             "--out", str(out)], env={**os.environ, "MPLBACKEND": "Agg"},
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    table = out / "runs.csv"
+    try:
+        deadline = time.monotonic() + 150
+        while time.monotonic() < deadline and proc.poll() is None:
+            if table.exists() and len(_rows(table)) >= 1:
+                break
+            time.sleep(0.1)
+        assert proc.poll() is None and table.exists() and len(_rows(table)) >= 1, "no run finished"
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 143, stderr
+    assert "run the same command to resume" in stderr
 
 
 def test_a_folder_of_another_study_is_refused(reference, tmp_path):

@@ -15,11 +15,14 @@ those runs' task specs so that, inside the worker, the run raises ``RuntimeError
 its start (``raise``, the default) or the worker process dies (``exit``: ``os._exit``).
 A worker's death is recorded as ``WorkerCrashedError`` (Ray's full message goes to
 stderr: it holds process ids, and the table is kept the same from run to run).
+:data:`SIGNAL_AT_START_ENV` (``SIGTERM`` or ``SIGINT``) makes the driver send itself that
+signal while Ray starts, the moment a signal is hardest to honour.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import os
 import socket
 import sys
@@ -35,6 +38,8 @@ from drake_suture.study.stats import compute_stats
 from drake_suture.study.table import COLUMNS, RunTable, atomic_write, error_fields, result_fields
 
 INJECT_FAILURE_ENV = "DRAKE_SUTURE_STUDY_INJECT_FAILURE"
+#: The test hook that sends this process a signal (``SIGTERM``, ``SIGINT``) as Ray starts.
+SIGNAL_AT_START_ENV = "DRAKE_SUTURE_STUDY_SIGNAL_AT_START"
 
 
 def run_one(spec: dict) -> dict:
@@ -54,21 +59,40 @@ def run_one(spec: dict) -> dict:
         return error_fields(err, time.perf_counter() - t)
 
 
+#: The first bytes a gRPC client sends (HTTP/2's connection preface, then an empty SETTINGS
+#: frame); a gRPC server (Ray's GCS, the Ray Client server) answers with a SETTINGS frame.
+_HTTP2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + bytes([0, 0, 0, 4, 0, 0, 0, 0, 0])
+
+
 def check_address(address: str, timeout: float = 2.0) -> None:
     """Raises ValueError unless ``address`` (``host:port``, ``ray://host:port``) accepts a TCP
-    connection within ``timeout`` seconds (``auto`` is left to Ray)."""
+    connection and answers as a gRPC server (Ray's GCS and its client server are) within
+    ``timeout`` seconds each (``auto`` is left to Ray). Anything else there — a web server, a
+    port that accepts and never answers — is refused in bounded time, before a study starts."""
     if address == "auto":
         return
     text = address.split("://", 1)[-1]
     host, sep, port = text.rpartition(":")
     if not sep or not host or not port.isdigit():
         raise ValueError(f"--address must be HOST:PORT (e.g. 10.0.0.5:6379) or ray://HOST:PORT; got {address!r}")
+    hint = "start one with `ray start --head` or omit --address to run locally"
     try:
-        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout):
-            pass
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout) as conn:
+            conn.settimeout(timeout)
+            try:
+                conn.sendall(_HTTP2_PREFACE)
+                header = conn.recv(9)
+            except socket.timeout:
+                raise ValueError(f"--address {address}: no answer within {timeout:g} s: not a Ray cluster; "
+                                 f"{hint}") from None
+            except OSError:
+                header = b""
     except OSError as err:
         raise ValueError(f"--address {address}: cannot reach a Ray cluster there ({err.strerror or err}); "
-                         "start one with `ray start --head` or omit --address to run locally") from err
+                         f"{hint}") from err
+    if len(header) < 4 or header[3] != 4:  # the frame's type byte: 4 is SETTINGS
+        raise ValueError(f"--address {address}: the server there does not speak Ray's protocol (gRPC): not a "
+                         f"Ray cluster; {hint}")
 
 
 @dataclass
@@ -142,6 +166,7 @@ def run_study(name: str, operators: int, out, seed: int = 0, workers: int | None
     else:
         distribution.validate()
     base = resolve_scenario(name, override, scenario_file)
+    distribution.check_scenario(base)
     failures = _injected_failures()
     if address:
         check_address(address)
@@ -163,28 +188,23 @@ def run_study(name: str, operators: int, out, seed: int = 0, workers: int | None
     elif folder.exists() and (folder / "runs.csv").exists():
         raise ValueError(f"--out {str(out)!r} holds a runs.csv without its study.json; choose another --out")
 
+    created = [p for p in (folder, meta, folder / "runs.csv", folder / ".study.lock") if not p.exists()]
     folder.mkdir(parents=True, exist_ok=True)
     lock = _lock(folder)
+    computed = 0
     try:
         if not meta.exists():
             atomic_write(meta, dumps(identity) + "\n")
         table = RunTable(folder / "runs.csv")
-        params = [distribution.sample(seed, i) for i in range(int(operators))]
         if retry_errors:
             table.drop({(r["operator"], r["guidance"], r["seed"]) for r in table.rows if r["outcome"] == "error"})
         done = table.keys()
-        specs = []
-        for i, p in enumerate(params):
-            for guidance in (False, True):
-                if (i, guidance, p["seed"]) in done:
-                    continue
-                specs.append({"operator": i, "guidance": guidance, "params": p,
-                              "scenario": operator_scenario(base, p, guidance, distribution.tremor_bandwidth),
-                              "inject_failure": failures.get((i, guidance))})
-        computed = 0
+        specs = _specs(base, distribution, int(seed), int(operators), done, failures)
+        todo = 2 * int(operators) - sum(1 for key in done if key[0] < operators)
         try:  # the input was checked above: a ValueError from here on is a failure, not bad input (exit 1)
-            if specs:
-                computed = _execute(specs, table, workers, address, progress, name)
+            first = next(specs, None)
+            if first is not None:
+                computed = _execute(itertools.chain([first], specs), todo, table, workers, address, progress, name)
             table.sort()
             stats = compute_stats(table.rows, int(operators))
             stats = {"scenario": name, "seed": int(seed), "override": override or None,
@@ -201,8 +221,33 @@ def run_study(name: str, operators: int, out, seed: int = 0, workers: int | None
             raise RuntimeError(f"the study stopped after its input was checked: {err} (runs.csv keeps the "
                                "finished runs; run the same command again to resume)") from err
         return StudyResult(out=folder, stats=stats, rows=table.rows, computed=computed, figures=written)
+    except BaseException as err:  # interrupted (or failed) with no run finished: the folder as it was
+        if isinstance(err, (KeyboardInterrupt, SystemExit)) and not getattr(err, "runs_finished", 0) \
+                and not retry_errors:
+            lock.close()
+            for path in reversed(created):
+                if path.is_file():
+                    path.unlink()
+                elif path.is_dir() and not any(path.iterdir()):
+                    path.rmdir()
+            err.out_dir = out
+        raise
     finally:
         lock.close()
+
+
+def _specs(base, distribution: OperatorDistribution, seed: int, operators: int, done: set, failures: dict):
+    """The task specs of the runs not in ``done``, operator by operator: each operator is drawn
+    (and its scenarios built) only when its runs are about to be submitted, so a study of any
+    size starts its first runs at once and holds only the runs in flight."""
+    for i in range(operators):
+        p = distribution.sample(seed, i)
+        for guidance in (False, True):
+            if (i, guidance, p["seed"]) in done:
+                continue
+            yield {"operator": i, "guidance": guidance, "params": p,
+                   "scenario": operator_scenario(base, p, guidance, distribution.tremor_bandwidth),
+                   "inject_failure": failures.get((i, guidance))}
 
 
 def _lock(folder: Path):
@@ -217,8 +262,17 @@ def _lock(folder: Path):
     return f
 
 
-def _execute(specs: list[dict], table: RunTable, workers, address, progress: bool, name: str) -> int:
-    """Runs ``specs`` as Ray tasks, appending each finished run to ``table``; returns how many."""
+def _execute(specs, total: int, table: RunTable, workers, address, progress: bool, name: str) -> int:
+    """Runs ``specs`` (an iterator) as Ray tasks, a few per CPU in flight, appending each finished
+    run to ``table``; returns how many. ``total``: how many runs ``specs`` holds, for the bar.
+
+    SIGINT/SIGTERM are deferred from before Ray starts to between waits and then handed to
+    the handlers that were there before (the CLI's: exit 130/143), after Ray is shut down.
+    Ray starts in a thread of its own (:class:`_RayThread`), so that it installs no SIGTERM
+    handler of its own (``ray.init`` does so only on the main thread) and a signal while it
+    starts is held until it has started, then stops it: no Ray process is left behind
+    whenever the signal comes. A run's interrupt carries ``runs_finished`` (how many of this
+    call's runs reached the table)."""
     import signal
 
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no usage reports: nothing leaves localhost
@@ -226,29 +280,27 @@ def _execute(specs: list[dict], table: RunTable, workers, address, progress: boo
     from tqdm import tqdm
 
     handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-    common = dict(include_dashboard=False, log_to_driver=False, logging_level="ERROR", configure_logging=True)
-    if address:
-        ray.init(address=address, **{k: v for k, v in common.items() if k != "include_dashboard"})
-    else:
-        # address="local": always a private instance, even when a cluster runs on this machine
-        ray.init(address="local", num_cpus=int(workers or os.cpu_count() or 1), _node_ip_address="127.0.0.1",
-                 **common)
-    # SIGINT/SIGTERM are deferred to between waits and then handed to the handlers that were
-    # there before (the CLI's: exit 130/143). Raised inside Ray's blocking calls they would
-    # come out as a plain KeyboardInterrupt; Ray also installs handlers of its own.
     received = []
     for s in handlers:
         signal.signal(s, lambda signum, frame: received.append(signum))
-    task = ray.remote(num_cpus=1, max_retries=0)(run_one)
     pending = {}
     count = 0
     errors = 0
-    bar = tqdm(total=len(specs), desc=f"study {name}", unit="run", disable=not progress, dynamic_ncols=True,
-               file=sys.stderr, mininterval=0.5)
+    bar = None
+    owner = _RayThread(workers, address)
     try:
-        for spec in specs:
-            pending[task.remote({"scenario": spec["scenario"], "inject_failure": spec["inject_failure"]})] = spec
-        while pending:
+        owner.start()
+        if received:
+            _deliver(received[0], handlers)
+        task = ray.remote(num_cpus=1, max_retries=0)(run_one)
+        window = 2 * max(1, int(ray.cluster_resources().get("CPU", 1))) + 2
+        bar = tqdm(total=total, desc=f"study {name}", unit="run", disable=not progress, dynamic_ncols=True,
+                   file=sys.stderr, mininterval=0.5)
+        while True:
+            for spec in itertools.islice(specs, max(0, window - len(pending))):
+                pending[task.remote({"scenario": spec["scenario"], "inject_failure": spec["inject_failure"]})] = spec
+            if not pending:
+                break
             if received:
                 _deliver(received[0], handlers)
             ready, _ = ray.wait(list(pending), num_returns=1, timeout=0.5)  # short: signals get handled
@@ -268,22 +320,104 @@ def _execute(specs: list[dict], table: RunTable, workers, address, progress: boo
                 bar.update(1)
                 if errors:
                     bar.set_postfix(errors=errors)
-    except KeyboardInterrupt:
-        bar.close()
-        print(f"drake-suture study: stopped with {len(table.rows)} runs in {table.path} ({len(pending)} in flight "
-              "lost); run the same command to resume", file=sys.stderr)
+    except (KeyboardInterrupt, SystemExit) as err:
+        if bar is not None:
+            bar.close()
+        if count or table.rows:
+            print(f"drake-suture study: stopped with {len(table.rows)} runs in {table.path} ({len(pending)} in "
+                  "flight lost); run the same command to resume", file=sys.stderr)
+        err.runs_finished = count
         raise
     finally:
-        bar.close()
+        if bar is not None:
+            bar.close()
         for ref in pending:
             try:
                 ray.cancel(ref, force=True)
             except Exception:  # already finished or gone
                 pass
-        ray.shutdown()
+        owner.stop()
         for s, h in handlers.items():
             signal.signal(s, h)
     return count
+
+
+#: How long Ray may take to start (or to connect to ``--address``) [s]; beyond it the study fails.
+RAY_START_TIMEOUT = 120.0
+
+
+class _StartTimeout(RuntimeError):
+    """Ray did not start within :data:`RAY_START_TIMEOUT` (its thread still runs ``ray.init``)."""
+
+
+class _RayThread:
+    """The thread that starts Ray and, at the end, stops it (see :func:`_execute`): it lives as
+    long as Ray does, because the processes ``ray.init`` starts die with the thread that
+    started them (Ray sets their parent-death signal). The test hook :data:`SIGNAL_AT_START_ENV`
+    sends the named signal to this process as Ray starts."""
+
+    def __init__(self, workers, address):
+        import threading
+
+        common = dict(log_to_driver=False, logging_level="ERROR", configure_logging=True)
+        if address:
+            self._kwargs = dict(address=address, **common)
+        else:
+            # address="local": always a private instance, even when a cluster runs on this machine
+            self._kwargs = dict(address="local", num_cpus=int(workers or os.cpu_count() or 1),
+                                _node_ip_address="127.0.0.1", include_dashboard=False, **common)
+        self._what = f"connect to {address}" if address else "start"
+        self._started, self._stop = threading.Event(), threading.Event()
+        self._error = None
+        self._thread = threading.Thread(target=self._run, name="ray", daemon=True)
+
+    def _run(self) -> None:
+        import ray
+
+        try:
+            ray.init(**self._kwargs)
+        except BaseException as err:  # handed to the main thread
+            self._error = err
+            ray.shutdown()
+            return
+        finally:
+            self._started.set()
+        self._stop.wait()
+        ray.shutdown()
+
+    def start(self) -> None:
+        """Starts Ray and waits for it, at most :data:`RAY_START_TIMEOUT`; raises what ``ray.init`` raised."""
+        import logging
+        import signal
+
+        quiet = _Quiet()  # ray.init notes that it set no SIGTERM handler off the main thread: the intent
+        logging.getLogger("ray._private.worker").addFilter(quiet)
+        hook = os.environ.get(SIGNAL_AT_START_ENV, "").strip()
+        try:
+            self._thread.start()
+            if hook:
+                os.kill(os.getpid(), getattr(signal, hook))
+            self._started.wait(RAY_START_TIMEOUT)
+        finally:
+            logging.getLogger("ray._private.worker").removeFilter(quiet)
+        if not self._started.is_set():
+            raise _StartTimeout(f"Ray did not {self._what} within {RAY_START_TIMEOUT:g} s")
+        if self._error is not None:
+            raise self._error
+
+    def stop(self) -> None:
+        """Stops Ray (when it started) and waits for its thread, at most :data:`RAY_START_TIMEOUT`."""
+        if self._started.is_set():
+            self._stop.set()
+            self._thread.join(RAY_START_TIMEOUT)
+
+
+class _Quiet:
+    """A logging filter that drops Ray's note about the SIGTERM handler it did not set."""
+
+    @staticmethod
+    def filter(record) -> bool:
+        return "SIGTERM handler is not set" not in record.getMessage()
 
 
 def _deliver(signum: int, handlers: dict) -> None:
@@ -298,4 +432,4 @@ def _deliver(signum: int, handlers: dict) -> None:
     raise KeyboardInterrupt() if signum == signal.SIGINT else SystemExit(128 + signum)
 
 
-__all__ = ["INJECT_FAILURE_ENV", "StudyResult", "check_address", "run_one", "run_study"]
+__all__ = ["INJECT_FAILURE_ENV", "RAY_START_TIMEOUT", "SIGNAL_AT_START_ENV", "StudyResult", "check_address", "run_one", "run_study"]
