@@ -250,17 +250,25 @@ def _cmd_teleop(args) -> int:
     from drake_suture.results.files import OutputFolder
     from drake_suture.teleop import Session, check_record_path, load_events, run_teleop
 
-    extra = [f"reach_timeout: {float(args.reach_timeout)!r}"]
-    if not (math.isfinite(args.reach_timeout) and 0 < args.reach_timeout <= 30):
-        raise ValueError(f"--reach-timeout must lie in (0, 30] s; got {args.reach_timeout:g}")
+    extra = []
+    if args.reach_timeout is not None:
+        if not (math.isfinite(args.reach_timeout) and 0 < args.reach_timeout <= 30):
+            raise ValueError(f"--reach-timeout must lie in (0, 30] s; got {args.reach_timeout:g}")
+        if _overrides_field(args.override, "reach_timeout"):
+            raise ValueError(f"--reach-timeout {args.reach_timeout:g} and --override's reach_timeout both set the "
+                             "reach's time limit: give one of them")
+        extra.append(f"reach_timeout: {float(args.reach_timeout)!r}")
+    elif not _overrides_field(args.override, "reach_timeout"):
+        extra.append(f"reach_timeout: {TELEOP_REACH_TIMEOUT!r}")
     if args.no_guidance:
         extra.append("guidance: false")
+    if args.record and Path(args.out).resolve() in (Path(args.record).resolve(), *Path(args.record).resolve().parents):
+        where = "is" if Path(args.out).resolve() == Path(args.record).resolve() else "is inside"
+        raise ValueError(f"--record {args.record} {where} --out {args.out}, which the session's files replace "
+                         "as a whole: put the recording elsewhere (inputs.yaml in --out holds the events anyway)")
     scenario = _scenario(args, *extra)
     events = load_events(args.input_script) if args.input_script else None
     record = check_record_path(args.record) if args.record else None
-    if record is not None and Path(args.out).resolve() in record.resolve().parents:
-        raise ValueError(f"--record {args.record} is inside --out {args.out}, which the session's files replace "
-                         "as a whole: put the recording elsewhere (inputs.yaml in --out holds the events anyway)")
     if args.wait_timeout is not None and not (math.isfinite(args.wait_timeout) and args.wait_timeout > 0):
         raise ValueError(f"--wait-timeout must be > 0 s; got {args.wait_timeout:g}")
     if args.port is not None and not 7000 <= args.port <= 7099:
@@ -289,6 +297,25 @@ def _cmd_teleop(args) -> int:
     return 1 if s["outcome"] == "aborted" and s["outcome_reason"] != "stitch_incomplete" else 0
 
 
+#: The reach's time limit in teleop [s] unless --reach-timeout or --override sets it: a person
+#: takes longer than a script.
+TELEOP_REACH_TIMEOUT = 30.0
+
+
+def _overrides_field(text: str | None, name: str) -> bool:
+    """Whether the YAML overrides ``text`` set the top-level scenario field ``name`` (bad YAML:
+    False here; the scenario's loading names what is wrong with it)."""
+    if not text:
+        return False
+    from drake_suture.scenario.fields import parse_yaml
+
+    try:
+        data = parse_yaml(text, "--override")
+    except ValueError:
+        return False
+    return isinstance(data, dict) and name in data
+
+
 def _register_teleop(sub) -> None:
     from drake_suture.systems.teleop_keys import KEYS, key_label
 
@@ -306,8 +333,9 @@ def _register_teleop(sub) -> None:
     p.add_argument("--input-script", metavar="FILE",
                    help="replay input events from FILE (YAML list: - {t: 0.5, press: KeyW}); the page's keys are ignored")
     p.add_argument("--headless", action="store_true", help="do not wait for a browser (tests, replays)")
-    p.add_argument("--reach-timeout", type=float, default=30.0,
-                   help="the reach's time limit [s], in (0, 30] (default 30: a person takes longer than the script)")
+    p.add_argument("--reach-timeout", type=float, default=None,
+                   help="the reach's time limit [s], in (0, 30] (default: --override's reach_timeout, else 30: a "
+                        "person takes longer than the script); not with --override's reach_timeout")
     p.add_argument("--no-guidance", action="store_true", help="start with the guidance off (G toggles it)")
     p.add_argument("--port", type=int, help="Meshcat's port, in [7000, 7099] (default: the first free one)")
     p.add_argument("--wait-timeout", type=float, default=None, help="give up waiting for a browser after this [s]")

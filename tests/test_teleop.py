@@ -89,6 +89,65 @@ def test_bad_input_script_is_one_line_exit_2_before_anything_runs(tmp_path, caps
     assert "is inside --out" in capsys.readouterr().err
 
 
+def _one_line_exit_2(argv, capsys, words, out):
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and all(w in err for w in words), err
+    assert not out.exists()
+
+
+def test_a_binary_input_script_is_refused_naming_the_option_and_the_file(tmp_path, capsys):
+    script = tmp_path / "s.yaml"
+    script.write_bytes(b"\xff\xfe")
+    _one_line_exit_2(["teleop", "exp3", "--headless", "--input-script", str(script), "--out", str(tmp_path / "o")],
+                     capsys, [f"--input-script {script}", "not a text file"], tmp_path / "o")
+
+
+def test_script_events_out_of_order_are_refused_naming_the_event(tmp_path, capsys):
+    script = tmp_path / "s.yaml"
+    script.write_text("- {t: 2.0, press: KeyW}\n- {t: 1.0, release: KeyW}\n")
+    _one_line_exit_2(["teleop", "exp3", "--headless", "--input-script", str(script), "--out", str(tmp_path / "o")],
+                     capsys, ["event 2: t 1 s comes before event 1's 2 s"], tmp_path / "o")
+    # equal times keep their order
+    assert check_events([{"t": 1.0, "press": "KeyW"}, {"t": 1.0, "release": "KeyW"}]) == [
+        {"t": 1.0, "press": "KeyW"}, {"t": 1.0, "release": "KeyW"}]
+
+
+def test_record_equal_to_out_is_refused_up_front(tmp_path, capsys, monkeypatch):
+    import drake_suture.teleop as teleop
+
+    monkeypatch.setattr(teleop, "run_teleop", lambda *a, **k: pytest.fail("the session ran"))
+    out = tmp_path / "d"
+    _one_line_exit_2(["teleop", "exp3", "--headless", "--input-script", str(GRASP_SCRIPT), "--record", str(out),
+                      "--out", str(out)], capsys, [f"--record {out} is --out {out}"], out)
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["--override", "reach_timeout: 1"], 1.0),  # the override honoured
+    ([], 30.0),  # teleop's own default
+    (["--reach-timeout", "4"], 4.0),
+])
+def test_the_reach_timeout_of_override_or_option_is_the_sessions(argv, expected, tmp_path, monkeypatch):
+    import drake_suture.teleop as teleop
+
+    seen = []
+
+    def fake(scenario, *a, **k):
+        seen.append(scenario.reach_timeout)
+        raise RuntimeError("stop here")
+
+    monkeypatch.setattr(teleop, "run_teleop", fake)
+    assert cli.main(["teleop", "exp3", "--headless", "--input-script", str(GRASP_SCRIPT), *argv,
+                     "--out", str(tmp_path / "o")]) == 1
+    assert seen == [expected]
+
+
+def test_reach_timeout_in_both_override_and_option_is_refused(tmp_path, capsys):
+    _one_line_exit_2(["teleop", "exp3", "--headless", "--override", "reach_timeout: 1", "--reach-timeout", "4",
+                      "--out", str(tmp_path / "o")], capsys, ["--reach-timeout 4", "--override's reach_timeout"],
+                     tmp_path / "o")
+
+
 def test_recorded_events_read_back_exactly(tmp_path):
     events = check_events([{"t": 0.1 + 0.2, "press": "KeyW"}, {"t": 1 / 3, "release": "KeyW"},
                            {"t": 0.4, "gamepad": {"axes": [0.5, -1.0], "buttons": [0.0, 1.0]}},

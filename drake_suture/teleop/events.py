@@ -35,8 +35,9 @@ REPEAT_HOLD = 0.12
 
 
 def check_events(events, name: str = "--input-script") -> list:
-    """The events of a script (a list of dicts) checked and sorted by time (stable); a bad
-    one is a ValueError naming it."""
+    """The events of a script (a list of dicts) checked; a bad one is a ValueError naming it
+    by its 1-based index. They must be in time order (equal times keep their order): a script
+    is a recording or a person's plan, and one out of order is a mistake, not a shuffle."""
     if events is None:
         return []
     if not isinstance(events, list):
@@ -45,6 +46,9 @@ def check_events(events, name: str = "--input-script") -> list:
     out = []
     for i, ev in enumerate(events):
         where = f"{name} event {i + 1}"
+        if out and isinstance(ev, dict) and _number(ev.get("t")) is not None and _number(ev["t"]) < out[-1]["t"]:
+            raise ValueError(f"{where}: t {_number(ev['t']):g} s comes before event {i}'s {out[-1]['t']:g} s; "
+                             "a script's events must be in time order")
         if not isinstance(ev, dict) or "t" not in ev:
             raise ValueError(f"{where} must be a mapping with a time t [s]; got {ev!r}")
         try:
@@ -85,8 +89,17 @@ def check_events(events, name: str = "--input-script") -> list:
                     math.isfinite(b) and 0 <= b <= 1 for b in buttons):
                 raise ValueError(f"{where}: gamepad axes must lie in [-1, 1] and buttons in [0, 1]; got {pad!r}")
             out.append({"t": t, "gamepad": {"axes": axes, "buttons": buttons}})
-    out.sort(key=lambda e: e["t"])
     return out
+
+
+def _number(value):
+    """``value`` as a float when it is a number (not a bool), else None."""
+    if isinstance(value, bool):
+        return None
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return None
 
 
 def load_events(path) -> list:
@@ -95,9 +108,12 @@ def load_events(path) -> list:
 
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as err:
         raise ValueError(f"--input-script {path}: cannot be read ({err.strerror})") from None
+    except UnicodeDecodeError as err:
+        raise ValueError(f"--input-script {path}: not a text file (byte {err.object[err.start]:#04x} at offset "
+                         f"{err.start} is not UTF-8); a script is YAML text") from None
     try:
         events = yaml.safe_load(text)
     except yaml.YAMLError as err:
