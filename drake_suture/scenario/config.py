@@ -561,11 +561,21 @@ def LoadScenario(*, filename=None, scenario_name: str | None = None, scenario_te
     Returns:
       The validated scenario, its ``name`` the one loaded unless the file sets one.
     Raises:
+      TypeError: an argument of the wrong type (named, with what it takes).
       ValueError: an unknown name (the message lists the file's), an unreadable file,
         or a bad field (named, with its range).
     """
+    import os
+
     from drake_suture.scenario.fields import REQUIRED_IN_SCENARIO, check_data, parse_yaml
 
+    if filename is not None and not isinstance(filename, (str, os.PathLike)):
+        raise TypeError(f"filename must be the path of a scenarios file (str or os.PathLike) or None; "
+                        f"got {type(filename).__name__}")
+    for arg, value, what in (("scenario_name", scenario_name, "a scenario's name"),
+                             ("scenario_text", scenario_text, "YAML overrides")):
+        if value is not None and not isinstance(value, str):
+            raise TypeError(f"{arg} must be {what} (str) or None; got {type(value).__name__}")
     text, where = _scenarios_text(filename)
     data = parse_yaml(text, f"scenarios file {where}")
     names = _names(data, where)

@@ -176,7 +176,8 @@ def BuildDvrkStation(scenario, meshcat=None) -> StationHandles:
     from drake_suture.scenario import SutureScenario, needle_rest_pose
 
     if not isinstance(scenario, SutureScenario):
-        raise TypeError(f"scenario must be a drake_suture.scenario.SutureScenario; got {type(scenario).__name__}")
+        raise TypeError(f"scenario must be a drake_suture.scenario.SutureScenario (e.g. "
+                        f"LoadScenario(scenario_name='exp3')); got {type(scenario).__name__}")
     scenario.validate()
     scene = scenario.resolved_scene()
     builder = DiagramBuilder()
