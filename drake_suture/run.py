@@ -33,6 +33,27 @@ from drake_suture.systems.mapping import MTM_HOME
 #: dVRK velocity limit: a surgeon's reach stays below 1x and a 30 N shove on the handle
 #: reaches ~7x (tests/test_safety.py), while a diverging hand-controller loop passes 100x.
 UNSTABLE_SPEED_FACTOR = 10.0
+#: The same bound while the simulated hand pushes (``operator.shove``, ``operator.oscillation``)
+#: and for :data:`PUSH_SETTLE` after: the push itself drives the handle fast — the hardest shove
+#: the fields allow (50 N) reaches ~10.6x on the wrist, and the run then completes — so a fast
+#: MTM is the push's doing, not a divergence, until it passes this.
+PUSHED_SPEED_FACTOR = 25.0
+#: How long after a push ends the MTM may still be fast from it [s].
+PUSH_SETTLE = 0.5
+
+
+def _push_at(operator, t: float) -> str | None:
+    """What the simulated hand pushes with at ``t`` (within :data:`PUSH_SETTLE` after it ends),
+    e.g. ``"operator.shove (50 N from 0.6 s)"``; None when it does not push."""
+    if len(operator.shove):
+        t0, duration, *force = (float(v) for v in operator.shove)
+        if t0 <= t <= t0 + duration + PUSH_SETTLE:
+            return f"operator.shove ({float(np.linalg.norm(force)):g} N from {t0:g} s)"
+    if len(operator.oscillation):
+        t0, t1, amplitude = (float(v) for v in operator.oscillation[:3])
+        if t0 <= t <= t1 + PUSH_SETTLE:
+            return f"operator.oscillation ({amplitude:g} N from {t0:g} s)"
+    return None
 
 #: Logged signals and their sampling periods (the rate of the system producing them).
 _FAST = ["psm_state", "psm_command", "stitch_saturated", "teleop_saturated", "stitch_active", "stitching",
@@ -222,16 +243,23 @@ def make_monitor(b: Build, state: RunState, tick=None):
                 return EventStatus.ReachedTermination(suture, "non-finite state")
             v_mtm = np.abs(plant.GetVelocities(plant_context, mtm_instance))
             over = v_mtm / MTM_VELOCITY_LIMITS
-            if over.max() > UNSTABLE_SPEED_FACTOR:
+            push = _push_at(scenario.operator, t_now)
+            if over.max() > (UNSTABLE_SPEED_FACTOR if push is None else PUSHED_SPEED_FACTOR):
                 j = int(np.argmax(over))
+                if push is not None:
+                    cause = (f"under {push}, past {PUSHED_SPEED_FACTOR:g}x: a push larger or longer than the "
+                             "wrist takes; lower it")
+                elif scenario.guidance and scenario.operator.compliance < 1:
+                    cause = ("the hand and the impedance controller oscillate on the wrist; an operator that pushes "
+                             f"against the guidance (operator.compliance {scenario.operator.compliance:g} < 1) with "
+                             "a persistence beyond the rendered impedance's stability bound: lower "
+                             "operator.integral_gain (rotational <= ~33 N*m/(rad*s), see systems/human.py)")
+                else:
+                    cause = ("the hand and the impedance controller oscillate on the wrist; lower the operator's "
+                             "stiffness, damping, integral_gain or tremor")
                 state.aborted = {"reason": "unstable", "t": t_now, "message": (
                     f"the MTM diverged: joint {j + 1} at {v_mtm[j]:.1f} rad/s, {over[j]:.1f}x its velocity limit "
-                    f"(the hand and the impedance controller oscillate on the wrist; "
-                    + ("an operator that pushes against the guidance (operator.compliance "
-                       f"{scenario.operator.compliance:g} < 1) with a persistence beyond the rendered impedance's "
-                       "stability bound: lower operator.integral_gain (rotational <= ~33 N*m/(rad*s), see "
-                       "systems/human.py)" if scenario.guidance and scenario.operator.compliance < 1
-                       else "lower the operator's stiffness, damping, integral_gain or tremor") + ")")}
+                    f"({cause})")}
                 return EventStatus.ReachedTermination(suture, "unstable")
             if state.unreachable is not None:
                 return EventStatus.ReachedTermination(suture, "no feasible grasp")

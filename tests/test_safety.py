@@ -5,6 +5,7 @@ import pytest
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 
+from drake_suture import run as run_module
 from drake_suture.station.arms import add_mtm
 from drake_suture.run import run_scenario
 from drake_suture.kinematics.psm import DVRK_EFFORT_LIMITS
@@ -164,6 +165,22 @@ def test_operator_extremes_stay_stable_and_within_limits(disturbance):
         assert max(s["mtm_torque_demand_fraction"]) > 1.0
         first = min(span[0] for spans in s["mtm_torque_saturated"].values() for span in spans)
         assert 0.3 <= first < 0.35
+
+
+def test_the_hardest_shove_the_fields_allow_completes_the_run():
+    """50 N on the handle (operator.shove's bound) drives the MTM's wrist to ~10.6x its velocity
+    limit — past the divergence bound of a run without a push — and the run then completes: a
+    fast MTM under a push is the push's doing (run.PUSHED_SPEED_FACTOR)."""
+    s = run("operator: {shove: [0.6, 0.1, 50.0, 0.0, 0.0]}").summary
+    check_safe(s)
+    assert s["outcome"] == "completed", (s["outcome"], s["outcome_reason"], s["outcome_detail"])
+
+
+def test_a_push_past_the_bound_is_aborted_naming_the_push(monkeypatch):
+    monkeypatch.setattr(run_module, "PUSHED_SPEED_FACTOR", 5.0)
+    s = run("operator: {shove: [0.6, 0.1, 50.0, 0.0, 0.0]}").summary
+    assert s["outcome"] == "aborted" and s["outcome_reason"] == "unstable"
+    assert "under operator.shove (50 N from 0.6 s), past 5x" in s["outcome_detail"], s["outcome_detail"]
 
 
 @pytest.mark.parametrize("compliance", [0.0, 0.5])
