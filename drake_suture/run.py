@@ -26,6 +26,7 @@ from drake_suture.diagram import BuildSutureDiagram
 from drake_suture.kinematics.mtm import VELOCITY_LIMITS as MTM_VELOCITY_LIMITS
 from drake_suture.station.needle import NeedleHandles, close_gripper, place_free_needle
 from drake_suture.results.files import OutputFolder, dumps
+from drake_suture.results.verdict import beyond_dvrk
 from drake_suture.scenario import SutureScenario, needle_rest_pose
 from drake_suture.systems.mapping import MTM_HOME
 
@@ -386,6 +387,10 @@ def summarize(b: Build, state: RunState, wall: float) -> RunResult:
     summary = metrics.summarize(scenario, logs, events, grasp_z, t_grasp, run, wall)
     summary.update(metrics.effort_summary(logs, scenario.plant_time_step))
     summary.update(metrics.limit_summary(logs, scenario))
+    if summary["outcome"] == "completed":  # judged against the scenario's limits: say where the dVRK's are passed
+        beyond = beyond_dvrk(summary["stitch_speed_fraction_of_limit"], summary["hardware_limit_excursion"])
+        if beyond:
+            summary["outcome_detail"] += f" ({beyond})"
     return RunResult(summary=summary, logs=logs, events=events,
                      error=aborted.get("exception") if aborted is not None else None)
 

@@ -228,3 +228,36 @@ def test_logging_only_signals_computed_after_the_run_match_the_systems(runs, mon
     for name in extra:
         np.testing.assert_allclose(again.logs[name][1], captured[name], rtol=0, atol=1e-12, equal_nan=True,
                                    err_msg=name)
+
+
+def test_a_completed_verdict_says_where_the_stitch_went_beyond_the_dvrk(runs):
+    """exp3 completes against the paper's limits; its detail says the dVRK could not have made it
+    (joint 1 at 2.5x its velocity limit, joint 2 past its range), the outcome itself unchanged."""
+    s = runs[3][0].summary
+    assert s["outcome"] == "completed" and s["outcome_reason"] is None
+    assert s["outcome_detail"].endswith("no joint at a limit (beyond the dVRK's limits: speed joint 1 2.5×, "
+                                        "joint 2 1.2×; range joint 2 by 8.2°)"), s["outcome_detail"]
+    from drake_suture.results.verdict import beyond_dvrk
+
+    assert beyond_dvrk([0.5] * 6, [0.0] * 6) is None
+    assert beyond_dvrk(None, [0, 0, 0.004, 0, 0, 0]) == "beyond the dVRK's limits: range joint 3 by 4.0 mm"
+
+
+def test_the_figures_draw_the_path_tolerance_and_label_the_grasp(runs, tmp_path, monkeypatch):
+    from drake_suture.results import plots
+
+    result, _ = runs[3]
+    scenario = LoadScenario(scenario_name="exp3")
+    seen = {}
+
+    def recording_save(fig, path, note=None):
+        seen[path.name] = [(line.get_label(), list(line.get_ydata())) for ax in fig.axes for line in ax.get_lines()]
+        return original(fig, path, note)
+
+    original = plots._save
+    monkeypatch.setattr(plots, "_save", recording_save)
+    plots.write_figures(result.summary, result.logs, scenario, tmp_path)
+    tolerance = [y for label, y in seen["tip_error.png"] if label == "path_tolerance (2.00 mm)"]
+    assert tolerance and tolerance[0] == [2.0, 2.0]
+    grasp = f"grasp (t = {result.summary['grasp_time_s']:.2f} s)"
+    assert sum(label == grasp for label, _ in seen["joints.png"]) == 6  # one line a joint, in the legend

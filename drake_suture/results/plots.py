@@ -86,7 +86,8 @@ def write_figures(summary: dict, logs: dict, scenario, out_dir: Path) -> list[Pa
         for a, b in summary["saturated_spans_s"].get(str(i + 1), []):
             ax.axvspan(a, b, color="gold", alpha=0.4, label="saturated")
         if summary.get("grasp_time_s") not in (None, 0.0):
-            ax.axvline(summary["grasp_time_s"], color="k", lw=0.8, ls=":")
+            ax.axvline(summary["grasp_time_s"], color="k", lw=0.8, ls=":",
+                       label=f"grasp (t = {summary['grasp_time_s']:.2f} s)")
         ax.set_title(f"joint {i + 1} ({psm.JOINT_NAMES[i]}) [{unit}]")
         ax.grid(alpha=0.3)
     for ax in axes[1]:
@@ -105,6 +106,10 @@ def write_figures(summary: dict, logs: dict, scenario, out_dir: Path) -> list[Pa
     for j, label in enumerate("xyz"):
         ax.plot(t[stitching], err[stitching, j] * 1e3, label=f"{label}")
     ax.plot(t[stitching], np.linalg.norm(err[stitching], axis=1) * 1e3, "k", lw=1.5, label="|p_d − p|")
+    if stitching.any():  # the margin the verdict judges: |p_d − p| above it is path_lost
+        ax.axhline(scenario.path_tolerance * 1e3, color="r", ls="--", lw=1,
+                   label=f"path_tolerance ({scenario.path_tolerance * 1e3:.2f} mm)")
+        ax.set_ylim(top=max(ax.get_ylim()[1], 1.15 * scenario.path_tolerance * 1e3))  # the line inside the frame
     ax.set_xlabel("time [s]")
     ax.set_ylabel("needle-tip error p_d − p [mm]")
     ax.set_title(f"{name}: needle-tip tracking error during the stitch (max {summary['max_tip_error_m'] * 1e3:.2f} mm)"

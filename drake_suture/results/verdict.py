@@ -23,10 +23,16 @@ The documented set (:data:`OUTCOMES`), in the order they are tested:
 
 Joint-speed excursions beyond the dVRK's velocity limits during the stitch are
 flagged in the summary (``speed_limit_excursions_s``), not a verdict: experiment
-2's point is exactly such a pass near a singularity.
+2's point is exactly such a pass near a singularity. A ``completed`` run's detail
+says when its stitch went beyond the dVRK's speed limits or its joint range
+(:func:`beyond_dvrk`): the verdict judges the run against the scenario's limits,
+and a reader should not have to open the summary to learn that the real arm could
+not have made it.
 """
 
 from __future__ import annotations
+
+import math
 
 OUTCOMES = {
     "completed": "the stitch ran to its end, no joint at a limit, the tip within path_tolerance of the path",
@@ -104,4 +110,27 @@ def decide(*, aborted: dict | None, grasped: bool, no_grasp: dict | None, satura
                       f"{_mm(path_tolerance)}, no joint at a limit"}
 
 
-__all__ = ["OUTCOMES", "NO_GRASP_REASONS", "decide"]
+def beyond_dvrk(speed_fraction, excursion) -> str | None:
+    """How far a run went beyond the dVRK's limits, e.g. ``"beyond the dVRK's limits: speed joint 1
+    2.5×; range joint 2 by 8.2°"``, or None when it stayed within them.
+
+    Args:
+      speed_fraction: the stitch's peak speed of each joint over the dVRK's velocity limit
+        (``stitch_speed_fraction_of_limit``; None: no stitch).
+      excursion: how far each joint went beyond the dVRK's range (``hardware_limit_excursion``:
+        rad, joint 3 in m).
+    """
+    from drake_suture.kinematics.psm import PRISMATIC
+
+    parts = []
+    speed = [f"joint {j + 1} {f:.1f}×" for j, f in enumerate(speed_fraction or []) if f > 1.0]
+    if speed:
+        parts.append("speed " + ", ".join(speed))
+    rng = [f"joint {j + 1} by " + (f"{e * 1e3:.1f} mm" if PRISMATIC[j] else f"{math.degrees(e):.1f}°")
+           for j, e in enumerate(excursion or []) if e > 0.0]
+    if rng:
+        parts.append("range " + ", ".join(rng))
+    return "beyond the dVRK's limits: " + "; ".join(parts) if parts else None
+
+
+__all__ = ["OUTCOMES", "NO_GRASP_REASONS", "beyond_dvrk", "decide"]
