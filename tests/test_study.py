@@ -259,15 +259,16 @@ def test_an_address_that_is_not_ray_is_refused_in_bounded_time_nothing_written(k
     assert not (tmp_path / "s").exists()
 
 
-def _processes_with(marker: str) -> list[int]:
-    """The live (not zombie) processes whose environment holds ``marker``: Ray's processes inherit
-    the driver's environment, whatever their command line becomes (``ray::IDLE``)."""
+def _processes_in(folder: Path) -> list[int]:
+    """The live (not zombie) processes whose working folder is ``folder``: Ray's processes start
+    in the driver's, whatever their command line and environment become (``ray::IDLE``
+    overwrites both)."""
     found = []
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
             continue
         try:
-            if marker.encode() in (entry / "environ").read_bytes() and \
+            if os.readlink(entry / "cwd") == str(folder) and \
                     (entry / "stat").read_text().rsplit(")", 1)[1].split()[0] != "Z":
                 found.append(int(entry.name))
         except OSError:  # gone, or not ours
@@ -283,19 +284,20 @@ def test_sigterm_while_ray_starts_is_143_no_ray_left_and_the_folder_as_before(ex
     if existing:
         out.mkdir()
         (out / "notes.txt").write_text("mine\n")
-    marker = f"DRAKE_SUTURE_TEST_MARKER={os.getpid()}-{existing}"
-    name, value = marker.split("=")
-    env = {**os.environ, name: value, runner.SIGNAL_AT_START_ENV: "SIGTERM", "MPLBACKEND": "Agg"}
-    result = _cli(["study", "exp3", "--operators", "1", "--workers", "1", "--no-figures", "--out", str(out)], env=env)
+    cwd = tmp_path / "cwd"  # the driver's own working folder: Ray's processes are those in it
+    cwd.mkdir()
+    env = {**os.environ, runner.SIGNAL_AT_START_ENV: "SIGTERM", "MPLBACKEND": "Agg"}
+    result = _cli(["study", "exp3", "--operators", "1", "--workers", "1", "--no-figures", "--out", str(out)], env=env,
+                  cwd=cwd)
     assert result.returncode == 143, result.stderr
     lines = result.stderr.strip().splitlines()
     assert lines == [f"drake-suture: interrupted (SIGTERM); nothing written: {out} keeps its previous contents"], \
         result.stderr
     assert sorted(p.name for p in out.iterdir()) == ["notes.txt"] if existing else not out.exists()
     deadline = time.monotonic() + 30  # ray.shutdown has stopped them; the kernel may lag in reaping
-    while _processes_with(marker) and time.monotonic() < deadline:
+    while _processes_in(cwd) and time.monotonic() < deadline:
         time.sleep(0.2)
-    assert _processes_with(marker) == []
+    assert _processes_in(cwd) == []
 
 
 def test_a_huge_study_starts_its_runs_at_once(tmp_path):
