@@ -266,8 +266,9 @@ def _execute(specs, total: int, table: RunTable, workers, address, progress: boo
     """Runs ``specs`` (an iterator) as Ray tasks, a few per CPU in flight, appending each finished
     run to ``table``; returns how many. ``total``: how many runs ``specs`` holds, for the bar.
 
-    SIGINT/SIGTERM are deferred from before Ray starts to between waits and then handed to
-    the handlers that were there before (the CLI's: exit 130/143), after Ray is shut down.
+    SIGINT/SIGTERM are held from before Ray starts, then handed — once Ray has started, and
+    between waits — to the handlers that were there before (the CLI's, which raise: exit
+    130/143); Ray is shut down on the way out.
     Ray starts in a thread of its own (:class:`_RayThread`), so that it installs no SIGTERM
     handler of its own (``ray.init`` does so only on the main thread) and a signal while it
     starts is held until it has started, then stops it: no Ray process is left behind
