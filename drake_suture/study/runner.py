@@ -277,13 +277,17 @@ def _execute(specs, total: int, table: RunTable, workers, address, progress: boo
     import signal
 
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no usage reports: nothing leaves localhost
-    import ray
+    ray = _import_ray()
     from tqdm import tqdm
 
     handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     received = []
+
+    def hold(signum, frame):
+        received.append(signum)
+
     for s in handlers:
-        signal.signal(s, lambda signum, frame: received.append(signum))
+        signal.signal(s, hold)
     pending = {}
     count = 0
     errors = 0
@@ -291,6 +295,8 @@ def _execute(specs, total: int, table: RunTable, workers, address, progress: boo
     owner = _RayThread(workers, address)
     try:
         owner.start()
+        for s in handlers:  # again: a Ray imported before installs a handler of its own in ray.init
+            signal.signal(s, hold)
         if received:
             _deliver(received[0], handlers)
         task = ray.remote(num_cpus=1, max_retries=0)(run_one)
@@ -341,6 +347,27 @@ def _execute(specs, total: int, table: RunTable, workers, address, progress: boo
         for s, h in handlers.items():
             signal.signal(s, h)
     return count
+
+
+#: Ray's switch for the C++ failure signal handler its core worker installs (read when ``ray``
+#: is imported): in the driver that handler takes SIGTERM from Python's, reports it as a crash
+#: and can abort the driver after the study stopped (exit -6 instead of 143).
+_NO_FAILURE_HANDLER_ENV = "RAY_DISABLE_FAILURE_SIGNAL_HANDLER"
+
+
+def _import_ray():
+    """``ray``, imported with :data:`_NO_FAILURE_HANDLER_ENV` set for this process only (the
+    processes Ray starts keep their crash reports)."""
+    if "ray" in sys.modules or _NO_FAILURE_HANDLER_ENV in os.environ:
+        import ray
+
+        return ray
+    os.environ[_NO_FAILURE_HANDLER_ENV] = "1"
+    try:
+        import ray
+    finally:
+        del os.environ[_NO_FAILURE_HANDLER_ENV]
+    return ray
 
 
 #: How long Ray may take to start (or to connect to ``--address``) [s]; beyond it the study fails.
