@@ -108,8 +108,9 @@ def _old_run(folder: Path) -> dict:
 def test_an_interrupted_run_leaves_the_previous_contents_untouched(tmp_path, sig, code):
     out = tmp_path / "out"
     old = _old_run(out)
-    p = subprocess.Popen([EXE, "run", "exp3", "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True)
+    # (a 10 s settle makes the run last well beyond the signal, however fast or loaded the machine)
+    p = subprocess.Popen([EXE, "run", "exp3", "--out", str(out), "--override", "settle_time: 10"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 60
     while not list(tmp_path.glob(".out.partial-*")) and time.time() < deadline:  # the run has started
         time.sleep(0.05)
