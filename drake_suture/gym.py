@@ -49,9 +49,14 @@ from __future__ import annotations
 import math
 import time
 
-import gymnasium
 import numpy as np
-from gymnasium import spaces
+
+try:
+    import gymnasium
+    from gymnasium import spaces
+except ImportError as err:  # (the environments are an optional extra)
+    raise ImportError(f"drake_suture.gym needs the gym extra ({err.name} is not installed): "
+                      "pip install 'drake_suture[gym]'") from None
 from pydrake.gym import DrakeGymEnv
 from pydrake.systems.analysis import SimulatorStatus
 from pydrake.systems.primitives import Gain, Multiplexer
