@@ -286,7 +286,7 @@ def _cmd_teleop(args) -> int:
     if args.dataset:
         from drake_suture.results.dataset import check_path
 
-        dataset = check_path(args.dataset)
+        dataset = check_path(args.dataset, out=args.out)
     out = OutputFolder(args.out, "--out")  # checked before anything is simulated
     with out:  # (any failure: the folder keeps its previous contents)
         from pydrake.geometry import Meshcat, MeshcatParams

@@ -226,7 +226,7 @@ class ReachEnv(DrakeGymEnv):
         reward = -self.shaping * self.time_step * (check[0] / SHAPING_SCALES[0] + check[1] / SHAPING_SCALES[1])
         if not math.isfinite(reward):
             reward = 0.0
-        info = {"grasped": self._grasped(), "t": float(b.context.get_time())}
+        info = {"grasped": grasped or self._grasped(), "t": float(b.context.get_time())}
         if done and (not grasped or self.finish_stitch):
             result = run_module.summarize(b, state, time.perf_counter() - self._wall)
             reward += verdict_reward(result.summary)

@@ -36,7 +36,8 @@ from drake_suture.systems.mapping import MTM_HOME
 UNSTABLE_SPEED_FACTOR = 10.0
 #: The same bound while the simulated hand pushes (``operator.shove``, ``operator.oscillation``)
 #: and for :data:`PUSH_SETTLE` after: the push itself drives the handle fast — the hardest shove
-#: the fields allow (50 N) reaches ~10.6x on the wrist, and the run then completes — so a fast
+#: the fields allow (50 N) reaches ~10.6x on the wrist, and the run then completes
+#: (``tests/test_safety.py::test_the_hardest_shove_the_fields_allow_completes_the_run``) — so a fast
 #: MTM is the push's doing, not a divergence, until it passes this.
 PUSHED_SPEED_FACTOR = 25.0
 #: How long after a push ends the MTM may still be fast from it [s].
@@ -102,7 +103,7 @@ def run_scenario(scenario: SutureScenario, out_dir=None, meshcat=None, plots: bo
     if dataset is not None:
         from drake_suture.results.dataset import check_path
 
-        dataset = check_path(dataset)
+        dataset = check_path(dataset, out=None if out_dir is None else getattr(out_dir, "target", out_dir))
     out = out_dir if isinstance(out_dir, OutputFolder) or out_dir is None else OutputFolder(out_dir)
     try:
         try:

@@ -55,12 +55,12 @@ def test_the_topics_are_crtk_names_with_ros2_types(recorded):
         for _, channel, message, decoded in reader.iter_decoded_messages(
                 topics=["/PSM1/measured_js", "/MTMR/measured_cp", "/needle/measured_cp"]):
             first.setdefault(channel.topic, (message, decoded))
-    assert types["/PSM1/measured_js"] == "sensor_msgs/JointState"
-    assert types["/MTMR/measured_js"] == "sensor_msgs/JointState"
-    assert types["/MTMR/measured_cp"] == "geometry_msgs/PoseStamped"
-    assert types["/MTMR/body/servo_cf"] == "geometry_msgs/WrenchStamped"
-    assert types["/needle/measured_cp"] == types["/needle/estimate/measured_cp"] == "geometry_msgs/PoseStamped"
-    assert types["/suture/phase"] == "std_msgs/Float64MultiArray"
+    assert types["/PSM1/measured_js"] == "sensor_msgs/msg/JointState"
+    assert types["/MTMR/measured_js"] == "sensor_msgs/msg/JointState"
+    assert types["/MTMR/measured_cp"] == "geometry_msgs/msg/PoseStamped"
+    assert types["/MTMR/body/servo_cf"] == "geometry_msgs/msg/WrenchStamped"
+    assert types["/needle/measured_cp"] == types["/needle/estimate/measured_cp"] == "geometry_msgs/msg/PoseStamped"
+    assert types["/suture/phase"] == "std_msgs/msg/Float64MultiArray"
     message, js = first["/PSM1/measured_js"]
     assert list(js.name) == ["outer_yaw", "outer_pitch", "outer_insertion", "outer_roll", "wrist_pitch", "wrist_yaw"]
     assert len(js.position) == len(js.velocity) == 6 and js.header.frame_id == "world"
@@ -108,3 +108,16 @@ def test_a_teleop_session_writes_its_logs_and_the_hands(tmp_path):
     for name, (t, x) in result.logs.items():
         np.testing.assert_allclose(data.logs[name][1], np.asarray(x).reshape(len(t), -1), rtol=0, atol=1e-12)
     assert data.summary["teleop"]["ended_by"] == result.summary["teleop"]["ended_by"]
+
+
+def test_a_dataset_inside_out_is_refused_up_front(tmp_path):
+    """--out is replaced as a whole: a dataset inside it would be lost; refused, nothing written."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "-m", "drake_suture.cli", "run", "exp1", "--no-plots", "--out", str(out),
+                        "--dataset", str(out / "run.mcap")], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "--dataset" in r.stderr and "inside --out" in r.stderr
+    assert not out.exists()

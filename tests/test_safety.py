@@ -176,9 +176,15 @@ def test_the_hardest_shove_the_fields_allow_completes_the_run():
     """50 N on the handle (operator.shove's bound) drives the MTM's wrist to ~10.6x its velocity
     limit — past the divergence bound of a run without a push — and the run then completes: a
     fast MTM under a push is the push's doing (run.PUSHED_SPEED_FACTOR)."""
-    s = run("operator: {shove: [0.6, 0.1, 50.0, 0.0, 0.0]}").summary
+    result = run("operator: {shove: [0.6, 0.1, 50.0, 0.0, 0.0]}")
+    s = result.summary
     check_safe(s)
     assert s["outcome"] == "completed", (s["outcome"], s["outcome_reason"], s["outcome_detail"])
+    from drake_suture.kinematics.mtm import VELOCITY_LIMITS
+
+    _, x = result.logs["mtm_state"]  # (at the 5 ms ticks, where the monitor looks)
+    factor = float(np.max(np.abs(x[:, 7:]) / VELOCITY_LIMITS))
+    assert 10.0 < factor < run_module.PUSHED_SPEED_FACTOR  # ~10.6x: past the bound without a push
 
 
 def test_a_push_past_the_bound_is_aborted_naming_the_push(monkeypatch):

@@ -318,9 +318,28 @@ def test_a_huge_study_starts_its_runs_at_once(tmp_path):
         assert proc.poll() is None and table.exists() and len(_rows(table)) >= 1, "no run finished"
     finally:
         proc.send_signal(signal.SIGTERM)
-        _, stderr = proc.communicate(timeout=60)
+        try:
+            _, stderr = proc.communicate(timeout=60)
+        except subprocess.TimeoutExpired:  # (never leave the driver and its Ray behind)
+            proc.kill()
+            _, stderr = proc.communicate()
+            raise
     assert proc.returncode == 143, stderr
     assert "run the same command to resume" in stderr
+
+
+def test_an_interrupt_after_the_runs_finished_keeps_them(tmp_path, monkeypatch):
+    """A signal while the statistics or figures are made, after runs finished: runs.csv keeps
+    them (the study resumes from it), not the folder as it was."""
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(runner, "compute_stats", interrupted)
+    out = tmp_path / "s"
+    with pytest.raises(KeyboardInterrupt):
+        study.run_study("exp3", 1, out, seed=2, workers=1, progress=False, figures=False,
+                        override="reach_timeout: 0.5")
+    assert len(_rows(out / "runs.csv")) == 2 and (out / "study.json").exists()
 
 
 def test_a_folder_of_another_study_is_refused(reference, tmp_path):

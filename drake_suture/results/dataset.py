@@ -152,13 +152,17 @@ def require() -> None:
                          "pip install 'drake_suture[dataset]'") from None
 
 
-def check_path(path, option: str = "--dataset") -> Path:
+def check_path(path, option: str = "--dataset", out=None) -> Path:
     """``path`` as a Path, checked before anything is simulated: a ``.mcap`` file name in a
-    writable folder (the folder is created), not a folder itself. Raises ValueError."""
+    writable folder (created when the file is written), not a folder itself, and not inside
+    ``out`` (the run's output folder, which its files replace as a whole). Raises ValueError."""
     require()
     path = Path(os.fspath(path)).expanduser()
     if path.suffix != ".mcap":
         raise ValueError(f"{option} must name a .mcap file; got {str(path)!r}")
+    if out is not None and Path(os.fspath(out)).expanduser().resolve() in path.resolve().parents:
+        raise ValueError(f"{option} {str(path)!r} is inside --out {str(out)!r}, which the run's files replace "
+                         "as a whole: put the dataset elsewhere")
     if path.is_dir():
         raise ValueError(f"{option} {str(path)!r} is a folder, not a file")
     probe = path.absolute().parent
@@ -183,42 +187,47 @@ def write_dataset(path, logs: dict, summary: dict, scenario) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_name(f".{path.name}.partial")
     signals = {}
-    with open(partial, "wb") as f:
-        writer = Writer(f)
-        schemas = {}
+    try:
+        with open(partial, "wb") as f:
+            writer = Writer(f)
+            schemas = {}
 
-        def schema(datatype):
-            if datatype not in schemas:
-                schemas[datatype] = writer.register_msgdef(datatype, schema_text(datatype))
-            return schemas[datatype]
+            def schema(datatype):
+                if datatype not in schemas:
+                    package, name = datatype.split("/")  # registered by ROS 2's full type name, pkg/msg/Type
+                    schemas[datatype] = writer.register_msgdef(f"{package}/msg/{name}", schema_text(datatype))
+                return schemas[datatype]
 
-        for name, (times, values) in logs.items():
-            values = np.asarray(values, dtype=float).reshape(len(times), -1)
-            topic, datatype = topic_of(name)
-            signals[name] = {"topic": topic, "type": datatype, "width": int(values.shape[1])}
-            s = schema(datatype)
-            for k, t in enumerate(times):
-                header, ns = _stamp(t)
-                writer.write_message(topic, s, _encode(name, datatype, {"stamp": header, "frame_id": FRAME},
-                                                       values[k]), log_time=ns, publish_time=ns, sequence=k)
-        if "mtm_state" in logs:
-            times, values = logs["mtm_state"]
-            s = schema("geometry_msgs/PoseStamped")
-            for k, t in enumerate(times):
-                X = mtm_handle_pose(np.asarray(values[k, :7], dtype=float))
-                q = RigidTransform(X).rotation().ToQuaternion()
-                header, ns = _stamp(t)
-                writer.write_message(HANDLE_TOPIC, s, _pose_message(
-                    {"stamp": header, "frame_id": FRAME}, [*X[:3, 3], q.w(), q.x(), q.y(), q.z()]),
-                    log_time=ns, publish_time=ns, sequence=k)
-        writer.add_metadata("scenario", {"name": str(summary.get("scenario")), "yaml": yaml_dump_typed(scenario)})
-        writer.add_metadata("run", {
-            "seed": str(scenario.tracker.seed), "operator_seed": str(scenario.operator.seed),
-            "outcome": str(summary.get("outcome")), "outcome_reason": str(summary.get("outcome_reason")),
-            "outcome_detail": str(summary.get("outcome_detail")), "summary": dumps(summary)})
-        writer.add_metadata("signals", {name: json.dumps(v) for name, v in signals.items()})
-        writer.finish()
-    os.replace(partial, path)
+            for name, (times, values) in logs.items():
+                values = np.asarray(values, dtype=float).reshape(len(times), -1)
+                topic, datatype = topic_of(name)
+                signals[name] = {"topic": topic, "type": datatype, "width": int(values.shape[1])}
+                s = schema(datatype)
+                for k, t in enumerate(times):
+                    header, ns = _stamp(t)
+                    writer.write_message(topic, s, _encode(name, datatype, {"stamp": header, "frame_id": FRAME},
+                                                           values[k]), log_time=ns, publish_time=ns, sequence=k)
+            if "mtm_state" in logs:
+                times, values = logs["mtm_state"]
+                s = schema("geometry_msgs/PoseStamped")
+                for k, t in enumerate(times):
+                    X = mtm_handle_pose(np.asarray(values[k, :7], dtype=float))
+                    q = RigidTransform(X).rotation().ToQuaternion()
+                    header, ns = _stamp(t)
+                    writer.write_message(HANDLE_TOPIC, s, _pose_message(
+                        {"stamp": header, "frame_id": FRAME}, [*X[:3, 3], q.w(), q.x(), q.y(), q.z()]),
+                        log_time=ns, publish_time=ns, sequence=k)
+            writer.add_metadata("scenario", {"name": str(summary.get("scenario")), "yaml": yaml_dump_typed(scenario)})
+            writer.add_metadata("run", {
+                "seed": str(scenario.tracker.seed), "operator_seed": str(scenario.operator.seed),
+                "outcome": str(summary.get("outcome")), "outcome_reason": str(summary.get("outcome_reason")),
+                "outcome_detail": str(summary.get("outcome_detail")), "summary": dumps(summary)})
+            writer.add_metadata("signals", {name: json.dumps(v) for name, v in signals.items()})
+            writer.finish()
+        os.replace(partial, path)
+    except BaseException:  # (interrupted or failed: no partial file left behind)
+        partial.unlink(missing_ok=True)
+        raise
     return path
 
 

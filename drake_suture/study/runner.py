@@ -199,7 +199,7 @@ def run_study(name: str, operators: int, out, seed: int = 0, workers: int | None
     created = [p for p in (folder, meta, folder / "runs.csv", folder / ".study.lock") if not p.exists()]
     folder.mkdir(parents=True, exist_ok=True)
     lock = _lock(folder)
-    computed = 0
+    computed, table = 0, None
     try:
         if not meta.exists():
             atomic_write(meta, dumps(identity) + "\n")
@@ -230,8 +230,8 @@ def run_study(name: str, operators: int, out, seed: int = 0, workers: int | None
                                "finished runs; run the same command again to resume)") from err
         return StudyResult(out=folder, stats=stats, rows=table.rows, computed=computed, figures=written)
     except BaseException as err:  # interrupted (or failed) with no run finished: the folder as it was
-        if isinstance(err, (KeyboardInterrupt, SystemExit)) and not getattr(err, "runs_finished", 0) \
-                and not retry_errors:
+        finished = getattr(err, "runs_finished", 0) or computed or (table is not None and table.rows)
+        if isinstance(err, (KeyboardInterrupt, SystemExit)) and not finished and not retry_errors:
             lock.close()
             for path in reversed(created):
                 if path.is_file():
@@ -446,8 +446,8 @@ class _RayThread:
 
     def stop(self) -> None:
         """Stops Ray (when it started) and waits for its thread, at most :data:`RAY_START_TIMEOUT`."""
-        if self._started.is_set():
-            self._stop.set()
+        self._stop.set()  # (also when its start timed out: the thread shuts Ray down if it comes up later)
+        if self._thread.is_alive():
             self._thread.join(RAY_START_TIMEOUT)
 
 

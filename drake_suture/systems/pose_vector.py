@@ -10,7 +10,8 @@ from pydrake.systems.framework import LeafSystem
 class PoseVector(LeafSystem):
     """Input ``pose`` (``RigidTransform``); output ``pose_vector`` ``[x, y, z, qw, qx, qy, qz]``
     (the position [m] and the unit quaternion of the rotation, scalar first, as Drake's
-    ``Quaternion`` and ROS's ``geometry_msgs/Pose`` hold them)."""
+    ``Quaternion`` holds it; ROS's ``geometry_msgs/Pose`` orders it x, y, z, w, and the
+    dataset writer reorders it so)."""
 
     def __init__(self):
         super().__init__()
