@@ -315,7 +315,7 @@ class SutureScenario:
       reach_start_offset: where the reach starts, in the gripper frame F_e of the
         operator's intended grasp [m] (default 4 cm back along the approach axis x_E).
         The master–slave map is calibrated so that the MTM's home pose puts the
-        gripper there (see :func:`drake_suture.systems.mapping.scene_mapping`).
+        gripper there (see :func:`drake_suture.systems.mapping.calibrate`).
       grasp_position_tolerance [m], grasp_angle_tolerance [rad],
       grasp_speed_tolerance [m/s]: the gripper closes when the jaws are this close to
         the needle manifold and this slow.

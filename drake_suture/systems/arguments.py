@@ -6,14 +6,14 @@ from __future__ import annotations
 import math
 
 
-def positive_period(value, name: str = "period") -> float:
-    """A finite, strictly positive period [s]."""
+def positive_period(value, name: str = "period", unit: str = "s") -> float:
+    """A finite, strictly positive period [s] (or another positive quantity, in ``unit``)."""
     try:
         period = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number > 0 s; got {value!r}") from None
+        raise ValueError(f"{name} must be a number > 0 {unit}; got {value!r}") from None
     if not (math.isfinite(period) and period > 0):
-        raise ValueError(f"{name} must be > 0 s; got {period}")
+        raise ValueError(f"{name} must be > 0 {unit}; got {period:g}")
     return period
 
 

@@ -57,7 +57,6 @@ The wrench reaches the plant through ``get_applied_spatial_force_input_port()``
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,7 +68,7 @@ from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from drake_suture._checks import finite_array, number_in
-from drake_suture.systems.arguments import require_finalized
+from drake_suture.systems.arguments import positive_period, require_finalized
 from drake_suture.scenario.config import OperatorConfig
 from drake_suture.kinematics.profiles import minimum_jerk
 from drake_suture.systems.scratch import DeclarePlantScratch
@@ -174,10 +173,8 @@ class HumanOperator(LeafSystem):
         self._K, self._D, self._Ki = (np.asarray(g, dtype=float) for g in (op.stiffness, op.damping, op.integral_gain))
         self._T = float(op.reach_duration)
         self._c = float(op.compliance if compliance is None else compliance)
-        lam, self._h = float(give_in_rate), float(period)
-        for name, value, unit in (("give_in_rate", lam, "1/s"), ("period", self._h, "s")):
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be > 0 {unit}; got {value:g}")
+        lam = positive_period(give_in_rate, "give_in_rate", "1/s")
+        self._h = positive_period(period)
         self._t0 = float(op.start_time)
         amplitude = float(op.tremor_amplitude)
         band = np.asarray(op.tremor_band, dtype=float)

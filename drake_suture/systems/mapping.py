@@ -279,13 +279,9 @@ def calibrate(scene, intended_grasp, reach_start_offset) -> tuple[MappingParamet
     return mapping, RigidTransform(inverse_map(X_WE, mapping))
 
 
-def scene_mapping(scene, intended_grasp, reach_start_offset) -> MappingParameters:
-    """The calibrated map alone (:func:`calibrate`)."""
-    return calibrate(scene, intended_grasp, reach_start_offset)[0]
-
 
 __all__ = [
     "MTM_HOME", "NOMINAL_GRIPPER_POSE", "MappingParameters", "MasterSlaveMapping", "default_mapping",
-    "forward_map", "forward_map_twist", "inverse_map", "calibrate", "scene_mapping",
+    "forward_map", "forward_map_twist", "inverse_map", "calibrate",
     "mtm_handle_pose", "mtm_handle_pose_and_jacobian", "mtm_home_configuration",
 ]

@@ -53,7 +53,7 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
     from pydrake.geometry import Meshcat
 
     from drake_suture import run as run_module
-    from drake_suture.systems.mapping import scene_mapping
+    from drake_suture.systems.mapping import calibrate
 
     scenario.validate()
     scenario, state, optimizer_start = run_module.prepare(scenario)  # as run: the reachability check, z0
@@ -61,7 +61,7 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
     if meshcat is None:
         meshcat = Meshcat()
     scene = scenario.resolved_scene()
-    mapping = scene_mapping(scene, scenario.operator.intended_grasp, scenario.reach_start_offset)
+    mapping, _ = calibrate(scene, scenario.operator.intended_grasp, scenario.reach_start_offset)
     source = ScriptInput(session.events) if session.events is not None else None
     live = MeshcatInput(meshcat)  # the key map is shown in the page in either case
     status = PageView.add_controls(meshcat, scenario.guidance)
