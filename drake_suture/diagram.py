@@ -18,15 +18,17 @@ The diagram (named systems; rates in brackets)::
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import PassThrough, PortSwitch
 
 from drake_suture.kinematics import psm
+from drake_suture.kinematics.spatial import rotation_exp
 from drake_suture.station.arms import add_mtm
 from drake_suture.kinematics.mtm import X_W_MTM
 from drake_suture.scenario import SutureScenario, needle_rest_pose
@@ -35,8 +37,8 @@ from drake_suture.station import (BuildDvrkStation, StationHandles, MTM_HANDLE_W
                                   )
 from drake_suture.systems.grasp_optimizer import GraspOptimizer
 from drake_suture.systems.guidance_gate import GuidanceGate
-from drake_suture.systems.human import HumanOperator
-from drake_suture.systems.mapping import MTM_HOME, MasterSlaveMapping, calibrate, mtm_handle_pose
+from drake_suture.systems.human import GraspGoal, HumanOperator
+from drake_suture.systems.mapping import MTM_HOME, MasterSlaveMapping, calibrate, grasp_handle_pose, mtm_handle_pose
 from drake_suture.systems.mtm_impedance import ImpedanceGains, MtmImpedanceController
 from drake_suture.systems.observer import ForceObserver
 from drake_suture.systems.pose_filter import NeedlePoseFilter
@@ -117,7 +119,7 @@ def BuildSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | N
     control_plant.Finalize()
 
     # PSM: teleoperation (follower) or the stitch (executor), routed to psm.servo_jp.
-    mapping_params, X_W_handle_target = calibrate(scene, scenario.operator.intended_grasp, scenario.reach_start_offset)
+    mapping_params, _ = calibrate(scene, scenario.operator.intended_grasp, scenario.reach_start_offset)
     probe_follower = PsmFollower(scene, mapping_params, X_W_Mtm=X_W_MTM)
     X_0T_home, _ = probe_follower.tool_tip_target(MTM_HOME, np.zeros(7))
     q_reach_start = limits.clip(psm.inverse_kinematics(X_0T_home))
@@ -195,9 +197,21 @@ def BuildSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | N
     if operator == "simulated":
         op = scenario.operator
         X_W_handle_home = RigidTransform(mtm_handle_pose(MTM_HOME, X_W_MTM))
+        # its goal on the needle as the tracker shows it, with its hand's error, yielding to the cue
+        X_err = RigidTransform(RotationMatrix(rotation_exp(op.hand_rotation_error)), op.hand_position_error)
+        handle_pose_of = functools.partial(grasp_handle_pose, radius=scene.radius, X_err=X_err.GetAsMatrix4(),
+                                           params=mapping_params)
+        X_WN_rest = needle_rest_pose(scene).GetAsMatrix4()
+        goal = GraspGoal(intended=tuple(op.intended_grasp), handle_pose_of=handle_pose_of, needle_pose=X_WN_rest,
+                         yield_time=op.yield_time, period=scenario.guidance_period)
         human = add("human_operator", HumanOperator(
-            plant, mtm_instance, X_W_handle_target, op,
-            compliance=op.compliance if scenario.guidance else 0.0, start_pose=X_W_handle_home))
+            plant, mtm_instance, RigidTransform(handle_pose_of(op.intended_grasp, X_WN_rest)), op,
+            compliance=op.compliance if scenario.guidance else 0.0, start_pose=X_W_handle_home, goal=goal))
+        builder.Connect(pose_filter.GetOutputPort("needle_pose"), human.GetInputPort("needle_pose"))
+        builder.Connect(optimizer.GetOutputPort("grasp"), human.GetInputPort("cue_grasp"))
+        builder.Connect(gate.GetOutputPort("guiding"), human.GetInputPort("cue_strength"))
+        builder.Connect(stitch_active, human.GetInputPort("stitch_active"))
+        exports["operator_goal"] = human.GetOutputPort("goal_grasp")
         builder.Connect(mtm_state, human.GetInputPort("mtm_state"))
         builder.Connect(handle_pose, human.GetInputPort("handle_pose"))
         builder.Connect(handle_velocity, human.GetInputPort("handle_velocity"))

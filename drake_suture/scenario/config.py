@@ -86,9 +86,15 @@ class OperatorConfig:
         :class:`~drake_suture.systems.human.HumanOperator`: the rotational default sits a factor
         4 inside the stability bound against the rendered guidance impedance).
       reach_duration: minimum-jerk reach time [s]; start_time: when it starts [s].
-      compliance: 0 ignores the force cues, 1 follows them. It applies to guided
+      compliance: how far the operator yields to the force cues, along the needle: its goal
+        moves from its intended grasp toward the grasp the cues point at, to the fraction
+        ``compliance`` of the way (0 ignores them, 1 goes all the way). It applies to guided
         runs: without guidance (``guidance: false``) there are no cues to yield to,
         and the operator reaches for its own intended grasp (compliance 0).
+      yield_time: the time constant of that yield [s] while the cue is felt.
+      hand_position_error [m], hand_rotation_error [rad]: where the operator's hand puts the
+        gripper relative to where it intends, a fixed offset in the gripper frame F_e
+        (translation; rotation vector).
       tremor_amplitude [N], seed: optional seeded tremor.
       tremor_band: ``[low, high]`` the tremor's frequency band [Hz] (0 < low <= high).
       shove: ``[t_start, duration, fx, fy, fz]`` extra force [N] (empty: none);
@@ -123,6 +129,15 @@ class OperatorConfig:
                               bound=Bound(0.0, 10.0, "s", why="the reach starts within the run"))
     compliance: float = entry(1.0, what="0 ignores the force cues, 1 follows them",
                               bound=Bound(0.0, 1.0, why="a fraction"))
+    yield_time: float = entry(0.3, unit="s", what="time constant of the yield to the cues",
+                              bound=Bound(0.01, 10.0, "s", why="a reaction to a felt cue: 0.1–0.5 s; at most a "
+                                                              "long reach"))
+    hand_position_error: typing.List[float] = entry(
+        default_factory=lambda: [0.0, 0.0, 0.0], unit="m", what="the hand's positioning error (in F_e)",
+        bound=Bound(-0.01, 0.01, "m", size=3, why="sub-millimetre to a few mm; beyond 1 cm no grasp is meant"))
+    hand_rotation_error: typing.List[float] = entry(
+        default_factory=lambda: [0.0, 0.0, 0.0], unit="rad", what="the hand's orientation error (rotation vector, F_e)",
+        bound=Bound(-0.5, 0.5, "rad", size=3, why="a few degrees; 0.5 rad (29°) is far past a grasp's tolerance"))
     tremor_amplitude: float = entry(0.0, unit="N", what="seeded tremor's amplitude",
                                     bound=Bound(0.0, 10.0, "N", why="physiological tremor is 0.01–0.5 N"))
     seed: int = entry(0, what="tremor seed",

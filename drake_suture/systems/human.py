@@ -1,28 +1,37 @@
 """The simulated surgeon: a hand impedance on the MTM handle reaching for its own grasp.
 
 The hand reference pose moves on a minimum-jerk reach from the handle's start pose
-to the operator's own intended pose (``s(τ) = 10τ³ − 15τ⁴ + 6τ⁵``,
-``τ = (t − t_0)/T`` clipped to [0, 1]; the orientation follows ``exp(s φ) R_0``,
-``φ = log(R_goal R_0ᵀ)``, world frame). The wrench the hand applies to the handle
-(world, ``[f; τ]`` at the handle origin) is::
+to the operator's goal pose (``s(τ) = 10τ³ − 15τ⁴ + 6τ⁵``, ``τ = (t − t_0)/T`` clipped to
+[0, 1]; the orientation follows ``exp(s φ) R_0``, ``φ = log(R_goal R_0ᵀ)``, world frame). The
+wrench the hand applies to the handle (world, ``[f; τ]`` at the handle origin) is::
 
-    w_h = (1 − c) [K_h e + K_i z + D_h ẋ_ref] − D_h ẋ + w_tremor,    e = x_ref − x
-    ż = e − κ z,        κ = λ c / (1 − c)
+    w_h = K_h e + K_i z + D_h ẋ_ref − D_h ẋ + w_tremor,    e = x_ref − x,    ż = e
 
 ``e = [p_ref − p; log(R_ref Rᵀ)]``, ``ẋ`` the handle twist ``[v; ω]``. ``K_h, D_h`` are
 the hand's stiffness and damping; ``z`` (discrete state, exact update every
-``period``) is the operator's persistence: it keeps pushing until its hand is
-where it wants it. ``c ∈ [0, 1]`` is the compliance, how far the operator yields
-to the force cues:
+``period``) is the operator's persistence: it keeps pushing until its hand is where it
+wants it, so the handle settles at the goal whatever the MTM renders (the operator then
+feels, and balances, the impedance force ``K_p x̃`` there).
 
-- ``c = 0`` ignores them: ``κ = 0``, the integral action makes the handle settle
-  exactly at the operator's own target whatever the MTM renders, and the operator
-  then feels (and balances) the impedance force there, ``K_p x̃``;
-- ``c = 1`` follows them: the active effort vanishes, only the hand's passive
-  damping stays, and the MTM's impedance brings the hand to the guidance target;
-- in between, the persistence leaks at ``κ`` (``λ`` the give-in rate) and the handle
-  settles where the guidance force ``K_p x̃`` balances ``(1 − c)(K_h + K_i/κ) e``:
-  moving monotonically from the operator's target (c → 0) to the guidance (c → 1).
+The goal on the needle (:class:`GraspGoal`). The operator chooses a grasp ``z_i = [n, α]`` by
+eye and reaches for it on the needle as it sees it (the ``needle_pose`` input: the tracker's
+filtered estimate, the picture the surgeon and the guidance share), with its hand's
+positioning error ``X_err`` (a fixed offset in the gripper frame F_e): the goal handle pose is
+the master–slave map's inverse of ``X_WN · X_ng(z_goal) · X_err``. The compliance
+``c ∈ [0, 1]`` is how far the operator yields to the force cues, along the manifold:
+while the cue is rendered (the gate's ``guiding`` gain ``σ ∈ [0, 1]``, input ``cue_strength``)
+the operator's yield ``ζ`` moves toward ``c`` and its goal toward the grasp the cue points at
+(``z_cue``, input ``cue_grasp``: the optimizer's current grasp, where the rendered impedance
+pulls)::
+
+    ζ̇ = σ (c − ζ) / τ_y,       z_goal = z_i + ζ (z_cue − z_i)
+
+so with the cue on from ``t_0`` (σ = 1), ``ζ(t) = c (1 − e^{−(t − t_0)/τ_y})``: ``c = 0`` never
+moves, ``c = 1`` ends at ``z_cue``, and in between the goal settles at the fraction ``c`` of the
+way, on the needle (the grasp box is convex). ``τ_y`` is the operator's ``yield_time``. Without
+the cue (no guidance, a faded gate) ``ζ`` and ``z_cue`` hold. While ``stitch_active`` (the jaws
+hold the needle) the goal holds too: the reach is over. Without a :class:`GraspGoal` the goal
+is the fixed ``target_pose``.
 
 Hand impedance and the gimbal. The MTM's wrist is very light (about 2.2–4.2·10⁻⁴ kg·m²
 about the handle, reflected rotors included; the identified link masses
@@ -35,11 +44,10 @@ stays well below that inertia; the defaults (1 N·m/rad, 0.05 N·m·s/rad) are.
 
 The persistence gain is bounded by the rendered impedance it pushes against: per axis the
 hand's PI on the rendered inertia closes the loop
-``M_d s³ + (K_d + D_h) s² + (K_p + (1 − c) K_h) s + (1 − c) K_i``, stable (Routh) only while
-``(1 − c) K_i < (K_d + D_h)(K_p + (1 − c) K_h) / M_d`` — about 33 N·m/(rad·s) for the rotation
-above at c = 0. The rotational default is 8 N·m/(rad·s) (a factor 4 inside, as the
+``M_d s³ + (K_d + D_h) s² + (K_p + K_h) s + K_i``, stable (Routh) only while
+``K_i < (K_d + D_h)(K_p + K_h) / M_d`` — about 33 N·m/(rad·s) for the rotation above. The rotational default is 8 N·m/(rad·s) (a factor 4 inside, as the
 translational 2000 N/(m·s) is inside its bound of 8000 with 1.5 kg, 20 N·s/m, 100 N/m and the
-hand's 300 N/m, 10 N·s/m). (At 300, beyond the bound, every guided operator with compliance below 1
+hand's 300 N/m, 10 N·s/m). (At 300, beyond the bound, every guided operator
 falls into a growing 3–4 Hz oscillation of the wrist, joint 5, aborted as ``unstable`` in
 ~0.5–0.9 s.) The translational channel (about 0.37–0.95 kg at
 home) takes realistic hand values (300 N/m, 10 N·s/m, 2000 N/(m·s)). (An operator that
@@ -68,6 +76,7 @@ from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from drake_suture._checks import finite_array, number_in
+from drake_suture.kinematics.needle import Z_LOWER, Z_UPPER
 from drake_suture.systems.arguments import positive_period, require_finalized
 from drake_suture.scenario.config import OperatorConfig
 from drake_suture.kinematics.profiles import minimum_jerk
@@ -114,10 +123,37 @@ class _HandDisturbance:
         return f
 
 
+@dataclass(frozen=True)
+class GraspGoal:
+    """The operator's grasp on the needle and how it becomes a handle pose (module docstring).
+
+    Attributes:
+      intended: ``z_i = [n, α]``, the grasp the operator chooses by eye.
+      handle_pose_of: ``(z, X_WN) -> X_W_handle`` (4×4 arrays): the handle pose that puts the
+        gripper, with the hand's positioning error, at grasp ``z`` of a needle at ``X_WN``.
+      needle_pose: ``X_WN`` (4×4) until the ``needle_pose`` input says otherwise (unconnected:
+        always).
+      yield_time: ``τ_y`` [s] > 0, how fast the goal yields to the cue (at full cue strength).
+      period: the goal's update period [s] > 0 (the guidance's 5 ms).
+    """
+
+    intended: tuple
+    handle_pose_of: object
+    needle_pose: np.ndarray
+    yield_time: float = 0.3
+    period: float = 0.005
+
+    def grasp(self, zeta: float, z_cue) -> np.ndarray:
+        """``z_goal = z_i + ζ (z_cue − z_i)``: on the manifold for ζ in [0, 1] (the box is convex)."""
+        z_i = np.asarray(self.intended, dtype=float)
+        return np.clip(z_i + zeta * (np.asarray(z_cue, dtype=float) - z_i), Z_LOWER, Z_UPPER)
+
+
 def hand_coupling(e, V, V_ref, gains6, z, active: float = 1.0) -> list:
     """The hand's spring–damper wrench on the handle (the module docstring's ``w_h`` without
     tremor): ``active·[K_h e + K_i z + D_h ẋ_ref] − D_h ẋ``, six floats each, ``gains6`` the
-    per-axis ``(K_h, K_i, D_h)`` and ``active`` = 1 − c. Also the coupling of the person's
+    per-axis ``(K_h, K_i, D_h)`` and ``active`` the share of the active effort (1 for the simulated
+    surgeon). Also the coupling of the person's
     virtual hand target in :mod:`drake_suture.teleop`."""
     K, Ki, D = gains6
     return [active * (K[i] * e[i] + Ki[i] * z[i] + D[i] * V_ref[i]) - D[i] * V[i] for i in range(6)]
@@ -129,31 +165,38 @@ class HumanOperator(LeafSystem):
     Args:
       plant: finalized MultibodyPlant holding the MTM.
       mtm_instance: the MTM's model instance.
-      target_pose: the operator's own intended handle pose (world RigidTransform).
+      target_pose: the operator's own intended handle pose (world RigidTransform): the goal
+        without a ``goal``, the goal's initial value with one.
       operator: the hand, a validated :class:`~drake_suture.scenario.OperatorConfig` (its bounds
         are declared there; :func:`~drake_suture.diagram.MakeSutureDiagram` validates the scenario
         it is part of): impedance K_h, D_h, persistence K_i, the
         minimum-jerk reach's duration and start, compliance c in [0, 1] (0 ignores the force
-        cues, 1 follows them), the seeded tremor, and the disturbances (shove, let go, oscillation).
+        cues, 1 follows them to the grasp they point at), its yield time, the seeded tremor, and
+        the disturbances (shove, let go, oscillation).
       compliance: overrides ``operator.compliance`` (a run without guidance: 0, no cues to yield to).
       start_pose: the reach's start pose (world RigidTransform); default: the handle's
         pose at initialization (kept in the Context's abstract state).
-      give_in_rate: λ [1/s] > 0, how fast the persistence leaks at intermediate compliance.
+      goal: the :class:`GraspGoal` on the needle (None: the fixed ``target_pose``).
       period: update period of the persistence state [s], > 0 (the plant's 1 ms).
       handle_frame: the MTM frame the hand holds.
 
     Ports:
       inputs ``mtm_state`` (14); optional ``handle_pose`` (RigidTransform) and
-      ``handle_velocity`` (6, ``[v; ω]`` world), the handle as the station measures it;
+      ``handle_velocity`` (6, ``[v; ω]`` world), the handle as the station measures it; with a
+      ``goal``: ``needle_pose`` (RigidTransform, the needle as the operator sees it),
+      ``cue_grasp`` (2, the grasp the cue points at), ``cue_strength`` (1, σ), ``stitch_active`` (1),
+      each optional;
       outputs ``applied_spatial_force`` (abstract list of ExternallyAppliedSpatialForce,
       for ``plant.get_applied_spatial_force_input_port()``), ``applied_wrench`` (6, world
       ``[f; τ]`` at the handle: the true wrench, for logging and for the controller),
-      ``hand_reference_pose`` (abstract RigidTransform, the reach's current reference).
+      ``hand_reference_pose`` (abstract RigidTransform, the reach's current reference),
+      ``goal_grasp`` (3: ``[n, α, ζ]``, the goal on the needle and the yield; the intended grasp
+      and 0 without a ``goal``).
     """
 
     def __init__(self, plant: MultibodyPlant, mtm_instance: ModelInstanceIndex, target_pose: RigidTransform,
                  operator: OperatorConfig, *, compliance: float | None = None,
-                 start_pose: RigidTransform | None = None, give_in_rate: float = 1.0, period: float = 0.001,
+                 start_pose: RigidTransform | None = None, goal: GraspGoal | None = None, period: float = 0.001,
                  handle_frame: str = "handle"):
         super().__init__()
         self.set_name("human_operator")
@@ -173,7 +216,9 @@ class HumanOperator(LeafSystem):
         self._K, self._D, self._Ki = (np.asarray(g, dtype=float) for g in (op.stiffness, op.damping, op.integral_gain))
         self._T = float(op.reach_duration)
         self._c = float(op.compliance if compliance is None else compliance)
-        lam = positive_period(give_in_rate, "give_in_rate", "1/s")
+        if goal is not None and not isinstance(goal, GraspGoal):
+            raise ValueError(f"goal must be a GraspGoal or None; got {type(goal).__name__}")
+        self._goal = goal
         self._h = positive_period(period)
         self._t0 = float(op.start_time)
         amplitude = float(op.tremor_amplitude)
@@ -185,15 +230,6 @@ class HumanOperator(LeafSystem):
         self._tremor_phase = rng.uniform(0.0, 2 * np.pi, size=3)
         d = rng.normal(size=(3, 3))
         self._tremor_dir = d / np.linalg.norm(d, axis=1, keepdims=True)
-        # Exact discretization of ż = e − κ z over one period with e held.
-        self._kappa = 0.0 if self._c == 0.0 else (np.inf if self._c == 1.0 else lam * self._c / (1.0 - self._c))
-        if self._kappa == 0.0:
-            self._z_decay, self._z_gain = 1.0, self._h
-        elif np.isinf(self._kappa):
-            self._z_decay, self._z_gain = 0.0, 0.0
-        else:
-            self._z_decay = float(np.exp(-self._kappa * self._h))
-            self._z_gain = (1.0 - self._z_decay) / self._kappa
 
         self._plant = plant
         self._instance = mtm_instance
@@ -201,7 +237,7 @@ class HumanOperator(LeafSystem):
         self._nq = plant.num_positions(mtm_instance)
         self._nv = plant.num_velocities(mtm_instance)
         self._scratch = DeclarePlantScratch(self, plant)  # per-Context (the fallback without the pose ports)
-        self._X_goal = target_pose.GetAsMatrix4()
+        X_goal = self._X_target = target_pose.GetAsMatrix4()
         # the 1 ms path in plain floats: gains per axis, the handle's body and offset
         self._gains6 = tuple(tuple(np.repeat(g, 3).tolist()) for g in (self._K, self._Ki, self._D))
         # the applied force's body and point, set once (its wrench is replaced at each evaluation)
@@ -215,26 +251,40 @@ class HumanOperator(LeafSystem):
         self._twist_in = self.DeclareVectorInputPort("handle_velocity", 6)
         self._start = self.DeclareAbstractState(Value(start_pose if start_pose is not None else RigidTransform()))
         self._z = self.DeclareDiscreteState(6)
-        # the reach's dp, φ and start pose (12-tuple): derived from the start pose in the state
+        # the goal: [ζ, z_cue (2), X_goal (12-tuple)] (fixed without a GraspGoal)
+        z_i = (0.0, 0.0) if goal is None else tuple(float(v) for v in goal.intended)
+        self._goal_state = self.DeclareDiscreteState(np.r_[0.0, z_i, pose12(X_goal)])
+        if goal is not None:
+            positive_period(goal.yield_time, "goal.yield_time")
+            self._goal_period = positive_period(goal.period, "goal.period")
+            self._needle_in = self.DeclareAbstractInputPort("needle_pose", AbstractValue.Make(RigidTransform()))
+            self._cue_in = self.DeclareVectorInputPort("cue_grasp", 2)
+            self._strength_in = self.DeclareVectorInputPort("cue_strength", 1)
+            self._stitch_in = self.DeclareVectorInputPort("stitch_active", 1)
+            self.DeclarePeriodicDiscreteUpdateEvent(self._goal_period, 0.0, self._update_goal)
+        # the reach's dp, φ and start pose (12-tuple): derived from the start pose and the goal
         self._reach_cache = self.DeclareCacheEntry(
             "reach", ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._calc_reach),
-            prerequisites_of_calc={self.abstract_state_ticket(self._start)})
+            prerequisites_of_calc={self.abstract_state_ticket(self._start),
+                                   self.discrete_state_ticket(self._goal_state)})
         # the pose error and twists, computed once per (time, MTM state, start) for both the
         # persistence update and the wrench output
         self._errors_cache = self.DeclareCacheEntry(
             "pose error and twists", ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._calc_errors),
             prerequisites_of_calc={self.time_ticket(), self._state_in.ticket(), self._pose_in.ticket(),
-                                   self._twist_in.ticket(), self.abstract_state_ticket(self._start)})
+                                   self._twist_in.ticket(), self.abstract_state_ticket(self._start),
+                                   self.discrete_state_ticket(self._goal_state)})
         if start_pose is None:
             self.DeclareInitializationUnrestrictedUpdateEvent(self._capture_start)
-        if self._c < 1.0:
-            self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._update_persistence)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._update_persistence)
         self._wrench_port = self.DeclareVectorOutputPort("applied_wrench", 6, self._calc_wrench)
         self.DeclareAbstractOutputPort(
             "applied_spatial_force", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
             self._calc_spatial_force)
         self.DeclareAbstractOutputPort(
             "hand_reference_pose", lambda: Value(RigidTransform()), self._calc_reference_pose)
+        self.DeclareVectorOutputPort("goal_grasp", 3, self._calc_goal_grasp,
+                                     prerequisites_of_calc={self.discrete_state_ticket(self._goal_state)})
 
     @property
     def compliance(self) -> float:
@@ -256,21 +306,53 @@ class HumanOperator(LeafSystem):
     def _start_pose(self, context) -> np.ndarray:
         return context.get_abstract_state(int(self._start)).get_value().GetAsMatrix4()
 
-    def reference(self, t: float, X_start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Hand reference pose (4×4) and twist ``[v; ω]`` at time t for a reach from X_start."""
-        X_ref, V_ref = self._reference(t, self._reach(X_start))
+    def reference(self, t: float, X_start: np.ndarray, X_goal: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Hand reference pose (4×4) and twist ``[v; ω]`` at time t for a reach from X_start to
+        X_goal (default: the goal's initial pose, ``target_pose``)."""
+        if X_goal is None:
+            X_goal = self._X_target
+        X_ref, V_ref = self._reference(t, self._reach(X_start, X_goal))
         return matrix_of_pose12(X_ref), np.array(V_ref)
 
-    def _reach(self, X_start: np.ndarray) -> tuple:
+    def _reach(self, X_start: np.ndarray, X_goal: np.ndarray) -> tuple:
         """``dp = p_goal − p_start``, ``φ = log(R_goal R_startᵀ)`` and X_start (12-tuple) of the reach,
-        and the reference once the reach is over (it holds there: computed once, not at every step)."""
-        dp = self._X_goal[:3, 3] - X_start[:3, 3]
-        phi = rotation_log(self._X_goal[:3, :3] @ X_start[:3, :3].T)
+        and the reference once the reach is over (it holds there: computed once per goal, not at every step)."""
+        dp = X_goal[:3, 3] - X_start[:3, 3]
+        phi = rotation_log(X_goal[:3, :3] @ X_start[:3, :3].T)
         reach = (tuple(dp.tolist()), tuple(phi.tolist()), pose12(X_start))
         return reach + (self._reference_at(1.0, 0.0, reach),)
 
     def _calc_reach(self, context, value):
-        value.set_value(self._reach(self._start_pose(context)))
+        X_goal = matrix_of_pose12(context.get_discrete_state(self._goal_state).get_value()[3:])
+        value.set_value(self._reach(self._start_pose(context), X_goal))
+
+    def _update_goal(self, context, discrete_state):
+        """The goal on the needle (module docstring): ζ toward c while the cue is felt, the goal
+        grasp on the needle as seen; all held while the jaws hold the needle."""
+        g = self._goal
+        x = context.get_discrete_state(self._goal_state).get_value()
+        if self._stitch_in.HasValue(context) and self._stitch_in.Eval(context)[0] > 0.5:
+            return
+        zeta, z_cue = float(x[0]), x[1:3]
+        sigma = float(self._strength_in.Eval(context)[0]) if self._strength_in.HasValue(context) else 0.0
+        if sigma > 0.0 and np.isfinite(sigma):
+            cue = np.asarray(self._cue_in.Eval(context)) if self._cue_in.HasValue(context) else z_cue
+            if np.all(np.isfinite(cue)):
+                z_cue = cue
+            zeta = self._c + (zeta - self._c) * float(np.exp(-min(sigma, 1.0) * self._goal_period / g.yield_time))
+        X_WN = g.needle_pose
+        if self._needle_in.HasValue(context):
+            seen = self._needle_in.Eval(context).GetAsMatrix4()
+            X_WN = seen if np.all(np.isfinite(seen)) else X_WN
+        X_goal = g.handle_pose_of(g.grasp(zeta, z_cue), X_WN)
+        discrete_state.set_value(self._goal_state, np.r_[zeta, z_cue, pose12(X_goal)])
+
+    def _calc_goal_grasp(self, context, output):
+        x = context.get_discrete_state(self._goal_state).get_value()
+        if self._goal is None:
+            output.SetFromVector([np.nan, np.nan, 0.0])
+            return
+        output.SetFromVector(np.r_[self._goal.grasp(x[0], x[1:3]), x[0]])
 
     def _reference(self, t: float, reach: tuple) -> tuple[tuple, tuple]:
         """:meth:`reference` in plain floats (the pose as a 12-tuple), for a reach of :meth:`_reach`."""
@@ -309,12 +391,12 @@ class HumanOperator(LeafSystem):
     def _update_persistence(self, context, discrete_state):
         e, _, _ = self._errors(context)
         z = context.get_discrete_state(self._z).get_value()
-        discrete_state.set_value(self._z, self._z_decay * z + self._z_gain * np.array(e))
+        discrete_state.set_value(self._z, z + self._h * np.array(e))  # exact: ż = e with e held
 
     def _calc_wrench(self, context, output):
         e, V, V_ref = self._errors(context)
         z = context.get_discrete_state(self._z).get_value().tolist()
-        w = np.array(hand_coupling(e, V, V_ref, self._gains6, z, 1.0 - self._c))
+        w = np.array(hand_coupling(e, V, V_ref, self._gains6, z))
         t = context.get_time()
         if self._tremor_amp != 0:
             w[:3] += self.tremor(t)
@@ -331,8 +413,8 @@ class HumanOperator(LeafSystem):
         output.set_value([self._force])  # (copied into the output value)
 
     def _calc_reference_pose(self, context, output):
-        X_ref, _ = self.reference(context.get_time(), self._start_pose(context))
-        output.set_value(RigidTransform(X_ref))
+        X_ref, _ = self._reference(context.get_time(), self._reach_cache.Eval(context))
+        output.set_value(RigidTransform(matrix_of_pose12(X_ref)))
 
 
-__all__ = ["HumanOperator", "hand_coupling", "handle_spatial_force"]
+__all__ = ["GraspGoal", "HumanOperator", "hand_coupling", "handle_spatial_force"]

@@ -280,8 +280,15 @@ def calibrate(scene, intended_grasp, reach_start_offset) -> tuple[MappingParamet
 
 
 
+def grasp_handle_pose(z, X_WN, radius: float, X_err, params: MappingParameters) -> np.ndarray:
+    """The handle pose (4×4) that puts the gripper frame F_e at ``X_WN · X_ng(z) · X_err``: grasp
+    ``z`` of a needle at ``X_WN`` (4×4) with the hand's positioning error ``X_err`` (4×4, in F_e),
+    under the map ``params`` (the simulated operator's goal, :class:`~drake_suture.systems.human.GraspGoal`)."""
+    return inverse_map(np.asarray(X_WN) @ grasp_transform(z, radius) @ np.asarray(X_err), params)
+
+
 __all__ = [
-    "MTM_HOME", "NOMINAL_GRIPPER_POSE", "MappingParameters", "MasterSlaveMapping", "default_mapping",
+    "MTM_HOME", "grasp_handle_pose", "NOMINAL_GRIPPER_POSE", "MappingParameters", "MasterSlaveMapping", "default_mapping",
     "forward_map", "forward_map_twist", "inverse_map", "calibrate",
     "mtm_handle_pose", "mtm_handle_pose_and_jacobian", "mtm_home_configuration",
 ]
