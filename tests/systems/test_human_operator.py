@@ -7,14 +7,14 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantValueSource, LogVectorOutput
+from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource, LogVectorOutput
 
 from drake_suture.station.arms import add_mtm
 from drake_suture.kinematics.spatial import homogeneous, rotation_exp, rotation_log
 from drake_suture.station import X_W_MTM, plant_config
 from drake_suture.scenario import OperatorConfig
 from drake_suture.kinematics.profiles import minimum_jerk
-from drake_suture.systems.human import HumanOperator, handle_spatial_force
+from drake_suture.systems.human import GraspGoal, HumanOperator, handle_spatial_force
 from drake_suture.systems.mapping import MTM_HOME, mtm_handle_pose, mtm_handle_pose_and_jacobian
 from drake_suture.systems.mtm_impedance import MtmImpedanceController
 
@@ -55,8 +55,10 @@ def test_bad_system_arguments_raise_naming_them(mtm_plant):
     for bad in (5.0, float("nan")):
         with pytest.raises(ValueError, match=r"compliance must be a number in \[0, 1\]|compliance must lie in"):
             HumanOperator(plant, instance, RigidTransform(X0), hand_config(), compliance=bad)
-    with pytest.raises(ValueError, match=r"give_in_rate must be > 0"):
-        HumanOperator(plant, instance, RigidTransform(X0), hand_config(), give_in_rate=0.0)
+    with pytest.raises(ValueError, match=r"goal must be a GraspGoal or None"):
+        HumanOperator(plant, instance, RigidTransform(X0), hand_config(), goal=(0.1, 0.0))
+    with pytest.raises(ValueError, match=r"goal.yield_time must be > 0"):
+        HumanOperator(plant, instance, RigidTransform(X0), hand_config(), goal=_line_goal(yield_time=0.0))
 
 
 def test_minimum_jerk_profile():
@@ -118,14 +120,28 @@ def test_spatial_force_is_the_wrench_at_the_handle():
     np.testing.assert_allclose(accel[0], accel[1], rtol=1e-10, atol=1e-10)
 
 
-def _closed_loop(compliance, X_operator, X_guidance, duration=3.0):
+def _line_goal(yield_time=0.3) -> GraspGoal:
+    """A goal whose "needle" is the segment from X_OWN (n = 0) to X_GUIDANCE (n = 1): grasp n puts
+    the handle at the fraction n of the way (the same orientation)."""
+    def handle_pose_of(z, X_WN):
+        return homogeneous(X_OWN[:3, :3], X_OWN[:3, 3] + z[0] * (X_GUIDANCE[:3, 3] - X_OWN[:3, 3]))
+    return GraspGoal(intended=(0.0, 0.0), handle_pose_of=handle_pose_of, needle_pose=np.eye(4), yield_time=yield_time)
+
+
+def _closed_loop(compliance, X_operator, X_guidance, duration=3.0, goal=None):
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlant(plant_config(), builder)
     mtm = add_mtm(plant, X_W_MTM)
     plant.Finalize()
     ctrl = builder.AddSystem(MtmImpedanceController(plant, mtm))
     hand = builder.AddSystem(HumanOperator(plant, mtm, RigidTransform(X_operator),
-                                           hand_config(compliance=compliance, reach_duration=0.8)))
+                                           hand_config(compliance=compliance, reach_duration=0.8), goal=goal))
+    if goal is not None:  # the cue points at grasp [1, 0] (X_GUIDANCE), fully rendered
+        cue = builder.AddSystem(ConstantVectorSource([1.0, 0.0]))
+        builder.Connect(cue.get_output_port(), hand.GetInputPort("cue_grasp"))
+        strength = builder.AddSystem(ConstantVectorSource([1.0]))
+        builder.Connect(strength.get_output_port(), hand.GetInputPort("cue_strength"))
+    goal_log = LogVectorOutput(hand.GetOutputPort("goal_grasp"), builder, 0.005)
     builder.Connect(plant.get_state_output_port(mtm), ctrl.GetInputPort("mtm_state"))
     builder.Connect(plant.get_state_output_port(mtm), hand.GetInputPort("mtm_state"))
     builder.Connect(ctrl.GetOutputPort("mtm_torque"), plant.get_actuation_input_port(mtm))
@@ -140,7 +156,8 @@ def _closed_loop(compliance, X_operator, X_guidance, duration=3.0):
     plant.SetPositions(plant.GetMyContextFromRoot(context), mtm, MTM_HOME)
     Simulator(diagram, context).AdvanceTo(duration)
     q = plant.GetPositions(plant.GetMyContextFromRoot(context), mtm)
-    return mtm_handle_pose(q), felt.FindLog(context).data()[:, -1], applied.FindLog(context).data()[:, -1]
+    return (mtm_handle_pose(q), felt.FindLog(context).data()[:, -1], applied.FindLog(context).data()[:, -1],
+            goal_log.FindLog(context))
 
 
 X_GUIDANCE = homogeneous(X0[:3, :3], X0[:3, 3] + [0.02, 0.0, -0.01])
@@ -152,14 +169,14 @@ def _pose_errors(X, X_target):
 
 
 def test_fully_yielding_operator_settles_at_the_guidance_target():
-    X, felt, _ = _closed_loop(1.0, X_OWN, X_GUIDANCE)
+    X, felt, _, _ = _closed_loop(1.0, X_OWN, X_GUIDANCE, goal=_line_goal())
     dp, dr = _pose_errors(X, X_GUIDANCE)
     assert dp < 0.5e-3 and dr < 5e-3
     assert np.linalg.norm(felt[:3]) < 0.05  # nothing left to feel
 
 
 def test_operator_ignoring_cues_settles_at_its_own_target_feeling_the_impedance_force():
-    X, felt, applied = _closed_loop(0.0, X_OWN, X_GUIDANCE)
+    X, felt, applied, _ = _closed_loop(0.0, X_OWN, X_GUIDANCE, goal=_line_goal())
     dp, dr = _pose_errors(X, X_OWN)
     assert dp < 0.5e-3 and dr < 5e-3
     impedance_force = 100.0 * (X_GUIDANCE[:3, 3] - X[:3, 3])  # K_p x̃ there (Table I)
@@ -168,12 +185,25 @@ def test_operator_ignoring_cues_settles_at_its_own_target_feeling_the_impedance_
     np.testing.assert_allclose(applied[:3], -felt[:3], rtol=0.02, atol=0.02)  # the operator holds against it
 
 
-def test_intermediate_compliance_settles_in_between():
-    X, _, _ = _closed_loop(0.5, X_OWN, X_GUIDANCE)
-    # Steady state: K_p (x_g − x) = (1 − c)(K_h + K_i / κ)(x − x_op), κ = λ c / (1 − c) = 1 /s.
-    k_op = 0.5 * (300.0 + 2000.0 / 1.0)
-    expected = (100.0 * X_GUIDANCE[:3, 3] + k_op * X_OWN[:3, 3]) / (100.0 + k_op)
-    np.testing.assert_allclose(X[:3, 3], expected, atol=0.2e-3)
+def test_intermediate_compliance_settles_on_the_needle_at_the_fraction_c():
+    """The goal moves along the "needle" to ζ = c (1 − e^{−t/τ_y}) of the way; the persistent hand
+    takes the handle there against the rendered impedance (which pulls to X_GUIDANCE)."""
+    c = 0.5
+    X, _, _, log = _closed_loop(c, X_OWN, X_GUIDANCE, goal=_line_goal())
+    np.testing.assert_allclose(X[:3, 3], X_OWN[:3, 3] + c * (X_GUIDANCE[:3, 3] - X_OWN[:3, 3]), atol=0.2e-3)
+    t, (n, alpha, zeta) = log.sample_times(), log.data()
+    # the update's closed form: ζ(t_k) = c (1 − e^{−t_k/τ_y}) (the log samples before the update at t_k)
+    np.testing.assert_allclose(zeta, c * (1 - np.exp(-t / 0.3)), atol=1e-12)
+    np.testing.assert_allclose(n, zeta, atol=1e-12)  # z_goal = z_i + ζ (z_cue − z_i), z_i = 0, z_cue = [1, 0]
+    np.testing.assert_array_equal(alpha, 0.0)
+
+
+def test_without_goal_the_compliance_moves_nothing():
+    """The fixed target_pose: a fully compliant hand without a GraspGoal still settles at its target."""
+    X, _, _, log = _closed_loop(1.0, X_OWN, X_GUIDANCE)
+    dp, dr = _pose_errors(X, X_OWN)
+    assert dp < 0.5e-3 and dr < 5e-3
+    assert np.all(log.data()[2] == 0.0)
 
 
 def test_tremor_is_seeded_deterministic_and_bounded(mtm_plant):
