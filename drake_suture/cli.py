@@ -201,6 +201,7 @@ def _register_step_response(sub) -> None:
 
 def _cmd_study(args) -> int:
     from drake_suture.study import run_study
+    from drake_suture.study.stats import summary_lines
 
     result = run_study(args.name, args.operators, args.out, seed=args.seed, workers=args.workers,
                        address=args.address, override=args.override, scenario_file=args.scenario_file,
@@ -209,17 +210,7 @@ def _cmd_study(args) -> int:
                        dataset=args.dataset)
     s = result.stats
     lines = [f"{result.computed} runs computed, {s['runs']} in the table ({s['errors']} errors): {result.out / 'runs.csv'}"]
-    for arm in ("guided", "unguided"):
-        r = s["success"][arm]
-        ci = r["ci95"]
-        lines.append(f"success {arm}: {r['successes']}/{r['runs']}" +
-                     (f" = {r['rate']:.1%} (95 % CI {ci[0]:.1%}-{ci[1]:.1%})" if ci else ""))
-    for metric, m in s["metrics"].items():
-        if m["pairs"]:
-            p = m["p_value"]
-            lines.append(f"{metric}: median guided {m['median_guided']:.4g}, unguided {m['median_unguided']:.4g} "
-                         f"({m['pairs']} pairs; Wilcoxon p = {p:.3g})" if p is not None else
-                         f"{metric}: {m['pairs']} pairs; {m['note']}")
+    lines += summary_lines(s)
     print("\n".join(lines))
     print("wrote stats.json" + (" and the figures" if result.figures else "") + f" in {result.out}/")
     return 0

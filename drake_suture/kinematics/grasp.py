@@ -442,15 +442,17 @@ def optimize_with_drake(scene, z0=None, solver: str = "auto", num_samples: int =
 
 
 def grid_search(scene, n_points: int = 41, alpha_points: int = 41,
-                num_samples: int = DEFAULT_NUM_SAMPLES, lam: float = DEFAULT_LAMBDA):
-    """Exhaustive evaluation of ``H`` on a uniform grid of the box (the offline baseline).
+                num_samples: int = DEFAULT_NUM_SAMPLES, lam: float = DEFAULT_LAMBDA,
+                limits: psm.JointLimits = psm.PAPER):
+    """Exhaustive evaluation of ``H`` on a uniform grid of the box (the offline baseline), with
+    the joint limits ``limits`` (default Table II).
 
     Returns ``(best_z, best_H, grid_n, grid_alpha, H_grid)``; infeasible points are +inf.
     """
     for name, v in (("n_points", n_points), ("alpha_points", alpha_points)):
         if not isinstance(v, (int, np.integer)) or v < 2:
             raise ValueError(f"{name} must be an integer >= 2; got {v!r}")
-    problem = GraspProblem(scene, num_samples, lam)
+    problem = GraspProblem(scene, num_samples, lam, limits)
     ns = np.linspace(Z_LOWER[0], Z_UPPER[0], n_points)
     alphas = np.linspace(Z_LOWER[1], Z_UPPER[1], alpha_points)
     H = np.array([[problem.cost([n, a]) for a in alphas] for n in ns])

@@ -87,7 +87,8 @@ def write_study_figures(rows: list[dict], scene, folder, num_samples: int | None
         kwargs["num_samples"] = num_samples
     if lam is not None:
         kwargs["lam"] = lam
-    _, _, ns, alphas, H = grasp.grid_search(scene, grid, grid, **kwargs)
+    _, _, ns, alphas, H = grasp.grid_search(scene, grid, grid, **kwargs,
+                                            **({} if limits is None else {"limits": limits}))
     z_star = grasp.optimize(scene, **kwargs, **({} if limits is None else {"limits": limits})).z_star
     fig, ax = plt.subplots(figsize=(7.0, 5.6))
     Hm = np.ma.masked_invalid(np.where(np.isfinite(H), H, np.nan))

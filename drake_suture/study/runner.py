@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_suture.results.files import dumps
+from drake_suture.scenario.randomize import feasible_fraction
 from drake_suture.study.operators import OperatorDistribution, operator_scenario, resolve_scenario
 from drake_suture.study.stats import compute_stats
 from drake_suture.study.table import COLUMNS, RunTable, atomic_write, error_fields, result_fields
@@ -53,8 +54,12 @@ def run_one(spec: dict) -> dict:
             os._exit(3)
         if spec.get("inject_failure"):
             raise RuntimeError(f"injected failure in the worker (test hook {INJECT_FAILURE_ENV})")
-        summary = run_scenario(spec["scenario"], None, plots=False, dataset=spec.get("dataset")).summary
-        return result_fields(summary)
+        scenario = spec["scenario"]
+        summary = run_scenario(scenario, None, plots=False, dataset=spec.get("dataset")).summary
+        fields = result_fields(summary)
+        fields["feasible_fraction"] = feasible_fraction(scenario.resolved_scene(), scenario.num_samples, scenario.lam,
+                                                        scenario.joint_limits())
+        return fields
     except Exception as err:  # the run's error is its result; the study goes on
         return error_fields(err, time.perf_counter() - t)
 
@@ -300,6 +305,7 @@ def _execute(specs, total: int, table: RunTable, workers, address, progress: boo
     for s in handlers:
         signal.signal(s, hold)
     pending = {}
+    cpus = 1
     count = 0
     errors = 0
     bar = None
@@ -311,7 +317,8 @@ def _execute(specs, total: int, table: RunTable, workers, address, progress: boo
         if received:
             _deliver(received[0], handlers)
         task = ray.remote(num_cpus=1, max_retries=0)(run_one)
-        window = 2 * max(1, int(ray.cluster_resources().get("CPU", 1))) + 2
+        cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
+        window = 2 * cpus + 2  # (submitted ahead: a run starts as soon as a worker frees; one CPU each)
         bar = tqdm(total=total, desc=f"study {name}", unit="run", disable=not progress, dynamic_ncols=True,
                    file=sys.stderr, mininterval=0.5)
         while True:
@@ -342,8 +349,10 @@ def _execute(specs, total: int, table: RunTable, workers, address, progress: boo
         if bar is not None:
             bar.close()
         if count or table.rows:
-            print(f"drake-suture study: stopped with {len(table.rows)} runs in {table.path} ({len(pending)} in "
-                  "flight lost); run the same command to resume", file=sys.stderr)
+            running = min(len(pending), cpus)  # each run takes one CPU: the rest were queued, not started
+            print(f"drake-suture study: stopped with {len(table.rows)} runs in {table.path} ({running} running "
+                  f"lost, {len(pending) - running} queued not started); run the same command to resume",
+                  file=sys.stderr)
         err.runs_finished = count
         raise
     finally:

@@ -17,12 +17,16 @@ from pathlib import Path
 
 #: runs.csv's columns: the key, the operator's parameters, the run's result.
 KEY = ("operator", "guidance", "seed")
-PARAMETERS = ("intended_n", "intended_alpha", "compliance", "stiffness_trans", "stiffness_rot", "damping_trans",
+PARAMETERS = ("intended_n", "intended_alpha", "compliance", "yield_time_s", "hand_dx_m", "hand_dy_m", "hand_dz_m",
+              "hand_rx_rad", "hand_ry_rad", "hand_rz_rad", "stiffness_trans", "stiffness_rot", "damping_trans",
               "damping_rot", "tremor_amplitude_n", "tremor_frequency_hz", "reaction_delay_s",
-              "tracker_position_noise_m", "tracker_rotation_noise_rad", "tracker_latency_frames")
-RESULTS = ("outcome", "outcome_reason", "error", "grasp_n", "grasp_alpha", "grasp_time_s", "min_joint_margin",
-           "peak_joint_speed_normalized", "min_tov_manipulability", "max_tip_error_m", "peak_guidance_force_n",
-           "wall_time_s")
+              "tracker_position_noise_m", "tracker_rotation_noise_rad", "tracker_latency_frames",
+              "stitch_dx_m", "stitch_dy_m", "stitch_dz_m", "stitch_yaw_deg", "stitch_radius_scale",
+              "needle_dx_m", "needle_dy_m", "needle_dz_m", "needle_droll_deg", "needle_dpitch_deg", "needle_dyaw_deg",
+              "rcm_dx_m", "rcm_dy_m", "rcm_dz_m", "rcm_droll_deg", "rcm_dpitch_deg", "rcm_dyaw_deg")
+RESULTS = ("outcome", "outcome_reason", "error", "feasible_fraction", "grasp_n", "grasp_alpha", "grasp_time_s",
+           "saturated_joints", "stitch_progress_final", "min_joint_margin", "peak_joint_speed_normalized",
+           "min_tov_manipulability", "max_tip_error_m", "peak_guidance_force_n", "wall_time_s")
 COLUMNS = KEY + PARAMETERS + RESULTS
 #: Columns that vary from run to run of the same seed (left out of "same table" comparisons).
 TIMING_COLUMNS = ("wall_time_s",)
@@ -34,6 +38,9 @@ def result_fields(summary: dict) -> dict:
     ``min_joint_margin`` is the smallest of the per-joint margins (fraction of the
     range) during the stitch, ``peak_joint_speed_normalized`` the largest per-joint
     peak speed (fraction of the range per second); None where the run never stitched.
+    ``saturated_joints``: the joints held at a limit while the stitch executor commanded the
+    PSM (``"4 5"``; empty: none, or no stitch). ``feasible_fraction`` is the study's (its scene's
+    share of the manifold that keeps the stitch inside the limits), not the summary's.
     """
     margin = summary.get("min_joint_margin_fraction")
     speed = summary.get("peak_joint_speed_normalized")
@@ -42,9 +49,12 @@ def result_fields(summary: dict) -> dict:
         "outcome": summary["outcome"],
         "outcome_reason": summary.get("outcome_reason"),
         "error": None,
+        "feasible_fraction": None,
         "grasp_n": None if z is None else z[0],
         "grasp_alpha": None if z is None else z[1],
         "grasp_time_s": summary.get("grasp_time_s"),
+        "saturated_joints": " ".join(str(j) for j in summary.get("saturated_joints") or []) or None,
+        "stitch_progress_final": summary.get("stitch_progress_final"),
         "min_joint_margin": None if margin is None else min(margin),
         "peak_joint_speed_normalized": None if speed is None else max(speed),
         "min_tov_manipulability": summary.get("min_tov_manipulability"),
@@ -86,7 +96,7 @@ def _parse(raw: dict) -> dict:
             row[name] = int(text)
         elif name == "guidance":
             row[name] = text == "true"
-        elif name in ("outcome", "outcome_reason", "error"):
+        elif name in ("outcome", "outcome_reason", "error", "saturated_joints"):
             row[name] = text or None
         else:
             row[name] = float(text) if text else None
