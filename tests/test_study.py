@@ -20,6 +20,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from drake_suture import study
@@ -79,10 +80,13 @@ def test_table_stats_and_figures(reference):
                {k: v for k, v in pair[1].items() if k in study.PARAMETERS + ("seed",)}
     stats = _strict((out / "stats.json").read_text())
     assert stats["runs"] == 4 and stats["pairs"] == 2 and stats["errors"] == 2
-    for arm in ("guided", "unguided"):
-        s = stats["success"][arm]
-        assert s["runs"] == 2 and 0.0 <= s["ci95"][0] <= s["ci95"][1] <= 1.0
-    assert set(stats["metrics"]) == set(study.METRICS)
+    for name in study.PRIMARY:
+        for arm in ("guided", "unguided"):
+            s = stats["primary"][name][arm]
+            assert s["runs"] == 2 and 0.0 <= s["ci95"][0] <= s["ci95"][1] <= 1.0
+    assert set(stats["secondary"]) == set(study.SECONDARY)
+    assert stats["endpoints"]["primary"] == study.PRIMARY  # declared in the file itself
+    assert stats["scenes"]["drawn"] == 2 and 0.0 <= stats["scenes"]["feasible_fraction_median"] <= 1.0
     for name in ("study_paired.png", "study_grasps.png", "study_compliance.png"):
         assert (out / name).stat().st_size > 10_000
     assert "4 runs computed" in result.stdout
@@ -168,7 +172,12 @@ def _closed_port() -> int:
     (["study", "exp3", "--operators", "-2"], "--operators must be an integer >= 1"),
     (["study", "exp9", "--operators", "2"], "unknown scenario 'exp9'"),
     (["study", "exp3", "--operators", "2", "--address", "PORT"], "cannot reach a Ray cluster"),
-    (["study", "exp3", "--operators", "2", "--distribution", "grasp_n: [0, 2]"], "distribution.grasp_n must be"),
+    (["study", "exp3", "--operators", "2", "--distribution", "grasp_preference: [2, 0]"],
+     "distribution.grasp_preference must be [n, alpha] on the manifold"),
+    (["study", "exp3", "--operators", "2", "--distribution", "rcm_position: [0.01, -0.01]"],
+     "distribution.rcm_position must be [low, high] with -0.1 <= low <= high <= 0.1 m"),
+    (["study", "exp3", "--operators", "2", "--distribution", "hand_position_error: -1"],
+     "distribution.hand_position_error must be a number in [0, 0.005] m"),
     (["study", "exp3", "--operators", "2", "--distribution", "grasp: 1"], "unknown field 'grasp'"),
     # each range is checked against what an operator's scenario accepts, at both ends
     (["study", "exp3", "--operators", "2", "--distribution", "tracker_latency_frames: [0, 100]"],
@@ -179,8 +188,8 @@ def _closed_port() -> int:
     (["study", "exp3", "--operators", "2", "--distribution", "stiffness_translational: [200, 1.0e9]"],
      "--distribution stiffness_translational [200, 1e+09]: its high end gives an invalid scenario: "
      "operator.stiffness"),
-    (["study", "exp3", "--operators", "2", "--distribution", "{grasp_n: [0, 0.4], grasp_n: [0.6, 1.0]}"],
-     "--distribution: duplicate key 'grasp_n'"),
+    (["study", "exp3", "--operators", "2", "--distribution", "{compliance: [0, 0.4], compliance: [0.6, 1.0]}"],
+     "--distribution: duplicate key 'compliance'"),
 ])
 def test_bad_input_is_one_line_exit_2_nothing_started(args, words, tmp_path, monkeypatch):
     args = [a.replace("PORT", f"127.0.0.1:{_closed_port()}") for a in args]
@@ -206,8 +215,9 @@ def test_bad_input_is_one_line_exit_2_nothing_started(args, words, tmp_path, mon
 def test_a_distribution_number_yaml_reads_as_text_is_a_number():
     d = study.OperatorDistribution().with_overrides("stiffness_translational: [2.0e2, 4.0e2]")
     assert d.stiffness_translational == (200.0, 400.0)
-    with pytest.raises(ValueError, match="distribution.grasp_n must be"):
-        study.OperatorDistribution().with_overrides("grasp_n: [0, abc]")
+    with pytest.raises(ValueError, match="distribution.compliance must be"):
+        study.OperatorDistribution().with_overrides("compliance: [0, abc]")
+    assert study.OperatorDistribution().with_overrides("stitch_yaw_deg: [-1.0e0, 1]").scene.stitch_yaw_deg == (-1.0, 1)
 
 
 class _Server:
@@ -357,9 +367,16 @@ def test_operators_are_sampled_within_the_documented_bounds_and_independently_of
         assert 0.0 <= p["intended_n"] <= 1.0 and ALPHA_MIN <= p["intended_alpha"] <= ALPHA_MAX
         assert 0.0 <= p["compliance"] <= 1.0 and 0.1 <= p["reaction_delay_s"] <= 0.5
         assert p["tracker_latency_frames"] in (0, 1, 2)
-    narrow = d.with_overrides("grasp_n: [0, 0.3]\ngrasp_alpha: [-0.5, 0.5]")
-    assert all(0 <= narrow.sample(7, i)["intended_n"] <= 0.3 for i in range(20))
-    assert narrow.sample(7, 3)["seed"] == draws[3]["seed"]
+    # by eye: around the preference [0.15, 0], truncated to the manifold
+    n = np.array([p["intended_n"] for p in draws])
+    assert 0.08 < np.median(n) < 0.22 and np.mean(n <= 0.3) > 0.75
+    fixed = d.with_overrides("grasp_scatter: [0, 0]\nhand_position_error: 0\nhand_rotation_error: 0")
+    assert all((fixed.sample(7, i)["intended_n"], fixed.sample(7, i)["intended_alpha"]) == (0.15, 0.0)
+               for i in range(5))
+    assert all(fixed.sample(7, i)[k] == 0.0 for i in range(5) for k in study.operators.DRAWN[2:])
+    assert fixed.sample(7, 3)["seed"] == draws[3]["seed"]
+    hand = np.array([[p[k] for k in study.operators.DRAWN[2:5]] for p in draws])
+    assert 0.2e-3 < hand.std() < 1.0e-3  # 0.5 mm per axis
     base = study.resolve_scenario("exp3")
     s = study.operator_scenario(base, draws[0], guidance=False)
     assert not s.guidance and s.operator.seed == s.tracker.seed == draws[0]["seed"]
@@ -375,9 +392,20 @@ def test_statistics_against_hand_values():
     assert study.rank_biserial([-1.0, 2.0, 0.0]) == pytest.approx((2 - 1) / 3)
     cmp = study.paired_comparison([2.0, 3.0, 4.0, 5.0, 6.0, 7.0], [1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
     assert cmp["p_value"] == pytest.approx(2 / 2**6)  # exact two-sided: all six differences positive
-    assert cmp["effect_size"]["value"] == 1.0 and cmp["median_difference"] == 3.5
+    assert cmp["rank_biserial"]["value"] == 1.0 and cmp["median_difference"]["value"] == 3.5
+    lo, hi = cmp["median_difference"]["ci95"]
+    assert 1.0 <= lo <= 3.5 <= hi <= 6.0  # a bootstrap median of the differences 1..6
     assert study.paired_comparison([1.0], [1.0])["p_value"] is None
     assert math.isfinite(study.paired_comparison([1.0, 2.0], [0.0, 0.0])["p_value"])
+    # degenerate comparisons: reported as such, no p-value
+    assert "every value is 2" in study.paired_comparison([2.0] * 4, [2.0] * 4)["degenerate"]
+    at = study.paired_comparison([0.1, 0.2, 0.3], [1e-7, 3e-7, 0.0], bound=0.0)
+    assert at["p_value"] is None and "every unguided value sits at the bound 0" in at["degenerate"]
+    assert at["at_bound"] == {"guided": 0, "unguided": 3}
+    # Holm: sorted p (0.01, 0.02, 0.04) x (3, 2, 1), running max; an untested one stays out
+    assert study.holm({"a": 0.04, "b": 0.01, "c": 0.02, "d": None}) == pytest.approx(
+        {"a": 0.04, "b": 0.03, "c": 0.04, "d": None})
+    assert study.holm({"a": 0.5, "b": 0.4}) == {"a": 0.8, "b": 0.8}
 
 
 def test_compute_stats_pairs_runs_by_operator():
@@ -392,7 +420,12 @@ def test_compute_stats_pairs_runs_by_operator():
             row(2, True, "no_grasp", None), row(2, False, "error", None), row(3, True, "completed", 0.3)]
     s = study.compute_stats(rows, 3)  # operator 3 is beyond N: left out
     assert s["runs"] == 6 and s["pairs"] == 3 and s["errors"] == 1
-    assert s["success"]["guided"]["successes"] == 2 and s["success"]["unguided"]["successes"] == 1
-    assert s["success"]["paired_test"]["guided_only"] == 1 and s["success"]["paired_test"]["unguided_only"] == 0
-    m = s["metrics"]["min_joint_margin"]
-    assert m["pairs"] == 2 and m["median_guided"] == pytest.approx(0.15) and m["effect_size"]["value"] == 1.0
+    c = s["primary"]["completed"]
+    assert c["guided"]["successes"] == 2 and c["unguided"]["successes"] == 1
+    assert c["guided_only"] == 1 and c["unguided_only"] == 0 and c["p_value"] == 1.0
+    assert c["risk_difference"]["value"] == pytest.approx(1 / 3)
+    m = s["secondary"]["min_joint_margin"]
+    assert m["pairs"] == 2 and m["median_guided"] == pytest.approx(0.15) and m["rank_biserial"]["value"] == 1.0
+    assert m["missing"] == {"guided_only": 0, "unguided_only": 0, "both": 1}  # operator 2: counted, not dropped
+    assert m["at_bound"] == {"guided": 0, "unguided": 1}
+    assert s["guided_only"]["peak_guidance_force_n"]["runs"] == 0
