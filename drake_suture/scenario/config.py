@@ -127,7 +127,7 @@ class OperatorConfig:
                                   bound=Bound(0.1, 10.0, "s", why="a minimum-jerk reach of a few cm"))
     start_time: float = entry(0.1, unit="s", what="when the reach starts",
                               bound=Bound(0.0, 10.0, "s", why="the reach starts within the run"))
-    compliance: float = entry(1.0, what="0 ignores the force cues, 1 follows them",
+    compliance: float = entry(1.0, what="how far the goal yields along the needle to the cues: 0 never, 1 all the way",
                               bound=Bound(0.0, 1.0, why="a fraction"))
     yield_time: float = entry(0.3, unit="s", what="time constant of the yield to the cues",
                               bound=Bound(0.01, 10.0, "s", why="a reaction to a felt cue: 0.1–0.5 s; at most a "
