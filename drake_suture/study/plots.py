@@ -3,11 +3,11 @@
 - ``study_paired.png``: each metric with vs without guidance, one line per operator
   (pairs in which both runs have the metric), with the medians.
 - ``study_grasps.png``: the grasps chosen on the manifold ``z = [n, α]`` over a heat
-  map of the cost ``H(z)`` (:func:`drake_suture.kinematics.grasp.grid_search`; white where no
+  map of the base scene's cost ``H(z)`` (each operator's scene is a draw around it) (:func:`drake_suture.kinematics.grasp.grid_search`; white where no
   grasp is feasible), with the optimizer's ``z*``, each operator's intended grasp and
   the grasps achieved with and without guidance.
-- ``study_compliance.png``: success rate against compliance (binned), guided and
-  unguided, with 95 % Wilson intervals.
+- ``study_compliance.png``: the primary endpoints' rates against compliance (binned), guided
+  and unguided, with 95 % Wilson intervals.
 """
 
 from __future__ import annotations
@@ -109,36 +109,42 @@ def write_study_figures(rows: list[dict], scene, folder, num_samples: int | None
     ax.set_ylim(alphas[0], alphas[-1])
     ax.set_xlabel("n (0 swage, 1 tip)")
     ax.set_ylabel("α [rad]")
-    ax.set_title("grasps on the manifold over H(z)" + (f": {name}" if name else ""), fontsize=10)
+    ax.set_title("grasps on the manifold over the base scene's H(z) (each operator's scene is drawn around it)"
+                 + (f": {name}" if name else ""), fontsize=9)
     fig.tight_layout(rect=(0, 0.07, 1, 1))
     fig.legend(*ax.get_legend_handles_labels(), fontsize=8, loc="lower center", ncol=4, frameon=False)
     written.append(_save(fig, folder, FIGURES[1]))
 
-    # 3. success rate against compliance
+    # 3. the primary endpoints against compliance
+    from drake_suture.study.stats import BINARY, PRIMARY
+
     edges = np.linspace(0.0, 1.0, 6)
-    fig, ax = plt.subplots(figsize=(6.0, 4.0))
     centres = (edges[:-1] + edges[1:]) / 2
-    for flag, color, label, dx in ((True, "tab:blue", "guided", 0.01), (False, "tab:red", "unguided", -0.01)):
-        rates, lo, hi = [], [], []
-        for a, b in zip(edges[:-1], edges[1:]):
-            sel = [r for r in rows if r["guidance"] == flag and a <= r["compliance"] < b + (b == 1.0)]
-            k = sum(r["outcome"] == "completed" for r in sel)
-            ci = wilson_interval(k, len(sel))
-            rates.append(k / len(sel) if sel else np.nan)
-            lo.append(ci[0] if ci else np.nan)
-            hi.append(ci[1] if ci else np.nan)
-        rates, lo, hi = map(np.array, (rates, lo, hi))
-        # (a Wilson bound can sit a rounding error on the wrong side of the rate: clip at 0)
-        yerr = [np.maximum(rates - lo, 0.0, where=np.isfinite(lo), out=np.full_like(rates, np.nan)),
-                np.maximum(hi - rates, 0.0, where=np.isfinite(hi), out=np.full_like(rates, np.nan))]
-        ax.errorbar(centres + dx, rates, yerr=yerr, color=color, marker="o", capsize=3,
-                    label=label)
-    ax.set_xlabel("operator compliance (binned)")
-    ax.set_ylabel("success rate (outcome completed)")
-    ax.set_ylim(-0.05, 1.05)
-    ax.set_xlim(0, 1)
-    ax.set_title((f"{name}: " if name else "") + "success rate against compliance (95 % Wilson intervals)", fontsize=10)
-    ax.legend(fontsize=8)
+    fig, axes = plt.subplots(1, len(PRIMARY), figsize=(5.2 * len(PRIMARY), 4.0), sharey=True)
+    for ax, endpoint in zip(axes, PRIMARY):
+        ok = BINARY[endpoint]
+        for flag, color, label, dx in ((True, "tab:blue", "guided", 0.01), (False, "tab:red", "unguided", -0.01)):
+            rates, lo, hi = [], [], []
+            for a, b in zip(edges[:-1], edges[1:]):
+                sel = [r for r in rows if r["guidance"] == flag and a <= r["compliance"] < b + (b == 1.0)]
+                k = sum(bool(ok(r)) for r in sel)
+                ci = wilson_interval(k, len(sel))
+                rates.append(k / len(sel) if sel else np.nan)
+                lo.append(ci[0] if ci else np.nan)
+                hi.append(ci[1] if ci else np.nan)
+            rates, lo, hi = map(np.array, (rates, lo, hi))
+            # (a Wilson bound can sit a rounding error on the wrong side of the rate: clip at 0)
+            yerr = [np.maximum(rates - lo, 0.0, where=np.isfinite(lo), out=np.full_like(rates, np.nan)),
+                    np.maximum(hi - rates, 0.0, where=np.isfinite(hi), out=np.full_like(rates, np.nan))]
+            ax.errorbar(centres + dx, rates, yerr=yerr, color=color, marker="o", capsize=3, label=label)
+        ax.set_xlabel("operator compliance (binned; unguided runs by their operator's)")
+        ax.set_title(endpoint.replace("_", " "), fontsize=10)
+        ax.set_ylim(-0.05, 1.05)
+        ax.set_xlim(0, 1)
+        ax.legend(fontsize=8)
+    axes[0].set_ylabel("rate (intention to treat)")
+    fig.suptitle((f"{name}: " if name else "") + "primary endpoints against compliance (95 % Wilson intervals)",
+                 fontsize=10)
     fig.tight_layout()
     written.append(_save(fig, folder, FIGURES[2]))
     return written
