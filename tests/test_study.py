@@ -429,3 +429,27 @@ def test_compute_stats_pairs_runs_by_operator():
     assert m["missing"] == {"guided_only": 0, "unguided_only": 0, "both": 1}  # operator 2: counted, not dropped
     assert m["at_bound"] == {"guided": 0, "unguided": 1}
     assert s["guided_only"]["peak_guidance_force_n"]["runs"] == 0
+
+
+def test_the_report_block_renders_the_endpoints_and_replaces_only_its_block():
+    from drake_suture.study.report import BEGIN, END, markdown, replace_block
+
+    def row(i, guided, outcome, margin, joints=None):
+        r = {c: None for c in study.COLUMNS}
+        r.update(operator=i, guidance=guided, seed=i, compliance=0.5, outcome=outcome, min_joint_margin=margin,
+                 grasp_time_s=1.0, stitch_progress_final=1.0, saturated_joints=joints, feasible_fraction=0.1)
+        return r
+
+    rows = [row(0, True, "completed", 0.2), row(0, False, "joint_limit", 0.0, "4"),
+            row(1, True, "path_lost", 0.1), row(1, False, "completed", 0.05)]
+    s = {"scenario": "exp3", "seed": 0, **study.compute_stats(rows, 2)}
+    assert s["primary"]["stitch_within_limits"]["guided"]["successes"] == 2  # path_lost is within the limits
+    assert s["primary"]["stitch_within_limits"]["unguided"]["successes"] == 1  # joint 4 at its limit is not
+    text = markdown(s, "python sims/study_report.py --operators 2")
+    assert "| primary: stitch within the joint limits | 2/2 " in text and "| primary: `completed` | 1/2 " in text
+    assert "McNemar 1 vs 0" in text and "outcomes, unguided: 1 completed, 1 joint_limit" in text
+    doc = f"# t\nbefore\n{BEGIN}\nOLD-BLOCK\n{END}\nafter\n"
+    new = replace_block(doc, text)
+    assert new.startswith("# t\nbefore\n") and new.endswith(f"{END}\nafter\n") and "OLD-BLOCK" not in new
+    with pytest.raises(ValueError, match="has no"):
+        replace_block("no markers", text)
