@@ -22,13 +22,12 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import PassThrough, PortSwitch
 
 from drake_suture.kinematics import psm
-from drake_suture.kinematics.spatial import rotation_exp
 from drake_suture.station.arms import add_mtm
 from drake_suture.kinematics.mtm import X_W_MTM
 from drake_suture.scenario import SutureScenario, needle_rest_pose
@@ -198,14 +197,12 @@ def BuildSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | N
         op = scenario.operator
         X_W_handle_home = RigidTransform(mtm_handle_pose(MTM_HOME, X_W_MTM))
         # its goal on the needle as the tracker shows it, with its hand's error, yielding to the cue
-        X_err = RigidTransform(RotationMatrix(rotation_exp(op.hand_rotation_error)), op.hand_position_error)
-        handle_pose_of = functools.partial(grasp_handle_pose, radius=scene.radius, X_err=X_err.GetAsMatrix4(),
-                                           params=mapping_params)
-        X_WN_rest = needle_rest_pose(scene).GetAsMatrix4()
-        goal = GraspGoal(intended=tuple(op.intended_grasp), handle_pose_of=handle_pose_of, needle_pose=X_WN_rest,
-                         yield_time=op.yield_time, period=scenario.guidance_period)
+        handle_pose_of = functools.partial(grasp_handle_pose, radius=scene.radius, params=mapping_params)
+        goal = GraspGoal(intended=tuple(op.intended_grasp), handle_pose_of=handle_pose_of,
+                         needle_pose=needle_rest_pose(scene).GetAsMatrix4(), yield_time=op.yield_time,
+                         period=scenario.guidance_period)
         human = add("human_operator", HumanOperator(
-            plant, mtm_instance, RigidTransform(handle_pose_of(op.intended_grasp, X_WN_rest)), op,
+            plant, mtm_instance, None, op,
             compliance=op.compliance if scenario.guidance else 0.0, start_pose=X_W_handle_home, goal=goal))
         builder.Connect(pose_filter.GetOutputPort("needle_pose"), human.GetInputPort("needle_pose"))
         builder.Connect(optimizer.GetOutputPort("grasp"), human.GetInputPort("cue_grasp"))

@@ -81,8 +81,8 @@ from drake_suture.systems.arguments import positive_period, require_finalized
 from drake_suture.scenario.config import OperatorConfig
 from drake_suture.kinematics.profiles import minimum_jerk
 from drake_suture.systems.scratch import DeclarePlantScratch
-from drake_suture.kinematics.spatial import (matmul9, matrix_of_pose12, paper_from_drake, pose12, rotation_error9,
-                                  rotation_exp9, rotation_log)
+from drake_suture.kinematics.spatial import (homogeneous, matmul9, matrix_of_pose12, paper_from_drake, pose12,
+                                             rotation_error9, rotation_exp, rotation_exp9, rotation_log)
 
 
 def handle_spatial_force(plant: MultibodyPlant, frame, wrench) -> ExternallyAppliedSpatialForce:
@@ -129,8 +129,9 @@ class GraspGoal:
 
     Attributes:
       intended: ``z_i = [n, α]``, the grasp the operator chooses by eye.
-      handle_pose_of: ``(z, X_WN) -> X_W_handle`` (4×4 arrays): the handle pose that puts the
-        gripper, with the hand's positioning error, at grasp ``z`` of a needle at ``X_WN``.
+      handle_pose_of: ``(z, X_WN, X_err) -> X_W_handle`` (4×4 arrays): the handle pose that puts
+        the gripper at grasp ``z`` of a needle at ``X_WN`` with the hand's positioning error
+        ``X_err`` (in F_e; the operator's ``hand_position_error``, ``hand_rotation_error``).
       needle_pose: ``X_WN`` (4×4) until the ``needle_pose`` input says otherwise (unconnected:
         always).
       yield_time: ``τ_y`` [s] > 0, how fast the goal yields to the cue (at full cue strength).
@@ -165,8 +166,8 @@ class HumanOperator(LeafSystem):
     Args:
       plant: finalized MultibodyPlant holding the MTM.
       mtm_instance: the MTM's model instance.
-      target_pose: the operator's own intended handle pose (world RigidTransform): the goal
-        without a ``goal``, the goal's initial value with one.
+      target_pose: the operator's own intended handle pose (world RigidTransform), the fixed goal
+        without a ``goal`` (with one, None: the goal's grasp on the needle, from initialization).
       operator: the hand, a validated :class:`~drake_suture.scenario.OperatorConfig` (its bounds
         are declared there; :func:`~drake_suture.diagram.MakeSutureDiagram` validates the scenario
         it is part of): impedance K_h, D_h, persistence K_i, the
@@ -194,14 +195,16 @@ class HumanOperator(LeafSystem):
       and 0 without a ``goal``).
     """
 
-    def __init__(self, plant: MultibodyPlant, mtm_instance: ModelInstanceIndex, target_pose: RigidTransform,
+    def __init__(self, plant: MultibodyPlant, mtm_instance: ModelInstanceIndex, target_pose: RigidTransform | None,
                  operator: OperatorConfig, *, compliance: float | None = None,
                  start_pose: RigidTransform | None = None, goal: GraspGoal | None = None, period: float = 0.001,
                  handle_frame: str = "handle"):
         super().__init__()
         self.set_name("human_operator")
         require_finalized(plant, "HumanOperator")
-        if not isinstance(target_pose, RigidTransform):
+        if goal is not None and not isinstance(goal, GraspGoal):
+            raise ValueError(f"goal must be a GraspGoal or None; got {type(goal).__name__}")
+        if not (isinstance(target_pose, RigidTransform) or (target_pose is None and goal is not None)):
             raise ValueError(f"target_pose must be a pydrake RigidTransform; got {type(target_pose).__name__}")
         if start_pose is not None and not isinstance(start_pose, RigidTransform):
             raise ValueError(f"start_pose must be a pydrake RigidTransform or None; got {type(start_pose).__name__}")
@@ -216,8 +219,6 @@ class HumanOperator(LeafSystem):
         self._K, self._D, self._Ki = (np.asarray(g, dtype=float) for g in (op.stiffness, op.damping, op.integral_gain))
         self._T = float(op.reach_duration)
         self._c = float(op.compliance if compliance is None else compliance)
-        if goal is not None and not isinstance(goal, GraspGoal):
-            raise ValueError(f"goal must be a GraspGoal or None; got {type(goal).__name__}")
         self._goal = goal
         self._h = positive_period(period)
         self._t0 = float(op.start_time)
@@ -237,7 +238,7 @@ class HumanOperator(LeafSystem):
         self._nq = plant.num_positions(mtm_instance)
         self._nv = plant.num_velocities(mtm_instance)
         self._scratch = DeclarePlantScratch(self, plant)  # per-Context (the fallback without the pose ports)
-        X_goal = self._X_target = target_pose.GetAsMatrix4()
+
         # the 1 ms path in plain floats: gains per axis, the handle's body and offset
         self._gains6 = tuple(tuple(np.repeat(g, 3).tolist()) for g in (self._K, self._Ki, self._D))
         # the applied force's body and point, set once (its wrench is replaced at each evaluation)
@@ -251,9 +252,12 @@ class HumanOperator(LeafSystem):
         self._twist_in = self.DeclareVectorInputPort("handle_velocity", 6)
         self._start = self.DeclareAbstractState(Value(start_pose if start_pose is not None else RigidTransform()))
         self._z = self.DeclareDiscreteState(6)
-        # the goal: [ζ, z_cue (2), X_goal (12-tuple)] (fixed without a GraspGoal)
+        # the goal: [ζ, z_cue (2), X_goal (12-tuple)] (fixed without a GraspGoal; with one, set at
+        # initialization from the needle at rest and then every goal period)
+        self._hand_error = (tuple(op.hand_rotation_error), tuple(op.hand_position_error))
+        X_goal = self._X_target = np.eye(4) if target_pose is None else target_pose.GetAsMatrix4()
         z_i = (0.0, 0.0) if goal is None else tuple(float(v) for v in goal.intended)
-        self._goal_state = self.DeclareDiscreteState(np.r_[0.0, z_i, pose12(X_goal)])
+        self._goal_state = self.DeclareDiscreteState(np.r_[0.0, z_i, X_goal[:3, :3].ravel(), X_goal[:3, 3]])
         if goal is not None:
             positive_period(goal.yield_time, "goal.yield_time")
             self._goal_period = positive_period(goal.period, "goal.period")
@@ -262,6 +266,8 @@ class HumanOperator(LeafSystem):
             self._strength_in = self.DeclareVectorInputPort("cue_strength", 1)
             self._stitch_in = self.DeclareVectorInputPort("stitch_active", 1)
             self.DeclarePeriodicDiscreteUpdateEvent(self._goal_period, 0.0, self._update_goal)
+            if target_pose is None:
+                self.DeclareInitializationDiscreteUpdateEvent(self._initial_goal)
         # the reach's dp, φ and start pose (12-tuple): derived from the start pose and the goal
         self._reach_cache = self.DeclareCacheEntry(
             "reach", ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._calc_reach),
@@ -326,7 +332,11 @@ class HumanOperator(LeafSystem):
         X_goal = matrix_of_pose12(context.get_discrete_state(self._goal_state).get_value()[3:])
         value.set_value(self._reach(self._start_pose(context), X_goal))
 
-    def _update_goal(self, context, discrete_state):
+    def _initial_goal(self, context, discrete_state):
+        """The goal at initialization: the intended grasp on the needle as seen (no yield yet)."""
+        self._update_goal(context, discrete_state, felt=False)
+
+    def _update_goal(self, context, discrete_state, felt: bool = True):
         """The goal on the needle (module docstring): ζ toward c while the cue is felt, the goal
         grasp on the needle as seen; all held while the jaws hold the needle."""
         g = self._goal
@@ -334,7 +344,7 @@ class HumanOperator(LeafSystem):
         if self._stitch_in.HasValue(context) and self._stitch_in.Eval(context)[0] > 0.5:
             return
         zeta, z_cue = float(x[0]), x[1:3]
-        sigma = float(self._strength_in.Eval(context)[0]) if self._strength_in.HasValue(context) else 0.0
+        sigma = float(self._strength_in.Eval(context)[0]) if felt and self._strength_in.HasValue(context) else 0.0
         if sigma > 0.0 and np.isfinite(sigma):
             cue = np.asarray(self._cue_in.Eval(context)) if self._cue_in.HasValue(context) else z_cue
             if np.all(np.isfinite(cue)):
@@ -344,7 +354,8 @@ class HumanOperator(LeafSystem):
         if self._needle_in.HasValue(context):
             seen = self._needle_in.Eval(context).GetAsMatrix4()
             X_WN = seen if np.all(np.isfinite(seen)) else X_WN
-        X_goal = g.handle_pose_of(g.grasp(zeta, z_cue), X_WN)
+        X_err = homogeneous(rotation_exp(self._hand_error[0]), self._hand_error[1])
+        X_goal = g.handle_pose_of(g.grasp(zeta, z_cue), X_WN, X_err)
         discrete_state.set_value(self._goal_state, np.r_[zeta, z_cue, pose12(X_goal)])
 
     def _calc_goal_grasp(self, context, output):

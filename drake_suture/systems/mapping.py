@@ -280,7 +280,7 @@ def calibrate(scene, intended_grasp, reach_start_offset) -> tuple[MappingParamet
 
 
 
-def grasp_handle_pose(z, X_WN, radius: float, X_err, params: MappingParameters) -> np.ndarray:
+def grasp_handle_pose(z, X_WN, X_err, radius: float, params: MappingParameters) -> np.ndarray:
     """The handle pose (4×4) that puts the gripper frame F_e at ``X_WN · X_ng(z) · X_err``: grasp
     ``z`` of a needle at ``X_WN`` (4×4) with the hand's positioning error ``X_err`` (4×4, in F_e),
     under the map ``params`` (the simulated operator's goal, :class:`~drake_suture.systems.human.GraspGoal`)."""

@@ -123,7 +123,7 @@ def test_spatial_force_is_the_wrench_at_the_handle():
 def _line_goal(yield_time=0.3) -> GraspGoal:
     """A goal whose "needle" is the segment from X_OWN (n = 0) to X_GUIDANCE (n = 1): grasp n puts
     the handle at the fraction n of the way (the same orientation)."""
-    def handle_pose_of(z, X_WN):
+    def handle_pose_of(z, X_WN, X_err):
         return homogeneous(X_OWN[:3, :3], X_OWN[:3, 3] + z[0] * (X_GUIDANCE[:3, 3] - X_OWN[:3, 3]))
     return GraspGoal(intended=(0.0, 0.0), handle_pose_of=handle_pose_of, needle_pose=np.eye(4), yield_time=yield_time)
 
