@@ -13,6 +13,7 @@ import io
 import json
 import math
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -155,6 +156,9 @@ def test_killed_mid_way_and_restarted_gives_the_same_table(reference, tmp_path):
     partial = _rows(table)
     assert 1 <= len(partial) < 4
     assert "resume" in stderr
+    # the runs in flight counted as they are: at most one per worker running, the rest queued
+    lost = re.search(r"\((\d+) running lost, (\d+) queued not started\)", stderr)
+    assert lost and 1 <= int(lost[1]) <= 2 and int(lost[1]) + int(lost[2]) == 4 - len(partial), stderr
     result = _cli(args)
     assert result.returncode == 0, result.stderr
     assert f"{4 - len(partial)} runs computed" in result.stdout
@@ -336,6 +340,7 @@ def test_a_huge_study_starts_its_runs_at_once(tmp_path):
             raise
     assert proc.returncode == 143, stderr
     assert "run the same command to resume" in stderr
+    assert re.search(r"\(1 running lost, \d+ queued not started\)", stderr), stderr  # one worker: one running
 
 
 def test_an_interrupt_after_the_runs_finished_keeps_them(tmp_path, monkeypatch):
