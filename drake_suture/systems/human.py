@@ -341,8 +341,8 @@ class HumanOperator(LeafSystem):
         grasp on the needle as seen; all held while the jaws hold the needle."""
         g = self._goal
         x = context.get_discrete_state(self._goal_state).get_value()
-        if self._stitch_in.HasValue(context) and self._stitch_in.Eval(context)[0] > 0.5:
-            return
+        if felt and self._stitch_in.HasValue(context) and self._stitch_in.Eval(context)[0] > 0.5:
+            return  # (at initialization the goal is set whatever the phase: a grasped start holds it)
         zeta, z_cue = float(x[0]), x[1:3]
         sigma = float(self._strength_in.Eval(context)[0]) if felt and self._strength_in.HasValue(context) else 0.0
         if sigma > 0.0 and np.isfinite(sigma):
