@@ -104,7 +104,7 @@ def test_dropouts_fade_guidance_out_and_back_in(span):
     result = run(f"tracker: {{dropouts: [[0.1, {0.1 + span}]]}}")
     s = result.summary
     check_safe(s)
-    assert s["outcome"] == "completed"
+    assert s["outcome"] == ("completed" if span < 1.0 else "path_lost")
     t, g = result.logs["guiding"]
     steps = np.abs(np.diff(g[:, 0]))
     assert steps.max() < 0.03  # smooth fade (0.3 s), never a step
@@ -114,10 +114,17 @@ def test_dropouts_fade_guidance_out_and_back_in(span):
         assert s["min_guidance_gain_before_grasp"] < 0.05
     else:
         assert stale == []
-    # guidance returns: the operator still ends at the optimum (alpha within 0.06 rad: the rotational cue is
-    # capped at 0.12 N·m in exp 3 to stay within the MTM wrist motors, and leaves the handle 0.05 rad short)
     z_star = s["optimizer"]["z_star"]
-    assert abs(s["grasp_z"][0] - z_star[0]) < 0.01 and abs(s["grasp_z"][1] - z_star[1]) < 0.06
+    if span < 1.0:
+        # guidance returns during the reach: the operator still ends at the optimum (alpha within 0.06 rad:
+        # the rotational cue is capped at 0.12 N·m in exp 3 to stay within the MTM wrist motors)
+        assert abs(s["grasp_z"][0] - z_star[0]) < 0.01 and abs(s["grasp_z"][1] - z_star[1]) < 0.06
+    else:
+        # gone for the whole reach: the operator keeps the yield it had when the cue faded and grasps on the
+        # needle between its intention [0.15, 0] and z*, clear of the joint limits (the tip 2.3 mm off: path_lost)
+        z_i, d = np.array([0.15, 0.0]), np.array(z_star) - [0.15, 0.0]
+        along = float((np.array(s["grasp_z"]) - z_i) @ d / (d @ d))
+        assert 0.3 < along < 0.9 and s["saturated_joints"] == [], (along, s["saturated_joints"])
 
 
 @pytest.mark.parametrize("fault", [
@@ -168,14 +175,14 @@ def test_operator_extremes_stay_stable_and_within_limits(disturbance):
     if disturbance.startswith("shove"):
         # the 30 N shove (from 0.3 s) asks more than the motors have: clipped, flagged from its onset
         assert max(s["mtm_torque_demand_fraction"]) > 1.0
-        first = min(span[0] for spans in s["mtm_torque_saturated"].values() for span in spans)
-        assert 0.3 <= first < 0.35
+        # (the reach itself already clips the wrist's joints 3, 5, 7 at times: docs/fidelity.md)
+        spans = [span for spans in s["mtm_torque_saturated"].values() for span in spans]
+        assert any(span[0] <= 0.31 and span[1] >= 0.3 for span in spans), s["mtm_torque_saturated"]
 
 
 def test_the_hardest_shove_the_fields_allow_completes_the_run():
-    """50 N on the handle (operator.shove's bound) drives the MTM's wrist to ~10.6x its velocity
-    limit — past the divergence bound of a run without a push — and the run then completes: a
-    fast MTM under a push is the push's doing (run.PUSHED_SPEED_FACTOR)."""
+    """50 N on the handle (operator.shove's bound) drives the MTM's wrist to ~7.1x its velocity
+    limit (the operator's persistent hand holding against it), and the run then completes."""
     result = run("operator: {shove: [0.6, 0.1, 50.0, 0.0, 0.0]}")
     s = result.summary
     check_safe(s)
@@ -184,7 +191,7 @@ def test_the_hardest_shove_the_fields_allow_completes_the_run():
 
     _, x = result.logs["mtm_state"]  # (at the 5 ms ticks, where the monitor looks)
     factor = float(np.max(np.abs(x[:, 7:]) / VELOCITY_LIMITS))
-    assert 10.0 < factor < run_module.PUSHED_SPEED_FACTOR  # ~10.6x: past the bound without a push
+    assert 5.0 < factor < run_module.UNSTABLE_SPEED_FACTOR  # ~7.1x (and > 5x: the next test's bound)
 
 
 def test_a_push_past_the_bound_is_aborted_naming_the_push(monkeypatch):
