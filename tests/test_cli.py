@@ -254,7 +254,10 @@ def test_a_biased_tracker_says_why_there_was_no_grasp():
 
 
 def test_a_stale_estimate_at_the_end_of_the_reach_is_the_reason():
-    s = run_scenario(LoadScenario(scenario_name="exp3", scenario_text="tracker: {dropouts: [[0.3, 60.0]]}\nreach_timeout: 1.5"),
+    """The tracker gone from 0.3 s and an operator whose hand misses the needle by 5 mm (it never
+    closes the jaws): the guidance had faded out, and that is the reason given, before the miss."""
+    s = run_scenario(LoadScenario(scenario_name="exp3", scenario_text="tracker: {dropouts: [[0.3, 60.0]]}\n"
+                                  "reach_timeout: 1.5\noperator: {hand_position_error: [0.005, 0.0, 0.0]}"),
                      None, plots=False).summary
     assert s["outcome"] == "no_grasp" and s["outcome_reason"] == "estimate_stale"
 
