@@ -45,6 +45,7 @@ def main(argv=None) -> int:
     p.add_argument("--out", default="out/study_report", help="the study's folder (default out/study_report)")
     p.add_argument("--docs", default=str(Path(__file__).resolve().parents[1] / "docs"),
                    help="where study.md and the figures go (default the project's docs/)")
+    p.add_argument("--distribution", default=None, help="YAML overrides of the default distribution (default none)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
     docs = Path(args.docs)
@@ -57,7 +58,7 @@ def main(argv=None) -> int:
         text = doc.read_text()
         replace_block(text, "")  # (the markers are there: checked before hours of runs)
         result = run_study(name, args.operators, args.out, seed=args.seed, workers=args.workers,
-                           address=args.address, progress=not args.no_progress)
+                           address=args.address, progress=not args.no_progress, distribution=args.distribution)
     except ValueError as err:
         print(f"study_report: {err}", file=sys.stderr)
         return 2

@@ -96,7 +96,11 @@ class OperatorDistribution:
       stiffness_translational [N/m] ~ U[200, 500]: relaxed to firm hand grips around
         the 300 N/m default.
       stiffness_rotational [N·m/rad] ~ U[0.5, 1.5] around the 1 N·m/rad default.
-      damping_translational [N·s/m] ~ U[5, 15] around 10.
+      damping_translational [N·s/m] ~ U[20, 50]: a hand holding against a felt force co-contracts
+        (the arm's endpoint viscosity rises with it, to tens of N·s/m). With 5–15 N·s/m an operator
+        that holds its own grasp against the guidance's saturated 4 N (its compliance low, its grasp
+        far from z*) keeps the handle in a ~2 Hz, 2–4 mm wobble (the MTM's motors clipped) and never
+        closes the jaws; from 20 N·s/m it settles and grasps.
       damping_rotational [N·m·s/rad] ~ U[0.03, 0.07] around 0.05: narrow on purpose —
         the MTM gimbal's bare inertia (2–4·10⁻⁴ kg·m²) makes a rotational hand damping
         much above this unstable at the 5 ms control rate
@@ -123,7 +127,7 @@ class OperatorDistribution:
     yield_time: tuple[float, float] = (0.2, 0.5)
     stiffness_translational: tuple[float, float] = (200.0, 500.0)
     stiffness_rotational: tuple[float, float] = (0.5, 1.5)
-    damping_translational: tuple[float, float] = (5.0, 15.0)
+    damping_translational: tuple[float, float] = (20.0, 50.0)
     damping_rotational: tuple[float, float] = (0.03, 0.07)
     tremor_amplitude: tuple[float, float] = (0.0, 0.5)
     tremor_frequency: tuple[float, float] = (6.0, 12.0)
