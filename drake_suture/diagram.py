@@ -8,8 +8,10 @@ The diagram (named systems; rates in brackets)::
     needle_pose_filter [5 ms]  rejects bad measurements, holds the last valid pose
     grasp_optimizer [5 ms]  z*, x_g,d from the tracked needle pose
     mapping (eq. 18) → guidance_gate [5 ms] → mtm_controller [5 ms]  impedance (eqs. 20–21)
-    human_operator [1 ms]  the simulated surgeon's wrench on the handle (operator="simulated")
-    force_observer [1 ms, optional]  estimate of the human wrench for the controller
+    human_operator [1 ms]  the simulated surgeon's wrench on the handle, its presence at the console
+             and its MTM gripper pinch (operator="simulated"; else the diagram's inputs)
+    force_observer [1 ms]  estimate of the human wrench (the controller's, with use_force_observer)
+    hand_contact [5 ms]  hands-off detection from the estimate and the handle's motion
     psm_follower [1 ms]  MTM → forward map → PSM IK (teleoperation, reach phase)
     stitch_executor [1 ms]  CLIK along the stitch (post-grasp), started by the supervisor
     supervisor [5 ms]  the task's phase; detects the grasp, starts the stitch, switches the command
@@ -35,6 +37,7 @@ from drake_suture.station import (BuildDvrkStation, StationHandles, MTM_HANDLE_W
                                   )
 from drake_suture.systems.grasp_optimizer import GraspOptimizer
 from drake_suture.systems.guidance_gate import GuidanceGate
+from drake_suture.systems.hand_contact import HandContact
 from drake_suture.systems.human import HumanOperator
 from drake_suture.systems.mapping import MTM_HOME, MasterSlaveMapping, calibrate, mtm_handle_pose
 from drake_suture.systems.mtm_impedance import ImpedanceGains, MtmImpedanceController
@@ -47,6 +50,10 @@ from drake_suture.systems.tracker import NeedleTracker
 
 #: ``operator`` choices of :func:`MakeSutureDiagram`.
 OPERATORS = ("simulated", None)
+#: The console's inputs of an ``operator=None`` diagram: the operator-present sensor (1: 1 or 0, as
+#: the dVRK console publishes it) and the MTM gripper's angle (1, rad, CRTK ``gripper/measured_js``).
+OPERATOR_PRESENT = "console.operator_present"
+MTM_GRIPPER = "mtm.gripper"
 
 
 @dataclass(frozen=True)
@@ -70,8 +77,11 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
         ``mtm.handle_wrench``; ``None`` exports ``mtm.handle_wrench`` (6: the
         operator's wrench ``[f; τ]`` on the handle, world frame) as the diagram's
         input, so that any source can drive the MTM, with two optional inputs
-        ``guidance_enable`` (1: the guidance gate's runtime switch) and
-        ``close_request`` (1: the gripper closes only while it reads 1), and two
+        ``guidance_enable`` (1: the guidance gate's runtime switch) and the console's two,
+        :data:`OPERATOR_PRESENT` (1: 1 present, 0 away — unconnected, present) and
+        :data:`MTM_GRIPPER` (1: the MTM gripper's angle [rad], CRTK ``gripper/measured_js``; the
+        jaws close when it is pinched to 0 — unconnected, they close by themselves within the
+        grasp tolerances), and two
         more outputs, ``mtm_handle_pose`` (RigidTransform) and ``mtm_handle_velocity``
         (6, ``[v; ω]`` world) — what :mod:`drake_suture.teleop` connects.
 
@@ -81,7 +91,10 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
     ``stitch_active``, ``stitching``, ``stitch_progress``, ``tov_manipulability``, ``stitch_duration``,
     ``alignment`` (the post-grasp alignment's plan: mode, duration, blocking joint),
     ``estimate_age``, ``estimate_rejected``, ``guiding``, ``optimizer_iterations``,
-    ``optimizer_status``, ``grasp_valid``, ``human_wrench_estimate``, ``controller_input_fault``,
+    ``optimizer_status``, ``grasp_valid``, ``human_wrench_estimate`` (the wrench the controller is
+    told), ``observed_hand_wrench`` (the force observer's estimate), ``hand_on_handle`` (1: the
+    hands-off detection), ``operator_present`` (1), ``jaws`` (3: closed on nothing, how many times,
+    the gripper angle), ``controller_input_fault``,
     ``mtm_torque`` (applied, within the effort limits), ``mtm_torque_demand`` (before the
     clip), ``mtm_torque_saturated``, ``psm_net_actuation`` (the plant's applied PSM efforts, PD
     included, after its effort-limit clamp), ``psm_feedforward`` (the PSM's gravity
@@ -138,7 +151,7 @@ def BuildSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | N
     builder.Connect(station.GetOutputPort(PSM_MEASURED_JS), supervisor.GetInputPort("psm_state"))
     for name in ("stitching", "stitch_progress", "stitch_end_time"):
         builder.Connect(executor.GetOutputPort(name), supervisor.GetInputPort(name))
-    builder.Connect(supervisor.GetOutputPort("grasp_command"), executor.GetInputPort("grasp_command"))
+    builder.Connect(supervisor.GetOutputPort("stitch_command"), executor.GetInputPort("grasp_command"))
     builder.Connect(station.GetOutputPort(PSM_MEASURED_JS), executor.GetInputPort("psm_state"))
     stitch_active = supervisor.GetOutputPort("stitch_active")
     switch = add("psm_command", PortSwitch(12))
@@ -152,7 +165,7 @@ def BuildSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | N
     builder.Connect(handle_velocity, follower.GetInputPort("handle_velocity"))
     builder.Connect(follower.GetOutputPort("psm_desired_state"), teleop_in)
     builder.Connect(executor.GetOutputPort("psm_desired_state"), stitch_in)
-    builder.Connect(stitch_active, follower.GetInputPort("hold"))
+    builder.Connect(supervisor.GetOutputPort("teleop_hold"), follower.GetInputPort("hold"))
     builder.Connect(switch.get_output_port(), station.GetInputPort(PSM_SERVO_JP))
 
     # Guidance: tracker → pose filter → optimizer → mapping → gate → impedance controller.
@@ -190,7 +203,11 @@ def BuildSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | N
     builder.Connect(gate.GetOutputPort("handle_pose_command"), controller.GetInputPort("handle_pose_desired"))
     builder.Connect(controller.GetOutputPort("mtm_torque"), station.GetInputPort(MTM_SERVO_JF))
 
-    # The operator on the MTM handle: the simulated surgeon, or the diagram's input.
+    # The operator on the MTM handle: the simulated surgeon, or the diagram's input. The person's
+    # console signals (presence, the gripper) go to every system that heeds them.
+    person = {OPERATOR_PRESENT: [supervisor.GetInputPort("operator_present"), gate.GetInputPort("operator_present"),
+                                 controller.GetInputPort("operator_present")],
+              MTM_GRIPPER: [supervisor.GetInputPort("mtm_gripper")]}
     exports = {}
     if operator == "simulated":
         op = scenario.operator
@@ -204,6 +221,9 @@ def BuildSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | N
         builder.Connect(human.GetOutputPort("applied_wrench"), station.GetInputPort(MTM_HANDLE_WRENCH))
         hand_wrench = human.GetOutputPort("applied_wrench")
         exports["applied_wrench"] = hand_wrench
+        for name, output in ((OPERATOR_PRESENT, "operator_present"), (MTM_GRIPPER, "gripper")):
+            for port in person[name]:
+                builder.Connect(human.GetOutputPort(output), port)
     else:  # the input, passed through so that it is logged and told to the controller like the simulated hand's
         hand = add("operator_input", PassThrough(6))
         builder.ExportInput(hand.get_input_port(), MTM_HANDLE_WRENCH)
@@ -212,14 +232,25 @@ def BuildSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | N
         # the outside operator's switches (optional inputs: unconnected, guidance stays on and
         # the gripper closes by itself) and the handle as the station measures it
         builder.ExportInput(gate.GetInputPort("enable"), "guidance_enable")
-        builder.ExportInput(supervisor.GetInputPort("close_request"), "close_request")
+        for name, ports in person.items():
+            builder.ExportInput(ports[0], name)
+            for port in ports[1:]:
+                builder.ConnectInput(name, port)
         exports["mtm_handle_pose"] = handle_pose
         exports["mtm_handle_velocity"] = handle_velocity
         hand_wrench = hand.get_output_port()
+    # The observer's estimate of the hand's wrench: what tells a held handle from a released one
+    # (and, with use_force_observer, what the controller is told).
+    observer = add("force_observer", ForceObserver(control_plant, control_mtm, period=scenario.plant_time_step))
+    builder.Connect(mtm_state, observer.GetInputPort("mtm_state"))
+    builder.Connect(controller.GetOutputPort("mtm_torque"), observer.GetInputPort("mtm_torque"))
+    contact = add("hand_contact", HandContact(period=scenario.guidance_period))
+    builder.Connect(observer.GetOutputPort("human_wrench_estimate"), contact.GetInputPort("human_wrench"))
+    builder.Connect(handle_velocity, contact.GetInputPort("handle_velocity"))
+    builder.Connect(contact.GetOutputPort("hand_on_handle"), gate.GetInputPort("hand_on_handle"))
+    exports["hand_on_handle"] = contact.GetOutputPort("hand_on_handle")
+    exports["observed_hand_wrench"] = observer.GetOutputPort("human_wrench_estimate")
     if scenario.use_force_observer:
-        observer = add("force_observer", ForceObserver(control_plant, control_mtm, period=scenario.plant_time_step))
-        builder.Connect(mtm_state, observer.GetInputPort("mtm_state"))
-        builder.Connect(controller.GetOutputPort("mtm_torque"), observer.GetInputPort("mtm_torque"))
         builder.Connect(observer.GetOutputPort("human_wrench_estimate"), controller.GetInputPort("human_wrench"))
         exports["human_wrench_estimate"] = observer.GetOutputPort("human_wrench_estimate")
     else:  # the controller is told the wrench the hand (simulated or outside) applies
@@ -259,6 +290,8 @@ def BuildSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | N
         "grasp_command": supervisor.GetOutputPort("grasp_command"),
         "grasp_check": supervisor.GetOutputPort("grasp_check"),
         "done": supervisor.GetOutputPort("done"),
+        "operator_present": supervisor.GetOutputPort("operator_present"),
+        "jaws": supervisor.GetOutputPort("jaws"),
         "needle_pose_estimate": pose_filter.GetOutputPort("needle_pose"),
         "needle_pose": station.GetOutputPort(NEEDLE_MEASURED_CP),
         "query_object": station.GetOutputPort("query_object"),
@@ -274,7 +307,8 @@ def BuildSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | N
     return SutureHandles(diagram=diagram, station=hardware, executor=executor, follower=follower)
 
 
-__all__ = ["MakeSutureDiagram", "BuildSutureDiagram", "SutureHandles", "OPERATORS", "graphviz"]
+__all__ = ["MakeSutureDiagram", "BuildSutureDiagram", "SutureHandles", "OPERATORS", "OPERATOR_PRESENT", "MTM_GRIPPER",
+           "graphviz"]
 
 
 def graphviz(scenario: SutureScenario | None = None, max_depth: int = 1) -> str:

@@ -66,7 +66,8 @@ _DERIVED = ["stitch_progress", "needle_tip_desired", "needle_tip_position", "tov
 _SLOW = ["grasp", "cost", "optimizer_iterations", "optimizer_status", "grasp_valid", "rendered_wrench",
          "human_wrench_estimate", "mtm_state", "estimate_age", "estimate_rejected", "guiding",
          "controller_input_fault", "mtm_torque", "mtm_torque_demand", "mtm_torque_saturated",
-         "stitch_duration", "stitch_end_time", "grasp_command", "grasp_check", "phase", "alignment"]
+         "stitch_duration", "stitch_end_time", "grasp_command", "grasp_check", "phase", "alignment",
+         "operator_present", "jaws", "hand_on_handle", "observed_hand_wrench"]
 #: Logged for a dataset only (``build(..., poses=True)``): the needle's true and estimated
 #: poses, ``[x, y, z, qw, qx, qy, qz]`` (:class:`~drake_suture.systems.pose_vector.PoseVector`), at 5 ms.
 _POSES = ["needle_pose", "needle_pose_estimate"]

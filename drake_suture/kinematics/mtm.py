@@ -21,6 +21,15 @@ from drake_suture.kinematics.spatial import matrix_of_pose12
 #: patient side, joint 1 axis vertical, so the handle at home is in front of the base.
 X_W_MTM = RigidTransform(RollPitchYaw(0.0, 0.0, np.pi / 2), [0.0, 1.0, 0.0])
 
+#: The MTM's gripper (CRTK ``gripper/measured_js``, one joint position [rad]), as the dVRK's
+#: teleoperation reads it (dVRK documentation, "PSM teleoperation", Gripper and jaws:
+#: github.com/jhu-dvrk/dvrk-readthedocs, docs/pages/software/architecture/components/teleop-psm.rst):
+#: held open by two springs; zero is where the second, stronger spring starts, and "a zero angle
+#: represents closed gripper and jaws"; squeezed harder it reads negative. Fully open it reads
+#: about 60° (the gripper maximum the dVRK's teleoperation scales to the jaws' opening).
+GRIPPER_OPEN = math.radians(60.0)
+GRIPPER_CLOSED = 0.0
+
 JOINT_NAMES = ("outer_yaw", "shoulder_pitch", "elbow_pitch", "wrist_platform", "wrist_pitch", "wrist_yaw", "wrist_roll")
 NUM_JOINTS = 7
 

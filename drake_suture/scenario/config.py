@@ -93,6 +93,8 @@ class OperatorConfig:
       tremor_band: ``[low, high]`` the tremor's frequency band [Hz] (0 < low <= high).
       shove: ``[t_start, duration, fx, fy, fz]`` extra force [N] (empty: none);
       let_go_time: the hand lets go of the handle then [s] (None: never);
+      absent_spans: ``[start, end]`` spans [s] away from the console (``console.operator_present`` 0);
+      pinch_speed: the hand pinches the MTM gripper when the handle, having moved faster, slows below it [m/s];
       oscillation: ``[t_start, t_end, amplitude N, frequency Hz, ax, ay, az]``.
 
     Ranges: each field declares its own (``python -m drake_suture.scenario bounds``).
@@ -137,6 +139,14 @@ class OperatorConfig:
                                                                           "on the handle"))
     let_go_time: typing.Optional[float] = entry(None, unit="s", what="the hand lets go then (null: never)",
                                                 bound=Bound(text="null or [0, 60] s", why="within the run"))
+    absent_spans: typing.List[typing.List[float]] = entry(
+        default_factory=list, unit="s", what="`[start, end]` spans away from the console: "
+        "`console.operator_present` reads 0 (empty: always present)",
+        bound=Bound(text="start ≤ end in [0, 60] s", why="within the run"))
+    pinch_speed: float = entry(0.005, unit="m/s", what="the hand pinches the MTM gripper once the handle, "
+                               "having moved faster, slows below this (its hand is where it intends)",
+                               bound=Bound(0.0, 0.5, "m/s", low_open=True,
+                                           why="a hand coming to rest; faster than a reach's peak never pinches"))
     oscillation: typing.List[float] = entry(
         default_factory=list, unit="s, N, Hz", what="`[t_start, t_end, amplitude, frequency, ax, ay, az]`",
         bound=Bound(text="t_start ≤ t_end in [0, 60] s, amplitude [0, 50] N, frequency (0, 100] Hz",
@@ -160,6 +170,14 @@ class OperatorConfig:
                       "operator.shove force |(fx, fy, fz)|", 0.0, F, "N")
         if self.let_go_time is not None:
             number_in(self.let_go_time, "operator.let_go_time (or None)", 0.0, T, "s")
+        for i, span in enumerate(self.absent_spans):
+            where = f"operator.absent_spans[{i}]"
+            try:
+                values = numbers(span, where, 2)
+            except ValueError as err:
+                raise ValueError(f"operator.absent_spans must be [start, end] lists; {err}") from err
+            t0 = number_in(values[0], f"{where} start", 0.0, T, "s")
+            number_in(values[1], f"{where} end (start <= end)", t0, T, "s")
         if len(self.oscillation):
             o = numbers(self.oscillation, "operator.oscillation (t_start, t_end, amplitude, frequency, ax, ay, az)", 7)
             number_in(o[0], "operator.oscillation t_start", 0.0, T, "s")

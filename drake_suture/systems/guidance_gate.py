@@ -25,10 +25,19 @@ class GuidanceGate(LeafSystem):
     out smoothly — no step — and is zero when ``g = 0``: the MTM does not push toward
     an arbitrary pose.
 
+    Two more reasons come from the person: ``hand_on_handle`` reading 0 (a released handle,
+    :class:`~drake_suture.systems.hand_contact.HandContact`) fades the guidance out like the
+    others, so that it never carries a handle nobody holds to the grasp; ``operator_present``
+    reading 0 (the console's operator-present sensor) drops the gain to 0 at once — the
+    controller renders nothing then (:class:`~drake_suture.systems.mtm_impedance.MtmImpedanceController`)
+    — and the guidance fades back in from the handle's own pose when the operator returns.
+
     Inputs: ``handle_pose_desired`` (RigidTransform), ``mtm_state`` (14), ``valid`` (1),
     ``stitch_active`` (1), ``estimate_age`` (1, optional: unconnected means fresh),
     ``enable`` (1, optional: a runtime switch, e.g. the teleoperator's guidance key;
-    unconnected means on; off fades the guidance out like any other reason).
+    unconnected means on; off fades the guidance out like any other reason),
+    ``hand_on_handle`` (1, optional: unconnected means held), ``operator_present`` (1,
+    optional: unconnected means present).
     Outputs: ``handle_pose_command`` (RigidTransform), ``guiding`` (1: ``σ(g)``).
     """
 
@@ -47,6 +56,8 @@ class GuidanceGate(LeafSystem):
         self._mtm = self.DeclareVectorInputPort("mtm_state", 14)
         self._valid, self._stitch, self._age, self._enable = (
             self.DeclareVectorInputPort(name, 1) for name in ("valid", "stitch_active", "estimate_age", "enable"))
+        self._hand, self._present = (self.DeclareVectorInputPort(name, 1)
+                                     for name in ("hand_on_handle", "operator_present"))
         self._gain = self.DeclareDiscreteState(BasicVector([0.0]))  # guidance fades in at the start too
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         self.DeclareAbstractOutputPort("handle_pose_command", lambda: AbstractValue.Make(RigidTransform()),
@@ -60,12 +71,16 @@ class GuidanceGate(LeafSystem):
             age = self._age.Eval(context)[0]
             fresh = bool(np.isfinite(age) and age <= self._max_age)
         switched_on = not self._enable.HasValue(context) or self._enable.Eval(context)[0] > 0.5
-        return (self._enabled and switched_on and fresh and self._valid.Eval(context)[0] > 0.5
+        held = not self._hand.HasValue(context) or self._hand.Eval(context)[0] > 0.5
+        return (self._enabled and switched_on and held and fresh and self._valid.Eval(context)[0] > 0.5
                 and self._stitch.Eval(context)[0] < 0.5)
 
     def _update(self, context, discrete_state):
         g = context.get_discrete_state(self._gain).GetAtIndex(0)
-        g = min(1.0, g + self._step) if self.wanted(context) else max(0.0, g - self._step)
+        if self._present.HasValue(context) and self._present.Eval(context)[0] < 0.5:
+            g = 0.0  # nobody at the console: nothing to guide
+        else:
+            g = min(1.0, g + self._step) if self.wanted(context) else max(0.0, g - self._step)
         discrete_state.get_mutable_vector(self._gain).SetAtIndex(0, g)
 
     def _sigma(self, context) -> float:

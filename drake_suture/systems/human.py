@@ -51,12 +51,24 @@ directions ``d_i``, frequencies ``f_i`` in the tremor band and phases ``φ_i`` d
 once from ``numpy.random.default_rng(seed)`` at construction: deterministic given
 the seed, bounded by the amplitude ``a``.
 
+The console and the gripper. The operator also drives what the dVRK console reads of a
+person: ``operator_present`` (1: 1 at the console, 0 within ``operator.absent_spans``, the
+console's head sensor) and ``gripper`` (1: the MTM gripper's angle [rad], CRTK
+``gripper/measured_js``; :data:`~drake_suture.kinematics.mtm.GRIPPER_OPEN` open,
+:data:`~drake_suture.kinematics.mtm.GRIPPER_CLOSED` closed). The hand pinches when its hand is
+where it intends: once the reach has begun, the handle has moved faster than
+``operator.pinch_speed`` and then slows below it (the hand comes to rest where its own target
+and the cues it yields to put it) — checked every 5 ms, at the operator's console only; the
+pinch closes the gripper at a constant rate over :data:`PINCH_TIME` and holds it closed. A hand
+that has let go pinches nothing: its gripper springs open.
+
 The wrench reaches the plant through ``get_applied_spatial_force_input_port()``
 (an ExternallyAppliedSpatialForce on the handle's body), not as joint torques.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -70,10 +82,23 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 from drake_suture._checks import finite_array, number_in
 from drake_suture.systems.arguments import positive_period, require_finalized
 from drake_suture.scenario.config import OperatorConfig
+from drake_suture.kinematics.mtm import GRIPPER_CLOSED, GRIPPER_OPEN
 from drake_suture.kinematics.profiles import minimum_jerk
 from drake_suture.systems.scratch import DeclarePlantScratch
 from drake_suture.kinematics.spatial import (matmul9, matrix_of_pose12, paper_from_drake, pose12, rotation_error9,
                                   rotation_exp9, rotation_log)
+
+
+#: How long the simulated hand's pinch takes to close the gripper from open [s] (a deliberate
+#: pinch of the fingers).
+PINCH_TIME = 0.1
+#: The period of the hand's pinch decision [s] (the console's 5 ms tick).
+PINCH_PERIOD = 0.005
+
+
+def present_at(t: float, absent_spans) -> bool:
+    """Whether the operator is at the console at time ``t``: outside every ``[start, end)`` span."""
+    return not any(a <= t < b for a, b in absent_spans)
 
 
 def handle_spatial_force(plant: MultibodyPlant, frame, wrench) -> ExternallyAppliedSpatialForce:
@@ -148,7 +173,9 @@ class HumanOperator(LeafSystem):
       outputs ``applied_spatial_force`` (abstract list of ExternallyAppliedSpatialForce,
       for ``plant.get_applied_spatial_force_input_port()``), ``applied_wrench`` (6, world
       ``[f; τ]`` at the handle: the true wrench, for logging and for the controller),
-      ``hand_reference_pose`` (abstract RigidTransform, the reach's current reference).
+      ``hand_reference_pose`` (abstract RigidTransform, the reach's current reference),
+      ``operator_present`` (1) and ``gripper`` (1, rad) — the console's presence and the MTM
+      gripper's angle (the module docstring).
     """
 
     def __init__(self, plant: MultibodyPlant, mtm_instance: ModelInstanceIndex, target_pose: RigidTransform,
@@ -229,6 +256,16 @@ class HumanOperator(LeafSystem):
             self.DeclareInitializationUnrestrictedUpdateEvent(self._capture_start)
         if self._c < 1.0:
             self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._update_persistence)
+        # the pinch: [the handle moved faster than pinch_speed, when the pinch began (inf: not yet)]
+        self._absent = tuple((float(a), float(b)) for a, b in op.absent_spans)
+        self._pinch_speed = float(op.pinch_speed)
+        self._pinch = self.DeclareDiscreteState(np.array([0.0, np.inf]))
+        self.DeclarePeriodicDiscreteUpdateEvent(PINCH_PERIOD, 0.0, self._update_pinch)
+        self.DeclareVectorOutputPort("operator_present", 1,
+                                     lambda c, o: o.SetAtIndex(0, float(present_at(c.get_time(), self._absent))),
+                                     prerequisites_of_calc={self.time_ticket()})
+        self.DeclareVectorOutputPort("gripper", 1, self._calc_gripper,
+                                     prerequisites_of_calc={self.time_ticket(), self.xd_ticket()})
         self._wrench_port = self.DeclareVectorOutputPort("applied_wrench", 6, self._calc_wrench)
         self.DeclareAbstractOutputPort(
             "applied_spatial_force", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
@@ -311,6 +348,34 @@ class HumanOperator(LeafSystem):
         z = context.get_discrete_state(self._z).get_value()
         discrete_state.set_value(self._z, self._z_decay * z + self._z_gain * np.array(e))
 
+    def _let_go(self, t: float) -> bool:
+        return self._disturbance.let_go_time is not None and t >= self._disturbance.let_go_time
+
+    def _update_pinch(self, context, discrete_state):
+        t = context.get_time()
+        moved, t_pinch = context.get_discrete_state(self._pinch).get_value()
+        if t < self._t0 or t_pinch < np.inf or self._let_go(t) or not present_at(t, self._absent):
+            return
+        _, V, _ = self._errors(context)
+        speed = math.sqrt(V[0] * V[0] + V[1] * V[1] + V[2] * V[2])
+        if speed > self._pinch_speed:
+            discrete_state.set_value(self._pinch, [1.0, np.inf])
+        elif moved > 0.5:
+            discrete_state.set_value(self._pinch, [1.0, t])
+
+    def pinch_time(self, context) -> float:
+        """When the hand began to pinch the gripper [s] (inf: not yet)."""
+        return float(context.get_discrete_state(self._pinch).GetAtIndex(1))
+
+    def _calc_gripper(self, context, output):
+        t = context.get_time()
+        t_pinch = self.pinch_time(context)
+        if self._let_go(t) or t < t_pinch:
+            output.SetAtIndex(0, GRIPPER_OPEN)
+            return
+        closing = min(1.0, (t - t_pinch) / PINCH_TIME)
+        output.SetAtIndex(0, GRIPPER_OPEN + closing * (GRIPPER_CLOSED - GRIPPER_OPEN))
+
     def _calc_wrench(self, context, output):
         e, V, V_ref = self._errors(context)
         z = context.get_discrete_state(self._z).get_value().tolist()
@@ -319,7 +384,7 @@ class HumanOperator(LeafSystem):
         if self._tremor_amp != 0:
             w[:3] += self.tremor(t)
         if self._disturbance is not None:
-            if self._disturbance.let_go_time is not None and t >= self._disturbance.let_go_time:
+            if self._let_go(t):
                 w[:] = 0.0  # the hand has let go of the handle
             if self._pushes:
                 w[:3] += self._disturbance.force(t)
@@ -335,4 +400,4 @@ class HumanOperator(LeafSystem):
         output.set_value(RigidTransform(X_ref))
 
 
-__all__ = ["HumanOperator", "hand_coupling", "handle_spatial_force"]
+__all__ = ["HumanOperator", "PINCH_TIME", "hand_coupling", "handle_spatial_force", "present_at"]

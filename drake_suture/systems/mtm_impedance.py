@@ -186,7 +186,9 @@ class MtmImpedanceController(LeafSystem):
 
     Ports:
       inputs ``mtm_state`` (14: q, q̇), ``handle_pose_desired`` (abstract RigidTransform,
-      world), ``human_wrench`` (6, world ``[f; τ]`` at the handle, applied by the hand);
+      world), ``human_wrench`` (6, world ``[f; τ]`` at the handle, applied by the hand),
+      optional ``operator_present`` (1: while it reads 0 the command is the gravity compensation
+      alone and ``rendered_wrench`` is zero, from the next 5 ms update on; unconnected: present);
       outputs ``mtm_torque`` (7, actuation, held, within the effort limits),
       ``rendered_wrench`` (6), ``torque_saturated`` (7, 1.0 where the effort limit
       clipped the joint), ``mtm_torque_demand`` (7, the torque the law asked for,
@@ -239,6 +241,8 @@ class MtmImpedanceController(LeafSystem):
         self._state_in = self.DeclareVectorInputPort("mtm_state", self._nq + self._nv)
         self._pose_in = self.DeclareAbstractInputPort("handle_pose_desired", Value(RigidTransform()))
         self._wrench_in = self.DeclareVectorInputPort("human_wrench", 6)
+        # Optional: the console's operator-present sensor (1 present; unconnected: present).
+        self._present = self.DeclareVectorInputPort("operator_present", 1)
         nu = self._S.shape[0]
         self._u_state = self.DeclareDiscreteState(nu)
         self._w_state = self.DeclareDiscreteState(6)
@@ -287,6 +291,15 @@ class MtmImpedanceController(LeafSystem):
             discrete_state.set_value(self._w_state, np.zeros(6))
             discrete_state.set_value(self._fault_state, [1.0])
             discrete_state.set_value(self._rate_state, np.zeros(self._S.shape[0]))
+            return
+        if self._present.HasValue(context) and self._present.Eval(context)[0] < 0.5:
+            # Nobody at the console: the MTM is only gravity compensated, its joints' own damping
+            # acting — no rendered wrench, no shaped inertia, no compensation of the hand.
+            u, sat = self.saturate(self._S @ -self.kinematics(q, v, plant_context=ctx)[5])
+            for group, value in ((self._u_state, u), (self._demand_state, u), (self._sat_state, sat.astype(float)),
+                                 (self._w_state, np.zeros(6)), (self._fault_state, [0.0]),
+                                 (self._rate_state, np.zeros(self._S.shape[0]))):
+                discrete_state.set_value(group, value)
             return
         if not np.all(np.isfinite(X_d)):  # no valid target: no spring force
             X_d = self.kinematics(q, v, plant_context=ctx)[0]

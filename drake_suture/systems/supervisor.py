@@ -38,15 +38,29 @@ world), ``needle_pose`` (RigidTransform, world), ``psm_state`` (12), ``stitching
 ``stitch_progress`` (1), ``stitch_end_time`` (1) — the station's
 ``psm.measured_cp``, ``psm.measured_cv``, ``needle.measured_cp``, ``psm.measured_js``
 and the stitch executor's outputs.
-Optional input ``close_request`` (1): when connected, the gripper closes only while it
-reads 1 — the teleoperator's close key (:mod:`drake_suture.teleop`) — and the
-tolerances still apply; unconnected, the gripper closes as soon as they hold.
+Optional input ``mtm_gripper`` (1, rad: the MTM gripper's angle, CRTK ``gripper/measured_js``,
+:data:`~drake_suture.kinematics.mtm.GRIPPER_OPEN` open, ``GRIPPER_CLOSED`` closed): when
+connected, the jaws close only on the operator's close command — the gripper pinched to
+``GRIPPER_CLOSED`` (the dVRK's zero: gripper and jaws closed) while the jaws are open. At that
+tick a grasp within the tolerances is latched; outside them the jaws close on nothing, as a real
+gripper would: counted in ``jaws``, and closed until the gripper opens past
+:data:`REOPEN_ANGLE`, when another pinch may close them. Unconnected, the jaws close as soon as the
+tolerances hold (an agent of :mod:`drake_suture.gym`).
+
+Optional input ``operator_present`` (1: the console's operator-present sensor; unconnected:
+present). While it reads 0 no pinch closes the jaws, the teleoperation holds
+(``teleop_hold``) and no stitch starts (``stitch_command`` reads no grasp, so the executor
+waits; a carry or a stitch already under way runs on — it is the autonomous part of the task).
 
 Outputs: ``phase`` (1, the index in :data:`PHASES`), ``grasp_command`` (10: the latch
 ``[grasped, t_grasp, n, α, q]``; ``q`` NaN for a run that starts grasped: the executor
 takes the initial state), ``stitch_active`` (1), ``control_mode`` (InputPortIndex: the PortSwitch's teleoperation or
 stitch input), ``grasp_check`` (6: ``[position error m, angle error rad, speed m/s, ready, n, α]``
-at the ticks of the reach — the projection of the jaws onto the needle — NaN elsewhere), ``done`` (1).
+at the ticks of the reach — the projection of the jaws onto the needle — NaN elsewhere; ``ready``
+counts the close command too), ``done`` (1), ``stitch_command`` (10: ``grasp_command`` while the
+operator is present, zeros while away: the executor's start), ``teleop_hold`` (1: grasped, or the
+operator away), ``operator_present`` (1), ``jaws`` (3: ``[closed on nothing, closes on nothing so
+far, gripper angle rad]``, the angle NaN without a gripper).
 """
 
 from __future__ import annotations
@@ -58,6 +72,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, InputPortIndex, LeafSystem, ValueProducer
 
+from drake_suture.kinematics.mtm import GRIPPER_CLOSED, GRIPPER_OPEN
 from drake_suture.kinematics.needle import project_grasp
 
 #: The task's phases, by index (the ``phase`` output).
@@ -67,7 +82,11 @@ REACH, ALIGN, STITCH, SETTLE, DONE, NO_GRASP = range(len(PHASES))
 #: teleoperation and the stitch inputs are declared in this order after it).
 TELEOP_PORT, STITCH_PORT = 1, 2
 
+#: The jaws that closed on nothing open again once the gripper opens past this angle [rad].
+REOPEN_ANGLE = GRIPPER_OPEN / 4.0
+
 _GRASPED, _T, _N, _ALPHA, _Q = 0, 1, 2, 3, slice(4, 10)
+_EMPTY, _MISSES = 0, 1
 _NAN4 = (math.nan,) * 4
 
 
@@ -109,22 +128,32 @@ class Supervisor(LeafSystem):
         self._psm_state = self.DeclareVectorInputPort("psm_state", 12)
         self._stitching, self._progress, self._end, self._close = (
             self.DeclareVectorInputPort(name, 1)
-            for name in ("stitching", "stitch_progress", "stitch_end_time", "close_request"))
+            for name in ("stitching", "stitch_progress", "stitch_end_time", "mtm_gripper"))
+        self._present = self.DeclareVectorInputPort("operator_present", 1)
         self._latch = self.DeclareDiscreteState(BasicVector(latch0))
+        self._jaws = self.DeclareDiscreteState(2)  # [closed on nothing, closes on nothing so far]
         self._check = self.DeclareCacheEntry(
             "grasp check", ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._calc_check),
             prerequisites_of_calc={self.time_ticket(), self._gripper.ticket(), self._velocity.ticket(),
                                    self._needle.ticket()})
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
-        latched = {self.xd_ticket(), self.time_ticket(), self._check.ticket(), self._close.ticket()}
+        person = {self._close.ticket(), self._present.ticket()}
+        latched = {self.xd_ticket(), self.time_ticket(), self._check.ticket()} | person
         self.DeclareStateOutputPort("grasp_command", self._latch)
         self.DeclareVectorOutputPort("stitch_active", 1, lambda c, o: o.SetAtIndex(0, self._grasped(c)),
                                      prerequisites_of_calc={self.xd_ticket()})
         self.DeclareAbstractOutputPort("control_mode", lambda: AbstractValue.Make(InputPortIndex(TELEOP_PORT)),
                                        self._calc_control_mode, prerequisites_of_calc=latched)
         self.DeclareVectorOutputPort("grasp_check", 6, lambda c, o: o.SetFromVector(self._check_at_tick(c)),
-                                     prerequisites_of_calc={self.xd_ticket(), self._check.ticket(),
-                                                            self._close.ticket()})
+                                     prerequisites_of_calc=latched)
+        self.DeclareVectorOutputPort("stitch_command", 10, self._calc_stitch_command,
+                                     prerequisites_of_calc={self.xd_ticket(), self._present.ticket()})
+        self.DeclareVectorOutputPort("teleop_hold", 1, lambda c, o: o.SetAtIndex(0, float(
+            self._grasped(c) > 0.5 or not self.present(c))), prerequisites_of_calc={self.xd_ticket(), self._present.ticket()})
+        self.DeclareVectorOutputPort("operator_present", 1, lambda c, o: o.SetAtIndex(0, float(self.present(c))),
+                                     prerequisites_of_calc={self._present.ticket()})
+        self.DeclareVectorOutputPort("jaws", 3, self._calc_jaws, prerequisites_of_calc={self.xd_ticket(),
+                                                                                        self._close.ticket()})
         self.DeclareVectorOutputPort("phase", 1, lambda c, o: o.SetAtIndex(0, float(self.phase(c))),
                                      prerequisites_of_calc={self.all_sources_ticket()})
         self.DeclareVectorOutputPort("done", 1, lambda c, o: o.SetAtIndex(0, float(c.get_time() >= self.end_time(c) - 1e-12)),
@@ -152,23 +181,53 @@ class Supervisor(LeafSystem):
         if latch[_GRASPED] > 0.5 or not self._at_tick(t) or t > self._timeout + 1e-9:
             return _NAN4 + (math.nan, math.nan)
         check = self._check.Eval(context)
-        if check[3] > 0.5 and self._close.HasValue(context) and self._close.Eval(context)[0] < 0.5:
+        if check[3] > 0.5 and not self._closing(context):
             return check[:3] + (0.0,) + check[4:]  # within tolerance, but nobody closes the jaws
         return check
+
+    def present(self, context) -> bool:
+        """Whether the operator is at the console (``operator_present``; unconnected: yes)."""
+        return not self._present.HasValue(context) or self._present.Eval(context)[0] > 0.5
+
+    def _closing(self, context) -> bool:
+        """Whether the operator closes the jaws now: at the console, the gripper pinched while the
+        jaws are open (without a gripper: always)."""
+        if not self.present(context):
+            return False
+        if not self._close.HasValue(context):
+            return True
+        empty = context.get_discrete_state(self._jaws).GetAtIndex(_EMPTY) > 0.5
+        return not empty and self._close.Eval(context)[0] <= GRIPPER_CLOSED + 1e-9
 
     def _update(self, context, state):
         latch = context.get_discrete_state(self._latch).get_value()
         if latch[_GRASPED] > 0.5:
+            return
+        jaws = context.get_discrete_state(self._jaws).get_value()
+        if jaws[_EMPTY] > 0.5 and self._close.HasValue(context) and self._close.Eval(context)[0] > REOPEN_ANGLE:
+            state.get_mutable_discrete_state(int(self._jaws)).SetAtIndex(_EMPTY, 0.0)  # the gripper opened
             return
         check = self._check_at_tick(context)
         if check[3] > 0.5:
             q = self._psm_state.Eval(context)[:6]
             state.get_mutable_discrete_state(int(self._latch)).SetFromVector(
                 np.r_[1.0, context.get_time(), check[4], check[5], q])
+        elif self._close.HasValue(context) and np.isfinite(check[0]) and self._closing(context):
+            # the pinch outside the tolerances: the jaws close on nothing
+            state.get_mutable_discrete_state(int(self._jaws)).SetFromVector([1.0, jaws[_MISSES] + 1.0])
 
     # --- outputs ---------------------------------------------------------------------------------
     def _grasped(self, context) -> float:
         return float(context.get_discrete_state(self._latch).GetAtIndex(_GRASPED) > 0.5)
+
+    def _calc_stitch_command(self, context, output):
+        latch = context.get_discrete_state(self._latch).get_value()
+        output.SetFromVector(latch if self.present(context) else np.zeros(10))
+
+    def _calc_jaws(self, context, output):
+        jaws = context.get_discrete_state(self._jaws).get_value()
+        angle = float(self._close.Eval(context)[0]) if self._close.HasValue(context) else math.nan
+        output.SetFromVector([jaws[_EMPTY], jaws[_MISSES], angle])
 
     def _calc_control_mode(self, context, output):
         """The stitch once grasped — from the grasp tick on (feedthrough: the check at the tick)."""
@@ -200,5 +259,5 @@ class Supervisor(LeafSystem):
         return (float(latch[_T]), latch[_N:].copy()) if latch[_GRASPED] > 0.5 else None
 
 
-__all__ = ["Supervisor", "PHASES", "REACH", "ALIGN", "STITCH", "SETTLE", "DONE", "NO_GRASP", "TELEOP_PORT",
+__all__ = ["Supervisor", "PHASES", "REOPEN_ANGLE", "REACH", "ALIGN", "STITCH", "SETTLE", "DONE", "NO_GRASP", "TELEOP_PORT",
            "STITCH_PORT"]
