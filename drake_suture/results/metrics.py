@@ -52,6 +52,7 @@ from drake_suture.kinematics.psm import DVRK_EFFORT_LIMITS
 from drake_suture.kinematics.mtm import LOWER_LIMITS as MTM_LOWER, UPPER_LIMITS as MTM_UPPER, X_W_MTM
 from drake_suture.kinematics.needle import grasp_transform
 from drake_suture.systems.grasp_optimizer import STATUS_NAMES
+from drake_suture.results.console import console_summary, spans
 from drake_suture.results.verdict import decide
 
 #: A PSM joint within this distance of its limit [rad, m] counts as at the limit.
@@ -93,20 +94,6 @@ def psm_effort_demand(t, x, command, feedforward, h: float) -> tuple[np.ndarray,
     q, v_next = x[:-1, :6], x[1:, 6:]
     demand = kp * (command[:-1, :6] - q - h * v_next) + kd * (command[:-1, 6:] - v_next) + feedforward[:-1]
     return t[:-1], demand
-
-
-def spans(mask, t) -> list[list[float]]:
-    """[start, end] times of the True runs of ``mask`` sampled at ``t``."""
-    out, start = [], None
-    for ti, m in zip(t, mask):
-        if m and start is None:
-            start = ti
-        if not m and start is not None:
-            out.append([float(start), float(ti)])
-            start = None
-    if start is not None:
-        out.append([float(start), float(t[-1])])
-    return out
 
 
 def _by_joint(mask, t) -> dict:
@@ -292,6 +279,13 @@ def events(scenario, logs, aborted, unreachable: str | None = None):
                    "angle_error_rad": float(check[k, 1]), "speed_m_s": float(check[k, 2])}
     return events, grasp_z, t_grasp, closest
 
+def check_line(scenario, logs, k: int) -> str:
+    """The grasp check at log row ``k`` against the tolerances, one phrase."""
+    c = logs["grasp_check"][1][k]
+    return (f"{c[0] * 1e3:.2f} mm, {c[1]:.3f} rad, {c[2] * 1e3:.1f} mm/s against {scenario.grasp_position_tolerance * 1e3:g}"
+            f" mm, {scenario.grasp_angle_tolerance:g} rad, {scenario.grasp_speed_tolerance * 1e3:g} mm/s")
+
+
 def no_grasp_reason(scenario, logs, run: dict) -> dict:
     """Why the gripper never closed (see :data:`drake_suture.results.verdict.NO_GRASP_REASONS`), from the logs."""
     ta, valid = logs["grasp_valid"]
@@ -307,6 +301,22 @@ def no_grasp_reason(scenario, logs, run: dict) -> dict:
     if scenario.guidance and not (valid[:, 0] > 0.5).any():
         return {"reason": "out_of_reach", "detail": "the optimizer found no feasible grasp on this stitch "
                 "(every grasp it tried crosses a joint limit or leaves the workspace): no guidance was rendered"}
+    _, present = logs["operator_present"]
+    tj, jaws = logs["jaws"]
+    _, hand_on = logs["hand_on_handle"]
+    if present[-1, 0] < 0.5:
+        away = spans(present[:, 0] < 0.5, tj)[-1][0]
+        return {"reason": "operator_absent", "detail": f"the operator was away from the console from t = {away:.3f} s "
+                "to the end of the reach (console.operator_present 0): no guidance, no grasp"}
+    if hand_on[-1, 0] < 0.5:
+        off = spans(hand_on[:, 0] < 0.5, tj)[-1][0]
+        return {"reason": "operator_let_go", "detail": f"the operator let go of the MTM handle: hands-off detected "
+                f"at t = {off:.3f} s from the force observer's estimate and the handle's motion; the guidance "
+                "faded out and the released handle was not carried to the grasp"}
+    if jaws[-1, 0] > 0.5:
+        k = int(np.flatnonzero(np.diff(np.r_[0.0, jaws[:, 1]]) > 0.5)[-1])
+        return {"reason": "closed_on_nothing", "detail": f"the operator's pinch at t = {tj[k]:.3f} s closed the "
+                f"jaws outside the grasp tolerances ({check_line(scenario, logs, k)}), and they stayed closed"}
     end = tf >= t_last - 0.5  # the reach's last half second
     held = np.flatnonzero((teleop_sat[end] > 0.5).all(axis=0)) if end.any() else []
     if len(held):
@@ -413,6 +423,8 @@ def summarize(scenario, logs, events, grasp_z, t_grasp, run, wall) -> dict:
                      alignment_blocked=run.get("alignment_blocked"),
                      stitch_start=float(t[np.argmax(stitching)]) if stitching.any() else None)
     closest = run.get("closest_approach")
+    console, console_events = console_summary(scenario, logs)
+    events.extend(console_events)
     return {
         "scenario": scenario.name,
         "outcome": verdict["outcome"],
@@ -451,6 +463,7 @@ def summarize(scenario, logs, events, grasp_z, t_grasp, run, wall) -> dict:
         "peak_guidance_force_rate_n_per_s": float(np.linalg.norm(np.diff(wrench[:, :3], axis=0), axis=1).max(initial=0.0)
                                                   / scenario.guidance_period),
         "fault_spans_s": faults,
+        **console,
         "min_guidance_gain_before_grasp": float(guiding[before, 0].min()) if before.any() else None,
         "all_commands_finite": bool(np.all(np.isfinite(torque)) and np.all(np.isfinite(logs["psm_command"][1]))),
         "peak_psm_speed_over_limit_teleop": (np.abs(v[~commanding]) / psm.VELOCITY_LIMITS).max(axis=0).tolist()

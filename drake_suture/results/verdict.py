@@ -51,6 +51,12 @@ NO_GRASP_REASONS = {
                          "tracker's measurements",
     "jaws_not_within_tolerance": "the jaws never came within the grasp tolerances of the needle (position, "
                                  "angle, speed) before the reach timeout",
+    "operator_let_go": "the operator let go of the MTM handle (hands-off detected from the force observer's "
+                       "estimate and the handle's motion): the guidance faded out, the released handle was not "
+                       "carried to the grasp",
+    "operator_absent": "the operator was away from the console at the end of the reach "
+                       "(console.operator_present 0): no guidance, no grasp",
+    "closed_on_nothing": "the operator's pinch closed the jaws outside the grasp tolerances, and they stayed closed",
 }
 
 

@@ -139,7 +139,7 @@ class OperatorConfig:
                                                                           "on the handle"))
     let_go_time: typing.Optional[float] = entry(None, unit="s", what="the hand lets go then (null: never)",
                                                 bound=Bound(text="null or [0, 60] s", why="within the run"))
-    absent_spans: typing.List[typing.List[float]] = entry(
+    absent_spans: list[list[float]] = entry(
         default_factory=list, unit="s", what="`[start, end]` spans away from the console: "
         "`console.operator_present` reads 0 (empty: always present)",
         bound=Bound(text="start ≤ end in [0, 60] s", why="within the run"))

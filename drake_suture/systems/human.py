@@ -58,7 +58,8 @@ console's head sensor) and ``gripper`` (1: the MTM gripper's angle [rad], CRTK
 :data:`~drake_suture.kinematics.mtm.GRIPPER_CLOSED` closed). The hand pinches when its hand is
 where it intends: once the reach has begun, the handle has moved faster than
 ``operator.pinch_speed`` and then slows below it (the hand comes to rest where its own target
-and the cues it yields to put it) — checked every 5 ms, at the operator's console only; the
+and the cues it yields to put it) — checked every 5 ms, at the operator's console only (back
+from an absence, the handle must move and slow again); the
 pinch closes the gripper at a constant rate over :data:`PINCH_TIME` and holds it closed. A hand
 that has let go pinches nothing: its gripper springs open.
 
@@ -354,7 +355,10 @@ class HumanOperator(LeafSystem):
     def _update_pinch(self, context, discrete_state):
         t = context.get_time()
         moved, t_pinch = context.get_discrete_state(self._pinch).get_value()
-        if t < self._t0 or t_pinch < np.inf or self._let_go(t) or not present_at(t, self._absent):
+        if t < self._t0 or t_pinch < np.inf or self._let_go(t):
+            return
+        if not present_at(t, self._absent):
+            discrete_state.set_value(self._pinch, [0.0, np.inf])  # back at the console, it starts over
             return
         _, V, _ = self._errors(context)
         speed = math.sqrt(V[0] * V[0] + V[1] * V[1] + V[2] * V[2])

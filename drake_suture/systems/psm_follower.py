@@ -61,7 +61,7 @@ class PsmFollower(LeafSystem):
       limits: the joint limits the command saturates at (default Table II, ``psm.PAPER``).
 
     Ports:
-      inputs ``mtm_state`` (14), ``hold`` (1, optional: > 0.5 keeps the last command);
+      inputs ``mtm_state`` (14), ``hold`` (1, optional: > 0.5 keeps the last commanded pose, at rest);
       outputs ``psm_desired_state`` (12: q_d, v_d), ``saturated`` (6, 1.0 where the
       joint is held at a limit), ``ik_unreachable`` (1).
     """
@@ -99,8 +99,8 @@ class PsmFollower(LeafSystem):
                                        (period * ACCELERATION_LIMITS).tolist()))
 
         self._mtm_in = self.DeclareVectorInputPort("mtm_state", 14)
-        # Optional: while ``hold`` reads > 0.5 (e.g. the stitch executor drives the PSM)
-        # the follower keeps its last command and skips the IK.
+        # Optional: while ``hold`` reads > 0.5 (the stitch executor drives the PSM, or the operator
+        # is away) the follower keeps its last commanded pose, at zero velocity, and skips the IK.
         self._hold_in = self.DeclareVectorInputPort("hold", 1)
         # Optional: the handle's pose and twist as the station measures them (``mtm.measured_cp``,
         # ``mtm.measured_cv``); unconnected, the MTM's kinematics gives them from ``mtm_state``.
@@ -160,6 +160,9 @@ class PsmFollower(LeafSystem):
 
     def _update(self, context, discrete_state):
         if self._hold_in.HasValue(context) and self._hold_in.Eval(context)[0] > 0.5:
+            desired = context.get_discrete_state(self._desired).get_value()
+            if np.any(desired[6:] != 0.0):  # hold the last commanded pose, at rest
+                discrete_state.set_value(self._desired, np.r_[desired[:6], np.zeros(6)])
             return
         q_prev = context.get_discrete_state(self._q_ik).get_value().tolist()
         if self._pose_in.HasValue(context):
