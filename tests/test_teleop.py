@@ -23,7 +23,7 @@ import pytest
 from drake_suture import cli
 from drake_suture.results.files import OutputFolder, dumps
 from drake_suture.scenario import LoadScenario
-from drake_suture.systems.teleop_hand import (CLOSE_WINDOW, KEYS, LEASH, MAX_HAND_FORCE, MAX_HAND_TORQUE, SPEEDS,
+from drake_suture.systems.teleop_hand import (KEYS, LEASH, MAX_HAND_FORCE, MAX_HAND_TORQUE, SPEEDS,
                                               TeleopHand, gamepad_command)
 from drake_suture.teleop import Session, check_events, dump_events, load_events, run_teleop
 from drake_suture.teleop.events import FIRST_HOLD, REPEAT_HOLD, MeshcatInput, ScriptInput
@@ -238,7 +238,7 @@ def test_scripted_session_reaches_the_needle_grasps_and_completes_the_stitch(tmp
     assert s["stitch_progress_final"] == 1.0
     np.testing.assert_allclose(s["grasp_z"], z_star, atol=0.02)  # the guidance led the relaxed hand to z*
     grasp = next(e for e in s["events"] if e["event"] == "grasp")
-    assert 3.8 <= grasp["t"] <= 3.8 + CLOSE_WINDOW  # closed by the key, not before ...
+    assert 3.8 <= grasp["t"] <= 3.85  # closed by the pinch (Space held 3.8–3.85 s), not before ...
     t, check = result.logs["grasp_check"]
     tol = [scenario.grasp_position_tolerance, scenario.grasp_angle_tolerance, scenario.grasp_speed_tolerance]
     within = (t < 3.8) & np.all(check[:, :3] < tol, axis=1)

@@ -82,8 +82,7 @@ def console_summary(scenario, logs) -> tuple[dict, list]:
                        "angle_error_rad": float(check[k, 1]), "speed_m_s": float(check[k, 2])})
     closes.sort(key=lambda c: c["t"])
     keys = {"operator_absent_spans_s": absent, "hands_off_spans_s": off, "jaw_closes": closes,
-            "closed_on_nothing": int(len(misses)),
-            "gripper_angle_min_rad": float(np.nanmin(jaws[:, 2])) if np.any(np.isfinite(jaws[:, 2])) else None}
+            "closed_on_nothing": int(len(misses))}
     return keys, events
 
 

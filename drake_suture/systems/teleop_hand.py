@@ -8,7 +8,17 @@ scenario's ``operator.stiffness`` and ``operator.damping``, no persistence term)
     w_h = K_h e + D_h (ẋ_target − ẋ),     e = [p_target − p; log(R_target Rᵀ)]
 
 so the MTM's guidance (rendered by its impedance controller, limits unchanged) visibly
-pulls the handle off the target and the person feels it as a lag they must steer out.
+pulls the handle off the target and the person feels it as a lag they must steer out. A
+relaxed hand (``R`` held) lets the target follow the handle and keeps its passive damping,
+``D_h (0 − ẋ)``: relaxing the fingers does not take the hand off the handle.
+
+The console. The hand also outputs what the dVRK console reads of the person:
+``operator_present`` (1: 1 at the console; ``P`` toggles it, the operator-present sensor) and
+``gripper`` (1: the MTM gripper's angle [rad], CRTK ``gripper/measured_js``): ``Space`` held
+pinches it closed (:data:`~drake_suture.kinematics.mtm.GRIPPER_CLOSED`), released it springs
+open (:data:`~drake_suture.kinematics.mtm.GRIPPER_OPEN`); a gamepad's right trigger pinches in
+proportion. The jaws close on the pinch — on the needle within the grasp tolerances, on nothing
+outside them (:class:`~drake_suture.systems.supervisor.Supervisor`).
 
 Events. What :class:`TeleopHand` sees is a list of *events* at simulated times, polled from
 its source at each 5 ms tick: ``{t, press: CODE}``, ``{t, release: CODE}`` (``CODE`` a
@@ -37,6 +47,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from drake_suture.kinematics.mtm import GRIPPER_CLOSED, GRIPPER_OPEN
 from drake_suture.kinematics.spatial import matmul9, matrix_of_pose12, pose12, rotation_error9, rotation_exp9
 from drake_suture.systems.human import hand_coupling
 from drake_suture.systems.teleop_keys import ACTION_KEYS, KEYS, MOVE_KEYS, key_label
@@ -48,11 +59,8 @@ LEASH = (0.03, 0.5)
 #: The hand's wrench bounds [N], [N·m].
 MAX_HAND_FORCE = 10.0
 MAX_HAND_TORQUE = 0.3
-#: A close request lasts this long [s]: the jaws close if they are within the grasp
-#: tolerances (position, angle, speed) at a 5 ms tick in that window.
-CLOSE_WINDOW = 0.3
 #: Gamepad (the standard mapping): axes 0/1 left stick → x/−y... see :func:`gamepad_command`.
-GAMEPAD_TRIGGER = 7  # right trigger: close the gripper
+GAMEPAD_TRIGGER = 7  # right trigger: pinch the gripper
 GAMEPAD_DEADZONE = 0.1
 
 # discrete-state layout of TeleopHand
@@ -61,7 +69,7 @@ _X = slice(0, 12)          # target pose (12-tuple: rotation row-major, position
 _V = slice(12, 18)         # target twist [v; ω] (MTM side, world)
 _HELD = slice(18, 18 + len(MOVE_KEYS))
 _PAD = slice(_HELD.stop, _HELD.stop + 6)   # stick command [vx vy vz wx wy wz] in [-1, 1]
-_FAST, _GUIDANCE, _CLOSE_UNTIL, _QUIT, _TRIGGER = range(_PAD.stop, _PAD.stop + 5)
+_FAST, _GUIDANCE, _PINCH, _QUIT, _TRIGGER, _PRESENT = range(_PAD.stop, _PAD.stop + 6)
 _ACTION_HELD = slice(_TRIGGER + 1, _TRIGGER + 1 + len(ACTION_KEYS))
 _SIZE = _ACTION_HELD.stop
 _ACTION_INDEX = {code: _ACTION_HELD.start + i for i, code in enumerate(ACTION_KEYS)}
@@ -96,7 +104,8 @@ class TeleopHand(LeafSystem):
       record: a list the applied events are appended to (or None).
 
     Ports: inputs ``handle_pose`` (RigidTransform), ``handle_velocity`` (6); outputs
-    ``handle_wrench`` (6, world ``[f; τ]``), ``guidance_enable`` (1), ``close_request`` (1),
+    ``handle_wrench`` (6, world ``[f; τ]``), ``guidance_enable`` (1), ``operator_present`` (1),
+    ``gripper`` (1, rad),
     ``target_pose`` (RigidTransform), ``target_velocity`` (6).
     """
 
@@ -116,6 +125,7 @@ class TeleopHand(LeafSystem):
         x0 = np.zeros(_SIZE)
         x0[_X] = pose12(np.eye(4))
         x0[_GUIDANCE] = 1.0 if guidance else 0.0
+        x0[_PRESENT] = 1.0
         self._state = self.DeclareDiscreteState(BasicVector(x0))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._initialize)
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._h, 0.0, self._update)
@@ -125,9 +135,11 @@ class TeleopHand(LeafSystem):
         self.DeclareVectorOutputPort("guidance_enable", 1,
                                      lambda c, o: o.SetAtIndex(0, self._x(c)[_GUIDANCE]),
                                      prerequisites_of_calc={self.xd_ticket()})
-        self.DeclareVectorOutputPort("close_request", 1,
-                                     lambda c, o: o.SetAtIndex(0, float(c.get_time() < self._x(c)[_CLOSE_UNTIL] - 1e-9)),
-                                     prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
+        self.DeclareVectorOutputPort("operator_present", 1,
+                                     lambda c, o: o.SetAtIndex(0, self._x(c)[_PRESENT]),
+                                     prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort("gripper", 1, lambda c, o: o.SetAtIndex(0, self.gripper(self._x(c))),
+                                     prerequisites_of_calc={self.xd_ticket()})
         self.DeclareAbstractOutputPort("target_pose", lambda: AbstractValue.Make(RigidTransform()),
                                        lambda c, o: o.set_value(RigidTransform(matrix_of_pose12(self._x(c)[_X]))),
                                        prerequisites_of_calc={self.xd_ticket()})
@@ -145,6 +157,15 @@ class TeleopHand(LeafSystem):
     def guidance_on(self, context) -> bool:
         return bool(self._x(context)[_GUIDANCE] > 0.5)
 
+    @staticmethod
+    def gripper(x: np.ndarray) -> float:
+        """The MTM gripper's angle [rad] of the state: closed while Space is held, else the trigger's pinch."""
+        pinch = 1.0 if x[_PINCH] > 0.5 else min(1.0, max(0.0, x[_TRIGGER]))
+        return GRIPPER_OPEN + pinch * (GRIPPER_CLOSED - GRIPPER_OPEN)
+
+    def present(self, context) -> bool:
+        return bool(self._x(context)[_PRESENT] > 0.5)
+
     def fast(self, context) -> bool:
         return bool(self._x(context)[_FAST] > 0.5)
 
@@ -160,9 +181,7 @@ class TeleopHand(LeafSystem):
         elif "gamepad" in ev:
             cmd, trigger = gamepad_command(ev["gamepad"]["axes"], ev["gamepad"]["buttons"])
             x[_PAD] = cmd
-            if trigger > 0.5 and x[_TRIGGER] < 0.5:
-                x[_CLOSE_UNTIL] = t + CLOSE_WINDOW
-            x[_TRIGGER] = 1.0 if trigger > 0.5 else 0.0
+            x[_TRIGGER] = trigger
         else:
             code = ev.get("press") or ev.get("release")
             down = "press" in ev
@@ -170,14 +189,16 @@ class TeleopHand(LeafSystem):
                 x[_HELD.start + _KEY_INDEX[code]] = 1.0 if down else 0.0
                 return
             slot = _ACTION_INDEX[code]
-            if down and x[slot] < 0.5:  # an action acts on its press, not on a repeated one
+            if ACTION_KEYS[code][0] == "pinch":
+                x[_PINCH] = 1.0 if down else 0.0
+            elif down and x[slot] < 0.5:  # an action acts on its press, not on a repeated one
                 action = ACTION_KEYS[code][0]
                 if action == "fast":
                     x[_FAST] = 1.0 - x[_FAST]
                 elif action == "guidance":
                     x[_GUIDANCE] = 1.0 - x[_GUIDANCE]
-                elif action == "close":
-                    x[_CLOSE_UNTIL] = t + CLOSE_WINDOW
+                elif action == "presence":
+                    x[_PRESENT] = 1.0 - x[_PRESENT]
                 else:
                     x[_QUIT] = 1.0
             x[slot] = 1.0 if down else 0.0
@@ -253,7 +274,8 @@ class TeleopHand(LeafSystem):
         X = pose12(self._pose_in.Eval(context).GetAsMatrix4())
         e = [X_t[9] - X[9], X_t[10] - X[10], X_t[11] - X[11]] + list(rotation_error9(X_t, X))
         V = self._twist_in.Eval(context).tolist()
-        w = np.array(hand_coupling(e, V, x[_V].tolist(), self._gains6, (0.0,) * 6, 1.0))
+        relaxed = x[_HELD.start + _KEY_INDEX["KeyR"]] > 0.5  # the passive damping stays: D_h (0 − ẋ)
+        w = np.array(hand_coupling(e, V, [0.0] * 6 if relaxed else x[_V].tolist(), self._gains6, (0.0,) * 6, 1.0))
         f, tau = np.linalg.norm(w[:3]), np.linalg.norm(w[3:])
         if f > MAX_HAND_FORCE:
             w[:3] *= MAX_HAND_FORCE / f
@@ -263,5 +285,5 @@ class TeleopHand(LeafSystem):
 
 
 
-__all__ = ["ACTION_KEYS", "CLOSE_WINDOW", "KEYS", "LEASH", "MAX_HAND_FORCE", "MAX_HAND_TORQUE", "MOVE_KEYS", "SPEEDS",
+__all__ = ["ACTION_KEYS", "KEYS", "LEASH", "MAX_HAND_FORCE", "MAX_HAND_TORQUE", "MOVE_KEYS", "SPEEDS",
            "TeleopHand", "gamepad_command", "key_label"]

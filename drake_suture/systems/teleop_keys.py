@@ -12,11 +12,13 @@ MOVE_KEYS = {
     "KeyJ": ("turn", 2, +1, "+z_e"), "KeyL": ("turn", 2, -1, "-z_e"),
     "KeyR": ("relax", 0, 0, "relax the hand (the guidance leads)"),
 }
-#: Action keys: code → (action, label); each acts on its press.
+#: Action keys: code → (action, label); each acts on its press, but the pinch, which lasts while
+#: its key is held (the MTM gripper closed, then open again on the release).
 ACTION_KEYS = {
     "KeyF": ("fast", "speed slow/fast"),
     "KeyG": ("guidance", "guidance on/off"),
-    "Space": ("close", "close the gripper"),
+    "Space": ("pinch", "pinch the MTM gripper while held (the jaws close)"),
+    "KeyP": ("presence", "at the console ↔ away (the operator-present sensor)"),
     "Escape": ("quit", "quit (files written)"),
 }
 KEYS = {**MOVE_KEYS, **ACTION_KEYS}

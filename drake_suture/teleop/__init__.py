@@ -10,13 +10,13 @@ handle off the target and the person feels it. The parts:
 - :mod:`~drake_suture.teleop.session`: :func:`run_teleop`, a session end to end.
 """
 
-from drake_suture.systems.teleop_hand import (ACTION_KEYS, CLOSE_WINDOW, KEYS, LEASH, MAX_HAND_FORCE, MAX_HAND_TORQUE,
+from drake_suture.systems.teleop_hand import (ACTION_KEYS, KEYS, LEASH, MAX_HAND_FORCE, MAX_HAND_TORQUE,
                                               MOVE_KEYS, SPEEDS, TeleopHand, gamepad_command, key_label)
 from drake_suture.teleop.events import (FIRST_HOLD, REPEAT_HOLD, MeshcatInput, ScriptInput, check_events,
                                        check_record_path, dump_events, load_events)
 from drake_suture.teleop.session import Session, run_teleop
 
-__all__ = ["ACTION_KEYS", "CLOSE_WINDOW", "FIRST_HOLD", "KEYS", "LEASH", "MAX_HAND_FORCE", "MAX_HAND_TORQUE",
+__all__ = ["ACTION_KEYS", "FIRST_HOLD", "KEYS", "LEASH", "MAX_HAND_FORCE", "MAX_HAND_TORQUE",
            "MOVE_KEYS", "REPEAT_HOLD", "SPEEDS", "MeshcatInput", "ScriptInput", "Session", "TeleopHand",
            "check_events", "check_record_path", "dump_events", "gamepad_command", "key_label", "load_events",
            "run_teleop"]

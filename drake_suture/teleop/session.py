@@ -2,7 +2,7 @@
 
 The diagram is ``MakeSutureDiagram(scenario, meshcat, operator=None)``: a
 :class:`~drake_suture.systems.teleop_hand.TeleopHand` drives its ``mtm.handle_wrench``,
-``guidance_enable`` and ``close_request`` inputs from the session's events (a script, or the
+``guidance_enable``, ``console.operator_present`` and ``mtm.gripper`` inputs from the session's events (a script, or the
 page's keys and gamepad: :mod:`drake_suture.teleop.events`); the page shows
 :class:`~drake_suture.teleop.view.PageView`; the build, the monitor and the summary are
 :mod:`drake_suture.run`'s, and the summary gains a ``teleop`` section.
@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.systems.framework import EventStatus
 
+from drake_suture.diagram import MTM_GRIPPER, OPERATOR_PRESENT
 from drake_suture.systems.mapping import forward_map_twist
 from drake_suture.systems.teleop_hand import KEYS, LEASH, MAX_HAND_FORCE, MAX_HAND_TORQUE, SPEEDS, TeleopHand, key_label
 from drake_suture.teleop.events import MeshcatInput, ScriptInput, dump_events
@@ -77,7 +78,8 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
         builder.Connect(suture.GetOutputPort("mtm_handle_velocity"), hand.GetInputPort("handle_velocity"))
         builder.Connect(hand.GetOutputPort("handle_wrench"), suture.GetInputPort("mtm.handle_wrench"))
         builder.Connect(hand.GetOutputPort("guidance_enable"), suture.GetInputPort("guidance_enable"))
-        builder.Connect(hand.GetOutputPort("close_request"), suture.GetInputPort("close_request"))
+        for output, name in (("operator_present", OPERATOR_PRESENT), ("gripper", MTM_GRIPPER)):
+            builder.Connect(hand.GetOutputPort(output), suture.GetInputPort(name))
         from pydrake.systems.primitives import LogVectorOutput
 
         g = scenario.guidance_period

@@ -76,7 +76,7 @@ class PageView:
         self.min_rate = None
         suture = b.suture
         self._ports = {name: suture.GetOutputPort(name) for name in (
-            "grasp", "cost", "rendered_wrench", "phase", "grasp_check", "mtm_handle_pose")}
+            "grasp", "cost", "rendered_wrench", "phase", "grasp_check", "mtm_handle_pose", "jaws")}
         self._suture_context = suture.GetMyContextFromRoot(b.context)
         self._hand_context = hand.GetMyContextFromRoot(b.context)
 
@@ -170,6 +170,10 @@ class PageView:
         behind = self.rate is not None and self.rate < 0.95
         status = (f"{PHASES[phase]} | guidance {'on' if self.hand.guidance_on(self._hand_context) else 'off'}"
                   f" | {'fast' if self.hand.fast(self._hand_context) else 'slow'}",)
+        if not self.hand.present(self._hand_context):
+            status += ("AWAY from the console (P): no guidance, the PSM holds",)
+        if self._eval("jaws")[0] > 0.5:
+            status += ("the jaws closed on nothing: release Space, pinch again on the needle",)
         if behind:
             status += (f"BEHIND REAL TIME: {0.1 * math.floor(10 * self.rate):.1f}x",)
         if status != self._status:
