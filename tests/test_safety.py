@@ -205,3 +205,140 @@ def test_a_partly_compliant_guided_operator_stays_stable(compliance):
     assert s["outcome"] != "aborted", (s["outcome"], s["outcome_reason"], s["outcome_detail"])
     assert s["mtm_max_speed_rad_s"] < 1.0, s["mtm_max_speed_rad_s"]
     check_safe(s)
+
+
+# --- 5. the operator at the console: presence, a released handle, the close command -----------
+
+def test_an_absent_operator_gets_no_rendered_wrench_only_the_gravity_compensation(controller):
+    """operator_present 0: the next update commands the plant's own gravity torque and renders nothing,
+    however far the guidance target."""
+    q = np.array(MTM_HOME) + 0.05
+    X_far = mtm_handle_pose(MTM_HOME, X_W_MTM)
+    X_far[:3, 3] += [0.05, 0.0, 0.0]
+    ctx = controller.CreateDefaultContext()
+    controller.GetInputPort("mtm_state").FixValue(ctx, np.r_[q, 0.1 * np.ones(7)])
+    controller.GetInputPort("handle_pose_desired").FixValue(ctx, RigidTransform(X_far))
+    controller.GetInputPort("human_wrench").FixValue(ctx, [1.0, 0, 0, 0, 0, 0])
+    present = controller.GetInputPort("operator_present")
+    present.FixValue(ctx, [1.0])
+    w_present = controller.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(1).CopyToVector()
+    assert np.linalg.norm(w_present) > 0.1  # (the bound's first step: a guidance force there)
+    present.FixValue(ctx, [0.0])
+    out = controller.EvalUniquePeriodicDiscreteUpdate(ctx)
+    u, w = out.get_vector(0).CopyToVector(), out.get_vector(1).CopyToVector()
+    assert np.all(w == 0.0)
+    plant = MultibodyPlant(0.001)
+    mtm = add_mtm(plant, X_W_MTM)
+    plant.Finalize()
+    pc = plant.CreateDefaultContext()
+    plant.SetPositions(pc, mtm, q)
+    np.testing.assert_allclose(u, -plant.CalcGravityGeneralizedForces(pc), rtol=1e-12, atol=1e-12)
+
+
+def test_hands_off_is_read_from_the_wrench_estimate_against_the_handle_motion():
+    """A moving handle with no wrench on it reads as released after DETECT_TIME; a hand's damping
+    (10 N·s/m) on the same motion, or a grip, reads as held."""
+    from pydrake.systems.analysis import Simulator
+
+    from drake_suture.systems.hand_contact import DETECT_TIME, GRIP_FORCE, HandContact
+
+    def reads(wrench, velocity, t):
+        hc = HandContact()
+        ctx = hc.CreateDefaultContext()
+        hc.GetInputPort("human_wrench").FixValue(ctx, wrench)
+        hc.GetInputPort("handle_velocity").FixValue(ctx, velocity)
+        sim = Simulator(hc, ctx)
+        sim.AdvanceTo(t)
+        return hc.GetOutputPort("hand_on_handle").Eval(ctx)[0]
+
+    v = [0.05, 0.0, 0.0, 0.0, 0.0, 0.0]
+    assert reads(np.zeros(6), v, DETECT_TIME - 0.0051) == 1.0  # not yet
+    assert reads(np.zeros(6), v, DETECT_TIME + 0.0001) == 0.0
+    assert reads([-10.0 * 0.05, 0, 0, 0, 0, 0], v, 0.5) == 1.0  # a hand's damping resists the motion
+    assert reads(np.zeros(6), np.zeros(6), 0.5) == 1.0  # nothing moves: nothing to tell
+    assert reads([GRIP_FORCE * 1.01, 0, 0, 0, 0, 0], np.zeros(6), 0.5) == 1.0
+
+
+@pytest.fixture(scope="module")
+def let_go():
+    return run("operator: {let_go_time: 0.15}\nreach_timeout: 2.0")
+
+
+def test_a_released_handle_is_not_carried_to_the_grasp(let_go):
+    """The hand lets go at 0.15 s: the observer's estimate stays near zero while the guidance moves
+    the handle, hands-off is read within a few ticks, the guidance fades out within 0.3 s of the
+    let-go, the handle then moves less than 5 mm, and the run ends no_grasp naming the let-go."""
+    from drake_suture.kinematics.mtm import GRIPPER_OPEN
+
+    s, logs = let_go.summary, let_go.logs
+    check_safe(s)
+    assert s["outcome"] == "no_grasp" and s["outcome_reason"] == "operator_let_go", s["outcome_detail"]
+    assert "let go" in s["outcome_detail"]
+    t, on = logs["hand_on_handle"]
+    _, g = logs["guiding"]
+    _, x = logs["mtm_state"]
+    _, observed = logs["observed_hand_wrench"]
+    ta, applied = logs["applied_wrench"]
+    assert np.all(applied[ta >= 0.15] == 0.0) and np.abs(applied[ta < 0.15]).max() > 0.0
+    assert np.all(on[t < 0.15, 0] == 1.0)  # held: never read as released
+    t_off = float(t[np.argmax(on[:, 0] < 0.5)])
+    assert 0.15 < t_off <= 0.15 + 0.05, t_off
+    assert s["hands_off_spans_s"][0][0] == pytest.approx(t_off)
+    assert np.linalg.norm(observed[(t > t_off) & (t < t_off + 0.1), :3], axis=1).max() < 0.3
+    faded = np.flatnonzero((g[:, 0] == 0.0) & (t > 0.15))
+    t_faded = float(t[faded[0]])
+    assert g[t < 0.15, 0].max() > 0.3 and t_faded <= 0.15 + 0.3, t_faded
+    assert np.all(g[t >= t_faded, 0] == 0.0)
+    p = np.array([mtm_handle_pose(q[:7], X_W_MTM)[:3, 3] for q in x[t >= t_faded]])
+    moved = float(np.linalg.norm(p - p[0], axis=1).max())
+    assert moved < 0.005, moved
+    assert s["closest_approach"]["position_error_m"] > 0.01  # nowhere near the grasp
+    assert s["jaw_closes"] == [] and np.all(logs["jaws"][1][:, 2] == GRIPPER_OPEN)  # a released gripper opens
+
+
+@pytest.fixture(scope="module")
+def away():
+    return run("operator: {absent_spans: [[0.4, 0.8]]}")
+
+
+def test_while_the_operator_is_away_the_mtm_renders_nothing_and_the_psm_holds(away):
+    """Away 0.4–0.8 s in the reach: the rendered wrench is zero from the first 5 ms tick after the
+    sensor drops, the teleoperated PSM's command holds still (zero velocity) and the arm with it,
+    nothing closes; back, the guidance fades in again, the pinch grasps and the stitch completes."""
+    s, logs = away.summary, away.logs
+    check_safe(s)
+    assert s["outcome"] == "completed", s["outcome_detail"]
+    assert s["operator_absent_spans_s"] == [[0.4, 0.8]]
+    assert [e["event"] for e in s["events"] if e["event"].startswith("operator_")] == ["operator_away", "operator_back"]
+    t, w = logs["rendered_wrench"]
+    assert np.linalg.norm(w[np.argmin(np.abs(t - 0.395))]) > 0.1  # guidance acting just before
+    gap = (t >= 0.4 + 0.005 - 1e-9) & (t < 0.8)
+    assert gap.sum() == 79 and np.all(w[gap] == 0.0)
+    _, g = logs["guiding"]
+    assert np.all(g[gap, 0] == 0.0)
+    tf, command = logs["psm_command"]
+    _, x = logs["psm_state"]
+    held = (tf > 0.4 + 0.001) & (tf < 0.8)
+    assert np.all(command[held, :6] == command[held][0, :6]) and np.all(command[held, 6:] == 0.0)
+    settled = (tf >= 0.45) & (tf < 0.8)
+    drift = np.abs(x[settled, :6] - x[settled][0, :6]).max(axis=0)
+    assert drift.max() < 3e-4, drift  # rad (joint 3: m): 0.12 mrad, joint 6, the PD settling at rest
+    assert s["grasp_time_s"] > 0.8 and s["jaw_closes"][0]["on_needle"]
+    tj, jaws = logs["jaws"]
+    closed = np.flatnonzero(jaws[:, 2] <= 0.0)
+    assert tj[closed[0]] == pytest.approx(s["grasp_time_s"])  # the grasp is the pinch's tick
+
+
+def test_a_pinch_outside_the_grasp_tolerances_closes_the_jaws_on_nothing_and_says_so():
+    """A partly compliant operator (0.5) settles between its own grasp and the guidance's and
+    pinches there: the jaws close on nothing, the summary and the event say how far they were."""
+    s = run("operator: {compliance: 0.5}\nreach_timeout: 2.5").summary
+    check_safe(s)
+    assert s["outcome"] == "no_grasp" and s["outcome_reason"] == "closed_on_nothing", s["outcome_detail"]
+    assert s["closed_on_nothing"] == 1 and s["grasp_time_s"] is None
+    close = s["jaw_closes"][0]
+    assert not close["on_needle"]
+    outside = (close["position_error_m"] >= 0.002, close["angle_error_rad"] >= 0.15, close["speed_m_s"] >= 0.01)
+    assert any(outside)
+    event = next(e for e in s["events"] if e["event"] == "jaws_closed_on_nothing")
+    assert event["t"] == close["t"] and event["detail"].startswith("the jaws closed on nothing")

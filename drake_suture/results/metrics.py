@@ -460,8 +460,9 @@ def summarize(scenario, logs, events, grasp_z, t_grasp, run, wall) -> dict:
         },
         "peak_guidance_force_n": float(force[reach].max()) if reach.any() else 0.0,
         "peak_guidance_torque_nm": float(np.linalg.norm(wrench[reach, 3:], axis=1).max()) if reach.any() else 0.0,
-        "peak_guidance_force_rate_n_per_s": float(np.linalg.norm(np.diff(wrench[:, :3], axis=0), axis=1).max(initial=0.0)
-                                                  / scenario.guidance_period),
+        # (the drop to zero when the operator leaves the console is the one step the rate bound allows)
+        "peak_guidance_force_rate_n_per_s": float(np.linalg.norm(np.diff(wrench[:, :3], axis=0), axis=1)[
+            logs["operator_present"][1][1:, 0] > 0.5].max(initial=0.0) / scenario.guidance_period),
         "fault_spans_s": faults,
         **console,
         "min_guidance_gain_before_grasp": float(guiding[before, 0].min()) if before.any() else None,

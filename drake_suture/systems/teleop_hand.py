@@ -70,7 +70,7 @@ _V = slice(12, 18)         # target twist [v; ω] (MTM side, world)
 _HELD = slice(18, 18 + len(MOVE_KEYS))
 _PAD = slice(_HELD.stop, _HELD.stop + 6)   # stick command [vx vy vz wx wy wz] in [-1, 1]
 _FAST, _GUIDANCE, _PINCH, _QUIT, _TRIGGER, _PRESENT = range(_PAD.stop, _PAD.stop + 6)
-_ACTION_HELD = slice(_TRIGGER + 1, _TRIGGER + 1 + len(ACTION_KEYS))
+_ACTION_HELD = slice(_PRESENT + 1, _PRESENT + 1 + len(ACTION_KEYS))
 _SIZE = _ACTION_HELD.stop
 _ACTION_INDEX = {code: _ACTION_HELD.start + i for i, code in enumerate(ACTION_KEYS)}
 

@@ -107,3 +107,66 @@ def test_experiment_3_goes_through_the_phases_at_its_events():
     k = int(np.argmin(np.abs(tc - ev["grasp"])))
     _, x = result.logs["psm_state"]
     np.testing.assert_allclose(cmd[k], np.r_[x[k, :6], np.zeros(6)], atol=1e-15)  # hold [q; 0] at the grasp
+
+
+# --- the operator's close command and presence ---------------------------------------------------
+
+def test_the_jaws_close_only_on_the_pinch_and_outside_the_tolerances_on_nothing():
+    """On the manifold and slow, an open MTM gripper closes nothing; the pinch (the dVRK's zero)
+    latches the grasp. Off the wire the same pinch closes the jaws on nothing: counted, and closed
+    until the gripper opens past REOPEN_ANGLE."""
+    from drake_suture.kinematics.mtm import GRIPPER_CLOSED, GRIPPER_OPEN
+    from drake_suture.systems.supervisor import REOPEN_ANGLE
+
+    z = [0.3, 0.4]
+    sup, context = _supervisor_context(z, t=0.5)
+    sup.GetInputPort("mtm_gripper").FixValue(context, [GRIPPER_OPEN])
+    assert sup.GetOutputPort("grasp_check").Eval(context)[3] == 0.0
+    assert sup.GetOutputPort("control_mode").Eval(context) == TELEOP_PORT
+    _latch(sup, context)
+    assert sup.GetOutputPort("grasp_command").Eval(context)[0] == 0.0
+    context.SetTime(0.505)
+    sup.GetInputPort("mtm_gripper").FixValue(context, [GRIPPER_CLOSED])
+    _latch(sup, context)
+    assert sup.GetOutputPort("grasp_command").Eval(context)[0] == 1.0
+
+    sup, context = _supervisor_context(z, radial=0.003, t=0.5)  # 3 mm off the wire
+    sup.GetInputPort("mtm_gripper").FixValue(context, [GRIPPER_CLOSED])
+    _latch(sup, context)
+    jaws = sup.GetOutputPort("jaws").Eval(context)
+    assert sup.GetOutputPort("grasp_command").Eval(context)[0] == 0.0
+    np.testing.assert_array_equal(jaws, [1.0, 1.0, GRIPPER_CLOSED])
+    sup.GetInputPort("gripper_pose").FixValue(context, RigidTransform(X_WN.GetAsMatrix4() @ grasp_transform(z, RADIUS)))
+    context.SetTime(0.505)
+    _latch(sup, context)  # on the needle now, but the jaws are already closed: no grasp
+    assert sup.GetOutputPort("grasp_command").Eval(context)[0] == 0.0
+    context.SetTime(0.51)
+    sup.GetInputPort("mtm_gripper").FixValue(context, [REOPEN_ANGLE + 1e-3])
+    _latch(sup, context)
+    assert sup.GetOutputPort("jaws").Eval(context)[0] == 0.0  # opened again
+    context.SetTime(0.515)
+    sup.GetInputPort("mtm_gripper").FixValue(context, [GRIPPER_CLOSED])
+    _latch(sup, context)
+    assert sup.GetOutputPort("grasp_command").Eval(context)[0] == 1.0
+
+
+def test_while_the_operator_is_away_no_pinch_closes_the_teleop_holds_and_no_stitch_starts():
+    from drake_suture.kinematics.mtm import GRIPPER_CLOSED
+
+    z = [0.3, 0.4]
+    sup, context = _supervisor_context(z, t=0.5)
+    sup.GetInputPort("mtm_gripper").FixValue(context, [GRIPPER_CLOSED])
+    sup.GetInputPort("operator_present").FixValue(context, [0.0])
+    assert sup.GetOutputPort("teleop_hold").Eval(context)[0] == 1.0
+    assert sup.GetOutputPort("operator_present").Eval(context)[0] == 0.0
+    _latch(sup, context)
+    assert sup.GetOutputPort("grasp_command").Eval(context)[0] == 0.0
+    assert sup.GetOutputPort("jaws").Eval(context)[1] == 0.0  # not even a close on nothing
+    # a run that starts grasped: the executor's start waits for the operator
+    sup, context = _supervisor_context(z, t=0.0, start_grasp=z)
+    sup.GetInputPort("operator_present").FixValue(context, [0.0])
+    np.testing.assert_array_equal(sup.GetOutputPort("stitch_command").Eval(context), np.zeros(10))
+    sup.GetInputPort("operator_present").FixValue(context, [1.0])
+    command = sup.GetOutputPort("stitch_command").Eval(context)
+    assert command[0] == 1.0 and list(command[2:4]) == z
+    assert sup.GetOutputPort("teleop_hold").Eval(context)[0] == 1.0  # grasped: the executor drives
