@@ -185,6 +185,9 @@ def test_out_of_range_value_names_the_field_and_the_range(overrides, message):
     ("operator: {shove: [0.5, -1, 0, 0, 1]}", "operator.shove duration must lie in [0, 60] s; got -1"),
     ("operator: {let_go_time: .inf}", "operator.let_go_time (or None) must lie in [0, 60] s; got inf"),
     ("operator: {let_go_time: soon}", "scenario field 'operator.let_go_time': expected a number or null, got 'soon'"),
+    ("operator: {absent_spans: [[0.5]]}", "operator.absent_spans must be [start, end] lists; operator.absent_spans[0] "
+     "must be a list of 2 numbers"),
+    ("operator: {absent_spans: [[0.1, .nan]]}", "scenario field 'operator.absent_spans[0][1]': expected a number, got NaN"),
 ])
 def test_safety_settings_are_checked_when_loading(no_diagram, overrides, message):
     with raises_exactly(message):
@@ -350,7 +353,7 @@ def _config_classes() -> list:
 
 CONFIG_CLASSES = _config_classes()
 #: list fields whose empty value means "none" (no shove, no dropouts, ...)
-EMPTY_OK = {"shove", "oscillation", "dropouts", "nan_spans", "jumps", "wrong_frame_spans"}
+EMPTY_OK = {"shove", "oscillation", "absent_spans", "dropouts", "nan_spans", "jumps", "wrong_frame_spans"}
 
 
 def _scenario_with(cls, name: str, value) -> SutureScenario:
