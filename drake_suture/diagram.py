@@ -241,10 +241,10 @@ def BuildSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | N
         hand_wrench = hand.get_output_port()
     # The observer's estimate of the hand's wrench: what tells a held handle from a released one
     # (and, with use_force_observer, what the controller is told).
+    contact = add("hand_contact", HandContact(period=scenario.guidance_period))
     observer = add("force_observer", ForceObserver(control_plant, control_mtm, period=scenario.plant_time_step))
     builder.Connect(mtm_state, observer.GetInputPort("mtm_state"))
     builder.Connect(controller.GetOutputPort("mtm_torque"), observer.GetInputPort("mtm_torque"))
-    contact = add("hand_contact", HandContact(period=scenario.guidance_period))
     builder.Connect(observer.GetOutputPort("human_wrench_estimate"), contact.GetInputPort("human_wrench"))
     builder.Connect(handle_velocity, contact.GetInputPort("handle_velocity"))
     builder.Connect(contact.GetOutputPort("hand_on_handle"), gate.GetInputPort("hand_on_handle"))

@@ -43,13 +43,10 @@ def closed_on_nothing_message(position_error: float, angle_error: float, speed: 
 
 def console_summary(scenario, logs) -> tuple[dict, list]:
     """The summary's console keys and their events (see the module docstring), from the logs."""
-    t, present = logs["operator_present"]
-    _, on = logs["hand_on_handle"]
-    _, jaws = logs["jaws"]
-    tg, command = logs["grasp_command"]
-    _, check = logs["grasp_check"]
-    _, observed = logs["observed_hand_wrench"]
-    _, mtm_x = logs["mtm_state"]
+    t = logs["operator_present"][0]
+    present, on, jaws, command, check, observed = (logs[name][1] for name in (
+        "operator_present", "hand_on_handle", "jaws", "grasp_command", "grasp_check", "observed_hand_wrench"))
+    tg = logs["grasp_command"][0]
     events = []
     absent = spans(present[:, 0] < 0.5, t)
     for a, b in absent:
