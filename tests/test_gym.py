@@ -43,20 +43,22 @@ def test_the_same_seed_gives_the_same_observations():
     assert not np.array_equal(a[0], c[0])
 
 
-def test_a_zero_action_reach_grasps_and_the_stitch_completes():
+def test_a_zero_action_is_a_released_handle_the_guidance_does_not_carry():
+    """An agent that applies no wrench holds nothing: the guidance moves the handle with nobody
+    resisting it, hands-off is read from the force observer, the guidance fades out and the
+    episode ends without a grasp, naming the let-go."""
     env = gymnasium.make(suture_gym.REACH_ID)
     env.reset(options={"scenario": "exp3", "seed": 3})
     shaped = 0.0
-    for _ in range(200):
+    for _ in range(2000):
         obs, reward, terminated, truncated, info = env.step(np.zeros(6, np.float32))
         if terminated or truncated:
             break
         shaped += reward
-    assert terminated and info["grasped"] and info["outcome"] == "completed"
+    assert terminated and not info["grasped"] and info["outcome"] == "no_grasp"
+    assert info["summary"]["outcome_reason"] == "operator_let_go", info["summary"]["outcome_detail"]
     assert shaped < 0  # the shaped term: the jaws' distance to the manifold
-    margin = min(info["summary"]["min_joint_margin_fraction"])
-    assert reward - 1.0 - margin < 0 and reward > -1.0  # the verdict's 1 + margin, less the last shaped term
-    assert obs[-1] >= 1  # the phase has left the reach
+    assert reward < -1.0  # the verdict's penalty, and the last shaped term
 
 
 def test_the_reach_timeout_ends_the_episode_without_a_grasp():

@@ -56,7 +56,7 @@ def test_ports_defaults_and_validation(discrete):
     plant, instance = discrete
     ctrl = MtmImpedanceController(plant, instance)
     sizes = {ctrl.get_input_port(i).get_name(): ctrl.get_input_port(i).size() for i in range(ctrl.num_input_ports())}
-    assert sizes == {"mtm_state": 14, "handle_pose_desired": 0, "human_wrench": 6}
+    assert sizes == {"mtm_state": 14, "handle_pose_desired": 0, "human_wrench": 6, "operator_present": 1}
     outs = {ctrl.get_output_port(i).get_name(): ctrl.get_output_port(i).size() for i in range(ctrl.num_output_ports())}
     assert outs == {"mtm_torque": 7, "rendered_wrench": 6, "torque_saturated": 7, "input_fault": 1,
                     "mtm_torque_demand": 7}
