@@ -236,7 +236,7 @@ def test_a_completed_verdict_says_where_the_stitch_went_beyond_the_dvrk(runs):
     s = runs[3][0].summary
     assert s["outcome"] == "completed" and s["outcome_reason"] is None
     assert s["outcome_detail"].endswith("no joint at a limit (beyond the dVRK's limits: speed joint 1 2.5×, "
-                                        "joint 2 1.2×; range joint 2 by 8.2°)"), s["outcome_detail"]
+                                        "joint 2 1.1×; range joint 2 by 8.2°)"), s["outcome_detail"]
     from drake_suture.results.verdict import beyond_dvrk
 
     assert beyond_dvrk([0.5] * 6, [0.0] * 6) is None

@@ -313,10 +313,6 @@ def no_grasp_reason(scenario, logs, run: dict) -> dict:
         return {"reason": "operator_let_go", "detail": f"the operator let go of the MTM handle: hands-off detected "
                 f"at t = {off:.3f} s from the force observer's estimate and the handle's motion; the guidance "
                 "faded out and the released handle was not carried to the grasp"}
-    if jaws[-1, 0] > 0.5:
-        k = int(np.flatnonzero(np.diff(np.r_[0.0, jaws[:, 1]]) > 0.5)[-1])
-        return {"reason": "closed_on_nothing", "detail": f"the operator's pinch at t = {tj[k]:.3f} s closed the "
-                f"jaws outside the grasp tolerances ({check_line(scenario, logs, k)}), and they stayed closed"}
     end = tf >= t_last - 0.5  # the reach's last half second
     held = np.flatnonzero((teleop_sat[end] > 0.5).all(axis=0)) if end.any() else []
     if len(held):
@@ -342,6 +338,10 @@ def no_grasp_reason(scenario, logs, run: dict) -> dict:
     if err is not None and err > max(scenario.grasp_position_tolerance, 0.002):  # beyond the camera's noise
         detail += (f"; the tracked needle pose was {err * 1e3:.1f} mm from the true one at the end of the reach "
                    "(a biased tracker leads the guidance, and the jaws, off the needle)")
+    elif jaws[-1, 0] > 0.5:
+        k = int(np.flatnonzero(np.diff(np.r_[0.0, jaws[:, 1]]) > 0.5)[-1])
+        return {"reason": "closed_on_nothing", "detail": f"the operator's pinch at t = {tj[k]:.3f} s closed the "
+                f"jaws outside the grasp tolerances ({check_line(scenario, logs, k)}), and they stayed closed"}
     return {"reason": "jaws_not_within_tolerance", "detail": detail}
 
 
