@@ -125,7 +125,8 @@ def BuildSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | N
                                                period=scenario.teleop_period, X_W_Mtm=X_W_MTM, limits=limits))
     executor = add("stitch_executor", StitchExecutor(scene, period=scenario.teleop_period, gain=scenario.clik_gain,
                                                      limits=limits, timing=scenario.stitch_timing,
-                                                     max_align_time=scenario.align_time_bound()))
+                                                     max_align_time=scenario.align_time_bound(),
+                                                     profile=scenario.stitch_time_law()))
     # The task's phase: the supervisor detects the grasp, starts the executor, switches the command.
     supervisor = add("supervisor", Supervisor(
         scene.radius, period=scenario.guidance_period, position_tolerance=scenario.grasp_position_tolerance,

@@ -1,6 +1,7 @@
 """Random search over PSM placements (RCM pose) for the experiment-2 / experiment-3 speed ratio.
 
-    python sims/scene_search.py [--samples N] [--seed S] [--top K]
+    python sims/scene_search.py [--samples N] [--seed S] [--top K] [--limits paper|dvrk]
+                                [--profile trapezoid|quintic|constant] [--blend B]
 
 The paper shows experiment 2's peak joint speed (normalized per joint by its range) about
 10x experiment 3's (Fig. 8c against 6c). The paper does not give its scene, so
@@ -16,6 +17,17 @@ no simulation), under the constraints that keep each experiment's point:
   with the speed peak at the TOV-cost maximum (the singularity) and inside
   ``s ∈ [0.1, 0.9]`` (a peak at the very end of the stitch is not tracked by the
   simulated CLIK: tried, 73 mm tip error).
+
+``--limits`` names the PSM joint-limit set every constraint is checked against
+(``paper``: Table II, the shipped ``exp1``–``exp3``; ``dvrk``: the hardware's range, the
+``exp1_dvrk``–``exp3_dvrk`` scenes), margins and normalized speeds as fractions of that
+set's ranges. Each admissible scene also reports, under the stitch's time law
+(``--profile``, ``--blend``), the ``velocity_limited`` durations of experiments 2 and 3
+(:func:`drake_suture.systems.stitch.planned_duration`: within 95 % of the dVRK's joint
+velocity and acceleration limits), experiment 2's speed spike (the peak normalized speed
+over its median along the stitch: what remains of the spike once the timing stretches
+the stitch) and how far ``z*`` lies from a grasp normal to the needle's plane (``|α*|``)
+and from the paper's ``[0, −0.138]``.
 
 Scenes are drawn with the RCM in a box on the +y side of the stitch planes and the
 PSM's zero-pose shaft pointing at the needle centre within 35°, about a random roll;
@@ -38,19 +50,31 @@ import numpy as np
 from pydrake.math import RollPitchYaw, RotationMatrix
 
 from drake_suture.kinematics import grasp, psm
+from drake_suture.kinematics.profiles import STITCH_PROFILES, TimeLaw
 from drake_suture.scenario import LoadScenario
 from drake_suture.kinematics.spatial import rotation_exp
+from drake_suture.systems.stitch import planned_duration
 
-SPAN = psm.UPPER_LIMITS - psm.LOWER_LIMITS  # the joint ranges
+SPAN = psm.UPPER_LIMITS - psm.LOWER_LIMITS  # the joint ranges (Table II's)
+#: The grasp the paper's experiment 3 reports as the optimum ``z*`` (Sec. VI).
+PAPER_Z_STAR = np.array([0.0, -0.138])
 
 
-def speed_profile(evaluation: grasp.GraspEvaluation) -> dict:
-    """Peak normalized joint speed along a stitch and where it is, from a cost evaluation."""
-    v = np.abs(np.gradient(evaluation.q, evaluation.s, axis=0)) / SPAN
+def speed_profile(evaluation: grasp.GraspEvaluation, limits: psm.JointLimits = psm.PAPER,
+                  profile: TimeLaw | None = None) -> dict:
+    """Peak normalized joint speed along a stitch and where it is, from a cost evaluation (speeds
+    per unit ``s`` over the ranges of ``limits``); with a time law ``profile``, also the stitch's
+    ``velocity_limited`` duration [s] and the spike (peak over median of the fastest normalized speed)."""
+    dq_ds = np.gradient(evaluation.q, evaluation.s, axis=0)
+    v = np.abs(dq_ds) / limits.span
     k = int(np.argmax(v.max(axis=1)))
-    margin = np.minimum(psm.UPPER_LIMITS - evaluation.q, evaluation.q - psm.LOWER_LIMITS) / SPAN
-    return {"peak": float(v.max()), "s_peak": float(evaluation.s[k]), "joint": int(np.argmax(v[k])) + 1,
-            "margin": float(margin.min()), "s_tov": float(evaluation.s[np.argmax(evaluation.h_s)])}
+    margin = limits.margin_fraction(evaluation.q)
+    out = {"peak": float(v.max()), "s_peak": float(evaluation.s[k]), "joint": int(np.argmax(v[k])) + 1,
+           "margin": float(margin.min()), "s_tov": float(evaluation.s[np.argmax(evaluation.h_s)])}
+    if profile is not None:
+        out["spike"] = float(v.max() / np.median(v.max(axis=1)))
+        out["velocity_limited_s"] = max(1.0, planned_duration(evaluation.s, dq_ds, profile))
+    return out
 
 
 def _scenes(position, rpy_deg):
@@ -61,21 +85,22 @@ def _scenes(position, rpy_deg):
     return scenes
 
 
-def _singular_pass(problem: grasp.GraspProblem, z, min_margin: float):
+def _singular_pass(problem: grasp.GraspProblem, z, min_margin: float, profile: TimeLaw | None = None):
     """The speed profile of grasp ``z`` if it is an admissible experiment-2 grasp, else None."""
     evaluation = problem.evaluate(z, gradient=False)
     if not evaluation.feasible:
         return None
-    p = speed_profile(evaluation)
+    p = speed_profile(evaluation, problem.limits, profile)
     if p["margin"] < min_margin or abs(p["s_peak"] - p["s_tov"]) > 0.02 or not 0.1 <= p["s_peak"] <= 0.9:
         return None
     return p
 
 
-def best_experiment2_grasp(scene, min_margin: float):
+def best_experiment2_grasp(scene, min_margin: float, limits: psm.JointLimits = psm.PAPER,
+                           profile: TimeLaw | None = None):
     """The admissible experiment-2 grasp with the largest peak speed (None if none)."""
-    coarse = grasp.GraspProblem(scene, num_samples=101)
-    fine = grasp.GraspProblem(scene, num_samples=401)
+    coarse = grasp.GraspProblem(scene, num_samples=101, limits=limits)
+    fine = grasp.GraspProblem(scene, num_samples=401, limits=limits)
     grid = [(p["peak"], (n, a)) for n in np.linspace(0.0, 1.0, 21) for a in np.linspace(-1.5, 1.5, 31)
             if (p := _singular_pass(coarse, [n, a], min_margin))]
     best = None
@@ -94,28 +119,36 @@ def best_experiment2_grasp(scene, min_margin: float):
                 step /= 2
         if current and (best is None or current["peak"] > best[1]["peak"]):
             best = (z, current)
+    if best is not None and profile is not None:
+        best = (best[0], _singular_pass(fine, best[0], min_margin, profile))
     return best
 
 
-def score_scene(position, rpy_deg, exp2_margin: float = 0.015, exp3_margin: float = 0.06) -> dict:
-    """Score one RCM pose: ``{"ok": bool, "why": ..., "ratio": ..., ...}``."""
+def score_scene(position, rpy_deg, exp2_margin: float = 0.015, exp3_margin: float = 0.06,
+                limits: psm.JointLimits = psm.PAPER, profile: TimeLaw | None = None) -> dict:
+    """Score one RCM pose: ``{"ok": bool, "why": ..., "ratio": ..., ...}`` (constraints under
+    ``limits``; with a time law ``profile``, the timing figures of :func:`speed_profile` too)."""
     e1, e2, e3 = _scenes(position, rpy_deg)
     out = {"rcm_position": [round(float(v), 4) for v in position],
            "rcm_rpy_deg": [round(float(v), 2) for v in rpy_deg], "ok": False}
-    if not grasp.GraspProblem(e3, num_samples=51).evaluate(e3.z0, gradient=False).feasible:
+    if not grasp.GraspProblem(e3, num_samples=51, limits=limits).evaluate(e3.z0, gradient=False).feasible:
         return out | {"why": "experiment 3 infeasible at z0"}
-    exp1 = grasp.GraspProblem(e1, num_samples=101).evaluate(e1.grasp, gradient=False)
+    exp1 = grasp.GraspProblem(e1, num_samples=101, limits=limits).evaluate(e1.grasp, gradient=False)
     if exp1.feasible or "limit" not in exp1.reason:
         return out | {"why": "experiment 1 meets no joint limit"}
-    result = grasp.optimize(e3)
-    p3 = speed_profile(grasp.GraspProblem(e3, num_samples=401).evaluate(result.z_star, gradient=False))
+    result = grasp.optimize(e3, limits=limits)
+    p3 = speed_profile(grasp.GraspProblem(e3, num_samples=401, limits=limits).evaluate(result.z_star, gradient=False),
+                       limits, profile)
     if not np.isfinite(result.cost) or p3["margin"] < exp3_margin:
         return out | {"why": f"experiment 3 margin {p3['margin']:.3f} at z*"}
-    best2 = best_experiment2_grasp(e2, exp2_margin)
+    best2 = best_experiment2_grasp(e2, exp2_margin, limits, profile)
     if best2 is None:
         return out | {"why": "no admissible experiment-2 grasp"}
     z2, p2 = best2
+    z_star = np.asarray(result.z_star, dtype=float)
     return out | {"ok": True, "why": "", "ratio": round(p2["peak"] / p3["peak"], 3),
+                  "z_star_alpha_deg": round(float(np.degrees(abs(z_star[1]))), 2),
+                  "z_star_to_paper": round(float(np.linalg.norm(z_star - PAPER_Z_STAR)), 4),
                   "exp1": exp1.reason, "exp2_grasp": [round(float(v), 4) for v in z2],
                   "exp2": {k: round(v, 4) for k, v in p2.items()},
                   "exp3_z_star": [round(float(v), 4) for v in result.z_star],
@@ -151,23 +184,35 @@ def main(argv=None) -> None:
     parser.add_argument("--top", type=int, default=5, help="best scenes to print")
     parser.add_argument("--exp2-margin", type=float, default=0.015)
     parser.add_argument("--exp3-margin", type=float, default=0.06)
+    parser.add_argument("--limits", choices=tuple(psm.JOINT_LIMIT_SETS), default="paper",
+                        help="the PSM joint-limit set of every constraint (default paper: Table II)")
+    parser.add_argument("--profile", choices=STITCH_PROFILES, default="trapezoid",
+                        help="the stitch's time law of the timing figures (default trapezoid)")
+    parser.add_argument("--blend", type=float, default=0.1, help="the trapezoid's blend fraction (default 0.1)")
+    parser.add_argument("--scenario", default="exp3", help="the shipped scene scored first (default exp3)")
     args = parser.parse_args(argv)
     if args.samples < 0 or args.top < 1:
         parser.error("--samples must be >= 0 and --top >= 1")
-    shipped = LoadScenario(scenario_name="exp3").scene
+    if not 0.0 < args.blend <= 0.5:
+        parser.error("--blend must be in (0, 0.5]")
+    limits, profile = psm.joint_limit_set(args.limits), TimeLaw(args.profile, args.blend)
+    shipped = LoadScenario(scenario_name=args.scenario).scene
     print("shipped scene:", json.dumps(score_scene(shipped.rcm_position, shipped.rcm_rpy_deg,
-                                                  args.exp2_margin, args.exp3_margin)))
+                                                  args.exp2_margin, args.exp3_margin, limits, profile)))
     rng = np.random.default_rng(args.seed)
     start, found, admissible = time.perf_counter(), [], 0
     for _ in range(args.samples):
-        r = score_scene(*random_scene(rng), args.exp2_margin, args.exp3_margin)
+        r = score_scene(*random_scene(rng), args.exp2_margin, args.exp3_margin, limits, profile)
         admissible += r["ok"]
         if r["ok"]:
             found.append(r)
-    found.sort(key=lambda r: -r["ratio"])
     print(f"{args.samples} scenes in {time.perf_counter() - start:.0f} s: {admissible} meet every constraint")
-    for r in found[:args.top]:
+    for r in sorted(found, key=lambda r: -r["ratio"])[:args.top]:
         print(json.dumps(r))
+    if found:
+        print("nearest a grasp normal to the needle's plane (smallest |alpha*|):")
+        for r in sorted(found, key=lambda r: r["z_star_alpha_deg"])[:args.top]:
+            print(json.dumps(r))
 
 
 if __name__ == "__main__":

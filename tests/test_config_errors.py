@@ -168,6 +168,8 @@ def test_a_complete_scene_is_accepted_and_overrides_edit_an_existing_scene():
     ("grasp_position_tolerance: 0", "grasp_position_tolerance must lie in (0, 0.01] m; got 0"),
     ("guidance_length_scale: -0.1", "guidance_length_scale must lie in [0.01, 1] m; got -0.1"),
     ("reach_start_offset: [0, 0]", "reach_start_offset must be a list of 3 numbers; got 2 entries: [0.0, 0.0]"),
+    ("stitch_blend: 0", "stitch_blend must lie in (0, 0.5]; got 0"),
+    ("stitch_blend: 0.75", "stitch_blend must lie in (0, 0.5]; got 0.75"),
     ("name: ' '", "name must be a non-empty string"),
     ("start_grasped: true", "start_grasped needs scene.grasp"),  # experiment 3's grasp is optimized
 ])

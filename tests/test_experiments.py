@@ -34,23 +34,23 @@ def test_experiment_1_runs_into_the_roll_limit(runs):
 def test_experiment_2_passes_a_singularity_without_saturating(runs):
     s2, s3 = runs[2][0].summary, runs[3][0].summary
     assert s2["saturated_joints"] == [] and s2["stitch_progress_final"] == 1.0
-    # The speed peak asks the PSM's outer yaw for ~50x the dVRK's 3.32 N·m: the PD saturates there (the
-    # plant clamps it to the hardware's effort) and the tip falls behind by ~15 mm (~5 mm without
-    # the effort limits), then recovers: more than the default 2 mm path tolerance.
+    # The speed peak asks the PSM's outer yaw for ~120x the dVRK's 3.32 N·m: the PD saturates there (the
+    # plant clamps it to the hardware's effort) and the tip falls behind by ~29 mm, then recovers: more
+    # than the default 2 mm path tolerance.
     spans = s2["psm_effort_saturated"]["1"]
     t_peak = s2["peak_speed_time_s"]
     near = sum(max(0.0, min(b, t_peak + 0.1) - max(a, t_peak - 0.1)) for a, b in spans)
     assert near > 0.1  # saturated for most of the 0.2 s around the speed peak
     assert s2["psm_effort_demand_fraction"][0] > 10
-    assert 0.002 < s2["max_tip_error_m"] < 0.02 and s2["outcome"] == "path_lost"
+    assert 0.002 < s2["max_tip_error_m"] < 0.04 and s2["outcome"] == "path_lost"
     # the pass near the singularity drives joint 1 beyond the dVRK's velocity limit: flagged, at the peak
     assert any(a < s2["peak_speed_time_s"] < b for a, b in s2["speed_limit_excursions_s"]["1"])
     ratio = max(s2["peak_joint_speed_normalized"]) / max(s3["peak_joint_speed_normalized"])
-    # the paper reports ~10x; this scene gives ~3.8x (see docs/experiments.md: the q1 limit of
+    # the paper reports ~10x; this scene gives ~3.5x (see docs/experiments.md: the q1 limit of
     # +-60 deg bounds how close a stitch can pass the q2 = 90 deg singularity)
-    assert ratio > 3.0
-    # the speed peak sits at the TOV-manipulability minimum (the singularity)
-    assert abs(s2["peak_speed_time_s"] - s2["min_tov_time_s"]) < 0.03
+    assert ratio >= 3.5
+    # the speed peak sits at the TOV-manipulability minimum (the singularity), the saturated PD's lag behind
+    assert 0.0 <= s2["peak_speed_time_s"] - s2["min_tov_time_s"] < 0.05
     assert s2["min_tov_manipulability"] < 0.7 * s3["min_tov_manipulability"]
 
 
@@ -76,7 +76,9 @@ def test_experiment_3_guided_grasp_and_clean_stitch(runs):
     assert len(s["mtm_torque_demand_fraction"]) == 7 and len(s["psm_effort_demand_fraction"]) == 6
     assert s["saturated_joints"] == []
     assert min(s["min_joint_margin_fraction"]) > 0.05
-    assert s["max_tip_error_m"] < 0.002  # the largest error where the stitch stops (a velocity step)
+    # the trapezoidal stitch starts and stops within the PSM's efforts: no saturation, a sub-millimetre path
+    assert s["stitch_profile"] == "trapezoid" and s["stitch_blend"] == 0.1
+    assert s["max_tip_error_m"] <= 0.0005 and s["psm_effort_saturated"] == {}
     # guidance strongest early in the reach, decaying as the hand nears the optimum
     t, w = result.logs["rendered_wrench"]
     f = np.linalg.norm(w[:, :3], axis=1)
@@ -107,10 +109,9 @@ def test_summaries_report_the_runs_against_the_dvrk_hardware(runs):
         assert excursion[:1] + excursion[2:] == [0.0] * 5
         fraction = s["stitch_speed_fraction_of_limit"]
         assert fraction == pytest.approx((np.asarray(s["peak_joint_speed"]) / psm.VELOCITY_LIMITS).tolist())
-    # experiment 3's stitch asks the outer yaw for 3.89 rad/s, 2.5x the dVRK's 1.57 rad/s (the
-    # closed-form IK's figure;
-    # within 1 % under the hardware's effort limits, where the PD overshoots a little at the stitch's start)
-    assert runs[3][0].summary["stitch_speed_fraction_of_limit"][0] == pytest.approx(3.89 / (np.pi / 2), rel=0.01)
+    # experiment 3's stitch asks the outer yaw for 3.89 rad/s per unit rate, 2.5x the dVRK's 1.57 rad/s (the
+    # closed-form IK's figure), times the trapezoid's cruise rate 1 / (1 - 0.1)
+    assert runs[3][0].summary["stitch_speed_fraction_of_limit"][0] == pytest.approx(3.89 / 0.9 / (np.pi / 2), rel=0.01)
 
 
 def test_diagram_runs_the_papers_rates():

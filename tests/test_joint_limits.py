@@ -13,6 +13,7 @@ from pydrake.systems.framework import DiagramBuilder
 from drake_suture.kinematics import grasp, psm
 from drake_suture.results.metrics import limit_summary
 from drake_suture.kinematics.needle import grasp_transform
+from drake_suture.kinematics.profiles import TimeLaw
 from drake_suture.run import run_scenario
 from drake_suture.diagram import MakeSutureDiagram
 from drake_suture.scenario import LoadScenario, SutureScenario
@@ -60,6 +61,7 @@ def test_excursion_and_margin_against_hand_values():
 @pytest.mark.parametrize("overrides, fragment", [
     ("psm_joint_limits: foo", "psm_joint_limits must be one of 'paper', 'dvrk'; got 'foo'"),
     ("stitch_timing: slow", "stitch_timing must be one of 'fixed', 'velocity_limited'; got 'slow'"),
+    ("stitch_profile: linear", "stitch_profile must be one of 'constant', 'trapezoid', 'quintic'; got 'linear'"),
 ])
 def test_bad_choice_names_the_field_and_the_allowed_values(overrides, fragment):
     with pytest.raises(ValueError, match=re.escape(fragment)):
@@ -188,7 +190,7 @@ def test_stitch_executor_saturates_at_the_chosen_limits():
 def test_velocity_limited_plan_peaks_at_the_dvrk_limits(k):
     scene = LoadScenario(scenario_name=f"exp{k}").scene
     z = np.asarray(scene.grasp)
-    executor = StitchExecutor(scene, timing="velocity_limited")
+    executor = StitchExecutor(scene, timing="velocity_limited", profile=TimeLaw("constant"))
     q0 = executor.start_configuration(z)
     duration = executor.velocity_limited_duration(z, q0)
     s, q, dq_ds = executor.planned_joint_path(z, q0)
@@ -202,12 +204,69 @@ def test_velocity_limited_plan_peaks_at_the_dvrk_limits(k):
     speed = np.abs(np.diff(q, axis=0) / np.diff(s)[:, None]) / duration
     fraction = speed.max(axis=0) / psm.VELOCITY_LIMITS
     assert fraction.max() <= PLANNED_SPEED_FRACTION * (1 + 1e-3)
-    assert fraction.max() == pytest.approx(PLANNED_SPEED_FRACTION, rel=1e-3)  # the shortest: one joint at it
+    # (the shortest duration puts one joint at 95 % of its speed or of its acceleration limit: the
+    # acceleration binds here, test_velocity_limited_duration_bounds_speed_and_acceleration)
     assert np.argmax(fraction) == 0  # the outer yaw, the joint that outruns the hardware at 1 s
     assert duration > scene.stitch_duration  # 1 s is too fast for the hardware in this scene
     # the analytic rates agree with the finite differences
     mid = (dq_ds[1:] + dq_ds[:-1]) / 2
     assert np.abs(mid - np.diff(q, axis=0) / np.diff(s)[:, None]).max() < 1e-3 * np.abs(dq_ds).max()
+
+
+@pytest.mark.parametrize("k,profile", [(1, "trapezoid"), (1, "quintic"), (1, "constant"), (2, "trapezoid")])
+def test_velocity_limited_duration_bounds_speed_and_acceleration(k, profile):
+    """The plan timed by the law, checked in time: closed-form IK at s = σ(t / D) on a 1 ms-ish grid,
+    speeds and accelerations by finite differences in time (independent of the plan's J⁻¹ V and its
+    differences in s): both within 95 % of the dVRK's limits, one of them at it."""
+    scene = LoadScenario(scenario_name=f"exp{k}").scene
+    z = np.asarray(scene.grasp)
+    law = TimeLaw(profile)
+    executor = StitchExecutor(scene, timing="velocity_limited", profile=law)
+    q0 = executor.start_configuration(z)
+    D = executor.velocity_limited_duration(z, q0)
+    n = 4001
+    s = law.samples(np.linspace(0.0, 1.0, n))[0]
+    stitch = scene.stitch_geometry()
+    X = np.array([scene.tool_tip_pose_in_rcm(stitch.grasp_pose(float(si), z)) for si in s])
+    q = psm.inverse_kinematics_trajectory(X, q_start=q0).q
+    dt = D / (n - 1)
+    speed = np.abs(np.diff(q, axis=0) / dt).max(axis=0) / psm.VELOCITY_LIMITS
+    accel = np.abs(np.diff(q, 2, axis=0) / dt**2).max(axis=0) / psm.ACCELERATION_LIMITS
+    worst = max(speed.max(), accel.max())
+    assert worst <= PLANNED_SPEED_FRACTION * 1.02 and worst >= PLANNED_SPEED_FRACTION * 0.98
+    assert D > scene.stitch_duration  # 1 s outruns the hardware here
+
+
+def test_time_laws_by_their_definitions():
+    tau = np.linspace(0.0, 1.0, 200001)
+    h = tau[1] - tau[0]
+    for law in (TimeLaw("constant"), TimeLaw("trapezoid", 0.1), TimeLaw("trapezoid", 0.5), TimeLaw("quintic")):
+        sigma, rate, accel = law.samples(tau)
+        assert sigma[0] == 0.0 and sigma[-1] == pytest.approx(1.0, abs=1e-15)
+        assert np.all(np.diff(sigma) >= 0)
+        kink = h * law.peak_acceleration if law.name != "constant" else 0.0  # the trapezoid's σ'' steps
+        np.testing.assert_allclose(np.gradient(sigma, h)[1:-1], rate[1:-1], atol=1e-6 * law.peak_rate + kink)
+        assert rate.max() == pytest.approx(law.peak_rate, rel=1e-6)
+        np.testing.assert_allclose(np.array([law.sigma(float(t)) for t in tau[::5000]]),
+                                   np.stack([sigma[::5000], rate[::5000]], axis=1), atol=1e-12)
+        if law.name != "constant":
+            assert rate[0] == 0.0 and rate[-1] == pytest.approx(0.0, abs=1e-12)  # starts and ends at rest
+            assert np.abs(accel).max() == pytest.approx(law.peak_acceleration, rel=1e-6)
+            steps = np.flatnonzero(np.abs(np.diff(accel)) > 1e-3 * law.peak_acceleration)  # the trapezoid's
+            away = np.ones(len(tau), bool)
+            away[[0, -1]] = False
+            for d in (-1, 0, 1, 2):
+                away[np.clip(steps + d, 0, len(tau) - 1)] = False
+            np.testing.assert_allclose(np.gradient(rate, h)[away], accel[away], atol=1e-5 * law.peak_acceleration)
+    quintic = TimeLaw("quintic").samples(tau)[2]
+    assert quintic[0] == 0.0 and quintic[-1] == pytest.approx(0.0, abs=1e-9)  # zero acceleration at both ends
+    assert TimeLaw("trapezoid", 0.1).peak_rate == pytest.approx(1 / 0.9)
+    assert TimeLaw("trapezoid", 0.1).peak_acceleration == pytest.approx(1 / 0.09)
+    for bad, match in ((("linear", 0.1), "stitch_profile must be one of 'constant', 'trapezoid', 'quintic'; got 'linear'"),
+                       (("trapezoid", 0.0), "stitch_blend must be in \\(0, 0.5\\]; got 0.0"),
+                       (("trapezoid", 0.6), "stitch_blend must be in \\(0, 0.5\\]; got 0.6")):
+        with pytest.raises(ValueError, match=match):
+            TimeLaw(*bad)
 
 
 def test_velocity_limited_never_shortens_the_stitch():
@@ -282,6 +341,7 @@ def test_limit_summary_on_synthetic_logs():
     v[1, 0] = -3.0  # outside the stitch: not counted
     v[3, 0] = 0.5 * np.pi
     v[3, 2] = -0.1
+    v[4, 2] = -0.1
     logs = {"psm_state": (t, np.hstack([q, v])),
             "stitching": (t, np.array([[0, 0, 1, 1, 1]], float).T),
             "stitch_active": (t, np.ones((5, 1))),
@@ -292,7 +352,13 @@ def test_limit_summary_on_synthetic_logs():
     assert out["stitch_duration_s"] == 2.5
     assert out["hardware_limit_excursion"] == pytest.approx([0, 1.1 - 0.925025, 0, 5.0 - 4.53786, 0, 0])
     assert out["stitch_speed_fraction_of_limit"] == pytest.approx([1.0, 0, 0.5, 0, 0, 0])
+    # accelerations between stitching samples only (1 ms steps): joint 1 0 -> pi/2 -> 0 rad/s, joint 3 0 -> -0.1 m/s
+    assert out["stitch_acceleration_fraction_of_limit"] == pytest.approx(
+        [0.5 * np.pi / 0.001 / psm.ACCELERATION_LIMITS[0], 0, 0.1 / 0.001 / 0.2, 0, 0, 0])
+    assert out["stitch_profile"] == "trapezoid" and out["stitch_blend"] == 0.1
+    assert out["psm_acceleration_limits"] == pytest.approx(np.deg2rad([90, 90, 0, 720, 720, 720]) + [0, 0, 0.2, 0, 0, 0])
     logs["stitch_active"] = (t, np.zeros((5, 1)))
     logs["stitching"] = (t, np.zeros((5, 1)))
     out = limit_summary(logs, scenario)
     assert out["stitch_duration_s"] is None and out["stitch_speed_fraction_of_limit"] is None  # no stitch: null
+    assert out["stitch_acceleration_fraction_of_limit"] is None

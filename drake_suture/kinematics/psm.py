@@ -46,8 +46,15 @@ JAW_LENGTH = 0.0102
 #: Joint limits of the paper's Table II (deg → rad; joint 3 in m).
 LOWER_LIMITS = np.array([np.deg2rad(-60), np.deg2rad(-90), 0.05, np.deg2rad(-180), np.deg2rad(-90), np.deg2rad(-90)])
 UPPER_LIMITS = np.array([np.deg2rad(60), np.deg2rad(90), 0.25, np.deg2rad(180), np.deg2rad(90), np.deg2rad(90)])
-#: dVRK joint-trajectory velocity limits (rad/s; joint 3 m/s).
+#: dVRK joint-trajectory velocity limits (rad/s; joint 3 m/s): the PSM's ``m_trajectory_j.v_max``
+#: in sawIntuitiveResearchKit's ``core/components/code/mtsIntuitiveResearchKitPSM.cpp``
+#: (``Init``): 90°/s on joints 1–2, 0.2 m/s on the insertion, 3 · 360°/s on joints 4–7.
 VELOCITY_LIMITS = np.array([np.deg2rad(90), np.deg2rad(90), 0.2, np.deg2rad(1080), np.deg2rad(1080), np.deg2rad(1080)])
+#: dVRK joint-trajectory acceleration limits (rad/s²; joint 3 m/s²), beside the velocity limits in the
+#: same source (``m_trajectory_j.a_max``): 90°/s² on joints 1–2, 0.2 m/s² on the insertion,
+#: 2 · 360°/s² on joints 4–7. The arm's joint trajectories (Reflexxes Type II) respect both.
+ACCELERATION_LIMITS = np.array([np.deg2rad(90), np.deg2rad(90), 0.2, np.deg2rad(720), np.deg2rad(720),
+                                np.deg2rad(720)])
 #: The dVRK's maximum joint efforts [N·m; N for the PSM's insertion], the one table
 #: both models' ``<effort>`` limits are written from (sources: the docstring of ``models/writer.py``, the models' generator).
 #: Drake (>= 1.51) clamps each actuator's total effort — the PSM's implicit PD plus its
@@ -905,7 +912,7 @@ def clik_track(X_desired, V_desired, dt: float, q0, gain: float = 100.0, saturat
 
 
 __all__ = [
-    "JOINT_NAMES", "LOWER_LIMITS", "UPPER_LIMITS", "VELOCITY_LIMITS", "R_6T", "JAW_LENGTH",
+    "JOINT_NAMES", "LOWER_LIMITS", "UPPER_LIMITS", "VELOCITY_LIMITS", "ACCELERATION_LIMITS", "R_6T", "JAW_LENGTH",
     "JointLimits", "PAPER", "DVRK", "JOINT_LIMIT_SETS", "joint_limit_set", "DVRK_LOWER_LIMITS", "DVRK_UPPER_LIMITS",
     "forward_kinematics", "jacobian", "jacobian_of_frame", "link_frames", "within_limits",
     "inverse_kinematics", "inverse_kinematics_with_status", "inverse_kinematics_trajectory",

@@ -40,7 +40,14 @@ Joint range and speeds (:func:`limit_summary`), whatever limit set the run used:
   the stitch proper (after the post-grasp alignment) over the dVRK's joint
   velocity limit ``psm.VELOCITY_LIMITS`` (0 when there was no stitch);
 - ``stitch_duration_s``: the duration the stitch executor chose (the scene's for
-  ``fixed`` timing; None when there was no stitch).
+  ``fixed`` timing; None when there was no stitch);
+- ``stitch_profile``, ``stitch_blend``: the stitch's time law (the blend fraction for the
+  trapezoid, else None);
+- ``stitch_acceleration_fraction_of_limit`` (6): the peak joint acceleration of the plant
+  over the stitch proper (differences of the 1 kHz velocity log between stitching samples) over the dVRK's
+  joint acceleration limit ``psm.ACCELERATION_LIMITS`` (None when there was no stitch);
+- ``psm_velocity_limits``, ``psm_acceleration_limits`` (6 each): the dVRK limits the
+  fractions and a ``velocity_limited`` stitch use (rad/s, rad/s²; joint 3 m/s, m/s²).
 """
 
 from __future__ import annotations
@@ -148,6 +155,11 @@ def limit_summary(logs: dict, scenario) -> dict:
     stitching = logs["stitching"][1][:, 0] > 0.5
     active = logs["stitch_active"][1][:, 0] > 0.5
     peak_speed = np.abs(v[stitching]).max(axis=0) if stitching.any() else np.zeros(6)
+    # the measured joint accelerations: the 1 kHz velocity log's differences between stitching samples
+    t = logs["psm_state"][0]
+    both = stitching[1:] & stitching[:-1]
+    a = np.diff(v, axis=0)[both] / np.diff(t)[both][:, None]
+    peak_acceleration = np.abs(a).max(axis=0) if len(a) else np.zeros(6)
     durations = logs["stitch_duration"][1][:, 0]
     excursion = psm.DVRK.excursion(q).max(axis=0) if len(q) else np.zeros(6)
     return {
@@ -156,6 +168,12 @@ def limit_summary(logs: dict, scenario) -> dict:
         "stitch_duration_s": float(durations[-1]) if active.any() and len(durations) else None,
         "hardware_limit_excursion": excursion.tolist(),
         "stitch_speed_fraction_of_limit": (peak_speed / psm.VELOCITY_LIMITS).tolist() if stitching.any() else None,
+        "stitch_profile": scenario.stitch_profile,
+        "stitch_blend": float(scenario.stitch_blend) if scenario.stitch_profile == "trapezoid" else None,
+        "stitch_acceleration_fraction_of_limit": (peak_acceleration / psm.ACCELERATION_LIMITS).tolist()
+        if stitching.any() else None,
+        "psm_velocity_limits": psm.VELOCITY_LIMITS.tolist(),
+        "psm_acceleration_limits": psm.ACCELERATION_LIMITS.tolist(),
     }
 
 
@@ -187,10 +205,10 @@ def derived_signals(scenario, executor, logs, grasp_z, t_grasp) -> dict:
         t0 = float(end[started[0], 0]) - duration
         z = np.asarray(grasp_z, dtype=float)
         for k in np.flatnonzero(active):
-            s_k = min(max((t[k] - t0) / duration, 0.0), 1.0)
+            s_k = executor.stitch_parameter(float(t[k]), t0, duration)
             progress[k] = s_k
             if t[k] > t_grasp + 1e-12:  # a CLIK step has produced this command
-                tov[k] = executor.tov_measure(command[k, :6], s_k, z, duration)
+                tov[k] = executor.tov_measure(command[k, :6], s_k, z)
     for k in range(n):
         tip_desired[k] = stitch.tip_position(float(progress[k]))
     if scene.needle_pose is None:

@@ -49,6 +49,7 @@ from pydrake.common.yaml import yaml_load_typed
 from pydrake.math import RigidTransform
 
 from drake_suture.kinematics import psm
+from drake_suture.kinematics.profiles import STITCH_PROFILES, TimeLaw
 from drake_suture._checks import magnitude, number_in, numbers, numbers_in
 from drake_suture.scenario.bounds import Bound, check_bounds, contents, entry, leaf_fields
 from drake_suture.scenario.fields import check_instance
@@ -341,6 +342,12 @@ class SutureScenario:
         ``velocity_limited`` (stretched at the stitch's start so that the planned joint
         speeds stay within the dVRK's velocity limits; see
         :class:`~drake_suture.systems.stitch.StitchExecutor`).
+      stitch_profile: the stitch's time law ``σ(τ)`` (:class:`~drake_suture.kinematics.profiles.TimeLaw`):
+        ``trapezoid`` (the default: the acceleration-limited trapezoid the dVRK's own joint
+        trajectories follow), ``quintic`` (minimum jerk) or ``constant`` (the paper's uniform
+        rate, a velocity step at both ends); it shapes both timings.
+      stitch_blend: the trapezoid's acceleration (and deceleration) phase, a fraction of the
+        stitch's duration.
 
     Every field declares its range and why (``python -m drake_suture.scenario bounds``);
     :meth:`validate` also bounds the run's simulated time by :data:`MAX_SIMULATED_TIME`.
@@ -403,6 +410,10 @@ class SutureScenario:
                        bound=Bound(0.0, 1000.0, low_open=True, why="eq. 8's λ (default 24)"))
     psm_joint_limits: str = entry("paper", what="`paper` (Table II) or `dvrk` (the hardware's range)")
     stitch_timing: str = entry("fixed", what="`fixed` or `velocity_limited`")
+    stitch_profile: str = entry("trapezoid", what="the stitch's time law: `trapezoid`, `quintic` or `constant`")
+    stitch_blend: float = entry(0.1, unit="1", what="the trapezoid's acceleration phase, a fraction of the stitch",
+                                bound=Bound(0.0, 0.5, low_open=True, why="one ramp up and one down in the "
+                                            "stitch; 0.5 is a triangle"))
 
     def resolved_scene(self) -> Scene:
         return self.scene
@@ -410,6 +421,10 @@ class SutureScenario:
     def joint_limits(self) -> psm.JointLimits:
         """The :class:`~drake_suture.kinematics.psm.JointLimits` that ``psm_joint_limits`` names."""
         return psm.joint_limit_set(self.psm_joint_limits)
+
+    def stitch_time_law(self) -> TimeLaw:
+        """The stitch's :class:`~drake_suture.kinematics.profiles.TimeLaw` (``stitch_profile``, ``stitch_blend``)."""
+        return TimeLaw(self.stitch_profile, float(self.stitch_blend))
 
     def validate(self) -> "SutureScenario":
         """Raises ValueError naming the first bad field; returns self.
@@ -459,6 +474,9 @@ class SutureScenario:
         if self.stitch_timing not in STITCH_TIMINGS:
             raise ValueError(f"stitch_timing must be one of {', '.join(map(repr, STITCH_TIMINGS))}; "
                              f"got {self.stitch_timing!r}")
+        if self.stitch_profile not in STITCH_PROFILES:
+            raise ValueError(f"stitch_profile must be one of {', '.join(map(repr, STITCH_PROFILES))}; "
+                             f"got {self.stitch_profile!r}")
         self.__dict__["_validated"] = validated
         return self
 

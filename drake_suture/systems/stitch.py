@@ -11,7 +11,7 @@ from pydrake.systems.framework import LeafSystem
 
 from drake_suture.kinematics import alignment, psm
 from drake_suture.kinematics.needle import grasp_transform
-from drake_suture.kinematics.profiles import minimum_jerk
+from drake_suture.kinematics.profiles import TimeLaw, minimum_jerk
 from drake_suture.scenario.config import STITCH_TIMINGS
 from drake_suture.scenario.scene import MAX_STITCH_DURATION, Scene
 from drake_suture.kinematics.spatial import (load_solver, compose12, interpolate_pose, matrix_of_pose12, pose12,
@@ -33,6 +33,9 @@ _PLAN_SIZE = 19
 PLANNED_SPEED_FRACTION = alignment.SPEED_FRACTION
 #: Samples of the stitch parameter on which a ``velocity_limited`` stitch's joint path is planned.
 PLAN_SAMPLES = 2001
+#: Samples of normalized time on which a ``velocity_limited`` stitch's planned speeds and
+#: accelerations are checked against the limits (the time law maps them onto the plan's ``s``).
+TIME_SAMPLES = 4001
 
 
 
@@ -61,8 +64,10 @@ class StitchExecutor(LeafSystem):
     then, every
     ``period``, one CLIK step (:func:`drake_suture.kinematics.psm.clik_step`, error gain
     ``gain``, joint saturation at ``limits``, default Table II) toward the tool-tip
-    pose of the stitch at ``s = (t − t_stitch) / duration``, with the stitch's twist
-    as feedforward.
+    pose of the stitch at ``s = σ(τ)``, ``τ = (t − t_stitch) / duration``, with the
+    stitch's twist (times ``dσ/dτ / duration``) as feedforward. ``profile`` is the time law
+    ``σ`` (:class:`~drake_suture.kinematics.profiles.TimeLaw`; default the trapezoid with
+    10 % blends, the shape of the dVRK's own joint trajectories).
 
     Timing (``timing``): ``"fixed"`` runs the stitch in ``duration`` (default the
     scene's ``stitch_duration``, the paper's 1 s). ``"velocity_limited"`` chooses
@@ -74,10 +79,16 @@ class StitchExecutor(LeafSystem):
     the tool tip's twist per unit ``s``), and a stitch of duration ``D`` moves
     joint ``j`` at ``|dq_j/ds| / D``. The duration is the shortest that keeps
     every joint's planned peak speed within :data:`PLANNED_SPEED_FRACTION` of its
-    dVRK velocity limit — ``D = max_j peak|dq_j/ds| / (0.95 v_j)`` — and never
-    shorter than ``duration`` (the timing only stretches the stitch). The plan
-    ignores the joint limits (a joint the CLIK saturates moves slower than
-    planned) and the alignment blend before the stitch. See :meth:`planned_joint_path`.
+    dVRK velocity limit and its planned peak acceleration within the same fraction of
+    its acceleration limit (``psm.ACCELERATION_LIMITS``), under the time law: joint
+    ``j`` moves at ``|q'_j(σ) σ'(τ)| / D`` and accelerates at ``|q''_j(σ) σ'² + q'_j(σ) σ''|
+    / D²`` (``q' = dq/ds``, ``q''`` its finite difference along the plan), so ``D =
+    max(max_τ,j |q'_j σ'| / (0.95 v_j), sqrt(max_τ,j |q''_j σ'² + q'_j σ''| / (0.95 a_j)))``
+    over :data:`TIME_SAMPLES` samples of ``τ`` — and never shorter than ``duration`` (the
+    timing only stretches the stitch). The ``constant`` law's velocity steps at both ends
+    are impulses no duration bounds: for it the acceleration term is the path's own
+    (``q'' σ'²``). The plan ignores the joint limits (a joint the CLIK saturates moves slower
+    than planned) and the alignment blend before the stitch. See :meth:`planned_joint_path`.
 
     Inputs: ``grasp_command`` (10: ``[grasped, t_grasp, n, α, q at the grasp]``), ``psm_state`` (12: the
     measured ``[q; v]``, for a run that starts grasped and the hold before the start).
@@ -100,8 +111,11 @@ class StitchExecutor(LeafSystem):
 
     def __init__(self, scene: Scene, period: float = 0.001, gain: float = 200.0, duration: float | None = None,
                  align_time: float = 0.25, limits: psm.JointLimits = psm.PAPER, timing: str = "fixed",
-                 max_align_time: float | None = None):
+                 max_align_time: float | None = None, profile: TimeLaw = TimeLaw()):
         super().__init__()
+        if not isinstance(profile, TimeLaw):
+            raise ValueError(f"profile must be a drake_suture.kinematics.profiles.TimeLaw; got {type(profile).__name__}")
+        self._profile = profile
         load_solver()  # (the LAPACK solve of the loop, imported now rather than in it)
         if not isinstance(limits, psm.JointLimits):
             raise ValueError(f"limits must be a drake_suture.kinematics.psm.JointLimits; got {type(limits).__name__}")
@@ -285,15 +299,16 @@ class StitchExecutor(LeafSystem):
         return s, q, dq_ds
 
     def velocity_limited_duration(self, z, q_start) -> float:
-        """The shortest stitch duration [s] whose planned joint speeds stay within
-        :data:`PLANNED_SPEED_FRACTION` of ``psm.VELOCITY_LIMITS`` (from :meth:`planned_joint_path`;
-        the fixed duration if no sample of the plan is reachable, or the plan passes exactly
-        through a singularity, where no finite duration would do)."""
-        _, _, dq_ds = self.planned_joint_path(z, q_start)
-        rates = np.abs(dq_ds[~np.any(np.isnan(dq_ds), axis=1)])
-        if len(rates) == 0 or not np.all(np.isfinite(rates)):  # unplannable, or through a singularity
+        """The shortest stitch duration [s] whose planned joint speeds and accelerations stay
+        within :data:`PLANNED_SPEED_FRACTION` of ``psm.VELOCITY_LIMITS`` and
+        ``psm.ACCELERATION_LIMITS`` under the time law (see the class docstring; from
+        :meth:`planned_joint_path`; the fixed duration if no sample of the plan is reachable,
+        or the plan passes exactly through a singularity, where no finite duration would do)."""
+        s, _, dq_ds = self.planned_joint_path(z, q_start)
+        ok = ~np.any(np.isnan(dq_ds), axis=1)
+        if not ok.any() or not np.all(np.isfinite(dq_ds[ok])):  # unplannable, or through a singularity
             return self._duration
-        return alignment.speed_limited_duration(rates.max(axis=0))
+        return planned_duration(s[ok], dq_ds[ok], self._profile)
 
     def start_configuration(self, z) -> np.ndarray:
         """The PSM configuration holding grasp ``z`` at the stitch start (closed-form IK)."""
@@ -313,7 +328,17 @@ class StitchExecutor(LeafSystem):
             return 0.0
         plan = context.get_discrete_state(self._plan)
         t0, duration = plan.GetAtIndex(_T0), plan.GetAtIndex(_DUR)
-        return min(max((context.get_time() - t0) / duration, 0.0), 1.0)
+        return self._profile.sigma((context.get_time() - t0) / duration)[0]
+
+    @property
+    def profile(self) -> TimeLaw:
+        """The stitch's time law ``σ(τ)``."""
+        return self._profile
+
+    def stitch_parameter(self, t: float, t0: float, duration: float) -> float:
+        """The stitch parameter ``s = σ((t − t0) / duration)`` at time ``t`` of a stitch that starts at
+        ``t0`` and lasts ``duration``."""
+        return self._profile.sigma((t - t0) / duration)[0]
 
     def _grasp_offsets(self, z) -> tuple[tuple, tuple]:
         """``X_NG(z)`` and ``X_NT = X_NG X_ET`` as 12-tuples."""
@@ -321,12 +346,12 @@ class StitchExecutor(LeafSystem):
 
     def _tool_tip_pose(self, s: float, z) -> np.ndarray:
         """Tool-tip pose (4×4, RCM frame) at stitch parameter s."""
-        return matrix_of_pose12(self._target(s, z, self._duration)[0])
+        return matrix_of_pose12(self._target(s, z, 1.0)[0])
 
-    def _target(self, s: float, z, duration: float) -> tuple[tuple, list, list]:
+    def _target(self, s: float, z, rate: float) -> tuple[tuple, list, list]:
         """Tool-tip pose X_0T (RCM frame, a 12-tuple), its twist [v; ω] (RCM frame, per
-        second for a stitch of ``duration``) and the unit twist direction x̂ of F_e (RCM
-        frame) at stitch parameter s."""
+        second when ``s`` advances at ``rate`` = ds/dt) and the unit twist direction x̂ of
+        F_e (RCM frame, along increasing ``s``) at stitch parameter s."""
         X_NG, X_NT = self._grasp_offsets(z)
         angle = self._stitch.sweep * s
         c, sn = math.cos(angle), math.sin(angle)
@@ -338,13 +363,14 @@ class StitchExecutor(LeafSystem):
         ex, ey, ez = rotate12(X_0N, X_NG[9:])
         p_E = (cx + ex, cy + ey, cz + ez)
         X_0T = compose12(X_0N, X_NT)
-        # the needle turns about x_N through its centre: ω = sweep·x_N, v_E = ω × (p_E − c)
-        k = self._stitch.sweep / duration
+        # the needle turns about x_N through its centre: ω = sweep·x_N, v_E = ω × (p_E − c), per unit s
+        k = self._stitch.sweep
         wx, wy, wz = k * X_0N[0], k * X_0N[3], k * X_0N[6]
         ex, ey, ez = p_E[0] - cx, p_E[1] - cy, p_E[2] - cz
         v_E = (wy * ez - wz * ey, wz * ex - wx * ez, wx * ey - wy * ex)
         rx, ry, rz = X_0T[9] - p_E[0], X_0T[10] - p_E[1], X_0T[11] - p_E[2]
-        V_T = [v_E[0] + (wy * rz - wz * ry), v_E[1] + (wz * rx - wx * rz), v_E[2] + (wx * ry - wy * rx), wx, wy, wz]
+        V_T = [rate * v for v in (v_E[0] + (wy * rz - wz * ry), v_E[1] + (wz * rx - wx * rz),
+                                  v_E[2] + (wx * ry - wy * rx), wx, wy, wz)]
         V_E = v_E + (wx, wy, wz)
         norm = math.sqrt(sum(v * v for v in V_E))
         return X_0T, V_T, [v / norm for v in V_E]
@@ -365,8 +391,8 @@ class StitchExecutor(LeafSystem):
         t_next = context.get_time() + self._period
         t0 = plan[_T0]
         duration = plan[_DUR]
-        s_next = min(max((t_next - t0) / duration, 0.0), 1.0)
-        X_0T, V, xhat = self._target(s_next, plan[_Z], duration)
+        s_next, rate = self._profile.sigma((t_next - t0) / duration)
+        X_0T, V, xhat = self._target(s_next, plan[_Z], rate / duration)
         if t_next < t0 - 1e-12:  # aligning: minimum-jerk blend from the grasp pose
             tau = (t_next - plan[_TA]) / (t0 - plan[_TA])
             sigma = minimum_jerk(float(tau))[0]
@@ -383,10 +409,11 @@ class StitchExecutor(LeafSystem):
         discrete_state.set_value(self._command, q_next + qdot)
         discrete_state.set_value(self._saturated, [1.0 if b else 0.0 for b in sat])
 
-    def tov_measure(self, q_cmd, s: float, z, duration: float) -> float:
+    def tov_measure(self, q_cmd, s: float, z) -> float:
         """The TOV measure ``(x̂ᵀ (J Jᵀ)⁻¹ x̂)^(-1/2)`` at the command ``q_cmd``, along the
-        stitch's twist direction ``x̂`` at ``s`` (grasp ``z``, a stitch of ``duration``)."""
-        xhat = self._target(float(s), z, float(duration))[2]
+        stitch's twist direction ``x̂`` at ``s`` (grasp ``z``; the direction does not depend on
+        the timing)."""
+        xhat = self._target(float(s), z, 1.0)[2]
         frames = psm.chain_one([float(x) for x in q_cmd])
         J = self._tool.gripper_jacobian_at(frames)
         y = np.linalg.solve(J, xhat)
@@ -399,7 +426,25 @@ class StitchExecutor(LeafSystem):
             output.SetAtIndex(0, np.nan)  # no CLIK step yet
             return
         q = context.get_discrete_state(self._command).get_value()[:6]
-        output.SetAtIndex(0, self.tov_measure(q, self._progress(context), plan[_Z], plan[_DUR]))
+        output.SetAtIndex(0, self.tov_measure(q, self._progress(context), plan[_Z]))
 
 
-__all__ = ["StitchExecutor", "PLANNED_SPEED_FRACTION"]
+def planned_duration(s, dq_ds, profile: TimeLaw, num_samples: int = TIME_SAMPLES) -> float:
+    """The shortest duration [s] of a joint path with rates ``dq_ds`` (N, 6) per unit of its
+    parameter at samples ``s`` (N, increasing) that, timed by ``profile``, keeps every joint's
+    speed and acceleration within :data:`PLANNED_SPEED_FRACTION` of ``psm.VELOCITY_LIMITS`` and
+    ``psm.ACCELERATION_LIMITS`` (see :class:`StitchExecutor`)."""
+    s = np.asarray(s, dtype=float)
+    dq_ds = np.asarray(dq_ds, dtype=float)
+    d2q_ds2 = np.gradient(dq_ds, s, axis=0) if len(s) > 1 else np.zeros_like(dq_ds)
+    sigma, rate, accel = profile.samples(np.linspace(0.0, 1.0, int(num_samples)))
+    q1 = np.stack([np.interp(sigma, s, dq_ds[:, j]) for j in range(6)], axis=1)
+    q2 = np.stack([np.interp(sigma, s, d2q_ds2[:, j]) for j in range(6)], axis=1)
+    speed = np.abs(q1 * rate[:, None]).max(axis=0)  # × 1/D
+    acceleration = np.abs(q2 * rate[:, None] ** 2 + q1 * accel[:, None]).max(axis=0)  # × 1/D²
+    fraction = PLANNED_SPEED_FRACTION
+    return float(max(np.max(speed / (fraction * psm.VELOCITY_LIMITS)),
+                     math.sqrt(np.max(acceleration / (fraction * psm.ACCELERATION_LIMITS)))))
+
+
+__all__ = ["StitchExecutor", "PLANNED_SPEED_FRACTION", "planned_duration"]
