@@ -161,9 +161,17 @@ def _axis_angle(u, angle):
     return rotation_exp(angle / np.linalg.norm(u) * u)
 
 
-def random_scene(rng: np.random.Generator):
-    """An RCM pose on the +y side of the stitches, the zero-pose shaft aimed near the needle."""
-    position = np.array([rng.uniform(-0.12, 0.18), rng.uniform(0.0, 0.2), rng.uniform(-0.3, 0.0)])
+#: The stitches' needle centre (experiment 1's ``c``) [m], which a drawn scene's ``--max-distance`` is measured from.
+NEEDLE_CENTRE = np.array([0.03, -0.08, -0.105])
+
+
+def random_scene(rng: np.random.Generator, max_distance: float = np.inf):
+    """An RCM pose on the +y side of the stitches, the zero-pose shaft aimed near the needle, the RCM
+    within ``max_distance`` of the needle centre (drawn again until it is)."""
+    while True:
+        position = np.array([rng.uniform(-0.12, 0.18), rng.uniform(0.0, 0.2), rng.uniform(-0.3, 0.0)])
+        if np.linalg.norm(position - NEEDLE_CENTRE) <= max_distance:
+            break
     q = np.zeros(6)
     q[2] = 0.15
     shaft = psm.forward_kinematics(q)[:3, 3]
@@ -190,19 +198,23 @@ def main(argv=None) -> None:
                         help="the stitch's time law of the timing figures (default trapezoid)")
     parser.add_argument("--blend", type=float, default=0.1, help="the trapezoid's blend fraction (default 0.1)")
     parser.add_argument("--scenario", default="exp3", help="the shipped scene scored first (default exp3)")
+    parser.add_argument("--max-distance", type=float, default=None,
+                        help="draw the RCM within this distance of the needle centre [m] (default: none for paper; "
+                             "0.2 for dvrk, whose 0.24 m insertion rejects most farther scenes)")
     args = parser.parse_args(argv)
     if args.samples < 0 or args.top < 1:
         parser.error("--samples must be >= 0 and --top >= 1")
     if not 0.0 < args.blend <= 0.5:
         parser.error("--blend must be in (0, 0.5]")
     limits, profile = psm.joint_limit_set(args.limits), TimeLaw(args.profile, args.blend)
+    max_distance = args.max_distance if args.max_distance is not None else (0.2 if args.limits == "dvrk" else np.inf)
     shipped = LoadScenario(scenario_name=args.scenario).scene
     print("shipped scene:", json.dumps(score_scene(shipped.rcm_position, shipped.rcm_rpy_deg,
                                                   args.exp2_margin, args.exp3_margin, limits, profile)))
     rng = np.random.default_rng(args.seed)
     start, found, admissible = time.perf_counter(), [], 0
     for _ in range(args.samples):
-        r = score_scene(*random_scene(rng), args.exp2_margin, args.exp3_margin, limits, profile)
+        r = score_scene(*random_scene(rng, max_distance), args.exp2_margin, args.exp3_margin, limits, profile)
         admissible += r["ok"]
         if r["ok"]:
             found.append(r)
