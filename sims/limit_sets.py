@@ -56,13 +56,21 @@ def _key(limits: str, timing: str = "fixed", profile: str = DEFAULT_PROFILE) -> 
     return f"{limits}-{timing}-{profile}"
 
 
+def scene_sets() -> dict:
+    """The entries of :data:`SETS` whose scenarios the scenarios file holds."""
+    from drake_suture.scenario import scenario_names
+
+    names = set(scenario_names())
+    return {label: entry for label, entry in SETS.items() if set(entry[0]) <= names}
+
+
 def jobs(profiles, out=None) -> list:
     """Every run the tables need: ``(scenario name, label, override YAML, out)``."""
     runs = {}
     for k in (1, 2, 3):
         for limits in ("paper", "dvrk"):
             runs[(f"exp{k}", _key(limits))] = f"psm_joint_limits: {limits}"
-    for label, (names, limits) in SETS.items():
+    for label, (names, limits) in scene_sets().items():
         for name in names:
             for timing in ("fixed", "velocity_limited"):
                 for profile in profiles:
@@ -76,7 +84,7 @@ def limit_set_table(summaries: dict) -> str:
             "saturated | max tip error | beyond the dVRK's range (joint 2) |",
             "|---|---|---|---|---|---|---|---|---|"]
     cases = [(f"exp{k}", limits) for k in (1, 2, 3) for limits in ("paper", "dvrk")]
-    cases += [(name, "dvrk") for name in SETS["dvrk"][0]]
+    cases += [(name, "dvrk") for name in scene_sets().get("dvrk", ((),))[0]]
     for name, limits in cases:
         s = summaries[(name, _key(limits))]
         opt = s["optimizer"]
@@ -92,7 +100,7 @@ def timing_table(summaries: dict, profiles) -> str:
     rows = ["| scene | limits | timing | profile | outcome | stitch duration | peak speed / dVRK limit, joints 1–6 | "
             "peak acceleration / dVRK limit (max, joint) | max tip error | PSM effort saturated |",
             "|---|---|---|---|---|---|---|---|---|---|"]
-    for label, (names, limits) in SETS.items():
+    for label, (names, limits) in scene_sets().items():
         for name in names:
             for timing in ("fixed", "velocity_limited"):
                 for profile in profiles:
@@ -110,7 +118,7 @@ def speed_ratio(summaries: dict) -> str:
     from drake_suture.kinematics import psm
 
     lines = []
-    for label, (names, limits) in SETS.items():
+    for label, (names, limits) in scene_sets().items():
         s2, s3 = summaries[(names[1], _key(limits))], summaries[(names[2], _key(limits))]
         n2, n3 = np.asarray(s2["peak_joint_speed_normalized"]), np.asarray(s3["peak_joint_speed_normalized"])
         revolute = ~psm.PRISMATIC

@@ -218,6 +218,7 @@ def main(argv=None) -> None:
         admissible += r["ok"]
         if r["ok"]:
             found.append(r)
+            print("admissible:", json.dumps(r), flush=True)
     print(f"{args.samples} scenes in {time.perf_counter() - start:.0f} s: {admissible} meet every constraint")
     for r in sorted(found, key=lambda r: -r["ratio"])[:args.top]:
         print(json.dumps(r))
