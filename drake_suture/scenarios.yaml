@@ -57,3 +57,60 @@ exp3:
   # 0.0229 N*m; 0.12 keeps them at 0.92x and 0.92x).
   wrench_limits:
     max_torque: 0.12
+
+# The scene set placed for the dVRK's hardware (docs/experiments.md, "A scene set for the
+# hardware"): the paper's stitches, the PSM's RCM moved to where the hardware's joint range
+# (psm_joint_limits: dvrk) admits them, found by
+# `python sims/scene_search.py --limits dvrk --exp3-margin 0.055 --samples 1500 --seed 11`;
+# the stitch timed within the dVRK's joint velocity and acceleration limits.
+_dvrk_placement: &dvrk_placement
+  rcm_position: [0.1113, 0.0102, -0.1025]
+  rcm_rpy_deg: [33.15, -63.91, -154.3]
+
+# Experiment 1 on the hardware: the grasp by eye (towards the tail, normal to the needle's
+# plane) runs the roll into the dVRK's +260 deg.
+exp1_dvrk:
+  <<: *executed
+  psm_joint_limits: dvrk
+  stitch_timing: velocity_limited
+  scene:
+    <<: *dvrk_placement
+    stitch: *stitch_exp1
+    grasp: [0.15, 0.0]
+
+# Experiment 2 on the hardware: the stitch moved 7 cm along y; the grasp (the search's) keeps
+# every joint >= 1.5 % of its range from the hardware's limits, its speed peak at the TOV minimum.
+exp2_dvrk:
+  <<: *executed
+  psm_joint_limits: dvrk
+  stitch_timing: velocity_limited
+  scene:
+    <<: *dvrk_placement
+    stitch:
+      p_i: [-0.08, -0.01, -0.106]
+      p_e: [0.14, -0.01, -0.106]
+      c: [0.03, -0.01, -0.105]
+    grasp: [0.5, 1.2406]
+
+# Experiment 3 on the hardware: the guided grasp from z0 and the stitch, inside the hardware.
+exp3_dvrk:
+  start_grasped: false
+  guidance: true
+  psm_joint_limits: dvrk
+  stitch_timing: velocity_limited
+  scene:
+    <<: *dvrk_placement
+    stitch: *stitch_exp1
+    z0: [0.0, 0.0]
+  operator:
+    intended_grasp: [0.15, 0.0]
+    compliance: 1.0
+    reach_duration: 1.5
+    start_time: 0.1
+  tracker:
+    period: 0.033
+    position_noise: 0.0002
+    rotation_noise: 0.002
+    seed: 1
+  wrench_limits:
+    max_torque: 0.12

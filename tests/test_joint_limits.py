@@ -294,7 +294,9 @@ def test_velocity_limited_run_stays_within_the_hardware_speeds(tmp_path):
     peak = np.abs(x[stitching, 6:]).max(axis=0)
     assert s["stitch_speed_fraction_of_limit"] == pytest.approx((peak / psm.VELOCITY_LIMITS).tolist())
     assert max(s["stitch_speed_fraction_of_limit"]) <= 1.0
-    assert max(s["stitch_speed_fraction_of_limit"]) > 0.9
+    # (the joints 1-2's 90 deg/s² acceleration limit, not their speed, sets this stitch's duration: the
+    # planned peak speed is 0.75 of the limit, test_velocity_limited_duration_bounds_speed_and_acceleration)
+    assert max(s["stitch_speed_fraction_of_limit"]) > 0.7
     assert result.logs["stitch_progress"][1][:, 0].max() == 1.0  # the whole stitch ran
     assert t[stitching][-1] - t[stitching][0] >= s["stitch_duration_s"] - 1e-9
 

@@ -9,7 +9,7 @@ STITCH_EXP1 = {"p_i": [-0.08, -0.08, -0.106], "p_e": [0.14, -0.08, -0.106], "c":
 
 
 def test_the_shipped_scenarios_are_the_papers_experiments():
-    assert scenario_names() == ["exp1", "exp2", "exp3"]
+    assert scenario_names() == ["exp1", "exp2", "exp3", "exp1_dvrk", "exp2_dvrk", "exp3_dvrk"]
     e1, e2, e3 = (LoadScenario(scenario_name=f"exp{k}") for k in (1, 2, 3))
     assert [s.name for s in (e1, e2, e3)] == ["exp1", "exp2", "exp3"]
     # SPEC §6: experiments 1 and 3 share a stitch, 2 is it moved 7 cm along y; 1 and 2 start grasped
