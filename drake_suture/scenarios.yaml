@@ -92,7 +92,8 @@ exp2_dvrk:
       c: [0.03, -0.01, -0.105]
     grasp: [0.5, 1.2406]
 
-# Experiment 3 on the hardware: the guided grasp from z0 and the stitch, inside the hardware.
+# Experiment 3 on the hardware: the guided grasp from z0 and the stitch (docs/experiments.md
+# says how far the simulated run keeps the experiment's point).
 exp3_dvrk:
   start_grasped: false
   guidance: true
