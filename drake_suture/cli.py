@@ -47,7 +47,7 @@ def _scenario(args, *extra_overrides):
 
 def _add_scenario_arguments(parser, overrides: bool = True, default: str | None = None) -> None:
     if default is None:
-        parser.add_argument("name", metavar="NAME", help="a scenario of the scenarios file (shipped: exp1, exp2, exp3)")
+        parser.add_argument("name", metavar="NAME", help="a scenario of the scenarios file (shipped: exp1, exp2, exp3 and exp1_dvrk, exp2_dvrk, exp3_dvrk)")
     else:
         parser.add_argument("name", metavar="NAME", nargs="?", default=default,
                             help=f"a scenario of the scenarios file, for its scene (default: {default})")
