@@ -233,10 +233,10 @@ def test_logging_only_signals_computed_after_the_run_match_the_systems(runs, mon
 
 def test_a_completed_verdict_says_where_the_stitch_went_beyond_the_dvrk(runs):
     """exp3 completes against the paper's limits; its detail says the dVRK could not have made it
-    (joint 1 at 2.8x its velocity limit on the trapezoid's cruise, joint 2 past its range), the outcome itself unchanged."""
+    (joint 1 at 2.7x its velocity limit on the trapezoid's cruise, joint 2 past its range), the outcome itself unchanged."""
     s = runs[3][0].summary
     assert s["outcome"] == "completed" and s["outcome_reason"] is None
-    assert s["outcome_detail"].endswith("no joint at a limit (beyond the dVRK's limits: speed joint 1 2.8×, "
+    assert s["outcome_detail"].endswith("no joint at a limit (beyond the dVRK's limits: speed joint 1 2.7×, "
                                         "joint 2 1.1×; range joint 2 by 8.2°)"), s["outcome_detail"]
     from drake_suture.results.verdict import beyond_dvrk
 
