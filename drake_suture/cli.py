@@ -379,8 +379,74 @@ def _register_replay(sub) -> None:
     p.set_defaults(func=_cmd_replay)
 
 
+def _cmd_bridge(args) -> int:
+    from pathlib import Path
+
+    from drake_suture.bridge.transport import require
+    from drake_suture.results.files import OutputFolder
+
+    require()  # (the ros2 extra: one line and exit 2 without it)
+    from drake_suture.bridge.session import Bridge, run_bridge
+
+    bridge = Bridge(mtm=args.mtm, psm_server=args.psm_server, arm_names=tuple(args.arm_names),
+                    domain_id=args.domain_id, record=Path(args.record) if args.record else None).check()
+    extra = []
+    if not _overrides_field(args.override, "reach_timeout"):
+        extra.append(f"reach_timeout: {TELEOP_REACH_TIMEOUT!r}")  # a person on a real MTM, as in teleop
+    if args.record:
+        from drake_suture.teleop import check_record_path
+
+        if Path(args.out).resolve() in (Path(args.record).resolve(), *Path(args.record).resolve().parents):
+            raise ValueError(f"--record {args.record} is inside --out {args.out}, which the session's files replace "
+                             "as a whole: put the recording elsewhere")
+        check_record_path(args.record)
+    scenario = _scenario(args, *extra)
+    out = OutputFolder(args.out, "--out")  # checked before anything is simulated
+    with out:
+        result = run_bridge(scenario, out, bridge, plots=not args.no_plots)
+    s = result.summary
+    print(dumps({key: s[key] for key in ("scenario", "outcome", "outcome_reason", "grasp_z", "stitch_progress_final",
+                                         "sim_time_s", "wall_time_s", "real_time_factor")}
+                | {"ended_by": s["bridge"]["ended_by"]}))
+    print(f"wrote {out.target / 'summary.json'}" + ("" if args.no_plots else " and the figures") + f" in {out.target}/"
+          + (f"; the received messages in {args.record}" if args.record else ""))
+    print(f"outcome: {s['outcome']}" + (f" ({s['outcome_reason']})" if s["outcome_reason"] else "")
+          + f": {s['outcome_detail']}")
+    return 1 if s["outcome"] == "aborted" and s["outcome_reason"] != "stitch_incomplete" else 0
+
+
+def _domain_id(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer in [0, 232] (ROS_DOMAIN_ID); got {text!r}") from None
+
+
+def _register_bridge(sub) -> None:
+    p = sub.add_parser(
+        "bridge", help="the scenario at real time with its arms on CRTK over ROS 2 (a real MTM, dVRK clients)",
+        description="Runs the scenario at real time with a real MTM (--mtm crtk: its measured_cp/cv drive the "
+                    "simulated MTM, the guidance is published on body/servo_cf at 200 Hz) and/or the simulated PSM "
+                    "served to CRTK clients (--psm-server), over Eclipse Cyclone DDS with ROS 2's topic names, "
+                    "types and QoS; no ROS install needed (the ros2 extra). Ctrl-C ends it with the summary, "
+                    "figures and verdict. Without CYCLONEDDS_URI it talks on this machine only (docs/bridge.md).",
+        epilog=EXIT_STATUS, formatter_class=argparse.RawDescriptionHelpFormatter)
+    _add_scenario_arguments(p)
+    p.add_argument("--mtm", choices=("crtk", "sim"), default="crtk",
+                   help="crtk: a real MTM (or a Touch) over CRTK (default); sim: the simulated MTM, idle (with --psm-server)")
+    p.add_argument("--psm-server", action="store_true",
+                   help="serve the simulated PSM over CRTK: its command comes from its clients alone")
+    p.add_argument("--arm-names", nargs=2, default=["MTMR", "PSM1"], metavar=("MTM", "PSM"),
+                   help="the arms' names on the topics (default: MTMR PSM1)")
+    p.add_argument("--domain-id", type=_domain_id, default=0, metavar="N", help="the DDS domain (ROS_DOMAIN_ID; default 0)")
+    p.add_argument("--out", default="out_bridge", help="output folder (default: out_bridge)")
+    p.add_argument("--record", metavar="FILE", help="save the received messages (JSON Lines, simulated arrival times) to FILE")
+    p.add_argument("--no-plots", action="store_true", help="write summary.json only (no figures)")
+    p.set_defaults(func=_cmd_bridge)
+
+
 #: Every subcommand's parser, in the order --help lists them.
-_REGISTRARS = (_register_demo, _register_optimize, _register_replay, _register_run, _register_step_response,
+_REGISTRARS = (_register_bridge, _register_demo, _register_optimize, _register_replay, _register_run, _register_step_response,
                _register_study, _register_teleop)
 
 

@@ -47,6 +47,8 @@ from drake_suture.systems.tracker import NeedleTracker
 
 #: ``operator`` choices of :func:`MakeSutureDiagram`.
 OPERATORS = ("simulated", None)
+#: ``psm_command`` choices of :func:`BuildSutureDiagram`.
+PSM_COMMANDS = ("task", "input")
 
 
 @dataclass(frozen=True)
@@ -91,12 +93,20 @@ def MakeSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | No
     return BuildSutureDiagram(scenario, meshcat, operator).diagram
 
 
-def BuildSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | None = "simulated") -> SutureHandles:
-    """:func:`MakeSutureDiagram`'s diagram with its :class:`SutureHandles`."""
+def BuildSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | None = "simulated",
+                       psm_command: str = "task") -> SutureHandles:
+    """:func:`MakeSutureDiagram`'s diagram with its :class:`SutureHandles`.
+
+    ``psm_command``: ``"task"`` drives the PSM's ``psm.servo_jp`` from the task (the follower, then
+    the stitch executor); ``"input"`` exports ``psm.servo_jp`` (12, ``[q_d; q̇_d]``) as the
+    diagram's input instead, for an outside controller (a CRTK client of
+    :mod:`drake_suture.bridge`): the task's systems run as before, their command unused."""
     if not isinstance(scenario, SutureScenario):
         raise TypeError(f"scenario must be a drake_suture.scenario.SutureScenario; got {type(scenario).__name__}")
     if operator not in OPERATORS:
         raise ValueError(f"operator must be one of {OPERATORS}; got {operator!r}")
+    if psm_command not in PSM_COMMANDS:
+        raise ValueError(f"psm_command must be one of {PSM_COMMANDS}; got {psm_command!r}")
     scenario.validate()
     scene = scenario.resolved_scene()
     limits = scenario.joint_limits()
@@ -153,7 +163,12 @@ def BuildSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | N
     builder.Connect(follower.GetOutputPort("psm_desired_state"), teleop_in)
     builder.Connect(executor.GetOutputPort("psm_desired_state"), stitch_in)
     builder.Connect(stitch_active, follower.GetInputPort("hold"))
-    builder.Connect(switch.get_output_port(), station.GetInputPort(PSM_SERVO_JP))
+    command = switch.get_output_port()
+    if psm_command == "input":  # passed through, so that the outside command is logged as the task's would be
+        outside = add("psm_command_input", PassThrough(12))
+        builder.ExportInput(outside.get_input_port(), PSM_SERVO_JP)
+        command = outside.get_output_port()
+    builder.Connect(command, station.GetInputPort(PSM_SERVO_JP))
 
     # Guidance: tracker → pose filter → optimizer → mapping → gate → impedance controller.
     tracker = add("needle_tracker", NeedleTracker(needle_body, scenario.tracker, needle_rest_pose(scene),
@@ -229,7 +244,7 @@ def BuildSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | N
     exports.update({
         "psm_state": station.GetOutputPort(PSM_MEASURED_JS),
         "mtm_state": mtm_state,
-        "psm_command": switch.get_output_port(),
+        "psm_command": command,
         "grasp": optimizer.GetOutputPort("grasp"),
         "cost": optimizer.GetOutputPort("cost"),
         "optimizer_iterations": optimizer.GetOutputPort("iterations"),
@@ -274,7 +289,7 @@ def BuildSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | N
     return SutureHandles(diagram=diagram, station=hardware, executor=executor, follower=follower)
 
 
-__all__ = ["MakeSutureDiagram", "BuildSutureDiagram", "SutureHandles", "OPERATORS", "graphviz"]
+__all__ = ["MakeSutureDiagram", "BuildSutureDiagram", "SutureHandles", "OPERATORS", "PSM_COMMANDS", "graphviz"]
 
 
 def graphviz(scenario: SutureScenario | None = None, max_depth: int = 1) -> str:

@@ -183,15 +183,16 @@ class RunState:
 
 
 def build(scenario: SutureScenario, meshcat=None, operator: str | None = "simulated", connect=None,
-          record: bool = True, poses: bool = False) -> Build:
+          record: bool = True, poses: bool = False, psm_command: str = "task") -> Build:
     """The run's diagram (``MakeSutureDiagram`` in a diagram of its own with the log sinks),
     its Context set to the initial conditions. ``connect(builder, suture)``, when given, wires
     what drives an ``operator=None`` diagram's inputs before the diagram is built.
     ``record``: with a Meshcat, record the visualization for ``meshcat.html``. ``poses``: log the
-    needle's true and estimated poses too (:data:`_POSES`, for a dataset)."""
+    needle's true and estimated poses too (:data:`_POSES`, for a dataset). ``psm_command``: see
+    :func:`~drake_suture.diagram.BuildSutureDiagram` (``"input"``: ``connect`` drives ``psm.servo_jp``)."""
     scene = scenario.resolved_scene()
     builder = DiagramBuilder()
-    handles = BuildSutureDiagram(scenario, meshcat, operator)
+    handles = BuildSutureDiagram(scenario, meshcat, operator, psm_command)
     suture = builder.AddNamedSystem("suture", handles.diagram)
     if connect is not None:
         connect(builder, suture)
