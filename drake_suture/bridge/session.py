@@ -152,6 +152,7 @@ def run_bridge(scenario, out, bridge: Bridge, plots: bool = True):
     s = result.summary
     logs = {name: (lg.FindLog(b.context).sample_times().copy(), lg.FindLog(b.context).data().T.copy())
             for name, lg in holder["loggers"].items()}
+    result.logs.update({f"bridge_{name}": log for name, log in logs.items()})
     s["bridge"] = _summary(bridge, scenario, logs, record, refusals, ended, wrench_wall, rate)
     if ended["by"] == "interrupted":
         s["events"].append({"t": ended["t"], "event": "interrupted"})
