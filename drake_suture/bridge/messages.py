@@ -23,6 +23,7 @@ bytes against an independent ROS 2 CDR serializer.
 # (no ``from __future__ import annotations``: cyclonedds reads the field types at run time)
 
 import math
+import types
 from dataclasses import dataclass, field
 
 from cyclonedds.idl import IdlStruct
@@ -50,97 +51,48 @@ class Time(IdlStruct, typename=_name("builtin_interfaces/msg/Time")):
         return self.sec + self.nanosec * 1e-9
 
 
-@dataclass
-class Header(IdlStruct, typename=_name("std_msgs/msg/Header")):
-    stamp: Time = field(default_factory=Time)
-    frame_id: str = ""
+def _message(ros_type: str, **fields):
+    """The IDL struct of the ROS 2 message ``ros_type`` (``pkg/msg/Type``) with ``fields`` in the
+    order of its ``.msg`` file: name → type (a cyclonedds primitive, ``str``, ``bool``, a
+    ``sequence[...]`` or another message class), or ``(type, default)``. Defaults are ROS 2's: zero,
+    empty, or the nested message's own."""
+    annotations, defaults = {}, {}
+    for name, kind in fields.items():
+        kind, default = kind if isinstance(kind, tuple) else (kind, None)
+        annotations[name] = kind
+        if default is not None:
+            defaults[name] = default
+        elif isinstance(kind, type) and issubclass(kind, IdlStruct):
+            defaults[name] = field(default_factory=kind)
+        elif kind in (str, bool):
+            defaults[name] = kind()
+        elif getattr(kind, "__metadata__", None) and not isinstance(kind.__metadata__[0], str):
+            defaults[name] = field(default_factory=list)  # a sequence
+        else:  # a number
+            defaults[name] = 0.0 if kind.__metadata__[0].startswith("float") else 0
+    name = ros_type.split("/")[-1]
+
+    def body(namespace):
+        namespace.update(defaults, __annotations__=annotations, __module__=__name__, __qualname__=name)
+
+    return dataclass(types.new_class(name, (IdlStruct,), {"typename": _name(ros_type)}, body))
 
 
-@dataclass
-class Bool(IdlStruct, typename=_name("std_msgs/msg/Bool")):
-    data: bool = False
-
-
-@dataclass
-class Point(IdlStruct, typename=_name("geometry_msgs/msg/Point")):
-    x: float64 = 0.0
-    y: float64 = 0.0
-    z: float64 = 0.0
-
-
-@dataclass
-class Quaternion(IdlStruct, typename=_name("geometry_msgs/msg/Quaternion")):
-    x: float64 = 0.0
-    y: float64 = 0.0
-    z: float64 = 0.0
-    w: float64 = 1.0
-
-
-@dataclass
-class Vector3(IdlStruct, typename=_name("geometry_msgs/msg/Vector3")):
-    x: float64 = 0.0
-    y: float64 = 0.0
-    z: float64 = 0.0
-
-
-@dataclass
-class Pose(IdlStruct, typename=_name("geometry_msgs/msg/Pose")):
-    position: Point = field(default_factory=Point)
-    orientation: Quaternion = field(default_factory=Quaternion)
-
-
-@dataclass
-class PoseStamped(IdlStruct, typename=_name("geometry_msgs/msg/PoseStamped")):
-    header: Header = field(default_factory=Header)
-    pose: Pose = field(default_factory=Pose)
-
-
-@dataclass
-class Twist(IdlStruct, typename=_name("geometry_msgs/msg/Twist")):
-    linear: Vector3 = field(default_factory=Vector3)
-    angular: Vector3 = field(default_factory=Vector3)
-
-
-@dataclass
-class TwistStamped(IdlStruct, typename=_name("geometry_msgs/msg/TwistStamped")):
-    header: Header = field(default_factory=Header)
-    twist: Twist = field(default_factory=Twist)
-
-
-@dataclass
-class Wrench(IdlStruct, typename=_name("geometry_msgs/msg/Wrench")):
-    force: Vector3 = field(default_factory=Vector3)
-    torque: Vector3 = field(default_factory=Vector3)
-
-
-@dataclass
-class WrenchStamped(IdlStruct, typename=_name("geometry_msgs/msg/WrenchStamped")):
-    header: Header = field(default_factory=Header)
-    wrench: Wrench = field(default_factory=Wrench)
-
-
-@dataclass
-class JointState(IdlStruct, typename=_name("sensor_msgs/msg/JointState")):
-    header: Header = field(default_factory=Header)
-    name: sequence[str] = field(default_factory=list)
-    position: sequence[float64] = field(default_factory=list)
-    velocity: sequence[float64] = field(default_factory=list)
-    effort: sequence[float64] = field(default_factory=list)
-
-
-@dataclass
-class Joy(IdlStruct, typename=_name("sensor_msgs/msg/Joy")):
-    header: Header = field(default_factory=Header)
-    axes: sequence[float32] = field(default_factory=list)
-    buttons: sequence[int32] = field(default_factory=list)
-
-
-@dataclass
-class OperatingState(IdlStruct, typename=_name("crtk_msgs/msg/OperatingState")):
-    header: Header = field(default_factory=Header)
-    state: str = ""
-    is_homed: bool = False
-    is_busy: bool = False
+Header = _message("std_msgs/msg/Header", stamp=Time, frame_id=str)
+Bool = _message("std_msgs/msg/Bool", data=bool)
+Point = _message("geometry_msgs/msg/Point", x=float64, y=float64, z=float64)
+Quaternion = _message("geometry_msgs/msg/Quaternion", x=float64, y=float64, z=float64, w=(float64, 1.0))
+Vector3 = _message("geometry_msgs/msg/Vector3", x=float64, y=float64, z=float64)
+Pose = _message("geometry_msgs/msg/Pose", position=Point, orientation=Quaternion)
+PoseStamped = _message("geometry_msgs/msg/PoseStamped", header=Header, pose=Pose)
+Twist = _message("geometry_msgs/msg/Twist", linear=Vector3, angular=Vector3)
+TwistStamped = _message("geometry_msgs/msg/TwistStamped", header=Header, twist=Twist)
+Wrench = _message("geometry_msgs/msg/Wrench", force=Vector3, torque=Vector3)
+WrenchStamped = _message("geometry_msgs/msg/WrenchStamped", header=Header, wrench=Wrench)
+JointState = _message("sensor_msgs/msg/JointState", header=Header, name=sequence[str], position=sequence[float64],
+                      velocity=sequence[float64], effort=sequence[float64])
+Joy = _message("sensor_msgs/msg/Joy", header=Header, axes=sequence[float32], buttons=sequence[int32])
+OperatingState = _message("crtk_msgs/msg/OperatingState", header=Header, state=str, is_homed=bool, is_busy=bool)
 
 
 #: Every message type of the module by its ROS 2 name.

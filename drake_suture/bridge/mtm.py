@@ -2,7 +2,7 @@
 
 The real arm's ``measured_cp`` / ``measured_cv`` drive the simulated MTM as its *twin*: a stiff
 spring–damper (:data:`TWIN_STIFFNESS`, :data:`TWIN_DAMPING`; the hand coupling of
-:func:`drake_suture.systems.human.hand_coupling`) pulls the simulated handle onto the real
+:func:`drake_suture.systems.teleop_hand.target_coupling`) pulls the simulated handle onto the real
 handle's pose, so that the whole task diagram — the PSM following the MTM through eq. (18),
 the grasp optimizer, the guidance gate, the impedance controller — runs on the simulated arm as
 it does in a run. The guidance the simulated controller renders (``rendered_wrench``: eq. (20)'s
@@ -16,8 +16,8 @@ Safety: the wrench is zero, at the tick that learns it, while the console's
 ``/console/operator_present`` (``sensor_msgs/Joy``, ``buttons[0]``: 1 present, 0 absent; absent
 until the first message) says absent or the pose stream is stale (no ``measured_cp`` for
 :data:`STALE_AFTER`); then the twin holds the last live pose (its hand target frozen,
-guidance switched off, no close request), so that the PSM following it holds, and when the
-link is live again the frozen pose is kept as an offset (a clutch: the PSM does not jump to
+guidance switched off, no close request) and the PSM holds the last command it followed
+(:class:`FollowGate`, during the reach), and when the link is live again the frozen pose is kept as an offset (a clutch: the PSM does not jump to
 where the real handle went meanwhile).
 
 Frames: ``measured_cp`` / ``measured_cv`` are read in the real arm's base frame, taken as the
@@ -40,10 +40,9 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from drake_suture.bridge import messages as msg
 from drake_suture.kinematics.mtm import X_W_MTM
-from drake_suture.kinematics.spatial import matmul9, pose12, rotation_error9
+from drake_suture.kinematics.spatial import matmul9, pose12
 from drake_suture.systems.arguments import positive_period
-from drake_suture.systems.human import hand_coupling
-from drake_suture.systems.teleop_hand import MAX_HAND_FORCE, MAX_HAND_TORQUE
+from drake_suture.systems.teleop_hand import target_coupling
 
 #: The twin coupling's stiffness: [N/m, N·m/rad] (a guidance force of 4 N moves the twin 2 mm
 #: off the real handle) and damping [N·s/m, N·m·s/rad] (about critical on the handle).
@@ -84,7 +83,7 @@ class CrtkMtm(LeafSystem):
 
     Ports: inputs ``handle_pose`` (RigidTransform: the twin's handle), ``handle_velocity`` (6),
     ``rendered_wrench`` (6: the guidance, world ``[f; τ]``); outputs ``handle_wrench`` (6: the
-    coupling on the twin's handle), ``guidance_enable`` (1), ``close_request`` (1), ``link`` (4:
+    coupling on the twin's handle), ``guidance_enable`` (1), ``live`` (1: present and fresh), ``close_request`` (1), ``link`` (4:
     ``[live, measured_cp age s, present, pinch rad]``), ``published_wrench`` (6, world).
     """
 
@@ -116,8 +115,9 @@ class CrtkMtm(LeafSystem):
         xd = {self.xd_ticket()}
         self.DeclareVectorOutputPort("handle_wrench", 6, self._calc_wrench,
                                      prerequisites_of_calc=xd | {self._pose_in.ticket(), self._twist_in.ticket()})
-        self.DeclareVectorOutputPort("guidance_enable", 1, lambda c, o: o.SetAtIndex(0, self._x(c)[_LIVE]),
-                                     prerequisites_of_calc=xd)
+        for name in ("guidance_enable", "live"):
+            self.DeclareVectorOutputPort(name, 1, lambda c, o: o.SetAtIndex(0, self._x(c)[_LIVE]),
+                                         prerequisites_of_calc=xd)
         self.DeclareVectorOutputPort("close_request", 1, self._calc_close, prerequisites_of_calc=xd)
         self.DeclareVectorOutputPort("link", 4, self._calc_link, prerequisites_of_calc=xd | {self.time_ticket()})
         self.DeclareVectorOutputPort("published_wrench", 6, lambda c, o: o.SetFromVector(self._x(c)[_W]),
@@ -194,17 +194,9 @@ class CrtkMtm(LeafSystem):
 
     def _calc_wrench(self, context, output):
         x = self._x(context)
-        X_t = tuple(x[_X].tolist())
         X = pose12(self._pose_in.Eval(context).GetAsMatrix4())
-        e = [X_t[9] - X[9], X_t[10] - X[10], X_t[11] - X[11]] + list(rotation_error9(X_t, X))
-        w = np.array(hand_coupling(e, self._twist_in.Eval(context).tolist(), x[_V].tolist(), self._gains6,
-                                   (0.0,) * 6, 1.0))
-        f, tau = np.linalg.norm(w[:3]), np.linalg.norm(w[3:])
-        if f > MAX_HAND_FORCE:
-            w[:3] *= MAX_HAND_FORCE / f
-        if tau > MAX_HAND_TORQUE:
-            w[3:] *= MAX_HAND_TORQUE / tau
-        output.SetFromVector(w)
+        output.SetFromVector(target_coupling(tuple(x[_X].tolist()), X, self._twist_in.Eval(context).tolist(),
+                                             x[_V].tolist(), self._gains6))
 
     def _calc_close(self, context, output):
         x = self._x(context)
@@ -216,9 +208,44 @@ class CrtkMtm(LeafSystem):
         output.SetFromVector([x[_LIVE], context.get_time() - x[_T_CP], x[_PRESENT], x[_PINCH]])
 
 
+class FollowGate(LeafSystem):
+    """The PSM's following, gated by the MTM's link: while the link is not live (operator away, stale
+    stream) during the reach, the PSM holds the last command it followed (at rest); live, or once
+    the stitch runs, the task's command passes through.
+
+    Ports: inputs ``task_command`` (12, ``[q_d; q̇_d]``: the follower's or the executor's),
+    ``live`` (1), ``stitch_active`` (1); output ``psm_command`` (12).
+    """
+
+    def __init__(self, period: float = 0.001):
+        super().__init__()
+        self.set_name("follow_gate")
+        self._task = self.DeclareVectorInputPort("task_command", 12)
+        self._live = self.DeclareVectorInputPort("live", 1)
+        self._stitch = self.DeclareVectorInputPort("stitch_active", 1)
+        self._held = self.DeclareDiscreteState(12)
+        self.DeclareInitializationDiscreteUpdateEvent(self._keep)
+        self.DeclarePeriodicDiscreteUpdateEvent(positive_period(period), 0.0, self._keep)
+        self.DeclareVectorOutputPort("psm_command", 12, self._calc)
+
+    def following(self, context) -> bool:
+        return bool(self._live.Eval(context)[0] > 0.5 or self._stitch.Eval(context)[0] > 0.5)
+
+    def _keep(self, context, discrete_state):
+        if self.following(context):
+            command = np.asarray(self._task.Eval(context), dtype=float)
+            discrete_state.get_mutable_vector(self._held).SetFromVector(np.r_[command[:6], np.zeros(6)])
+
+    def _calc(self, context, output):
+        if self.following(context):
+            output.SetFromVector(self._task.Eval(context))
+        else:
+            output.SetFromVector(context.get_discrete_state(self._held).get_value())
+
+
 def _transpose9(R) -> tuple:
     r = R[:9]
     return (r[0], r[3], r[6], r[1], r[4], r[7], r[2], r[5], r[8])
 
 
-__all__ = ["CrtkMtm", "GRIPPER_CLOSED", "STALE_AFTER", "TWIN_DAMPING", "TWIN_STIFFNESS", "topics"]
+__all__ = ["CrtkMtm", "FollowGate", "GRIPPER_CLOSED", "STALE_AFTER", "TWIN_DAMPING", "TWIN_STIFFNESS", "topics"]

@@ -89,7 +89,7 @@ def run_bridge(scenario, out, bridge: Bridge, plots: bool = True):
         print(f"bridge: {line}", file=say, flush=True)
 
     def connect(builder, suture):
-        from drake_suture.bridge.mtm import CrtkMtm
+        from drake_suture.bridge.mtm import CrtkMtm, FollowGate
         from drake_suture.bridge.psm_server import PsmServer
 
         loggers = {}
@@ -100,8 +100,13 @@ def run_bridge(scenario, out, bridge: Bridge, plots: bool = True):
             builder.Connect(suture.GetOutputPort("rendered_wrench"), mtm.GetInputPort("rendered_wrench"))
             builder.Connect(mtm.GetOutputPort("handle_wrench"), suture.GetInputPort("mtm.handle_wrench"))
             builder.Connect(mtm.GetOutputPort("guidance_enable"), suture.GetInputPort("guidance_enable"))
-            if not bridge.psm_server:
+            if not bridge.psm_server:  # the PSM follows the twin only while the link is live
                 builder.Connect(mtm.GetOutputPort("close_request"), suture.GetInputPort("close_request"))
+                gate = builder.AddSystem(FollowGate(period=scenario.teleop_period))
+                builder.Connect(suture.GetOutputPort("psm_task_command"), gate.GetInputPort("task_command"))
+                builder.Connect(mtm.GetOutputPort("live"), gate.GetInputPort("live"))
+                builder.Connect(suture.GetOutputPort("stitch_active"), gate.GetInputPort("stitch_active"))
+                builder.Connect(gate.GetOutputPort("psm_command"), suture.GetInputPort("psm.servo_jp"))
             for name in ("link", "published_wrench"):
                 loggers[name] = LogVectorOutput(mtm.GetOutputPort(name), builder, publish_period=g)
         else:  # the simulated MTM, idle: no hand on its handle
@@ -118,8 +123,7 @@ def run_bridge(scenario, out, bridge: Bridge, plots: bool = True):
         holder["loggers"] = loggers
 
     try:
-        b = run_module.build(scenario, None, operator=None, connect=connect, record=False,
-                             psm_command="input" if bridge.psm_server else "task")
+        b = run_module.build(scenario, None, operator=None, connect=connect, record=False, psm_command="input")
         simulator = run_module.make_simulator(b, bridge.realtime_rate)
         ended = {"by": None, "t": None}
         rate = _RateReport(bridge, say)

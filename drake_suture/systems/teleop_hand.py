@@ -249,19 +249,26 @@ class TeleopHand(LeafSystem):
 
     def _calc_wrench(self, context, output):
         x = self._x(context)
-        X_t = tuple(x[_X].tolist())
         X = pose12(self._pose_in.Eval(context).GetAsMatrix4())
-        e = [X_t[9] - X[9], X_t[10] - X[10], X_t[11] - X[11]] + list(rotation_error9(X_t, X))
-        V = self._twist_in.Eval(context).tolist()
-        w = np.array(hand_coupling(e, V, x[_V].tolist(), self._gains6, (0.0,) * 6, 1.0))
-        f, tau = np.linalg.norm(w[:3]), np.linalg.norm(w[3:])
-        if f > MAX_HAND_FORCE:
-            w[:3] *= MAX_HAND_FORCE / f
-        if tau > MAX_HAND_TORQUE:
-            w[3:] *= MAX_HAND_TORQUE / tau
-        output.SetFromVector(w)
+        output.SetFromVector(target_coupling(tuple(x[_X].tolist()), X, self._twist_in.Eval(context).tolist(),
+                                             x[_V].tolist(), self._gains6))
+
+
+def target_coupling(X_t: tuple, X: tuple, V, V_ref, gains6) -> np.ndarray:
+    """The wrench ``[f; τ]`` (world) of a hand target at pose ``X_t`` moving at ``V_ref`` on the
+    handle at ``X`` moving at ``V`` (poses as 12-tuples, twists ``[v; ω]``): the hand coupling
+    (:func:`~drake_suture.systems.human.hand_coupling`, gains ``gains6``, no persistence) bounded by
+    :data:`MAX_HAND_FORCE` / :data:`MAX_HAND_TORQUE`."""
+    e = [X_t[9] - X[9], X_t[10] - X[10], X_t[11] - X[11]] + list(rotation_error9(X_t, X))
+    w = np.array(hand_coupling(e, V, V_ref, gains6, (0.0,) * 6, 1.0))
+    f, tau = np.linalg.norm(w[:3]), np.linalg.norm(w[3:])
+    if f > MAX_HAND_FORCE:
+        w[:3] *= MAX_HAND_FORCE / f
+    if tau > MAX_HAND_TORQUE:
+        w[3:] *= MAX_HAND_TORQUE / tau
+    return w
 
 
 
 __all__ = ["ACTION_KEYS", "CLOSE_WINDOW", "KEYS", "LEASH", "MAX_HAND_FORCE", "MAX_HAND_TORQUE", "MOVE_KEYS", "SPEEDS",
-           "TeleopHand", "gamepad_command", "key_label"]
+           "TeleopHand", "gamepad_command", "key_label", "target_coupling"]

@@ -74,7 +74,13 @@ def _arrivals(session, topic, **match):
 def test_the_scripted_reach_grasps_at_the_pinch_and_completes_the_stitch(session):
     s = session["result"].summary
     assert s["outcome"] == "completed", s["outcome_detail"]
-    np.testing.assert_allclose(s["grasp_z"], session["z_star"], atol=0.02)
+    # the jaws closed near z*, within the grasp angle tolerance of it (a stall of the loaded machine longer
+    # than 20 ms mid-reach makes the link stale and the clutch keeps what the hand moved meanwhile as an
+    # offset: the grasp is not exactly z*), far from the operator's by-eye grasp that exp. 3 fails with
+    z, z_star, by_eye = (np.asarray(v, float) for v in (s["grasp_z"], session["z_star"],
+                                                         session["scenario"].operator.intended_grasp))
+    assert abs(z[1] - z_star[1]) <= session["scenario"].grasp_angle_tolerance and abs(z[0] - z_star[0]) <= 0.02
+    assert np.linalg.norm(z - z_star) < 0.1 * np.linalg.norm(z - by_eye)
     grasp = next(e for e in s["events"] if e["event"] == "grasp")
     pinched = _arrivals(session, "/MTMR/gripper/measured_js", position=0.0)
     assert grasp["t"] >= pinched[0] - 1e-9  # the jaws waited for the MTM's pinch
@@ -138,7 +144,13 @@ def test_the_psm_holds_while_the_operator_is_away(session):
     away = _arrivals(session, "/console/operator_present", present=False)[0]
     back = _arrivals(session, "/console/operator_present", present=True)
     back = back[back > away][0]
-    times, q = session["result"].logs["psm_state"]
-    span = (times >= away) & (times <= back)
-    moved = np.max(np.abs(q[span, :6] - q[span, :6][0]), axis=0)
-    print("PSM motion while away", moved)
+    logs = session["result"].logs
+    times, command = logs["psm_command"]
+    span = (times > away + 1e-9) & (times < back - 1e-9)
+    held = command[span]
+    assert len(held) > 50
+    assert np.all(held == held[0]) and np.all(held[0, 6:] == 0.0)  # one command, at rest
+    times, q = logs["psm_state"]
+    settled = (times > away + 0.05) & (times < back - 1e-9)
+    moved = np.max(np.abs(q[settled, :6] - held[0, :6]), axis=0)
+    assert np.all(moved < 1e-3), moved  # within 1 mrad / 1 mm of it 50 ms on (the PD's settling)
