@@ -3,6 +3,9 @@ nothing created, before any DDS participant or diagram exists."""
 
 import pytest
 
+pytest.importorskip("cyclonedds", reason="the bridge's tests need the ros2 extra: pip install '.[ros2]'")
+
+
 from drake_suture.cli import main
 
 

@@ -2,9 +2,12 @@
 field's name, order and type as the ``.msg`` files give them, and the bytes on the wire
 against an independent ROS 2 CDR serializer (mcap_ros2's, built from the same ``.msg`` text)."""
 
+import pytest
+
+pytest.importorskip("cyclonedds", reason="the bridge's tests need the ros2 extra: pip install '.[ros2]'")
+
 import typing
 
-import pytest
 
 from drake_suture.bridge import messages as m
 

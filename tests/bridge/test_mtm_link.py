@@ -4,6 +4,10 @@ its own on DDS) replay a scripted reach to the optimizer's grasp, with the opera
 on it. One session, every check on its logs: the simulated times of the messages (their
 stamps, and the ticks at which the bridge took them in), never the wall clock."""
 
+import pytest
+
+pytest.importorskip("cyclonedds", reason="the bridge's tests need the ros2 extra: pip install '.[ros2]'")
+
 import json
 import random
 import subprocess
@@ -11,7 +15,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from drake_suture.bridge.mtm import STALE_AFTER
 from drake_suture.bridge.session import Bridge, run_bridge

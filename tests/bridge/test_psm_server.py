@@ -4,6 +4,10 @@ it with ``servo_jp`` and ``servo_cp`` and reading ``measured_js`` / ``measured_c
 NaN, an out-of-range and a wrong-size command on the way; the session is then ended with
 Ctrl-C (SIGINT) and writes its summary. Times are the messages' stamps (simulated)."""
 
+import pytest
+
+pytest.importorskip("cyclonedds", reason="the bridge's tests need the ros2 extra: pip install '.[ros2]'")
+
 import json
 import os
 import random
@@ -13,7 +17,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from drake_suture.kinematics import psm
 
