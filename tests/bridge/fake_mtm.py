@@ -1,7 +1,8 @@
 """A fake MTM and console for the bridge's tests: a peer process on DDS, no drake.
 
-``python fake_mtm.py SCRIPT.json LOG.json --domain-id N``. It publishes, at 200 Hz of wall
-time, ``/MTMR/measured_cp`` and ``measured_cv`` of a scripted reach (a minimum-jerk move of
+``python fake_mtm.py SCRIPT.json LOG.json --domain-id N``. It publishes, once for each
+``/MTMR/body/servo_cf`` wrench it receives (the bridge's 200 Hz of simulated time; once for the
+newest when several came at once), ``/MTMR/measured_cp`` and ``measured_cv`` of a scripted reach (a minimum-jerk move of
 the handle from ``start`` to ``end``, both ``[x, y, z, qx, qy, qz, qw]`` in the MTM's base frame,
 moving only during the script's ``moves`` spans), ``/MTMR/gripper/measured_js`` and
 ``/console/operator_present`` (``sensor_msgs/Joy``) as the script's ``gripper`` and ``absent``
@@ -98,8 +99,7 @@ def main():
     wrenches, published = [], []
     clock = None
     last_wrench = time.perf_counter()
-    present = None
-    next_tick = time.perf_counter()
+    present, answered = None, None
     while True:
         for w in node.take("/MTMR/body/servo_cf"):
             f, tau = w.wrench.force, w.wrench.torque
@@ -109,8 +109,8 @@ def main():
             last_wrench = time.perf_counter()
         if time.perf_counter() - last_wrench > args.quiet:
             break
-        if clock is not None:
-            t = clock
+        if clock is not None and clock != answered:
+            t = answered = clock
             now_present = not script.within(script.absent, t)
             if now_present != present:
                 node.write("/console/operator_present", msg.Joy(header=msg.header(t), buttons=[1 if now_present else 0]))
@@ -128,8 +128,7 @@ def main():
             if angle is not None:
                 node.write("/MTMR/gripper/measured_js", msg.JointState(header=msg.header(t), name=["gripper"],
                                                                       position=[float(angle)]))
-        next_tick += 0.005
-        time.sleep(max(0.0, next_tick - time.perf_counter()))
+        time.sleep(0.0005)
     node.close()
     with open(args.log, "w") as f:
         json.dump({"wrenches": wrenches, "published": published}, f)
