@@ -408,6 +408,8 @@ def _cmd_bridge(args) -> int:
     print(dumps({key: s[key] for key in ("scenario", "outcome", "outcome_reason", "grasp_z", "stitch_progress_final",
                                          "sim_time_s", "wall_time_s", "real_time_factor")}
                 | {"ended_by": s["bridge"]["ended_by"]}))
+    if "warning" in s["bridge"]:
+        print(f"bridge: warning: {s['bridge']['warning']}", file=sys.stderr)
     print(f"wrote {out.target / 'summary.json'}" + ("" if args.no_plots else " and the figures") + f" in {out.target}/"
           + (f"; the received messages in {args.record}" if args.record else ""))
     print(f"outcome: {s['outcome']}" + (f" ({s['outcome_reason']})" if s["outcome_reason"] else "")

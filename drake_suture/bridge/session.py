@@ -158,6 +158,10 @@ def run_bridge(scenario, out, bridge: Bridge, plots: bool = True):
             for name, lg in holder["loggers"].items()}
     result.logs.update({f"bridge_{name}": log for name, log in logs.items()})
     s["bridge"] = _summary(bridge, scenario, logs, record, refusals, ended, wrench_wall, rate)
+    rtf = s.get("real_time_factor")
+    if rtf is not None and rtf < 0.95 * bridge.realtime_rate:
+        s["bridge"]["warning"] = (f"the machine did not keep real time: {rtf:.2f}x on average (target 1x); the "
+                                  "arms' messages came that much slower than their simulated rates")
     if ended["by"] == "interrupted":
         s["events"].append({"t": ended["t"], "event": "interrupted"})
         s["outcome_detail"] = f"the session was interrupted at t = {ended['t']:.3f} s; " + s["outcome_detail"]
