@@ -113,8 +113,7 @@ def BuildSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | N
     ``psm_command``: ``"task"`` drives the PSM's ``psm.servo_jp`` from the task (the follower, then
     the stitch executor); ``"input"`` exports ``psm.servo_jp`` (12, ``[q_d; q̇_d]``) as the
     diagram's input instead, for an outside controller (a CRTK client of
-    :mod:`drake_suture.bridge`, or a gate on the task's own command): the task's systems run as
-    before, their command exported as ``psm_task_command`` (12)."""
+    :mod:`drake_suture.bridge`): the task's systems run as before, their command unused."""
     if not isinstance(scenario, SutureScenario):
         raise TypeError(f"scenario must be a drake_suture.scenario.SutureScenario; got {type(scenario).__name__}")
     if operator not in OPERATORS:
@@ -182,7 +181,6 @@ def BuildSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | N
         outside = add("psm_command_input", PassThrough(12))
         builder.ExportInput(outside.get_input_port(), PSM_SERVO_JP)
         command = outside.get_output_port()
-        builder.ExportOutput(switch.get_output_port(), "psm_task_command")
     builder.Connect(command, station.GetInputPort(PSM_SERVO_JP))
 
     # Guidance: tracker → pose filter → optimizer → mapping → gate → impedance controller.

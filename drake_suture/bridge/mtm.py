@@ -15,18 +15,19 @@ own business.
 Safety: the wrench is zero, at the tick that learns it, while the console's
 ``/console/operator_present`` (``sensor_msgs/Joy``, ``buttons[0]``: 1 present, 0 absent; absent
 until the first message) says absent or the pose stream is stale (no ``measured_cp`` for
-:data:`STALE_AFTER`); then the twin holds the last live pose (its hand target frozen,
-guidance switched off, no close request) and the PSM holds the last command it followed
-(:class:`FollowGate`, during the reach), and when the link is live again the frozen pose is kept as an offset (a clutch: the PSM does not jump to
-where the real handle went meanwhile).
+:data:`STALE_AFTER`). The link's state is the task diagram's ``console.operator_present``: while
+it is not live the simulated controller renders nothing, the PSM holds (no following), no grasp
+closes and no stitch starts; the twin's hand target is frozen at the last live pose, and when the
+link is live again the frozen pose is kept as an offset (a clutch: the PSM does not jump to where
+the real handle went meanwhile).
 
 Frames: ``measured_cp`` / ``measured_cv`` are read in the real arm's base frame, taken as the
 simulated MTM's DH frame 0 (``X_W_MTM``); the wrench is published in that frame's orientation
 (``body/set_cf_orientation_absolute`` true, written at start and every second).
 
-Close: the gripper's pinch (``gripper/measured_js`` position [rad]) below
-:data:`GRIPPER_CLOSED` asks the jaws to close; until a gripper message arrives, the jaws close by
-themselves when within the grasp tolerances, as in a run.
+Close: the MTM gripper's angle (``gripper/measured_js`` position [rad]) is the task diagram's
+``mtm.gripper``: the jaws close when it is pinched shut (0, the dVRK's closed gripper), within the
+grasp tolerances; open until a gripper message arrives.
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from drake_suture.bridge import messages as msg
-from drake_suture.kinematics.mtm import X_W_MTM
+from drake_suture.kinematics.mtm import GRIPPER_OPEN, X_W_MTM
 from drake_suture.kinematics.spatial import matmul9, pose12
 from drake_suture.systems.arguments import positive_period
 from drake_suture.systems.teleop_hand import target_coupling
@@ -50,8 +51,6 @@ TWIN_STIFFNESS = (2000.0, 10.0)
 TWIN_DAMPING = (40.0, 0.1)
 #: The pose stream is stale when no ``measured_cp`` came for this long [s].
 STALE_AFTER = 0.020
-#: The MTM gripper's pinch [rad] below which the jaws are asked to close.
-GRIPPER_CLOSED = 0.1
 
 # discrete-state layout of CrtkMtm
 _X = slice(0, 12)        # the hand target: the real handle's pose in the world (with the clutch offset)
@@ -83,7 +82,9 @@ class CrtkMtm(LeafSystem):
 
     Ports: inputs ``handle_pose`` (RigidTransform: the twin's handle), ``handle_velocity`` (6),
     ``rendered_wrench`` (6: the guidance, world ``[f; τ]``); outputs ``handle_wrench`` (6: the
-    coupling on the twin's handle), ``guidance_enable`` (1), ``live`` (1: present and fresh), ``close_request`` (1), ``link`` (4:
+    coupling on the twin's handle), ``operator_present`` (1: the link is live — the operator present
+    and the pose stream fresh — for the task diagram's ``console.operator_present``), ``gripper`` (1,
+    rad: the MTM gripper's angle for ``mtm.gripper``; open until one arrives), ``link`` (4:
     ``[live, measured_cp age s, present, pinch rad]``), ``published_wrench`` (6, world).
     """
 
@@ -115,10 +116,9 @@ class CrtkMtm(LeafSystem):
         xd = {self.xd_ticket()}
         self.DeclareVectorOutputPort("handle_wrench", 6, self._calc_wrench,
                                      prerequisites_of_calc=xd | {self._pose_in.ticket(), self._twist_in.ticket()})
-        for name in ("guidance_enable", "live"):
-            self.DeclareVectorOutputPort(name, 1, lambda c, o: o.SetAtIndex(0, self._x(c)[_LIVE]),
-                                         prerequisites_of_calc=xd)
-        self.DeclareVectorOutputPort("close_request", 1, self._calc_close, prerequisites_of_calc=xd)
+        self.DeclareVectorOutputPort("operator_present", 1, lambda c, o: o.SetAtIndex(0, self._x(c)[_LIVE]),
+                                     prerequisites_of_calc=xd)
+        self.DeclareVectorOutputPort("gripper", 1, self._calc_gripper, prerequisites_of_calc=xd)
         self.DeclareVectorOutputPort("link", 4, self._calc_link, prerequisites_of_calc=xd | {self.time_ticket()})
         self.DeclareVectorOutputPort("published_wrench", 6, lambda c, o: o.SetFromVector(self._x(c)[_W]),
                                      prerequisites_of_calc=xd)
@@ -198,49 +198,13 @@ class CrtkMtm(LeafSystem):
         output.SetFromVector(target_coupling(tuple(x[_X].tolist()), X, self._twist_in.Eval(context).tolist(),
                                              x[_V].tolist(), self._gains6))
 
-    def _calc_close(self, context, output):
-        x = self._x(context)
-        pinched = not math.isfinite(x[_PINCH]) or x[_PINCH] < GRIPPER_CLOSED
-        output.SetAtIndex(0, 1.0 if x[_LIVE] > 0.5 and pinched else 0.0)
+    def _calc_gripper(self, context, output):
+        pinch = self._x(context)[_PINCH]
+        output.SetAtIndex(0, pinch if math.isfinite(pinch) else GRIPPER_OPEN)
 
     def _calc_link(self, context, output):
         x = self._x(context)
         output.SetFromVector([x[_LIVE], context.get_time() - x[_T_CP], x[_PRESENT], x[_PINCH]])
-
-
-class FollowGate(LeafSystem):
-    """The PSM's following, gated by the MTM's link: while the link is not live (operator away, stale
-    stream) during the reach, the PSM holds the last command it followed (at rest); live, or once
-    the stitch runs, the task's command passes through.
-
-    Ports: inputs ``task_command`` (12, ``[q_d; q̇_d]``: the follower's or the executor's),
-    ``live`` (1), ``stitch_active`` (1); output ``psm_command`` (12).
-    """
-
-    def __init__(self, period: float = 0.001):
-        super().__init__()
-        self.set_name("follow_gate")
-        self._task = self.DeclareVectorInputPort("task_command", 12)
-        self._live = self.DeclareVectorInputPort("live", 1)
-        self._stitch = self.DeclareVectorInputPort("stitch_active", 1)
-        self._held = self.DeclareDiscreteState(12)
-        self.DeclareInitializationDiscreteUpdateEvent(self._keep)
-        self.DeclarePeriodicDiscreteUpdateEvent(positive_period(period), 0.0, self._keep)
-        self.DeclareVectorOutputPort("psm_command", 12, self._calc)
-
-    def following(self, context) -> bool:
-        return bool(self._live.Eval(context)[0] > 0.5 or self._stitch.Eval(context)[0] > 0.5)
-
-    def _keep(self, context, discrete_state):
-        if self.following(context):
-            command = np.asarray(self._task.Eval(context), dtype=float)
-            discrete_state.get_mutable_vector(self._held).SetFromVector(np.r_[command[:6], np.zeros(6)])
-
-    def _calc(self, context, output):
-        if self.following(context):
-            output.SetFromVector(self._task.Eval(context))
-        else:
-            output.SetFromVector(context.get_discrete_state(self._held).get_value())
 
 
 def _transpose9(R) -> tuple:
@@ -248,4 +212,4 @@ def _transpose9(R) -> tuple:
     return (r[0], r[3], r[6], r[1], r[4], r[7], r[2], r[5], r[8])
 
 
-__all__ = ["CrtkMtm", "FollowGate", "GRIPPER_CLOSED", "STALE_AFTER", "TWIN_DAMPING", "TWIN_STIFFNESS", "topics"]
+__all__ = ["CrtkMtm", "STALE_AFTER", "TWIN_DAMPING", "TWIN_STIFFNESS", "topics"]

@@ -11,8 +11,8 @@ joints' positions [rad, m], velocities and applied efforts [N·m, N]), ``measure
 Obeyed, read at every 1 ms tick: ``servo_jp`` (``sensor_msgs/JointState``: six positions, and
 six velocities as feedforward when given), ``servo_cp`` (``geometry_msgs/PoseStamped``: the
 tool tip in the RCM frame, solved by the closed-form IK nearest the held command) and
-``jaw/servo_jp`` (one jaw angle; below :data:`JAW_CLOSED` the jaws are asked to close, and
-close when they are within the grasp tolerances of the needle). The PSM's command is its
+``jaw/servo_jp`` (one jaw angle: the ``jaw`` output, which the bridge gives the task diagram as
+its gripper angle: shut, 0, the jaws close, within the grasp tolerances of the needle). The PSM's command is its
 clients' alone: it holds the last accepted one — a client that stops sending leaves the arm
 holding there (until the first, where it starts) — and a command that is not finite, has the wrong size, lies beyond the joint
 limits (the scenario's set) or the joint velocity limits, or (``servo_cp``) has no IK solution
@@ -32,9 +32,8 @@ from drake_suture.systems.arguments import positive_period
 
 #: How often the measurements are published [s].
 PUBLISH_PERIOD = 0.010
-#: The jaw setpoint's range [rad] (the opening of the model's jaws) and where they close.
+#: The jaw setpoint's range [rad] (the opening of the model's jaws; 0 shut).
 JAW_RANGE = (0.0, math.radians(80.0))
-JAW_CLOSED = 0.1
 #: The jaw setpoint before any client command [rad]: open.
 JAW_OPEN = math.radians(30.0)
 
@@ -62,7 +61,7 @@ class PsmServer(LeafSystem):
       log: a callable given each refusal's one-line reason, or None.
 
     Ports: inputs ``psm_state`` (12, ``[q; v]``), ``psm_effort`` (6); outputs ``psm_command`` (12,
-    ``[q_d; q̇_d]``: the station's ``psm.servo_jp``), ``close_request`` (1), ``server`` (3:
+    ``[q_d; q̇_d]``: the station's ``psm.servo_jp``), ``jaw`` (1, rad: the jaw setpoint), ``server`` (3:
     ``[jaw setpoint rad, commands accepted, commands refused]``).
     """
 
@@ -91,8 +90,7 @@ class PsmServer(LeafSystem):
         xd = {self.xd_ticket()}
         self.DeclareVectorOutputPort("psm_command", 12, lambda c, o: o.SetFromVector(self._x(c)[:12]),
                                      prerequisites_of_calc=xd)
-        self.DeclareVectorOutputPort("close_request", 1,
-                                     lambda c, o: o.SetAtIndex(0, float(self._x(c)[_JAW] < JAW_CLOSED)),
+        self.DeclareVectorOutputPort("jaw", 1, lambda c, o: o.SetAtIndex(0, self._x(c)[_JAW]),
                                      prerequisites_of_calc=xd)
         self.DeclareVectorOutputPort("server", 3, lambda c, o: o.SetFromVector(self._x(c)[[_JAW, _ACCEPTED, _REFUSED]]),
                                      prerequisites_of_calc=xd)
@@ -192,4 +190,4 @@ class PsmServer(LeafSystem):
                                                             is_busy=False))
 
 
-__all__ = ["JAW_CLOSED", "JAW_OPEN", "JAW_RANGE", "PUBLISH_PERIOD", "PsmServer", "topics"]
+__all__ = ["JAW_OPEN", "JAW_RANGE", "PUBLISH_PERIOD", "PsmServer", "topics"]

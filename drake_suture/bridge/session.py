@@ -5,7 +5,7 @@ and feels the guidance (:class:`~drake_suture.bridge.mtm.CrtkMtm`). ``--psm-serv
 simulated PSM obeys its CRTK clients and publishes its measurements
 (:class:`~drake_suture.bridge.psm_server.PsmServer`); its command is then theirs alone (the
 task's follower and stitch executor run, their command unused), and the jaws close on the
-clients' ``jaw/servo_jp``. ``--mtm sim`` with ``--psm-server``: the simulated MTM stands
+clients' ``jaw/servo_jp`` (its angle is the task diagram's ``mtm.gripper``). ``--mtm sim`` with ``--psm-server``: the simulated MTM stands
 idle (nobody's hand on it) while the clients drive the PSM.
 
 The build, the monitor and the summary are :mod:`drake_suture.run`'s (as teleop's are), paced
@@ -89,7 +89,8 @@ def run_bridge(scenario, out, bridge: Bridge, plots: bool = True):
         print(f"bridge: {line}", file=say, flush=True)
 
     def connect(builder, suture):
-        from drake_suture.bridge.mtm import CrtkMtm, FollowGate
+        from drake_suture.bridge.mtm import CrtkMtm
+        from drake_suture.diagram import MTM_GRIPPER, OPERATOR_PRESENT
         from drake_suture.bridge.psm_server import PsmServer
 
         loggers = {}
@@ -99,14 +100,9 @@ def run_bridge(scenario, out, bridge: Bridge, plots: bool = True):
             builder.Connect(suture.GetOutputPort("mtm_handle_velocity"), mtm.GetInputPort("handle_velocity"))
             builder.Connect(suture.GetOutputPort("rendered_wrench"), mtm.GetInputPort("rendered_wrench"))
             builder.Connect(mtm.GetOutputPort("handle_wrench"), suture.GetInputPort("mtm.handle_wrench"))
-            builder.Connect(mtm.GetOutputPort("guidance_enable"), suture.GetInputPort("guidance_enable"))
-            if not bridge.psm_server:  # the PSM follows the twin only while the link is live
-                builder.Connect(mtm.GetOutputPort("close_request"), suture.GetInputPort("close_request"))
-                gate = builder.AddSystem(FollowGate(period=scenario.teleop_period))
-                builder.Connect(suture.GetOutputPort("psm_task_command"), gate.GetInputPort("task_command"))
-                builder.Connect(mtm.GetOutputPort("live"), gate.GetInputPort("live"))
-                builder.Connect(suture.GetOutputPort("stitch_active"), gate.GetInputPort("stitch_active"))
-                builder.Connect(gate.GetOutputPort("psm_command"), suture.GetInputPort("psm.servo_jp"))
+            builder.Connect(mtm.GetOutputPort("operator_present"), suture.GetInputPort(OPERATOR_PRESENT))
+            if not bridge.psm_server:
+                builder.Connect(mtm.GetOutputPort("gripper"), suture.GetInputPort(MTM_GRIPPER))
             for name in ("link", "published_wrench"):
                 loggers[name] = LogVectorOutput(mtm.GetOutputPort(name), builder, publish_period=g)
         else:  # the simulated MTM, idle: no hand on its handle
@@ -118,12 +114,13 @@ def run_bridge(scenario, out, bridge: Bridge, plots: bool = True):
             builder.Connect(suture.GetOutputPort("psm_state"), server.GetInputPort("psm_state"))
             builder.Connect(suture.GetOutputPort("psm_net_actuation"), server.GetInputPort("psm_effort"))
             builder.Connect(server.GetOutputPort("psm_command"), suture.GetInputPort("psm.servo_jp"))
-            builder.Connect(server.GetOutputPort("close_request"), suture.GetInputPort("close_request"))
+            builder.Connect(server.GetOutputPort("jaw"), suture.GetInputPort(MTM_GRIPPER))
             loggers["server"] = LogVectorOutput(server.GetOutputPort("server"), builder, publish_period=g)
         holder["loggers"] = loggers
 
     try:
-        b = run_module.build(scenario, None, operator=None, connect=connect, record=False, psm_command="input")
+        b = run_module.build(scenario, None, operator=None, connect=connect, record=False,
+                             psm_command="input" if bridge.psm_server else "task")
         simulator = run_module.make_simulator(b, bridge.realtime_rate)
         ended = {"by": None, "t": None}
         rate = _RateReport(bridge, say)
