@@ -258,6 +258,7 @@ def _cmd_teleop(args) -> int:
 
     from drake_suture.results.files import OutputFolder
     from drake_suture.teleop import Session, check_record_path, load_events, run_teleop
+    from drake_suture.teleop.page import check_host
 
     extra = []
     if args.reach_timeout is not None:
@@ -280,6 +281,7 @@ def _cmd_teleop(args) -> int:
     record = check_record_path(args.record) if args.record else None
     if args.wait_timeout is not None and not (math.isfinite(args.wait_timeout) and args.wait_timeout > 0):
         raise ValueError(f"--wait-timeout must be > 0 s; got {args.wait_timeout:g}")
+    check_host(args.host)
     if args.port is not None and not 7000 <= args.port <= 7099:
         raise ValueError(f"--port must lie in [7000, 7099] (Meshcat's range); got {args.port}")
     dataset = None
@@ -292,11 +294,12 @@ def _cmd_teleop(args) -> int:
         from pydrake.geometry import Meshcat, MeshcatParams
 
         params = MeshcatParams()
-        params.host = "localhost"
+        params.host = args.host
         if args.port is not None:
             params.port = args.port
         meshcat = Meshcat(params)
-        session = Session(headless=args.headless, events=events, record=record, wait_timeout=args.wait_timeout)
+        session = Session(headless=args.headless, events=events, record=record, wait_timeout=args.wait_timeout,
+                          host=args.host)
         result = run_teleop(scenario, out, session, meshcat=meshcat, plots=not args.no_plots, dataset=dataset)
     s = result.summary
     print(dumps({key: s[key] for key in ("scenario", "outcome", "outcome_reason", "grasp_z", "stitch_progress_final",
@@ -352,6 +355,9 @@ def _register_teleop(sub) -> None:
                         "person takes longer than the script); not with --override's reach_timeout")
     p.add_argument("--no-guidance", action="store_true", help="start with the guidance off (G toggles it)")
     p.add_argument("--port", type=int, help="Meshcat's port, in [7000, 7099] (default: the first free one)")
+    p.add_argument("--host", default="localhost",
+                   help="the address the page and Meshcat listen on (default: localhost; 0.0.0.0 or * for every "
+                        "interface, so the page opens from another machine; or an SSH tunnel: docs/teleop.md)")
     p.add_argument("--wait-timeout", type=float, default=None, help="give up waiting for a browser after this [s]")
     p.add_argument("--no-plots", action="store_true", help="write summary.json only (no figures)")
     p.add_argument("--dataset", metavar="FILE.mcap",

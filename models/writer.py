@@ -103,9 +103,11 @@ def _cylinder_visual(name: str, start, end, radius: float, rgba: str) -> str:
     )
 
 
-def _box_visual(name: str, center, size, rgba: str) -> str:
+def _box_visual(name: str, center, size, rgba: str, R=None) -> str:
+    """A box visual at ``center`` of the link frame, its edges along the link axes (or along ``R``'s columns)."""
+    pose = _pose_text(np.eye(3) if R is None else np.asarray(R, float), center)
     return (
-        f'      <visual name="{name}"><pose>{" ".join(_num(c) for c in center)} 0 0 0</pose>'
+        f'      <visual name="{name}"><pose>{pose}</pose>'
         f"<geometry><box><size>{' '.join(_num(s) for s in size)}</size></box></geometry>"
         f"<material><diffuse>{rgba}</diffuse></material></visual>"
     )
@@ -170,6 +172,8 @@ def _model(name: str, comment: str, parts: list[str]) -> str:
 # --- PSM ------------------------------------------------------------------------------
 
 GREY, DARK, METAL, GOLD = "0.6 0.6 0.65 1", "0.2 0.2 0.25 1", "0.75 0.75 0.8 1", "0.85 0.7 0.2 1"
+#: The instrument's colours: a black shaft (as the da Vinci's instruments have), a grey wrist, silver jaws.
+SHAFT, WRIST, JAWS = "0.07 0.07 0.08 1", "0.45 0.46 0.5 1", "0.85 0.86 0.9 1"
 
 #: Reflected rotor inertias of the PSM (plausible values) and its PD gains (``psm.PD_GAINS``).
 PSM_JOINTS = [
@@ -191,6 +195,38 @@ for _spec, _effort in zip(PSM_JOINTS, DVRK_EFFORT_LIMITS["psm"]):
 for _spec, _lo, _hi in zip(PSM_JOINTS, psm.LOWER_LIMITS, psm.UPPER_LIMITS):
     _spec.lower, _spec.upper = float(_lo), float(_hi)
 
+#: The shaft's radius [m] (an 8 mm instrument) and the wrist's.
+SHAFT_RADIUS, WRIST_RADIUS = 0.0042, 0.0028
+
+
+def _shaft_visuals(shaft_len: float) -> list[str]:
+    """The instrument's shaft in frame 4 (its axis z_4, the wrist at the origin): a black tube
+    ending in a grey collar where the wrist's clevis is held."""
+    return [_cylinder_visual("shaft", (0, 0, -shaft_len), (0, 0, -0.006), SHAFT_RADIUS, SHAFT),
+            _cylinder_visual("shaft_collar", (0, 0, -0.006), (0, 0, -0.0025), SHAFT_RADIUS, WRIST)]
+
+
+def _wrist_visuals() -> list[str]:
+    """The wrist in frame 5: the pitch pin (along z_5), the clevis from the pitch to the yaw
+    axis (9.1 mm along x_5), and the yaw pin the jaws turn on (along the yaw axis)."""
+    a = psm.DH_A[5]
+    return [_cylinder_visual("pitch_pin", (0, 0, -0.0032), (0, 0, 0.0032), 0.0012, WRIST),
+            _cylinder_visual("clevis", (0, 0, 0), (a, 0, 0), WRIST_RADIUS, WRIST),
+            _cylinder_visual("yaw_pin", (a, -0.0026, 0), (a, 0.0026, 0), 0.0010, WRIST)]
+
+
+def _jaw_visuals() -> list[str]:
+    """The two jaws in frame 6: plates from the pivot along the jaw direction z_T = y_6, either
+    side of the needle's gap along y_T = -x_6 (:data:`psm.JAW_GAP`), each with a narrower tip."""
+    L, w, th, gap = psm.JAW_LENGTH, psm.JAW_WIDTH, psm.JAW_THICKNESS, psm.JAW_GAP
+    visuals = []
+    for side, name in ((+1, "upper"), (-1, "lower")):
+        x = side * (gap + th) / 2
+        visuals.append(_box_visual(f"jaw_{name}", (x, 0.35 * L, 0), (th, 0.7 * L, w), JAWS))
+        visuals.append(_box_visual(f"jaw_{name}_tip", (x, 0.85 * L, 0), (th, 0.3 * L, 0.6 * w), JAWS))
+    return visuals
+
+
 def _psm_bodies() -> list[Body]:
     shaft_len = psm.DH_D[3]
     t1 = _box_inertia(1.0, 0.30, 0.05, 0.05)
@@ -206,14 +242,11 @@ def _psm_bodies() -> list[Body]:
         # 3 insertion carriage carrying the tool housing, at the back end of the shaft.
         Body(0.4, (0, 0, 0), t3, [_box_visual("tool_housing", (0, 0, -0.02), (0.06, 0.06, 0.08), DARK)]),
         # 4 outer roll: the tool shaft, from the housing to the wrist (frame 4 is at the wrist).
-        Body(0.08, (0, 0, -shaft_len / 2), (rod_t, rod_t, rod_a),
-             [_cylinder_visual("shaft", (0, 0, -shaft_len), (0, 0, -0.003), 0.0042, METAL)]),
+        Body(0.08, (0, 0, -shaft_len / 2), (rod_t, rod_t, rod_a), _shaft_visuals(shaft_len)),
         # 5 wrist pitch: the clevis between the pitch and the yaw axes (9.1 mm along x_5).
-        Body(0.005, (psm.DH_A[5] / 2, 0, 0), _box_inertia(0.005, 0.0091, 0.006, 0.006),
-             [_cylinder_visual("wrist", (0, 0, 0), (psm.DH_A[5], 0, 0), 0.003, METAL)]),
+        Body(0.005, (psm.DH_A[5] / 2, 0, 0), _box_inertia(0.005, 0.0091, 0.006, 0.006), _wrist_visuals()),
         # 6 wrist yaw: the jaws, 10.2 mm along y_6 (= z of the tool-tip frame).
-        Body(0.003, (0, psm.JAW_LENGTH / 2, 0), _box_inertia(0.003, 0.003, psm.JAW_LENGTH, 0.002),
-             [_box_visual("jaws", (0, psm.JAW_LENGTH / 2, 0), (0.002, psm.JAW_LENGTH, 0.003), GOLD)]),
+        Body(0.003, (0, psm.JAW_LENGTH / 2, 0), _box_inertia(0.003, 0.003, psm.JAW_LENGTH, 0.002), _jaw_visuals()),
     ]
 
 

@@ -42,6 +42,13 @@ DH_OFFSET = np.array([np.pi / 2, -np.pi / 2, -0.4318, 0.0, -np.pi / 2, -np.pi / 
 R_6T = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [-1.0, 0.0, 0.0]])
 #: Jaw length beyond the tool tip (jaw pivot), along ``z_T`` [m].
 JAW_LENGTH = 0.0102
+#: The jaws' visual shape (the model's and the teleop page's ghosts): each jaw a plate
+#: JAW_LENGTH long along ``z_T``, :data:`JAW_WIDTH` wide along the hinge (``x_T``) and
+#: :data:`JAW_THICKNESS` thick, the two either side of a :data:`JAW_GAP` gap along ``y_T``
+#: where the needle's wire sits [m].
+JAW_WIDTH = 0.0024
+JAW_THICKNESS = 0.0010
+JAW_GAP = 0.0016
 
 #: Joint limits of the paper's Table II (deg → rad; joint 3 in m).
 LOWER_LIMITS = np.array([np.deg2rad(-60), np.deg2rad(-90), 0.05, np.deg2rad(-180), np.deg2rad(-90), np.deg2rad(-90)])
@@ -905,7 +912,7 @@ def clik_track(X_desired, V_desired, dt: float, q0, gain: float = 100.0, saturat
 
 
 __all__ = [
-    "JOINT_NAMES", "LOWER_LIMITS", "UPPER_LIMITS", "VELOCITY_LIMITS", "R_6T", "JAW_LENGTH",
+    "JOINT_NAMES", "LOWER_LIMITS", "UPPER_LIMITS", "VELOCITY_LIMITS", "R_6T", "JAW_LENGTH", "JAW_WIDTH", "JAW_THICKNESS", "JAW_GAP",
     "JointLimits", "PAPER", "DVRK", "JOINT_LIMIT_SETS", "joint_limit_set", "DVRK_LOWER_LIMITS", "DVRK_UPPER_LIMITS",
     "forward_kinematics", "jacobian", "jacobian_of_frame", "link_frames", "within_limits",
     "inverse_kinematics", "inverse_kinematics_with_status", "inverse_kinematics_trajectory",

@@ -4,8 +4,14 @@ The diagram is ``MakeSutureDiagram(scenario, meshcat, operator=None)``: a
 :class:`~drake_suture.systems.teleop_hand.TeleopHand` drives its ``mtm.handle_wrench``,
 ``guidance_enable`` and ``close_request`` inputs from the session's events (a script, or the
 page's keys and gamepad: :mod:`drake_suture.teleop.events`); the page shows
-:class:`~drake_suture.teleop.view.PageView`; the build, the monitor and the summary are
+:class:`~drake_suture.teleop.view.PageView`, served with its status line, legend and rumble by
+:class:`~drake_suture.teleop.page.PageServer`; the build, the monitor and the summary are
 :mod:`drake_suture.run`'s, and the summary gains a ``teleop`` section.
+
+A live session starts when the page is ready and the person says so: the page says "press
+Enter to start" once Meshcat's key map has reached it, and the simulation's clock starts at
+that key (Meshcat's key binding, so the keys work from the first tick). The verdict goes to
+the page at the end and stays there.
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ class Session:
     wait_timeout: float | None = None  # [s] for the browser (None: forever)
     close_grace: float = 1.0        # [s] wall time without a page before a live run ends
     realtime_rate: float = 1.0      # the simulator's target rate (0: as fast as it goes; tests)
+    host: str = "localhost"         # where the page is served (Meshcat listens there too)
     out_stream: object = field(default=sys.stdout, repr=False)
 
 
@@ -57,14 +64,13 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
 
     scenario.validate()
     scenario, state, optimizer_start = run_module.prepare(scenario)  # as run: the reachability check, z0
-    say = session.out_stream
     if meshcat is None:
         meshcat = Meshcat()
     scene = scenario.resolved_scene()
     mapping, _ = calibrate(scene, scenario.operator.intended_grasp, scenario.reach_start_offset)
     source = ScriptInput(session.events) if session.events is not None else None
     live = MeshcatInput(meshcat)  # the key map is shown in the page in either case
-    status = PageView.add_controls(meshcat, scenario.guidance)
+    PageView.add_controls(meshcat)
     active = source if source is not None else live
     record: list = []
     holder = {}
@@ -89,21 +95,57 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
                                                publish_period=g)}
 
     b = run_module.build(scenario, meshcat, operator=None, connect=connect, record=False, poses=dataset is not None)
+    page = None
+    if not session.headless:
+        from drake_suture.teleop.page import PageServer
+
+        page = PageServer(meshcat.port(), session.host, range(meshcat.port() + 1, 7100))
+    try:
+        return _session(scenario, out, session, meshcat, plots, dataset, b, state, optimizer_start, holder, page,
+                        mapping, source, live, active, record)
+    finally:
+        if page is not None:
+            page.wait_delivered(2.0)  # the verdict reaches the page before its server goes
+            page.close()
+
+
+def _wait_for_start(meshcat, page, view, session: Session, url: str, say) -> None:
+    """Waits for a browser on the page, then for the person's start key (Enter): the page says
+    to press it once Meshcat's key map has reached it, so the keys work from the first tick."""
+    print("teleop: waiting for a browser to open that page ...", file=say, flush=True)
+    start = time.perf_counter()
+    while meshcat.GetNumActiveConnections() == 0:
+        if session.wait_timeout is not None and time.perf_counter() - start > session.wait_timeout:
+            raise RuntimeError(f"no browser opened {url} within {session.wait_timeout:g} s")
+        time.sleep(0.05)
+    meshcat.AddButton(view.START, "Enter")
+    view.waiting()
+    print("teleop: browser connected; press Enter in the page to start", file=say, flush=True)
+    while meshcat.GetButtonClicks(view.START) == 0:
+        time.sleep(0.05)
+    meshcat.DeleteButton(view.START)
+    print("teleop: started; running at real time", file=say, flush=True)
+
+
+def _session(scenario, out, session, meshcat, plots, dataset, b, state, optimizer_start, holder, page, mapping,
+             source, live, active, record):
+    """The session once built: the page, the start, the simulation paced at real time, the
+    summary with its teleop section, the files, the verdict on the page."""
+    from drake_suture import run as run_module
+
+    say = session.out_stream
     hand = holder["hand"]
     hand_context = hand.GetMyContextFromRoot(b.context)
-    view = PageView(meshcat, b, hand, scene.radius, mapping, status)
-    centre = np.asarray(scene.stitch.c, float)  # closer than run's view: the jaws and the needle
-    meshcat.SetCameraPose(camera_in_world=centre + [0.12, -0.2, 0.1], target_in_world=centre)
-    print(f"teleop: Meshcat at {meshcat.web_url()}", file=say, flush=True)
+    view = PageView(meshcat, b, hand, scenario.resolved_scene().radius, mapping, page)
+    view.frame_camera()
+    if b.visualizer is not None:  # the arms and the needle on the page before the clock starts
+        b.visualizer.ForcedPublish(b.visualizer.GetMyContextFromRoot(b.context))
+    view.update(0.0)
+    url = page.url() if page is not None else meshcat.web_url()
+    print(f"teleop: the page at {url} (Meshcat at {meshcat.web_url()})", file=say, flush=True)
     print("teleop: keys " + "; ".join(f"{c} {key_label(c)}" for c in KEYS), file=say, flush=True)
-    if not session.headless:
-        print("teleop: waiting for a browser to open that page ...", file=say, flush=True)
-        start = time.perf_counter()
-        while meshcat.GetNumActiveConnections() == 0:
-            if session.wait_timeout is not None and time.perf_counter() - start > session.wait_timeout:
-                raise RuntimeError(f"no browser opened {meshcat.web_url()} within {session.wait_timeout:g} s")
-            time.sleep(0.05)
-        print("teleop: browser connected; running at real time", file=say, flush=True)
+    if page is not None:
+        _wait_for_start(meshcat, page, view, session, url, say)
 
     p_start = b.suture.GetOutputPort("mtm_handle_pose").Eval(b.suture.GetMyContextFromRoot(b.context)).translation().copy()
     simulator = run_module.make_simulator(b, session.realtime_rate)
@@ -195,6 +237,7 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
         (folder / "inputs.yaml").write_text(dump_events(record))
         out.commit()
     live.delete_buttons()
+    view.finish(s)
     return result
 
 

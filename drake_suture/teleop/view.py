@@ -1,10 +1,15 @@
 """The teleoperation page: what Meshcat shows beyond the arms and the needle.
 
-The jaws' ghosts at the optimizer's grasp z* and at the grasp the jaws would take now, the
+The jaws' ghosts at the optimizer's grasp z* and at the grasp the jaws would take now (that
+one turns yellow while the jaws are within the grasp tolerances: closing now grasps), the
 guidance force arrow at the handle and again at the jaws (eq. 18's forward map, where the
-person looks), the hand target, and in the page's controls the cost H, the phase and the
-achieved real-time rate. Only what changed is sent: every message costs the Meshcat thread
-time on the machine's shared cores.
+person looks), the hand target, and in the page's controls the cost H, the guidance force
+and the achieved real-time rate. The camera starts framed on the jaws and the grasp they are
+led to, and its target follows the work (the jaws and z* in the reach, the jaws after).
+
+The page's status line (:mod:`drake_suture.teleop.page`) gets what to do next in each phase,
+what a pinch outside the tolerances missed by, and the verdict at the end. Only what changed
+is sent to Meshcat: every message costs its thread time on the machine's shared cores.
 """
 
 from __future__ import annotations
@@ -16,12 +21,23 @@ from collections import deque
 import numpy as np
 from pydrake.math import RigidTransform
 
+from drake_suture.kinematics.psm import JAW_GAP, JAW_LENGTH, JAW_THICKNESS, JAW_WIDTH
 from drake_suture.kinematics.spatial import homogeneous
 from drake_suture.systems.mapping import forward_map
 
-#: The jaws' ghost: two plates along the approach axis x_e, either side of the needle (±z_e).
-_JAW = (0.008, 0.0016, 0.0008)  # box extents [m] along x_e, y_e, z_e
-_GHOST = {"zstar": (0.1, 0.85, 0.2, 0.35), "current": (0.2, 0.45, 1.0, 0.3)}
+#: The jaws' ghost: the instrument's two jaws (the model's plates) in F_e: along the approach
+#: axis x_e from the pivot to the tips (centred on the grasp point), either side of the needle (±z_e).
+_JAW = (JAW_LENGTH, JAW_WIDTH, JAW_THICKNESS)  # box extents [m] along x_e, y_e, z_e
+_JAW_OFFSET = (JAW_GAP + JAW_THICKNESS) / 2
+_GHOST = {"zstar": (0.1, 0.85, 0.2, 0.4), "current": (0.2, 0.45, 1.0, 0.35)}
+#: The current grasp's ghost while the jaws are within the grasp tolerances.
+_READY = (1.0, 0.88, 0.1, 0.7)
+#: The camera: its distance over the span of the work it frames, and the least distance [m].
+_FRAME, _NEAREST = 1.6, 0.05
+#: The camera's target follows the work once it has moved this far from it [m].
+_FOLLOW = 0.004
+#: How long a missed pinch's message stays on the status line [s, simulated].
+_MISS_SHOWN = 4.0
 
 
 def _gripper_side(points: np.ndarray, mapping) -> np.ndarray:
@@ -34,36 +50,32 @@ def _gripper_side(points: np.ndarray, mapping) -> np.ndarray:
 class PageView:
     """What the page shows beyond the arms and needle: the jaws' ghosts at z* and at the
     current grasp, the guidance force arrow at the handle and at the jaws, the hand target,
-    and the cost H, the phase and the achieved real-time rate (Meshcat controls). Updated at
-    ~30 Hz."""
+    the cost H, the guidance force and the achieved real-time rate (Meshcat controls), the
+    camera, and the status line of the page (``page``, a
+    :class:`~drake_suture.teleop.page.PageServer`, or None). Updated at ~30 Hz."""
+
+    #: The start button's label (a Meshcat key binding on Enter: the page is ready when it works).
+    START = "Enter: start"
 
     @staticmethod
-    def add_controls(meshcat, guidance: bool) -> tuple:
-        """The numbers and the status line, below the key map in the page's controls (the
-        status is a button whose label is replaced when it changes: it stays last).
-        Returns the status labels shown."""
-        status = (f"reach | guidance {'on' if guidance else 'off'} | slow",)
+    def add_controls(meshcat) -> None:
+        """The numbers, below the key map in the page's controls."""
         meshcat.AddSlider("H(grasp now)", 0.0, 1e3, 1e-3, 0.0)
         meshcat.AddSlider("H(z*)", 0.0, 1e3, 1e-3, 0.0)
         meshcat.AddSlider("guidance force [N]", 0.0, 50.0, 0.01, 0.0)
         meshcat.AddSlider("real-time rate", 0.0, 5.0, 0.01, 1.0)
-        for label in status:
-            meshcat.AddButton(label)
-        return status
 
-    def __init__(self, meshcat, b, hand, radius: float, mapping, status: tuple):
+    def __init__(self, meshcat, b, hand, radius: float, mapping, page=None):
         from pydrake.geometry import Box, Rgba, Sphere
 
-        self.m, self.b, self.hand, self.radius = meshcat, b, hand, radius
+        self.m, self.b, self.hand, self.radius, self.page = meshcat, b, hand, radius, page
         for name, rgba in _GHOST.items():
             for side in (+1, -1):
                 meshcat.SetObject(f"/teleop/{name}/jaw{side:+d}", Box(*_JAW), Rgba(*rgba))
-                meshcat.SetTransform(f"/teleop/{name}/jaw{side:+d}", RigidTransform(
-                    [-_JAW[0] / 2, 0.0, side * 0.0012]))
+                meshcat.SetTransform(f"/teleop/{name}/jaw{side:+d}", RigidTransform([0.0, 0.0, side * _JAW_OFFSET]))
             meshcat.SetProperty(f"/teleop/{name}", "visible", False)
         meshcat.SetObject("/teleop/target", Sphere(0.004), Rgba(1.0, 0.6, 0.1, 0.5))
         meshcat.SetObject("/teleop/target_at_jaws", Sphere(0.002), Rgba(1.0, 0.6, 0.1, 0.6))
-        self._status = status
         self._mapping = mapping
         self._sent = {}
         self._calls = 0
@@ -71,6 +83,8 @@ class PageView:
 
         sc = b.scenario
         self._problem = GraspProblem(sc.resolved_scene(), sc.num_samples, sc.lam, sc.joint_limits())
+        self._tol = (sc.grasp_position_tolerance, sc.grasp_angle_tolerance, sc.grasp_speed_tolerance)
+        self._force_limit = float(sc.wrench_limits.max_force)
         self._window = deque(maxlen=60)
         self.rate = None
         self.min_rate = None
@@ -79,6 +93,11 @@ class PageView:
             "grasp", "cost", "rendered_wrench", "phase", "grasp_check", "mtm_handle_pose")}
         self._suture_context = suture.GetMyContextFromRoot(b.context)
         self._hand_context = hand.GetMyContextFromRoot(b.context)
+        self._gripper = b.plant.GetFrameByName("gripper")
+        self._camera_target = None
+        self._pinch = None     # the closest the jaws came during the open close window: (ratio, e_p, e_a, v)
+        self._missed = None    # (t, e_p, e_a, v) of the last pinch that closed on nothing
+        self.state = {}
 
     def _eval(self, name):
         return self._ports[name].Eval(self._suture_context)
@@ -104,13 +123,107 @@ class PageView:
         if self._changed(path + ":visible", visible):
             self.m.SetProperty(path, "visible", visible)
 
+    def _colour(self, name: str, rgba) -> None:
+        if self._changed(f"/teleop/{name}:colour", tuple(rgba)):
+            for side in (+1, -1):
+                self.m.SetProperty(f"/teleop/{name}/jaw{side:+d}/<object>", "color", list(rgba))
+
+    def _work(self) -> np.ndarray:
+        """Where the work is: the jaws and, in the reach, the grasp they are led to (z*)."""
+        from drake_suture.kinematics.needle import grasp_transform
+        from drake_suture.systems.supervisor import REACH
+
+        p_jaws = self._gripper.CalcPoseInWorld(self.b.plant_context).translation()
+        z = np.asarray(self._eval("grasp"))
+        if int(self._eval("phase")[0]) != REACH or not np.all(np.isfinite(z)):
+            return np.stack([p_jaws])
+        X_WN = self.b.plant.EvalBodyPoseInWorld(self.b.plant_context, self.b.needle.body).GetAsMatrix4()
+        p_z = (X_WN @ grasp_transform(np.clip(z, [0, -np.pi / 2], [1, np.pi / 2]), self.radius))[:3, 3]
+        return np.stack([p_jaws, p_z])
+
+    def frame_camera(self) -> None:
+        """The camera framed on the jaws and z*: looking at their midpoint from above and the
+        side, from _FRAME times their distance (at least _NEAREST), so that both fill the view."""
+        pts = self._work()
+        centre = pts.mean(axis=0)
+        span = float(np.max(np.linalg.norm(pts - centre, axis=1))) * 2
+        view = np.array([0.45, -0.75, 0.5])
+        distance = max(_NEAREST, _FRAME * span)
+        self.m.SetCameraPose(camera_in_world=centre + distance * view / np.linalg.norm(view), target_in_world=centre)
+        self._camera_target = centre
+
+    def _follow(self) -> None:
+        """The camera's target follows the work (the person's orbit and zoom are theirs)."""
+        centre = self._work().mean(axis=0)
+        if self._camera_target is None or np.linalg.norm(centre - self._camera_target) > _FOLLOW:
+            self.m.SetCameraTarget(centre)
+            self._camera_target = centre
+
+    def publish(self, state: dict) -> None:
+        """The page's status line (see :mod:`drake_suture.teleop.page`)."""
+        self.state = state
+        if self.page is not None:
+            self.page.publish(state)
+
+    def waiting(self) -> None:
+        self.publish({"kind": "waiting", "status": "Press Enter to start (the simulation waits for you)",
+                      "detail": "the keys are under Open Controls; Space closes the gripper", "level": "info",
+                      "start_control": self.START, "t": 0.0, "force_n": 0.0, "force_limit_n": self._force_limit})
+
+    def finish(self, summary: dict) -> None:
+        """The verdict and its reason on the status line: the session's last state."""
+        outcome, reason = summary["outcome"], summary.get("outcome_reason")
+        tel = summary.get("teleop", {})
+        self.publish({"kind": "ended", "level": "ok" if outcome == "completed" else "fail",
+                      "status": f"Verdict: {outcome}" + (f" ({reason})" if reason else "") + " \u2014 "
+                                + summary.get("outcome_detail", ""),
+                      "detail": f"the session ended ({tel.get('ended_by', 'done').replace('_', ' ')}) at t = "
+                                f"{tel.get('ended_at_s') or 0.0:.2f} s; its files are written",
+                      "outcome": outcome, "outcome_reason": reason, "t": tel.get("ended_at_s"),
+                      "force_n": 0.0, "force_limit_n": self._force_limit})
+
+    def _pinch_check(self, t: float, check: np.ndarray, reach: bool) -> None:
+        """Tracks a close request (Space, the trigger) during the reach: if its window ends with
+        no grasp, the closest the jaws came in it is what the pinch missed by."""
+        closing = self.hand.GetOutputPort("close_request").Eval(self._hand_context)[0] > 0.5
+        if closing and reach and np.all(np.isfinite(check[:3])):
+            ratio = float(np.max(check[:3] / np.asarray(self._tol)))
+            if self._pinch is None or ratio < self._pinch[0]:
+                self._pinch = (ratio, *map(float, check[:3]))
+        elif not closing and self._pinch is not None:
+            if reach:  # the window closed and the jaws are still reaching: a pinch on nothing
+                self._missed = (t, *self._pinch[1:])
+            self._pinch = None
+
+    def _status(self, t: float, phase: int, ready: bool) -> tuple[str, str]:
+        from drake_suture.systems.supervisor import ALIGN, NO_GRASP, REACH, SETTLE, STITCH
+
+        if phase == REACH:
+            if ready:
+                return "Close the gripper: Space (the jaws are within the grasp tolerances)", "ready"
+            if self._missed is not None and t - self._missed[0] < _MISS_SHOWN:
+                _, e_p, e_a, v = self._missed
+                tp, ta, tv = self._tol
+                parts = [f"{1e3 * e_p:.1f} mm from the needle (tolerance {1e3 * tp:.1f} mm)",
+                         f"{e_a:.2f} rad off its angle (tolerance {ta:.2f} rad)",
+                         f"moving at {1e3 * v:.0f} mm/s (tolerance {1e3 * tv:.0f} mm/s)"]
+                over = [part for part, e, tol in zip(parts, (e_p, e_a, v), self._tol) if e >= tol]
+                return "The pinch missed: " + "; ".join(over or parts) + ". Move closer, then Space", "warn"
+            if self.hand.guidance_on(self._hand_context):
+                return "Move the jaws toward the green ghost (hold R to let the guidance lead)", "info"
+            return "Move the jaws onto the needle (the guidance is off: G turns it on)", "info"
+        return {ALIGN: ("Grasped: aligning the needle for the stitch", "info"),
+                STITCH: ("Stitching: the needle runs along the stitch", "info"),
+                SETTLE: ("Stitch done: settling", "info"),
+                NO_GRASP: ("No grasp: the reach timed out", "fail")}.get(phase, ("Done", "info"))
+
     def update(self, t: float) -> None:
-        """The page at this tick: poses every call (~30 Hz), the arrows, the numbers and the
-        status every third (~10 Hz); only what changed is sent."""
+        """The page at this tick: poses every call (~30 Hz), the arrows, the numbers, the
+        camera and the status every third (~10 Hz); only what changed is sent."""
         from pydrake.geometry import Rgba
 
         from drake_suture.kinematics.needle import grasp_transform
-        from drake_suture.systems.supervisor import PHASES, REACH
+        from drake_suture.systems.supervisor import REACH
 
         m = self.m
         self._calls += 1
@@ -126,10 +239,13 @@ class PageView:
             self._pose("/teleop/zstar", X_WN @ grasp_transform(np.clip(z, [0, -np.pi / 2], [1, np.pi / 2]), self.radius))
         self._visible("/teleop/zstar", show_z)
         check = np.asarray(self._eval("grasp_check"))
+        self._pinch_check(t, check, reach)
+        ready = bool(reach and check[3] > 0.5)
         z_now = np.clip(check[4:6], [0, -np.pi / 2], [1, np.pi / 2]) if reach and np.all(np.isfinite(check[4:6])) else None
         if z_now is not None:
             self._pose("/teleop/current", X_WN @ grasp_transform(z_now, self.radius))
             self._visible("/teleop/current", True)
+            self._colour("current", _READY if ready else _GHOST["current"])
         elif not reach:
             self._visible("/teleop/current", False)
         X_t = self.hand.GetOutputPort("target_pose").Eval(self._hand_context).GetAsMatrix4()
@@ -167,17 +283,15 @@ class PageView:
             m.SetLine("/teleop/guidance_force", pts, 3.0, Rgba(0.9, 0.1, 0.1, 1.0))
             # the same arrow on the PSM side (eq. 18's map), where the person looks
             m.SetLine("/teleop/guidance_force_at_jaws", _gripper_side(pts, self._mapping), 3.0, Rgba(0.9, 0.1, 0.1, 1.0))
+        self._follow()
+        status, level = self._status(t, phase, ready)
         behind = self.rate is not None and self.rate < 0.95
-        status = (f"{PHASES[phase]} | guidance {'on' if self.hand.guidance_on(self._hand_context) else 'off'}"
-                  f" | {'fast' if self.hand.fast(self._hand_context) else 'slow'}",)
-        if behind:
-            status += (f"BEHIND REAL TIME: {0.1 * math.floor(10 * self.rate):.1f}x",)
-        if status != self._status:
-            for label in self._status:
-                m.DeleteButton(label)
-            for label in status:
-                m.AddButton(label)
-            self._status = status
+        detail = (f"guidance {'on' if self.hand.guidance_on(self._hand_context) else 'off'}"
+                  f" | {'fast' if self.hand.fast(self._hand_context) else 'slow'} | t = {t:.2f} s"
+                  + (f" | {self.rate:.2f}x real time" if self.rate is not None else "")
+                  + (f" | BEHIND REAL TIME: {0.1 * math.floor(10 * self.rate):.1f}x" if behind else ""))
+        self.publish({"kind": "running", "status": status, "level": level, "detail": detail, "phase": phase,
+                      "ready": ready, "t": round(t, 6), "force_n": round(fn, 3), "force_limit_n": self._force_limit})
 
 
 __all__ = ["PageView"]
