@@ -329,15 +329,36 @@ def test_a_blocked_handle_stops_the_target_at_the_leash_and_the_wrench_at_its_ca
 
 # --- the real page in a real browser -------------------------------------------------------------
 
-#: navigator.getGamepads() for the page: one standard gamepad while window.__pad is set
+#: navigator.getGamepads() for the page: one standard gamepad while window.__pad is set, whose
+#: rumble motor (vibrationActuator) records each effect the page plays with the page's simulated
+#: time; and a record of the status line's texts, in order
 _GAMEPAD = """
 window.__pad = null;
+window.__rumble = [];
+window.__statuses = [];
+const actuator = {
+  type: "dual-rumble",
+  playEffect(type, p) {
+    const s = (window.teleopPage || {}).state || {};
+    window.__rumble.push({type: type, t: s.t, kind: s.kind, strong: p.strongMagnitude, weak: p.weakMagnitude,
+                          duration: p.duration});
+    return Promise.resolve("complete");
+  },
+  reset() { window.__rumble.push({reset: true}); return Promise.resolve("complete"); },
+};
 navigator.getGamepads = () => {
   const p = window.__pad;
   if (!p) return [null];
   const buttons = Array.from({length: 17}, (_, i) => ({value: i === 7 ? p.trigger : 0, pressed: false}));
-  return [{index: 0, id: "test pad", connected: true, axes: p.axes, buttons: buttons}];
+  return [{index: 0, id: "test pad", connected: true, axes: p.axes, buttons: buttons, vibrationActuator: actuator}];
 };
+document.addEventListener("DOMContentLoaded", () => {
+  new MutationObserver(() => {
+    const e = document.getElementById("teleop-status-line");
+    const seen = window.__statuses;
+    if (e && seen[seen.length - 1] !== e.textContent) seen.push(e.textContent);
+  }).observe(document.body, {subtree: true, childList: true, characterData: true});
+});
 """
 
 
@@ -352,12 +373,38 @@ def _start_teleop(tmp_path, *extra):
     reader.start()
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and proc.poll() is None:
-        m = re.search(r"Meshcat at (http://\S+)", "".join(lines))
+        m = re.search(r"the page at (http://\S+)", "".join(lines))
         if m:
             return proc, m.group(1), lines, reader
         time.sleep(0.05)
     proc.kill()
-    raise AssertionError("teleop printed no Meshcat URL:\n" + "".join(lines))
+    raise AssertionError("teleop printed no page URL:\n" + "".join(lines))
+
+
+def _status_line(page) -> str:
+    return page.inner_text("#teleop-status-line")
+
+
+def _wait_status(page, text: str, timeout: float, hold=None) -> str:
+    """Waits until the page's status line contains ``text`` (pressing the key ``hold`` every
+    50 ms meanwhile, like a browser's auto-repeat); returns the line."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        line = _status_line(page)
+        if text in line:
+            return line
+        if hold:
+            page.keyboard.press(hold)
+        time.sleep(0.05)
+    raise AssertionError(f"the status line never said {text!r}; it says {_status_line(page)!r}")
+
+
+def _start_on_enter(page, lines) -> None:
+    """The page says to press Enter once its key map works; the simulation waits until then."""
+    _wait_status(page, "Press Enter to start", 90)
+    time.sleep(0.5)
+    assert "started" not in "".join(lines), "".join(lines)  # the clock has not started without the key
+    page.keyboard.press("Enter")
 
 
 @pytest.mark.realtime
@@ -384,9 +431,10 @@ def test_browser_keys_in_the_page_move_the_handle_and_a_closed_page_ends_the_run
             page.add_init_script(_GAMEPAD)  # a gamepad the test holds (headless Chromium has none)
             page.goto(url)
             page.wait_for_selector("canvas", timeout=30000)
-            page.get_by_text("Open Controls").click()  # the key map and the status
+            page.get_by_text("Open Controls", exact=True).click()  # the key map
             page.wait_for_selector("text=KeyW: move +y", timeout=30000)
-            page.mouse.click(200, 300)  # focus the scene
+            page.mouse.click(300, 100)  # focus the scene
+            _start_on_enter(page, lines)
             page.keyboard.press("KeyF")
             page.evaluate("window.__pad = {axes: [0, -1, 0, 0], trigger: 0}")  # left stick stuck full up (+y)
             for _ in range(25):  # ~1.2 s of a held key, along the stick
@@ -400,6 +448,7 @@ def test_browser_keys_in_the_page_move_the_handle_and_a_closed_page_ends_the_run
             k = max(range(len(boxes)), key=lambda i: boxes[i]["width"] * boxes[i]["height"])
             assert boxes[k]["width"] >= 300 and boxes[k]["height"] >= 200, boxes
             canvases.nth(k).screenshot(path=str(shot))
+            rumble = page.evaluate("window.__rumble")
             browser.close()  # the page goes away mid-run
         proc.wait(timeout=60)
         reader.join(timeout=10)
@@ -409,7 +458,10 @@ def test_browser_keys_in_the_page_move_the_handle_and_a_closed_page_ends_the_run
             proc.wait()
     log = "".join(lines)
     assert proc.returncode == 0, log
-    assert "waiting for a browser" in log and "browser connected" in log, log
+    assert "waiting for a browser" in log and "press Enter in the page to start" in log and "started" in log, log
+    # the gamepad was connected: the page rumbled it, at zero with the guidance off (no force rendered)
+    played = [r for r in rumble if "strong" in r and r["kind"] == "running"]
+    assert played and all(r["strong"] == r["weak"] == 0.0 for r in played), rumble
 
     from PIL import Image
 
@@ -438,3 +490,115 @@ def test_browser_keys_in_the_page_move_the_handle_and_a_closed_page_ends_the_run
     s["events"] = [dict(e, event="quit") if e["event"] == "page_closed" else e for e in s["events"]]
     s["outcome_detail"] = s["outcome_detail"].replace("(page closed)", "(quit)")
     assert _strip(replay) == _strip(s)
+
+
+def _pixels_near_centre(png, which: str) -> int:
+    """How many pixels of the middle half (each way) of a screenshot are the ghost's green, the
+    ready ghost's yellow or the instrument's black (the page's background is never darker than
+    its bottom colour, 0.32 grey, and carries no saturated hue)."""
+    from PIL import Image
+
+    img = np.asarray(Image.open(png).convert("RGB"), dtype=float)
+    h, w = img.shape[:2]
+    r, g, b = np.moveaxis(img[h // 4:3 * h // 4, w // 4:3 * w // 4], -1, 0)
+    mask = {"green": (g > r + 40) & (g > b + 40),
+            "yellow": (r > 150) & (g > 120) & (b < r - 90),
+            "black": np.maximum(np.maximum(r, g), b) < 45}[which]
+    return int(mask.sum())
+
+
+def _status_bar_in_view(page, width: int, height: int) -> None:
+    box = page.locator("#teleop-status").bounding_box()
+    assert box and box["y"] >= 0 and box["y"] + box["height"] <= height and box["x"] >= 0, (box, width, height)
+    assert page.evaluate("[window.scrollX, window.scrollY, document.scrollingElement.scrollTop]") == [0, 0, 0]
+
+
+@pytest.mark.realtime
+@pytest.mark.skipif(CHROMIUM is None and not os.environ.get("DRAKE_SUTURE_REQUIRE_BROWSER"),
+                    reason="no Chromium found (/usr/bin/chromium): install Debian's "
+                    "`chromium` package (apt-get install -y chromium) to run the browser test")
+def test_browser_session_starts_on_enter_guides_the_grasp_and_ends_with_the_verdict_on_the_page(tmp_path):
+    """A guided session in the real page at 1280x800: it waits for Enter (the page says so); the
+    camera frames the jaws and the ghost; the status line says what to do next in each phase
+    (toward the green ghost; a pinch on nothing says by how much it missed; close the gripper
+    once the jaws are within the tolerances, the ghost turned yellow; stitching; the verdict),
+    stays in view at 1280x800 and 1920x1080, and Space never scrolls; the connected gamepad
+    rumbles with the rendered guidance force over its limit, checked against the same session
+    replayed headless (its logged rendered force at each rumble's simulated time)."""
+    if os.environ.get("DRAKE_SUTURE_REQUIRE_BROWSER"):
+        assert CHROMIUM is not None, "DRAKE_SUTURE_REQUIRE_BROWSER is set but no Chromium was found"
+    playwright = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (the test extra)")
+    proc, url, lines, reader = _start_teleop(tmp_path, "--reach-timeout", "20")
+    shots = {k: tmp_path / f"{k}.png" for k in ("start", "ready")}
+    try:
+        with playwright.sync_playwright() as p, tempfile.TemporaryDirectory() as profile:
+            browser = p.chromium.launch_persistent_context(
+                profile, executable_path=CHROMIUM, args=CHROMIUM_FLAGS, headless=True,
+                viewport={"width": 1280, "height": 800})
+            page = browser.new_page()
+            page.add_init_script(_GAMEPAD)
+            page.goto(url)
+            page.evaluate("window.__pad = {axes: [0, 0, 0, 0], trigger: 0}")  # a gamepad at rest: rumble on
+            _wait_status(page, "Press Enter to start", 90)
+            page.locator("canvas").first.wait_for()
+            time.sleep(1.0)  # (the scene's last frame drawn)
+            page.screenshot(path=str(shots["start"]))
+            _status_bar_in_view(page, 1280, 800)
+            _start_on_enter(page, lines)
+            _wait_status(page, "Move the jaws toward the green ghost", 60)
+            for _ in range(3):
+                page.keyboard.press("Space")  # far from the needle: a pinch on nothing
+            missed = _wait_status(page, "The pinch missed", 60)
+            _status_bar_in_view(page, 1280, 800)  # Space did not scroll
+            page.keyboard.press("KeyF")
+            _wait_status(page, "Close the gripper: Space", 120, hold="KeyR")  # relaxed: the guidance leads
+            page.screenshot(path=str(shots["ready"]))
+            page.keyboard.press("Space")
+            _wait_status(page, "Stitching", 60)
+            page.set_viewport_size({"width": 1920, "height": 1080})
+            verdict = _wait_status(page, "Verdict:", 120)
+            _status_bar_in_view(page, 1920, 1080)
+            rumble, statuses = page.evaluate("window.__rumble"), page.evaluate("window.__statuses")
+            browser.close()
+        proc.wait(timeout=60)
+        reader.join(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    log = "".join(lines)
+    assert proc.returncode == 0, log
+    s = json.loads((tmp_path / "live" / "summary.json").read_text())
+    assert s["outcome"] == "completed" and s["teleop"]["ended_by"] == "done", s["outcome_detail"]
+    assert verdict.startswith("Verdict: completed") and s["outcome_detail"] in verdict, verdict
+    order = ["Press Enter to start", "Move the jaws toward the green ghost", "The pinch missed",
+             "Close the gripper: Space", "Stitching", "Verdict: completed"]
+    firsts = [next(i for i, line in enumerate(statuses) if text in line) for text in order]
+    assert firsts == sorted(firsts), statuses
+
+    # the framed view: the ghost and the instrument in the middle of the window at the start, the
+    # ghost yellow when the jaws were within the tolerances
+    assert _pixels_near_centre(shots["start"], "green") > 100, "the green ghost is not near the middle"
+    assert _pixels_near_centre(shots["start"], "black") > 500, "the instrument is not near the middle"
+    assert _pixels_near_centre(shots["ready"], "yellow") > 50, "the ready ghost is not yellow near the middle"
+
+    replay = _session("{reach_timeout: 20}", load_events(tmp_path / "live.yaml"))
+    assert _strip(json.loads(dumps(replay.summary))) == _strip(s)  # the same session, tick for tick
+    # what the pinch missed by: the jaws' distance to the needle during its close window
+    t_check, check = replay.logs["grasp_check"]
+    press = next(e["t"] for e in load_events(tmp_path / "live.yaml") if e.get("press") == "Space")
+    window = (t_check >= press - 1e-9) & (t_check <= press + CLOSE_WINDOW + 1e-9)
+    e_mm = float(re.search(r"([\d.]+) mm from the needle", missed).group(1))
+    assert 1e3 * check[window, 0].min() - 0.05 <= e_mm <= 1e3 * check[window, 0].max() + 0.05, (missed, check[window])
+    # the rumble: each effect's magnitude is the rendered force at its simulated time over the limit
+    t_log, rendered = replay.logs["rendered_wrench"]
+    limit = s["teleop"]["limits"]["rendered_force_n"]
+    played = [r for r in rumble if "strong" in r and r["kind"] == "running"]
+    assert len(played) > 20, rumble
+    for r in played:
+        k = int(np.argmin(np.abs(t_log - r["t"])))
+        assert abs(t_log[k] - r["t"]) < 1e-6, r
+        expected = min(1.0, float(np.linalg.norm(rendered[k, :3])) / limit)
+        assert r["type"] == "dual-rumble" and r["strong"] == r["weak"]
+        assert abs(r["strong"] - expected) < 1e-3, (r, expected)
+    assert max(r["strong"] for r in played) > 0.5  # the guidance pulled: felt

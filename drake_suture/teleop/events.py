@@ -215,6 +215,11 @@ class MeshcatInput:
             out.append({"t": t, "gamepad": {"axes": [], "buttons": []}})
         return out
 
+    def forget_clicks(self) -> None:
+        """Clicks so far are not input (keys pressed before the session started)."""
+        for code, label in self._buttons.items():
+            self._clicks[code] = self._meshcat.GetButtonClicks(label)
+
     def delete_buttons(self):
         for label in self._buttons.values():
             self._meshcat.DeleteButton(label)

@@ -146,6 +146,7 @@ def _session(scenario, out, session, meshcat, plots, dataset, b, state, optimize
     print("teleop: keys " + "; ".join(f"{c} {key_label(c)}" for c in KEYS), file=say, flush=True)
     if page is not None:
         _wait_for_start(meshcat, page, view, session, url, say)
+        live.forget_clicks()  # keys pressed before the start are not the session's
 
     p_start = b.suture.GetOutputPort("mtm_handle_pose").Eval(b.suture.GetMyContextFromRoot(b.context)).translation().copy()
     simulator = run_module.make_simulator(b, session.realtime_rate)

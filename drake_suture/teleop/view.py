@@ -33,7 +33,7 @@ _GHOST = {"zstar": (0.1, 0.85, 0.2, 0.4), "current": (0.2, 0.45, 1.0, 0.35)}
 #: The current grasp's ghost while the jaws are within the grasp tolerances.
 _READY = (1.0, 0.88, 0.1, 0.7)
 #: The camera: its distance over the span of the work it frames, and the least distance [m].
-_FRAME, _NEAREST = 1.6, 0.05
+_FRAME, _NEAREST = 1.2, 0.05
 #: The camera's target follows the work once it has moved this far from it [m].
 _FOLLOW = 0.004
 #: How long a missed pinch's message stays on the status line [s, simulated].
@@ -147,7 +147,7 @@ class PageView:
         pts = self._work()
         centre = pts.mean(axis=0)
         span = float(np.max(np.linalg.norm(pts - centre, axis=1))) * 2
-        view = np.array([0.45, -0.75, 0.5])
+        view = np.array([0.9, 0.3, 0.5])  # from +x, above: the shaft, the wrist, the jaws and the needle's end in profile
         distance = max(_NEAREST, _FRAME * span)
         self.m.SetCameraPose(camera_in_world=centre + distance * view / np.linalg.norm(view), target_in_world=centre)
         self._camera_target = centre
@@ -167,7 +167,7 @@ class PageView:
 
     def waiting(self) -> None:
         self.publish({"kind": "waiting", "status": "Press Enter to start (the simulation waits for you)",
-                      "detail": "the keys are under Open Controls; Space closes the gripper", "level": "info",
+                      "detail": "the key map is in the controls (top right); Space closes the gripper", "level": "info",
                       "start_control": self.START, "t": 0.0, "force_n": 0.0, "force_limit_n": self._force_limit})
 
     def finish(self, summary: dict) -> None:
@@ -240,7 +240,8 @@ class PageView:
         self._visible("/teleop/zstar", show_z)
         check = np.asarray(self._eval("grasp_check"))
         self._pinch_check(t, check, reach)
-        ready = bool(reach and check[3] > 0.5)
+        # within the tolerances (the check's own flag is set only while a close is requested)
+        ready = bool(reach and np.all(np.isfinite(check[:3])) and np.all(check[:3] < self._tol))
         z_now = np.clip(check[4:6], [0, -np.pi / 2], [1, np.pi / 2]) if reach and np.all(np.isfinite(check[4:6])) else None
         if z_now is not None:
             self._pose("/teleop/current", X_WN @ grasp_transform(z_now, self.radius))
