@@ -544,20 +544,23 @@ def test_browser_session_starts_on_enter_guides_the_grasp_and_ends_with_the_verd
             time.sleep(1.0)  # (the scene's last frame drawn)
             page.screenshot(path=str(shots["start"]))
             _status_bar_in_view(page, 1280, 800)
+            # the run in a smaller window: the browser renders in software on the simulation's cores
+            page.set_viewport_size({"width": 720, "height": 450})
             _start_on_enter(page, lines)
             _wait_status(page, "Move the jaws toward the green ghost", 60)
-            for _ in range(3):
-                page.keyboard.press("Space")  # far from the needle: a pinch on nothing
-            missed = _wait_status(page, "The pinch missed", 60)
-            _status_bar_in_view(page, 1280, 800)  # Space did not scroll
+            page.keyboard.press("Space")  # far from the needle: a pinch on nothing
             page.keyboard.press("KeyF")
-            _wait_status(page, "Close the gripper: Space", 120, hold="KeyR")  # relaxed: the guidance leads
+            missed = _wait_status(page, "The pinch missed", 60, hold="KeyR")  # relaxed: the guidance leads
+            _status_bar_in_view(page, 720, 450)  # Space did not scroll
+            _wait_status(page, "Close the gripper: Space", 120, hold="KeyR")
             page.screenshot(path=str(shots["ready"]))
             page.keyboard.press("Space")
             _wait_status(page, "Stitching", 60)
-            page.set_viewport_size({"width": 1920, "height": 1080})
             verdict = _wait_status(page, "Verdict:", 120)
-            _status_bar_in_view(page, 1920, 1080)
+            for width, height in ((1280, 800), (1920, 1080)):
+                page.set_viewport_size({"width": width, "height": height})
+                page.keyboard.press("Space")
+                _status_bar_in_view(page, width, height)
             rumble, statuses = page.evaluate("window.__rumble"), page.evaluate("window.__statuses")
             browser.close()
         proc.wait(timeout=60)
