@@ -605,3 +605,91 @@ def test_browser_session_starts_on_enter_guides_the_grasp_and_ends_with_the_verd
         assert r["type"] == "dual-rumble" and r["strong"] == r["weak"]
         assert abs(r["strong"] - expected) < 1e-3, (r, expected)
     assert max(r["strong"] for r in played) > 0.5  # the guidance pulled: felt
+
+
+# --- the page's server ---------------------------------------------------------------------------
+
+def _this_machines_address():
+    """A non-loopback IPv4 address of this machine (None without one): the UDP socket's
+    connect sends nothing, it only picks the interface of the route."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.connect(("198.51.100.1", 9))  # (a documentation address: nothing is sent)
+            address = s.getsockname()[0]
+        except OSError:
+            return None
+    return None if address.startswith("127.") else address
+
+
+def test_the_page_is_meshcats_own_with_the_overlay_and_receives_the_newest_state():
+    """The served page is pydrake's meshcat.html with its websocket on Meshcat's port and the
+    overlay's script and stylesheet; Meshcat's script is pydrake's; a page listening on /state
+    receives each published state, and wait_delivered returns once it has the newest."""
+    from urllib.request import urlopen
+
+    from pydrake.common import FindResourceOrThrow
+    from pydrake.geometry import Meshcat
+
+    from drake_suture.teleop.page import PageServer
+
+    meshcat = Meshcat()
+    page = PageServer(meshcat.port(), "localhost", range(meshcat.port() + 1, 7100))
+    try:
+        assert page.port > meshcat.port() and page.url() == f"http://localhost:{page.port}/"
+        html = urlopen(page.url(), timeout=10).read().decode()
+        assert f'location.hostname + ":{meshcat.port()}/"' in html and "location.toString()" not in html
+        assert 'src="teleop.js"' in html and 'href="teleop.css"' in html
+        js = Path(FindResourceOrThrow("drake/geometry/meshcat.js")).read_bytes()
+        assert urlopen(page.url() + "meshcat.js", timeout=10).read() == js
+        assert b"vibrationActuator" in urlopen(page.url() + "teleop.js", timeout=10).read()
+        with urlopen(page.url() + "state", timeout=10) as stream:
+            def next_state():
+                while True:
+                    line = stream.readline()
+                    if line.startswith(b"data: "):
+                        return json.loads(line[6:])
+
+            assert next_state() == {}  # nothing published yet
+            page.publish({"kind": "running", "status": "Stitching", "t": 1.25, "force_n": 2.0})
+            assert next_state() == {"kind": "running", "status": "Stitching", "t": 1.25, "force_n": 2.0}
+            page.publish({"kind": "ended", "status": "Verdict: completed"})
+            assert page.wait_delivered(10.0) and next_state()["status"] == "Verdict: completed"
+            assert page.pages() == 1
+    finally:
+        page.close()
+
+
+def test_host_everywhere_serves_the_page_on_this_machines_address():
+    from urllib.request import urlopen
+
+    from drake_suture.teleop.page import PageServer
+
+    address = _this_machines_address()
+    if address is None:
+        pytest.skip("this machine has no address but the loopback one")
+    page = PageServer(7000, "0.0.0.0", range(7001, 7100))
+    try:
+        assert b"teleop.js" in urlopen(f"http://{address}:{page.port}/", timeout=10).read()
+    finally:
+        page.close()
+
+
+def test_host_goes_to_meshcat_and_the_page_and_a_bad_one_is_refused(tmp_path, capsys, monkeypatch):
+    import drake_suture.teleop as teleop
+
+    seen = {}
+
+    def fake(scenario, out, session, meshcat=None, **kw):
+        seen.update(session=session.host, meshcat=meshcat.web_url())
+        raise RuntimeError("stop here")
+
+    monkeypatch.setattr(teleop, "run_teleop", fake)
+    assert cli.main(["teleop", "exp3", "--host", "0.0.0.0", "--out", str(tmp_path / "o")]) == 1
+    assert seen["session"] == "0.0.0.0" and seen["meshcat"].startswith("http://0.0.0.0:"), seen
+    capsys.readouterr()
+    _one_line_exit_2(["teleop", "exp3", "--host", "203.0.113.7", "--out", str(tmp_path / "o")], capsys,
+                     ["--host '203.0.113.7'", "not an address of this machine"], tmp_path / "o")
+    _one_line_exit_2(["teleop", "exp3", "--host", "no-such-host.invalid", "--out", str(tmp_path / "o")], capsys,
+                     ["--host 'no-such-host.invalid'", "not an address or host name"], tmp_path / "o")
