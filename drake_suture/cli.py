@@ -336,11 +336,13 @@ def _overrides_field(text: str | None, name: str) -> bool:
 def _register_teleop(sub) -> None:
     from drake_suture.systems.teleop_keys import KEYS, key_label
 
-    keys = "\n".join(f"  {c:8s} {key_label(c)}" for c in KEYS)
+    keys = "\n".join([f"  {'Enter':8s} start the session (the page says when it is ready)"]
+                     + [f"  {c:8s} {key_label(c)}" for c in KEYS])
     p = sub.add_parser(
         "teleop", help="guided teleoperation by a person in the browser (Meshcat), at real time",
-        description="Starts Meshcat, prints its URL, waits for a browser and runs the scenario at real time "
-                    "with the person's keys (or gamepad) driving a hand target coupled to the MTM handle.",
+        description="Starts Meshcat and serves the session's page, prints its URL, waits for a browser and for "
+                    "Enter in the page, and runs the scenario at real time with the person's keys (or gamepad) "
+                    "driving a hand target coupled to the MTM handle; the page's status line says what to do next.",
         epilog="keys (KeyboardEvent.code; moves along the world axes of the scene, turns about the jaws' own axes):\n" + keys,
         formatter_class=argparse.RawDescriptionHelpFormatter)
     _add_scenario_arguments(p, overrides=False)

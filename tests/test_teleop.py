@@ -5,6 +5,7 @@ headless Chromium through Playwright, presses keys in the page and reads what th
 it skips, saying why, where no Chromium is installed (``.ci/run`` installs Debian's).
 """
 
+import contextlib
 import io
 import json
 import os
@@ -381,6 +382,34 @@ def _start_teleop(tmp_path, *extra):
     raise AssertionError("teleop printed no page URL:\n" + "".join(lines))
 
 
+@contextlib.contextmanager
+def _teleop_in_browser(playwright, tmp_path, viewport: dict, *extra):
+    """``drake-suture teleop exp3`` in a subprocess and its page in headless Chromium with the
+    test's gamepad (headless Chromium has none); yields (page, the process's output lines, the
+    process). Leaving closes the browser and waits for the process to end."""
+    proc, url, lines, reader = _start_teleop(tmp_path, *extra)
+    try:
+        with playwright.sync_playwright() as p, tempfile.TemporaryDirectory() as profile:
+            browser = p.chromium.launch_persistent_context(
+                profile, executable_path=CHROMIUM, args=CHROMIUM_FLAGS, headless=True, viewport=viewport)
+            page = browser.new_page()
+            page.add_init_script(_GAMEPAD)
+            page.goto(url)
+            yield page, lines, proc
+            browser.close()
+        proc.wait(timeout=60)
+        reader.join(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def _page_time(page) -> float:
+    """The simulated time of the page's newest state."""
+    return float(page.evaluate("(window.teleopPage.state || {}).t || 0"))
+
+
 def _status_line(page) -> str:
     return page.inner_text("#teleop-status-line")
 
@@ -421,47 +450,31 @@ def test_browser_keys_in_the_page_move_the_handle_and_a_closed_page_ends_the_run
         assert CHROMIUM is not None, "DRAKE_SUTURE_REQUIRE_BROWSER is set but no Chromium was found"
         import playwright.sync_api as _  # noqa: F401  (fails, not skips, without the test extra)
     playwright = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (the test extra)")
-    proc, url, lines, reader = _start_teleop(tmp_path, "--no-guidance")
-    try:
-        with playwright.sync_playwright() as p, tempfile.TemporaryDirectory() as profile:
-            browser = p.chromium.launch_persistent_context(
-                profile, executable_path=CHROMIUM, args=CHROMIUM_FLAGS, headless=True,
-                viewport={"width": 560, "height": 360})
-            page = browser.new_page()
-            page.add_init_script(_GAMEPAD)  # a gamepad the test holds (headless Chromium has none)
-            page.goto(url)
-            page.wait_for_selector("canvas", timeout=30000)
-            page.get_by_text("Open Controls", exact=True).click()  # the key map
-            page.wait_for_selector("text=KeyW: move +y", timeout=30000)
-            page.mouse.click(300, 100)  # focus the scene
-            _start_on_enter(page, lines)
-            page.keyboard.press("KeyF")
-            page.evaluate("window.__pad = {axes: [0, -1, 0, 0], trigger: 0}")  # left stick stuck full up (+y)
-            for _ in range(25):  # ~1.2 s of a held key, along the stick
-                page.keyboard.press("KeyW")
-                time.sleep(0.05)
-            page.evaluate("window.__pad = null")  # unplugged
-            time.sleep(0.5)
-            shot = tmp_path / "scene.png"
-            canvases = page.locator("canvas")  # the scene's WebGL canvas is the largest (Meshcat's stats one is 80x48)
-            boxes = [(canvases.nth(i).bounding_box() or {"width": 0, "height": 0}) for i in range(canvases.count())]
-            k = max(range(len(boxes)), key=lambda i: boxes[i]["width"] * boxes[i]["height"])
-            assert boxes[k]["width"] >= 300 and boxes[k]["height"] >= 200, boxes
-            canvases.nth(k).screenshot(path=str(shot))
-            rumble = page.evaluate("window.__rumble")
-            browser.close()  # the page goes away mid-run
-        proc.wait(timeout=60)
-        reader.join(timeout=10)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+    with _teleop_in_browser(playwright, tmp_path, {"width": 560, "height": 360}, "--no-guidance") as (page, lines, proc):
+        page.wait_for_selector("canvas", timeout=30000)
+        page.get_by_text("Open Controls", exact=True).click()  # the key map
+        page.wait_for_selector("text=KeyW: move +y", timeout=30000)
+        page.mouse.click(300, 100)  # focus the scene
+        _start_on_enter(page, lines)
+        page.keyboard.press("KeyF")
+        page.evaluate("window.__pad = {axes: [0, -1, 0, 0], trigger: 0}")  # left stick stuck full up (+y)
+        t0, deadline = _page_time(page), time.monotonic() + 90
+        while _page_time(page) < t0 + 0.6 and time.monotonic() < deadline:  # 0.6 s (simulated) of a held key,
+            page.keyboard.press("KeyW")                                      # along the stick
+            time.sleep(0.05)
+        page.evaluate("window.__pad = null")  # unplugged
+        time.sleep(0.5)
+        shot = tmp_path / "scene.png"
+        canvases = page.locator("canvas")  # the scene's WebGL canvas is the largest (Meshcat's stats one is 80x48)
+        boxes = [(canvases.nth(i).bounding_box() or {"width": 0, "height": 0}) for i in range(canvases.count())]
+        k = max(range(len(boxes)), key=lambda i: boxes[i]["width"] * boxes[i]["height"])
+        assert boxes[k]["width"] >= 300 and boxes[k]["height"] >= 200, boxes
+        canvases.nth(k).screenshot(path=str(shot))
+        rumble = page.evaluate("window.__rumble")
+    # (the page went away mid-run)
     log = "".join(lines)
     assert proc.returncode == 0, log
     assert "waiting for a browser" in log and "press Enter in the page to start" in log and "started" in log, log
-    # the gamepad was connected: the page rumbled it, at zero with the guidance off (no force rendered)
-    played = [r for r in rumble if "strong" in r and r["kind"] == "running"]
-    assert played and all(r["strong"] == r["weak"] == 0.0 for r in played), rumble
 
     from PIL import Image
 
@@ -484,7 +497,11 @@ def test_browser_keys_in_the_page_move_the_handle_and_a_closed_page_ends_the_run
     assert abs(moved[0]) < 0.3 * moved[1] and abs(moved[2]) < 0.3 * moved[1], moved
     assert tel["max_target_speed_m_s"] <= SPEEDS["fast"][0] + 1e-9
 
-    replay = json.loads(dumps(_session("{reach_timeout: 30, guidance: false}", events).summary))
+    replayed = _session("{reach_timeout: 30, guidance: false}", events)
+    replay = json.loads(dumps(replayed.summary))
+    # the gamepad was connected: the page rumbled it with what the MTM rendered (the guidance
+    # off, the impedance's small residual wrench)
+    _check_rumble(rumble, replayed, tel["limits"]["rendered_force_n"], min_effects=5)
     assert replay["teleop"]["input"] == "script" and replay["teleop"]["ended_by"] == "quit"
     # the same session, but for how it ended: the page's close came as the recorded quit
     s["events"] = [dict(e, event="quit") if e["event"] == "page_closed" else e for e in s["events"]]
@@ -505,6 +522,22 @@ def _pixels_near_centre(png, which: str) -> int:
             "yellow": (r > 150) & (g > 120) & (b < r - 90),
             "black": np.maximum(np.maximum(r, g), b) < 45}[which]
     return int(mask.sum())
+
+
+def _check_rumble(rumble, replayed, limit: float, min_effects: int) -> list:
+    """Each rumble effect the page played while the session ran: both motors at the rendered
+    force over its limit, the force the replayed session logged at the effect's simulated time
+    (the page's state's t, a logged tick). Returns those effects."""
+    t_log, rendered = replayed.logs["rendered_wrench"]
+    played = [r for r in rumble if "strong" in r and r["kind"] == "running"]
+    assert len(played) >= min_effects, rumble
+    for r in played:
+        k = int(np.argmin(np.abs(t_log - r["t"])))
+        assert abs(t_log[k] - r["t"]) < 1e-6, r
+        expected = min(1.0, float(np.linalg.norm(rendered[k, :3])) / limit)
+        assert r["type"] == "dual-rumble" and r["strong"] == r["weak"] and r["duration"] == 150, r
+        assert abs(r["strong"] - expected) < 1e-3, (r, expected)
+    return played
 
 
 def _status_bar_in_view(page, width: int, height: int) -> None:
@@ -528,47 +561,33 @@ def test_browser_session_starts_on_enter_guides_the_grasp_and_ends_with_the_verd
     if os.environ.get("DRAKE_SUTURE_REQUIRE_BROWSER"):
         assert CHROMIUM is not None, "DRAKE_SUTURE_REQUIRE_BROWSER is set but no Chromium was found"
     playwright = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (the test extra)")
-    proc, url, lines, reader = _start_teleop(tmp_path, "--reach-timeout", "20")
     shots = {k: tmp_path / f"{k}.png" for k in ("start", "ready")}
-    try:
-        with playwright.sync_playwright() as p, tempfile.TemporaryDirectory() as profile:
-            browser = p.chromium.launch_persistent_context(
-                profile, executable_path=CHROMIUM, args=CHROMIUM_FLAGS, headless=True,
-                viewport={"width": 1280, "height": 800})
-            page = browser.new_page()
-            page.add_init_script(_GAMEPAD)
-            page.goto(url)
-            page.evaluate("window.__pad = {axes: [0, 0, 0, 0], trigger: 0}")  # a gamepad at rest: rumble on
-            _wait_status(page, "Press Enter to start", 90)
-            page.locator("canvas").first.wait_for()
-            time.sleep(1.0)  # (the scene's last frame drawn)
-            page.screenshot(path=str(shots["start"]))
-            _status_bar_in_view(page, 1280, 800)
-            # the run in a smaller window: the browser renders in software on the simulation's cores
-            page.set_viewport_size({"width": 720, "height": 450})
-            _start_on_enter(page, lines)
-            _wait_status(page, "Move the jaws toward the green ghost", 60)
-            page.keyboard.press("Space")  # far from the needle: a pinch on nothing
-            page.keyboard.press("KeyF")
-            missed = _wait_status(page, "The pinch missed", 60, hold="KeyR")  # relaxed: the guidance leads
-            _status_bar_in_view(page, 720, 450)  # Space did not scroll
-            _wait_status(page, "Close the gripper: Space", 120, hold="KeyR")
-            page.screenshot(path=str(shots["ready"]))
+    with _teleop_in_browser(playwright, tmp_path, {"width": 1280, "height": 800}, "--reach-timeout", "20") as (
+            page, lines, proc):
+        page.evaluate("window.__pad = {axes: [0, 0, 0, 0], trigger: 0}")  # a gamepad at rest: rumble on
+        _wait_status(page, "Press Enter to start", 90)
+        page.locator("canvas").first.wait_for()
+        time.sleep(1.0)  # (the scene's last frame drawn)
+        page.screenshot(path=str(shots["start"]))
+        _status_bar_in_view(page, 1280, 800)
+        # the run in a smaller window: the browser renders in software on the simulation's cores
+        page.set_viewport_size({"width": 720, "height": 450})
+        _start_on_enter(page, lines)
+        _wait_status(page, "Move the jaws toward the green ghost", 60)
+        page.keyboard.press("Space")  # far from the needle: a pinch on nothing
+        page.keyboard.press("KeyF")
+        missed = _wait_status(page, "The pinch missed", 60, hold="KeyR")  # relaxed: the guidance leads
+        _status_bar_in_view(page, 720, 450)  # Space did not scroll
+        _wait_status(page, "Close the gripper: Space", 120, hold="KeyR")
+        page.screenshot(path=str(shots["ready"]))
+        page.keyboard.press("Space")
+        _wait_status(page, "Stitching", 60)
+        verdict = _wait_status(page, "Verdict:", 120)
+        for width, height in ((1280, 800), (1920, 1080)):
+            page.set_viewport_size({"width": width, "height": height})
             page.keyboard.press("Space")
-            _wait_status(page, "Stitching", 60)
-            verdict = _wait_status(page, "Verdict:", 120)
-            for width, height in ((1280, 800), (1920, 1080)):
-                page.set_viewport_size({"width": width, "height": height})
-                page.keyboard.press("Space")
-                _status_bar_in_view(page, width, height)
-            rumble, statuses = page.evaluate("window.__rumble"), page.evaluate("window.__statuses")
-            browser.close()
-        proc.wait(timeout=60)
-        reader.join(timeout=10)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+            _status_bar_in_view(page, width, height)
+        rumble, statuses = page.evaluate("window.__rumble"), page.evaluate("window.__statuses")
     log = "".join(lines)
     assert proc.returncode == 0, log
     s = json.loads((tmp_path / "live" / "summary.json").read_text())
@@ -593,17 +612,7 @@ def test_browser_session_starts_on_enter_guides_the_grasp_and_ends_with_the_verd
     window = (t_check >= press - 1e-9) & (t_check <= press + CLOSE_WINDOW + 1e-9)
     e_mm = float(re.search(r"([\d.]+) mm from the needle", missed).group(1))
     assert 1e3 * check[window, 0].min() - 0.05 <= e_mm <= 1e3 * check[window, 0].max() + 0.05, (missed, check[window])
-    # the rumble: each effect's magnitude is the rendered force at its simulated time over the limit
-    t_log, rendered = replay.logs["rendered_wrench"]
-    limit = s["teleop"]["limits"]["rendered_force_n"]
-    played = [r for r in rumble if "strong" in r and r["kind"] == "running"]
-    assert len(played) > 20, rumble
-    for r in played:
-        k = int(np.argmin(np.abs(t_log - r["t"])))
-        assert abs(t_log[k] - r["t"]) < 1e-6, r
-        expected = min(1.0, float(np.linalg.norm(rendered[k, :3])) / limit)
-        assert r["type"] == "dual-rumble" and r["strong"] == r["weak"]
-        assert abs(r["strong"] - expected) < 1e-3, (r, expected)
+    played = _check_rumble(rumble, replay, s["teleop"]["limits"]["rendered_force_n"], min_effects=20)
     assert max(r["strong"] for r in played) > 0.5  # the guidance pulled: felt
 
 

@@ -109,9 +109,10 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
             page.close()
 
 
-def _wait_for_start(meshcat, page, view, session: Session, url: str, say) -> None:
+def _wait_for_start(meshcat, live, view, session: Session, url: str, say) -> None:
     """Waits for a browser on the page, then for the person's start key (Enter): the page says
-    to press it once Meshcat's key map has reached it, so the keys work from the first tick."""
+    to press it once Meshcat's key map has reached it, so the keys work from the first tick.
+    Keys pressed while waiting are not the session's (those since the last look, 50 ms, are)."""
     print("teleop: waiting for a browser to open that page ...", file=say, flush=True)
     start = time.perf_counter()
     while meshcat.GetNumActiveConnections() == 0:
@@ -122,6 +123,7 @@ def _wait_for_start(meshcat, page, view, session: Session, url: str, say) -> Non
     view.waiting()
     print("teleop: browser connected; press Enter in the page to start", file=say, flush=True)
     while meshcat.GetButtonClicks(view.START) == 0:
+        live.forget_clicks()
         time.sleep(0.05)
     meshcat.DeleteButton(view.START)
     print("teleop: started; running at real time", file=say, flush=True)
@@ -145,8 +147,7 @@ def _session(scenario, out, session, meshcat, plots, dataset, b, state, optimize
     print(f"teleop: the page at {url} (Meshcat at {meshcat.web_url()})", file=say, flush=True)
     print("teleop: keys " + "; ".join(f"{c} {key_label(c)}" for c in KEYS), file=say, flush=True)
     if page is not None:
-        _wait_for_start(meshcat, page, view, session, url, say)
-        live.forget_clicks()  # keys pressed before the start are not the session's
+        _wait_for_start(meshcat, live, view, session, url, say)
 
     p_start = b.suture.GetOutputPort("mtm_handle_pose").Eval(b.suture.GetMyContextFromRoot(b.context)).translation().copy()
     simulator = run_module.make_simulator(b, session.realtime_rate)
