@@ -100,9 +100,113 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
         from drake_suture.teleop.page import PageServer
 
         page = PageServer(meshcat.port(), session.host, range(meshcat.port() + 1, 7100))
+    say = session.out_stream
     try:
-        return _session(scenario, out, session, meshcat, plots, dataset, b, state, optimizer_start, holder, page,
-                        mapping, source, live, active, record)
+        hand = holder["hand"]
+        hand_context = hand.GetMyContextFromRoot(b.context)
+        view = PageView(meshcat, b, hand, scene.radius, mapping, page)
+        view.frame_camera()
+        if b.visualizer is not None:  # the arms and the needle on the page before the clock starts
+            b.visualizer.ForcedPublish(b.visualizer.GetMyContextFromRoot(b.context))
+        view.update(0.0)
+        url = page.url() if page is not None else meshcat.web_url()
+        print(f"teleop: the page at {url} (Meshcat at {meshcat.web_url()})", file=say, flush=True)
+        print("teleop: keys " + "; ".join(f"{c} {key_label(c)}" for c in KEYS), file=say, flush=True)
+        if page is not None:
+            _wait_for_start(meshcat, live, view, session, url, say)
+
+        p_start = b.suture.GetOutputPort("mtm_handle_pose").Eval(b.suture.GetMyContextFromRoot(b.context)).translation().copy()
+        simulator = run_module.make_simulator(b, session.realtime_rate)
+        ended = {"by": None, "t": None}
+        ticks = [0]
+        page_gone = [None]
+        closed = [None]  # when the page was found closed (simulated time)
+
+        def tick(root_context):
+            t = root_context.get_time()
+            if hand.quit_requested(hand_context):
+                ended.update(by="page_closed" if closed[0] is not None else "quit", t=t)
+                return EventStatus.ReachedTermination(hand, "quit")
+            ticks[0] += 1
+            if ticks[0] % 7 == 0:  # 35 ms: the page at ~30 Hz
+                view.update(t)
+                if not session.headless:
+                    if meshcat.GetNumActiveConnections() == 0:
+                        now = time.perf_counter()
+                        page_gone[0] = page_gone[0] or now
+                        if now - page_gone[0] > session.close_grace and closed[0] is None:
+                            closed[0] = t
+                            active.request_quit()  # through the input path: a recording ends here too
+                    else:
+                        page_gone[0] = None
+            return None
+
+        simulator.set_monitor(run_module.make_monitor(b, state, tick))
+        try:
+            wall = run_module.advance(b, simulator, state, stop=lambda: ended["by"] is not None)
+        finally:
+            if session.record is not None:
+                _write_text_atomic(session.record, dump_events(record))
+        if ended["by"] is None:
+            ended.update(by="aborted" if state.aborted else "done", t=float(b.context.get_time()))
+        result = run_module.summarize(b, state, wall)
+        result.summary["optimizer"]["start"] = optimizer_start
+        s = result.summary
+        logs = {name: (lg.FindLog(b.context).sample_times().copy(), lg.FindLog(b.context).data().T.copy())
+                for name, lg in holder["loggers"].items()}
+        v_target = logs["target_velocity"][1]
+        v_handle = logs["handle_velocity"][1]
+        applied = result.logs["applied_wrench"][1]
+        rendered = result.logs["rendered_wrench"][1]
+        rtf = s.get("real_time_factor")
+        s["teleop"] = {
+            "ended_by": ended["by"], "ended_at_s": ended["t"], "input": "script" if source is not None else "page",
+            "input_events": len(record), "target_realtime_rate": session.realtime_rate,
+            "kept_real_time": bool(rtf is not None and rtf >= 0.95 * session.realtime_rate),
+            "min_windowed_realtime_rate": view.min_rate,
+            "max_target_speed_m_s": float(np.max(np.linalg.norm(v_target[:, :3], axis=1))) if len(v_target) else 0.0,
+            "max_target_angular_speed_rad_s": float(np.max(np.linalg.norm(v_target[:, 3:], axis=1))) if len(v_target) else 0.0,
+            "max_target_lead_m": float(np.max(logs["target_lead"][1][:, 0])) if len(v_target) else 0.0,
+            "max_target_lead_rad": float(np.max(logs["target_lead"][1][:, 1])) if len(v_target) else 0.0,
+            "max_handle_speed_m_s": float(np.max(np.linalg.norm(v_handle[:, :3], axis=1))) if len(v_handle) else 0.0,
+            "max_hand_force_n": float(np.max(np.linalg.norm(applied[:, :3], axis=1))) if len(applied) else 0.0,
+            "max_hand_torque_nm": float(np.max(np.linalg.norm(applied[:, 3:], axis=1))) if len(applied) else 0.0,
+            "max_rendered_force_n": float(np.max(np.linalg.norm(rendered[:, :3], axis=1))) if len(rendered) else 0.0,
+            "max_rendered_torque_nm": float(np.max(np.linalg.norm(rendered[:, 3:], axis=1))) if len(rendered) else 0.0,
+            "handle_position_final": b.suture.GetOutputPort("mtm_handle_pose").Eval(
+                b.suture.GetMyContextFromRoot(b.context)).translation().tolist(),
+            "handle_position_start": p_start.tolist(),
+            "handle_displacement_key_axes_m": None,
+            "limits": {"target_speed_m_s": SPEEDS["fast"][0] / mapping.scale, "target_angular_speed_rad_s": SPEEDS["fast"][1],
+                       "hand_force_n": MAX_HAND_FORCE, "hand_torque_nm": MAX_HAND_TORQUE,
+                       "target_lead_m": LEASH[0], "target_lead_rad": LEASH[1],
+                       "rendered_force_n": scenario.wrench_limits.max_force,
+                       "rendered_torque_nm": scenario.wrench_limits.max_torque},
+        }
+        tel = s["teleop"]
+        # the handle's motion in the keys' (world, gripper-side) axes: eq. (18)'s forward map of a displacement
+        moved = np.asarray(tel["handle_position_final"]) - p_start
+        tel["handle_displacement_key_axes_m"] = forward_map_twist(np.r_[moved, 0.0, 0.0, 0.0], mapping)[:3].tolist()
+        if ended["by"] in ("quit", "page_closed"):
+            s["events"] = [e for e in s["events"] if e.get("event") != "reach_timeout"]
+            s["events"].append({"t": ended["t"], "event": ended["by"]})
+            s["outcome_detail"] = (f"the session ended ({ended['by'].replace('_', ' ')}) at t = {ended['t']:.3f} s; "
+                                   + s["outcome_detail"])
+        if not s["teleop"]["kept_real_time"] and session.realtime_rate > 0:
+            s["teleop"]["warning"] = (f"the machine did not keep real time: {rtf:.2f}x on average (target 1x); "
+                                      "the person saw the arms slower than they would move")
+        if dataset is not None:
+            from drake_suture.results.dataset import write_dataset
+
+            write_dataset(dataset, {**result.logs, **logs}, s, scenario)
+        if out is not None:
+            folder = out.path
+            run_module.write_outputs(result, scenario, folder, None, plots)
+            (folder / "inputs.yaml").write_text(dump_events(record))
+            out.commit()
+        live.delete_buttons()
+        view.finish(s)
+        return result
     finally:
         if page is not None:
             page.wait_delivered(2.0)  # the verdict reaches the page before its server goes
@@ -127,120 +231,6 @@ def _wait_for_start(meshcat, live, view, session: Session, url: str, say) -> Non
         time.sleep(0.05)
     meshcat.DeleteButton(view.START)
     print("teleop: started; running at real time", file=say, flush=True)
-
-
-def _session(scenario, out, session, meshcat, plots, dataset, b, state, optimizer_start, holder, page, mapping,
-             source, live, active, record):
-    """The session once built: the page, the start, the simulation paced at real time, the
-    summary with its teleop section, the files, the verdict on the page."""
-    from drake_suture import run as run_module
-
-    say = session.out_stream
-    hand = holder["hand"]
-    hand_context = hand.GetMyContextFromRoot(b.context)
-    view = PageView(meshcat, b, hand, scenario.resolved_scene().radius, mapping, page)
-    view.frame_camera()
-    if b.visualizer is not None:  # the arms and the needle on the page before the clock starts
-        b.visualizer.ForcedPublish(b.visualizer.GetMyContextFromRoot(b.context))
-    view.update(0.0)
-    url = page.url() if page is not None else meshcat.web_url()
-    print(f"teleop: the page at {url} (Meshcat at {meshcat.web_url()})", file=say, flush=True)
-    print("teleop: keys " + "; ".join(f"{c} {key_label(c)}" for c in KEYS), file=say, flush=True)
-    if page is not None:
-        _wait_for_start(meshcat, live, view, session, url, say)
-
-    p_start = b.suture.GetOutputPort("mtm_handle_pose").Eval(b.suture.GetMyContextFromRoot(b.context)).translation().copy()
-    simulator = run_module.make_simulator(b, session.realtime_rate)
-    ended = {"by": None, "t": None}
-    ticks = [0]
-    page_gone = [None]
-    closed = [None]  # when the page was found closed (simulated time)
-
-    def tick(root_context):
-        t = root_context.get_time()
-        if hand.quit_requested(hand_context):
-            ended.update(by="page_closed" if closed[0] is not None else "quit", t=t)
-            return EventStatus.ReachedTermination(hand, "quit")
-        ticks[0] += 1
-        if ticks[0] % 7 == 0:  # 35 ms: the page at ~30 Hz
-            view.update(t)
-            if not session.headless:
-                if meshcat.GetNumActiveConnections() == 0:
-                    now = time.perf_counter()
-                    page_gone[0] = page_gone[0] or now
-                    if now - page_gone[0] > session.close_grace and closed[0] is None:
-                        closed[0] = t
-                        active.request_quit()  # through the input path: a recording ends here too
-                else:
-                    page_gone[0] = None
-        return None
-
-    simulator.set_monitor(run_module.make_monitor(b, state, tick))
-    try:
-        wall = run_module.advance(b, simulator, state, stop=lambda: ended["by"] is not None)
-    finally:
-        if session.record is not None:
-            _write_text_atomic(session.record, dump_events(record))
-    if ended["by"] is None:
-        ended.update(by="aborted" if state.aborted else "done", t=float(b.context.get_time()))
-    result = run_module.summarize(b, state, wall)
-    result.summary["optimizer"]["start"] = optimizer_start
-    s = result.summary
-    logs = {name: (lg.FindLog(b.context).sample_times().copy(), lg.FindLog(b.context).data().T.copy())
-            for name, lg in holder["loggers"].items()}
-    v_target = logs["target_velocity"][1]
-    v_handle = logs["handle_velocity"][1]
-    applied = result.logs["applied_wrench"][1]
-    rendered = result.logs["rendered_wrench"][1]
-    rtf = s.get("real_time_factor")
-    s["teleop"] = {
-        "ended_by": ended["by"], "ended_at_s": ended["t"], "input": "script" if source is not None else "page",
-        "input_events": len(record), "target_realtime_rate": session.realtime_rate,
-        "kept_real_time": bool(rtf is not None and rtf >= 0.95 * session.realtime_rate),
-        "min_windowed_realtime_rate": view.min_rate,
-        "max_target_speed_m_s": float(np.max(np.linalg.norm(v_target[:, :3], axis=1))) if len(v_target) else 0.0,
-        "max_target_angular_speed_rad_s": float(np.max(np.linalg.norm(v_target[:, 3:], axis=1))) if len(v_target) else 0.0,
-        "max_target_lead_m": float(np.max(logs["target_lead"][1][:, 0])) if len(v_target) else 0.0,
-        "max_target_lead_rad": float(np.max(logs["target_lead"][1][:, 1])) if len(v_target) else 0.0,
-        "max_handle_speed_m_s": float(np.max(np.linalg.norm(v_handle[:, :3], axis=1))) if len(v_handle) else 0.0,
-        "max_hand_force_n": float(np.max(np.linalg.norm(applied[:, :3], axis=1))) if len(applied) else 0.0,
-        "max_hand_torque_nm": float(np.max(np.linalg.norm(applied[:, 3:], axis=1))) if len(applied) else 0.0,
-        "max_rendered_force_n": float(np.max(np.linalg.norm(rendered[:, :3], axis=1))) if len(rendered) else 0.0,
-        "max_rendered_torque_nm": float(np.max(np.linalg.norm(rendered[:, 3:], axis=1))) if len(rendered) else 0.0,
-        "handle_position_final": b.suture.GetOutputPort("mtm_handle_pose").Eval(
-            b.suture.GetMyContextFromRoot(b.context)).translation().tolist(),
-        "handle_position_start": p_start.tolist(),
-        "handle_displacement_key_axes_m": None,
-        "limits": {"target_speed_m_s": SPEEDS["fast"][0] / mapping.scale, "target_angular_speed_rad_s": SPEEDS["fast"][1],
-                   "hand_force_n": MAX_HAND_FORCE, "hand_torque_nm": MAX_HAND_TORQUE,
-                   "target_lead_m": LEASH[0], "target_lead_rad": LEASH[1],
-                   "rendered_force_n": scenario.wrench_limits.max_force,
-                   "rendered_torque_nm": scenario.wrench_limits.max_torque},
-    }
-    tel = s["teleop"]
-    # the handle's motion in the keys' (world, gripper-side) axes: eq. (18)'s forward map of a displacement
-    moved = np.asarray(tel["handle_position_final"]) - p_start
-    tel["handle_displacement_key_axes_m"] = forward_map_twist(np.r_[moved, 0.0, 0.0, 0.0], mapping)[:3].tolist()
-    if ended["by"] in ("quit", "page_closed"):
-        s["events"] = [e for e in s["events"] if e.get("event") != "reach_timeout"]
-        s["events"].append({"t": ended["t"], "event": ended["by"]})
-        s["outcome_detail"] = (f"the session ended ({ended['by'].replace('_', ' ')}) at t = {ended['t']:.3f} s; "
-                               + s["outcome_detail"])
-    if not s["teleop"]["kept_real_time"] and session.realtime_rate > 0:
-        s["teleop"]["warning"] = (f"the machine did not keep real time: {rtf:.2f}x on average (target 1x); "
-                                  "the person saw the arms slower than they would move")
-    if dataset is not None:
-        from drake_suture.results.dataset import write_dataset
-
-        write_dataset(dataset, {**result.logs, **logs}, s, scenario)
-    if out is not None:
-        folder = out.path
-        run_module.write_outputs(result, scenario, folder, None, plots)
-        (folder / "inputs.yaml").write_text(dump_events(record))
-        out.commit()
-    live.delete_buttons()
-    view.finish(s)
-    return result
 
 
 

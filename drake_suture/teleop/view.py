@@ -290,7 +290,7 @@ class PageView:
         detail = (f"guidance {'on' if self.hand.guidance_on(self._hand_context) else 'off'}"
                   f" | {'fast' if self.hand.fast(self._hand_context) else 'slow'} | t = {t:.2f} s"
                   + (f" | {self.rate:.2f}x real time" if self.rate is not None else "")
-                  + (f" | BEHIND REAL TIME: {0.1 * math.floor(10 * self.rate):.1f}x" if behind else ""))
+                  + (": BEHIND REAL TIME" if behind else ""))
         self.publish({"kind": "running", "status": status, "level": level, "detail": detail, "phase": phase,
                       "ready": ready, "t": round(t, 6), "force_n": round(fn, 3), "force_limit_n": self._force_limit})
 
