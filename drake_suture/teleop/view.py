@@ -207,8 +207,7 @@ class PageView:
                 parts = [f"{1e3 * e_p:.1f} mm from the needle (tolerance {1e3 * tp:.1f} mm)",
                          f"{e_a:.2f} rad off its angle (tolerance {ta:.2f} rad)",
                          f"moving at {1e3 * v:.0f} mm/s (tolerance {1e3 * tv:.0f} mm/s)"]
-                over = [part for part, e, tol in zip(parts, (e_p, e_a, v), self._tol) if e >= tol]
-                return "The pinch missed: " + "; ".join(over or parts) + ". Move closer, then Space", "warn"
+                return "The pinch missed: " + "; ".join(parts) + ". Move closer, then Space", "warn"
             if self.hand.guidance_on(self._hand_context):
                 return "Move the jaws toward the green ghost (hold R to let the guidance lead)", "info"
             return "Move the jaws onto the needle (the guidance is off: G turns it on)", "info"
