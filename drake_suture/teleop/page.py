@@ -85,7 +85,7 @@ def url_host(host: str) -> str:
 class PageServer:
     """Serves the teleop page (``/``), Meshcat's script (``/meshcat.js``), the overlay
     (``/teleop.js``, ``/teleop.css``) and the page's state (``/state``, server-sent events) on
-    ``host`` at the first free port in ``ports``."""
+    ``host`` at the first free port of ``ports`` (a sequence)."""
 
     def __init__(self, meshcat_port: int, host: str = "localhost", ports=range(7001, 7100)):
         from pydrake.common import FindResourceOrThrow
@@ -111,8 +111,8 @@ class PageServer:
             except OSError as err:  # taken: the next one
                 last_error = err
         if self._httpd is None:
-            raise RuntimeError(f"no free port for the teleop page in [{ports[0]}, {ports[-1]}] on {host!r} "
-                               f"({last_error.strerror if last_error else 'empty range'})")
+            raise RuntimeError(f"no free port for the teleop page among {len(ports)} on {host!r}"
+                               + (f" ({last_error.strerror})" if last_error else ""))
         self._httpd.daemon_threads = True
         self.port = self._httpd.server_address[1]
         self._thread = threading.Thread(target=self._httpd.serve_forever, name="teleop-page", daemon=True)

@@ -99,7 +99,8 @@ def run_teleop(scenario, out, session: Session, meshcat=None, plots: bool = True
     if not session.headless:
         from drake_suture.teleop.page import PageServer
 
-        page = PageServer(meshcat.port(), session.host, range(meshcat.port() + 1, 7100))
+        m_port = meshcat.port()  # the page on the next free port after Meshcat's (wrapping round in Meshcat's range)
+        page = PageServer(m_port, session.host, [*range(m_port + 1, 7100), *range(7000, m_port)])
     say = session.out_stream
     try:
         hand = holder["hand"]
