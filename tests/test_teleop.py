@@ -24,7 +24,7 @@ import pytest
 from drake_suture import cli
 from drake_suture.results.files import OutputFolder, dumps
 from drake_suture.scenario import LoadScenario
-from drake_suture.systems.teleop_hand import (CLOSE_WINDOW, KEYS, LEASH, MAX_HAND_FORCE, MAX_HAND_TORQUE, SPEEDS,
+from drake_suture.systems.teleop_hand import (KEYS, LEASH, MAX_HAND_FORCE, MAX_HAND_TORQUE, SPEEDS,
                                               TeleopHand, gamepad_command)
 from drake_suture.teleop import Session, check_events, dump_events, load_events, run_teleop
 from drake_suture.teleop.events import FIRST_HOLD, REPEAT_HOLD, MeshcatInput, ScriptInput
@@ -239,7 +239,7 @@ def test_scripted_session_reaches_the_needle_grasps_and_completes_the_stitch(tmp
     assert s["stitch_progress_final"] == 1.0
     np.testing.assert_allclose(s["grasp_z"], z_star, atol=0.02)  # the guidance led the relaxed hand to z*
     grasp = next(e for e in s["events"] if e["event"] == "grasp")
-    assert 3.8 <= grasp["t"] <= 3.8 + CLOSE_WINDOW  # closed by the key, not before ...
+    assert 3.8 <= grasp["t"] <= 3.85  # closed by the pinch (Space held 3.8–3.85 s), not before ...
     t, check = result.logs["grasp_check"]
     tol = [scenario.grasp_position_tolerance, scenario.grasp_angle_tolerance, scenario.grasp_speed_tolerance]
     within = (t < 3.8) & np.all(check[:, :3] < tol, axis=1)
@@ -574,6 +574,11 @@ def test_browser_session_starts_on_enter_guides_the_grasp_and_ends_with_the_verd
         page.set_viewport_size({"width": 720, "height": 450})
         _start_on_enter(page, lines)
         _wait_status(page, "Move the jaws toward the green ghost", 60)
+        page.keyboard.press("KeyP")  # away from the console: the page says so
+        _wait_status(page, "Away from the console", 60)
+        time.sleep(0.6)  # (two taps of a key within 0.55 s are one)
+        page.keyboard.press("KeyP")  # back
+        _wait_status(page, "Move the jaws toward the green ghost", 60)
         page.keyboard.press("Space")  # far from the needle: a pinch on nothing
         page.keyboard.press("KeyF")
         missed = _wait_status(page, "The pinch missed", 60, hold="KeyR")  # relaxed: the guidance leads
@@ -593,7 +598,7 @@ def test_browser_session_starts_on_enter_guides_the_grasp_and_ends_with_the_verd
     s = json.loads((tmp_path / "live" / "summary.json").read_text())
     assert s["outcome"] == "completed" and s["teleop"]["ended_by"] == "done", s["outcome_detail"]
     assert verdict.startswith("Verdict: completed") and s["outcome_detail"] in verdict, verdict
-    order = ["Press Enter to start", "Move the jaws toward the green ghost", "The pinch missed",
+    order = ["Press Enter to start", "Move the jaws toward the green ghost", "Away from the console", "The pinch missed",
              "Close the gripper: Space", "Stitching", "Verdict: completed"]
     firsts = [next(i for i, line in enumerate(statuses) if text in line) for text in order]
     assert firsts == sorted(firsts), statuses
@@ -609,7 +614,7 @@ def test_browser_session_starts_on_enter_guides_the_grasp_and_ends_with_the_verd
     # what the pinch missed by: the jaws' distance to the needle during its close window
     t_check, check = replay.logs["grasp_check"]
     press = next(e["t"] for e in load_events(tmp_path / "live.yaml") if e.get("press") == "Space")
-    window = (t_check >= press - 1e-9) & (t_check <= press + CLOSE_WINDOW + 1e-9)
+    window = (t_check >= press - 1e-9) & (t_check <= press + 0.1)  # the pinch closes at once; the page looks every 35 ms
     e_mm = float(re.search(r"([\d.]+) mm from the needle", missed).group(1))
     assert 1e3 * check[window, 0].min() - 0.05 <= e_mm <= 1e3 * check[window, 0].max() + 0.05, (missed, check[window])
     played = _check_rumble(rumble, replay, s["teleop"]["limits"]["rendered_force_n"], min_effects=20)

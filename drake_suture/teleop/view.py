@@ -90,12 +90,12 @@ class PageView:
         self.min_rate = None
         suture = b.suture
         self._ports = {name: suture.GetOutputPort(name) for name in (
-            "grasp", "cost", "rendered_wrench", "phase", "grasp_check", "mtm_handle_pose")}
+            "grasp", "cost", "rendered_wrench", "phase", "grasp_check", "mtm_handle_pose", "jaws")}
         self._suture_context = suture.GetMyContextFromRoot(b.context)
         self._hand_context = hand.GetMyContextFromRoot(b.context)
         self._gripper = b.plant.GetFrameByName("gripper")
         self._camera_target = None
-        self._pinch = None     # the closest the jaws came during the open close window: (ratio, e_p, e_a, v)
+        self._misses, self._empty = 0, False  # the jaws' closes on nothing so far; closed on nothing now
         self._missed = None    # (t, e_p, e_a, v) of the last pinch that closed on nothing
         self.state = {}
 
@@ -183,31 +183,34 @@ class PageView:
                       "force_n": 0.0, "force_limit_n": self._force_limit})
 
     def _pinch_check(self, t: float, check: np.ndarray, reach: bool) -> None:
-        """Tracks a close request (Space, the trigger) during the reach: if its window ends with
-        no grasp, the closest the jaws came in it is what the pinch missed by."""
-        closing = self.hand.GetOutputPort("close_request").Eval(self._hand_context)[0] > 0.5
-        if closing and reach and np.all(np.isfinite(check[:3])):
-            ratio = float(np.max(check[:3] / np.asarray(self._tol)))
-            if self._pinch is None or ratio < self._pinch[0]:
-                self._pinch = (ratio, *map(float, check[:3]))
-        elif not closing and self._pinch is not None:
-            if reach:  # the window closed and the jaws are still reaching: a pinch on nothing
-                self._missed = (t, *self._pinch[1:])
-            self._pinch = None
+        """A pinch that closed the jaws on nothing (the supervisor's ``jaws`` count went up):
+        what it missed by is the grasp check's errors at this look, within 35 ms of it."""
+        jaws = np.asarray(self._eval("jaws"))
+        misses = int(jaws[1])
+        if misses > self._misses and reach and np.all(np.isfinite(check[:3])):
+            self._missed = (t, *map(float, check[:3]))
+        self._misses = misses
+        self._empty = bool(jaws[0] > 0.5)
 
     def _status(self, t: float, phase: int, ready: bool) -> tuple[str, str]:
         from drake_suture.systems.supervisor import ALIGN, NO_GRASP, REACH, SETTLE, STITCH
 
+        if not self.hand.present(self._hand_context):
+            return "Away from the console: no guidance, the PSM holds (P: back at the console)", "warn"
         if phase == REACH:
-            if ready:
+            missed = self._missed is not None and (self._empty or t - self._missed[0] < _MISS_SHOWN)
+            if ready and not self._empty:
                 return "Close the gripper: Space (the jaws are within the grasp tolerances)", "ready"
-            if self._missed is not None and t - self._missed[0] < _MISS_SHOWN:
+            if missed:
                 _, e_p, e_a, v = self._missed
                 tp, ta, tv = self._tol
                 parts = [f"{1e3 * e_p:.1f} mm from the needle (tolerance {1e3 * tp:.1f} mm)",
                          f"{e_a:.2f} rad off its angle (tolerance {ta:.2f} rad)",
                          f"moving at {1e3 * v:.0f} mm/s (tolerance {1e3 * tv:.0f} mm/s)"]
-                return "The pinch missed: " + "; ".join(parts) + ". Move closer, then Space", "warn"
+                then = "Release Space, move closer, pinch again" if self._empty else "Move closer, then Space"
+                return "The pinch missed, the jaws closed on nothing: " + "; ".join(parts) + f". {then}", "warn"
+            if self._empty:
+                return "The jaws closed on nothing: release Space, then pinch again on the needle", "warn"
             if self.hand.guidance_on(self._hand_context):
                 return "Move the jaws toward the green ghost (hold R to let the guidance lead)", "info"
             return "Move the jaws onto the needle (the guidance is off: G turns it on)", "info"
@@ -286,7 +289,8 @@ class PageView:
         self._follow()
         status, level = self._status(t, phase, ready)
         behind = self.rate is not None and self.rate < 0.95
-        detail = (f"guidance {'on' if self.hand.guidance_on(self._hand_context) else 'off'}"
+        detail = (("AWAY from the console | " if not self.hand.present(self._hand_context) else "")
+                  + f"guidance {'on' if self.hand.guidance_on(self._hand_context) else 'off'}"
                   f" | {'fast' if self.hand.fast(self._hand_context) else 'slow'} | t = {t:.2f} s"
                   + (f" | {self.rate:.2f}x real time" if self.rate is not None else "")
                   + (": BEHIND REAL TIME" if behind else ""))
