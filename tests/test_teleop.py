@@ -5,6 +5,7 @@ headless Chromium through Playwright, presses keys in the page and reads what th
 it skips, saying why, where no Chromium is installed (``.ci/run`` installs Debian's).
 """
 
+import contextlib
 import io
 import json
 import os
@@ -23,7 +24,7 @@ import pytest
 from drake_suture import cli
 from drake_suture.results.files import OutputFolder, dumps
 from drake_suture.scenario import LoadScenario
-from drake_suture.systems.teleop_hand import (CLOSE_WINDOW, KEYS, LEASH, MAX_HAND_FORCE, MAX_HAND_TORQUE, SPEEDS,
+from drake_suture.systems.teleop_hand import (KEYS, LEASH, MAX_HAND_FORCE, MAX_HAND_TORQUE, SPEEDS,
                                               TeleopHand, gamepad_command)
 from drake_suture.teleop import Session, check_events, dump_events, load_events, run_teleop
 from drake_suture.teleop.events import FIRST_HOLD, REPEAT_HOLD, MeshcatInput, ScriptInput
@@ -238,7 +239,7 @@ def test_scripted_session_reaches_the_needle_grasps_and_completes_the_stitch(tmp
     assert s["stitch_progress_final"] == 1.0
     np.testing.assert_allclose(s["grasp_z"], z_star, atol=0.02)  # the guidance led the relaxed hand to z*
     grasp = next(e for e in s["events"] if e["event"] == "grasp")
-    assert 3.8 <= grasp["t"] <= 3.8 + CLOSE_WINDOW  # closed by the key, not before ...
+    assert 3.8 <= grasp["t"] <= 3.85  # closed by the pinch (Space held 3.8–3.85 s), not before ...
     t, check = result.logs["grasp_check"]
     tol = [scenario.grasp_position_tolerance, scenario.grasp_angle_tolerance, scenario.grasp_speed_tolerance]
     within = (t < 3.8) & np.all(check[:, :3] < tol, axis=1)
@@ -329,15 +330,36 @@ def test_a_blocked_handle_stops_the_target_at_the_leash_and_the_wrench_at_its_ca
 
 # --- the real page in a real browser -------------------------------------------------------------
 
-#: navigator.getGamepads() for the page: one standard gamepad while window.__pad is set
+#: navigator.getGamepads() for the page: one standard gamepad while window.__pad is set, whose
+#: rumble motor (vibrationActuator) records each effect the page plays with the page's simulated
+#: time; and a record of the status line's texts, in order
 _GAMEPAD = """
 window.__pad = null;
+window.__rumble = [];
+window.__statuses = [];
+const actuator = {
+  type: "dual-rumble",
+  playEffect(type, p) {
+    const s = (window.teleopPage || {}).state || {};
+    window.__rumble.push({type: type, t: s.t, kind: s.kind, strong: p.strongMagnitude, weak: p.weakMagnitude,
+                          duration: p.duration});
+    return Promise.resolve("complete");
+  },
+  reset() { window.__rumble.push({reset: true}); return Promise.resolve("complete"); },
+};
 navigator.getGamepads = () => {
   const p = window.__pad;
   if (!p) return [null];
   const buttons = Array.from({length: 17}, (_, i) => ({value: i === 7 ? p.trigger : 0, pressed: false}));
-  return [{index: 0, id: "test pad", connected: true, axes: p.axes, buttons: buttons}];
+  return [{index: 0, id: "test pad", connected: true, axes: p.axes, buttons: buttons, vibrationActuator: actuator}];
 };
+document.addEventListener("DOMContentLoaded", () => {
+  new MutationObserver(() => {
+    const e = document.getElementById("teleop-status-line");
+    const seen = window.__statuses;
+    if (e && seen[seen.length - 1] !== e.textContent) seen.push(e.textContent);
+  }).observe(document.body, {subtree: true, childList: true, characterData: true});
+});
 """
 
 
@@ -352,12 +374,66 @@ def _start_teleop(tmp_path, *extra):
     reader.start()
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and proc.poll() is None:
-        m = re.search(r"Meshcat at (http://\S+)", "".join(lines))
+        m = re.search(r"the page at (http://\S+)", "".join(lines))
         if m:
             return proc, m.group(1), lines, reader
         time.sleep(0.05)
     proc.kill()
-    raise AssertionError("teleop printed no Meshcat URL:\n" + "".join(lines))
+    raise AssertionError("teleop printed no page URL:\n" + "".join(lines))
+
+
+@contextlib.contextmanager
+def _teleop_in_browser(playwright, tmp_path, viewport: dict, *extra):
+    """``drake-suture teleop exp3`` in a subprocess and its page in headless Chromium with the
+    test's gamepad (headless Chromium has none); yields (page, the process's output lines, the
+    process). Leaving closes the browser and waits for the process to end."""
+    proc, url, lines, reader = _start_teleop(tmp_path, *extra)
+    try:
+        with playwright.sync_playwright() as p, tempfile.TemporaryDirectory() as profile:
+            browser = p.chromium.launch_persistent_context(
+                profile, executable_path=CHROMIUM, args=CHROMIUM_FLAGS, headless=True, viewport=viewport)
+            page = browser.new_page()
+            page.add_init_script(_GAMEPAD)
+            page.goto(url)
+            yield page, lines, proc
+            browser.close()
+        proc.wait(timeout=60)
+        reader.join(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def _page_time(page) -> float:
+    """The simulated time of the page's newest state."""
+    return float(page.evaluate("(window.teleopPage.state || {}).t || 0"))
+
+
+def _status_line(page) -> str:
+    return page.inner_text("#teleop-status-line")
+
+
+def _wait_status(page, text: str, timeout: float, hold=None) -> str:
+    """Waits until the page's status line contains ``text`` (pressing the key ``hold`` every
+    50 ms meanwhile, like a browser's auto-repeat); returns the line."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        line = _status_line(page)
+        if text in line:
+            return line
+        if hold:
+            page.keyboard.press(hold)
+        time.sleep(0.05)
+    raise AssertionError(f"the status line never said {text!r}; it says {_status_line(page)!r}")
+
+
+def _start_on_enter(page, lines) -> None:
+    """The page says to press Enter once its key map works; the simulation waits until then."""
+    _wait_status(page, "Press Enter to start", 90)
+    time.sleep(0.5)
+    assert "started" not in "".join(lines), "".join(lines)  # the clock has not started without the key
+    page.keyboard.press("Enter")
 
 
 @pytest.mark.realtime
@@ -374,42 +450,31 @@ def test_browser_keys_in_the_page_move_the_handle_and_a_closed_page_ends_the_run
         assert CHROMIUM is not None, "DRAKE_SUTURE_REQUIRE_BROWSER is set but no Chromium was found"
         import playwright.sync_api as _  # noqa: F401  (fails, not skips, without the test extra)
     playwright = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (the test extra)")
-    proc, url, lines, reader = _start_teleop(tmp_path, "--no-guidance")
-    try:
-        with playwright.sync_playwright() as p, tempfile.TemporaryDirectory() as profile:
-            browser = p.chromium.launch_persistent_context(
-                profile, executable_path=CHROMIUM, args=CHROMIUM_FLAGS, headless=True,
-                viewport={"width": 560, "height": 360})
-            page = browser.new_page()
-            page.add_init_script(_GAMEPAD)  # a gamepad the test holds (headless Chromium has none)
-            page.goto(url)
-            page.wait_for_selector("canvas", timeout=30000)
-            page.get_by_text("Open Controls").click()  # the key map and the status
-            page.wait_for_selector("text=KeyW: move +y", timeout=30000)
-            page.mouse.click(200, 300)  # focus the scene
-            page.keyboard.press("KeyF")
-            page.evaluate("window.__pad = {axes: [0, -1, 0, 0], trigger: 0}")  # left stick stuck full up (+y)
-            for _ in range(25):  # ~1.2 s of a held key, along the stick
-                page.keyboard.press("KeyW")
-                time.sleep(0.05)
-            page.evaluate("window.__pad = null")  # unplugged
-            time.sleep(0.5)
-            shot = tmp_path / "scene.png"
-            canvases = page.locator("canvas")  # the scene's WebGL canvas is the largest (Meshcat's stats one is 80x48)
-            boxes = [(canvases.nth(i).bounding_box() or {"width": 0, "height": 0}) for i in range(canvases.count())]
-            k = max(range(len(boxes)), key=lambda i: boxes[i]["width"] * boxes[i]["height"])
-            assert boxes[k]["width"] >= 300 and boxes[k]["height"] >= 200, boxes
-            canvases.nth(k).screenshot(path=str(shot))
-            browser.close()  # the page goes away mid-run
-        proc.wait(timeout=60)
-        reader.join(timeout=10)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+    with _teleop_in_browser(playwright, tmp_path, {"width": 560, "height": 360}, "--no-guidance") as (page, lines, proc):
+        page.wait_for_selector("canvas", timeout=30000)
+        page.get_by_text("Open Controls", exact=True).click()  # the key map
+        page.wait_for_selector("text=KeyW: move +y", timeout=30000)
+        page.mouse.click(300, 100)  # focus the scene
+        _start_on_enter(page, lines)
+        page.keyboard.press("KeyF")
+        page.evaluate("window.__pad = {axes: [0, -1, 0, 0], trigger: 0}")  # left stick stuck full up (+y)
+        t0, deadline = _page_time(page), time.monotonic() + 90
+        while _page_time(page) < t0 + 0.6 and time.monotonic() < deadline:  # 0.6 s (simulated) of a held key,
+            page.keyboard.press("KeyW")                                      # along the stick
+            time.sleep(0.05)
+        page.evaluate("window.__pad = null")  # unplugged
+        time.sleep(0.5)
+        shot = tmp_path / "scene.png"
+        canvases = page.locator("canvas")  # the scene's WebGL canvas is the largest (Meshcat's stats one is 80x48)
+        boxes = [(canvases.nth(i).bounding_box() or {"width": 0, "height": 0}) for i in range(canvases.count())]
+        k = max(range(len(boxes)), key=lambda i: boxes[i]["width"] * boxes[i]["height"])
+        assert boxes[k]["width"] >= 300 and boxes[k]["height"] >= 200, boxes
+        canvases.nth(k).screenshot(path=str(shot))
+        rumble = page.evaluate("window.__rumble")
+    # (the page went away mid-run)
     log = "".join(lines)
     assert proc.returncode == 0, log
-    assert "waiting for a browser" in log and "browser connected" in log, log
+    assert "waiting for a browser" in log and "press Enter in the page to start" in log and "started" in log, log
 
     from PIL import Image
 
@@ -432,9 +497,213 @@ def test_browser_keys_in_the_page_move_the_handle_and_a_closed_page_ends_the_run
     assert abs(moved[0]) < 0.3 * moved[1] and abs(moved[2]) < 0.3 * moved[1], moved
     assert tel["max_target_speed_m_s"] <= SPEEDS["fast"][0] + 1e-9
 
-    replay = json.loads(dumps(_session("{reach_timeout: 30, guidance: false}", events).summary))
+    replayed = _session("{reach_timeout: 30, guidance: false}", events)
+    replay = json.loads(dumps(replayed.summary))
+    # the gamepad was connected: the page rumbled it with what the MTM rendered (the guidance
+    # off, the impedance's small residual wrench)
+    _check_rumble(rumble, replayed, tel["limits"]["rendered_force_n"], min_effects=5)
     assert replay["teleop"]["input"] == "script" and replay["teleop"]["ended_by"] == "quit"
     # the same session, but for how it ended: the page's close came as the recorded quit
     s["events"] = [dict(e, event="quit") if e["event"] == "page_closed" else e for e in s["events"]]
     s["outcome_detail"] = s["outcome_detail"].replace("(page closed)", "(quit)")
     assert _strip(replay) == _strip(s)
+
+
+def _pixels_near_centre(png, which: str) -> int:
+    """How many pixels of the middle half (each way) of a screenshot are the ghost's green, the
+    ready ghost's yellow or the instrument's black (the page's background is never darker than
+    its bottom colour, 0.32 grey, and carries no saturated hue)."""
+    from PIL import Image
+
+    img = np.asarray(Image.open(png).convert("RGB"), dtype=float)
+    h, w = img.shape[:2]
+    r, g, b = np.moveaxis(img[h // 4:3 * h // 4, w // 4:3 * w // 4], -1, 0)
+    mask = {"green": (g > r + 40) & (g > b + 40),
+            "yellow": (r > 150) & (g > 120) & (b < r - 90),
+            "black": np.maximum(np.maximum(r, g), b) < 45}[which]
+    return int(mask.sum())
+
+
+def _check_rumble(rumble, replayed, limit: float, min_effects: int) -> list:
+    """Each rumble effect the page played while the session ran: both motors at the rendered
+    force over its limit, the force the replayed session logged at the effect's simulated time
+    (the page's state's t, a logged tick). Returns those effects."""
+    t_log, rendered = replayed.logs["rendered_wrench"]
+    played = [r for r in rumble if "strong" in r and r["kind"] == "running"]
+    assert len(played) >= min_effects, rumble
+    for r in played:
+        k = int(np.argmin(np.abs(t_log - r["t"])))
+        assert abs(t_log[k] - r["t"]) < 1e-6, r
+        expected = min(1.0, float(np.linalg.norm(rendered[k, :3])) / limit)
+        assert r["type"] == "dual-rumble" and r["strong"] == r["weak"] and r["duration"] == 150, r
+        assert abs(r["strong"] - expected) < 1e-3, (r, expected)
+    return played
+
+
+def _status_bar_in_view(page, width: int, height: int) -> None:
+    box = page.locator("#teleop-status").bounding_box()
+    assert box and box["y"] >= 0 and box["y"] + box["height"] <= height and box["x"] >= 0, (box, width, height)
+    assert page.evaluate("[window.scrollX, window.scrollY, document.scrollingElement.scrollTop]") == [0, 0, 0]
+
+
+@pytest.mark.realtime
+@pytest.mark.skipif(CHROMIUM is None and not os.environ.get("DRAKE_SUTURE_REQUIRE_BROWSER"),
+                    reason="no Chromium found (/usr/bin/chromium): install Debian's "
+                    "`chromium` package (apt-get install -y chromium) to run the browser test")
+def test_browser_session_starts_on_enter_guides_the_grasp_and_ends_with_the_verdict_on_the_page(tmp_path):
+    """A guided session in the real page at 1280x800: it waits for Enter (the page says so); the
+    camera frames the jaws and the ghost; the status line says what to do next in each phase
+    (toward the green ghost; a pinch on nothing says by how much it missed; close the gripper
+    once the jaws are within the tolerances, the ghost turned yellow; stitching; the verdict),
+    stays in view at 1280x800 and 1920x1080, and Space never scrolls; the connected gamepad
+    rumbles with the rendered guidance force over its limit, checked against the same session
+    replayed headless (its logged rendered force at each rumble's simulated time)."""
+    if os.environ.get("DRAKE_SUTURE_REQUIRE_BROWSER"):
+        assert CHROMIUM is not None, "DRAKE_SUTURE_REQUIRE_BROWSER is set but no Chromium was found"
+    playwright = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (the test extra)")
+    shots = {k: tmp_path / f"{k}.png" for k in ("start", "ready")}
+    with _teleop_in_browser(playwright, tmp_path, {"width": 1280, "height": 800}, "--reach-timeout", "20") as (
+            page, lines, proc):
+        page.evaluate("window.__pad = {axes: [0, 0, 0, 0], trigger: 0}")  # a gamepad at rest: rumble on
+        _wait_status(page, "Press Enter to start", 90)
+        page.locator("canvas").first.wait_for()
+        time.sleep(1.0)  # (the scene's last frame drawn)
+        page.screenshot(path=str(shots["start"]))
+        _status_bar_in_view(page, 1280, 800)
+        # the run in a smaller window: the browser renders in software on the simulation's cores
+        page.set_viewport_size({"width": 720, "height": 450})
+        _start_on_enter(page, lines)
+        _wait_status(page, "Move the jaws toward the green ghost", 60)
+        page.keyboard.press("KeyP")  # away from the console: the page says so
+        _wait_status(page, "Away from the console", 60)
+        time.sleep(0.6)  # (two taps of a key within 0.55 s are one)
+        page.keyboard.press("KeyP")  # back
+        _wait_status(page, "Move the jaws toward the green ghost", 60)
+        page.keyboard.press("Space")  # far from the needle: a pinch on nothing
+        page.keyboard.press("KeyF")
+        missed = _wait_status(page, "The pinch missed", 60, hold="KeyR")  # relaxed: the guidance leads
+        _status_bar_in_view(page, 720, 450)  # Space did not scroll
+        _wait_status(page, "Close the gripper: Space", 120, hold="KeyR")
+        page.screenshot(path=str(shots["ready"]))
+        page.keyboard.press("Space")
+        _wait_status(page, "Stitching", 60)
+        verdict = _wait_status(page, "Verdict:", 120)
+        for width, height in ((1280, 800), (1920, 1080)):
+            page.set_viewport_size({"width": width, "height": height})
+            page.keyboard.press("Space")
+            _status_bar_in_view(page, width, height)
+        rumble, statuses = page.evaluate("window.__rumble"), page.evaluate("window.__statuses")
+    log = "".join(lines)
+    assert proc.returncode == 0, log
+    s = json.loads((tmp_path / "live" / "summary.json").read_text())
+    assert s["outcome"] == "completed" and s["teleop"]["ended_by"] == "done", s["outcome_detail"]
+    assert verdict.startswith("Verdict: completed") and s["outcome_detail"] in verdict, verdict
+    order = ["Press Enter to start", "Move the jaws toward the green ghost", "Away from the console", "The pinch missed",
+             "Close the gripper: Space", "Stitching", "Verdict: completed"]
+    firsts = [next(i for i, line in enumerate(statuses) if text in line) for text in order]
+    assert firsts == sorted(firsts), statuses
+
+    # the framed view: the ghost and the instrument in the middle of the window at the start, the
+    # ghost yellow when the jaws were within the tolerances
+    assert _pixels_near_centre(shots["start"], "green") > 100, "the green ghost is not near the middle"
+    assert _pixels_near_centre(shots["start"], "black") > 500, "the instrument is not near the middle"
+    assert _pixels_near_centre(shots["ready"], "yellow") > 50, "the ready ghost is not yellow near the middle"
+
+    replay = _session("{reach_timeout: 20}", load_events(tmp_path / "live.yaml"))
+    assert _strip(json.loads(dumps(replay.summary))) == _strip(s)  # the same session, tick for tick
+    # what the pinch missed by: the jaws' distance to the needle during its close window
+    t_check, check = replay.logs["grasp_check"]
+    press = next(e["t"] for e in load_events(tmp_path / "live.yaml") if e.get("press") == "Space")
+    window = (t_check >= press - 1e-9) & (t_check <= press + 0.1)  # the pinch closes at once; the page looks every 35 ms
+    e_mm = float(re.search(r"([\d.]+) mm from the needle", missed).group(1))
+    assert 1e3 * check[window, 0].min() - 0.05 <= e_mm <= 1e3 * check[window, 0].max() + 0.05, (missed, check[window])
+    played = _check_rumble(rumble, replay, s["teleop"]["limits"]["rendered_force_n"], min_effects=20)
+    assert max(r["strong"] for r in played) > 0.5  # the guidance pulled: felt
+
+
+# --- the page's server ---------------------------------------------------------------------------
+
+def _this_machines_address():
+    """A non-loopback IPv4 address of this machine (None without one): the UDP socket's
+    connect sends nothing, it only picks the interface of the route."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.connect(("198.51.100.1", 9))  # (a documentation address: nothing is sent)
+            address = s.getsockname()[0]
+        except OSError:
+            return None
+    return None if address.startswith("127.") else address
+
+
+def test_the_page_is_meshcats_own_with_the_overlay_and_receives_the_newest_state():
+    """The served page is pydrake's meshcat.html with its websocket on Meshcat's port and the
+    overlay's script and stylesheet; Meshcat's script is pydrake's; a page listening on /state
+    receives each published state, and wait_delivered returns once it has the newest."""
+    from urllib.request import urlopen
+
+    from pydrake.common import FindResourceOrThrow
+    from pydrake.geometry import Meshcat
+
+    from drake_suture.teleop.page import PageServer
+
+    meshcat = Meshcat()
+    page = PageServer(meshcat.port(), "localhost", range(meshcat.port() + 1, 7100))
+    try:
+        assert page.port > meshcat.port() and page.url() == f"http://localhost:{page.port}/"
+        html = urlopen(page.url(), timeout=10).read().decode()
+        assert f'location.hostname + ":{meshcat.port()}/"' in html and "location.toString()" not in html
+        assert 'src="teleop.js"' in html and 'href="teleop.css"' in html
+        js = Path(FindResourceOrThrow("drake/geometry/meshcat.js")).read_bytes()
+        assert urlopen(page.url() + "meshcat.js", timeout=10).read() == js
+        assert b"vibrationActuator" in urlopen(page.url() + "teleop.js", timeout=10).read()
+        with urlopen(page.url() + "state", timeout=10) as stream:
+            def next_state():
+                while True:
+                    line = stream.readline()
+                    if line.startswith(b"data: "):
+                        return json.loads(line[6:])
+
+            assert next_state() == {}  # nothing published yet
+            page.publish({"kind": "running", "status": "Stitching", "t": 1.25, "force_n": 2.0})
+            assert next_state() == {"kind": "running", "status": "Stitching", "t": 1.25, "force_n": 2.0}
+            page.publish({"kind": "ended", "status": "Verdict: completed"})
+            assert page.wait_delivered(10.0) and next_state()["status"] == "Verdict: completed"
+            assert page.pages() == 1
+    finally:
+        page.close()
+
+
+def test_host_everywhere_serves_the_page_on_this_machines_address():
+    from urllib.request import urlopen
+
+    from drake_suture.teleop.page import PageServer
+
+    address = _this_machines_address()
+    if address is None:
+        pytest.skip("this machine has no address but the loopback one")
+    page = PageServer(7000, "0.0.0.0", range(7001, 7100))
+    try:
+        assert b"teleop.js" in urlopen(f"http://{address}:{page.port}/", timeout=10).read()
+    finally:
+        page.close()
+
+
+def test_host_goes_to_meshcat_and_the_page_and_a_bad_one_is_refused(tmp_path, capsys, monkeypatch):
+    import drake_suture.teleop as teleop
+
+    seen = {}
+
+    def fake(scenario, out, session, meshcat=None, **kw):
+        seen.update(session=session.host, meshcat=meshcat.web_url())
+        raise RuntimeError("stop here")
+
+    monkeypatch.setattr(teleop, "run_teleop", fake)
+    assert cli.main(["teleop", "exp3", "--host", "0.0.0.0", "--out", str(tmp_path / "o")]) == 1
+    assert seen["session"] == "0.0.0.0" and seen["meshcat"].startswith("http://0.0.0.0:"), seen
+    capsys.readouterr()
+    _one_line_exit_2(["teleop", "exp3", "--host", "203.0.113.7", "--out", str(tmp_path / "o")], capsys,
+                     ["--host '203.0.113.7'", "not an address of this machine"], tmp_path / "o")
+    _one_line_exit_2(["teleop", "exp3", "--host", "no-such-host.invalid", "--out", str(tmp_path / "o")], capsys,
+                     ["--host 'no-such-host.invalid'", "not an address or host name"], tmp_path / "o")

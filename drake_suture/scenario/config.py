@@ -49,6 +49,7 @@ from pydrake.common.yaml import yaml_load_typed
 from pydrake.math import RigidTransform
 
 from drake_suture.kinematics import psm
+from drake_suture.kinematics.profiles import STITCH_PROFILES, TimeLaw
 from drake_suture._checks import magnitude, number_in, numbers, numbers_in
 from drake_suture.scenario.bounds import Bound, check_bounds, contents, entry, leaf_fields
 from drake_suture.scenario.fields import check_instance
@@ -99,6 +100,8 @@ class OperatorConfig:
       tremor_band: ``[low, high]`` the tremor's frequency band [Hz] (0 < low <= high).
       shove: ``[t_start, duration, fx, fy, fz]`` extra force [N] (empty: none);
       let_go_time: the hand lets go of the handle then [s] (None: never);
+      absent_spans: ``[start, end]`` spans [s] away from the console (``console.operator_present`` 0);
+      pinch_speed: the hand pinches the MTM gripper when the handle, having moved faster, slows below it [m/s];
       oscillation: ``[t_start, t_end, amplitude N, frequency Hz, ax, ay, az]``.
 
     Ranges: each field declares its own (``python -m drake_suture.scenario bounds``).
@@ -152,6 +155,14 @@ class OperatorConfig:
                                                                           "on the handle"))
     let_go_time: typing.Optional[float] = entry(None, unit="s", what="the hand lets go then (null: never)",
                                                 bound=Bound(text="null or [0, 60] s", why="within the run"))
+    absent_spans: list[list[float]] = entry(
+        default_factory=list, unit="s", what="`[start, end]` spans away from the console: "
+        "`console.operator_present` reads 0 (empty: always present)",
+        bound=Bound(text="start ≤ end in [0, 60] s", why="within the run"))
+    pinch_speed: float = entry(0.005, unit="m/s", what="the hand pinches the MTM gripper once the handle, "
+                               "having moved faster, slows below this (its hand is where it intends)",
+                               bound=Bound(0.0, 0.5, "m/s", low_open=True,
+                                           why="a hand coming to rest; faster than a reach's peak never pinches"))
     oscillation: typing.List[float] = entry(
         default_factory=list, unit="s, N, Hz", what="`[t_start, t_end, amplitude, frequency, ax, ay, az]`",
         bound=Bound(text="t_start ≤ t_end in [0, 60] s, amplitude [0, 50] N, frequency (0, 100] Hz",
@@ -175,6 +186,14 @@ class OperatorConfig:
                       "operator.shove force |(fx, fy, fz)|", 0.0, F, "N")
         if self.let_go_time is not None:
             number_in(self.let_go_time, "operator.let_go_time (or None)", 0.0, T, "s")
+        for i, span in enumerate(self.absent_spans):
+            where = f"operator.absent_spans[{i}]"
+            try:
+                values = numbers(span, where, 2)
+            except ValueError as err:
+                raise ValueError(f"operator.absent_spans must be [start, end] lists; {err}") from err
+            t0 = number_in(values[0], f"{where} start", 0.0, T, "s")
+            number_in(values[1], f"{where} end (start <= end)", t0, T, "s")
         if len(self.oscillation):
             o = numbers(self.oscillation, "operator.oscillation (t_start, t_end, amplitude, frequency, ax, ay, az)", 7)
             number_in(o[0], "operator.oscillation t_start", 0.0, T, "s")
@@ -356,6 +375,12 @@ class SutureScenario:
         ``velocity_limited`` (stretched at the stitch's start so that the planned joint
         speeds stay within the dVRK's velocity limits; see
         :class:`~drake_suture.systems.stitch.StitchExecutor`).
+      stitch_profile: the stitch's time law ``σ(τ)`` (:class:`~drake_suture.kinematics.profiles.TimeLaw`):
+        ``trapezoid`` (the default: the acceleration-limited trapezoid the dVRK's own joint
+        trajectories follow), ``quintic`` (minimum jerk) or ``constant`` (the paper's uniform
+        rate, a velocity step at both ends); it shapes both timings.
+      stitch_blend: the trapezoid's acceleration (and deceleration) phase, a fraction of the
+        stitch's duration.
 
     Every field declares its range and why (``python -m drake_suture.scenario bounds``);
     :meth:`validate` also bounds the run's simulated time by :data:`MAX_SIMULATED_TIME`.
@@ -418,6 +443,10 @@ class SutureScenario:
                        bound=Bound(0.0, 1000.0, low_open=True, why="eq. 8's λ (default 24)"))
     psm_joint_limits: str = entry("paper", what="`paper` (Table II) or `dvrk` (the hardware's range)")
     stitch_timing: str = entry("fixed", what="`fixed` or `velocity_limited`")
+    stitch_profile: str = entry("trapezoid", what="the stitch's time law: `trapezoid`, `quintic` or `constant`")
+    stitch_blend: float = entry(0.1, unit="1", what="the trapezoid's acceleration phase, a fraction of the stitch",
+                                bound=Bound(0.0, 0.5, low_open=True, why="one ramp up and one down in the "
+                                            "stitch; 0.5 is a triangle"))
 
     def resolved_scene(self) -> Scene:
         return self.scene
@@ -425,6 +454,10 @@ class SutureScenario:
     def joint_limits(self) -> psm.JointLimits:
         """The :class:`~drake_suture.kinematics.psm.JointLimits` that ``psm_joint_limits`` names."""
         return psm.joint_limit_set(self.psm_joint_limits)
+
+    def stitch_time_law(self) -> TimeLaw:
+        """The stitch's :class:`~drake_suture.kinematics.profiles.TimeLaw` (``stitch_profile``, ``stitch_blend``)."""
+        return TimeLaw(self.stitch_profile, float(self.stitch_blend))
 
     def validate(self) -> "SutureScenario":
         """Raises ValueError naming the first bad field; returns self.
@@ -474,6 +507,9 @@ class SutureScenario:
         if self.stitch_timing not in STITCH_TIMINGS:
             raise ValueError(f"stitch_timing must be one of {', '.join(map(repr, STITCH_TIMINGS))}; "
                              f"got {self.stitch_timing!r}")
+        if self.stitch_profile not in STITCH_PROFILES:
+            raise ValueError(f"stitch_profile must be one of {', '.join(map(repr, STITCH_PROFILES))}; "
+                             f"got {self.stitch_profile!r}")
         self.__dict__["_validated"] = validated
         return self
 
