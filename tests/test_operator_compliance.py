@@ -13,7 +13,9 @@ from drake_suture.run import run_scenario
 from drake_suture.study import resolve_scenario
 
 COMPLIANCES = (0.0, 0.25, 0.5, 0.75, 1.0)
-# a short stitch and settle: only the reach and the grasp are looked at (z* does not depend on them)
+# a short stitch and settle: only the reach and the grasp are looked at (z* does not depend on them); a hand
+# of 30 N·s/m translational damping, inside the study's U[20, 50] (at the default 10 a low-compliance
+# operator holding its grasp against the saturated guidance wobbles, and its pinch closes on nothing)
 SHORT = "scene: {stitch_duration: 0.1}\nsettle_time: 0.05\n"
 
 
@@ -21,7 +23,7 @@ SHORT = "scene: {stitch_duration: 0.1}\nsettle_time: 0.05\n"
 def grasps():
     out = {}
     for c in COMPLIANCES:
-        s = run_scenario(resolve_scenario("exp3", SHORT + f"operator: {{compliance: {c}}}"), None, plots=False).summary
+        s = run_scenario(resolve_scenario("exp3", SHORT + f"operator: {{compliance: {c}, damping: [30.0, 0.05]}}"), None, plots=False).summary
         out[c] = s
     return out
 

@@ -66,7 +66,8 @@ console's head sensor) and ``gripper`` (1: the MTM gripper's angle [rad], CRTK
 :data:`~drake_suture.kinematics.mtm.GRIPPER_CLOSED` closed). The hand pinches when its hand is
 where it intends: once the reach has begun, the handle has moved faster than
 ``operator.pinch_speed`` and then slows below it (the hand comes to rest where its own target
-and the cues it yields to put it) — checked every 5 ms, at the operator's console only (back
+and the cues it yields to put it) and, with a :class:`GraspGoal`, the reach is over and the
+handle is within :data:`PINCH_REACH` of its goal on the needle — checked every 5 ms, at the operator's console only (back
 from an absence, the handle must move and slow again); the
 pinch closes the gripper at a constant rate over :data:`PINCH_TIME` and holds it closed. A hand
 that has let go pinches nothing: its gripper springs open.
@@ -102,6 +103,8 @@ from drake_suture.kinematics.spatial import (homogeneous, matmul9, matrix_of_pos
 #: How long the simulated hand's pinch takes to close the gripper from open [s] (a deliberate
 #: pinch of the fingers).
 PINCH_TIME = 0.1
+#: How near its goal on the needle the hand must be to pinch [m] (half the jaws' 2 mm tolerance).
+PINCH_REACH = 0.001
 #: The period of the hand's pinch decision [s] (the console's 5 ms tick).
 PINCH_PERIOD = 0.005
 
@@ -453,11 +456,13 @@ class HumanOperator(LeafSystem):
         if not present_at(t, self._absent):
             discrete_state.set_value(self._pinch, [0.0, np.inf])  # back at the console, it starts over
             return
-        _, V, _ = self._errors(context)
+        e, V, _ = self._errors(context)
         speed = math.sqrt(V[0] * V[0] + V[1] * V[1] + V[2] * V[2])
+        off = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
         if speed > self._pinch_speed:
             discrete_state.set_value(self._pinch, [1.0, np.inf])
-        elif moved > 0.5:
+        elif moved > 0.5 and (self._goal is None or (t >= self._t0 + self._T and off <= PINCH_REACH)):
+            # (with a goal on the needle: once the reach is over and the hand is where it intends)
             discrete_state.set_value(self._pinch, [1.0, t])
 
     def pinch_time(self, context) -> float:
