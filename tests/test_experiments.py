@@ -59,8 +59,12 @@ def test_experiment_3_guided_grasp_and_clean_stitch(runs):
     s = result.summary
     opt = s["optimizer"]
     assert s["outcome"] == "completed" and s["stitch_progress_final"] == 1.0
-    events = [e["event"] for e in s["events"]]
+    events = [e["event"] for e in s["events"] if not e["event"].startswith("hands_")]
     assert events == ["grasp", "align_start", "stitch_start", "stitch_end"]
+    # the fully compliant hand moves with the cue and applies almost no force of its own, which
+    # the hands-off detector cannot tell from no hand (systems/hand_contact.py): it reads off for
+    # a span of the reach, the guidance fades and resumes, and the hand still grasps at z*
+    assert all(b - a < 0.3 and b < s["grasp_time_s"] for a, b in s["hands_off_spans_s"])
     t_ev = {e["event"]: e["t"] for e in s["events"]}
     assert t_ev["stitch_start"] == pytest.approx(t_ev["grasp"] + 0.25)  # the alignment, its own phase
     assert t_ev["stitch_end"] == pytest.approx(t_ev["stitch_start"] + 1.0)

@@ -333,13 +333,13 @@ def test_while_the_operator_is_away_the_mtm_renders_nothing_and_the_psm_holds(aw
     assert s["grasp_time_s"] > 0.8 and s["jaw_closes"][0]["on_needle"]
     tj, jaws = logs["jaws"]
     closed = np.flatnonzero(jaws[:, 2] <= 0.0)
-    assert tj[closed[0]] == pytest.approx(s["grasp_time_s"])  # the grasp is the pinch's tick
+    assert tj[closed[0]] == pytest.approx(s["grasp_time_s"], abs=0.0051)  # the grasp: the pinch's 5 ms tick
 
 
 def test_a_pinch_outside_the_grasp_tolerances_closes_the_jaws_on_nothing_and_says_so():
-    """A partly compliant operator (0.5) settles between its own grasp and the guidance's and
-    pinches there: the jaws close on nothing, the summary and the event say how far they were."""
-    s = run("operator: {compliance: 0.5}\nreach_timeout: 2.5").summary
+    """An operator whose hand puts the jaws 8 mm off the needle (across it) pinches there: the jaws
+    close on nothing, the summary and the event say how far they were."""
+    s = run("operator: {hand_position_error: [0.008, 0.0, 0.0]}\nreach_timeout: 2.5").summary
     check_safe(s)
     assert s["outcome"] == "no_grasp" and s["outcome_reason"] == "closed_on_nothing", s["outcome_detail"]
     assert s["closed_on_nothing"] == 1 and s["grasp_time_s"] is None

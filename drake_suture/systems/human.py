@@ -67,8 +67,9 @@ console's head sensor) and ``gripper`` (1: the MTM gripper's angle [rad], CRTK
 where it intends: once the reach has begun, the handle has moved faster than
 ``operator.pinch_speed`` and then slows below it (the hand comes to rest where its own target
 and the cues it yields to put it) and, with a :class:`GraspGoal`, the reach is over and the
-handle is within :data:`PINCH_REACH` of its goal on the needle — checked every 5 ms, at the operator's console only (back
-from an absence, the handle must move and slow again); the
+handle is within :data:`PINCH_REACH` of its goal on the needle, and all of this has held for
+:data:`PINCH_DWELL` — checked every 5 ms, at the operator's console only (back from an absence,
+the handle must move and slow again); the
 pinch closes the gripper at a constant rate over :data:`PINCH_TIME` and holds it closed. A hand
 that has let go pinches nothing: its gripper springs open.
 
@@ -107,6 +108,10 @@ PINCH_TIME = 0.1
 PINCH_REACH = 0.001
 #: The period of the hand's pinch decision [s] (the console's 5 ms tick).
 PINCH_PERIOD = 0.005
+#: How long the hand holds still where it intends before it pinches [s] (a person settles the
+#: jaws before closing them; a hand passing slowly through a turning point of a wobble does not
+#: pinch).
+PINCH_DWELL = 0.1
 
 
 def present_at(t: float, absent_spans) -> bool:
@@ -314,10 +319,11 @@ class HumanOperator(LeafSystem):
         if start_pose is None:
             self.DeclareInitializationUnrestrictedUpdateEvent(self._capture_start)
         self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._update_persistence)
-        # the pinch: [the handle moved faster than pinch_speed, when the pinch began (inf: not yet)]
+        # the pinch: [the handle moved faster than pinch_speed, when the pinch began (inf: not yet),
+        # since when the hand has held still where it intends (inf: it has not)]
         self._absent = tuple((float(a), float(b)) for a, b in op.absent_spans)
         self._pinch_speed = float(op.pinch_speed)
-        self._pinch = self.DeclareDiscreteState(np.array([0.0, np.inf]))
+        self._pinch = self.DeclareDiscreteState(np.array([0.0, np.inf, np.inf]))
         self.DeclarePeriodicDiscreteUpdateEvent(PINCH_PERIOD, 0.0, self._update_pinch)
         self.DeclareVectorOutputPort("operator_present", 1,
                                      lambda c, o: o.SetAtIndex(0, float(present_at(c.get_time(), self._absent))),
@@ -450,20 +456,25 @@ class HumanOperator(LeafSystem):
 
     def _update_pinch(self, context, discrete_state):
         t = context.get_time()
-        moved, t_pinch = context.get_discrete_state(self._pinch).get_value()
+        moved, t_pinch, still_since = context.get_discrete_state(self._pinch).get_value()
         if t < self._t0 or t_pinch < np.inf or self._let_go(t):
             return
         if not present_at(t, self._absent):
-            discrete_state.set_value(self._pinch, [0.0, np.inf])  # back at the console, it starts over
+            discrete_state.set_value(self._pinch, [0.0, np.inf, np.inf])  # back at the console, it starts over
             return
         e, V, _ = self._errors(context)
         speed = math.sqrt(V[0] * V[0] + V[1] * V[1] + V[2] * V[2])
         off = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
         if speed > self._pinch_speed:
-            discrete_state.set_value(self._pinch, [1.0, np.inf])
+            discrete_state.set_value(self._pinch, [1.0, np.inf, np.inf])
         elif moved > 0.5 and (self._goal is None or (t >= self._t0 + self._T and off <= PINCH_REACH)):
             # (with a goal on the needle: once the reach is over and the hand is where it intends)
-            discrete_state.set_value(self._pinch, [1.0, t])
+            if still_since == np.inf:
+                discrete_state.set_value(self._pinch, [1.0, np.inf, t])
+            elif t - still_since >= PINCH_DWELL - 1e-9:
+                discrete_state.set_value(self._pinch, [1.0, t, still_since])
+        elif still_since < np.inf:
+            discrete_state.set_value(self._pinch, [moved, np.inf, np.inf])
 
     def pinch_time(self, context) -> float:
         """When the hand began to pinch the gripper [s] (inf: not yet)."""
@@ -502,4 +513,4 @@ class HumanOperator(LeafSystem):
         output.set_value(RigidTransform(matrix_of_pose12(X_ref)))
 
 
-__all__ = ["GraspGoal", "HumanOperator", "PINCH_TIME", "hand_coupling", "handle_spatial_force", "present_at"]
+__all__ = ["GraspGoal", "HumanOperator", "PINCH_DWELL", "PINCH_TIME", "hand_coupling", "handle_spatial_force", "present_at"]
