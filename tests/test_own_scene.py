@@ -55,7 +55,8 @@ def _check_carried_and_stitched(result, scenario):
     X_start = scene.stitch_geometry().needle_pose(0.0) @ grasp_transform(z, scene.radius)
     assert np.linalg.norm(X_WE[:3, 3] - X_start[:3, 3]) > 0.05
     # carried: at the stitch's start the jaws hold the needle's start pose, tip at p_i
-    events = {e["event"]: e for e in s["events"]}
+    # (the hands-off detector's reading of the fully compliant hand is test_experiments')
+    events = {e["event"]: e for e in s["events"] if not e["event"].startswith("hands_")}
     assert list(events) == ["grasp", "align_start", "stitch_start", "stitch_end"]
     t0 = events["stitch_start"]["t"]
     assert t0 - t_grasp >= 0.25
@@ -237,7 +238,8 @@ def test_the_custom_scene_script_runs_and_reports(tmp_path):
     s = json.loads((tmp_path / "own" / "summary.json").read_text())
     assert s["scenario"] == "own_scene" and s["outcome"] == "completed", s["outcome_detail"]
     assert s["scene"]["needle_pose"]["translation"] == [0.11, -0.02, -0.105]
-    assert [e["event"] for e in s["events"]] == ["grasp", "align_start", "stitch_start", "stitch_end"]
+    task = [e["event"] for e in s["events"] if not e["event"].startswith("hands_")]
+    assert task == ["grasp", "align_start", "stitch_start", "stitch_end"]
     assert r.stdout.strip().splitlines()[-1].startswith("outcome: completed: stitch at 100 %")
     bad = subprocess.run([sys.executable, str(SIMS), "--out", str(tmp_path / "bad"), "--needle", "0", "0", "9"],
                          capture_output=True, text=True, timeout=120)
