@@ -47,3 +47,33 @@ def test_the_dvrk_scene_scores_on_the_kinematics():
     ev = grasp.GraspProblem(e2, num_samples=401, limits=psm.DVRK).evaluate(e2.grasp, gradient=False)
     p = scene_search.speed_profile(ev, psm.DVRK, TimeLaw())
     assert ev.feasible and p["margin"] >= 0.015 and abs(p["s_peak"] - p["s_tov"]) <= 0.02
+
+
+def test_the_alignment_turns_the_roll_when_the_stitch_fits_only_a_turn_away():
+    """The dVRK's roll spans more than a turn, so exp3_dvrk's stitch start has two roll angles
+    inside it, 2π apart. The follower's continuous roll reaches the grasp at the upper one, from
+    which the stitch's +2.2 rad sweep would end beyond +260°; the alignment must end at the lower
+    one (the grasp cost's), turning the roll, within the scenario's alignment bound."""
+    from drake_suture.kinematics import alignment
+    from drake_suture.systems.stitch import StitchExecutor
+
+    sc = LoadScenario(scenario_name="exp3_dvrk")
+    limits = sc.joint_limits()
+    ex = StitchExecutor(sc.resolved_scene(), limits=limits, timing=sc.stitch_timing,
+                        max_align_time=sc.align_time_bound(), profile=sc.stitch_time_law())
+    z = np.array([0.527, 1.118])  # the optimizer's z* in this scene
+    q_low = ex.start_configuration(z)  # the roll in (−π, π]: the grasp cost's path starts here
+    q_high = q_low + np.array([0, 0, 0, 2 * np.pi, 0, 0])
+    assert psm.within_limits(q_low, limits=limits) and psm.within_limits(q_high, limits=limits)
+    inside = lambda q: bool(np.all((q > limits.lower) & (q < limits.upper)))  # noqa: E731
+    assert inside(ex.planned_joint_path(z, q_low)[1]) and not inside(ex.planned_joint_path(z, q_high)[1])
+    for q_a in (q_high, q_high + np.array([0.01, -0.01, 0.002, 0.05, -0.05, 0.03])):  # at the start, and seated off it
+        plan = ex.plan_alignment(z, q_a)
+        assert plan.mode == alignment.JOINT and plan.joint == -4
+        assert plan.q_end[3] == pytest.approx(q_low[3], abs=1e-9)
+        assert inside(ex.planned_joint_path(z, plan.q_end)[1])
+        # a full turn at 0.95 of the roll's velocity and acceleration limits: (10/√3)·2π/T² = 0.95·a₄
+        turn = np.sqrt(10 / np.sqrt(3) * abs(q_a[3] - q_low[3]) / (0.95 * psm.ACCELERATION_LIMITS[3]))
+        assert plan.duration == pytest.approx(turn, rel=1e-9) and plan.duration <= sc.align_time_bound()
+    # where the stitch fits from the grasp's own roll, nothing turns
+    assert ex.plan_alignment(z, q_low).mode == alignment.NONE

@@ -249,13 +249,15 @@ def alignment_plan(logs) -> dict | None:
         return None
     joint = int(joint)
     reasons = {"task": "along the straight task-space path",
-               "joint": "along a joint-space path" + (f" (the straight task-space path crosses joint {joint}'s limit)"
-                                                      if joint else " (the straight task-space path is not plannable)"),
+               "joint": "along a joint-space path" + (
+                   " (the roll turns a full turn: the stitch fits only from its other 2π-equivalent)" if joint < 0
+                   else f" (the straight task-space path crosses joint {joint}'s limit)" if joint
+                   else " (the straight task-space path is not plannable)"),
                "blocked": "the needle cannot be carried to the stitch's start: "
                           + (f"its start pose needs joint {joint} outside its range" if joint
                              else "no path within the joint and velocity limits")
                           + "; the PSM held the needle where it was grasped"}
-    return {"mode": name, "duration_s": float(duration), "joint": joint, "reason": reasons[name]}
+    return {"mode": name, "duration_s": float(duration), "joint": abs(joint), "reason": reasons[name]}
 
 
 def events(scenario, logs, aborted, unreachable: str | None = None):

@@ -48,7 +48,7 @@ import numpy as np
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.math import RigidTransform
 
-from drake_suture.kinematics import psm
+from drake_suture.kinematics import alignment, psm
 from drake_suture.kinematics.profiles import STITCH_PROFILES, TimeLaw
 from drake_suture._checks import magnitude, number_in, numbers, numbers_in
 from drake_suture.scenario.bounds import Bound, check_bounds, contents, entry, leaf_fields
@@ -493,8 +493,14 @@ class SutureScenario:
     def align_time_bound(self) -> float:
         """The longest post-grasp alignment [s]: :data:`ALIGN_TIME` when the needle lies at the
         stitch's start (``scene.needle_pose`` None: the alignment only corrects the grasp's seating),
-        else :data:`MAX_ALIGN_TIME` (the needle is carried to the stitch's start)."""
-        return ALIGN_TIME if self.resolved_scene().needle_pose is None else MAX_ALIGN_TIME
+        else :data:`MAX_ALIGN_TIME` (the needle is carried to the stitch's start); with a roll range
+        wider than a turn (the dVRK's) the first also allows a full turn of the roll
+        (:func:`~drake_suture.kinematics.alignment.roll_turn_time`), for a stitch that fits only from
+        the roll's other 2π-equivalent."""
+        if self.resolved_scene().needle_pose is not None:
+            return MAX_ALIGN_TIME
+        turns = self.joint_limits().span[3] > 2.0 * math.pi
+        return ALIGN_TIME + (alignment.roll_turn_time() if turns else 0.0)
 
 
 def _multiple_of(value: float, step: float, name: str) -> None:

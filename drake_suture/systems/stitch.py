@@ -252,7 +252,18 @@ class StitchExecutor(LeafSystem):
         ``z`` (:func:`drake_suture.kinematics.alignment.plan_alignment`, between ``align_time`` and
         ``max_align_time``)."""
         return alignment.plan_alignment(np.asarray(q_now, float), self._tool_tip_pose(0.0, np.asarray(z, float)),
-                                        self._limits, self._align_time, self._max_align_time)
+                                        self._limits, self._align_time, self._max_align_time,
+                                        stitch_fits=lambda q_s: self.stitch_fits(z, q_s))
+
+    def stitch_fits(self, z, q_start) -> bool:
+        """Whether the stitch's planned joint path (:meth:`planned_joint_path`, grasp ``z``, continued
+        from ``q_start``) is reachable and strictly inside the limits by ``alignment.LIMIT_MARGIN``
+        of each range at every sample."""
+        _, q, _ = self.planned_joint_path(z, q_start)
+        if not np.all(np.isfinite(q)):
+            return False
+        margin = alignment.LIMIT_MARGIN * self._limits.span
+        return bool(np.all((q > self._limits.lower + margin) & (q < self._limits.upper - margin)))
 
     @property
     def align_time(self) -> float:
