@@ -24,7 +24,9 @@ no simulation), under the constraints that keep each experiment's point:
 set's ranges. Each admissible scene also reports, under the stitch's time law
 (``--profile``, ``--blend``), the ``velocity_limited`` durations of experiments 2 and 3
 (:func:`drake_suture.systems.stitch.planned_duration`: within 95 % of the dVRK's joint
-velocity and acceleration limits), experiment 2's speed spike (the peak normalized speed
+velocity and acceleration limits), the ratio of the two experiments' peak normalized
+speeds once each stitch is so timed (``timed_ratio``: what ``--limits dvrk`` runs measure
+under ``stitch_timing: velocity_limited``), experiment 2's speed spike (the peak normalized speed
 over its median along the stitch: what remains of the spike once the timing stretches
 the stitch) and how far ``z*`` lies from a grasp normal to the needle's plane (``|α*|``)
 and from the paper's ``[0, −0.138]``.
@@ -73,7 +75,11 @@ def speed_profile(evaluation: grasp.GraspEvaluation, limits: psm.JointLimits = p
            "margin": float(margin.min()), "s_tov": float(evaluation.s[np.argmax(evaluation.h_s)])}
     if profile is not None:
         out["spike"] = float(v.max() / np.median(v.max(axis=1)))
-        out["velocity_limited_s"] = max(1.0, planned_duration(evaluation.s, dq_ds, profile))
+        duration = max(1.0, planned_duration(evaluation.s, dq_ds, profile))
+        sigma, rate, _ = profile.samples(np.linspace(0.0, 1.0, 2001))
+        along = np.stack([np.interp(sigma, evaluation.s, v[:, j]) for j in range(6)], axis=1)
+        out["velocity_limited_s"] = duration
+        out["timed_peak"] = float((along * rate[:, None]).max() / duration)  # ranges/s under that timing
     return out
 
 
@@ -146,7 +152,10 @@ def score_scene(position, rpy_deg, exp2_margin: float = 0.015, exp3_margin: floa
         return out | {"why": "no admissible experiment-2 grasp"}
     z2, p2 = best2
     z_star = np.asarray(result.z_star, dtype=float)
-    return out | {"ok": True, "why": "", "ratio": round(p2["peak"] / p3["peak"], 3),
+    timed = {}
+    if profile is not None:  # the ratio of the peak normalized speeds [ranges/s] of the velocity-limited stitches
+        timed = {"timed_ratio": round(p2["timed_peak"] / p3["timed_peak"], 3)}
+    return out | {"ok": True, "why": "", "ratio": round(p2["peak"] / p3["peak"], 3), **timed,
                   "z_star_alpha_deg": round(float(np.degrees(abs(z_star[1]))), 2),
                   "z_star_to_paper": round(float(np.linalg.norm(z_star - PAPER_Z_STAR)), 4),
                   "exp1": exp1.reason, "exp2_grasp": [round(float(v), 4) for v in z2],
@@ -222,6 +231,10 @@ def main(argv=None) -> None:
     print(f"{args.samples} scenes in {time.perf_counter() - start:.0f} s: {admissible} meet every constraint")
     for r in sorted(found, key=lambda r: -r["ratio"])[:args.top]:
         print(json.dumps(r))
+    if found:
+        print("largest timed ratio (the velocity-limited stitches' peak normalized speeds, exp. 2 over exp. 3):")
+        for r in sorted(found, key=lambda r: -r["timed_ratio"])[:args.top]:
+            print(json.dumps(r))
     if found:
         print("nearest a grasp normal to the needle's plane (smallest |alpha*|):")
         for r in sorted(found, key=lambda r: r["z_star_alpha_deg"])[:args.top]:
