@@ -66,7 +66,8 @@ _DERIVED = ["stitch_progress", "needle_tip_desired", "needle_tip_position", "tov
 _SLOW = ["grasp", "cost", "optimizer_iterations", "optimizer_status", "grasp_valid", "rendered_wrench",
          "human_wrench_estimate", "mtm_state", "estimate_age", "estimate_rejected", "guiding",
          "controller_input_fault", "mtm_torque", "mtm_torque_demand", "mtm_torque_saturated",
-         "stitch_duration", "stitch_end_time", "grasp_command", "grasp_check", "phase", "alignment"]
+         "stitch_duration", "stitch_end_time", "grasp_command", "grasp_check", "phase", "alignment",
+         "operator_present", "jaws", "hand_on_handle", "observed_hand_wrench"]
 #: Logged for a dataset only (``build(..., poses=True)``): the needle's true and estimated
 #: poses, ``[x, y, z, qw, qx, qy, qz]`` (:class:`~drake_suture.systems.pose_vector.PoseVector`), at 5 ms.
 _POSES = ["needle_pose", "needle_pose_estimate"]
@@ -183,15 +184,16 @@ class RunState:
 
 
 def build(scenario: SutureScenario, meshcat=None, operator: str | None = "simulated", connect=None,
-          record: bool = True, poses: bool = False) -> Build:
+          record: bool = True, poses: bool = False, psm_command: str = "task") -> Build:
     """The run's diagram (``MakeSutureDiagram`` in a diagram of its own with the log sinks),
     its Context set to the initial conditions. ``connect(builder, suture)``, when given, wires
     what drives an ``operator=None`` diagram's inputs before the diagram is built.
     ``record``: with a Meshcat, record the visualization for ``meshcat.html``. ``poses``: log the
-    needle's true and estimated poses too (:data:`_POSES`, for a dataset)."""
+    needle's true and estimated poses too (:data:`_POSES`, for a dataset). ``psm_command``: see
+    :func:`~drake_suture.diagram.BuildSutureDiagram` (``"input"``: ``connect`` drives ``psm.servo_jp``)."""
     scene = scenario.resolved_scene()
     builder = DiagramBuilder()
-    handles = BuildSutureDiagram(scenario, meshcat, operator)
+    handles = BuildSutureDiagram(scenario, meshcat, operator, psm_command)
     suture = builder.AddNamedSystem("suture", handles.diagram)
     if connect is not None:
         connect(builder, suture)
