@@ -23,6 +23,17 @@ def _min_jerk_peak_fraction(q_path_of_sigma, duration, n=4001):
     return speed.max(axis=0) / psm.VELOCITY_LIMITS
 
 
+def _min_jerk_peak_acceleration_fraction(q_path_of_sigma, duration, n=4001):
+    """Peak joint acceleration / acceleration limit of a path ``q(σ)`` on the minimum-jerk profile in
+    ``duration``, by second finite differences in time."""
+    t = np.linspace(0.0, duration, n)
+    tau = t / duration
+    sigma = tau**3 * (10 - 15 * tau + 6 * tau**2)
+    q = np.array([q_path_of_sigma(s) for s in sigma])
+    acceleration = np.abs(np.diff(q, 2, axis=0)) / (t[1] - t[0]) ** 2
+    return acceleration.max(axis=0) / psm.ACCELERATION_LIMITS
+
+
 def test_a_task_path_through_the_roll_limit_becomes_a_joint_path_inside_the_limits():
     q_goal = np.array([0.1, -0.3, 0.12, 3.0, 0.2, 0.1])  # roll at +172°
     q_a = np.array([0.15, -0.25, 0.13, -3.0, 0.1, 0.0])  # roll at -172°: 16° away through ±180°
@@ -38,9 +49,10 @@ def test_a_task_path_through_the_roll_limit_becomes_a_joint_path_inside_the_limi
     line = lambda s: q_a + s * (plan.q_end - q_a)  # noqa: E731
     path = np.array([line(s) for s in np.linspace(0, 1, 201)])
     assert np.all(psm.within_limits(path))
-    # the duration: the fastest joint (the roll's 344° sweep) at 95 % of its velocity limit
-    fraction = _min_jerk_peak_fraction(line, plan.duration)
-    assert fraction.max() == pytest.approx(0.95, rel=1e-4) and int(np.argmax(fraction)) == 3
+    # the duration: the roll's 344° sweep at 95 % of its acceleration limit (its velocity stays below)
+    accel = _min_jerk_peak_acceleration_fraction(line, plan.duration)
+    assert accel.max() == pytest.approx(0.95, rel=1e-3) and int(np.argmax(accel)) == 3
+    assert _min_jerk_peak_fraction(line, plan.duration).max() < 0.95
 
 
 def test_a_task_path_inside_the_limits_is_kept_and_timed_by_the_velocity_limits():
