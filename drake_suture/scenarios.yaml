@@ -67,8 +67,9 @@ _dvrk_placement: &dvrk_placement
   rcm_position: [0.1113, 0.0102, -0.1025]
   rcm_rpy_deg: [33.15, -63.91, -154.3]
 
-# Experiment 1 on the hardware: the grasp by eye (towards the tail, normal to the needle's
-# plane) runs the roll into the dVRK's +260 deg.
+# Experiment 1 on the hardware: a grasp by eye (towards the tail, the jaws rolled 17 deg from
+# normal to the needle's plane) runs the wrist yaw into the dVRK's +80 deg from either of the
+# roll's 2-pi-equivalents (normal to the plane, [0.15, 0], the stitch fits after a turn of the roll).
 exp1_dvrk:
   <<: *executed
   psm_joint_limits: dvrk
@@ -76,7 +77,7 @@ exp1_dvrk:
   scene:
     <<: *dvrk_placement
     stitch: *stitch_exp1
-    grasp: [0.15, 0.0]
+    grasp: [0.15, -0.3]
 
 # Experiment 2 on the hardware: the stitch moved 7 cm along y; the grasp (the search's) keeps
 # every joint >= 1.5 % of its range from the hardware's limits, its speed peak at the TOV minimum.

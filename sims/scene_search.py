@@ -9,7 +9,9 @@ the ratio depends on where the PSM stands. This script scores the shipped scene 
 then random scenes on the experiments' kinematics (closed-form IK along the stitch,
 no simulation), under the constraints that keep each experiment's point:
 
-- experiment 1 (``z = [0.15, 0]``) runs into a joint limit;
+- experiment 1 (``z = [0.15, 0]``, or ``--exp1-grasp``) runs into a joint limit, from either of
+  the roll's 2π-equivalents inside the range (the stitch executor's alignment turns the roll to
+  the one the stitch fits from, :func:`fits_a_turn_away`);
 - experiment 3: the stitch at ``z0 = [0, 0]`` is feasible, and at the optimizer's
   ``z*`` every joint stays at least ``--exp3-margin`` of its range from its limits;
 - experiment 2: a grasp (searched: a 21 x 31 grid on ``[n, α]``, then a pattern search
@@ -83,6 +85,20 @@ def speed_profile(evaluation: grasp.GraspEvaluation, limits: psm.JointLimits = p
     return out
 
 
+def fits_a_turn_away(evaluation: grasp.GraspEvaluation, limits: psm.JointLimits) -> bool:
+    """Whether the grasp's joint path, started from the roll's other 2π-equivalent (the cost starts
+    it in (−π, π]), is reachable and strictly inside ``limits``: the stitch executor's alignment turns
+    the roll there when the stitch fits only from it (a roll range wider than a turn, as the dVRK's)."""
+    q = evaluation.q
+    if q is None or not np.all(np.isfinite(q)):
+        return False
+    for k in (-1, 1):
+        shifted = q + np.array([0.0, 0.0, 0.0, 2.0 * np.pi * k, 0.0, 0.0])
+        if np.all((shifted > limits.lower) & (shifted < limits.upper)):
+            return True
+    return False
+
+
 def _scenes(position, rpy_deg):
     scenes = [LoadScenario(scenario_name=f"exp{k}").scene for k in (1, 2, 3)]
     for s in scenes:
@@ -131,16 +147,19 @@ def best_experiment2_grasp(scene, min_margin: float, limits: psm.JointLimits = p
 
 
 def score_scene(position, rpy_deg, exp2_margin: float = 0.015, exp3_margin: float = 0.06,
-                limits: psm.JointLimits = psm.PAPER, profile: TimeLaw | None = None) -> dict:
+                limits: psm.JointLimits = psm.PAPER, profile: TimeLaw | None = None, exp1_grasp=None) -> dict:
     """Score one RCM pose: ``{"ok": bool, "why": ..., "ratio": ..., ...}`` (constraints under
-    ``limits``; with a time law ``profile``, the timing figures of :func:`speed_profile` too)."""
+    ``limits``; with a time law ``profile``, the timing figures of :func:`speed_profile` too).
+    ``exp1_grasp``: experiment 1's grasp by eye (default the ``exp1`` scenario's)."""
     e1, e2, e3 = _scenes(position, rpy_deg)
     out = {"rcm_position": [round(float(v), 4) for v in position],
            "rcm_rpy_deg": [round(float(v), 2) for v in rpy_deg], "ok": False}
     if not grasp.GraspProblem(e3, num_samples=51, limits=limits).evaluate(e3.z0, gradient=False).feasible:
         return out | {"why": "experiment 3 infeasible at z0"}
+    if exp1_grasp is not None:
+        e1.grasp = [float(v) for v in exp1_grasp]
     exp1 = grasp.GraspProblem(e1, num_samples=101, limits=limits).evaluate(e1.grasp, gradient=False)
-    if exp1.feasible or "limit" not in exp1.reason:
+    if exp1.feasible or "limit" not in exp1.reason or fits_a_turn_away(exp1, limits):
         return out | {"why": "experiment 1 meets no joint limit"}
     result = grasp.optimize(e3, limits=limits)
     p3 = speed_profile(grasp.GraspProblem(e3, num_samples=401, limits=limits).evaluate(result.z_star, gradient=False),
@@ -206,6 +225,8 @@ def main(argv=None) -> None:
     parser.add_argument("--profile", choices=STITCH_PROFILES, default="trapezoid",
                         help="the stitch's time law of the timing figures (default trapezoid)")
     parser.add_argument("--blend", type=float, default=0.1, help="the trapezoid's blend fraction (default 0.1)")
+    parser.add_argument("--exp1-grasp", nargs=2, type=float, default=None, metavar=("N", "ALPHA"),
+                        help="experiment 1's grasp by eye (default the exp1 scenario's, [0.15, 0])")
     parser.add_argument("--scenario", default="exp3", help="the shipped scene scored first (default exp3)")
     parser.add_argument("--max-distance", type=float, default=None,
                         help="draw the RCM within this distance of the needle centre [m] (default: none for paper; "
@@ -219,11 +240,13 @@ def main(argv=None) -> None:
     max_distance = args.max_distance if args.max_distance is not None else (0.2 if args.limits == "dvrk" else np.inf)
     shipped = LoadScenario(scenario_name=args.scenario).scene
     print("shipped scene:", json.dumps(score_scene(shipped.rcm_position, shipped.rcm_rpy_deg,
-                                                  args.exp2_margin, args.exp3_margin, limits, profile)))
+                                                  args.exp2_margin, args.exp3_margin, limits, profile,
+                                                  args.exp1_grasp)))
     rng = np.random.default_rng(args.seed)
     start, found, admissible = time.perf_counter(), [], 0
     for _ in range(args.samples):
-        r = score_scene(*random_scene(rng, max_distance), args.exp2_margin, args.exp3_margin, limits, profile)
+        r = score_scene(*random_scene(rng, max_distance), args.exp2_margin, args.exp3_margin, limits, profile,
+                        args.exp1_grasp)
         admissible += r["ok"]
         if r["ok"]:
             found.append(r)

@@ -27,8 +27,8 @@ def test_the_dvrk_scenes_share_one_placement_and_the_papers_stitches():
         assert s.stitch_profile == "trapezoid"
         assert vars(s.scene.stitch) == vars(p.scene.stitch)  # the paper's stitches, only the PSM moved
         assert s.scene.rcm_position == e1.scene.rcm_position and s.scene.rcm_rpy_deg == e1.scene.rcm_rpy_deg
-    # experiment 1's grasp by eye: towards the tail, normal to the needle's plane (the paper's preferred)
-    assert e1.scene.grasp == [0.15, 0.0] and e3.operator.intended_grasp == [0.15, 0.0]
+    # experiment 1's grasp by eye: towards the tail, rolled 17° from normal to the needle's plane
+    assert e1.scene.grasp == [0.15, -0.3] and e3.operator.intended_grasp == [0.15, 0.0]
     assert e3.scene.z0 == [0.0, 0.0] and e3.scene.grasp is None
 
 
@@ -37,9 +37,13 @@ def test_the_dvrk_scene_scores_on_the_kinematics():
     range): exp. 1 meets a hardware limit, exp. 3's optimum stays clear, exp. 2 peaks at the TOV maximum."""
     scene = LoadScenario(scenario_name="exp3_dvrk").scene
     r = scene_search.score_scene(scene.rcm_position, scene.rcm_rpy_deg, exp3_margin=0.055, limits=psm.DVRK,
-                                 profile=TimeLaw())
+                                 profile=TimeLaw(), exp1_grasp=[0.15, -0.3])
     assert r["ok"], r["why"]
-    assert "limit" in r["exp1"]
+    assert "joint 6 reaches its limit" in r["exp1"]
+    # normal to the plane, [0.15, 0], the roll meets +260° from the cost's start, but the stitch fits a
+    # turn away (where the alignment takes it): no joint limit for experiment 1 there
+    assert scene_search.score_scene(scene.rcm_position, scene.rcm_rpy_deg, exp3_margin=0.055, limits=psm.DVRK,
+                                    exp1_grasp=[0.15, 0.0])["why"] == "experiment 1 meets no joint limit"
     assert r["exp3"]["margin"] >= 0.055
     assert abs(r["exp2"]["s_peak"] - r["exp2"]["s_tov"]) <= 0.02
     # the shipped exp2_dvrk grasp is admissible there: no hardware limit, its speed peak at the singularity
