@@ -2,6 +2,7 @@
 
     python sims/scene_search.py [--samples N] [--seed S] [--top K] [--limits paper|dvrk]
                                 [--profile trapezoid|quintic|constant] [--blend B]
+                                [--exp1-grasp N ALPHA] [--z-star-only]
 
 The paper shows experiment 2's peak joint speed (normalized per joint by its range) about
 10x experiment 3's (Fig. 8c against 6c). The paper does not give its scene, so
@@ -183,6 +184,25 @@ def score_scene(position, rpy_deg, exp2_margin: float = 0.015, exp3_margin: floa
                   "exp3": {k: round(v, 4) for k, v in p3.items()}}
 
 
+def score_z_star(position, rpy_deg, exp3_margin: float = 0.06, limits: psm.JointLimits = psm.PAPER) -> dict:
+    """Experiment 3 alone at one RCM pose: where its ``z*`` lies (``{"ok", "why", "z_star", "z_star_alpha_deg",
+    "z_star_to_paper", "margin"}``; ok when the stitch is feasible at ``z0`` and ``z*`` keeps every joint
+    ``exp3_margin`` of its range from ``limits``)."""
+    e3 = _scenes(position, rpy_deg)[2]
+    out = {"rcm_position": [round(float(v), 4) for v in position],
+           "rcm_rpy_deg": [round(float(v), 2) for v in rpy_deg], "ok": False}
+    if not grasp.GraspProblem(e3, num_samples=51, limits=limits).evaluate(e3.z0, gradient=False).feasible:
+        return out | {"why": "experiment 3 infeasible at z0"}
+    result = grasp.optimize(e3, limits=limits)
+    evaluation = grasp.GraspProblem(e3, num_samples=401, limits=limits).evaluate(result.z_star, gradient=False)
+    margin = float(limits.margin_fraction(evaluation.q).min()) if evaluation.feasible else 0.0
+    z_star = np.asarray(result.z_star, dtype=float)
+    return out | {"ok": bool(np.isfinite(result.cost) and margin >= exp3_margin), "why": "",
+                  "z_star": [round(float(v), 4) for v in z_star], "margin": round(margin, 4),
+                  "z_star_alpha_deg": round(float(np.degrees(abs(z_star[1]))), 2),
+                  "z_star_to_paper": round(float(np.linalg.norm(z_star - PAPER_Z_STAR)), 4)}
+
+
 def _axis_angle(u, angle):
     """The rotation by ``angle`` about the direction ``u``."""
     u = np.asarray(u, float)
@@ -231,6 +251,9 @@ def main(argv=None) -> None:
     parser.add_argument("--max-distance", type=float, default=None,
                         help="draw the RCM within this distance of the needle centre [m] (default: none for paper; "
                              "0.2 for dvrk, whose 0.24 m insertion rejects most farther scenes)")
+    parser.add_argument("--z-star-only", action="store_true",
+                        help="score experiment 3 alone: where z* lies in each scene whose exp. 3 is admissible, "
+                             "nearest a grasp normal to the needle's plane first")
     args = parser.parse_args(argv)
     if args.samples < 0 or args.top < 1:
         parser.error("--samples must be >= 0 and --top >= 1")
@@ -243,6 +266,17 @@ def main(argv=None) -> None:
                                                   args.exp2_margin, args.exp3_margin, limits, profile,
                                                   args.exp1_grasp)))
     rng = np.random.default_rng(args.seed)
+    if args.z_star_only:
+        start, found = time.perf_counter(), []
+        for _ in range(args.samples):
+            r = score_z_star(*random_scene(rng, max_distance), args.exp3_margin, limits)
+            if r["ok"]:
+                found.append(r)
+                print("exp3 admissible:", json.dumps(r), flush=True)
+        print(f"{args.samples} scenes in {time.perf_counter() - start:.0f} s: {len(found)} with experiment 3 admissible")
+        for r in sorted(found, key=lambda r: r["z_star_alpha_deg"])[:args.top]:
+            print(json.dumps(r))
+        return
     start, found, admissible = time.perf_counter(), [], 0
     for _ in range(args.samples):
         r = score_scene(*random_scene(rng, max_distance), args.exp2_margin, args.exp3_margin, limits, profile,
