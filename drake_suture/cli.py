@@ -201,6 +201,7 @@ def _register_step_response(sub) -> None:
 
 def _cmd_study(args) -> int:
     from drake_suture.study import run_study
+    from drake_suture.study.stats import summary_lines
 
     result = run_study(args.name, args.operators, args.out, seed=args.seed, workers=args.workers,
                        address=args.address, override=args.override, scenario_file=args.scenario_file,
@@ -209,17 +210,7 @@ def _cmd_study(args) -> int:
                        dataset=args.dataset)
     s = result.stats
     lines = [f"{result.computed} runs computed, {s['runs']} in the table ({s['errors']} errors): {result.out / 'runs.csv'}"]
-    for arm in ("guided", "unguided"):
-        r = s["success"][arm]
-        ci = r["ci95"]
-        lines.append(f"success {arm}: {r['successes']}/{r['runs']}" +
-                     (f" = {r['rate']:.1%} (95 % CI {ci[0]:.1%}-{ci[1]:.1%})" if ci else ""))
-    for metric, m in s["metrics"].items():
-        if m["pairs"]:
-            p = m["p_value"]
-            lines.append(f"{metric}: median guided {m['median_guided']:.4g}, unguided {m['median_unguided']:.4g} "
-                         f"({m['pairs']} pairs; Wilcoxon p = {p:.3g})" if p is not None else
-                         f"{metric}: {m['pairs']} pairs; {m['note']}")
+    lines += summary_lines(s)
     print("\n".join(lines))
     print("wrote stats.json" + (" and the figures" if result.figures else "") + f" in {result.out}/")
     return 0
@@ -258,6 +249,7 @@ def _cmd_teleop(args) -> int:
 
     from drake_suture.results.files import OutputFolder
     from drake_suture.teleop import Session, check_record_path, load_events, run_teleop
+    from drake_suture.teleop.page import check_host
 
     extra = []
     if args.reach_timeout is not None:
@@ -280,6 +272,7 @@ def _cmd_teleop(args) -> int:
     record = check_record_path(args.record) if args.record else None
     if args.wait_timeout is not None and not (math.isfinite(args.wait_timeout) and args.wait_timeout > 0):
         raise ValueError(f"--wait-timeout must be > 0 s; got {args.wait_timeout:g}")
+    check_host(args.host)
     if args.port is not None and not 7000 <= args.port <= 7099:
         raise ValueError(f"--port must lie in [7000, 7099] (Meshcat's range); got {args.port}")
     dataset = None
@@ -292,11 +285,12 @@ def _cmd_teleop(args) -> int:
         from pydrake.geometry import Meshcat, MeshcatParams
 
         params = MeshcatParams()
-        params.host = "localhost"
+        params.host = args.host
         if args.port is not None:
             params.port = args.port
         meshcat = Meshcat(params)
-        session = Session(headless=args.headless, events=events, record=record, wait_timeout=args.wait_timeout)
+        session = Session(headless=args.headless, events=events, record=record, wait_timeout=args.wait_timeout,
+                          host=args.host)
         result = run_teleop(scenario, out, session, meshcat=meshcat, plots=not args.no_plots, dataset=dataset)
     s = result.summary
     print(dumps({key: s[key] for key in ("scenario", "outcome", "outcome_reason", "grasp_z", "stitch_progress_final",
@@ -333,11 +327,13 @@ def _overrides_field(text: str | None, name: str) -> bool:
 def _register_teleop(sub) -> None:
     from drake_suture.systems.teleop_keys import KEYS, key_label
 
-    keys = "\n".join(f"  {c:8s} {key_label(c)}" for c in KEYS)
+    keys = "\n".join([f"  {'Enter':8s} start the session (the page says when it is ready)"]
+                     + [f"  {c:8s} {key_label(c)}" for c in KEYS])
     p = sub.add_parser(
         "teleop", help="guided teleoperation by a person in the browser (Meshcat), at real time",
-        description="Starts Meshcat, prints its URL, waits for a browser and runs the scenario at real time "
-                    "with the person's keys (or gamepad) driving a hand target coupled to the MTM handle.",
+        description="Starts Meshcat and serves the session's page, prints its URL, waits for a browser and for "
+                    "Enter in the page, and runs the scenario at real time with the person's keys (or gamepad) "
+                    "driving a hand target coupled to the MTM handle; the page's status line says what to do next.",
         epilog="keys (KeyboardEvent.code; moves along the world axes of the scene, turns about the jaws' own axes):\n" + keys,
         formatter_class=argparse.RawDescriptionHelpFormatter)
     _add_scenario_arguments(p, overrides=False)
@@ -352,6 +348,9 @@ def _register_teleop(sub) -> None:
                         "person takes longer than the script); not with --override's reach_timeout")
     p.add_argument("--no-guidance", action="store_true", help="start with the guidance off (G toggles it)")
     p.add_argument("--port", type=int, help="Meshcat's port, in [7000, 7099] (default: the first free one)")
+    p.add_argument("--host", default="localhost",
+                   help="the address the page and Meshcat listen on (default: localhost; 0.0.0.0 or * for every "
+                        "interface, so the page opens from another machine; or an SSH tunnel: docs/teleop.md)")
     p.add_argument("--wait-timeout", type=float, default=None, help="give up waiting for a browser after this [s]")
     p.add_argument("--no-plots", action="store_true", help="write summary.json only (no figures)")
     p.add_argument("--dataset", metavar="FILE.mcap",
