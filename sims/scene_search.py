@@ -273,7 +273,8 @@ def main(argv=None) -> None:
             if r["ok"]:
                 found.append(r)
                 print("exp3 admissible:", json.dumps(r), flush=True)
-        print(f"{args.samples} scenes in {time.perf_counter() - start:.0f} s: {len(found)} with experiment 3 admissible")
+        print(f"{args.samples} scenes in {time.perf_counter() - start:.0f} s: "
+              f"{len(found)} with experiment 3 admissible")
         for r in sorted(found, key=lambda r: r["z_star_alpha_deg"])[:args.top]:
             print(json.dumps(r))
         return

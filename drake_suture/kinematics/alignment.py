@@ -200,5 +200,5 @@ def plan_alignment(q_a, X_goal, limits: psm.JointLimits, min_duration: float, ma
                          f"along a joint-space path ({why_task})")
 
 
-__all__ = ["AlignmentPlan", "plan_alignment", "task_path", "joint_path_duration", "roll_turn_time", "MODES", "NONE", "TASK",
-           "JOINT", "BLOCKED", "PATH_SAMPLES", "LIMIT_MARGIN"]
+__all__ = ["AlignmentPlan", "plan_alignment", "task_path", "joint_path_duration", "roll_turn_time", "MODES", "NONE",
+           "TASK", "JOINT", "BLOCKED", "PATH_SAMPLES", "LIMIT_MARGIN"]
