@@ -2,6 +2,7 @@
 
     python sims/scene_search.py [--samples N] [--seed S] [--top K] [--limits paper|dvrk]
                                 [--profile trapezoid|quintic|constant] [--blend B]
+                                [--exp1-grasp N ALPHA] [--z-star-only]
 
 The paper shows experiment 2's peak joint speed (normalized per joint by its range) about
 10x experiment 3's (Fig. 8c against 6c). The paper does not give its scene, so
@@ -9,7 +10,9 @@ the ratio depends on where the PSM stands. This script scores the shipped scene 
 then random scenes on the experiments' kinematics (closed-form IK along the stitch,
 no simulation), under the constraints that keep each experiment's point:
 
-- experiment 1 (``z = [0.15, 0]``) runs into a joint limit;
+- experiment 1 (``z = [0.15, 0]``, or ``--exp1-grasp``) runs into a joint limit, from either of
+  the roll's 2π-equivalents inside the range (the stitch executor's alignment turns the roll to
+  the one the stitch fits from, :func:`fits_a_turn_away`);
 - experiment 3: the stitch at ``z0 = [0, 0]`` is feasible, and at the optimizer's
   ``z*`` every joint stays at least ``--exp3-margin`` of its range from its limits;
 - experiment 2: a grasp (searched: a 21 x 31 grid on ``[n, α]``, then a pattern search
@@ -24,7 +27,9 @@ no simulation), under the constraints that keep each experiment's point:
 set's ranges. Each admissible scene also reports, under the stitch's time law
 (``--profile``, ``--blend``), the ``velocity_limited`` durations of experiments 2 and 3
 (:func:`drake_suture.systems.stitch.planned_duration`: within 95 % of the dVRK's joint
-velocity and acceleration limits), experiment 2's speed spike (the peak normalized speed
+velocity and acceleration limits), the ratio of the two experiments' peak normalized
+speeds once each stitch is so timed (``timed_ratio``: what ``--limits dvrk`` runs measure
+under ``stitch_timing: velocity_limited``), experiment 2's speed spike (the peak normalized speed
 over its median along the stitch: what remains of the spike once the timing stretches
 the stitch) and how far ``z*`` lies from a grasp normal to the needle's plane (``|α*|``)
 and from the paper's ``[0, −0.138]``.
@@ -73,8 +78,26 @@ def speed_profile(evaluation: grasp.GraspEvaluation, limits: psm.JointLimits = p
            "margin": float(margin.min()), "s_tov": float(evaluation.s[np.argmax(evaluation.h_s)])}
     if profile is not None:
         out["spike"] = float(v.max() / np.median(v.max(axis=1)))
-        out["velocity_limited_s"] = max(1.0, planned_duration(evaluation.s, dq_ds, profile))
+        duration = max(1.0, planned_duration(evaluation.s, dq_ds, profile))
+        sigma, rate, _ = profile.samples(np.linspace(0.0, 1.0, 2001))
+        along = np.stack([np.interp(sigma, evaluation.s, v[:, j]) for j in range(6)], axis=1)
+        out["velocity_limited_s"] = duration
+        out["timed_peak"] = float((along * rate[:, None]).max() / duration)  # ranges/s under that timing
     return out
+
+
+def fits_a_turn_away(evaluation: grasp.GraspEvaluation, limits: psm.JointLimits) -> bool:
+    """Whether the grasp's joint path, started from the roll's other 2π-equivalent (the cost starts
+    it in (−π, π]), is reachable and strictly inside ``limits``: the stitch executor's alignment turns
+    the roll there when the stitch fits only from it (a roll range wider than a turn, as the dVRK's)."""
+    q = evaluation.q
+    if q is None or not np.all(np.isfinite(q)):
+        return False
+    for k in (-1, 1):
+        shifted = q + np.array([0.0, 0.0, 0.0, 2.0 * np.pi * k, 0.0, 0.0])
+        if np.all((shifted > limits.lower) & (shifted < limits.upper)):
+            return True
+    return False
 
 
 def _scenes(position, rpy_deg):
@@ -125,16 +148,19 @@ def best_experiment2_grasp(scene, min_margin: float, limits: psm.JointLimits = p
 
 
 def score_scene(position, rpy_deg, exp2_margin: float = 0.015, exp3_margin: float = 0.06,
-                limits: psm.JointLimits = psm.PAPER, profile: TimeLaw | None = None) -> dict:
+                limits: psm.JointLimits = psm.PAPER, profile: TimeLaw | None = None, exp1_grasp=None) -> dict:
     """Score one RCM pose: ``{"ok": bool, "why": ..., "ratio": ..., ...}`` (constraints under
-    ``limits``; with a time law ``profile``, the timing figures of :func:`speed_profile` too)."""
+    ``limits``; with a time law ``profile``, the timing figures of :func:`speed_profile` too).
+    ``exp1_grasp``: experiment 1's grasp by eye (default the ``exp1`` scenario's)."""
     e1, e2, e3 = _scenes(position, rpy_deg)
     out = {"rcm_position": [round(float(v), 4) for v in position],
            "rcm_rpy_deg": [round(float(v), 2) for v in rpy_deg], "ok": False}
     if not grasp.GraspProblem(e3, num_samples=51, limits=limits).evaluate(e3.z0, gradient=False).feasible:
         return out | {"why": "experiment 3 infeasible at z0"}
+    if exp1_grasp is not None:
+        e1.grasp = [float(v) for v in exp1_grasp]
     exp1 = grasp.GraspProblem(e1, num_samples=101, limits=limits).evaluate(e1.grasp, gradient=False)
-    if exp1.feasible or "limit" not in exp1.reason:
+    if exp1.feasible or "limit" not in exp1.reason or fits_a_turn_away(exp1, limits):
         return out | {"why": "experiment 1 meets no joint limit"}
     result = grasp.optimize(e3, limits=limits)
     p3 = speed_profile(grasp.GraspProblem(e3, num_samples=401, limits=limits).evaluate(result.z_star, gradient=False),
@@ -146,13 +172,35 @@ def score_scene(position, rpy_deg, exp2_margin: float = 0.015, exp3_margin: floa
         return out | {"why": "no admissible experiment-2 grasp"}
     z2, p2 = best2
     z_star = np.asarray(result.z_star, dtype=float)
-    return out | {"ok": True, "why": "", "ratio": round(p2["peak"] / p3["peak"], 3),
+    timed = {}
+    if profile is not None:  # the ratio of the peak normalized speeds [ranges/s] of the velocity-limited stitches
+        timed = {"timed_ratio": round(p2["timed_peak"] / p3["timed_peak"], 3)}
+    return out | {"ok": True, "why": "", "ratio": round(p2["peak"] / p3["peak"], 3), **timed,
                   "z_star_alpha_deg": round(float(np.degrees(abs(z_star[1]))), 2),
                   "z_star_to_paper": round(float(np.linalg.norm(z_star - PAPER_Z_STAR)), 4),
                   "exp1": exp1.reason, "exp2_grasp": [round(float(v), 4) for v in z2],
                   "exp2": {k: round(v, 4) for k, v in p2.items()},
                   "exp3_z_star": [round(float(v), 4) for v in result.z_star],
                   "exp3": {k: round(v, 4) for k, v in p3.items()}}
+
+
+def score_z_star(position, rpy_deg, exp3_margin: float = 0.06, limits: psm.JointLimits = psm.PAPER) -> dict:
+    """Experiment 3 alone at one RCM pose: where its ``z*`` lies (``{"ok", "why", "z_star", "z_star_alpha_deg",
+    "z_star_to_paper", "margin"}``; ok when the stitch is feasible at ``z0`` and ``z*`` keeps every joint
+    ``exp3_margin`` of its range from ``limits``)."""
+    e3 = _scenes(position, rpy_deg)[2]
+    out = {"rcm_position": [round(float(v), 4) for v in position],
+           "rcm_rpy_deg": [round(float(v), 2) for v in rpy_deg], "ok": False}
+    if not grasp.GraspProblem(e3, num_samples=51, limits=limits).evaluate(e3.z0, gradient=False).feasible:
+        return out | {"why": "experiment 3 infeasible at z0"}
+    result = grasp.optimize(e3, limits=limits)
+    evaluation = grasp.GraspProblem(e3, num_samples=401, limits=limits).evaluate(result.z_star, gradient=False)
+    margin = float(limits.margin_fraction(evaluation.q).min()) if evaluation.feasible else 0.0
+    z_star = np.asarray(result.z_star, dtype=float)
+    return out | {"ok": bool(np.isfinite(result.cost) and margin >= exp3_margin), "why": "",
+                  "z_star": [round(float(v), 4) for v in z_star], "margin": round(margin, 4),
+                  "z_star_alpha_deg": round(float(np.degrees(abs(z_star[1]))), 2),
+                  "z_star_to_paper": round(float(np.linalg.norm(z_star - PAPER_Z_STAR)), 4)}
 
 
 def _axis_angle(u, angle):
@@ -197,10 +245,15 @@ def main(argv=None) -> None:
     parser.add_argument("--profile", choices=STITCH_PROFILES, default="trapezoid",
                         help="the stitch's time law of the timing figures (default trapezoid)")
     parser.add_argument("--blend", type=float, default=0.1, help="the trapezoid's blend fraction (default 0.1)")
+    parser.add_argument("--exp1-grasp", nargs=2, type=float, default=None, metavar=("N", "ALPHA"),
+                        help="experiment 1's grasp by eye (default the exp1 scenario's, [0.15, 0])")
     parser.add_argument("--scenario", default="exp3", help="the shipped scene scored first (default exp3)")
     parser.add_argument("--max-distance", type=float, default=None,
                         help="draw the RCM within this distance of the needle centre [m] (default: none for paper; "
                              "0.2 for dvrk, whose 0.24 m insertion rejects most farther scenes)")
+    parser.add_argument("--z-star-only", action="store_true",
+                        help="score experiment 3 alone: where z* lies in each scene whose exp. 3 is admissible, "
+                             "nearest a grasp normal to the needle's plane first")
     args = parser.parse_args(argv)
     if args.samples < 0 or args.top < 1:
         parser.error("--samples must be >= 0 and --top >= 1")
@@ -210,11 +263,25 @@ def main(argv=None) -> None:
     max_distance = args.max_distance if args.max_distance is not None else (0.2 if args.limits == "dvrk" else np.inf)
     shipped = LoadScenario(scenario_name=args.scenario).scene
     print("shipped scene:", json.dumps(score_scene(shipped.rcm_position, shipped.rcm_rpy_deg,
-                                                  args.exp2_margin, args.exp3_margin, limits, profile)))
+                                                  args.exp2_margin, args.exp3_margin, limits, profile,
+                                                  args.exp1_grasp)))
     rng = np.random.default_rng(args.seed)
+    if args.z_star_only:
+        start, found = time.perf_counter(), []
+        for _ in range(args.samples):
+            r = score_z_star(*random_scene(rng, max_distance), args.exp3_margin, limits)
+            if r["ok"]:
+                found.append(r)
+                print("exp3 admissible:", json.dumps(r), flush=True)
+        print(f"{args.samples} scenes in {time.perf_counter() - start:.0f} s: "
+              f"{len(found)} with experiment 3 admissible")
+        for r in sorted(found, key=lambda r: r["z_star_alpha_deg"])[:args.top]:
+            print(json.dumps(r))
+        return
     start, found, admissible = time.perf_counter(), [], 0
     for _ in range(args.samples):
-        r = score_scene(*random_scene(rng, max_distance), args.exp2_margin, args.exp3_margin, limits, profile)
+        r = score_scene(*random_scene(rng, max_distance), args.exp2_margin, args.exp3_margin, limits, profile,
+                        args.exp1_grasp)
         admissible += r["ok"]
         if r["ok"]:
             found.append(r)
@@ -222,6 +289,10 @@ def main(argv=None) -> None:
     print(f"{args.samples} scenes in {time.perf_counter() - start:.0f} s: {admissible} meet every constraint")
     for r in sorted(found, key=lambda r: -r["ratio"])[:args.top]:
         print(json.dumps(r))
+    if found:
+        print("largest timed ratio (the velocity-limited stitches' peak normalized speeds, exp. 2 over exp. 3):")
+        for r in sorted(found, key=lambda r: -r["timed_ratio"])[:args.top]:
+            print(json.dumps(r))
     if found:
         print("nearest a grasp normal to the needle's plane (smallest |alpha*|):")
         for r in sorted(found, key=lambda r: r["z_star_alpha_deg"])[:args.top]:
