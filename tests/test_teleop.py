@@ -704,6 +704,6 @@ def test_host_goes_to_meshcat_and_the_page_and_a_bad_one_is_refused(tmp_path, ca
     assert seen["session"] == "0.0.0.0" and seen["meshcat"].startswith("http://0.0.0.0:"), seen
     capsys.readouterr()
     _one_line_exit_2(["teleop", "exp3", "--host", "203.0.113.7", "--out", str(tmp_path / "o")], capsys,
-                     ["--host '203.0.113.7'", "not an address of this machine"], tmp_path / "o")
+                     ["--host '203.0.113.7'", "not an IPv4 address of this machine"], tmp_path / "o")
     _one_line_exit_2(["teleop", "exp3", "--host", "no-such-host.invalid", "--out", str(tmp_path / "o")], capsys,
                      ["--host 'no-such-host.invalid'", "not an address or host name"], tmp_path / "o")

@@ -97,6 +97,7 @@ class CrtkMtm(LeafSystem):
         X = X_W_Base.GetAsMatrix4()
         self._X_WB, self._R_WB = X, X[:3, :3]
         self._record = record
+        self._last_stamp = -np.inf
         self._gains6 = (tuple(np.repeat(TWIN_STIFFNESS, 3).tolist()), (0.0,) * 6,
                         tuple(np.repeat(TWIN_DAMPING, 3).tolist()))
         for role, kind in (("measured_cp", msg.PoseStamped), ("measured_cv", msg.TwistStamped),
@@ -184,6 +185,7 @@ class CrtkMtm(LeafSystem):
             w = np.zeros(6)
         x[_W] = w
         f, tau = self._R_WB.T @ w[:3], self._R_WB.T @ w[3:]
+        self._last_stamp = t  # (the session's release follows it)
         node.write(T["servo_cf"], msg.WrenchStamped(
             header=msg.header(t, "base"), wrench=msg.Wrench(force=msg.Vector3(*map(float, f)),
                                                             torque=msg.Vector3(*map(float, tau)))))
@@ -191,6 +193,15 @@ class CrtkMtm(LeafSystem):
         if x[_TICKS] % round(1.0 / self._h) == 0:  # a late-joining arm learns the wrench's frame too
             node.write(T["cf_absolute"], msg.Bool(data=True))
         state.get_mutable_discrete_state(int(self._state)).SetFromVector(x)
+
+    def release(self, t: float) -> None:
+        """Writes a zero wrench to the arm, stamped at the session's end ``t`` (or one tick after
+        the last wrench written, if later), so a real MTM does not go on rendering the last
+        setpoint once the session ends, however it ends (reliable QoS delivers it before the
+        node closes)."""
+        zero = msg.Wrench(force=msg.Vector3(0.0, 0.0, 0.0), torque=msg.Vector3(0.0, 0.0, 0.0))
+        stamp = max(t, self._last_stamp + self._h)
+        self._node.write(self._topics["servo_cf"], msg.WrenchStamped(header=msg.header(stamp, "base"), wrench=zero))
 
     def _calc_wrench(self, context, output):
         x = self._x(context)

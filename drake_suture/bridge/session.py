@@ -88,6 +88,9 @@ def run_bridge(scenario, out, bridge: Bridge, plots: bool = True):
         refusals.append(line)
         print(f"bridge: {line}", file=say, flush=True)
 
+    links = []  # the CRTK MTM link, told to release the arm when the session ends
+    ended = {"by": None, "t": None}
+
     def connect(builder, suture):
         from drake_suture.bridge.mtm import CrtkMtm
         from drake_suture.diagram import MTM_GRIPPER, OPERATOR_PRESENT
@@ -96,6 +99,7 @@ def run_bridge(scenario, out, bridge: Bridge, plots: bool = True):
         loggers = {}
         if bridge.mtm == "crtk":
             mtm = builder.AddSystem(CrtkMtm(node, mtm_name, period=g, record=record))
+            links.append(mtm)
             builder.Connect(suture.GetOutputPort("mtm_handle_pose"), mtm.GetInputPort("handle_pose"))
             builder.Connect(suture.GetOutputPort("mtm_handle_velocity"), mtm.GetInputPort("handle_velocity"))
             builder.Connect(suture.GetOutputPort("rendered_wrench"), mtm.GetInputPort("rendered_wrench"))
@@ -122,7 +126,7 @@ def run_bridge(scenario, out, bridge: Bridge, plots: bool = True):
         b = run_module.build(scenario, None, operator=None, connect=connect, record=False,
                              psm_command="input" if bridge.psm_server else "task")
         simulator = run_module.make_simulator(b, bridge.realtime_rate)
-        ended = {"by": None, "t": None}
+        ended.update(by=None, t=None)
         rate = _RateReport(bridge, say)
         wrench_wall: list = []
 
@@ -146,6 +150,8 @@ def run_bridge(scenario, out, bridge: Bridge, plots: bool = True):
         wall = time.perf_counter() - wall
         result = run_module.summarize(b, state, wall)
     finally:
+        for link in links:  # a zero wrench before the node goes: the real arm renders nothing after
+            link.release(float(ended.get("t") or 0.0))
         node.close()
         if bridge.record is not None:
             _write_record(bridge.record, record)

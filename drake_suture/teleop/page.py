@@ -62,14 +62,16 @@ def check_host(host: str) -> str:
         raise ValueError(f"--host {host!r}: not an address or host name of this network "
                          f"({getattr(err, 'strerror', None) or err}); give e.g. localhost, 0.0.0.0 or this machine's address") from None
     for family, kind, proto, _, address in infos:
+        if family != socket.AF_INET:  # the page's server (http.server) listens on IPv4 only
+            continue
         with socket.socket(family, kind, proto) as probe:
             try:
                 probe.bind((address[0], 0))
                 return host
             except OSError:
                 continue
-    raise ValueError(f"--host {host!r}: not an address of this machine (nothing can listen there); "
-                     "give e.g. localhost, 0.0.0.0 or one of this machine's addresses")
+    raise ValueError(f"--host {host!r}: not an IPv4 address of this machine (nothing can listen there); "
+                     "give e.g. localhost, 0.0.0.0 or one of this machine's IPv4 addresses")
 
 
 def listen_address(host: str) -> str:

@@ -101,6 +101,8 @@ def test_the_wrench_stream_is_200_hz_stamped_and_bounded(session):
     # so the first stamp is the discovery's latency on this machine, paced at real time; the stream
     # must be there before the reach is half over and to the session's end)
     assert stamps[0] <= 0.5 and stamps[-1] >= sim_time - 0.010
+    # the session's last word to the arm is a zero wrench, one tick after its last update
+    assert np.all(w[-1, 1:] == 0.0) and np.linalg.norm(w[-2, 1:4]) > 0.0
     limits = session["scenario"].wrench_limits
     force, torque = np.linalg.norm(w[:, 1:4], axis=1), np.linalg.norm(w[:, 4:7], axis=1)
     assert np.max(force) <= limits.max_force + 1e-9 and np.max(torque) <= limits.max_torque + 1e-9
