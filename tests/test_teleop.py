@@ -604,10 +604,11 @@ def test_browser_session_starts_on_enter_guides_the_grasp_and_ends_with_the_verd
     assert firsts == sorted(firsts), statuses
 
     # the framed view: the ghost and the instrument in the middle of the window at the start, the
-    # ghost yellow when the jaws were within the tolerances
+    # ghost yellow when the jaws were within the tolerances (the camera follows without zooming:
+    # at 720x450 the ghost's yellow covers some 50 pixels there, the view's other parts none)
     assert _pixels_near_centre(shots["start"], "green") > 100, "the green ghost is not near the middle"
     assert _pixels_near_centre(shots["start"], "black") > 500, "the instrument is not near the middle"
-    assert _pixels_near_centre(shots["ready"], "yellow") > 50, "the ready ghost is not yellow near the middle"
+    assert _pixels_near_centre(shots["ready"], "yellow") > 20, "the ready ghost is not yellow near the middle"
 
     replay = _session("{reach_timeout: 20}", load_events(tmp_path / "live.yaml"))
     assert _strip(json.loads(dumps(replay.summary))) == _strip(s)  # the same session, tick for tick
