@@ -106,6 +106,11 @@ def run_scenario(scenario: SutureScenario, out_dir=None, meshcat=None, plots: bo
 
         dataset = check_path(dataset, out=None if out_dir is None else getattr(out_dir, "target", out_dir))
     out = out_dir if isinstance(out_dir, OutputFolder) or out_dir is None else OutputFolder(out_dir)
+    workers = None
+    if out is not None and plots:  # the figures' processes import matplotlib while the simulation runs
+        from drake_suture.results.figure_workers import FigureWorkers
+
+        workers = FigureWorkers.start()
     try:
         try:
             result = _simulate(scenario, meshcat, poses=dataset is not None)
@@ -114,7 +119,7 @@ def run_scenario(scenario: SutureScenario, out_dir=None, meshcat=None, plots: bo
 
                 write_dataset(dataset, result.logs, result.summary, scenario)
             if out is not None:
-                write_outputs(result, scenario, out.path, meshcat, plots)
+                write_outputs(result, scenario, out.path, meshcat, plots, workers)
                 out.commit()
         except ValueError as err:  # the input was validated: this is a failure of the run, not bad input
             raise RuntimeError(f"{type(err).__name__}: {err}") from err
@@ -122,16 +127,25 @@ def run_scenario(scenario: SutureScenario, out_dir=None, meshcat=None, plots: bo
         if out is not None:
             out.discard()
         raise
+    finally:
+        if workers is not None:
+            workers.close()
     return result
 
 
-def write_outputs(result: RunResult, scenario: SutureScenario, folder: Path, meshcat, plots: bool) -> None:
+def write_outputs(result: RunResult, scenario: SutureScenario, folder: Path, meshcat, plots: bool,
+                  workers=None) -> None:
     """Writes a run's files into ``folder``: ``summary.json``, with ``meshcat`` its replay
-    ``meshcat.html``, with ``plots`` the figures (:func:`drake_suture.results.plots.write_figures`)."""
+    ``meshcat.html``, with ``plots`` the figures (:func:`drake_suture.results.plots.write_figures`;
+    by ``workers``, a :class:`~drake_suture.results.figure_workers.FigureWorkers`, when given)."""
+    if plots and workers is not None:
+        workers.submit(result.summary, result.logs, scenario, folder)  # they draw while the rest is written
     (folder / "summary.json").write_text(dumps(result.summary))
     if meshcat is not None:
         (folder / "meshcat.html").write_text(meshcat.StaticHtml())
-    if plots:
+    if plots and workers is not None:
+        workers.collect()
+    elif plots:
         from drake_suture.results.plots import write_figures
 
         write_figures(result.summary, result.logs, scenario, folder)

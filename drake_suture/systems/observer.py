@@ -71,6 +71,8 @@ class ForceObserver(LeafSystem):
         self._plant = plant
         self._instance = mtm_instance
         self._nq, self._nv, self._S, self._v_idx, self._frame, self._B = arm_model(plant, mtm_instance, handle_frame)
+        # the MTM alone in its plant (the controllers' model): its blocks are the plant's whole arrays
+        self._mtm_only = bool(np.array_equal(self._v_idx, np.arange(plant.num_velocities())))
         self._gain = gain
         self._period = period
         self._scratch = DeclarePlantScratch(self, plant)  # per-Context plant Context
@@ -91,7 +93,8 @@ class ForceObserver(LeafSystem):
 
     def _mass(self, ctx, q):
         self._plant.SetPositions(ctx, self._instance, q)
-        return self._plant.CalcMassMatrix(ctx)[np.ix_(self._v_idx, self._v_idx)]
+        M = self._plant.CalcMassMatrix(ctx)
+        return M if self._mtm_only else M[np.ix_(self._v_idx, self._v_idx)]
 
     def momentum_terms(self, q, v, plant_context=None):
         """(p, τ_g, ∂T/∂q, J) at (q, v): momentum, gravity, kinetic-energy gradient, handle Jacobian.
@@ -109,11 +112,13 @@ class ForceObserver(LeafSystem):
             Mdot_v = np.zeros(self._nv)
         plant.SetPositions(ctx, self._instance, q)
         plant.SetVelocities(ctx, self._instance, v)
-        M = plant.CalcMassMatrix(ctx)[np.ix_(idx, idx)]
-        Cv = plant.CalcBiasTerm(ctx)[idx]
-        tau_g = plant.CalcGravityGeneralizedForces(ctx)[idx]
+        M = plant.CalcMassMatrix(ctx)
+        Cv = plant.CalcBiasTerm(ctx)
+        tau_g = plant.CalcGravityGeneralizedForces(ctx)
         J = paper_jacobian_from_drake(plant.CalcJacobianSpatialVelocity(
-            ctx, JacobianWrtVariable.kV, self._frame, np.zeros(3), plant.world_frame(), plant.world_frame()))[:, idx]
+            ctx, JacobianWrtVariable.kV, self._frame, np.zeros(3), plant.world_frame(), plant.world_frame()))
+        if not self._mtm_only:
+            M, Cv, tau_g, J = M[np.ix_(idx, idx)], Cv[idx], tau_g[idx], J[:, idx]
         return M @ v, tau_g, Mdot_v - Cv, J
 
     def _split(self, context):
