@@ -316,6 +316,7 @@ def test_dvrk_run_reports_its_set_and_stays_in_the_hardware_range(tmp_path, monk
         return save(fig, path, note)
 
     monkeypatch.setattr(plots, "_save", record)
+    monkeypatch.setenv("DRAKE_SUTURE_FIGURE_WORKERS", "0")  # (drawn in this process, where the patch is)
     result = run_scenario(LoadScenario(scenario_name="exp1", scenario_text="psm_joint_limits: dvrk"), tmp_path)
     for i in range(6):
         scale = 1.0 if psm.PRISMATIC[i] else np.rad2deg(1.0)

@@ -85,6 +85,7 @@ def test_the_docs_library_example_runs_verbatim(tmp_path, monkeypatch):
         return save(fig, path, note)
 
     monkeypatch.setattr(plots, "_save", recording_save)
+    monkeypatch.setenv("DRAKE_SUTURE_FIGURE_WORKERS", "0")  # (drawn in this process, where the patch is)
     monkeypatch.chdir(tmp_path)
     namespace = {}
     exec(compile(code, "docs/scenarios.md library-example", "exec"), namespace)
@@ -326,6 +327,7 @@ def test_the_figures_of_a_run_that_simulated_nothing_say_why(tmp_path, monkeypat
         return save(fig, path, note)
 
     monkeypatch.setattr(plots, "_save", keep)
+    monkeypatch.setenv("DRAKE_SUTURE_FIGURE_WORKERS", "0")  # (drawn in this process, where the patch is)
     r = run_scenario(LoadScenario(scenario_name="exp3", scenario_text="psm_joint_limits: dvrk"), tmp_path / "o")
     assert r.summary["sim_time_s"] == 0.0 and r.summary["outcome_reason"] == "out_of_reach"
     assert set(notes) >= {"joints.png", "tip_error.png", "joint_velocities.png", "tip_path.png"}
