@@ -123,9 +123,14 @@ def test_a_needle_on_the_far_side_turned_is_grasped_there_carried_and_stitched()
     assert np.allclose(result.logs["needle_tip_position"][1][0], X_WN.multiply([0.0, scenario.scene.radius, 0.0]))
 
 
+#: The shipped scene on the dVRK's range with the port 0.5 m above the stitch: out of reach.
+_OUT_OF_REACH = "psm_joint_limits: dvrk\nscene: {rcm_position: [-0.024, 0.085, 0.4]}"
+
+
 def test_no_feasible_grasp_ends_the_run_at_once_and_optimize_says_so(tmp_path):
-    """Under the dVRK's range the shipped scene has no feasible grasp: no_grasp at t = 0, not after the timeout."""
-    scenario = LoadScenario(scenario_name="exp3", scenario_text="psm_joint_limits: dvrk")
+    """A port placed 0.5 m above the stitch (every grasp needs more insertion than the dVRK's 0.24 m):
+    no feasible grasp, no_grasp at t = 0, not after the timeout."""
+    scenario = LoadScenario(scenario_name="exp3", scenario_text=_OUT_OF_REACH)
     check = reachability(scenario.scene, limits=scenario.joint_limits())
     assert not check.feasible and check.evaluated == 1 + 11 * 13
     # independent truth: the cost is infinite at every point of the scan (and the start)
@@ -139,7 +144,7 @@ def test_no_feasible_grasp_ends_the_run_at_once_and_optimize_says_so(tmp_path):
     assert s["sim_time_s"] == 0.0 and "11 x 13 scan" in s["outcome_detail"]
     assert s["events"][0]["event"] == "out_of_reach"
     r = subprocess.run([sys.executable, "-m", "drake_suture.cli", "optimize", "exp3", "--override",
-                        "psm_joint_limits: dvrk"], capture_output=True, text=True, timeout=120)
+                        _OUT_OF_REACH], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip().splitlines()[-1] == f"outcome: no_grasp (out_of_reach): {check.detail}"
     # the shipped limits: feasible at the start, one evaluation
@@ -328,7 +333,7 @@ def test_the_figures_of_a_run_that_simulated_nothing_say_why(tmp_path, monkeypat
 
     monkeypatch.setattr(plots, "_save", keep)
     monkeypatch.setenv("DRAKE_SUTURE_FIGURE_WORKERS", "0")  # (drawn in this process, where the patch is)
-    r = run_scenario(LoadScenario(scenario_name="exp3", scenario_text="psm_joint_limits: dvrk"), tmp_path / "o")
+    r = run_scenario(LoadScenario(scenario_name="exp3", scenario_text=_OUT_OF_REACH), tmp_path / "o")
     assert r.summary["sim_time_s"] == 0.0 and r.summary["outcome_reason"] == "out_of_reach"
     assert set(notes) >= {"joints.png", "tip_error.png", "joint_velocities.png", "tip_path.png"}
     assert all(n == "nothing was simulated: no_grasp (out_of_reach) at t = 0 s" for n, _ in notes.values()), notes

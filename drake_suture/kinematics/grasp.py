@@ -139,6 +139,12 @@ class GraspProblem:
         self._Rbar_0N[:, 3:, 3:] = self.R_0N
         self._V_template = np.zeros((self.num_samples, 6))
         self._V_template[:, 3:] = self.omega_0
+        # The roll's 2π-equivalents a stitch's joint path can be shifted by and stay inside a roll range
+        # wider than a turn (the dVRK's ±260°): the executor starts the stitch from whichever of them
+        # keeps the whole stitch inside the limits (kinematics/alignment.py), so H is the cheapest of
+        # them. A range of one turn or less (Table II's) has no other: H is the path's own.
+        turns = int(np.ceil(limits.span[3] / (2.0 * np.pi))) - 1  # shifts m·2π < the range (open at its ends)
+        self._roll_turns = tuple(k for m in range(1, turns + 1) for k in (-m, m))
         # where the needle lies when the scene places it away from the stitch's start (else None)
         self._X_W_needle = None if scene.needle_pose is None else scene.needle_rest_pose().GetAsMatrix4()
 
@@ -170,6 +176,8 @@ class GraspProblem:
             return GraspEvaluation(z, np.inf, nan2, False, f"no IK at s={self.s[k]:.3f}: {sol.reason[k]}",
                                    self.s, q, empty, empty)
         h_j, dhj_dq = joint_limit_cost(q, self.lam, self.limits)
+        if self._roll_turns:  # a roll range wider than a turn: the stitch may run from another 2π-equivalent
+            q, h_j, dhj_dq = self._best_roll_turn(q, h_j, dhj_dq)
         if not np.all(np.isfinite(h_j)):
             k = int(np.argmax(~np.isfinite(h_j)))
             outside = np.flatnonzero((q[k] >= self.limits.upper) | (q[k] <= self.limits.lower))
@@ -232,6 +240,19 @@ class GraspProblem:
         dxhat[:, :3] += dv / V_norm[:, None]
         dh_dz[:, 0] += 2.0 * np.einsum("ni,ni->n", u, dxhat)
         return GraspEvaluation(z, cost, self.weights @ dh_dz, True, "", self.s, q, h_j, h_s)
+
+    def _best_roll_turn(self, q, h_j, dhj_dq):
+        """Of the stitch's joint path ``q`` and its roll's 2π-equivalents (:attr:`_roll_turns`), the one
+        of the lowest joint-limit cost: ``(q, h_j, ∂h_j/∂q)`` (the path's own when none is cheaper; the
+        Jacobian, the TOV term and ``∂q/∂z`` do not change with the turn)."""
+        best = float(self.weights @ h_j) if np.all(np.isfinite(h_j)) else np.inf
+        for k in self._roll_turns:
+            shifted = q.copy()
+            shifted[:, 3] += 2.0 * np.pi * k
+            h_k, dh_k = joint_limit_cost(shifted, self.lam, self.limits)
+            if np.all(np.isfinite(h_k)) and float(self.weights @ h_k) < best:
+                best, q, h_j, dhj_dq = float(self.weights @ h_k), shifted, h_k, dh_k
+        return q, h_j, dhj_dq
 
     def cost(self, z) -> float:
         return self.evaluate(z, gradient=False).cost

@@ -139,3 +139,41 @@ def test_bad_grasp_raises(exp1_problem):
         exp1_problem.evaluate([1.5, 0.0])
     with pytest.raises(ValueError, match="finite"):
         exp1_problem.evaluate([np.nan, 0.0])
+
+
+def test_a_roll_range_wider_than_a_turn_takes_the_cheapest_equivalent():
+    """On the dVRK's ±260° roll, a stitch whose joint path leaves the roll's range can run from the
+    roll's other 2π-equivalent (the executor starts it there): H is the cost along the cheapest
+    equivalent, brute-forced here from the raw path (limits wide enough that nothing is cut) and
+    eq. 8 on each shift; its gradient matches central differences on a shifted branch."""
+    scene = LoadScenario(scenario_name="exp3_dvrk").resolved_scene()
+    dvrk = grasp.GraspProblem(scene, limits=psm.DVRK)
+    assert dvrk._roll_turns == (-1, 1)
+    assert grasp.GraspProblem(scene, limits=psm.PAPER)._roll_turns == ()  # one turn: the path's own
+    wide = grasp.GraspProblem(scene, limits=psm.JointLimits("wide", [-9.0] * 6, [9.0] * 6))
+    shifted = 0
+    for n in np.linspace(Z_LOWER[0], Z_UPPER[0], 9):
+        for a in np.linspace(Z_LOWER[1], Z_UPPER[1], 9):
+            raw = wide.evaluate([n, a], gradient=False)
+            if not np.all(np.isfinite(raw.q)) or not np.all(np.isfinite(raw.h_s)):
+                continue
+            costs = {}
+            for k in (0, -1, 1):
+                q = raw.q.copy()
+                q[:, 3] += 2.0 * np.pi * k
+                h_j, _ = grasp.joint_limit_cost(q, dvrk.lam, psm.DVRK)
+                costs[k] = float(dvrk.weights @ (h_j + raw.h_s)) if np.all(np.isfinite(h_j)) else np.inf
+            ev = dvrk.evaluate([n, a], gradient=False)
+            assert ev.cost == pytest.approx(min(costs.values()), rel=1e-12), (n, a, costs)
+            if np.isfinite(ev.cost):
+                assert np.all((ev.q > psm.DVRK.lower) & (ev.q < psm.DVRK.upper))
+            if not np.isfinite(costs[0]) and np.isfinite(ev.cost):
+                shifted += 1
+                z = np.array([n, a])
+                z = np.clip(z, Z_LOWER + 1e-4, Z_UPPER - 1e-4)
+                _, g = dvrk.cost_and_gradient(z)
+                if np.all(np.isfinite(g)):
+                    eps = 1e-6
+                    fd = [(dvrk.cost(z + eps * e) - dvrk.cost(z - eps * e)) / (2 * eps) for e in np.eye(2)]
+                    assert g == pytest.approx(fd, rel=1e-4, abs=1e-6)
+    assert shifted >= 3  # grasps infeasible on the path's own roll, feasible a turn away
