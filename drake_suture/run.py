@@ -23,6 +23,7 @@ from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
 from drake_suture.results import metrics
 from drake_suture.diagram import BuildSutureDiagram
+from drake_suture.kinematics import mtm
 from drake_suture.kinematics.mtm import VELOCITY_LIMITS as MTM_VELOCITY_LIMITS
 from drake_suture.station.needle import NeedleHandles, close_gripper, place_free_needle
 from drake_suture.results.files import OutputFolder, dumps
@@ -40,6 +41,8 @@ UNSTABLE_SPEED_FACTOR = 10.0
 #: (``tests/test_safety.py::test_the_hardest_shove_the_fields_allow_completes_the_run``) — so a fast
 #: MTM is the push's doing, not a divergence, until it passes this.
 PUSHED_SPEED_FACTOR = 25.0
+#: How near an MTM joint's stop [rad] counts as against it, when the MTM diverges.
+MTM_STOP_BAND = 0.01
 #: How long after a push ends the MTM may still be fast from it [s].
 PUSH_SETTLE = 0.5
 
@@ -293,9 +296,17 @@ def make_monitor(b: Build, state: RunState, tick=None):
             push = _push_at(scenario.operator, t_now)
             if over.max() > (UNSTABLE_SPEED_FACTOR if push is None else PUSHED_SPEED_FACTOR):
                 j = int(np.argmax(over))
+                q_mtm = plant.GetPositions(plant_context, mtm_instance)
+                stops = np.flatnonzero((q_mtm <= mtm.LOWER_LIMITS + MTM_STOP_BAND)
+                                       | (q_mtm >= mtm.UPPER_LIMITS - MTM_STOP_BAND))
                 if push is not None:
                     cause = (f"under {push}, past {PUSHED_SPEED_FACTOR:g}x: a push larger or longer than the "
                              "wrist takes; lower it")
+                elif len(stops) and scenario.guidance:
+                    cause = (f"the MTM was against its joint stops (joint {', '.join(str(i + 1) for i in stops)}) under "
+                             "the guidance: the handle pose of the grasp it leads to lies beyond the MTM's range, "
+                             "and the loop against the stops went unstable; place the scene so that the optimizer's "
+                             "grasp maps inside the MTM's workspace")
                 elif scenario.guidance and scenario.operator.compliance < 1:
                     cause = ("the hand and the impedance controller oscillate on the wrist; an operator that pushes "
                              f"against the guidance (operator.compliance {scenario.operator.compliance:g} < 1) with "

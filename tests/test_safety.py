@@ -349,3 +349,19 @@ def test_a_pinch_outside_the_grasp_tolerances_closes_the_jaws_on_nothing_and_say
     assert any(outside)
     event = next(e for e in s["events"] if e["event"] == "jaws_closed_on_nothing")
     assert event["t"] == close["t"] and event["detail"].startswith("the jaws closed on nothing")
+
+
+def test_a_divergence_against_the_mtm_stops_says_so():
+    """The paper's exp. 3 scene on the dVRK's range: the optimizer's grasp (a turn of the roll away)
+    maps to a handle pose beyond the MTM's range; the guidance holds joints 2 and 3 against their
+    stops (the model's limits) until the loop diverges. The verdict names the stops, not the hand."""
+    from drake_suture.kinematics import mtm
+    from drake_suture.run import run_scenario
+
+    r = run_scenario(LoadScenario(scenario_name="exp3", scenario_text="psm_joint_limits: dvrk"), None, plots=False)
+    s = r.summary
+    assert s["outcome"] == "aborted" and s["outcome_reason"] == "unstable", s["outcome_detail"]
+    assert "against its joint stops (joint 2, 3) under the guidance" in s["outcome_detail"]
+    t, x = r.logs["mtm_state"]
+    q = x[(t > s["aborted_at_s"] - 0.5) & (t < s["aborted_at_s"] - 0.1), :7]  # its last half second but the blow-up
+    assert len(q) and np.all(np.abs(q[:, 1] - mtm.LOWER_LIMITS[1]) < 0.01) and np.all(np.abs(q[:, 2] - mtm.UPPER_LIMITS[2]) < 0.01)
