@@ -29,9 +29,9 @@ from drake_suture.scenario import LoadScenario
 from drake_suture.station import MakeDvrkStation
 
 
-def plant_alone_factor(scenario, duration: float = 2.0) -> float:
-    """Real-time factor of the station alone for ``duration`` s: the PSM held by its PD at its
-    zero configuration (+ gravity feedforward), the MTM at zero torque, no hand."""
+def station_at_rest(scenario):
+    """The station alone and its Context: the PSM held by its PD at its zero configuration
+    (+ gravity feedforward), the MTM at zero torque, no hand."""
     station = MakeDvrkStation(scenario)
     context = station.CreateDefaultContext()
     q = np.array([0.0, 0.0, 0.12, 0.0, 0.0, 0.0])
@@ -40,6 +40,12 @@ def plant_alone_factor(scenario, duration: float = 2.0) -> float:
     station.GetInputPort("psm.servo_jp").FixValue(context, np.r_[q, np.zeros(6)])
     station.GetInputPort("mtm.servo_jf").FixValue(context, np.zeros(7))
     station.GetInputPort("mtm.handle_wrench").FixValue(context, np.zeros(6))
+    return station, context
+
+
+def plant_alone_factor(scenario, duration: float = 2.0) -> float:
+    """Real-time factor of the station alone (:func:`station_at_rest`) for ``duration`` s."""
+    station, context = station_at_rest(scenario)
     simulator = Simulator(station, context)
     simulator.Initialize()
     wall = time.perf_counter()
