@@ -96,7 +96,7 @@ from drake_suture.systems.arguments import positive_period, require_finalized
 from drake_suture.scenario.config import OperatorConfig
 from drake_suture.kinematics.mtm import GRIPPER_CLOSED, GRIPPER_OPEN
 from drake_suture.kinematics.profiles import minimum_jerk
-from drake_suture.systems.scratch import DeclarePlantScratch, DeclareScratch
+from drake_suture.systems.scratch import DeclarePlantScratch
 from drake_suture.kinematics.spatial import (homogeneous, matmul9, matrix_of_pose12, paper_from_drake, pose12,
                                              rotation_error9, rotation_exp, rotation_exp9, rotation_log)
 
@@ -305,7 +305,6 @@ class HumanOperator(LeafSystem):
             if target_pose is None:
                 self.DeclareInitializationDiscreteUpdateEvent(self._initial_goal)
         # the reach's dp, φ and start pose (12-tuple): derived from the start pose and the goal
-        self._reach_memo = DeclareScratch(self, dict, "reach memo")
         self._reach_cache = self.DeclareCacheEntry(
             "reach", ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._calc_reach),
             prerequisites_of_calc={self.abstract_state_ticket(self._start),
@@ -377,16 +376,8 @@ class HumanOperator(LeafSystem):
         return reach + (self._reference_at(1.0, 0.0, reach),)
 
     def _calc_reach(self, context, value):
-        # Drake invalidates every discrete group at each 1 ms update (the persistence's), so the
-        # cache entry is asked again at every step: the reach is kept per Context with the goal
-        # and start it was derived from, and derived anew only when they change.
-        goal = context.get_discrete_state(self._goal_state).get_value()
-        start = context.get_abstract_state(int(self._start)).get_value()
-        memo = self._reach_memo(context)
-        key = (goal.tobytes(), start.GetAsMatrix34().tobytes())
-        if memo.get("key") != key:
-            memo["key"], memo["reach"] = key, self._reach(start.GetAsMatrix4(), matrix_of_pose12(goal[3:]))
-        value.set_value(memo["reach"])
+        X_goal = matrix_of_pose12(context.get_discrete_state(self._goal_state).get_value()[3:])
+        value.set_value(self._reach(self._start_pose(context), X_goal))
 
     def _initial_goal(self, context, discrete_state):
         """The goal at initialization: the intended grasp on the needle as seen (no yield yet)."""
@@ -450,20 +441,10 @@ class HumanOperator(LeafSystem):
 
     def _calc_errors(self, context, value):
         X, V = self._handle_pose_and_twist(context)
-        reach = self._reach_cache.Eval(context)
-        t = context.get_time()
-        # (asked again within a step once the discrete update has invalidated the entry: the same
-        # time, handle and reach give the same errors)
-        memo = self._reach_memo(context)
-        key = (t, X.tobytes(), V.tobytes(), memo.get("key"))  # (the reach is memo["reach"], of memo["key"])
-        if memo.get("errors_key") == key:
-            value.set_value(memo["errors"])
-            return
-        X_ref, V_ref = self._reference(t, reach)
+        X_ref, V_ref = self._reference(context.get_time(), self._reach_cache.Eval(context))
         X = pose12(X)
         e = [X_ref[9] - X[9], X_ref[10] - X[10], X_ref[11] - X[11]] + list(rotation_error9(X_ref, X))
-        memo["errors_key"], memo["errors"] = key, (e, V.tolist(), V_ref)
-        value.set_value(memo["errors"])
+        value.set_value((e, V.tolist(), V_ref))
 
     def _update_persistence(self, context, discrete_state):
         e, _, _ = self._errors(context)
