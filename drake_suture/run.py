@@ -110,7 +110,7 @@ def run_scenario(scenario: SutureScenario, out_dir=None, meshcat=None, plots: bo
         dataset = check_path(dataset, out=None if out_dir is None else getattr(out_dir, "target", out_dir))
     out = out_dir if isinstance(out_dir, OutputFolder) or out_dir is None else OutputFolder(out_dir)
     workers = None
-    if out is not None and plots:  # the figures' processes import matplotlib while the simulation runs
+    if out is not None and plots and meshcat is None:  # the figures' processes import matplotlib meanwhile
         from drake_suture.results.figure_workers import FigureWorkers
 
         workers = FigureWorkers.start()
@@ -127,6 +127,8 @@ def run_scenario(scenario: SutureScenario, out_dir=None, meshcat=None, plots: bo
         except ValueError as err:  # the input was validated: this is a failure of the run, not bad input
             raise RuntimeError(f"{type(err).__name__}: {err}") from err
     except BaseException:
+        if workers is not None:
+            workers.close()  # (before the staging folder they draw into goes)
         if out is not None:
             out.discard()
         raise
@@ -297,8 +299,8 @@ def make_monitor(b: Build, state: RunState, tick=None):
             if over.max() > (UNSTABLE_SPEED_FACTOR if push is None else PUSHED_SPEED_FACTOR):
                 j = int(np.argmax(over))
                 q_mtm = plant.GetPositions(plant_context, mtm_instance)
-                stops = np.flatnonzero((q_mtm <= mtm.LOWER_LIMITS + MTM_STOP_BAND)
-                                       | (q_mtm >= mtm.UPPER_LIMITS - MTM_STOP_BAND))
+                stops = np.flatnonzero((q_mtm[:6] <= mtm.LOWER_LIMITS[:6] + MTM_STOP_BAND)  # (joint 7 rolls freely)
+                                       | (q_mtm[:6] >= mtm.UPPER_LIMITS[:6] - MTM_STOP_BAND))
                 if push is not None:
                     cause = (f"under {push}, past {PUSHED_SPEED_FACTOR:g}x: a push larger or longer than the "
                              "wrist takes; lower it")

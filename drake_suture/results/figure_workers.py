@@ -7,8 +7,9 @@ other core while the simulation runs, then waits for the run's summary and logs,
 share of :data:`~drake_suture.results.plots.FIGURE_NAMES` into the run's folder and answers
 with the paths. The run's own process meanwhile writes its other files and then only waits.
 
-Where ``fork`` does not exist, on a single core, or if a worker cannot start, draws or dies,
-the figures are drawn in the run's process as before: a figure is never lost to
+Where ``fork`` does not exist, on a single core, in a daemonic process, with a Meshcat (its
+server's threads must not be forked), or if a worker cannot start, fails, dies or takes more
+than :data:`TIMEOUT`, the figures are drawn in the run's process: a figure is never lost to
 the workers. The workers ignore SIGINT (the run's process handles the interrupt and stops
 them) and end when the run's process closes their pipe or exits.
 """
@@ -16,6 +17,7 @@ them) and end when the run's process closes their pipe or exits.
 from __future__ import annotations
 
 import multiprocessing
+import multiprocessing.connection
 import os
 import signal
 import traceback
@@ -25,13 +27,17 @@ from drake_suture.results.plots import FIGURE_NAMES, write_figures
 
 #: Set to ``0``, the figures are drawn in the run's process (``benchmarks/process.py`` compares the two).
 ENV = "DRAKE_SUTURE_FIGURE_WORKERS"
+#: How long the run's process waits for a worker's figures [s] before drawing them itself.
+TIMEOUT = 120.0
 #: The figures each worker draws: ``joints.png`` alone, the rest together (about equal costs).
 SHARES = (("joints.png",), tuple(name for name in FIGURE_NAMES if name != "joints.png"))
 
 
-def _worker(conn, share) -> None:
+def _worker(conn, share, others) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the run's process handles an interrupt
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    for other in others:  # (the earlier workers' pipes, inherited: each must see its own EOF)
+        other.close()
     try:
         import matplotlib
 
@@ -66,15 +72,18 @@ class FigureWorkers:
         if ((os.cpu_count() or 1) < 2 or "fork" not in multiprocessing.get_all_start_methods()
                 or os.environ.get(ENV) == "0"):
             return workers  # (draw() then draws in this process)
+        if multiprocessing.current_process().daemon:
+            return workers  # (a daemonic process may not have children)
         context = multiprocessing.get_context("fork")
         for share in SHARES:
             try:
                 parent, child = context.Pipe()
-                process = context.Process(target=_worker, args=(child, share), daemon=True,
+                others = [conn for _, conn, _ in workers._workers]
+                process = context.Process(target=_worker, args=(child, share, others), daemon=True,
                                           name=f"figures:{','.join(share)}")
                 process.start()
                 child.close()
-            except OSError:
+            except Exception:
                 break  # (no process to be had: the rest are drawn here)
             workers._workers.append((process, parent, share))
         return workers
@@ -86,7 +95,7 @@ class FigureWorkers:
         for process, conn, share in self._workers:
             try:
                 conn.send(self._job)
-            except (OSError, ValueError):
+            except Exception:
                 continue  # (its share is drawn here by collect())
             self._sent.append((process, conn, share))
 
@@ -97,10 +106,12 @@ class FigureWorkers:
         left = set(FIGURE_NAMES).difference(*(share for _, _, share in self._sent))
         paths = write_figures(summary, logs, scenario, out_dir, only=left) if left else []
         for process, conn, share in self._sent:
-            try:
-                answer = conn.recv()
+            answer = None
+            try:  # (a worker that dies or hangs leaves its share to this process)
+                if conn in multiprocessing.connection.wait([conn, process.sentinel], timeout=TIMEOUT) or conn.poll():
+                    answer = conn.recv()
             except (EOFError, OSError):
-                answer = None
+                pass
             if answer is not None and answer[0] == "ok":
                 paths += [Path(p) for p in answer[1]]
             else:
