@@ -220,7 +220,7 @@ class MtmImpedanceController(LeafSystem):
             raise ValueError(f"q_posture must have shape ({self._nq},); got {self._q_posture.shape}")
         self._scratch = DeclarePlantScratch(self, plant)  # per-Context plant Context
         # the plant's velocities are the MTM's alone (its own control plant): no selection needed
-        self._mtm_only = bool(np.array_equal(self._v_idx, np.arange(plant.num_velocities())))
+        self._mtm_only = whole_plant(plant, self._v_idx)
         self._origin = np.zeros(3)
         self._period = period
         self._gain_lists = tuple(getattr(self._gains, name).tolist() for name in ("K_p", "K_d", "M_d"))
@@ -537,6 +537,12 @@ def arm_model(plant: MultibodyPlant, instance: ModelInstanceIndex, handle_frame:
     return (plant.num_positions(instance), plant.num_velocities(instance), instance_actuation_selector(plant, instance),
             instance_velocity_indices(plant, instance), plant.GetFrameByName(handle_frame, instance),
             joint_damping(plant, instance))
+
+
+def whole_plant(plant: MultibodyPlant, v_idx) -> bool:
+    """Whether the velocity indices ``v_idx`` are the plant's whole velocity vector, in order (the
+    MTM alone in its plant: its blocks are the plant's arrays, no selection needed)."""
+    return bool(np.array_equal(v_idx, np.arange(plant.num_velocities())))
 
 
 def joint_damping(plant: MultibodyPlant, instance: ModelInstanceIndex) -> np.ndarray:

@@ -37,7 +37,7 @@ from drake_suture._checks import finite_array
 from drake_suture.systems.arguments import positive_period, require_finalized
 from drake_suture.kinematics.spatial import paper_jacobian_from_drake
 from drake_suture.systems.scratch import DeclarePlantScratch
-from drake_suture.systems.mtm_impedance import arm_model
+from drake_suture.systems.mtm_impedance import arm_model, whole_plant
 
 
 class ForceObserver(LeafSystem):
@@ -71,8 +71,7 @@ class ForceObserver(LeafSystem):
         self._plant = plant
         self._instance = mtm_instance
         self._nq, self._nv, self._S, self._v_idx, self._frame, self._B = arm_model(plant, mtm_instance, handle_frame)
-        # the MTM alone in its plant (the controllers' model): its blocks are the plant's whole arrays
-        self._mtm_only = bool(np.array_equal(self._v_idx, np.arange(plant.num_velocities())))
+        self._mtm_only = whole_plant(plant, self._v_idx)  # (the controllers' model: the MTM alone)
         self._gain = gain
         self._period = period
         self._scratch = DeclarePlantScratch(self, plant)  # per-Context plant Context
