@@ -459,8 +459,10 @@ def test_browser_keys_in_the_page_move_the_handle_and_a_closed_page_ends_the_run
         page.keyboard.press("KeyF")
         page.evaluate("window.__pad = {axes: [0, -1, 0, 0], trigger: 0}")  # left stick stuck full up (+y)
         t0, deadline = _page_time(page), time.monotonic() + 90
-        while _page_time(page) < t0 + 0.6 and time.monotonic() < deadline:  # 0.6 s (simulated) of a held key,
-            page.keyboard.press("KeyW")                                      # along the stick
+        # 0.6 s (simulated) of a held key, along the stick, and at least five rumble effects (the
+        # page's 100 ms timer runs late while the browser renders on a loaded machine)
+        while (_page_time(page) < t0 + 0.6 or _running_rumbles(page) < 5) and time.monotonic() < deadline:
+            page.keyboard.press("KeyW")
             time.sleep(0.05)
         page.evaluate("window.__pad = null")  # unplugged
         time.sleep(0.5)
@@ -522,6 +524,11 @@ def _pixels_near_centre(png, which: str) -> int:
             "yellow": (r > 150) & (g > 120) & (b < r - 90),
             "black": np.maximum(np.maximum(r, g), b) < 45}[which]
     return int(mask.sum())
+
+
+def _running_rumbles(page) -> int:
+    """How many rumble effects the page has played while the session ran."""
+    return int(page.evaluate("window.__rumble.filter(r => r.strong !== undefined && r.kind === 'running').length"))
 
 
 def _check_rumble(rumble, replayed, limit: float, min_effects: int) -> list:
