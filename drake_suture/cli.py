@@ -447,7 +447,25 @@ def _register_bridge(sub) -> None:
 
 
 #: Every subcommand's parser, in the order --help lists them.
-_REGISTRARS = (_register_bridge, _register_demo, _register_optimize, _register_replay, _register_run, _register_step_response,
+def _cmd_compile(args) -> int:
+    import time
+
+    from drake_suture.systems import impedance_law
+
+    start = time.perf_counter()
+    impedance_law.warm_up()
+    print(f"compiled the arm's chain model, the MTM's impedance law and its observer in "
+          f"{time.perf_counter() - start:.1f} s (numba; cached beside the package, loaded by every later run)")
+    return 0
+
+
+def _register_compile(sub) -> None:
+    p = sub.add_parser("compile", help="compile the MTM's model and control law once for this installation "
+                                       "(else the first run compiles them, ~30 s)")
+    p.set_defaults(func=_cmd_compile)
+
+
+_REGISTRARS = (_register_bridge, _register_compile, _register_demo, _register_optimize, _register_replay, _register_run, _register_step_response,
                _register_study, _register_teleop)
 
 

@@ -84,12 +84,13 @@ def test_a_fault_without_an_interrupt_is_still_a_verdict(monkeypatch):
 def test_a_fault_at_the_first_step_is_an_aborted_verdict_not_a_crash(monkeypatch, tmp_path):
     """A system that fails at t = 0 leaves the 5 ms logs empty: the summary still says what failed."""
     from drake_suture.run import run_scenario
-    from drake_suture.scenario import LoadScenario, WrenchLimits
+    from drake_suture.scenario import LoadScenario
+    from drake_suture.systems.mtm_impedance import MtmImpedanceController
 
     def broken(self, *args, **kwargs):
         raise RuntimeError("the clamp failed")
 
-    monkeypatch.setattr(WrenchLimits, "apply", broken)
+    monkeypatch.setattr(MtmImpedanceController, "saturate", broken)  # (the torque clip of every update)
     result = run_scenario(LoadScenario(scenario_name="exp3"), tmp_path / "out", plots=False)
     s = result.summary
     assert s["outcome"] == "aborted" and s["aborted_at_s"] == 0.0, s["outcome_detail"]

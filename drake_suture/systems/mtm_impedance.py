@@ -78,6 +78,8 @@ from drake_suture.kinematics.spatial import (load_solver,
     _exp_coefficients, _inverse_coefficients_one, paper_from_drake, paper_jacobian_from_drake, pose12,
     rotation_error9, so3_series9, solve,
 )
+from drake_suture.kinematics.serial_chain import serial_chain_or_none
+from drake_suture.systems import impedance_law
 from drake_suture.systems.gravity import instance_actuation_selector, instance_velocity_indices
 from drake_suture.systems.scratch import DeclarePlantScratch
 from drake_suture.systems.mapping import MTM_HOME
@@ -221,9 +223,18 @@ class MtmImpedanceController(LeafSystem):
         self._scratch = DeclarePlantScratch(self, plant)  # per-Context plant Context
         # the plant's velocities are the MTM's alone (its own control plant): no selection needed
         self._mtm_only = whole_plant(plant, self._v_idx)
+        # the arm's model compiled (None if the instance is not a serial revolute chain: the plant's calls)
+        self._chain = serial_chain_or_none(plant, mtm_instance, handle_frame)
+        if self._chain is not None:
+            impedance_law.warm_up()  # (loaded from the cache now, at build, not in the loop's first step)
         self._origin = np.zeros(3)
         self._period = period
         self._gain_lists = tuple(getattr(self._gains, name).tolist() for name in ("K_p", "K_d", "M_d"))
+        self._gain_array = np.concatenate([self._gains.K_p, self._gains.K_d, self._gains.M_d,
+                                           [self._gains.null_space_stiffness, self._gains.null_space_damping]])
+        self._limit_array = _limit_array(self._limits)
+        self._zeros = np.zeros(self._nv)
+        self._S_c = np.ascontiguousarray(self._S, dtype=float)  # (the compiled update's argument)
         self._eye6 = np.eye(6)
         if plant_time_step is None:
             plant_time_step = plant.time_step()
@@ -310,6 +321,15 @@ class MtmImpedanceController(LeafSystem):
         T = self._period
         start = None
         rate_prev = np.asarray(context.get_discrete_state(self._rate_state).get_value(), dtype=float)
+        if self._chain is not None:  # the same update, compiled
+            status, demand, w_r, rate = impedance_law.update(
+                np.array(q, dtype=float), np.array(v, dtype=float), np.ascontiguousarray(X_d, dtype=float),
+                np.array(w_h, dtype=float), np.array(w_prev, dtype=float), np.array(rate_prev, dtype=float),
+                self._chain.parameters, self._gain_array, self._q_posture, self._B, self._h, self._limit_array,
+                self._period, self._S_c, self._horizon, self._hold_compensation)
+            if status == 0:
+                self._store(discrete_state, demand, w_r, rate, fault)
+                return
         offset = None
         if self._hold_compensation:
             # The velocity offset the previous holds left on purpose (see "Hold compensation").
@@ -348,6 +368,11 @@ class MtmImpedanceController(LeafSystem):
                 target = v_s + T * a_mid + T * solve(Mh, self._S.T @ fom)
                 v_end = self._discrete_hold(q_s, v_s, demand, w_h, n_steps, plant_context=ctx, start=start)
                 demand = demand + self._S @ (Mh @ (target - v_end)) / T
+        self._store(discrete_state, demand, w_r, rate, fault)
+
+    def _store(self, discrete_state, demand, w_r, rate, fault: bool) -> None:
+        """The update's result into the discrete state: the clipped torque, the demand, the rendered
+        wrench, the torque rate, the flags (a non-finite result: nothing commanded, a fault)."""
         if not (np.all(np.isfinite(demand)) and np.all(np.isfinite(w_r)) and np.all(np.isfinite(rate))):
             demand, w_r, rate, fault = np.zeros_like(demand), np.zeros(6), np.zeros_like(demand), True
         discrete_state.set_value(self._rate_state, rate)
@@ -365,13 +390,20 @@ class MtmImpedanceController(LeafSystem):
         ``(M + h B) v⁺ = M v + h (Sᵀu − C v + τ_g + Jᵀ w_h)``, ``q⁺ = q + h v⁺``. ``start``: the
         :meth:`kinematics` (with forces) at ``(q, v)`` when already computed (the first step's terms).
         """
+        tau = self._S.T @ u
+        if self._chain is not None:
+            return impedance_law.discrete_hold(np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(v, dtype=float),
+                                               np.ascontiguousarray(tau, dtype=float),
+                                               np.ascontiguousarray(w_h, dtype=float), n_steps, self._chain.parameters,
+                                               self._B, self._h)
         plant, idx = self._plant, self._v_idx
         ctx = plant.CreateDefaultContext() if plant_context is None else plant_context
         h, Bd = self._h, np.diag(self._B)
-        tau = self._S.T @ u
         for step in range(n_steps):
             if step == 0 and start is not None:
                 _, J, _, M, Cv, tau_g = start
+            elif self._chain is not None:
+                _, J, _, M, Cv, tau_g = self._chain.terms(q, v)
             else:
                 plant.SetPositionsAndVelocities(ctx, self._instance, np.concatenate([q, v]))
                 M, Cv = plant.CalcMassMatrix(ctx), plant.CalcBiasTerm(ctx)
@@ -388,9 +420,13 @@ class MtmImpedanceController(LeafSystem):
         """Handle pose X (4×4), J (6×7 ``[v; ω]``), J̇q̇ (6) and M, Cq̇, τ_g (MTM block) at (q, v).
 
         With ``forces=False``, Cq̇ and τ_g are not computed (None): the commanded
-        acceleration does not need them. ``plant_context``: the plant Context to evaluate in (the
-        system's per-Context scratch in a simulation); None, a fresh one.
+        acceleration does not need them. Evaluated by the arm's compiled model
+        (:class:`~drake_suture.kinematics.serial_chain.SerialChain`) when it is a serial revolute
+        chain, else by the plant in ``plant_context`` (the system's per-Context scratch in a
+        simulation; None, a fresh one).
         """
+        if self._chain is not None:
+            return self._chain.terms(q, v, forces)
         plant = self._plant
         ctx = plant.CreateDefaultContext() if plant_context is None else plant_context
         plant.SetPositionsAndVelocities(ctx, self._instance, np.concatenate([q, v]))
@@ -431,6 +467,22 @@ class MtmImpedanceController(LeafSystem):
         """
         g = self._gains
         q, v, w_h = np.asarray(q, float), np.asarray(v, float), np.asarray(w_h, float)
+        if self._chain is not None:
+            prev = self._zeros[:6] if w_prev is None else np.array(w_prev, dtype=float)
+            status, qdd, u_v, w_r = impedance_law.law(
+                np.ascontiguousarray(q), np.ascontiguousarray(v), np.ascontiguousarray(X_d, dtype=float),
+                np.ascontiguousarray(w_h), prev,
+                self._zeros if velocity_offset is None else np.ascontiguousarray(velocity_offset, dtype=float),
+                self._chain.parameters, self._gain_array, self._q_posture, self._B, self._h, self._limit_array,
+                self._period, bool(return_acceleration))
+            if status == 0:
+                if return_acceleration:
+                    return qdd
+                u = self._S @ u_v
+                if not clip:
+                    return u, w_r, np.zeros(u.shape, dtype=bool)
+                u_clipped, saturated = self.saturate(u)
+                return u_clipped, w_r, saturated
         X, J, Jdv, M, Cv, tau_g = kinematics if kinematics is not None else self.kinematics(
             q, v, forces=not return_acceleration, plant_context=plant_context)
         # The SO(3) parts in plain floats (3×3 matrices row by row).
@@ -500,6 +552,19 @@ class MtmImpedanceController(LeafSystem):
         u = np.asarray(u, dtype=float)
         clipped = np.minimum(np.maximum(u, -self._effort_u), self._effort_u)
         return clipped, clipped != u
+
+
+def _limit_array(limits) -> np.ndarray:
+    """The wrench limits as the compiled law reads them: ``[on, force_ok, max_force, max_force_rate,
+    torque_ok, max_torque, max_torque_rate]`` (a part whose bounds are not positive finite numbers
+    renders nothing, as :meth:`~drake_suture.scenario.config.WrenchLimits.apply`)."""
+    if limits is None:
+        return np.zeros(7)
+    out = [1.0]
+    for cap, rate in ((limits.max_force, limits.max_force_rate), (limits.max_torque, limits.max_torque_rate)):
+        ok = (type(cap) in (float, int) and type(rate) in (float, int) and 0 < cap < math.inf and 0 < rate < math.inf)
+        out += [1.0 if ok else 0.0, float(cap) if ok else 0.0, float(rate) if ok else 0.0]
+    return np.array(out)
 
 
 def _mat3_vec(A: tuple, x) -> list:

@@ -37,6 +37,8 @@ from drake_suture._checks import finite_array
 from drake_suture.systems.arguments import positive_period, require_finalized
 from drake_suture.kinematics.spatial import paper_jacobian_from_drake
 from drake_suture.systems.scratch import DeclarePlantScratch
+from drake_suture.kinematics.serial_chain import serial_chain_or_none
+from drake_suture.systems import impedance_law
 from drake_suture.systems.mtm_impedance import arm_model, whole_plant
 
 
@@ -72,6 +74,10 @@ class ForceObserver(LeafSystem):
         self._instance = mtm_instance
         self._nq, self._nv, self._S, self._v_idx, self._frame, self._B = arm_model(plant, mtm_instance, handle_frame)
         self._mtm_only = whole_plant(plant, self._v_idx)  # (the controllers' model: the MTM alone)
+        # the arm's model compiled (None if the instance is not a serial revolute chain: the plant's calls)
+        self._chain = serial_chain_or_none(plant, mtm_instance, handle_frame)
+        if self._chain is not None:
+            impedance_law.warm_up()  # (loaded from the cache now, at build, not in the loop's first step)
         self._gain = gain
         self._period = period
         self._scratch = DeclarePlantScratch(self, plant)  # per-Context plant Context
@@ -91,6 +97,8 @@ class ForceObserver(LeafSystem):
         return self._gain
 
     def _mass(self, ctx, q):
+        if self._chain is not None:
+            return self._chain.mass_matrix(q)
         self._plant.SetPositions(ctx, self._instance, q)
         M = self._plant.CalcMassMatrix(ctx)
         return M if self._mtm_only else M[np.ix_(self._v_idx, self._v_idx)]
@@ -98,8 +106,9 @@ class ForceObserver(LeafSystem):
     def momentum_terms(self, q, v, plant_context=None):
         """(p, τ_g, ∂T/∂q, J) at (q, v): momentum, gravity, kinetic-energy gradient, handle Jacobian.
 
-        ``plant_context``: a plant Context to evaluate in (the system's per-Context scratch in a
-        simulation); None, a fresh one.
+        Evaluated by the arm's compiled model (:class:`~drake_suture.kinematics.serial_chain.SerialChain`)
+        when it is a serial revolute chain, else by the plant in ``plant_context`` (the system's
+        per-Context scratch in a simulation; None, a fresh one).
         """
         plant, idx = self._plant, self._v_idx
         ctx = plant.CreateDefaultContext() if plant_context is None else plant_context
@@ -109,6 +118,9 @@ class ForceObserver(LeafSystem):
             Mdot_v = (self._mass(ctx, q + eps * v) - self._mass(ctx, q - eps * v)) @ v / (2 * eps)
         else:
             Mdot_v = np.zeros(self._nv)
+        if self._chain is not None:
+            _, J, _, M, Cv, tau_g = self._chain.terms(q, v)
+            return M @ v, tau_g, Mdot_v - Cv, J
         plant.SetPositions(ctx, self._instance, q)
         plant.SetVelocities(ctx, self._instance, v)
         M = plant.CalcMassMatrix(ctx)
@@ -135,6 +147,14 @@ class ForceObserver(LeafSystem):
         q, v = self._split(context)
         u = self._S.T @ self._torque_in.Eval(context)  # actuation → generalized forces
         I = context.get_discrete_state(self._integral).get_value()
+        if self._chain is not None:  # the same update, compiled
+            I_next, r, w_hat = impedance_law.observer_step(
+                np.array(q, dtype=float), np.array(v, dtype=float), np.ascontiguousarray(u, dtype=float),
+                np.array(I, dtype=float), self._B, self._gain, self._period, self._chain.parameters)
+            discrete_state.set_value(self._integral, I_next)
+            discrete_state.set_value(self._residual, r)
+            discrete_state.set_value(self._wrench, w_hat)
+            return
         p, tau_g, dT_dq, J = self.momentum_terms(q, v, self._scratch(context))
         r = self._gain * (p - I)
         I_next = I + self._period * (u + tau_g + dT_dq - self._B * v + r)

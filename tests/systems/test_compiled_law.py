@@ -1,0 +1,137 @@
+"""The MTM impedance law, discrete hold and momentum observer compiled on the arm's chain model,
+against the same controller and observer evaluating the MultibodyPlant itself."""
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.multibody.plant import MultibodyPlant
+
+from drake_suture.kinematics.mtm import X_W_MTM
+from drake_suture.scenario.config import WrenchLimits
+from drake_suture.station.arms import add_mtm
+from drake_suture.systems.mapping import MTM_HOME
+from drake_suture.systems.mtm_impedance import ImpedanceGains, MtmImpedanceController
+from drake_suture.systems.observer import ForceObserver
+
+
+def _plant():
+    plant = MultibodyPlant(0.0)
+    mtm = add_mtm(plant, X_W_MTM)
+    plant.Finalize()
+    return plant, mtm
+
+
+def _pair(limits):
+    plant, mtm = _plant()
+    gains = ImpedanceGains(M_d=[1.5] * 3 + [0.015] * 3, K_p=[100.0] * 3 + [1.0] * 3, K_d=[20.0] * 3 + [0.2] * 3,
+                           null_space_stiffness=3.0)
+    compiled, reference = (MtmImpedanceController(plant, mtm, gains=gains, limits=limits, plant_time_step=0.001)
+                           for _ in range(2))
+    reference._chain = None  # (the plant's own calls)
+    assert compiled._chain is not None
+    return compiled, reference
+
+
+def _close(a, b, rtol=1e-10):
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    assert np.max(np.abs(a - b)) <= rtol * max(np.max(np.abs(b)), 1e-6), (a, b)
+
+
+@pytest.mark.parametrize("limited", [False, True])
+def test_the_compiled_law_is_the_plants(limited):
+    """At 25 random states near home (joints ±0.5 rad, speeds ±2 rad/s), targets up to 3 cm and
+    0.8 rad away, hand wrenches of a few N, velocity offsets and a previous rendered wrench: the
+    commanded acceleration, the torque and the rendered wrench (with the wrench limits' magnitude
+    and rate bounds biting when ``limited``) equal the plant's to 1e-10 of their size."""
+    limits = WrenchLimits(max_force=2.0, max_force_rate=50.0, max_torque=0.05, max_torque_rate=1.0) if limited \
+        else None
+    compiled, reference = _pair(limits)
+    rng = np.random.default_rng(7)
+    bound = 0
+    for _ in range(25):
+        q = MTM_HOME + rng.uniform(-0.5, 0.5, 7)
+        v = rng.uniform(-2.0, 2.0, 7)
+        X = compiled.kinematics(q, v)[0]
+        X_d = X @ RigidTransform(RollPitchYaw(*rng.uniform(-0.45, 0.45, 3)), rng.uniform(-0.03, 0.03, 3)).GetAsMatrix4()
+        w_h = np.r_[rng.uniform(-3, 3, 3), rng.uniform(-0.05, 0.05, 3)]
+        w_prev = np.r_[rng.uniform(-1, 1, 3), rng.uniform(-0.02, 0.02, 3)]
+        offset = rng.uniform(-1e-3, 1e-3, 7)
+        for kwargs in ({}, {"w_prev": w_prev, "velocity_offset": offset}):
+            _close(compiled.compute(q, v, X_d, w_h, return_acceleration=True, **kwargs),
+                   reference.compute(q, v, X_d, w_h, return_acceleration=True, **kwargs))
+            for clip in (False, True):
+                got, want = (c.compute(q, v, X_d, w_h, clip=clip, **kwargs) for c in (compiled, reference))
+                _close(got[0], want[0])
+                _close(got[1], want[1])
+                np.testing.assert_array_equal(got[2], want[2])
+        if limited:
+            bound += np.linalg.norm(want[1][:3]) >= 2.0 - 1e-9 or np.linalg.norm(want[1][:3] - w_prev[:3]) >= 0.25 - 1e-9
+    assert not limited or bound >= 10, bound  # (the bounds did bite)
+
+
+def test_the_compiled_discrete_hold_is_the_plants():
+    """Five 1 ms steps of the discrete plant's model under a held torque and a hand wrench: the
+    velocity at the end equals the plant-evaluated hold's to 1e-10."""
+    compiled, reference = _pair(None)
+    rng = np.random.default_rng(11)
+    for _ in range(10):
+        q, v = MTM_HOME + rng.uniform(-0.5, 0.5, 7), rng.uniform(-2.0, 2.0, 7)
+        u = rng.uniform(-0.3, 0.3, 7)
+        w_h = np.r_[rng.uniform(-3, 3, 3), rng.uniform(-0.05, 0.05, 3)]
+        _close(compiled._discrete_hold(q, v, u, w_h, 5), reference._discrete_hold(q, v, u, w_h, 5))
+
+
+def test_the_compiled_observer_is_the_plants():
+    """The momentum observer's update, compiled and plant-evaluated, over 50 random samples fed
+    alike (from a zero integral): the integral, the residual and the wrench estimate agree to 1e-9
+    of their size."""
+    plant, mtm = _plant()
+    observers = [ForceObserver(plant, mtm) for _ in range(2)]
+    observers[1]._chain = None
+    assert observers[0]._chain is not None
+    contexts = [o.CreateDefaultContext() for o in observers]
+    rng = np.random.default_rng(5)
+    for k in range(50):
+        x = np.r_[MTM_HOME + rng.uniform(-0.5, 0.5, 7), rng.uniform(-2.0, 2.0, 7) if k % 7 else np.zeros(7)]
+        u = rng.uniform(-0.3, 0.3, 7)
+        outs = []
+        for o, c in zip(observers, contexts):
+            o.GetInputPort("mtm_state").FixValue(c, x)
+            o.GetInputPort("mtm_torque").FixValue(c, u)
+            state = c.get_mutable_discrete_state()
+            o._update(c, state)
+            outs.append([state.get_vector(i).CopyToVector() for i in range(3)])
+        for a, b in zip(*outs):
+            _close(a, b, 1e-9)
+
+
+@pytest.mark.parametrize("hold_compensation", [True, False])
+def test_the_compiled_update_is_the_plants(hold_compensation):
+    """The controller's whole 5 ms update (delay and hold compensation, wrench limits), compiled and
+    plant-evaluated, from 15 random states with a torque rate left by the previous hold: the torque,
+    its demand, the rendered wrench and the rate agree to 1e-9 of their size."""
+    limits = WrenchLimits(max_force=4.0, max_force_rate=100.0, max_torque=0.1, max_torque_rate=2.0)
+    plant, mtm = _plant()
+    controllers = [MtmImpedanceController(plant, mtm, limits=limits, plant_time_step=0.001,
+                                          hold_compensation=hold_compensation) for _ in range(2)]
+    controllers[1]._chain = None
+    rng = np.random.default_rng(13)
+    for _ in range(15):
+        q, v = MTM_HOME + rng.uniform(-0.5, 0.5, 7), rng.uniform(-1.0, 1.0, 7)
+        X = controllers[0].kinematics(q, v)[0]
+        X_d = RigidTransform(X @ RigidTransform(RollPitchYaw(*rng.uniform(-0.3, 0.3, 3)),
+                                                rng.uniform(-0.02, 0.02, 3)).GetAsMatrix4())
+        w_h = np.r_[rng.uniform(-3, 3, 3), rng.uniform(-0.05, 0.05, 3)]
+        rate = rng.uniform(-5, 5, 7)
+        results = []
+        for c in controllers:
+            context = c.CreateDefaultContext()
+            c.GetInputPort("mtm_state").FixValue(context, np.r_[q, v])
+            c.GetInputPort("handle_pose_desired").FixValue(context, X_d)
+            c.GetInputPort("human_wrench").FixValue(context, w_h)
+            context.get_mutable_discrete_state(c._rate_state).SetFromVector(rate)
+            state = context.get_mutable_discrete_state()
+            c._update(context, state)
+            results.append([state.get_vector(i).CopyToVector() for i in range(state.num_groups())])
+        for a, b in zip(*results):
+            _close(a, b, 1e-9)
