@@ -6,9 +6,12 @@ error in the chart centred on the target, the analytic Jacobian ``J_A = T(r) J``
 ``J̇_A q̇``, the rendered wrench bounded by the wrench limits, the commanded acceleration through
 the inertia-weighted inverse with the null-space term, and the torque ``(M + h B) q̈ + C q̇ + B q̇ −
 τ_g − Jᵀ w_h``. The controller's update evaluates the law five times and the discrete plant's
-hold four steps per 5 ms: through the plant's Python calls and the NumPy glue that was most of
+hold five steps per 5 ms (at 1 ms): through the plant's Python calls and the NumPy glue that was most of
 the closed loop's cost. A rotation error within 1e-3 rad of π (where the rotation's logarithm
-needs the careful branch) is left to the Python law (``status`` 1).
+needs the careful branch) is left to the Python law (``status`` 1), and so is any input on which
+numba's LAPACK calls refuse to run (a non-finite or overflowing value: they raise where the Python
+law carries the NaN to the controller's fault handling). The wrench limits are read when the
+controller is built.
 """
 
 from __future__ import annotations
@@ -19,8 +22,7 @@ import numpy as np
 from numba import njit
 
 from drake_suture.kinematics.serial_chain import _chain_terms
-
-_SMALL_ANGLE = 1e-4  # (drake_suture.kinematics.spatial's series threshold)
+from drake_suture.kinematics.spatial import _SMALL_ANGLE  # (the series threshold of the Python law)
 
 
 @njit(cache=True)

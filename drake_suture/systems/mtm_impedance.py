@@ -321,12 +321,16 @@ class MtmImpedanceController(LeafSystem):
         T = self._period
         start = None
         rate_prev = np.asarray(context.get_discrete_state(self._rate_state).get_value(), dtype=float)
+        status = 1
         if self._chain is not None:  # the same update, compiled
-            status, demand, w_r, rate = impedance_law.update(
-                np.array(q, dtype=float), np.array(v, dtype=float), np.ascontiguousarray(X_d, dtype=float),
-                np.array(w_h, dtype=float), np.array(w_prev, dtype=float), np.array(rate_prev, dtype=float),
-                self._chain.parameters, self._gain_array, self._q_posture, self._B, self._h, self._limit_array,
-                self._period, self._S_c, self._horizon, self._hold_compensation)
+            try:
+                status, demand, w_r, rate = impedance_law.update(
+                    np.array(q, dtype=float), np.array(v, dtype=float), np.ascontiguousarray(X_d, dtype=float),
+                    np.array(w_h, dtype=float), np.array(w_prev, dtype=float), np.array(rate_prev, dtype=float),
+                    self._chain.parameters, self._gain_array, self._q_posture, self._B, self._h, self._limit_array,
+                    self._period, self._S_c, self._horizon, self._hold_compensation)
+            except np.linalg.LinAlgError:  # (a value LAPACK refuses under numba: the Python path below)
+                status = 1
             if status == 0:
                 self._store(discrete_state, demand, w_r, rate, fault)
                 return
@@ -392,10 +396,13 @@ class MtmImpedanceController(LeafSystem):
         """
         tau = self._S.T @ u
         if self._chain is not None:
-            return impedance_law.discrete_hold(np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(v, dtype=float),
-                                               np.ascontiguousarray(tau, dtype=float),
-                                               np.ascontiguousarray(w_h, dtype=float), n_steps, self._chain.parameters,
-                                               self._B, self._h)
+            try:
+                return impedance_law.discrete_hold(
+                    np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(v, dtype=float),
+                    np.ascontiguousarray(tau, dtype=float), np.ascontiguousarray(w_h, dtype=float), n_steps,
+                    self._chain.parameters, self._B, self._h)
+            except np.linalg.LinAlgError:  # (a value LAPACK refuses under numba: the loop below)
+                pass
         plant, idx = self._plant, self._v_idx
         ctx = plant.CreateDefaultContext() if plant_context is None else plant_context
         h, Bd = self._h, np.diag(self._B)
@@ -467,14 +474,18 @@ class MtmImpedanceController(LeafSystem):
         """
         g = self._gains
         q, v, w_h = np.asarray(q, float), np.asarray(v, float), np.asarray(w_h, float)
+        status = 1
         if self._chain is not None:
             prev = self._zeros[:6] if w_prev is None else np.array(w_prev, dtype=float)
-            status, qdd, u_v, w_r = impedance_law.law(
-                np.ascontiguousarray(q), np.ascontiguousarray(v), np.ascontiguousarray(X_d, dtype=float),
-                np.ascontiguousarray(w_h), prev,
-                self._zeros if velocity_offset is None else np.ascontiguousarray(velocity_offset, dtype=float),
-                self._chain.parameters, self._gain_array, self._q_posture, self._B, self._h, self._limit_array,
-                self._period, bool(return_acceleration))
+            try:
+                status, qdd, u_v, w_r = impedance_law.law(
+                    np.ascontiguousarray(q), np.ascontiguousarray(v), np.ascontiguousarray(X_d, dtype=float),
+                    np.ascontiguousarray(w_h), prev,
+                    self._zeros if velocity_offset is None else np.ascontiguousarray(velocity_offset, dtype=float),
+                    self._chain.parameters, self._gain_array, self._q_posture, self._B, self._h, self._limit_array,
+                    self._period, bool(return_acceleration))
+            except np.linalg.LinAlgError:  # (a value LAPACK refuses under numba: the Python law below)
+                status = 1
             if status == 0:
                 if return_acceleration:
                     return qdd

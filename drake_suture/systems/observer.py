@@ -147,10 +147,17 @@ class ForceObserver(LeafSystem):
         q, v = self._split(context)
         u = self._S.T @ self._torque_in.Eval(context)  # actuation → generalized forces
         I = context.get_discrete_state(self._integral).get_value()
-        if self._chain is not None:  # the same update, compiled
-            I_next, r, w_hat = impedance_law.observer_step(
-                np.array(q, dtype=float), np.array(v, dtype=float), np.ascontiguousarray(u, dtype=float),
-                np.array(I, dtype=float), self._B, self._gain, self._period, self._chain.parameters)
+        finite = np.all(np.isfinite(q)) and np.all(np.isfinite(v)) and np.all(np.isfinite(u)) and np.all(np.isfinite(I))
+        compiled = None
+        if self._chain is not None and finite:  # the same update, compiled (NaN: the Python path carries it)
+            try:
+                compiled = impedance_law.observer_step(
+                    np.array(q, dtype=float), np.array(v, dtype=float), np.ascontiguousarray(u, dtype=float),
+                    np.array(I, dtype=float), self._B, self._gain, self._period, self._chain.parameters)
+            except np.linalg.LinAlgError:  # (an overflow LAPACK refuses under numba)
+                compiled = None
+        if compiled is not None:
+            I_next, r, w_hat = compiled
             discrete_state.set_value(self._integral, I_next)
             discrete_state.set_value(self._residual, r)
             discrete_state.set_value(self._wrench, w_hat)

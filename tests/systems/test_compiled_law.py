@@ -135,3 +135,29 @@ def test_the_compiled_update_is_the_plants(hold_compensation):
             results.append([state.get_vector(i).CopyToVector() for i in range(state.num_groups())])
         for a, b in zip(*results):
             _close(a, b, 1e-9)
+
+
+def test_bad_values_take_the_python_path_and_its_fault_handling():
+    """A NaN state in the observer gives a NaN estimate (as the plant-evaluated path), not an error;
+    an overflowing hand wrench in the controller's update is its fault (zero torque, the flag), not
+    an error from the compiled LAPACK calls."""
+    plant, mtm = _plant()
+    observer = ForceObserver(plant, mtm)
+    c = observer.CreateDefaultContext()
+    observer.GetInputPort("mtm_state").FixValue(c, np.r_[MTM_HOME, np.nan, np.zeros(6)])
+    observer.GetInputPort("mtm_torque").FixValue(c, np.zeros(7))
+    state = c.get_mutable_discrete_state()
+    with np.errstate(all="ignore"):
+        observer._update(c, state)
+    assert np.all(np.isnan(state.get_vector(2).CopyToVector()))
+    controller = MtmImpedanceController(plant, mtm, plant_time_step=0.001)
+    c = controller.CreateDefaultContext()
+    controller.GetInputPort("mtm_state").FixValue(c, np.r_[MTM_HOME, np.zeros(7)])
+    controller.GetInputPort("handle_pose_desired").FixValue(c, RigidTransform(controller.kinematics(MTM_HOME,
+                                                                                                   np.zeros(7))[0]))
+    controller.GetInputPort("human_wrench").FixValue(c, np.full(6, 1e308))
+    state = c.get_mutable_discrete_state()
+    with np.errstate(all="ignore"):  # (the overflow's own warnings)
+        controller._update(c, state)
+    assert controller.GetOutputPort("input_fault").Eval(c)[0] == 1.0
+    np.testing.assert_array_equal(controller.GetOutputPort("mtm_torque").Eval(c), np.zeros(7))
