@@ -454,13 +454,13 @@ def _cmd_compile(args) -> int:
 
     start = time.perf_counter()
     impedance_law.warm_up()
-    print(f"compiled the arm's chain model, the MTM's impedance law and its observer in "
+    print(f"compiled the MTM's chain model, impedance law and force observer and the PSM follower's update in "
           f"{time.perf_counter() - start:.1f} s (numba; cached beside the package, loaded by every later run)")
     return 0
 
 
 def _register_compile(sub) -> None:
-    p = sub.add_parser("compile", help="compile the MTM's model and control law once for this installation "
+    p = sub.add_parser("compile", help="compile the MTM's model and control law and the PSM follower once for this installation "
                                        "(else the first run compiles them, ~30 s)")
     p.set_defaults(func=_cmd_compile)
 

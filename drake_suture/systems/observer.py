@@ -28,6 +28,8 @@ torque read at ``t_k`` is the one the plant applies over ``[t_k, t_k + h]``.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable, ModelInstanceIndex
@@ -147,14 +149,14 @@ class ForceObserver(LeafSystem):
         q, v = self._split(context)
         u = self._S.T @ self._torque_in.Eval(context)  # actuation → generalized forces
         I = context.get_discrete_state(self._integral).get_value()
-        finite = np.all(np.isfinite(q)) and np.all(np.isfinite(v)) and np.all(np.isfinite(u)) and np.all(np.isfinite(I))
         compiled = None
-        if self._chain is not None and finite:  # the same update, compiled (NaN: the Python path carries it)
+        if self._chain is not None and math.isfinite(q.sum() + v.sum() + u.sum() + I.sum()):
+            # the same update, compiled (a NaN: the Python path carries it)
             try:
-                compiled = impedance_law.observer_step(
-                    np.array(q, dtype=float), np.array(v, dtype=float), np.ascontiguousarray(u, dtype=float),
-                    np.array(I, dtype=float), self._B, self._gain, self._period, self._chain.parameters)
-            except np.linalg.LinAlgError:  # (an overflow LAPACK refuses under numba)
+                compiled = impedance_law.observer_step(np.array(q, dtype=float), np.array(v, dtype=float), u,
+                                                       np.array(I, dtype=float), self._B, self._gain,
+                                                       self._period, self._chain.parameters)
+            except np.linalg.LinAlgError:  # (a singular Jacobian, an overflow: the Python path)
                 compiled = None
         if compiled is not None:
             I_next, r, w_hat = compiled

@@ -34,6 +34,7 @@ from drake_suture._checks import finite_array, finite_floats
 from drake_suture.systems.arguments import positive_period
 from drake_suture.kinematics.spatial import load_solver, matrix_of_pose12, pose12, rotate12, solve
 from drake_suture.kinematics.mtm import X_W_MTM
+from drake_suture.systems import follower_law
 from drake_suture.systems.mapping import MappingParameters, default_mapping
 
 
@@ -97,6 +98,12 @@ class PsmFollower(LeafSystem):
         self._joint_bounds = tuple(zip(limits.lower.tolist(), limits.upper.tolist(),
                                        psm.VELOCITY_LIMITS.tolist(), COMMAND_SPEED_LIMITS.tolist(),
                                        (period * ACCELERATION_LIMITS).tolist()))
+        # the same update compiled (follower_law), from the measured handle pose and twist
+        m = self._mapping
+        self._compiled = (np.array(m._Rc_T9), np.array(m._x_c3), float(m.scale), np.array(self._tool.X_ET12),
+                          np.array(self._tool.X_0W12), self._damping ** 2, np.array(self._joint_bounds),
+                          float(period), float(COMMAND_TIME_CONSTANT), follower_law.DH_ROWS)
+        follower_law.warm_up()  # (loaded from the cache now, at build, not in the loop's first step)
 
         self._mtm_in = self.DeclareVectorInputPort("mtm_state", 14)
         # Optional: while ``hold`` reads > 0.5 (the stitch executor drives the PSM, or the operator
@@ -164,6 +171,20 @@ class PsmFollower(LeafSystem):
             if np.any(desired[6:] != 0.0):  # hold the last commanded pose, at rest
                 discrete_state.set_value(self._desired, np.r_[desired[:6], np.zeros(6)])
             return
+        if self._compiled is not None and self._pose_in.HasValue(context):
+            X_WM = self._pose_in.Eval(context).GetAsMatrix4()
+            V_WM = np.array(self._twist_in.Eval(context), dtype=float)
+            if np.all(np.isfinite(X_WM)) and np.all(np.isfinite(V_WM)):
+                status, q, desired, sat = follower_law.follower_step(
+                    np.r_[X_WM[:3, :3].ravel(), X_WM[:3, 3]], V_WM,
+                    np.array(context.get_discrete_state(self._q_ik).get_value(), dtype=float),
+                    np.array(context.get_discrete_state(self._desired).get_value(), dtype=float), *self._compiled)
+                if status == 0:
+                    discrete_state.set_value(self._q_ik, q)
+                    discrete_state.set_value(self._desired, desired)
+                    discrete_state.set_value(self._sat, sat)
+                    discrete_state.set_value(self._unreachable, [0.0])
+                    return
         q_prev = context.get_discrete_state(self._q_ik).get_value().tolist()
         if self._pose_in.HasValue(context):
             X_WM = pose12(self._pose_in.Eval(context).GetAsMatrix4())

@@ -161,3 +161,45 @@ def test_bad_values_take_the_python_path_and_its_fault_handling():
         controller._update(c, state)
     assert controller.GetOutputPort("input_fault").Eval(c)[0] == 1.0
     np.testing.assert_array_equal(controller.GetOutputPort("mtm_torque").Eval(c), np.zeros(7))
+
+
+def test_the_compiled_follower_is_the_python_follower():
+    """The PSM follower's 1 ms update from the measured handle pose and twist, compiled and in plain
+    Python floats, over 300 random handle poses around the MTM's home (±4 cm, ±0.6 rad; twists up
+    to 0.3 m/s, 3 rad/s) from random previous solutions and commands on two joint-limit sets: the
+    IK solution, the command and the saturation flags agree to 1e-12 (the same operations; libm's
+    last bit may differ); unreachable poses leave both holding."""
+    from pydrake.math import RigidTransform as RT
+
+    from drake_suture.kinematics import psm
+    from drake_suture.scenario import LoadScenario
+    from drake_suture.systems.mapping import mtm_handle_pose
+    from drake_suture.systems.psm_follower import PsmFollower
+
+    scene = LoadScenario(scenario_name="exp3").scene
+    rng = np.random.default_rng(17)
+    held = saturated = 0
+    for limits in (psm.PAPER, psm.DVRK):
+        followers = [PsmFollower(scene, limits=limits) for _ in range(2)]
+        followers[1]._compiled = None
+        home = mtm_handle_pose(MTM_HOME)
+        for _ in range(150):
+            X = home @ RigidTransform(RollPitchYaw(*rng.uniform(-0.6, 0.6, 3)), rng.uniform(-0.04, 0.04, 3)).GetAsMatrix4()
+            V = np.r_[rng.uniform(-0.3, 0.3, 3), rng.uniform(-3, 3, 3)]
+            q_prev = rng.uniform(-1.0, 1.0, 6) * [1, 1, 0, 3, 1, 1] + [0, 0, 0.12, 0, 0, 0]
+            desired = np.r_[q_prev + rng.normal(0, 0.01, 6), rng.uniform(-0.1, 0.1, 6)]
+            results = []
+            for f in followers:
+                c = f.CreateDefaultContext()
+                f.GetInputPort("handle_pose").FixValue(c, RT(X))
+                f.GetInputPort("handle_velocity").FixValue(c, V)
+                c.get_mutable_discrete_state(f._q_ik).SetFromVector(q_prev)
+                c.get_mutable_discrete_state(f._desired).SetFromVector(desired)
+                state = c.get_mutable_discrete_state()
+                f._update(c, state)
+                results.append([state.get_vector(i).CopyToVector() for i in range(state.num_groups())])
+            for a, b in zip(*results):
+                np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+            held += results[0][3][0] == 1.0
+            saturated += results[0][2].sum() > 0
+    assert saturated > 20, saturated  # (the limits did bite)
