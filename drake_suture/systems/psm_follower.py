@@ -32,7 +32,7 @@ from pydrake.systems.framework import LeafSystem
 from drake_suture.kinematics import mtm, psm
 from drake_suture._checks import finite_array, finite_floats
 from drake_suture.systems.arguments import positive_period
-from drake_suture.kinematics.spatial import load_solver, matrix_of_pose12, pose12, rotate12, solve
+from drake_suture.kinematics.spatial import matrix_of_pose12, pose12, rotate12
 from drake_suture.kinematics.mtm import X_W_MTM
 from drake_suture.systems import follower_law
 from drake_suture.systems.mapping import MappingParameters, default_mapping
@@ -71,7 +71,6 @@ class PsmFollower(LeafSystem):
                  X_W_Mtm: RigidTransform = X_W_MTM, damping: float = psm.DLS_DAMPING,
                  limits: psm.JointLimits = psm.PAPER):
         super().__init__()
-        load_solver()  # (the LAPACK solve of the loop, imported now rather than in it)
         self.set_name("psm_follower")
         if not (hasattr(scene, "X_W_RCM") and hasattr(scene, "X_TE")):
             raise ValueError(f"scene must be a drake_suture.scenario.scene.Scene; got {type(scene).__name__}")
@@ -93,7 +92,6 @@ class PsmFollower(LeafSystem):
         # the constants of the 1 ms path as plain floats (see drake_suture.kinematics.spatial.pose12)
         self._tool = scene.tool()
         self._X_W_Mtm12 = pose12(X_W_Mtm.GetAsMatrix4())
-        self._damping_matrix = self._damping**2 * np.eye(6)
         # per joint: lower and upper limit, velocity limit, command speed cap, command velocity change per period
         self._joint_bounds = tuple(zip(limits.lower.tolist(), limits.upper.tolist(),
                                        psm.VELOCITY_LIMITS.tolist(), COMMAND_SPEED_LIMITS.tolist(),
@@ -144,6 +142,10 @@ class PsmFollower(LeafSystem):
         ``v = scale R_cᵀ v_m``, ``ω = R_cᵀ ω_m``), then ``X_0T = X_0W X_WE X_ET`` with the
         tool-tip velocity ``v_T = v_E + ω × (p_T − p_E)``.
         """
+        return self._forward_map(*self._handle(q_m, v_m))
+
+    def _handle(self, q_m: list, v_m: list) -> tuple[tuple, tuple]:
+        """The handle's pose (12-tuple) and twist ``V_WM = J_WM q̇_m`` ([v; ω], world) at the MTM state."""
         frames = mtm.chain(q_m, self._X_W_Mtm12)
         vx = vy = vz = wx = wy = wz = 0.0
         for (jx, jy, jz, kx, ky, kz), qd in zip(mtm.jacobian_columns(frames), v_m):
@@ -153,7 +155,7 @@ class PsmFollower(LeafSystem):
             wx += kx * qd
             wy += ky * qd
             wz += kz * qd
-        return self._forward_map(frames[7], (vx, vy, vz, wx, wy, wz))
+        return frames[7], (vx, vy, vz, wx, wy, wz)
 
     def _forward_map(self, X_WM: tuple, V_WM) -> tuple[tuple, list]:
         """The forward map of the handle pose ``X_WM`` (12-tuple) and twist ``V_WM`` ([v; ω],
@@ -171,61 +173,32 @@ class PsmFollower(LeafSystem):
             if np.any(desired[6:] != 0.0):  # hold the last commanded pose, at rest
                 discrete_state.set_value(self._desired, np.r_[desired[:6], np.zeros(6)])
             return
-        if self._compiled is not None and self._pose_in.HasValue(context):
-            X_WM = self._pose_in.Eval(context).GetAsMatrix4()
-            V_WM = np.array(self._twist_in.Eval(context), dtype=float)
-            if np.all(np.isfinite(X_WM)) and np.all(np.isfinite(V_WM)):
-                status, q, desired, sat = follower_law.follower_step(
-                    np.r_[X_WM[:3, :3].ravel(), X_WM[:3, 3]], V_WM,
-                    np.array(context.get_discrete_state(self._q_ik).get_value(), dtype=float),
-                    np.array(context.get_discrete_state(self._desired).get_value(), dtype=float), *self._compiled)
-                if status == 0:
-                    discrete_state.set_value(self._q_ik, q)
-                    discrete_state.set_value(self._desired, desired)
-                    discrete_state.set_value(self._sat, sat)
-                    discrete_state.set_value(self._unreachable, [0.0])
-                    return
-        q_prev = context.get_discrete_state(self._q_ik).get_value().tolist()
         if self._pose_in.HasValue(context):
             X_WM = pose12(self._pose_in.Eval(context).GetAsMatrix4())
             V_WM = finite_floats(self._twist_in.Eval(context).tolist(), "handle_velocity")
-            X_0T, V_0T = self._forward_map(finite_floats(X_WM, "handle_pose"), V_WM)
+            finite_floats(X_WM, "handle_pose")
         else:
             x = finite_array(self._mtm_in.Eval(context), "mtm_state").tolist()
-            X_0T, V_0T = self._target(x[:7], x[7:])
-        q, frames, _ = psm.ik_pose(X_0T, q_prev)
-        if frames is None:
+            X_WM, V_WM = self._handle(x[:7], x[7:])
+        # The forward map, the tool tip, the IK on the branch nearest the last solution, the velocity
+        # feedforward q̇ = J⁺ V (damped least squares, J at the IK's verifying frames) and the dVRK's
+        # joint velocity limits with bounded acceleration: the command velocity is the feedforward
+        # plus a correction of the remaining error (time constant COMMAND_TIME_CONSTANT), clipped to
+        # v_max and changed by at most a_max·period per update, so that a violent hand motion cannot
+        # make the joint PD saturate and overshoot the velocity limit; a joint whose IK solution
+        # leaves its range is commanded at the limit, with zero feedforward (follower_law, compiled).
+        status, q, desired, sat = follower_law.follower_step(
+            np.array(X_WM), np.array(V_WM), np.array(context.get_discrete_state(self._q_ik).get_value(), dtype=float),
+            np.array(context.get_discrete_state(self._desired).get_value(), dtype=float), *self._compiled)
+        if status != 0:  # no IK solution: hold the last command, at rest
             discrete_state.set_value(self._unreachable, [1.0])
             desired = context.get_discrete_state(self._desired).get_value().copy()
             desired[6:] = 0.0
             discrete_state.set_value(self._desired, desired)
             return
-        # velocity feedforward q̇ = J⁺ V (damped least squares), J at q (the IK's verifying frames)
-        J = psm.jacobian_at(frames, frames[6][9:])
-        qdot = (J.T @ solve(J @ J.T + self._damping_matrix, V_0T)).tolist()
-        # The dVRK's joint velocity limits, with bounded acceleration: the command
-        # velocity is the IK's feedforward plus a correction of the remaining error
-        # (time constant COMMAND_TIME_CONSTANT), clipped to v_max and changed by at
-        # most a_max·period per update; so a violent hand motion cannot make the
-        # joint PD saturate and overshoot the velocity limit. A joint whose IK
-        # solution leaves its range is commanded at the limit, with zero feedforward.
-        prev = context.get_discrete_state(self._desired).get_value().tolist()
-        h = self._period
-        q_cmd, v_cmd, saturated = [], [], []
-        for i, (lo, hi, v_max, v_cap, dv) in enumerate(self._joint_bounds):
-            q_i = min(max(q[i], lo), hi)
-            sat = q_i != q[i]
-            qd = 0.0 if sat else min(max(qdot[i], -v_max), v_max)
-            q_prev_cmd, v_prev_cmd = prev[i], prev[6 + i]
-            v_goal = min(max(qd + (q_i - q_prev_cmd - h * qd) / COMMAND_TIME_CONSTANT, -v_cap), v_cap)
-            v_new = min(max(v_goal, v_prev_cmd - dv), v_prev_cmd + dv)
-            q_new = min(max(q_prev_cmd + h * v_new, lo), hi)
-            q_cmd.append(q_new)
-            v_cmd.append((q_new - q_prev_cmd) / h)
-            saturated.append(1.0 if sat else 0.0)
         discrete_state.set_value(self._q_ik, q)
-        discrete_state.set_value(self._desired, q_cmd + v_cmd)
-        discrete_state.set_value(self._sat, saturated)
+        discrete_state.set_value(self._desired, desired)
+        discrete_state.set_value(self._sat, sat)
         discrete_state.set_value(self._unreachable, [0.0])
 
 

@@ -163,12 +163,39 @@ def test_bad_values_take_the_python_path_and_its_fault_handling():
     np.testing.assert_array_equal(controller.GetOutputPort("mtm_torque").Eval(c), np.zeros(7))
 
 
+def _follower_reference(f, X_WM, V_WM, q_prev, prev):
+    """The follower's update in plain Python floats, from its parts: the forward map and the tool tip
+    (``PsmFollower._forward_map``), ``psm.ik_pose``, ``psm.jacobian_at``, a NumPy DLS solve and the
+    command's bounds as the module docstring states them. Returns (q_ik, desired, sat, unreachable)."""
+    from drake_suture.kinematics import psm
+    from drake_suture.kinematics.spatial import pose12
+    from drake_suture.systems.psm_follower import COMMAND_TIME_CONSTANT
+
+    X_0T, V_0T = f._forward_map(pose12(X_WM), V_WM.tolist())
+    q, frames, _ = psm.ik_pose(X_0T, q_prev.tolist())
+    if frames is None:
+        return q_prev, np.r_[prev[:6], np.zeros(6)], None, 1.0
+    J = psm.jacobian_at(frames, frames[6][9:])
+    qdot = J.T @ np.linalg.solve(J @ J.T + f._damping ** 2 * np.eye(6), V_0T)
+    h, q_cmd, v_cmd, sat = f._period, [], [], []
+    for i, (lo, hi, v_max, v_cap, dv) in enumerate(f._joint_bounds):
+        q_i = min(max(q[i], lo), hi)
+        qd = 0.0 if q_i != q[i] else min(max(qdot[i], -v_max), v_max)
+        v_goal = min(max(qd + (q_i - prev[i] - h * qd) / COMMAND_TIME_CONSTANT, -v_cap), v_cap)
+        v_new = min(max(v_goal, prev[6 + i] - dv), prev[6 + i] + dv)
+        q_new = min(max(prev[i] + h * v_new, lo), hi)
+        q_cmd.append(q_new)
+        v_cmd.append((q_new - prev[i]) / h)
+        sat.append(1.0 if q_i != q[i] else 0.0)
+    return np.array(q), np.array(q_cmd + v_cmd), np.array(sat), 0.0
+
+
 def test_the_compiled_follower_is_the_python_follower():
-    """The PSM follower's 1 ms update from the measured handle pose and twist, compiled and in plain
-    Python floats, over 300 random handle poses around the MTM's home (±4 cm, ±0.6 rad; twists up
-    to 0.3 m/s, 3 rad/s) from random previous solutions and commands on two joint-limit sets: the
-    IK solution, the command and the saturation flags agree to 1e-12 (the same operations; libm's
-    last bit may differ); unreachable poses leave both holding."""
+    """The PSM follower's compiled 1 ms update from the measured handle pose and twist against its
+    plain-float parts (:func:`_follower_reference`), over 300 random handle poses around the MTM's
+    home (±4 cm, ±0.6 rad; twists up to 0.3 m/s, 3 rad/s) from random previous solutions and
+    commands on two joint-limit sets: the IK solution, the command and the saturation flags agree
+    to 1e-12 (the same operations; libm's last bit may differ), and the joint limits bite."""
     from pydrake.math import RigidTransform as RT
 
     from drake_suture.kinematics import psm
@@ -178,28 +205,27 @@ def test_the_compiled_follower_is_the_python_follower():
 
     scene = LoadScenario(scenario_name="exp3").scene
     rng = np.random.default_rng(17)
-    held = saturated = 0
+    saturated = 0
+    home = mtm_handle_pose(MTM_HOME)
     for limits in (psm.PAPER, psm.DVRK):
-        followers = [PsmFollower(scene, limits=limits) for _ in range(2)]
-        followers[1]._compiled = None
-        home = mtm_handle_pose(MTM_HOME)
+        f = PsmFollower(scene, limits=limits)
         for _ in range(150):
             X = home @ RigidTransform(RollPitchYaw(*rng.uniform(-0.6, 0.6, 3)), rng.uniform(-0.04, 0.04, 3)).GetAsMatrix4()
             V = np.r_[rng.uniform(-0.3, 0.3, 3), rng.uniform(-3, 3, 3)]
             q_prev = rng.uniform(-1.0, 1.0, 6) * [1, 1, 0, 3, 1, 1] + [0, 0, 0.12, 0, 0, 0]
-            desired = np.r_[q_prev + rng.normal(0, 0.01, 6), rng.uniform(-0.1, 0.1, 6)]
-            results = []
-            for f in followers:
-                c = f.CreateDefaultContext()
-                f.GetInputPort("handle_pose").FixValue(c, RT(X))
-                f.GetInputPort("handle_velocity").FixValue(c, V)
-                c.get_mutable_discrete_state(f._q_ik).SetFromVector(q_prev)
-                c.get_mutable_discrete_state(f._desired).SetFromVector(desired)
-                state = c.get_mutable_discrete_state()
-                f._update(c, state)
-                results.append([state.get_vector(i).CopyToVector() for i in range(state.num_groups())])
-            for a, b in zip(*results):
-                np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
-            held += results[0][3][0] == 1.0
-            saturated += results[0][2].sum() > 0
+            prev = np.r_[q_prev + rng.normal(0, 0.01, 6), rng.uniform(-0.1, 0.1, 6)]
+            c = f.CreateDefaultContext()
+            f.GetInputPort("handle_pose").FixValue(c, RT(X))
+            f.GetInputPort("handle_velocity").FixValue(c, V)
+            c.get_mutable_discrete_state(f._q_ik).SetFromVector(q_prev)
+            c.get_mutable_discrete_state(f._desired).SetFromVector(prev)
+            state = c.get_mutable_discrete_state()
+            f._update(c, state)
+            q_ik, desired, sat, unreachable = _follower_reference(f, X, V, q_prev, prev)
+            assert state.get_vector(int(f._unreachable))[0] == unreachable
+            np.testing.assert_allclose(state.get_vector(int(f._q_ik)).CopyToVector(), q_ik, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(state.get_vector(int(f._desired)).CopyToVector(), desired, rtol=0, atol=1e-12)
+            if sat is not None:
+                np.testing.assert_array_equal(state.get_vector(int(f._sat)).CopyToVector(), sat)
+                saturated += sat.sum() > 0
     assert saturated > 20, saturated  # (the limits did bite)
