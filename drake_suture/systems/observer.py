@@ -16,7 +16,10 @@ filter of time constant ``1/K_o``, needing joint positions, velocities and the
 commanded torques only (no acceleration, no force sensor). The wrench estimate is
 the least-squares solution of ``J_mᵀ ŵ = r`` (exact when the hand is the only
 external load). ``Ṁ q̇`` is a central difference of ``M`` along ``q̇`` (two mass
-matrices), ``C q̇`` is ``CalcBiasTerm``.
+matrices), ``C q̇`` the bias term — of the arm's compiled chain model
+(:class:`~drake_suture.kinematics.serial_chain.SerialChain`, the update one compiled call:
+:func:`~drake_suture.systems.impedance_law.observer_step`), or of the plant itself
+(``CalcMassMatrix``, ``CalcBiasTerm``) for an arm that is not a revolute chain.
 
 Discrete form (period ``h``, default the plant's 1 ms): at sample k,
 ``r_k = K_o (p_k − I_k)``, ``I_{k+1} = I_k + h (u_k + τ_g,k + ∂T/∂q_k − B q̇_k + r_k)``,

@@ -17,6 +17,10 @@ its range is commanded at the limit with zero velocity, and its ``saturated``
 flag is 1. A pose with no IK solution (tool tip at the RCM, jaw axis through the
 RCM) holds the previous command and sets ``ik_unreachable``.
 
+The update is one compiled call (:func:`drake_suture.systems.follower_law.follower_step`, the
+plain-float operations of the forward map, the tool tip, :func:`~drake_suture.kinematics.psm.ik_pose`
+and :func:`~drake_suture.kinematics.psm.jacobian_at` in order).
+
 The output ``psm_desired_state`` (12: q_d, v_d) feeds
 ``plant.get_desired_state_input_port(psm)`` (Drake's implicit joint PD on the
 SAP-family discrete plant).
