@@ -169,8 +169,8 @@ def ik(X, q_ref, dh):
 @njit(cache=True)
 def follower_step(X_WM, V_WM, q_prev, prev, Rc_T, x_c, scale, X_ET, X_0W, damping2, bounds, period, tau, dh):
     """One update of the follower from the handle pose ``X_WM`` (12) and twist ``V_WM`` (6):
-    ``(status, q_ik, desired)`` — status as :func:`ik` (non-zero: the follower holds), the IK
-    solution, the command ``[q_d; v_d]`` (12) and the saturation flags (6). ``bounds`` (6, 5): per
+    ``(status, q_ik, desired, saturated)`` — status as :func:`ik` (non-zero: the follower holds),
+    the IK solution, the command ``[q_d; v_d]`` (12) and the saturation flags (6). ``bounds`` (6, 5): per
     joint lower, upper, velocity limit, speed cap, velocity change per period."""
     # the forward map (MappingParameters.forward_one)
     px, py, pz = _rotate(Rc_T, X_WM[9] - x_c[0], X_WM[10] - x_c[1], X_WM[11] - x_c[2])

@@ -226,8 +226,7 @@ def observer_step(q, v, u, integral, B, gain, period, P):
     """One update of the momentum observer (:class:`~drake_suture.systems.observer.ForceObserver`):
     returns ``(I_next, r, ŵ)`` — ``r = K_o (M q̇ − I)``, ``I_next = I + h (u + τ_g + ∂T/∂q − B q̇ + r)``
     with ``∂T/∂q = Ṁ q̇ − C q̇`` (``Ṁ q̇`` a central difference of M along q̇), ``ŵ`` the least-squares
-    solution of ``Jᵀ ŵ = r`` (by its normal equations; a singular J raises, and the observer then
-    takes its Python path's SVD-based solve)."""
+    solution of ``Jᵀ ŵ = r``."""
     n = q.shape[0]
     X, J, Jdv, M, Cv, tau_g = np.empty((4, 4)), np.empty((6, n)), np.empty(6), np.empty((n, n)), np.empty(n), \
         np.empty(n)
@@ -242,8 +241,8 @@ def observer_step(q, v, u, integral, B, gain, period, P):
     _chain_terms(q, v, P, True, X, J, Jdv, M, Cv, tau_g)
     r = gain * (M @ v - integral)
     integral_next = integral + period * (u + tau_g + (Mdot_v - Cv) - B * v + r)
-    # the least-squares solution of Jᵀ ŵ = r, J of full row rank: (J Jᵀ) ŵ = J r
-    w_hat = np.linalg.solve(J @ J.T, J @ r)
+    # the least-squares solution of Jᵀ ŵ = r (SVD-based: the least-norm one where J loses rank), NumPy's rcond=None
+    w_hat = np.linalg.lstsq(np.ascontiguousarray(J.T), r, rcond=2.220446049250313e-16 * max(n, 6))[0]
     return integral_next, r, w_hat
 
 
@@ -276,10 +275,7 @@ def warm_up() -> None:
     for hold in (True, False):
         update(z, z, np.eye(4), np.zeros(6), np.zeros(6), z, P, np.ones(20), z, z, 0.001, np.zeros(7), 0.005,
                np.eye(n), 0.002, hold)
-    try:
-        observer_step(z, np.ones(n), z, z, z, 200.0, 0.001, P)
-    except np.linalg.LinAlgError:  # (one joint: J Jᵀ is singular; compiled all the same)
-        pass
+    observer_step(z, np.ones(n), z, z, z, 200.0, 0.001, P)
     _warm = True
 
 
