@@ -248,7 +248,8 @@ def observer_step(q, v, u, integral, B, gain, period, P):
 
 def warm_up() -> None:
     """Compiles the law, the hold, the observer, the chain model's own calls and the PSM follower's
-    update (:mod:`drake_suture.systems.follower_law`) (or loads them from
+    update (:mod:`drake_suture.systems.follower_law`, with the PSM's compiled kinematics and CLIK step)
+    (or loads them from
     numba's on-disk cache, beside the package: ``drake-suture compile`` writes it once per
     installation), with the argument types the controllers pass."""
     global _warm

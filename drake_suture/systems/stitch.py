@@ -9,7 +9,7 @@ import math
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from drake_suture.kinematics import alignment, psm
+from drake_suture.kinematics import alignment, psm, psm_compiled
 from drake_suture.kinematics.needle import grasp_transform
 from drake_suture.kinematics.profiles import TimeLaw, minimum_jerk
 from drake_suture.scenario.config import STITCH_TIMINGS
@@ -122,6 +122,8 @@ class StitchExecutor(LeafSystem):
         if timing not in STITCH_TIMINGS:
             raise ValueError(f"stitch_timing must be one of {', '.join(map(repr, STITCH_TIMINGS))}; got {timing!r}")
         self._bounds = psm.joint_bounds(limits)
+        self._bounds_arrays = (np.array(self._bounds[0], dtype=float), np.array(self._bounds[1], dtype=float))
+        psm_compiled.warm_up()  # (the CLIK step compiled: loaded from the cache now, at build)
         self._timing = timing
         if not (np.isfinite(align_time) and align_time >= 0):
             raise ValueError(f"align_time must be >= 0 s; got {align_time}")
@@ -415,10 +417,15 @@ class StitchExecutor(LeafSystem):
             V = [0.0] * 6
         elif s_next >= 1.0:
             V = [0.0] * 6
-        q_next, qdot, sat = psm.clik_step_one(q, X_0T, V, self._period, self._gain, True, self._damping_matrix,
-                                               None, self._bounds)
-        discrete_state.set_value(self._command, q_next + qdot)
-        discrete_state.set_value(self._saturated, [1.0 if b else 0.0 for b in sat])
+        status, q_next, qdot, sat = psm_compiled.clik_step(
+            np.array(q), np.array(X_0T), np.array(V, dtype=float), self._period, self._gain, psm.DLS_DAMPING ** 2,
+            self._bounds_arrays[0], self._bounds_arrays[1], psm_compiled.DH_ROWS)
+        if status != 0:  # (a rotation error near a half turn: the plain-float step's careful logarithm)
+            q_next, qdot, sat = psm.clik_step_one(q, X_0T, V, self._period, self._gain, True, self._damping_matrix,
+                                                   None, self._bounds)
+            sat = [1.0 if b else 0.0 for b in sat]
+        discrete_state.set_value(self._command, np.r_[q_next, qdot])
+        discrete_state.set_value(self._saturated, sat)
 
     def tov_measure(self, q_cmd, s: float, z) -> float:
         """The TOV measure ``(x̂ᵀ (J Jᵀ)⁻¹ x̂)^(-1/2)`` at the command ``q_cmd``, along the
