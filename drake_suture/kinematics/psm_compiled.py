@@ -16,7 +16,10 @@ import math
 import numpy as np
 from numba import njit
 
+from drake_suture import _compiled_cache
 from drake_suture.kinematics import psm
+
+_compiled_cache.drop_stale(__file__, (psm.__file__,))
 
 _MIN_TIP2 = psm.MIN_TIP_DISTANCE_FROM_RCM ** 2
 _WRIST_TOL = psm.WRIST_DEGENERACY_TOLERANCE

@@ -17,7 +17,10 @@ import numpy as np
 from numba import njit
 
 from drake_suture.kinematics.psm_compiled import DH_ROWS, _compose, _matmul9, _rotate, ik, jacobian
+from drake_suture import _compiled_cache
 from drake_suture.kinematics import psm_compiled
+
+_compiled_cache.drop_stale(__file__, (psm_compiled.__file__, psm_compiled.psm.__file__))
 
 
 @njit(cache=True)

@@ -21,8 +21,12 @@ import math
 import numpy as np
 from numba import njit
 
+from drake_suture import _compiled_cache
+from drake_suture.kinematics import serial_chain, spatial
 from drake_suture.kinematics.serial_chain import _chain_terms
 from drake_suture.kinematics.spatial import _SMALL_ANGLE  # (the series threshold of the Python law)
+
+_compiled_cache.drop_stale(__file__, (serial_chain.__file__, spatial.__file__))
 
 
 @njit(cache=True)
