@@ -61,9 +61,9 @@ def _compose(A, B):
     return out
 
 
-@njit(cache=True)
-def _wrap(angle):
-    return (angle + _PI) % _TWO_PI - _PI
+#: :mod:`~drake_suture.kinematics.psm`'s angle wrap and branch distance, compiled from their own source.
+_wrap = njit(cache=True)(psm._wrap)
+_distance = njit(cache=True)(psm._distance_one)
 
 
 @njit(cache=True)
@@ -149,12 +149,7 @@ def ik(X, q_ref, dh):
     for sign in (1.0, -1.0):
         q = _closed_form(p, R06, sign * ux, sign * uy, sign * uz, q_ref[0])
         q[3] += _TWO_PI * round((q_ref[3] - q[3]) / _TWO_PI)
-        d = 0.0
-        for i in range(6):
-            e = q[i] - q_ref[i]
-            if dh[i, 5] < 0.5:
-                e = (e + _PI) % _TWO_PI - _PI
-            d += e * e
+        d = _distance(q, q_ref)
         if d < best_d:
             best, best_d = q, d
     frames = chain(best, dh)

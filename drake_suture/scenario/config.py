@@ -302,14 +302,24 @@ class WrenchLimits:
         check_bounds(self, "wrench_limits.")
         return self
 
+    def parts(self) -> tuple[tuple[bool, float, float], tuple[bool, float, float]]:
+        """``(renders, bound, rate bound)`` of the force and of the torque: ``renders`` is False for
+        a part whose bounds are not positive finite numbers (limits never validated), which
+        :meth:`apply` then renders as zero."""
+        out = []
+        for cap, rate in ((self.max_force, self.max_force_rate), (self.max_torque, self.max_torque_rate)):
+            ok = (type(cap) in (float, int) and type(rate) in (float, int) and 0 < cap < math.inf
+                  and 0 < rate < math.inf)
+            out.append((ok, float(cap) if ok else 0.0, float(rate) if ok else 0.0))
+        return tuple(out)
+
     def apply(self, w: list, w_prev: list, dt: float) -> list:
         """``w`` [f; τ] (six floats) clamped in magnitude and in its change from ``w_prev`` over ``dt``.
         A bound that is not a positive finite number (limits never validated) renders nothing: a
         fail-safe, never a push the bound did not allow."""
         out = []
-        for k, cap, rate in ((0, self.max_force, self.max_force_rate), (3, self.max_torque, self.max_torque_rate)):
-            if not (type(cap) in (float, int) and type(rate) in (float, int) and 0 < cap < math.inf
-                    and 0 < rate < math.inf):
+        for k, (renders, cap, rate) in zip((0, 3), self.parts()):
+            if not renders:
                 out += [0.0, 0.0, 0.0]
                 continue
             part, prev = w[k:k + 3], w_prev[k:k + 3]

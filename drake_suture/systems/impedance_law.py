@@ -24,27 +24,13 @@ from numba import njit
 from drake_suture import _compiled_cache
 from drake_suture.kinematics import serial_chain, spatial
 from drake_suture.kinematics.serial_chain import _chain_terms
-from drake_suture.kinematics.spatial import _SMALL_ANGLE  # (the series threshold of the Python law)
 
 _compiled_cache.drop_stale(__file__, (serial_chain.__file__, spatial.__file__))
 
 
-@njit(cache=True)
-def _coefficients(theta):
-    """``J_l⁻¹``'s β, γ and ``exp``'s b, c (see :mod:`drake_suture.kinematics.spatial`)."""
-    if theta < _SMALL_ANGLE:
-        t2 = theta * theta
-        beta = 1.0 / 12.0 + t2 / 720.0 + t2 ** 2 / 30240.0 + t2 ** 3 / 1209600.0
-        gamma = 1.0 / 360.0 + t2 / 7560.0 + t2 ** 2 / 201600.0
-        b = 0.5 - t2 / 24.0 + t2 ** 2 / 720.0 - t2 ** 3 / 40320.0
-        c = 1.0 / 6.0 - t2 / 120.0 + t2 ** 2 / 5040.0 - t2 ** 3 / 362880.0
-        return beta, gamma, b, c
-    half = theta / 2.0
-    cot = math.cos(half) / math.sin(half)
-    beta = 1.0 / theta ** 2 - cot / (2.0 * theta)
-    dbeta = -2.0 / theta ** 3 + cot / (2.0 * theta ** 2) + 1.0 / (4.0 * theta * math.sin(half) ** 2)
-    s = math.sin(theta)
-    return beta, dbeta / theta, 2.0 * math.sin(theta / 2.0) ** 2 / theta ** 2, (theta - s) / theta ** 3
+#: :mod:`~drake_suture.kinematics.spatial`'s coefficient functions, compiled from their own source.
+_exp_coefficients = njit(cache=True)(spatial._exp_coefficients)
+_inverse_coefficients = njit(cache=True)(spatial._inverse_coefficients_one)
 
 
 @njit(cache=True)
@@ -99,7 +85,8 @@ def law(q, v, X_d, w_h, w_prev, offset, P, gains, q_posture, B, h, limits, perio
     else:
         return 1, qdd, u_v, w_r
     theta = math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
-    beta, gamma, b, c = _coefficients(theta)
+    beta, gamma = _inverse_coefficients(theta)
+    _, b, c = _exp_coefficients(theta)
     G = _series(r, 1.0, -0.5, beta)  # J_l(r)⁻¹
     Jl = _series(r, 1.0, b, c)  # J_l(r)
     V = J @ v

@@ -566,16 +566,11 @@ class MtmImpedanceController(LeafSystem):
 
 
 def _limit_array(limits) -> np.ndarray:
-    """The wrench limits as the compiled law reads them: ``[on, force_ok, max_force, max_force_rate,
-    torque_ok, max_torque, max_torque_rate]`` (a part whose bounds are not positive finite numbers
-    renders nothing, as :meth:`~drake_suture.scenario.config.WrenchLimits.apply`)."""
+    """The wrench limits as the compiled law reads them: ``[on, force renders, max_force,
+    max_force_rate, torque renders, max_torque, max_torque_rate]`` (:meth:`WrenchLimits.parts`)."""
     if limits is None:
         return np.zeros(7)
-    out = [1.0]
-    for cap, rate in ((limits.max_force, limits.max_force_rate), (limits.max_torque, limits.max_torque_rate)):
-        ok = (type(cap) in (float, int) and type(rate) in (float, int) and 0 < cap < math.inf and 0 < rate < math.inf)
-        out += [1.0 if ok else 0.0, float(cap) if ok else 0.0, float(rate) if ok else 0.0]
-    return np.array(out)
+    return np.array([1.0] + [float(x) for part in limits.parts() for x in part])
 
 
 def _mat3_vec(A: tuple, x) -> list:

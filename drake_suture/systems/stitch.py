@@ -149,6 +149,7 @@ class StitchExecutor(LeafSystem):
         self._R_0N0 = tuple((tool.X_0W[:3, :3] @ self._stitch.R_WN0).ravel().tolist())
         self._p_0C = tuple(tool.point_in_rcm(self._stitch.c).tolist())
         self._damping_matrix = psm.DLS_DAMPING**2 * np.eye(6)  # damping² I, as psm.clik_step
+        self._damping2 = psm.DLS_DAMPING**2
         # Discrete state, one group per output that copies it (state output ports: no Python call to read them).
         self._command = self.DeclareDiscreteState(12)  # [q_cmd; q̇_cmd]
         self._saturated = self.DeclareDiscreteState(6)
@@ -418,7 +419,7 @@ class StitchExecutor(LeafSystem):
         elif s_next >= 1.0:
             V = [0.0] * 6
         status, q_next, qdot, sat = psm_compiled.clik_step(
-            np.array(q), np.array(X_0T), np.array(V, dtype=float), self._period, self._gain, psm.DLS_DAMPING ** 2,
+            np.array(q), np.array(X_0T), np.array(V, dtype=float), self._period, self._gain, self._damping2,
             self._bounds_arrays[0], self._bounds_arrays[1], psm_compiled.DH_ROWS)
         if status != 0:  # (a rotation error near a half turn: the plain-float step's careful logarithm)
             q_next, qdot, sat = psm.clik_step_one(q, X_0T, V, self._period, self._gain, True, self._damping_matrix,
