@@ -305,6 +305,7 @@ class HumanOperator(LeafSystem):
             if target_pose is None:
                 self.DeclareInitializationDiscreteUpdateEvent(self._initial_goal)
         # the reach's dp, φ and start pose (12-tuple): derived from the start pose and the goal
+        self._last_reach = None  # (the goal and start poses, their reach): see _calc_reach
         self._reach_cache = self.DeclareCacheEntry(
             "reach", ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._calc_reach),
             prerequisites_of_calc={self.abstract_state_ticket(self._start),
@@ -376,8 +377,21 @@ class HumanOperator(LeafSystem):
         return reach + (self._reference_at(1.0, 0.0, reach),)
 
     def _calc_reach(self, context, value):
-        X_goal = matrix_of_pose12(context.get_discrete_state(self._goal_state).get_value()[3:])
-        value.set_value(self._reach(self._start_pose(context), X_goal))
+        # The reach is a function of the goal and start poses alone, which change at most every goal
+        # period, while the cache is invalidated at every 1 ms step (a discrete update marks all of
+        # this system's discrete state changed): the last reach is kept with the poses it was
+        # computed from and returned while they are the same values (whichever Context asks).
+        goal = tuple(context.get_discrete_state(self._goal_state).get_value()[3:].tolist())
+        start = context.get_abstract_state(int(self._start)).get_value().GetAsMatrix34()
+        key = goal + tuple(start.ravel().tolist())
+        last = self._last_reach
+        if last is not None and last[0] == key:
+            value.set_value(last[1])
+            return
+        X_start = np.vstack([start, [0.0, 0.0, 0.0, 1.0]])
+        reach = self._reach(X_start, matrix_of_pose12(goal))
+        self._last_reach = (key, reach)
+        value.set_value(reach)
 
     def _initial_goal(self, context, discrete_state):
         """The goal at initialization: the intended grasp on the needle as seen (no yield yet)."""
