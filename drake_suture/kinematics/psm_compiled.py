@@ -17,9 +17,10 @@ import numpy as np
 from numba import njit
 
 from drake_suture import _compiled_cache
-from drake_suture.kinematics import psm
+from drake_suture.kinematics import psm, small_linalg
+from drake_suture.kinematics.small_linalg import damped_least_squares
 
-_compiled_cache.drop_stale(__file__, (psm.__file__,))
+_compiled_cache.drop_stale(__file__, (psm.__file__, small_linalg.__file__))
 
 _MIN_TIP2 = psm.MIN_TIP_DISTANCE_FROM_RCM ** 2
 _WRIST_TOL = psm.WRIST_DEGENERACY_TOLERANCE
@@ -211,7 +212,7 @@ def clik_step(q, X_desired, V_desired, dt, gain, damping2, lower, upper, dh):
     e = (X_desired[9] - B[9], X_desired[10] - B[10], X_desired[11] - B[11], ex, ey, ez)
     for i in range(6):
         task[i] = V_desired[i] + gain * e[i]
-    qdot = J.T @ np.linalg.solve(J @ J.T + damping2 * np.eye(6), task)
+    qdot = damped_least_squares(J, damping2, task)
     q_next = np.empty(n)
     sat = np.zeros(n)
     for i in range(n):

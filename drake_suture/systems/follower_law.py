@@ -18,9 +18,10 @@ from numba import njit
 
 from drake_suture.kinematics.psm_compiled import DH_ROWS, _compose, _matmul9, _rotate, ik, jacobian
 from drake_suture import _compiled_cache
-from drake_suture.kinematics import psm_compiled
+from drake_suture.kinematics import psm_compiled, small_linalg
+from drake_suture.kinematics.small_linalg import damped_least_squares
 
-_compiled_cache.drop_stale(__file__, (psm_compiled.__file__, psm_compiled.psm.__file__))
+_compiled_cache.drop_stale(__file__, (psm_compiled.__file__, psm_compiled.psm.__file__, small_linalg.__file__))
 
 
 @njit(cache=True)
@@ -51,7 +52,7 @@ def follower_step(X_WM, V_WM, q_prev, prev, Rc_T, x_c, scale, X_ET, X_0W, dampin
         return status, q, desired, sat
     # q̇ = Jᵀ (J Jᵀ + λ² I)⁻¹ V, J at the tool tip (psm.jacobian_at)
     J = jacobian(frames, dh)
-    qdot = J.T @ np.linalg.solve(J @ J.T + damping2 * np.eye(6), V)
+    qdot = damped_least_squares(J, damping2, V)
     h = period
     for i in range(6):
         lo, hi, v_max, v_cap, dv = bounds[i, 0], bounds[i, 1], bounds[i, 2], bounds[i, 3], bounds[i, 4]

@@ -9,9 +9,10 @@ the inertia-weighted inverse with the null-space term, and the torque ``(M + h B
 hold five steps per 5 ms (at 1 ms): through the plant's Python calls and the NumPy glue that was most of
 the closed loop's cost. A rotation error within 1e-3 rad of π (where the rotation's logarithm
 needs the careful branch) is left to the Python law (``status`` 1), and so is any input on which
-numba's LAPACK calls refuse to run (a non-finite or overflowing value: they raise where the Python
-law carries the NaN to the controller's fault handling). The wrench limits are read when the
-controller is built.
+the compiled solves refuse to run (:mod:`~drake_suture.kinematics.small_linalg`: a non-finite value
+in or out raises where the Python law carries the NaN to the controller's fault handling). The
+products and solves are plain loops, not BLAS and LAPACK calls (that module says why). The wrench
+limits are read when the controller is built.
 """
 
 from __future__ import annotations
@@ -22,10 +23,11 @@ import numpy as np
 from numba import njit
 
 from drake_suture import _compiled_cache
-from drake_suture.kinematics import serial_chain, spatial
+from drake_suture.kinematics import serial_chain, small_linalg, spatial
 from drake_suture.kinematics.serial_chain import _chain_terms
+from drake_suture.kinematics.small_linalg import lstsq, mm, mtv, mv, solve, solve_vector
 
-_compiled_cache.drop_stale(__file__, (serial_chain.__file__, spatial.__file__))
+_compiled_cache.drop_stale(__file__, (serial_chain.__file__, small_linalg.__file__, spatial.__file__))
 
 
 #: :mod:`~drake_suture.kinematics.spatial`'s coefficient functions, compiled from their own source.
@@ -89,12 +91,12 @@ def law(q, v, X_d, w_h, w_prev, offset, P, gains, q_posture, B, h, limits, perio
     _, b, c = _exp_coefficients(theta)
     G = _series(r, 1.0, -0.5, beta)  # J_l(r)⁻¹
     Jl = _series(r, 1.0, b, c)  # J_l(r)
-    V = J @ v
+    V = mv(J, v)
     w = V[3:].copy()
-    r_dot = G @ w
+    r_dot = mv(G, w)
     v_fb = v - offset
-    V_fb = J @ v_fb
-    r_dot_fb = G @ V_fb[3:].copy()
+    V_fb = mv(J, v_fb)
+    r_dot_fb = mv(G, V_fb[3:])
     x_err = np.empty(6)
     x_err[:3] = X_d[:3, 3] - X[:3, 3]
     x_err[3:] = -r
@@ -102,7 +104,7 @@ def law(q, v, X_d, w_h, w_prev, offset, P, gains, q_posture, B, h, limits, perio
     xdot[:3] = V_fb[:3]
     xdot[3:] = r_dot_fb
     J_A = J.copy()
-    J_A[3:] = G @ J[3:]
+    J_A[3:] = mm(G, J[3:])
     # Ṫ w = −½ ṙ × w + γ (rᵀṙ) [r]² w + β ([ṙ][r] + [r][ṙ]) w
     rd = r[0] * r_dot[0] + r[1] * r_dot[1] + r[2] * r_dot[2]
     rw = r[0] * w[0] + r[1] * w[1] + r[2] * w[2]
@@ -114,13 +116,13 @@ def law(q, v, X_d, w_h, w_prev, offset, P, gains, q_posture, B, h, limits, perio
         cross = r_dot[j] * w[l] - r_dot[l] * w[j]
         G_dot_w[i] = -0.5 * cross + k * (r[i] * rw - rr * w[i]) + beta * (r[i] * dw + r_dot[i] * rw - 2.0 * rd * w[i])
     Jdv_A = Jdv.copy()
-    Jdv_A[3:] = G @ Jdv[3:].copy() + G_dot_w
+    Jdv_A[3:] = mv(G, Jdv[3:]) + G_dot_w
     w_A = w_h.copy()
-    w_A[3:] = Jl.T @ w_h[3:].copy()
+    w_A[3:] = mtv(Jl, w_h[3:])
     K_p, K_d, M_d = gains[0:6], gains[6:12], gains[12:18]
     impedance = K_p * x_err - K_d * xdot
     w_r[:3] = impedance[:3]
-    w_r[3:] = G.T @ impedance[3:].copy()
+    w_r[3:] = mtv(G, impedance[3:])
     if limits[0] > 0.5:
         for part, ok, cap, rate in ((0, limits[1], limits[2], limits[3]), (3, limits[4], limits[5], limits[6])):
             if ok > 0.5:
@@ -129,17 +131,17 @@ def law(q, v, X_d, w_h, w_prev, offset, P, gains, q_posture, B, h, limits, perio
             else:
                 w_r[part:part + 3] = 0.0
         impedance[:3] = w_r[:3]
-        impedance[3:] = Jl.T @ w_r[3:].copy()
+        impedance[3:] = mtv(Jl, w_r[3:])
     a_task = (impedance + w_A) / M_d - Jdv_A
-    Minv_JT = np.linalg.solve(M, np.ascontiguousarray(J_A.T))
-    Lambda_inv = J_A @ Minv_JT
+    Minv_JT = solve(M, J_A.T.copy())
+    Lambda_inv = mm(J_A, Minv_JT)
     scale = (Lambda_inv[0, 0] + Lambda_inv[1, 1] + Lambda_inv[2, 2] + Lambda_inv[3, 3] + Lambda_inv[4, 4]
              + Lambda_inv[5, 5]) / 6.0
     a_null = gains[18] * (q_posture - q) - gains[19] * v_fb
-    qdd = a_null + Minv_JT @ np.linalg.solve(Lambda_inv + 1e-12 * scale * np.eye(6), a_task - J_A @ a_null)
+    qdd = a_null + mv(Minv_JT, solve_vector(Lambda_inv + 1e-12 * scale * np.eye(6), a_task - mv(J_A, a_null)))
     if want_acceleration:
         return 0, qdd, u_v, w_r
-    u_v = M @ qdd + h * (B * qdd) + Cv + B * v - tau_g - J.T @ w_h
+    u_v = mv(M, qdd) + h * (B * qdd) + Cv + B * v - tau_g - mtv(J, w_h)
     return 0, qdd, u_v, w_r
 
 
@@ -153,7 +155,7 @@ def discrete_hold(q, v, tau, w_h, n_steps, P, B, h):
     Bd = np.diag(B)
     for _ in range(n_steps):
         _chain_terms(q, v, P, True, X, J, Jdv, M, Cv, tau_g)
-        v = np.linalg.solve(M + h * Bd, M @ v + h * (tau - Cv + tau_g + J.T @ w_h))
+        v = solve_vector(M + h * Bd, mv(M, v) + h * (tau - Cv + tau_g + mtv(J, w_h)))
         q = q + h * v
     return v
 
@@ -172,7 +174,7 @@ def update(q, v, X_d, w_h, w_prev, rate_prev, P, gains, q_posture, B, h, limits,
     if hold:
         X, J, Jdv, Cv, tau_g = np.empty((4, 4)), np.empty((6, n)), np.empty(6), np.empty(n), np.empty(n)
         _chain_terms(q, v, P, False, X, J, Jdv, M, Cv, tau_g)
-        offset = -(T * T / 12.0) * np.linalg.solve(M, St @ rate_prev)
+        offset = -(T * T / 12.0) * solve_vector(M, mv(St, rate_prev))
     qdd = np.zeros(n)
     if horizon > 0 or hold:
         status, qdd, _, _ = law(q, v, X_d, w_h, w_prev, offset, P, gains, q_posture, B, h, limits, period, True)
@@ -184,7 +186,7 @@ def update(q, v, X_d, w_h, w_prev, rate_prev, P, gains, q_posture, B, h, limits,
     status, _, u_v, w_r = law(q_p, v_p, X_d, w_h, w_prev, offset, P, gains, q_posture, B, h, limits, period, False)
     if status != 0:
         return status, np.zeros(n), np.zeros(6), np.zeros(n)
-    demand = S @ u_v
+    demand = mv(S, u_v)
     rate = np.zeros(n)
     if hold:
         ends = np.empty((2, n))
@@ -194,7 +196,7 @@ def update(q, v, X_d, w_h, w_prev, rate_prev, P, gains, q_posture, B, h, limits,
                                     q_posture, B, h, limits, period, False)
             if status != 0:
                 return status, np.zeros(n), np.zeros(6), np.zeros(n)
-            ends[k] = S @ u_k
+            ends[k] = mv(S, u_k)
         rate = (ends[1] - ends[0]) / T
         fom = -(T / 12.0) * (rate - rate_prev)
         demand = demand + fom
@@ -206,9 +208,9 @@ def update(q, v, X_d, w_h, w_prev, rate_prev, P, gains, q_posture, B, h, limits,
             if status != 0:
                 return status, np.zeros(n), np.zeros(6), np.zeros(n)
             Mh = M + h * np.diag(B)
-            target = v + T * a_mid + T * np.linalg.solve(Mh, St @ fom)
-            v_end = discrete_hold(q, v, St @ demand, w_h, n_steps, P, B, h)
-            demand = demand + S @ (Mh @ (target - v_end)) / T
+            target = v + T * a_mid + T * solve_vector(Mh, mv(St, fom))
+            v_end = discrete_hold(q, v, mv(St, demand), w_h, n_steps, P, B, h)
+            demand = demand + mv(S, mv(Mh, target - v_end)) / T
     return 0, demand, w_r, rate
 
 
@@ -228,12 +230,13 @@ def observer_step(q, v, u, integral, B, gain, period, P):
         M_plus, M_minus = np.empty((n, n)), np.empty((n, n))
         _chain_terms(q + eps * v, v, P, False, X, J, Jdv, M_plus, Cv, tau_g)
         _chain_terms(q - eps * v, v, P, False, X, J, Jdv, M_minus, Cv, tau_g)
-        Mdot_v = (M_plus - M_minus) @ v / (2 * eps)
+        Mdot_v = mv(M_plus - M_minus, v) / (2 * eps)
     _chain_terms(q, v, P, True, X, J, Jdv, M, Cv, tau_g)
-    r = gain * (M @ v - integral)
+    r = gain * (mv(M, v) - integral)
     integral_next = integral + period * (u + tau_g + (Mdot_v - Cv) - B * v + r)
-    # the least-squares solution of Jᵀ ŵ = r (SVD-based: the least-norm one where J loses rank), NumPy's rcond=None
-    w_hat = np.linalg.lstsq(np.ascontiguousarray(J.T), r, rcond=2.220446049250313e-16 * max(n, 6))[0]
+    # the least-squares solution of Jᵀ ŵ = r (where J nears a loss of rank, NumPy's SVD-based least-norm one
+    # with its rcond=None)
+    w_hat = lstsq(J.T.copy(), r, 2.220446049250313e-16 * max(n, 6))
     return integral_next, r, w_hat
 
 
