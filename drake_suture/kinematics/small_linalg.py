@@ -3,9 +3,10 @@
 numba compiles ``A @ x``, ``np.linalg.solve`` and ``np.linalg.lstsq`` on float64 arrays into calls
 to BLAS and LAPACK. On 6×7 arrays those calls cost more than the arithmetic, and in the closed loop,
 where every 1 ms step runs the plant and a dozen systems between two calls, their large routines
-come back to a cold cache each time: the momentum observer's update took 75 µs cold against 15 µs
-hot through LAPACK, 36 µs against 8 µs with these loops (``python benchmarks/compiled.py``). The
-results agree with BLAS's and LAPACK's to round-off (tests/kinematics/test_small_linalg.py).
+come back to a cold cache each time: the momentum observer's update takes 10 µs hot and 34–50 µs
+with a cold cache through BLAS and LAPACK, 5.5 µs and 19 µs with these loops (``python
+benchmarks/compiled.py``). The results agree with BLAS's and LAPACK's to round-off
+(tests/kinematics/test_small_linalg.py).
 
 Like numba's LAPACK calls, :func:`solve` and :func:`lstsq` raise ``np.linalg.LinAlgError`` on a
 non-finite input, and :func:`solve` on a singular matrix (an exact zero pivot) or a non-finite

@@ -1,0 +1,90 @@
+"""The compiled laws' calls hot and with a cold cache, and the same observer update through BLAS and LAPACK.
+
+    python benchmarks/compiled.py [--calls N]
+
+In the closed loop every 1 ms step runs the plant and a dozen systems between two calls of a
+compiled law, so the law meets a cold cache. This prints, per call, the mean time over
+``--calls`` calls (default 500) back to back ("hot") and with 32 MB of memory written between
+calls ("cold"), for the MTM's observer update (exp. 3's MTM at a random configuration) and the
+PSM's CLIK step — and for a twin of the observer update that multiplies with ``@`` and solves with ``np.linalg.lstsq`` (numba's
+BLAS and LAPACK calls) instead of :mod:`drake_suture.kinematics.small_linalg`'s loops.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from numba import njit
+
+from drake_suture.diagram import MakeSutureDiagram
+from drake_suture.kinematics import psm_compiled
+from drake_suture.kinematics.serial_chain import _chain_terms
+from drake_suture.scenario import LoadScenario
+from drake_suture.systems import impedance_law
+
+
+@njit(cache=True)
+def observer_step_lapack(q, v, u, integral, B, gain, period, P):
+    """:func:`drake_suture.systems.impedance_law.observer_step` with ``@`` and ``np.linalg.lstsq``."""
+    n = q.shape[0]
+    X, J, Jdv, M, Cv, tau_g = np.empty((4, 4)), np.empty((6, n)), np.empty(6), np.empty((n, n)), np.empty(n), \
+        np.empty(n)
+    speed = np.max(np.abs(v))
+    Mdot_v = np.zeros(n)
+    if speed > 0:
+        eps = 1e-6 / max(speed, 1.0)
+        M_plus, M_minus = np.empty((n, n)), np.empty((n, n))
+        _chain_terms(q + eps * v, v, P, False, X, J, Jdv, M_plus, Cv, tau_g)
+        _chain_terms(q - eps * v, v, P, False, X, J, Jdv, M_minus, Cv, tau_g)
+        Mdot_v = (M_plus - M_minus) @ v / (2 * eps)
+    _chain_terms(q, v, P, True, X, J, Jdv, M, Cv, tau_g)
+    r = gain * (M @ v - integral)
+    integral_next = integral + period * (u + tau_g + (Mdot_v - Cv) - B * v + r)
+    w_hat = np.linalg.lstsq(np.ascontiguousarray(J.T), r, rcond=2.220446049250313e-16 * max(n, 6))[0]
+    return integral_next, r, w_hat
+
+
+def _time(f, args, calls, cold):
+    scratch = np.zeros(4_000_000)  # 32 MB: past this machine's L2 (2 MB) and L3 (32 MB)
+    f(*args)
+    total = 0.0
+    for _ in range(calls):
+        if cold:
+            scratch += 1.0
+        start = time.perf_counter()
+        f(*args)
+        total += time.perf_counter() - start
+    return total / calls * 1e6
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--calls", type=int, default=500, help="calls per figure (default 500)")
+    args = parser.parse_args(argv)
+    if args.calls < 1:
+        parser.error("--calls must be >= 1")
+    rng = np.random.default_rng(0)
+    diagram = MakeSutureDiagram(LoadScenario(scenario_name="exp3"))
+    observer = diagram.GetSubsystemByName("force_observer")
+    chain = observer._chain
+    n = observer._nq
+    q = rng.uniform(-0.3, 0.3, n)
+    v = 0.1 * rng.normal(size=n)
+    I = rng.normal(size=n)
+    obs_args = (q, v, np.zeros(n), I, observer._B, observer._gain, observer._period, chain.parameters)
+    print(f"{'':44s}{'hot':>9s}{'cold':>9s}  (us per call, mean of {args.calls})")
+    for name, f in (("observer update (small_linalg loops)", impedance_law.observer_step),
+                    ("observer update (numba's BLAS and LAPACK)", observer_step_lapack)):
+        print(f"{name:44s}{_time(f, obs_args, args.calls, False):9.2f}{_time(f, obs_args, args.calls, True):9.2f}")
+    q6 = np.array([0.1, -0.2, 0.12, 0.3, -0.1, 0.2])
+    frames = psm_compiled.chain(q6, psm_compiled.DH_ROWS)
+    tip = np.asarray(frames[6], dtype=float).copy()
+    clik = (q6 + 0.01, tip, np.zeros(6), 0.001, 100.0, 1e-8, np.full(6, -2.0), np.full(6, 2.0), psm_compiled.DH_ROWS)
+    print(f"{'stitch CLIK step':44s}{_time(psm_compiled.clik_step, clik, args.calls, False):9.2f}"
+          f"{_time(psm_compiled.clik_step, clik, args.calls, True):9.2f}")
+
+
+if __name__ == "__main__":
+    main()
