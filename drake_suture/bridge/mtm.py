@@ -19,7 +19,9 @@ until the first message) says absent or the pose stream is stale (no ``measured_
 it is not live the simulated controller renders nothing, the PSM holds (no following), no grasp
 closes and no stitch starts; the twin's hand target is frozen at the last live pose, and when the
 link is live again the frozen pose is kept as an offset (a clutch: the PSM does not jump to where
-the real handle went meanwhile).
+the real handle went meanwhile). A stale twist stream (no ``measured_cv`` for :data:`STALE_AFTER`,
+or none at all from a driver that does not publish it) leaves the link live and sets the twin's
+reference twist to zero: the twin follows the pose alone, never a twist the hand has since left.
 
 Frames: ``measured_cp`` / ``measured_cv`` are read in the real arm's base frame, taken as the
 simulated MTM's DH frame 0 (``X_W_MTM``); the wrench is published in that frame's orientation
@@ -49,7 +51,8 @@ from drake_suture.systems.teleop_hand import target_coupling
 #: off the real handle) and damping [N·s/m, N·m·s/rad] (about critical on the handle).
 TWIN_STIFFNESS = (2000.0, 10.0)
 TWIN_DAMPING = (40.0, 0.1)
-#: The pose stream is stale when no ``measured_cp`` came for this long [s].
+#: The pose stream is stale when no ``measured_cp`` came for this long [s] (and the twist stream
+#: when no ``measured_cv`` did).
 STALE_AFTER = 0.020
 
 # discrete-state layout of CrtkMtm
@@ -60,7 +63,8 @@ _OFF_P = slice(30, 33)   # the clutch offset: translation
 _OFF_R = slice(33, 42)   # and rotation (row-major)
 _T_CP, _PRESENT, _PINCH, _LIVE, _TICKS, _T_RESUME = range(42, 48)
 _W = slice(48, 54)       # the wrench published last (world)
-_SIZE = 54
+_T_CV = 54               # when the last valid measured_cv came
+_SIZE = 55
 
 
 def topics(arm: str) -> dict:
@@ -110,7 +114,7 @@ class CrtkMtm(LeafSystem):
         self._wrench_in = self.DeclareVectorInputPort("rendered_wrench", 6)
         x0 = np.zeros(_SIZE)
         x0[_OFF_R] = np.eye(3).ravel()
-        x0[_T_CP], x0[_PINCH], x0[_T_RESUME] = -math.inf, math.nan, -math.inf
+        x0[_T_CP], x0[_T_CV], x0[_PINCH], x0[_T_RESUME] = -math.inf, -math.inf, math.nan, -math.inf
         self._state = self.DeclareDiscreteState(BasicVector(x0))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._initialize)
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._h, 0.0, self._update)
@@ -164,6 +168,7 @@ class CrtkMtm(LeafSystem):
             values = np.array([lin.x, lin.y, lin.z, ang.x, ang.y, ang.z])
             if np.all(np.isfinite(values)):
                 V = np.r_[self._R_WB @ values[:3], self._R_WB @ values[3:]]
+                x[_T_CV] = t
         live = x[_PRESENT] > 0.5 and t - x[_T_CP] < STALE_AFTER - 1e-9
         if live and x[_LIVE] < 0.5:  # the link comes back: the clutch keeps the frozen target as an offset
             raw = x[_RAW]
@@ -177,6 +182,8 @@ class CrtkMtm(LeafSystem):
             x[_X] = tuple(R.ravel()) + tuple(np.asarray(x[_RAW][9:12]) + x[_OFF_P])
             if V is not None:
                 x[_V] = np.r_[V[:3], R_off @ V[3:]]
+            elif t - x[_T_CV] >= STALE_AFTER - 1e-9:
+                x[_V] = 0.0  # a stale twist stream: the twin follows the pose alone, not the last twist
         else:
             x[_V] = 0.0
         x[_LIVE] = 1.0 if live else 0.0
