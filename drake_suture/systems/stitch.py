@@ -291,12 +291,7 @@ class StitchExecutor(LeafSystem):
         """
         z = np.asarray(z, dtype=float)
         s = np.linspace(0.0, 1.0, int(num_samples))
-        X = np.empty((len(s), 4, 4))
-        V = np.empty((len(s), 6))
-        for k, sk in enumerate(s.tolist()):
-            X_0T, V_T, _ = self._target(sk, z, 1.0)
-            X[k] = matrix_of_pose12(X_0T)
-            V[k] = V_T
+        X, V = self._targets(s, z)
         sol = psm.inverse_kinematics_trajectory(X, q_start=np.asarray(q_start, dtype=float), validate=False)
         q = np.where(sol.reachable[:, None], sol.q, np.nan)
         dq_ds = np.full_like(q, np.nan)
@@ -388,6 +383,44 @@ class StitchExecutor(LeafSystem):
         V_E = v_E + (wx, wy, wz)
         norm = math.sqrt(sum(v * v for v in V_E))
         return X_0T, V_T, [v / norm for v in V_E]
+
+    def _targets(self, s: np.ndarray, z) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_target`'s tool-tip poses X_0T (N×4×4) and twists per unit ``s`` (N×6) at the
+        stitch parameters ``s`` (N), the same formulas in the same order on arrays (the plan's
+        thousands of samples at once)."""
+        X_NG, X_NT = self._grasp_offsets(z)
+        angle = self._stitch.sweep * np.asarray(s, dtype=float)
+        c, sn = np.cos(angle), np.sin(angle)
+        a00, a01, a02, a10, a11, a12, a20, a21, a22 = self._R_0N0
+        cx, cy, cz = self._p_0C
+        one = np.ones_like(angle)
+        R = (a00 * one, a01 * c + a02 * sn, a01 * -sn + a02 * c, a10 * one, a11 * c + a12 * sn, a11 * -sn + a12 * c,
+             a20 * one, a21 * c + a22 * sn, a21 * -sn + a22 * c)
+        gx, gy, gz = X_NG[9:]
+        ex, ey, ez = (R[0] * gx + R[1] * gy + R[2] * gz, R[3] * gx + R[4] * gy + R[5] * gz,
+                      R[6] * gx + R[7] * gy + R[8] * gz)
+        p_E = (cx + ex, cy + ey, cz + ez)
+        b00, b01, b02, b10, b11, b12, b20, b21, b22 = X_NT[:9]
+        tx, ty, tz = X_NT[9:]
+        X = np.zeros((len(angle), 4, 4))
+        X[:, 0, 0], X[:, 0, 1], X[:, 0, 2] = (R[0] * b00 + R[1] * b10 + R[2] * b20, R[0] * b01 + R[1] * b11 + R[2] * b21,
+                                              R[0] * b02 + R[1] * b12 + R[2] * b22)
+        X[:, 1, 0], X[:, 1, 1], X[:, 1, 2] = (R[3] * b00 + R[4] * b10 + R[5] * b20, R[3] * b01 + R[4] * b11 + R[5] * b21,
+                                              R[3] * b02 + R[4] * b12 + R[5] * b22)
+        X[:, 2, 0], X[:, 2, 1], X[:, 2, 2] = (R[6] * b00 + R[7] * b10 + R[8] * b20, R[6] * b01 + R[7] * b11 + R[8] * b21,
+                                              R[6] * b02 + R[7] * b12 + R[8] * b22)
+        X[:, 0, 3] = (R[0] * tx + R[1] * ty + R[2] * tz) + cx
+        X[:, 1, 3] = (R[3] * tx + R[4] * ty + R[5] * tz) + cy
+        X[:, 2, 3] = (R[6] * tx + R[7] * ty + R[8] * tz) + cz
+        X[:, 3, 3] = 1.0
+        k = self._stitch.sweep
+        wx, wy, wz = k * R[0], k * R[3], k * R[6]
+        ex, ey, ez = p_E[0] - cx, p_E[1] - cy, p_E[2] - cz
+        v_E = (wy * ez - wz * ey, wz * ex - wx * ez, wx * ey - wy * ex)
+        rx, ry, rz = X[:, 0, 3] - p_E[0], X[:, 1, 3] - p_E[1], X[:, 2, 3] - p_E[2]
+        V = np.stack([v_E[0] + (wy * rz - wz * ry), v_E[1] + (wz * rx - wx * rz), v_E[2] + (wx * ry - wy * rx),
+                      wx, wy, wz], axis=1)
+        return X, V
 
     def _update(self, context, discrete_state):
         if self._start_requested(context):  # the grasp: plan the stitch, then take its first step
