@@ -5,19 +5,20 @@
 For experiment K (default 3), interleaved over ``--repeat`` rounds (default 3):
 
 - **per system**: the wall time each of the task's Python systems spends in the methods Drake
-  calls back (its outputs, cache entries and updates) per 1 ms step, over a whole run — exclusive
+  calls back (its outputs, cache entries and updates) per 1 ms step, while a whole run's
+  simulation advances (not the build, not the metrics computed after it) — exclusive
   of the other systems' callbacks its input ports reach, inclusive of the C++ they reach (the
   plant's outputs, Drake's own systems) and of the lambdas an output is declared with;
-- **the layout's floor**: the same diagram run live to 0.5 s, then for 1 s with every project
-  calc and update method returning at once (an update holds the state, an output repeats its
+- **the layout's floor**: the same diagram run live to 1 s (timed from 0.5 s: "live"), then for
+  1 s more with every project calc and update method returning at once (an update holds the state, an output repeats its
   last value): what the framework, the plant in the closed loop's own state and the per-call
   cost of the Python systems take when their math is free;
 - **the plant alone** (``benchmarks/simulate.py``'s station at rest) over the same 1 s.
 
 It prints the real-time factors, the ratios to the plant alone and, for ``--target`` (default
 0.35), the time per step the systems' math may take for the closed loop to reach that ratio:
-``(1/target − 1/floor ratio)`` plant-alone steps. The wrapping that times the methods costs
-about a microsecond per call; the per-system figures include it.
+``(1/target − 1/floor ratio)`` plant-alone steps. The wrapping that times the methods adds its
+own cost to each call; the per-system figures include it.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 #: The modules whose LeafSystems make up the task diagram.
 MODULES = tuple("drake_suture.systems." + m for m in (
     "human", "observer", "psm_follower", "mtm_impedance", "stitch", "supervisor", "pose_filter",
-    "grasp_optimizer", "guidance_gate", "tracker", "hand_contact", "mapping")) + ("drake_suture.station",)
+    "grasp_optimizer", "guidance_gate", "tracker", "hand_contact", "mapping", "pose_vector")) + ("drake_suture.station",)
 #: The methods Drake calls back (outputs, cache entries, events), by name: only these are wrapped,
 #: so that the timing's own cost stays near a microsecond per call; what they call is theirs.
 CALLBACKS = ("_calc", "_update", "_sync", "_initial", "_capture")
@@ -50,6 +51,7 @@ class _Instrument:
     def __init__(self):
         self.frozen = False
         self.record = False  # keep each output's last value (for ``frozen``)
+        self.timing = False  # count the time (while the simulation advances, not the run's build or its metrics)
         self.time = collections.Counter()
         self.calls = collections.Counter()
         self._stack = []
@@ -70,6 +72,11 @@ class _Instrument:
                 elif last is not None:
                     output.SetFrom(last)
                 return None
+            if not instrument.timing:
+                result = f(self, *args, **kwargs)
+                if instrument.record:
+                    instrument.keep(self, name, output)
+                return result
             start = clock()
             instrument._stack.append(0.0)
             try:
@@ -81,14 +88,16 @@ class _Instrument:
                 instrument.calls[name] += 1
                 if instrument._stack:
                     instrument._stack[-1] += elapsed
-            if not instrument.record:
-                return result
-            if isinstance(output, BasicVector):
-                instrument._last[(id(self), name)] = output.get_value().copy()
-            elif isinstance(output, AbstractValue):
-                instrument._last[(id(self), name)] = output.Clone()
+            if instrument.record:
+                instrument.keep(self, name, output)
             return result
         return timed
+
+    def keep(self, system, name, output):
+        if isinstance(output, BasicVector):
+            self._last[(id(system), name)] = output.get_value().copy()
+        elif isinstance(output, AbstractValue):
+            self._last[(id(system), name)] = output.Clone()
 
     def install(self):
         for module_name in MODULES:
@@ -112,7 +121,19 @@ def main(argv=None) -> None:
         parser.error("--target must be in (0, 1)")
     instrument = _Instrument()
     instrument.install()  # (before the systems are built: Drake keeps the bound methods it is given)
+    import drake_suture.run
     from drake_suture.run import build, run_scenario
+
+    advance = drake_suture.run.advance
+
+    def timed_advance(*args, **kwargs):  # (the systems' time while the simulation advances)
+        instrument.timing = True
+        try:
+            return advance(*args, **kwargs)
+        finally:
+            instrument.timing = False
+
+    drake_suture.run.advance = timed_advance
     from drake_suture.scenario import LoadScenario
     from simulate import plant_alone_factor
 
@@ -144,7 +165,7 @@ def main(argv=None) -> None:
     plant_step_us = 1e3 / np.median(plant)
     print(f"exp{args.exp}, {args.repeat} rounds: a whole run {np.median(step_us):.0f} us per 1 ms step (median), "
           f"the plant alone {plant_step_us:.0f} us")
-    print("per system, us per 1 ms step (own methods, a whole run, mean of the rounds):")
+    print("per system, us per 1 ms step (its callbacks while a whole run advances, mean of the rounds):")
     for system, seconds in per_system.most_common():
         print(f"  {seconds * 1e6:7.1f}  {system}")
     print(f"  {sum(per_system.values()) * 1e6:7.1f}  all")

@@ -4,7 +4,7 @@
 
 In the closed loop every 1 ms step runs the plant and a dozen systems between two calls of a
 compiled law, so the law meets a cold cache. This prints, per call, the mean time over
-``--calls`` calls (default 500) back to back ("hot") and with 32 MB of memory written between
+``--calls`` calls (default 500) back to back ("hot") and with 64 MB of memory written between
 calls ("cold"), for the MTM's observer update (exp. 3's MTM at a random configuration) and the
 PSM's CLIK step — and for a twin of the observer update that multiplies with ``@`` and solves with ``np.linalg.lstsq`` (numba's
 BLAS and LAPACK calls) instead of :mod:`drake_suture.kinematics.small_linalg`'s loops.
@@ -18,11 +18,14 @@ import time
 import numpy as np
 from numba import njit
 
+from drake_suture import _compiled_cache
 from drake_suture.diagram import MakeSutureDiagram
-from drake_suture.kinematics import psm_compiled
+from drake_suture.kinematics import psm_compiled, serial_chain
 from drake_suture.kinematics.serial_chain import _chain_terms
 from drake_suture.scenario import LoadScenario
 from drake_suture.systems import impedance_law
+
+_compiled_cache.drop_stale(__file__, (serial_chain.__file__,))  # (its twin is compiled from the chain model)
 
 
 @njit(cache=True)
@@ -47,7 +50,7 @@ def observer_step_lapack(q, v, u, integral, B, gain, period, P):
 
 
 def _time(f, args, calls, cold):
-    scratch = np.zeros(4_000_000)  # 32 MB: past this machine's L2 (2 MB) and L3 (32 MB)
+    scratch = np.zeros(8_000_000)  # 64 MB: past this machine's L2 (2 MB per core) and L3 (32 MB)
     f(*args)
     total = 0.0
     for _ in range(calls):

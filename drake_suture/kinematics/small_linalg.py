@@ -6,12 +6,15 @@ where every 1 ms step runs the plant and a dozen systems between two calls, thei
 come back to a cold cache each time: the momentum observer's update takes 10 µs hot and 34–50 µs
 with a cold cache through BLAS and LAPACK, 5.5 µs and 19 µs with these loops (``python
 benchmarks/compiled.py``). The results agree with BLAS's and LAPACK's to round-off
-(tests/kinematics/test_small_linalg.py).
+(tests/kinematics/test_small_linalg.py); the least-squares solution to round-off times the
+matrix's conditioning.
 
 Like numba's LAPACK calls, :func:`solve` and :func:`lstsq` raise ``np.linalg.LinAlgError`` on a
-non-finite input, and :func:`solve` on a singular matrix (an exact zero pivot) or a non-finite
-result, so that a caller's fallback to its Python path still sees them; :func:`lstsq` hands a
-matrix whose triangular factor is near rank deficiency to LAPACK's SVD (the least-norm solution).
+non-finite input, so that a caller's fallback to its Python path still sees it; :func:`solve` also
+raises on an exactly zero pivot (a matrix singular only up to round-off gives a finite, large
+solution, as LAPACK's may) and, unlike LAPACK, on a non-finite result (an overflow does not pass
+on as inf). :func:`lstsq` hands a matrix near rank deficiency to LAPACK's SVD (the least-norm
+solution). Inputs of any numeric dtype are computed in float64.
 """
 
 from __future__ import annotations
@@ -75,8 +78,8 @@ def solve(A, B):
         raise np.linalg.LinAlgError("Array must not contain infs or NaNs.")
     n = A.shape[0]
     k = B.shape[1]
-    LU = A.copy()
-    X = B.copy()
+    LU = A.astype(np.float64)  # (a copy, in floats whatever the input's dtype)
+    X = B.astype(np.float64)
     for c in range(n):
         p = c
         big = abs(LU[c, c])
@@ -115,8 +118,16 @@ def solve(A, B):
 
 @njit(cache=True)
 def solve_vector(A, b):
-    """``A x = b`` for a vector ``b`` (:func:`solve`)."""
-    return solve(A, b.reshape((b.shape[0], 1)))[:, 0]
+    """``A x = b`` for a vector ``b`` (:func:`solve`; ``b`` may be a strided view)."""
+    n = b.shape[0]
+    B = np.empty((n, 1))
+    for i in range(n):
+        B[i, 0] = b[i]
+    X = solve(A, B)
+    x = np.empty(n)
+    for i in range(n):
+        x[i] = X[i, 0]
+    return x
 
 
 @njit(cache=True)
@@ -124,7 +135,7 @@ def damped_least_squares(J, damping2, x):
     """``Jᵀ (J Jᵀ + λ² I)⁻¹ x`` (J m×n, ``damping2`` = λ²): the damped least-squares map of a task
     vector to joint space."""
     m, n = J.shape
-    A = np.empty((m, m))
+    A = np.empty((m, m))  # (J read element by element: a strided J or x is fine)
     for i in range(m):
         for j in range(m):
             s = 0.0
@@ -135,21 +146,23 @@ def damped_least_squares(J, damping2, x):
     return mtv(J, solve_vector(A, x))
 
 
-#: Below this ratio of the triangular factor's smallest to largest diagonal entry, :func:`lstsq`
-#: leaves the matrix to LAPACK's SVD (the least-norm solution of a rank-deficient system).
+#: Beyond a condition number of 1/RANK_RATIO (of the triangular factor, in the 1-norm),
+#: :func:`lstsq` leaves the matrix to LAPACK's SVD (the least-norm solution of a system near rank
+#: deficiency), where the QR solution would carry the conditioning's error.
 RANK_RATIO = 1e-8
 
 
 @njit(cache=True)
 def lstsq(A, b, rcond):
-    """The least-squares solution of ``A x = b`` (A m×n, m ≥ n): Householder QR where A has full
-    rank; where its triangular factor is near rank deficiency (:data:`RANK_RATIO`), NumPy's SVD
-    solution with ``rcond``. Raises ``np.linalg.LinAlgError`` on a non-finite input."""
+    """The least-squares solution of ``A x = b`` (A m×n, m ≥ n): Householder QR where A is well
+    conditioned; where it nears rank deficiency (a condition number beyond 1/:data:`RANK_RATIO` or
+    1/``rcond``), NumPy's SVD solution with ``rcond``. Raises ``np.linalg.LinAlgError`` on a
+    non-finite input."""
     if not (_finite(A) and _finite(b)):
         raise np.linalg.LinAlgError("Array must not contain infs or NaNs.")
     m, n = A.shape
-    R = A.copy()
-    y = b.copy()
+    A64, b64 = A.astype(np.float64), b.astype(np.float64)  # (contiguous float copies, for LAPACK too)
+    R, y = A64.copy(), b64.copy()
     w = np.empty(m)
     for c in range(n):
         norm2 = 0.0
@@ -157,7 +170,7 @@ def lstsq(A, b, rcond):
             norm2 += R[i, c] * R[i, c]
         norm = np.sqrt(norm2)
         if norm == 0.0:
-            return np.linalg.lstsq(A, b, rcond=rcond)[0]
+            return np.linalg.lstsq(A64, b64, rcond=rcond)[0]
         alpha = -norm if R[c, c] >= 0.0 else norm
         w[c] = R[c, c] - alpha
         ww = w[c] * w[c]
@@ -177,12 +190,28 @@ def lstsq(A, b, rcond):
         s = 2.0 * s / ww
         for i in range(c, m):
             y[i] -= s * w[i]
-    largest, smallest = 0.0, np.inf
     for c in range(n):
-        largest = max(largest, abs(R[c, c]))
-        smallest = min(smallest, abs(R[c, c]))
-    if smallest < RANK_RATIO * largest:
-        return np.linalg.lstsq(A, b, rcond=rcond)[0]
+        if R[c, c] == 0.0:
+            return np.linalg.lstsq(A64, b64, rcond=rcond)[0]
+    # the condition number of R (= A's, in the 1-norm): R⁻¹ by back substitution, cheap at n = 6
+    Rinv = np.zeros((n, n))
+    for j in range(n):
+        Rinv[j, j] = 1.0 / R[j, j]
+        for i in range(j - 1, -1, -1):
+            s = 0.0
+            for l in range(i + 1, j + 1):
+                s += R[i, l] * Rinv[l, j]
+            Rinv[i, j] = -s / R[i, i]
+    norm_R, norm_Rinv = 0.0, 0.0
+    for j in range(n):
+        col, col_inv = 0.0, 0.0
+        for i in range(j + 1):
+            col += abs(R[i, j])
+            col_inv += abs(Rinv[i, j])
+        norm_R = max(norm_R, col)
+        norm_Rinv = max(norm_Rinv, col_inv)
+    if norm_R * norm_Rinv * max(RANK_RATIO, rcond) > 1.0:
+        return np.linalg.lstsq(A64, b64, rcond=rcond)[0]
     x = np.empty(n)
     for c in range(n - 1, -1, -1):
         s = y[c]

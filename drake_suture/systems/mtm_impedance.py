@@ -329,7 +329,7 @@ class MtmImpedanceController(LeafSystem):
                     np.array(w_h, dtype=float), np.array(w_prev, dtype=float), np.array(rate_prev, dtype=float),
                     self._chain.parameters, self._gain_array, self._q_posture, self._B, self._h, self._limit_array,
                     self._period, self._S_c, self._horizon, self._hold_compensation)
-            except np.linalg.LinAlgError:  # (a value LAPACK refuses under numba: the Python path below)
+            except np.linalg.LinAlgError:  # (a value the compiled solves refuse: the Python path below)
                 status = 1
             if status == 0:
                 self._store(discrete_state, demand, w_r, rate, fault)
@@ -401,7 +401,7 @@ class MtmImpedanceController(LeafSystem):
                     np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(v, dtype=float),
                     np.ascontiguousarray(tau, dtype=float), np.ascontiguousarray(w_h, dtype=float), n_steps,
                     self._chain.parameters, self._B, self._h)
-            except np.linalg.LinAlgError:  # (a value LAPACK refuses under numba: the loop below)
+            except np.linalg.LinAlgError:  # (a value the compiled solves refuse: the loop below)
                 pass
         plant, idx = self._plant, self._v_idx
         ctx = plant.CreateDefaultContext() if plant_context is None else plant_context
@@ -484,7 +484,7 @@ class MtmImpedanceController(LeafSystem):
                     self._zeros if velocity_offset is None else np.ascontiguousarray(velocity_offset, dtype=float),
                     self._chain.parameters, self._gain_array, self._q_posture, self._B, self._h, self._limit_array,
                     self._period, bool(return_acceleration))
-            except np.linalg.LinAlgError:  # (a value LAPACK refuses under numba: the Python law below)
+            except np.linalg.LinAlgError:  # (a value the compiled solves refuse: the Python law below)
                 status = 1
             if status == 0:
                 if return_acceleration:

@@ -159,7 +159,7 @@ class ForceObserver(LeafSystem):
                 compiled = impedance_law.observer_step(np.array(q, dtype=float), np.array(v, dtype=float), u,
                                                        np.array(I, dtype=float), self._B, self._gain,
                                                        self._period, self._chain.parameters)
-            except np.linalg.LinAlgError:  # (an overflow LAPACK refuses under numba: the Python path)
+            except np.linalg.LinAlgError:  # (a value the compiled solves refuse: the Python path)
                 compiled = None
         if compiled is not None:
             I_next, r, w_hat = compiled

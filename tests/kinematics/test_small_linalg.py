@@ -38,7 +38,23 @@ def test_solve_pivots_a_zero_leading_entry():
     np.testing.assert_allclose(sl.solve_vector(A, b), np.linalg.solve(A, b), rtol=1e-14)
 
 
-def test_solve_refuses_what_lapack_refuses():
+def test_solve_takes_strided_vectors_and_integer_arrays_as_floats(rng):
+    A = rng.normal(size=(6, 6)) + 6 * np.eye(6)
+    big = rng.normal(size=12)
+    np.testing.assert_allclose(sl.solve_vector(A, big[::2]), np.linalg.solve(A, big[::2]), rtol=1e-12)
+    x = sl.solve_vector(A, big[::2])
+    np.testing.assert_allclose(sl.solve_vector(A, sl.solve_vector(A, x)), np.linalg.solve(A, np.linalg.solve(A, x)),
+                               rtol=1e-11)
+    Ai, bi = np.array([[2, 1], [1, 3]]), np.array([1, 2])
+    np.testing.assert_allclose(sl.solve_vector(Ai, bi), [0.2, 0.6], rtol=1e-15)
+    np.testing.assert_allclose(sl.lstsq(np.array([[1, 0], [0, 2], [0, 0]]), np.array([1, 1, 5]), 1e-15), [1.0, 0.5])
+    J = rng.normal(size=(6, 14))
+    np.testing.assert_allclose(sl.damped_least_squares(J[:, ::2], 1e-3, big[::2]),
+                               J[:, ::2].T @ np.linalg.solve(J[:, ::2] @ J[:, ::2].T + 1e-3 * np.eye(6), big[::2]),
+                               rtol=1e-11)
+
+
+def test_solve_raises_on_non_finite_values_and_a_zero_pivot():
     A, b = np.eye(3), np.ones(3)
     with pytest.raises(np.linalg.LinAlgError):
         sl.solve_vector(np.array([[1.0, 2.0], [2.0, 4.0]]), np.ones(2))  # singular
@@ -48,7 +64,7 @@ def test_solve_refuses_what_lapack_refuses():
         sl.solve_vector(bad, b)
     with pytest.raises(np.linalg.LinAlgError):
         sl.solve_vector(A, np.array([1.0, np.inf, 0.0]))
-    with pytest.raises(np.linalg.LinAlgError):  # a result beyond the floats
+    with pytest.raises(np.linalg.LinAlgError):  # a result beyond the floats (LAPACK would pass on the inf)
         sl.solve_vector(1e-300 * np.eye(2), np.array([1e300, 1.0]))
 
 
@@ -71,5 +87,10 @@ def test_lstsq_equals_lapack_on_full_rank_and_rank_deficient_systems(rng):
     Z = A.copy()
     Z[:, 2] = 0.0
     np.testing.assert_allclose(sl.lstsq(Z, b, rcond), np.linalg.lstsq(Z, b, rcond=None)[0], rtol=1e-9, atol=1e-10)
+    # ill-conditioned with a well-spread diagonal of R (columns of very different scales): the SVD's
+    # least-norm solution, not the QR's
+    I = np.eye(7, 6)
+    I[0, 1] = -1e8
+    np.testing.assert_allclose(sl.lstsq(I, b, rcond), np.linalg.lstsq(I, b, rcond=None)[0], rtol=1e-9, atol=1e-10)
     with pytest.raises(np.linalg.LinAlgError):
         sl.lstsq(A, np.r_[b[:6], np.nan], rcond)
