@@ -3,9 +3,9 @@
 numba compiles ``A @ x``, ``np.linalg.solve`` and ``np.linalg.lstsq`` on float64 arrays into calls
 to BLAS and LAPACK. On 6×7 arrays those calls cost more than the arithmetic, and in the closed loop,
 where every 1 ms step runs the plant and a dozen systems between two calls, their large routines
-come back to a cold cache each time: the momentum observer's update takes 10 µs hot and 34–50 µs
-with a cold cache through BLAS and LAPACK, 5.5 µs and 19 µs with these loops (``python
-benchmarks/compiled.py``). The results agree with BLAS's and LAPACK's to round-off
+come back to a cold cache each time: the momentum observer's update takes 10–15 µs hot and
+76–131 µs with a cold cache through BLAS and LAPACK, 6–8 µs and 53–81 µs with these loops
+(``python benchmarks/compiled.py``, five runs). The results agree with BLAS's and LAPACK's to round-off
 (tests/kinematics/test_small_linalg.py); the least-squares solution to round-off times the
 matrix's conditioning.
 
