@@ -165,6 +165,7 @@ def BuildSutureDiagram(scenario: SutureScenario, meshcat=None, operator: str | N
         builder.Connect(executor.GetOutputPort(name), supervisor.GetInputPort(name))
     builder.Connect(supervisor.GetOutputPort("stitch_command"), executor.GetInputPort("grasp_command"))
     builder.Connect(station.GetOutputPort(PSM_MEASURED_JS), executor.GetInputPort("psm_state"))
+    builder.Connect(supervisor.GetOutputPort("operator_present"), executor.GetInputPort("operator_present"))
     stitch_active = supervisor.GetOutputPort("stitch_active")
     switch = add("psm_command", PortSwitch(12))
     teleop_in = switch.DeclareInputPort("teleop")

@@ -62,14 +62,14 @@ def _push_at(operator, t: float) -> str | None:
 
 #: Logged signals and their sampling periods (the rate of the system producing them).
 _FAST = ["psm_state", "psm_command", "stitch_saturated", "teleop_saturated", "stitch_active", "stitching",
-         "applied_wrench", "psm_net_actuation", "psm_feedforward"]
+         "applied_wrench", "psm_net_actuation", "psm_feedforward", "stitch_end_time"]
 #: Signals for logging only, computed after the run from the logged ones with the systems'
 #: own formulas (:func:`drake_suture.results.metrics.derived_signals`), not in the 1 kHz loop.
 _DERIVED = ["stitch_progress", "needle_tip_desired", "needle_tip_position", "tov_manipulability"]
 _SLOW = ["grasp", "cost", "optimizer_iterations", "optimizer_status", "grasp_valid", "rendered_wrench",
          "human_wrench_estimate", "mtm_state", "estimate_age", "estimate_rejected", "guiding",
          "controller_input_fault", "mtm_torque", "mtm_torque_demand", "mtm_torque_saturated",
-         "stitch_duration", "stitch_end_time", "grasp_command", "grasp_check", "phase", "alignment",
+         "stitch_duration", "grasp_command", "grasp_check", "phase", "alignment",
          "operator_present", "jaws", "hand_on_handle", "observed_hand_wrench"]
 #: Logged for a dataset only (``build(..., poses=True)``): the needle's true and estimated
 #: poses, ``[x, y, z, qw, qx, qy, qz]`` (:class:`~drake_suture.systems.pose_vector.PoseVector`), at 5 ms.
@@ -350,7 +350,7 @@ def advance(b: Build, simulator: Simulator, state: RunState, stop=None) -> float
     try:
         try:
             simulator.Initialize()
-            t_final = b.scenario.simulated_time_bound() if state.unreachable is None else 0.0
+            t_final = b.scenario.run_time_bound() if state.unreachable is None else 0.0
             while True:
                 simulator.AdvanceTo(t_final)
                 if stop is not None and stop():

@@ -336,6 +336,36 @@ def test_while_the_operator_is_away_the_mtm_renders_nothing_and_the_psm_holds(aw
     assert tj[closed[0]] == pytest.approx(s["grasp_time_s"], abs=0.0051)  # the grasp: the pinch's 5 ms tick
 
 
+def test_an_operator_away_mid_stitch_holds_the_psm_and_the_stitch_resumes_where_it_held():
+    """Away 0.5–0.7 s in experiment 1's stitch (it starts grasped): the PSM's command holds still at
+    rest, the stitch's progress stops, and back, the stitch goes on from where it held and ends
+    0.2 s later than without the absence, as long as it would have lasted."""
+    plain = run_scenario(LoadScenario(scenario_name="exp1"), None, plots=False)
+    away = run_scenario(LoadScenario(scenario_name="exp1", scenario_text="operator: {absent_spans: [[0.5, 0.7]]}"),
+                        None, plots=False)
+    s, logs = away.summary, away.logs
+    assert s["all_commands_finite"]
+    t, command = logs["psm_command"]
+    _, progress = logs["stitch_progress"]
+    held = (t > 0.5 + 0.001) & (t <= 0.7)
+    assert held.sum() >= 198
+    assert np.all(command[held, :6] == command[held][0, :6]) and np.all(command[held, 6:] == 0.0)
+    np.testing.assert_allclose(progress[held, 0], progress[held][0, 0], atol=1e-12)  # (its clock stopped)
+    assert 0.0 < progress[held][0, 0] < 1.0
+    moving = (t > 0.4) & (t < 0.5)
+    assert np.abs(command[moving, 6:]).max() > 0.01  # (it was moving before)
+    end = {e["event"]: e for e in s["events"]}["stitch_end"]
+    end_plain = {e["event"]: e for e in plain.summary["events"]}["stitch_end"]
+    assert end["t"] == pytest.approx(end_plain["t"] + 0.2, abs=1e-9) and end["held_s"] == pytest.approx(0.2, abs=1e-9)
+    assert end["duration_s"] == end_plain["duration_s"]
+    # the stitch's progress after the absence is the plain run's 0.2 s earlier: it resumed where it held
+    tp, progress_plain = plain.logs["stitch_progress"]
+    after = np.flatnonzero((t > 0.75) & (t < end["t"] - 0.01))
+    plain_at = np.interp(t[after] - 0.2, tp, progress_plain[:, 0])
+    np.testing.assert_allclose(progress[after, 0], plain_at, atol=1e-9)
+    assert s["sim_time_s"] == pytest.approx(plain.summary["sim_time_s"] + 0.2, abs=1e-6)
+
+
 def test_a_pinch_outside_the_grasp_tolerances_closes_the_jaws_on_nothing_and_says_so():
     """An operator whose hand puts the jaws 8 mm off the needle (across it) pinches there: the jaws
     close on nothing, the summary and the event say how far they were."""

@@ -188,11 +188,13 @@ def derived_signals(scenario, executor, logs, grasp_z, t_grasp) -> dict:
     _, duration_log = logs["stitch_duration"]
     started = np.flatnonzero(np.isfinite(end[:, 0]))
     if len(started):
-        duration = float(duration_log[started[0], 0])
-        t0 = float(end[started[0], 0]) - duration
+        duration = float(duration_log[-1, 0])
+        # the stitch's start at each sample: its end then less its duration (the operator's absences
+        # move it on: the plan's clock stops while away); the end time is logged with the 1 kHz signals
+        end_at = end[np.clip(np.searchsorted(ts, t, side="right") - 1, 0, len(ts) - 1), 0]
         z = np.asarray(grasp_z, dtype=float)
-        for k in np.flatnonzero(active):
-            s_k = executor.stitch_parameter(float(t[k]), t0, duration)
+        for k in np.flatnonzero(active & np.isfinite(end_at)):
+            s_k = executor.stitch_parameter(float(t[k]), float(end_at[k]) - duration, duration)
             progress[k] = s_k
             if t[k] > t_grasp + 1e-12:  # a CLIK step has produced this command
                 tov[k] = executor.tov_measure(command[k, :6], s_k, z)
@@ -282,7 +284,14 @@ def events(scenario, logs, aborted, unreachable: str | None = None):
                                f"stitch's start pose in {t0 - t_grasp:.3f} s{how}"})
             events.append({"t": t0, "event": "stitch_start"})
             duration = float(logs["stitch_duration"][1][-1, 0])
-            events.append({"t": round(t0 + duration, 9), "event": "stitch_end", "duration_s": duration})
+            _, end = logs["stitch_end_time"]
+            ends = end[np.isfinite(end[:, 0]), 0]
+            held = float(ends[-1] - ends[0]) if len(ends) else 0.0  # the operator's absences after the start
+            if held > 1e-9:
+                events.append({"t": round(t0 + duration + held, 9), "event": "stitch_end", "duration_s": duration,
+                               "held_s": round(held, 9)})
+            else:
+                events.append({"t": round(t0 + duration, 9), "event": "stitch_end", "duration_s": duration})
     elif unreachable is not None and aborted is None:
         events.append({"t": 0.0, "event": "out_of_reach", "detail": unreachable})
     elif aborted is None:

@@ -91,7 +91,11 @@ class StitchExecutor(LeafSystem):
     than planned) and the alignment blend before the stitch. See :meth:`planned_joint_path`.
 
     Inputs: ``grasp_command`` (10: ``[grasped, t_grasp, n, α, q at the grasp]``), ``psm_state`` (12: the
-    measured ``[q; v]``, for a run that starts grasped and the hold before the start).
+    measured ``[q; v]``, for a run that starts grasped and the hold before the start), and
+    ``operator_present`` (1; unconnected: present). While the operator is away the PSM holds its
+    commanded pose at rest, in the alignment or the stitch, and the plan's clock stops: its start
+    times move on with the time (``stitch_end_time`` with them), so that back, the motion resumes
+    where it held, and the stitch still lasts ``duration`` of the operator's presence.
 
     Outputs:
       psm_desired_state (12): ``[q_cmd; q̇_cmd]`` for the PSM's joint PD (before the start:
@@ -160,6 +164,8 @@ class StitchExecutor(LeafSystem):
         # started by the supervisor's grasp command ([grasped, n, α]) from the measured PSM state
         self._grasp_in = self.DeclareVectorInputPort("grasp_command", 10)
         self._psm_state = self.DeclareVectorInputPort("psm_state", 12)
+        # the operator at the console (1 present; unconnected: present): away, the PSM holds
+        self._present_in = self.DeclareVectorInputPort("operator_present", 1)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         self.DeclareVectorOutputPort("psm_desired_state", 12, self._calc_command,
@@ -435,6 +441,16 @@ class StitchExecutor(LeafSystem):
             q = context.get_discrete_state(self._command).get_value()[:6].tolist()
         if plan[_MODE] == alignment.BLOCKED:
             return  # (the command holds the grasp configuration)
+        if self._present_in.HasValue(context) and not self._present_in.Eval(context)[0] > 0.5:
+            # the operator away: the PSM holds its commanded pose at rest and the plan's clock stops
+            # (its start times move on with the time), so that back, it resumes where it held
+            held = np.array(plan)
+            held[_TA] += self._period
+            held[_T0] += self._period
+            discrete_state.set_value(self._plan, held)
+            discrete_state.set_value(self._command, np.r_[q, np.zeros(6)])
+            discrete_state.set_value(self._saturated, np.zeros(6))
+            return
         t_next = context.get_time() + self._period
         t0 = plan[_T0]
         duration = plan[_DUR]
