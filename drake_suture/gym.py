@@ -214,7 +214,7 @@ class ReachEnv(DrakeGymEnv):
             if grasped and self.finish_stitch:  # the stitch, autonomous, to the run's end
                 self.action_port.FixValue(b.context, np.zeros(6))
                 while True:
-                    self.simulator.AdvanceTo(self.scenario.run_time_bound())
+                    self.simulator.AdvanceTo(self.scenario.simulated_time_bound())
                     if not state.pending:
                         break
                     close_gripper(b.plant, b.plant_context, b.needle, state.pending.pop())

@@ -10,6 +10,7 @@ every curve in the plots comes from a Drake log sink of the simulated run.
 
 from __future__ import annotations
 
+import math
 import signal
 import threading
 import time
@@ -28,7 +29,7 @@ from drake_suture.kinematics.mtm import VELOCITY_LIMITS as MTM_VELOCITY_LIMITS
 from drake_suture.station.needle import NeedleHandles, close_gripper, place_free_needle
 from drake_suture.results.files import OutputFolder, dumps
 from drake_suture.results.verdict import beyond_dvrk
-from drake_suture.scenario import SutureScenario, needle_rest_pose
+from drake_suture.scenario import MAX_SIMULATED_TIME, SutureScenario, needle_rest_pose
 from drake_suture.systems.mapping import MTM_HOME
 
 #: A run is aborted as ``unstable`` once an MTM joint moves faster than this many times its
@@ -339,6 +340,18 @@ def make_monitor(b: Build, state: RunState, tick=None):
     return monitor
 
 
+def _held_end(b: Build, t_final: float) -> float | None:
+    """Where the run goes on to when it reached ``t_final`` with its stitch's end (plus the
+    settling) later still — the operator's absences held the alignment or the stitch, and its end
+    moved on with them — at most :data:`~drake_suture.scenario.config.MAX_SIMULATED_TIME`; None
+    when the run ended before ``t_final`` or its stitch ends by then."""
+    if b.context.get_time() < t_final - 1e-9:
+        return None
+    end = float(b.suture.GetOutputPort("stitch_end_time").Eval(b.suture_context)[0]) + float(b.scenario.settle_time)
+    later = min(end, MAX_SIMULATED_TIME)
+    return later if math.isfinite(end) and later > t_final + 1e-9 else None
+
+
 def advance(b: Build, simulator: Simulator, state: RunState, stop=None) -> float:
     """Runs ``simulator`` to the run's end, locking the needle into the jaws at the grasp; a
     fault ends the run (``state.aborted`` says what and when). ``stop()``, when given, is asked
@@ -350,14 +363,18 @@ def advance(b: Build, simulator: Simulator, state: RunState, stop=None) -> float
     try:
         try:
             simulator.Initialize()
-            t_final = b.scenario.run_time_bound() if state.unreachable is None else 0.0
+            t_final = b.scenario.simulated_time_bound() if state.unreachable is None else 0.0
             while True:
                 simulator.AdvanceTo(t_final)
                 if stop is not None and stop():
                     break
-                if not state.pending:
+                if state.pending:
+                    close_gripper(plant, plant_context, needle, state.pending.pop())  # what only the outside can do
+                    continue
+                later = _held_end(b, t_final)
+                if later is None:
                     break
-                close_gripper(plant, plant_context, needle, state.pending.pop())  # what only the outside can do
+                t_final = later
             if state.interrupt is not None:  # an interrupt some callback swallowed: the run still ends as interrupted
                 raise signals.interrupt()
         except (KeyboardInterrupt, SystemExit) as err:

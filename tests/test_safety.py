@@ -336,34 +336,84 @@ def test_while_the_operator_is_away_the_mtm_renders_nothing_and_the_psm_holds(aw
     assert tj[closed[0]] == pytest.approx(s["grasp_time_s"], abs=0.0051)  # the grasp: the pinch's 5 ms tick
 
 
-def test_an_operator_away_mid_stitch_holds_the_psm_and_the_stitch_resumes_where_it_held():
-    """Away 0.5–0.7 s in experiment 1's stitch (it starts grasped): the PSM's command holds still at
-    rest, the stitch's progress stops, and back, the stitch goes on from where it held and ends
-    0.2 s later than without the absence, as long as it would have lasted."""
-    plain = run_scenario(LoadScenario(scenario_name="exp1"), None, plots=False)
-    away = run_scenario(LoadScenario(scenario_name="exp1", scenario_text="operator: {absent_spans: [[0.5, 0.7]]}"),
-                        None, plots=False)
+@pytest.fixture(scope="module")
+def plain_exp3():
+    return run("")
+
+
+def test_an_operator_away_mid_stitch_holds_the_psm_and_the_stitch_resumes_where_it_held(plain_exp3):
+    """Away 2.5–2.7 s in experiment 3's stitch (2.16–3.16 s): the plan's clock slows to a stop over
+    HOLD_RAMP, the PSM's command comes to rest and holds; back, it starts again and the stitch goes
+    on from where it held, 0.2 s behind the run without the absence, as accurately and with no more
+    effort saturation; it ends 0.2 s later and lasts as long."""
+    from drake_suture.systems.stitch import HOLD_RAMP
+
+    plain = plain_exp3
+    away = run("operator: {absent_spans: [[2.5, 2.7]]}")
     s, logs = away.summary, away.logs
-    assert s["all_commands_finite"]
+    check_safe(s)
+    assert s["outcome"] == plain.summary["outcome"] == "completed", s["outcome_detail"]
+    assert s["max_tip_error_m"] <= plain.summary["max_tip_error_m"] + 1e-4
+    assert s["psm_effort_saturated"] == plain.summary["psm_effort_saturated"]
     t, command = logs["psm_command"]
     _, progress = logs["stitch_progress"]
-    held = (t > 0.5 + 0.001) & (t <= 0.7)
-    assert held.sum() >= 198
-    assert np.all(command[held, :6] == command[held][0, :6]) and np.all(command[held, 6:] == 0.0)
-    np.testing.assert_allclose(progress[held, 0], progress[held][0, 0], atol=1e-12)  # (its clock stopped)
-    assert 0.0 < progress[held][0, 0] < 1.0
-    moving = (t > 0.4) & (t < 0.5)
-    assert np.abs(command[moving, 6:]).max() > 0.01  # (it was moving before)
-    end = {e["event"]: e for e in s["events"]}["stitch_end"]
-    end_plain = {e["event"]: e for e in plain.summary["events"]}["stitch_end"]
-    assert end["t"] == pytest.approx(end_plain["t"] + 0.2, abs=1e-9) and end["held_s"] == pytest.approx(0.2, abs=1e-9)
-    assert end["duration_s"] == end_plain["duration_s"]
-    # the stitch's progress after the absence is the plain run's 0.2 s earlier: it resumed where it held
-    tp, progress_plain = plain.logs["stitch_progress"]
-    after = np.flatnonzero((t > 0.75) & (t < end["t"] - 0.01))
-    plain_at = np.interp(t[after] - 0.2, tp, progress_plain[:, 0])
-    np.testing.assert_allclose(progress[after, 0], plain_at, atol=1e-9)
+    rest = (t > 2.5 + HOLD_RAMP + 0.002) & (t <= 2.7)
+    assert rest.sum() >= 95
+    assert np.all(command[rest, :6] == command[rest][0, :6]) and np.all(command[rest, 6:] == 0.0)
+    np.testing.assert_allclose(progress[rest, 0], progress[rest][0, 0], atol=1e-12)  # (its clock stopped)
+    assert 0.0 < progress[rest][0, 0] < 1.0
+    # slowing down, not stopping dead: the commanded speed falls over the ramp
+    ramp = (t > 2.5) & (t <= 2.5 + HOLD_RAMP)
+    speed = np.abs(command[ramp, 6:]).max(axis=1)
+    assert speed[0] > 0.5 * np.abs(command[(t > 2.45) & (t <= 2.5), 6:]).max() and speed[-1] < 0.05 * speed[0]
+    events = {e["event"]: e for e in s["events"]}
+    plain_events = {e["event"]: e for e in plain.summary["events"]}
+    assert events["stitch_end"]["t"] == pytest.approx(plain_events["stitch_end"]["t"] + 0.2, abs=1e-9)
+    assert events["stitch_end"]["held_s"] == pytest.approx(0.2, abs=1e-9)
+    assert events["stitch_end"]["duration_s"] == plain_events["stitch_end"]["duration_s"]
+    # back and up to speed again, the stitch is the plain run's 0.2 s later
+    tp, command_plain = plain.logs["psm_command"]
+    after = np.flatnonzero((t > 2.7 + HOLD_RAMP + 0.05) & (t < events["stitch_end"]["t"]))
+    assert len(after) > 100
+    for j in range(6):
+        np.testing.assert_allclose(command[after, j], np.interp(t[after] - 0.2, tp, command_plain[:, j]), atol=1e-5)
     assert s["sim_time_s"] == pytest.approx(plain.summary["sim_time_s"] + 0.2, abs=1e-6)
+
+
+def test_an_operator_away_in_the_alignment_holds_it_and_says_so(plain_exp3):
+    """Away 2.0–2.1 s, in the alignment after experiment 3's grasp: the stitch starts and ends
+    0.1 s later; the events say how long the alignment took and how long it was held."""
+    away = run("operator: {absent_spans: [[2.0, 2.1]]}")
+    s = away.summary
+    check_safe(s)
+    assert s["outcome"] == "completed", s["outcome_detail"]
+    events = {e["event"]: e for e in s["events"]}
+    plain_events = {e["event"]: e for e in plain_exp3.summary["events"]}
+    assert events["stitch_start"]["t"] == pytest.approx(plain_events["stitch_start"]["t"] + 0.1, abs=1e-9)
+    assert events["stitch_end"]["t"] == pytest.approx(plain_events["stitch_end"]["t"] + 0.1, abs=1e-9)
+    assert "held_s" not in events["stitch_end"]  # (held before the stitch's start, not during it)
+    assert "held 0.100 s while the operator was away" in events["align_start"]["detail"]
+    assert events["align_start"]["detail"].split(" in ")[1][:5] == plain_events["align_start"]["detail"].split(" in ")[1][:5]
+
+
+def test_an_operator_away_after_the_stitch_changes_nothing_of_it():
+    """Away 1.05–1.15 s, after experiment 1's stitch (it ends at 1.0 s): its end stays where it was."""
+    plain = run_scenario(LoadScenario(scenario_name="exp1"), None, plots=False).summary
+    away = run_scenario(LoadScenario(scenario_name="exp1", scenario_text="operator: {absent_spans: [[1.05, 1.15]]}"),
+                        None, plots=False).summary
+    end = {e["event"]: e for e in away["events"]}["stitch_end"]
+    assert end == {e["event"]: e for e in plain["events"]}["stitch_end"]
+    assert away["sim_time_s"] == pytest.approx(plain["sim_time_s"], abs=1e-9)
+
+
+def test_absent_from_the_start_of_a_run_that_starts_grasped_starts_the_stitch_when_back():
+    """Away 0–0.3 s in experiment 1 (it starts grasped): nothing moves until the operator is back,
+    then the stitch runs from the measured configuration."""
+    s = run_scenario(LoadScenario(scenario_name="exp1", scenario_text="operator: {absent_spans: [[0.0, 0.3]]}"),
+                     None, plots=False).summary
+    assert s["all_commands_finite"] and s["outcome"] != "simulation_error", s["outcome_detail"]
+    start = {e["event"]: e for e in s["events"]}["stitch_start"]
+    assert start["t"] >= 0.3
 
 
 def test_a_pinch_outside_the_grasp_tolerances_closes_the_jaws_on_nothing_and_says_so():

@@ -51,7 +51,8 @@ def console_summary(scenario, logs) -> tuple[dict, list]:
     absent = spans(present[:, 0] < 0.5, t)
     for a, b in absent:
         events.append({"t": a, "event": "operator_away", "detail": "the console's operator-present sensor "
-                       "reads 0: no guidance rendered, the teleoperated PSM holds, no grasp or stitch starts"})
+                       "reads 0: no guidance rendered, the PSM holds (a carry or stitch under way comes to rest), "
+                       "no grasp or stitch starts"})
         if b < t[-1] or present[-1, 0] > 0.5:
             events.append({"t": b, "event": "operator_back"})
     off = spans(on[:, 0] < 0.5, t)

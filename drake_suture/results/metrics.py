@@ -52,6 +52,8 @@ Joint range and speeds (:func:`limit_summary`), whatever limit set the run used:
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from drake_suture.kinematics import psm
@@ -168,7 +170,8 @@ def derived_signals(scenario, executor, logs, grasp_z, t_grasp) -> dict:
     """The logging-only signals of :data:`_DERIVED`, at the 1 kHz log's times, from the logs.
 
     ``stitch_progress`` and ``needle_tip_desired`` are the stitch executor's ``s`` and
-    planned tip ``p_WT(s)`` (its plan's start and duration from the 5 ms log);
+    planned tip ``p_WT(s)`` (its plan's start at each sample from the logged end time, which the
+    operator's absences move on, and its duration);
     ``tov_manipulability`` is :meth:`StitchExecutor.tov_measure` of the logged command;
     ``needle_tip_position`` is the needle's tip carried by the jaws — ``X_W0 · FK(q) · X_TE ·
     X_NG(z)⁻¹`` applied to ``p_NT = [0, r, 0]``, the needle's joint locked at the grasp — and,
@@ -277,16 +280,22 @@ def events(scenario, logs, aborted, unreachable: str | None = None):
             events.append({"t": t_grasp, "event": "align_blocked", "detail": plan["reason"]})
         if len(started):
             t0 = round(float(ts[started[0]]), 9)
+            # the operator's absences hold the plan and move its end on (the end time is logged with
+            # the stitching flag, at 1 kHz): before the stitch's start (in the alignment) and after it
+            _, end = logs["stitch_end_time"]
+            finite = np.isfinite(end[:, 0])
+            first = float(end[finite, 0][0]) if finite.any() else math.nan
+            at_start = float(end[started[0], 0]) if len(end) == len(ts) else first
+            held_align = at_start - first if finite.any() else 0.0
+            held = float(end[finite, 0][-1]) - at_start if finite.any() else 0.0
             if t0 > t_grasp:
                 carried = plan is not None and (plan["mode"] == "joint" or scenario.scene.needle_pose is not None)
                 how = f" {plan['reason']}" if carried else ""  # (the default scene's event text as it was)
+                away = f", held {held_align:.3f} s while the operator was away" if held_align > 1e-9 else ""
                 events.append({"t": t_grasp, "event": "align_start", "detail": "the needle is brought onto the "
-                               f"stitch's start pose in {t0 - t_grasp:.3f} s{how}"})
+                               f"stitch's start pose in {t0 - t_grasp - max(held_align, 0.0):.3f} s{how}{away}"})
             events.append({"t": t0, "event": "stitch_start"})
             duration = float(logs["stitch_duration"][1][-1, 0])
-            _, end = logs["stitch_end_time"]
-            ends = end[np.isfinite(end[:, 0]), 0]
-            held = float(ends[-1] - ends[0]) if len(ends) else 0.0  # the operator's absences after the start
             if held > 1e-9:
                 events.append({"t": round(t0 + duration + held, 9), "event": "stitch_end", "duration_s": duration,
                                "held_s": round(held, 9)})

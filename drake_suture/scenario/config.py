@@ -533,12 +533,6 @@ class SutureScenario:
         stitch = MAX_STITCH_DURATION if self.stitch_timing == "velocity_limited" else self.resolved_scene().stitch_duration
         return reach + self.align_time_bound() + float(stitch) + float(self.settle_time)
 
-    def run_time_bound(self) -> float:
-        """Where a run's simulation stops at the latest [s]: :meth:`simulated_time_bound` and the
-        operator's absences (``operator.absent_spans``), which hold an alignment or a stitch under
-        way for as long as they last."""
-        return self.simulated_time_bound() + sum(float(b) - float(a) for a, b in self.operator.absent_spans)
-
     def align_time_bound(self) -> float:
         """The longest post-grasp alignment [s]: :data:`ALIGN_TIME` when the needle lies at the
         stitch's start (``scene.needle_pose`` None: the alignment only corrects the grasp's seating),

@@ -21,8 +21,13 @@ from drake_suture.kinematics.spatial import (load_solver, compose12, interpolate
 # configuration, the stitch's duration; the alignment's mode (alignment.MODES), configuration at the
 # stitch's start and blocking joint (1-based, 0: none)
 _T0, _TA, _Z, _QA, _DUR = 0, 1, slice(2, 4), slice(4, 10), 10
-_MODE, _QE, _JOINT = 11, slice(12, 18), 18
-_PLAN_SIZE = 19
+_MODE, _QE, _JOINT, _RATE = 11, slice(12, 18), 18, 19
+_PLAN_SIZE = 20
+#: How long the plan's clock takes to stop when the operator leaves, and to start again when the
+#: operator is back [s]: its rate ramps linearly between 1 and 0, so that the PSM comes to rest
+#: (and starts again) with the accelerations of the stitch's own blends (the trapezoid's 10 % of
+#: the paper's 1 s stitch), not at once.
+HOLD_RAMP = 0.1
 
 #: Stitch timings: ``fixed`` (the scene's ``stitch_duration``, the paper's) or
 #: ``velocity_limited`` (stretched so the planned joint speeds stay within the dVRK's).
@@ -92,10 +97,12 @@ class StitchExecutor(LeafSystem):
 
     Inputs: ``grasp_command`` (10: ``[grasped, t_grasp, n, α, q at the grasp]``), ``psm_state`` (12: the
     measured ``[q; v]``, for a run that starts grasped and the hold before the start), and
-    ``operator_present`` (1; unconnected: present). While the operator is away the PSM holds its
-    commanded pose at rest, in the alignment or the stitch, and the plan's clock stops: its start
-    times move on with the time (``stitch_end_time`` with them), so that back, the motion resumes
-    where it held, and the stitch still lasts ``duration`` of the operator's presence.
+    ``operator_present`` (1; unconnected: present). When the operator leaves during the alignment
+    or the stitch, the plan's clock slows to a stop over :data:`HOLD_RAMP` and the PSM's command
+    comes to rest and holds; back, the clock starts again over the same ramp. The plan's start
+    times move on by what the clock lags (``stitch_end_time`` with them), so the motion resumes
+    where it held and the stitch keeps its timing. An absence after the stitch's end changes
+    nothing (the command holds the end pose).
 
     Outputs:
       psm_desired_state (12): ``[q_cmd; q̇_cmd]`` for the PSM's joint PD (before the start:
@@ -160,6 +167,7 @@ class StitchExecutor(LeafSystem):
         self._active = self.DeclareDiscreteState(1)
         plan0 = np.zeros(_PLAN_SIZE)
         plan0[_DUR] = duration
+        plan0[_RATE] = 1.0
         self._plan = self.DeclareDiscreteState(plan0)  # see _T0, _TA, _Z, _QA, _DUR
         # started by the supervisor's grasp command ([grasped, n, α]) from the measured PSM state
         self._grasp_in = self.DeclareVectorInputPort("grasp_command", 10)
@@ -222,6 +230,7 @@ class StitchExecutor(LeafSystem):
         plan[_MODE] = aligned.mode
         plan[_QE] = aligned.q_end
         plan[_JOINT] = aligned.joint
+        plan[_RATE] = 1.0
         state.set_value(self._plan, plan)
         state.set_value(self._command, np.concatenate([q_now, np.zeros(6)]))
         state.set_value(self._saturated, np.zeros(6))
@@ -431,7 +440,10 @@ class StitchExecutor(LeafSystem):
     def _update(self, context, discrete_state):
         if self._start_requested(context):  # the grasp: plan the stitch, then take its first step
             command = self._grasp_in.Eval(context)
-            self._write_start(discrete_state, context.get_time(), command[2:4], command[4:10])
+            q_grasp = command[4:10]
+            if not np.all(np.isfinite(q_grasp)):  # (a run that starts grasped: no grasp tick, the measured q)
+                q_grasp = self._psm_state.Eval(context)[:6]
+            self._write_start(discrete_state, context.get_time(), command[2:4], q_grasp)
             plan = discrete_state.get_vector(int(self._plan)).get_value().tolist()
             q = discrete_state.get_vector(int(self._command)).get_value()[:6].tolist()
         elif not self._is_active(context):
@@ -441,21 +453,29 @@ class StitchExecutor(LeafSystem):
             q = context.get_discrete_state(self._command).get_value()[:6].tolist()
         if plan[_MODE] == alignment.BLOCKED:
             return  # (the command holds the grasp configuration)
-        if self._present_in.HasValue(context) and not self._present_in.Eval(context)[0] > 0.5:
-            # the operator away: the PSM holds its commanded pose at rest and the plan's clock stops
-            # (its start times move on with the time), so that back, it resumes where it held
-            held = np.array(plan)
-            held[_TA] += self._period
-            held[_T0] += self._period
-            discrete_state.set_value(self._plan, held)
-            discrete_state.set_value(self._command, np.r_[q, np.zeros(6)])
-            discrete_state.set_value(self._saturated, np.zeros(6))
-            return
+        clock = 1.0  # the plan clock's rate over this step
+        present = not self._present_in.HasValue(context) or self._present_in.Eval(context)[0] > 0.5
+        r = plan[_RATE]
+        if (not present or r < 1.0) and context.get_time() < plan[_T0] + plan[_DUR] - 1e-12:
+            # the operator away (or back): the plan's clock slows to a stop over HOLD_RAMP (or starts
+            # again); its start times move on by what it lags, so that the motion resumes where it held
+            step = self._period / HOLD_RAMP
+            r_next = min(1.0, r + step) if present else max(0.0, r - step)
+            lag = (1.0 - 0.5 * (r + r_next)) * self._period
+            plan = list(plan)
+            plan[_TA] += lag
+            plan[_T0] += lag
+            plan[_RATE] = r_next
+            discrete_state.set_value(self._plan, plan)
+            if r == 0.0 and r_next == 0.0:  # at rest: the command holds exactly
+                discrete_state.set_value(self._command, np.r_[q, np.zeros(6)])
+                return
+            clock = r_next
         t_next = context.get_time() + self._period
         t0 = plan[_T0]
         duration = plan[_DUR]
         s_next, rate = self._profile.sigma((t_next - t0) / duration)
-        X_0T, V, xhat = self._target(s_next, plan[_Z], rate / duration)
+        X_0T, V, xhat = self._target(s_next, plan[_Z], clock * rate / duration)
         if t_next < t0 - 1e-12:  # aligning: minimum-jerk blend from the grasp pose
             tau = (t_next - plan[_TA]) / (t0 - plan[_TA])
             sigma = minimum_jerk(float(tau))[0]

@@ -50,7 +50,8 @@ tolerances hold (an agent of :mod:`drake_suture.gym`).
 Optional input ``operator_present`` (1: the console's operator-present sensor; unconnected:
 present). While it reads 0 no pinch closes the jaws, the teleoperation holds
 (``teleop_hold``) and no stitch starts (``stitch_command`` reads no grasp, so the executor
-waits; a carry or a stitch already under way runs on — it is the autonomous part of the task).
+waits); a carry or a stitch already under way comes to rest and holds (the executor reads the
+``operator_present`` output: :class:`~drake_suture.systems.stitch.StitchExecutor`).
 
 Outputs: ``phase`` (1, the index in :data:`PHASES`), ``grasp_command`` (10: the latch
 ``[grasped, t_grasp, n, α, q]``; ``q`` NaN for a run that starts grasped: the executor
