@@ -412,8 +412,14 @@ def test_absent_from_the_start_of_a_run_that_starts_grasped_starts_the_stitch_wh
     s = run_scenario(LoadScenario(scenario_name="exp1", scenario_text="operator: {absent_spans: [[0.0, 0.3]]}"),
                      None, plots=False).summary
     assert s["all_commands_finite"] and s["outcome"] != "simulation_error", s["outcome_detail"]
-    start = {e["event"]: e for e in s["events"]}["stitch_start"]
-    assert start["t"] >= 0.3
+    events = {e["event"]: e for e in s["events"]}
+    assert events["stitch_start"]["t"] >= 0.3
+    # the whole stitch and its settling, past the run's time bound: the run goes on while the
+    # absence has moved the stitch's end
+    scenario = LoadScenario(scenario_name="exp1")
+    assert events["stitch_end"]["t"] + scenario.settle_time > scenario.simulated_time_bound()
+    assert s["sim_time_s"] == pytest.approx(events["stitch_end"]["t"] + scenario.settle_time, abs=1e-6)
+    assert s["stitch_progress_final"] == 1.0
 
 
 def test_a_pinch_outside_the_grasp_tolerances_closes_the_jaws_on_nothing_and_says_so():
