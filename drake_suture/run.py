@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig, SimulatorStatus
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
@@ -348,8 +348,12 @@ def _held_end(b: Build, t_final: float) -> float | None:
     if b.context.get_time() < t_final - 1e-9:
         return None
     end = float(b.suture.GetOutputPort("stitch_end_time").Eval(b.suture_context)[0]) + float(b.scenario.settle_time)
-    later = min(end, MAX_SIMULATED_TIME)
-    return later if math.isfinite(end) and later > t_final + 1e-9 else None
+    if not (math.isfinite(end) and end > t_final + 1e-9):
+        return None
+    # (at least a guidance period on: a hold near the stitch's end moves it on by little at a time;
+    # the supervisor's end of the run stops the simulation where the stitch's settling ends)
+    later = min(max(end, t_final + b.scenario.guidance_period), MAX_SIMULATED_TIME)
+    return later if later > t_final + 1e-9 else None
 
 
 def advance(b: Build, simulator: Simulator, state: RunState, stop=None) -> float:
@@ -365,13 +369,15 @@ def advance(b: Build, simulator: Simulator, state: RunState, stop=None) -> float
             simulator.Initialize()
             t_final = b.scenario.simulated_time_bound() if state.unreachable is None else 0.0
             while True:
-                simulator.AdvanceTo(t_final)
+                status = simulator.AdvanceTo(t_final)
                 if stop is not None and stop():
                     break
                 if state.pending:
                     close_gripper(plant, plant_context, needle, state.pending.pop())  # what only the outside can do
                     continue
-                later = _held_end(b, t_final)
+                reached = status.reason() == SimulatorStatus.ReturnReason.kReachedBoundaryTime
+                later = _held_end(b, t_final) if reached and state.aborted is None and state.interrupt is None \
+                    else None
                 if later is None:
                     break
                 t_final = later

@@ -380,6 +380,20 @@ def test_an_operator_away_mid_stitch_holds_the_psm_and_the_stitch_resumes_where_
     assert s["sim_time_s"] == pytest.approx(plain.summary["sim_time_s"] + 0.2, abs=1e-6)
 
 
+def test_an_absence_shorter_than_the_ramp_slows_the_stitch_without_stopping_it(plain_exp3):
+    """Away 50 ms mid-stitch, half the ramp: the clock's rate falls to 1/2 and comes back, so the
+    stitch's end moves on by A²/ramp = 25 ms (the lag of two linear ramps), not by the absence."""
+    from drake_suture.systems.stitch import HOLD_RAMP
+
+    s = run("operator: {absent_spans: [[2.5, 2.55]]}").summary
+    check_safe(s)
+    assert s["outcome"] == "completed", s["outcome_detail"]
+    end = {e["event"]: e for e in s["events"]}["stitch_end"]
+    plain_end = {e["event"]: e for e in plain_exp3.summary["events"]}["stitch_end"]
+    assert end["held_s"] == pytest.approx(0.05**2 / HOLD_RAMP, abs=1e-9)
+    assert end["t"] == pytest.approx(plain_end["t"] + 0.05**2 / HOLD_RAMP, abs=1e-9)
+
+
 def test_an_operator_away_in_the_alignment_holds_it_and_says_so(plain_exp3):
     """Away 2.0–2.1 s, in the alignment after experiment 3's grasp: the stitch starts and ends
     0.1 s later; the events say how long the alignment took and how long it was held."""
@@ -414,6 +428,9 @@ def test_absent_from_the_start_of_a_run_that_starts_grasped_starts_the_stitch_wh
     assert s["all_commands_finite"] and s["outcome"] != "simulation_error", s["outcome_detail"]
     events = {e["event"]: e for e in s["events"]}
     assert events["stitch_start"]["t"] >= 0.3
+    # the executor starts when the operator is back, then aligns onto the stitch's start
+    assert events["align_start"]["t"] == pytest.approx(0.3, abs=1e-9)
+    assert " in 0.250 s" in events["align_start"]["detail"]
     # the whole stitch and its settling, past the run's time bound: the run goes on while the
     # absence has moved the stitch's end
     scenario = LoadScenario(scenario_name="exp1")

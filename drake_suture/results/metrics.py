@@ -282,18 +282,20 @@ def events(scenario, logs, aborted, unreachable: str | None = None):
             t0 = round(float(ts[started[0]]), 9)
             # the operator's absences hold the plan and move its end on (the end time is logged with
             # the stitching flag, at 1 kHz): before the stitch's start (in the alignment) and after it
-            _, end = logs["stitch_end_time"]
-            finite = np.isfinite(end[:, 0])
-            first = float(end[finite, 0][0]) if finite.any() else math.nan
-            at_start = float(end[started[0], 0]) if len(end) == len(ts) else first
-            held_align = at_start - first if finite.any() else 0.0
-            held = float(end[finite, 0][-1]) - at_start if finite.any() else 0.0
-            if t0 > t_grasp:
+            te, end = logs["stitch_end_time"]  # (logged with `stitching`: the same samples)
+            finite = np.flatnonzero(np.isfinite(end[:, 0]))
+            first = float(end[finite[0], 0]) if len(finite) else math.nan
+            at_start = float(end[started[0], 0])
+            held_align = at_start - first if len(finite) else 0.0
+            held = float(end[finite[-1], 0]) - at_start if len(finite) else 0.0
+            # the executor's start: the grasp's tick, later in a run that starts grasped with the operator away
+            t_start = t_grasp if not len(finite) or te[finite[0]] <= t_grasp + 0.0015 else round(float(te[finite[0]]) - 0.001, 9)
+            if t0 > t_start:
                 carried = plan is not None and (plan["mode"] == "joint" or scenario.scene.needle_pose is not None)
                 how = f" {plan['reason']}" if carried else ""  # (the default scene's event text as it was)
                 away = f", held {held_align:.3f} s while the operator was away" if held_align > 1e-9 else ""
-                events.append({"t": t_grasp, "event": "align_start", "detail": "the needle is brought onto the "
-                               f"stitch's start pose in {t0 - t_grasp - max(held_align, 0.0):.3f} s{how}{away}"})
+                events.append({"t": t_start, "event": "align_start", "detail": "the needle is brought onto the "
+                               f"stitch's start pose in {t0 - t_start - max(held_align, 0.0):.3f} s{how}{away}"})
             events.append({"t": t0, "event": "stitch_start"})
             duration = float(logs["stitch_duration"][1][-1, 0])
             if held > 1e-9:

@@ -10,7 +10,8 @@ something physically, stays numerically sound on the 1 ms plant, and ends: a
 run's simulated time — the reach (up to ``reach_timeout``; none when
 ``start_grasped``), the alignment (0.25 s; up to 5 s when ``scene.needle_pose``
 places the needle away from the stitch's start), ``scene.stitch_duration`` and
-``settle_time`` — is at most :data:`MAX_SIMULATED_TIME` = 60 s. A value outside
+``settle_time`` — is at most :data:`MAX_SIMULATED_TIME` = 60 s (a run goes on past its bound,
+up to that, while the operator's absences hold its stitch). A value outside
 its range is a ``ValueError`` naming the field and the range, raised before
 anything is built. Each field declares its range and why in its dataclass field
 (:mod:`drake_suture.scenario.bounds`); ``python -m drake_suture.scenario bounds`` prints them

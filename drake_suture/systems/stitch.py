@@ -19,15 +19,19 @@ from drake_suture.kinematics.spatial import (load_solver, compose12, interpolate
 
 # layout of the plan's discrete state: stitch start (after the alignment), alignment start, grasp, grasp
 # configuration, the stitch's duration; the alignment's mode (alignment.MODES), configuration at the
-# stitch's start and blocking joint (1-based, 0: none)
+# stitch's start and blocking joint (1-based, 0: none); the plan clock's rate (1, 0 held: see HOLD_RAMP)
 _T0, _TA, _Z, _QA, _DUR = 0, 1, slice(2, 4), slice(4, 10), 10
 _MODE, _QE, _JOINT, _RATE = 11, slice(12, 18), 18, 19
 _PLAN_SIZE = 20
-#: How long the plan's clock takes to stop when the operator leaves, and to start again when the
-#: operator is back [s]: its rate ramps linearly between 1 and 0, so that the PSM comes to rest
-#: (and starts again) with the accelerations of the stitch's own blends (the trapezoid's 10 % of
-#: the paper's 1 s stitch), not at once.
+#: How long the plan's clock takes at least to stop when the operator leaves, and to start again
+#: when the operator is back [s]: its rate ramps linearly between 1 and 0 over this or
+#: :data:`HOLD_RAMP_FRACTION` of the stitch's duration, whichever is longer, so that the PSM comes
+#: to rest (and starts again) with the accelerations of the stitch's own blends (the trapezoid's
+#: 10 % of its duration), not at once. An absence shorter than the ramp slows the motion without
+#: stopping it; the PSM moves on for up to a ramp after the operator leaves.
 HOLD_RAMP = 0.1
+#: The hold's ramp as a fraction of the stitch's duration (see :data:`HOLD_RAMP`).
+HOLD_RAMP_FRACTION = 0.1
 
 #: Stitch timings: ``fixed`` (the scene's ``stitch_duration``, the paper's) or
 #: ``velocity_limited`` (stretched so the planned joint speeds stay within the dVRK's).
@@ -98,8 +102,8 @@ class StitchExecutor(LeafSystem):
     Inputs: ``grasp_command`` (10: ``[grasped, t_grasp, n, α, q at the grasp]``), ``psm_state`` (12: the
     measured ``[q; v]``, for a run that starts grasped and the hold before the start), and
     ``operator_present`` (1; unconnected: present). When the operator leaves during the alignment
-    or the stitch, the plan's clock slows to a stop over :data:`HOLD_RAMP` and the PSM's command
-    comes to rest and holds; back, the clock starts again over the same ramp. The plan's start
+    or the stitch, the plan's clock slows to a stop over a ramp (:data:`HOLD_RAMP`) and the PSM's
+    command comes to rest and holds; back, the clock starts again over the same ramp. The plan's start
     times move on by what the clock lags (``stitch_end_time`` with them), so the motion resumes
     where it held and the stitch keeps its timing. An absence after the stitch's end changes
     nothing (the command holds the end pose).
@@ -459,7 +463,7 @@ class StitchExecutor(LeafSystem):
         if (not present or r < 1.0) and context.get_time() < plan[_T0] + plan[_DUR] - 1e-12:
             # the operator away (or back): the plan's clock slows to a stop over HOLD_RAMP (or starts
             # again); its start times move on by what it lags, so that the motion resumes where it held
-            step = self._period / HOLD_RAMP
+            step = self._period / max(HOLD_RAMP, HOLD_RAMP_FRACTION * plan[_DUR])
             r_next = min(1.0, r + step) if present else max(0.0, r - step)
             lag = (1.0 - 0.5 * (r + r_next)) * self._period
             plan = list(plan)
