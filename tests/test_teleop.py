@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import drake_suture
 from drake_suture import cli
 from drake_suture.results.files import OutputFolder, dumps
 from drake_suture.scenario import LoadScenario
@@ -364,11 +365,15 @@ document.addEventListener("DOMContentLoaded", () => {
 
 
 def _start_teleop(tmp_path, *extra):
-    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    # the package these tests import (installed, or the source tree in a development install), run
+    # from outside the source tree (`-m` puts the working folder first on the path): its numba cache
+    # is the one `drake-suture compile` wrote, so the session starts without compiling
+    package_root = Path(drake_suture.__file__).resolve().parent.parent
+    env = dict(os.environ, PYTHONPATH=str(package_root) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     proc = subprocess.Popen([sys.executable, "-u", "-m", "drake_suture.cli", "teleop", "exp3", "--no-plots",
                              "--out", str(tmp_path / "live"), "--record", str(tmp_path / "live.yaml"),
                              "--wait-timeout", "60", *extra],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, cwd=str(tmp_path))
     lines = []
     reader = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)  # (list.extend: line by line)
     reader.start()
