@@ -461,7 +461,7 @@ def _cmd_compile(args) -> int:
 
 def _register_compile(sub) -> None:
     p = sub.add_parser("compile", help="compile the MTM's model and control law and the PSM follower once for this installation "
-                                       "(else the first run compiles them, under a minute)")
+                                       "(else the first run compiles them, about a minute)")
     p.set_defaults(func=_cmd_compile)
 
 
