@@ -1,4 +1,4 @@
-"""The compiled laws' calls hot and with a cold cache, and the same observer update through BLAS and LAPACK.
+"""The compiled laws' calls hot and with a cold cache, and their linear algebra beside numba's BLAS and LAPACK.
 
     python benchmarks/compiled.py [--calls N]
 
@@ -6,8 +6,10 @@ In the closed loop every 1 ms step runs the plant and a dozen systems between tw
 compiled law, so the law meets a cold cache. This prints, per call, the mean time over
 ``--calls`` calls (default 500) back to back ("hot") and with 64 MB of memory written between
 calls ("cold"), for the MTM's observer update (exp. 3's MTM at a random configuration) and the
-PSM's CLIK step — and for a twin of the observer update that multiplies with ``@`` and solves with ``np.linalg.lstsq`` (numba's
-BLAS and LAPACK calls) instead of :mod:`drake_suture.kinematics.small_linalg`'s loops.
+PSM's CLIK step — and, on that observer's own arrays (its Jacobian Jᵀ 7×6, its mass matrix M
+7×7), for the operations the laws use in :mod:`drake_suture.kinematics.small_linalg`'s loops
+beside the same operation through numba's BLAS and LAPACK calls (``@``, ``np.linalg.solve``,
+``np.linalg.lstsq``).
 """
 
 from __future__ import annotations
@@ -18,35 +20,33 @@ import time
 import numpy as np
 from numba import njit
 
-from drake_suture import _compiled_cache
 from drake_suture.diagram import MakeSutureDiagram
-from drake_suture.kinematics import psm_compiled, serial_chain
+from drake_suture.kinematics import psm_compiled, small_linalg
 from drake_suture.kinematics.serial_chain import _chain_terms
 from drake_suture.scenario import LoadScenario
 from drake_suture.systems import impedance_law
 
-_compiled_cache.drop_stale(__file__, (serial_chain.__file__,))  # (its twin is compiled from the chain model)
+RCOND = 2.220446049250313e-16 * 7  # (the observer's: NumPy's rcond=None on a 7×6 matrix)
 
 
-@njit(cache=True)
-def observer_step_lapack(q, v, u, integral, B, gain, period, P):
-    """:func:`drake_suture.systems.impedance_law.observer_step` with ``@`` and ``np.linalg.lstsq``."""
-    n = q.shape[0]
-    X, J, Jdv, M, Cv, tau_g = np.empty((4, 4)), np.empty((6, n)), np.empty(6), np.empty((n, n)), np.empty(n), \
-        np.empty(n)
-    speed = np.max(np.abs(v))
-    Mdot_v = np.zeros(n)
-    if speed > 0:
-        eps = 1e-6 / max(speed, 1.0)
-        M_plus, M_minus = np.empty((n, n)), np.empty((n, n))
-        _chain_terms(q + eps * v, v, P, False, X, J, Jdv, M_plus, Cv, tau_g)
-        _chain_terms(q - eps * v, v, P, False, X, J, Jdv, M_minus, Cv, tau_g)
-        Mdot_v = (M_plus - M_minus) @ v / (2 * eps)
-    _chain_terms(q, v, P, True, X, J, Jdv, M, Cv, tau_g)
-    r = gain * (M @ v - integral)
-    integral_next = integral + period * (u + tau_g + (Mdot_v - Cv) - B * v + r)
-    w_hat = np.linalg.lstsq(np.ascontiguousarray(J.T), r, rcond=2.220446049250313e-16 * max(n, 6))[0]
-    return integral_next, r, w_hat
+@njit
+def _matvec_blas(A, x):
+    return A @ x
+
+
+@njit
+def _solve_lapack(A, b):
+    return np.linalg.solve(A, b)
+
+
+@njit
+def _lstsq_lapack(A, b):
+    return np.linalg.lstsq(A, b, rcond=RCOND)[0]
+
+
+@njit
+def _lstsq_loops(A, b):
+    return small_linalg.lstsq(A, b, RCOND)
 
 
 def _time(f, args, calls, cold):
@@ -77,10 +77,18 @@ def main(argv=None) -> None:
     v = 0.1 * rng.normal(size=n)
     I = rng.normal(size=n)
     obs_args = (q, v, np.zeros(n), I, observer._B, observer._gain, observer._period, chain.parameters)
+    X, J, Jdv, M, Cv, tau_g = np.empty((4, 4)), np.empty((6, n)), np.empty(6), np.empty((n, n)), np.empty(n), \
+        np.empty(n)
+    _chain_terms(q, v, chain.parameters, True, X, J, Jdv, M, Cv, tau_g)
+    JT, r = np.ascontiguousarray(J.T), rng.normal(size=n)
+    rows = [("observer update", impedance_law.observer_step, obs_args),
+            ("  M v: loops", small_linalg.mv, (M, v)), ("  M v: BLAS", _matvec_blas, (M, v)),
+            ("  M x = r: LU loops", small_linalg.solve_vector, (M, r)), ("  M x = r: LAPACK", _solve_lapack, (M, r)),
+            ("  least squares Jᵀ w = r: QR loops", _lstsq_loops, (JT, r)),
+            ("  least squares Jᵀ w = r: LAPACK SVD", _lstsq_lapack, (JT, r))]
     print(f"{'':44s}{'hot':>9s}{'cold':>9s}  (us per call, mean of {args.calls})")
-    for name, f in (("observer update (small_linalg loops)", impedance_law.observer_step),
-                    ("observer update (numba's BLAS and LAPACK)", observer_step_lapack)):
-        print(f"{name:44s}{_time(f, obs_args, args.calls, False):9.2f}{_time(f, obs_args, args.calls, True):9.2f}")
+    for name, f, f_args in rows:
+        print(f"{name:44s}{_time(f, f_args, args.calls, False):9.2f}{_time(f, f_args, args.calls, True):9.2f}")
     q6 = np.array([0.1, -0.2, 0.12, 0.3, -0.1, 0.2])
     frames = psm_compiled.chain(q6, psm_compiled.DH_ROWS)
     tip = np.asarray(frames[6], dtype=float).copy()

@@ -3,9 +3,10 @@
 numba compiles ``A @ x``, ``np.linalg.solve`` and ``np.linalg.lstsq`` on float64 arrays into calls
 to BLAS and LAPACK. On 6×7 arrays those calls cost more than the arithmetic, and in the closed loop,
 where every 1 ms step runs the plant and a dozen systems between two calls, their large routines
-come back to a cold cache each time: the momentum observer's update takes 10–15 µs hot and
-76–131 µs with a cold cache through BLAS and LAPACK, 6–8 µs and 53–81 µs with these loops
-(``python benchmarks/compiled.py``, five runs). The results agree with BLAS's and LAPACK's to round-off
+come back to a cold cache each time: on the observer's 7×6 Jᵀ the least-squares solve takes
+1.3 µs hot and 13–21 µs with a cold cache here against 5.4–5.9 µs and 35–59 µs through LAPACK's
+SVD, and the 7×7 solve and product come out even or ahead (``python benchmarks/compiled.py``,
+three runs, each figure including the call from Python). The results agree with BLAS's and LAPACK's to round-off
 (tests/kinematics/test_small_linalg.py); the least-squares solution to round-off times the
 matrix's conditioning.
 

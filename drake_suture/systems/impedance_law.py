@@ -126,14 +126,14 @@ def law(q, v, X_d, w_h, w_prev, offset, P, gains, q_posture, B, h, limits, perio
     if limits[0] > 0.5:
         for part, ok, cap, rate in ((0, limits[1], limits[2], limits[3]), (3, limits[4], limits[5], limits[6])):
             if ok > 0.5:
-                w_r[part:part + 3] = _bound(w_r[part:part + 3].copy(), w_prev[part:part + 3].copy(), cap, rate,
+                w_r[part:part + 3] = _bound(w_r[part:part + 3], w_prev[part:part + 3], cap, rate,
                                             period)
             else:
                 w_r[part:part + 3] = 0.0
         impedance[:3] = w_r[:3]
         impedance[3:] = mtv(Jl, w_r[3:])
     a_task = (impedance + w_A) / M_d - Jdv_A
-    Minv_JT = solve(M, J_A.T.copy())
+    Minv_JT = solve(M, J_A.T)  # (solve copies its arguments)
     Lambda_inv = mm(J_A, Minv_JT)
     scale = (Lambda_inv[0, 0] + Lambda_inv[1, 1] + Lambda_inv[2, 2] + Lambda_inv[3, 3] + Lambda_inv[4, 4]
              + Lambda_inv[5, 5]) / 6.0
@@ -236,7 +236,7 @@ def observer_step(q, v, u, integral, B, gain, period, P):
     integral_next = integral + period * (u + tau_g + (Mdot_v - Cv) - B * v + r)
     # the least-squares solution of Jᵀ ŵ = r (where J nears a loss of rank, NumPy's SVD-based least-norm one
     # with its rcond=None)
-    w_hat = lstsq(J.T.copy(), r, 2.220446049250313e-16 * max(n, 6))
+    w_hat = lstsq(J.T, r, 2.220446049250313e-16 * max(n, 6))  # (lstsq copies its arguments)
     return integral_next, r, w_hat
 
 
