@@ -18,6 +18,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -32,7 +33,13 @@ ARGS = ["study", "exp3", "--operators", "2", "--workers", "2", "--seed", "3", "-
 ENV = {**os.environ, study.INJECT_FAILURE_ENV: "1:unguided,0:guided:exit", "MPLBACKEND": "Agg"}
 
 
+#: Where the studies' drivers start: outside the source tree, since Ray puts the driver's working
+#: folder on its workers' path and the tree's copy of the package has no compiled numba cache.
+OUTSIDE = tempfile.gettempdir()
+
+
 def _cli(args, env=ENV, **kwargs):
+    kwargs.setdefault("cwd", OUTSIDE)
     return subprocess.run([sys.executable, "-m", "drake_suture.cli", *args], env=env, capture_output=True,
                           text=True, timeout=180, **kwargs)
 
@@ -143,7 +150,7 @@ def test_killed_mid_way_and_restarted_gives_the_same_table(reference, tmp_path):
     target = tmp_path / "killed"
     args = [*ARGS, "--out", str(target), "--no-figures"]
     proc = subprocess.Popen([sys.executable, "-m", "drake_suture.cli", *args], env=ENV,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=OUTSIDE)
     table = target / "runs.csv"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None:
@@ -321,7 +328,7 @@ def test_a_huge_study_starts_its_runs_at_once(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "drake_suture.cli", "study", "exp3", "--operators", "1000000000",
                              "--workers", "1", "--no-figures", "--no-progress", "--override", "reach_timeout: 1.0",
                              "--out", str(out)], env={**os.environ, "MPLBACKEND": "Agg"},
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=OUTSIDE)
     table = out / "runs.csv"
     try:
         deadline = time.monotonic() + 150

@@ -1,5 +1,7 @@
 """The PSM and MTM MultibodyPlant models."""
 
+import os
+
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform
@@ -54,7 +56,8 @@ def test_the_source_tree_run_in_place_finds_the_models():
             "from pydrake.math import RigidTransform; from pydrake.multibody.plant import MultibodyPlant;"
             "from drake_suture.station.arms import add_psm; p = MultibodyPlant(0.0); add_psm(p, RigidTransform());"
             "print(pathlib.Path(drake_suture.__file__).resolve().parent); print(models_dir())")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root, timeout=120)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONSAFEPATH"}  # (the working folder first, as by hand)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root, timeout=120, env=env)
     assert r.returncode == 0, r.stderr
     package, models = r.stdout.split()
     assert Path(package) == root / "drake_suture"  # (the source tree, as the cwd puts it first)
